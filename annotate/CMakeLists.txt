@@ -1,0 +1,2 @@
+# annotate: mocap readers, skeleton mapping, time sync, projection, visibility.
+egocap_stage_library(annotate DEPS egocap_core egocap_storage egocap_tracker)

@@ -1,0 +1,169 @@
+#include "core/camera.h"
+
+#include <cmath>
+
+namespace egocap {
+namespace {
+
+/// Evaluates an ascending polynomial and its derivative with Horner's rule.
+double horner(const std::vector<double>& coeffs, double x, double* derivative = nullptr) {
+  double value = 0.0, slope = 0.0;
+  for (auto it = coeffs.rbegin(); it != coeffs.rend(); ++it) {
+    slope = slope * x + value;
+    value = value * x + *it;
+  }
+  if (derivative) *derivative = slope;
+  return value;
+}
+
+// The one place where OCamCalib's axes meet OpenCV's (see camera.h):
+// native (x_oc, y_oc, z_oc) = (Y, X, -Z); pixel (u, v) = (col, row).
+inline Vec3 native_from_opencv(const Vec3& p) { return {p.y(), p.x(), -p.z()}; }
+inline Vec3 opencv_from_native(const Vec3& q) { return {q.y(), q.x(), -q.z()}; }
+
+}  // namespace
+
+bool in_image(const CameraModel& cam, const Vec2& uv) {
+  const int w = image_width(cam), h = image_height(cam);
+  return uv.x() >= -0.5 && uv.y() >= -0.5 && uv.x() < w - 0.5 && uv.y() < h - 0.5;
+}
+
+// ---------------------------------------------------------------- pinhole --
+
+Vec2 PinholeCamera::distort(const Vec2& xy, Eigen::Matrix2d* jacobian) const {
+  const auto& [k1, k2, p1, p2, k3, k4, k5, k6] = distortion;
+  const double x = xy.x(), y = xy.y();
+  const double r2 = x * x + y * y;
+  const double a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+  const double b = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
+  const double radial = a / b;
+  const Vec2 out(x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                 y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y);
+  if (jacobian) {
+    const double da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+    const double db = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2);
+    const double dradial = (da * b - a * db) / (b * b);  // d radial / d r2
+    (*jacobian)(0, 0) = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x;
+    (*jacobian)(0, 1) = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y;
+    (*jacobian)(1, 0) = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y;
+    (*jacobian)(1, 1) = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x;
+  }
+  return out;
+}
+
+std::optional<Vec2> PinholeCamera::project(const Vec3& p, Mat23* jacobian) const {
+  if (!(p.z() > 0.0)) return std::nullopt;
+  const double inv_z = 1.0 / p.z();
+  const Vec2 xy(p.x() * inv_z, p.y() * inv_z);
+  Eigen::Matrix2d jd;
+  const Vec2 xyd = distort(xy, jacobian ? &jd : nullptr);
+  if (jacobian) {
+    Mat23 jxy;
+    jxy << inv_z, 0.0, -xy.x() * inv_z, 0.0, inv_z, -xy.y() * inv_z;
+    const Eigen::Matrix2d f = Eigen::Vector2d(fx, fy).asDiagonal();
+    *jacobian = f * jd * jxy;
+  }
+  return Vec2(fx * xyd.x() + cx, fy * xyd.y() + cy);
+}
+
+std::optional<Vec3> PinholeCamera::unproject(const Vec2& uv) const {
+  const Vec2 target((uv.x() - cx) / fx, (uv.y() - cy) / fy);
+  Vec2 xy = target;
+  // Newton on distort(xy) = target; the distortion of real lenses is mild
+  // enough inside the image that this converges in a handful of steps.
+  for (int it = 0; it < 50; ++it) {
+    Eigen::Matrix2d j;
+    const Vec2 residual = distort(xy, &j) - target;
+    if (residual.norm() < 1e-14) break;
+    const Vec2 step = j.partialPivLu().solve(residual);
+    if (!step.allFinite()) return std::nullopt;
+    xy -= step;
+  }
+  if (!xy.allFinite() || (distort(xy) - target).norm() > 1e-9) return std::nullopt;
+  return Vec3(xy.x(), xy.y(), 1.0).normalized();
+}
+
+// ---------------------------------------------------------------- OCamCalib --
+
+std::optional<Vec2> OCamCamera::project(const Vec3& p_in_cam, Mat23* jacobian) const {
+  const Vec3 q = native_from_opencv(p_in_cam);
+  const double n = std::hypot(q.x(), q.y());
+  const double theta = std::atan2(q.z(), n);  // = atan(z/n) for n > 0; -pi/2 on the forward axis
+  if (theta + kPi / 2.0 > max_angle_rad) return std::nullopt;
+  const Eigen::Matrix3d dq_dp = (Eigen::Matrix3d() << 0, 1, 0, 1, 0, 0, 0, 0, -1).finished();
+  Eigen::Matrix2d affine;
+  affine << c, d, e, 1.0;  // (row, col) = affine * (x, y) + (xc, yc)
+
+  if (n < 1e-300) {
+    // On the axis: OCamCalib returns the centre (for both z signs; we only get
+    // here in front of the lens because of the angle test above).
+    if (jacobian) {
+      double slope = 0.0;
+      horner(invpol, -kPi / 2.0, &slope);  // ρ ≈ slope · n / |z| near the axis
+      const double k = slope / std::abs(q.z());
+      Eigen::Matrix<double, 2, 3> dxy_dq = Eigen::Matrix<double, 2, 3>::Zero();
+      dxy_dq(0, 0) = k;
+      dxy_dq(1, 1) = k;
+      const Mat23 drc_dp = affine * dxy_dq * dq_dp;
+      jacobian->row(0) = drc_dp.row(1);  // u = col
+      jacobian->row(1) = drc_dp.row(0);  // v = row
+    }
+    return Vec2(yc, xc);
+  }
+
+  double drho_dtheta = 0.0;
+  const double rho = horner(invpol, theta, jacobian ? &drho_dtheta : nullptr);
+  const double s = rho / n;
+  const double x = q.x() * s, y = q.y() * s;
+  const double row = c * x + d * y + xc;
+  const double col = e * x + y + yc;
+
+  if (jacobian) {
+    const double denom = n * n + q.z() * q.z();
+    const Eigen::RowVector3d dn_dq(q.x() / n, q.y() / n, 0.0);
+    const Eigen::RowVector3d dtheta_dq = Eigen::RowVector3d(0, 0, n / denom) - (q.z() / denom) * dn_dq;
+    const Eigen::RowVector3d ds_dq = (drho_dtheta / n) * dtheta_dq - (rho / (n * n)) * dn_dq;
+    Eigen::Matrix<double, 2, 3> dxy_dq;
+    dxy_dq.row(0) = q.x() * ds_dq + Eigen::RowVector3d(s, 0, 0);
+    dxy_dq.row(1) = q.y() * ds_dq + Eigen::RowVector3d(0, s, 0);
+    const Mat23 drc_dp = affine * dxy_dq * dq_dp;
+    jacobian->row(0) = drc_dp.row(1);
+    jacobian->row(1) = drc_dp.row(0);
+  }
+  return Vec2(col, row);
+}
+
+std::optional<Vec3> OCamCamera::unproject(const Vec2& uv) const {
+  const double r = uv.y() - xc, col = uv.x() - yc;
+  const double inv_det = 1.0 / (c - d * e);
+  const double xp = inv_det * (r - d * col);
+  const double yp = inv_det * (-e * r + c * col);
+  const double rho = std::hypot(xp, yp);
+  if (rho > max_rho_px() * (1.0 + 1e-9) + 1e-9) return std::nullopt;
+  const double zp = horner(pol, rho);
+  return opencv_from_native(Vec3(xp, yp, zp)).normalized();
+}
+
+double OCamCamera::max_rho_px() const { return horner(invpol, max_angle_rad - kPi / 2.0); }
+
+void OCamCamera::derive_valid_fov(double tolerance_px) {
+  // The toolbox (findinvpoly.m) fits invpol on θ ∈ [-π/2, 1.2] wherever the
+  // direct polynomial has one root ρ in (0, half-diagonal). Walk ρ outwards
+  // and stop where any of those conditions, or agreement with invpol, fails.
+  constexpr double kToolboxMaxTheta = 1.2;
+  const double radius = std::hypot(width / 2.0, height / 2.0);
+  const double step = 0.25;
+  double theta_prev = -kPi / 2.0;
+  double rho_inv_prev = horner(invpol, theta_prev);
+  for (double rho = step; rho <= radius; rho += step) {
+    const double theta = std::atan2(horner(pol, rho), rho);
+    if (theta <= theta_prev || theta > kToolboxMaxTheta) break;
+    const double rho_inv = horner(invpol, theta);
+    if (rho_inv <= rho_inv_prev || std::abs(rho_inv - rho) > tolerance_px) break;
+    theta_prev = theta;
+    rho_inv_prev = rho_inv;
+  }
+  max_angle_rad = theta_prev + kPi / 2.0;
+}
+
+}  // namespace egocap

@@ -1,0 +1,417 @@
+#include "core/camera_io.h"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+
+#include "core/error.h"
+#include "core/json_io.h"
+
+namespace egocap {
+namespace fs = std::filesystem;
+namespace {
+
+std::string lower_extension(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext;
+}
+
+// ------------------------------------------------------ calib_results.txt --
+
+struct Token {
+  std::string text;
+  int line;
+};
+
+class TokenReader {
+ public:
+  TokenReader(std::vector<Token> tokens, std::string file) : tokens_(std::move(tokens)), file_(std::move(file)) {}
+
+  double number(const char* block) {
+    if (pos_ >= tokens_.size())
+      throw_input_error(file_, "file ends inside the {} block (truncated?)", block);
+    const Token& t = tokens_[pos_++];
+    try {
+      size_t used = 0;
+      const double v = std::stod(t.text, &used);
+      if (used != t.text.size() || !std::isfinite(v)) throw std::invalid_argument("partial");
+      return v;
+    } catch (const std::exception&) {
+      throw_input_error(file_, "line {}: '{}' is not a number (in the {} block)", t.line, t.text, block);
+    }
+  }
+  int count(const char* block, int max_count) {
+    const int line = pos_ < tokens_.size() ? tokens_[pos_].line : -1;
+    const double v = number(block);
+    if (v != std::floor(v) || v < 1 || v > max_count)
+      throw_input_error(file_, "line {}: the {} block must start with its length (1..{}), got {}", line, block,
+                        max_count, v);
+    return static_cast<int>(v);
+  }
+  bool at_end() const { return pos_ >= tokens_.size(); }
+  int line() const { return pos_ < tokens_.size() ? tokens_[pos_].line : -1; }
+
+ private:
+  std::vector<Token> tokens_;
+  std::string file_;
+  size_t pos_ = 0;
+};
+
+constexpr const char* kFovTag = "egocap:max_angle_rad";
+
+}  // namespace
+
+OCamCamera load_ocam_txt(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw_input_error(path.string(), "cannot open OCamCalib file");
+  std::vector<Token> tokens;
+  std::optional<double> stored_fov;
+  std::string line;
+  for (int line_no = 1; std::getline(in, line); ++line_no) {
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos) continue;
+    if (line[first] == '#') {
+      // Our own annotation of the valid field of view, invisible to other readers.
+      if (const auto at = line.find(kFovTag); at != std::string::npos) {
+        try {
+          stored_fov = std::stod(line.substr(at + std::string(kFovTag).size()));
+        } catch (const std::exception&) {
+          throw_input_error(path.string(), "line {}: unreadable {} comment", line_no, kFovTag);
+        }
+      }
+      continue;
+    }
+    std::istringstream words(line);
+    for (std::string w; words >> w;) tokens.push_back({w, line_no});
+  }
+  if (tokens.empty()) throw_input_error(path.string(), "no data: not an OCamCalib calib_results.txt");
+
+  TokenReader reader(std::move(tokens), path.string());
+  OCamCamera cam;
+  const int n_pol = reader.count("direct polynomial", 64);
+  for (int i = 0; i < n_pol; ++i) cam.pol.push_back(reader.number("direct polynomial"));
+  const int n_inv = reader.count("inverse polynomial", 64);
+  for (int i = 0; i < n_inv; ++i) cam.invpol.push_back(reader.number("inverse polynomial"));
+  cam.xc = reader.number("centre (row column)");
+  cam.yc = reader.number("centre (row column)");
+  cam.c = reader.number("affine (c d e)");
+  cam.d = reader.number("affine (c d e)");
+  cam.e = reader.number("affine (c d e)");
+  const double h = reader.number("image size (height width)");
+  const double w = reader.number("image size (height width)");
+  if (!reader.at_end())
+    throw_input_error(path.string(), "line {}: unexpected data after the image size block", reader.line());
+  if (h < 1 || w < 1 || h != std::floor(h) || w != std::floor(w))
+    throw_input_error(path.string(), "image size must be two positive integers (height width), got {} {}", h, w);
+  cam.height = static_cast<int>(h);
+  cam.width = static_cast<int>(w);
+  if (n_pol < 2) throw_input_error(path.string(), "direct polynomial needs at least 2 coefficients");
+  if (!(cam.pol[0] < 0))
+    throw_input_error(path.string(), "direct polynomial a0 must be negative (OCamCalib's z < 0 in front), got {}",
+                      cam.pol[0]);
+  if (std::abs(cam.c - cam.d * cam.e) < 1e-12)
+    throw_input_error(path.string(), "affine parameters are singular (c - d*e = 0)");
+  if (stored_fov) {
+    cam.max_angle_rad = *stored_fov;
+  } else {
+    cam.derive_valid_fov();
+  }
+  if (cam.max_angle_rad <= 0.01)
+    throw_input_error(path.string(), "the polynomials describe no usable field of view (inverse polynomial "
+                                     "disagrees with the direct one everywhere)");
+  return cam;
+}
+
+void save_ocam_txt(const OCamCamera& cam, const fs::path& path) {
+  auto join = [](const std::vector<double>& v) {
+    std::string s = std::to_string(v.size());
+    for (double x : v) s += fmt::format(" {:.17g}", x);
+    return s;
+  };
+  std::string text;
+  text += "#polynomial coefficients for the DIRECT mapping function (ocam_model.ss in MATLAB). These are used by "
+          "cam2world\n\n";
+  text += join(cam.pol) + " \n\n";
+  text += "#polynomial coefficients for the inverse mapping function (ocam_model.invpol in MATLAB). These are used "
+          "by world2cam\n\n";
+  text += join(cam.invpol) + " \n\n";
+  text += "#center: \"row\" and \"column\", starting from 0 (C convention)\n\n";
+  text += fmt::format("{:.17g} {:.17g}\n\n", cam.xc, cam.yc);
+  text += "#affine parameters \"c\", \"d\", \"e\"\n\n";
+  text += fmt::format("{:.17g} {:.17g} {:.17g}\n\n", cam.c, cam.d, cam.e);
+  text += "#image size: \"height\" and \"width\"\n\n";
+  text += fmt::format("{} {}\n\n", cam.height, cam.width);
+  text += fmt::format("# {} {:.17g}  (valid field of view: max angle from the optical axis, written by egocap)\n",
+                      kFovTag, cam.max_angle_rad);
+  write_text_file_atomic(path, text);
+}
+
+// ------------------------------------------------------------------ JSON --
+
+namespace {
+
+double json_number(const nlohmann::json& j, const char* key, const std::string& where) {
+  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number())
+    throw_input_error(where, "field /{}: missing or not a number", key);
+  return j.at(key).get<double>();
+}
+
+int json_positive_int(const nlohmann::json& j, const char* key, const std::string& where) {
+  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number_integer() || j.at(key).get<int>() < 1)
+    throw_input_error(where, "field /{}: missing or not a positive integer", key);
+  return j.at(key).get<int>();
+}
+
+std::vector<double> json_numbers(const nlohmann::json& j, const char* key, const std::string& where,
+                                 size_t min_size, size_t max_size) {
+  if (!j.is_object() || !j.contains(key) || !j.at(key).is_array())
+    throw_input_error(where, "field /{}: missing or not an array", key);
+  std::vector<double> out;
+  for (const auto& v : j.at(key)) {
+    if (!v.is_number()) throw_input_error(where, "field /{}: all entries must be numbers", key);
+    out.push_back(v.get<double>());
+  }
+  if (out.size() < min_size || out.size() > max_size)
+    throw_input_error(where, "field /{}: expected {}..{} numbers, got {}", key, min_size, max_size, out.size());
+  return out;
+}
+
+}  // namespace
+
+nlohmann::json camera_model_to_json(const CameraModel& model) {
+  return std::visit(
+      [](const auto& m) -> nlohmann::json {
+        using T = std::decay_t<decltype(m)>;
+        if constexpr (std::is_same_v<T, PinholeCamera>) {
+          return {{"model", "pinhole"}, {"width", m.width}, {"height", m.height}, {"fx", m.fx},
+                  {"fy", m.fy},         {"cx", m.cx},       {"cy", m.cy},         {"distortion", m.distortion}};
+        } else {
+          return {{"model", "ocamcalib"}, {"width", m.width},   {"height", m.height},
+                  {"pol", m.pol},         {"invpol", m.invpol}, {"center_row", m.xc},
+                  {"center_col", m.yc},   {"affine", {{"c", m.c}, {"d", m.d}, {"e", m.e}}},
+                  {"max_angle_rad", m.max_angle_rad}};
+        }
+      },
+      model);
+}
+
+CameraModel camera_model_from_json(const nlohmann::json& j, const std::string& where) {
+  if (!j.is_object() || !j.contains("model") || !j.at("model").is_string())
+    throw_input_error(where, "field /model: missing (expected \"pinhole\" or \"ocamcalib\")");
+  const std::string kind = j.at("model").get<std::string>();
+  if (kind == "pinhole") {
+    PinholeCamera m;
+    m.width = json_positive_int(j, "width", where);
+    m.height = json_positive_int(j, "height", where);
+    m.fx = json_number(j, "fx", where);
+    m.fy = json_number(j, "fy", where);
+    m.cx = json_number(j, "cx", where);
+    m.cy = json_number(j, "cy", where);
+    if (!(m.fx > 0 && m.fy > 0)) throw_input_error(where, "fields /fx, /fy: focal lengths must be positive");
+    if (j.contains("distortion")) {
+      const auto dist = json_numbers(j, "distortion", where, 0, 8);
+      std::copy(dist.begin(), dist.end(), m.distortion.begin());
+    }
+    return m;
+  }
+  if (kind == "ocamcalib") {
+    OCamCamera m;
+    m.width = json_positive_int(j, "width", where);
+    m.height = json_positive_int(j, "height", where);
+    m.pol = json_numbers(j, "pol", where, 2, 64);
+    m.invpol = json_numbers(j, "invpol", where, 1, 64);
+    m.xc = json_number(j, "center_row", where);
+    m.yc = json_number(j, "center_col", where);
+    if (!j.contains("affine") || !j.at("affine").is_object())
+      throw_input_error(where, "field /affine: missing (expected {{\"c\", \"d\", \"e\"}})");
+    m.c = json_number(j.at("affine"), "c", where + " /affine");
+    m.d = json_number(j.at("affine"), "d", where + " /affine");
+    m.e = json_number(j.at("affine"), "e", where + " /affine");
+    if (!(m.pol[0] < 0)) throw_input_error(where, "field /pol/0: a0 must be negative (OCamCalib convention)");
+    if (j.contains("max_angle_rad")) {
+      m.max_angle_rad = json_number(j, "max_angle_rad", where);
+    } else {
+      m.derive_valid_fov();
+    }
+    return m;
+  }
+  throw_input_error(where, "field /model: unknown camera model '{}' (expected \"pinhole\" or \"ocamcalib\")", kind);
+}
+
+nlohmann::json rigid_to_json(const Rigid3& t) {
+  const auto& q = t.rotation;
+  return {{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+          {"translation_m", {t.translation.x(), t.translation.y(), t.translation.z()}}};
+}
+
+Rigid3 rigid_from_json(const nlohmann::json& j, const std::string& where) {
+  const auto q = json_numbers(j, "rotation_wxyz", where, 4, 4);
+  const auto t = json_numbers(j, "translation_m", where, 3, 3);
+  const Eigen::Quaterniond quat(q[0], q[1], q[2], q[3]);
+  if (std::abs(quat.norm() - 1.0) > 1e-6)
+    throw_input_error(where, "field /rotation_wxyz: not a unit quaternion (norm {})", quat.norm());
+  return Rigid3(quat, Vec3(t[0], t[1], t[2]));
+}
+
+// ---------------------------------------------------- OpenCV FileStorage --
+
+namespace {
+
+cv::Mat read_matrix(const cv::FileStorage& fs, const char* key) {
+  cv::Mat m;
+  const cv::FileNode node = fs[key];
+  if (node.empty()) return m;
+  node >> m;
+  if (!m.empty()) m.convertTo(m, CV_64F);
+  return m;
+}
+
+CameraCalibration load_opencv_file(const fs::path& path) {
+  const std::string file = path.string();
+  cv::FileStorage store;
+  try {
+    if (!store.open(file, cv::FileStorage::READ)) throw_input_error(file, "cannot open OpenCV calibration file");
+  } catch (const cv::Exception& e) {
+    throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", e.msg);
+  }
+  try {
+    CameraCalibration cal;
+    cal.name = path.stem().string();
+    if (!store["camera_name"].empty()) cal.name = static_cast<std::string>(store["camera_name"]);
+    PinholeCamera m;
+    cv::Mat k = read_matrix(store, "camera_matrix");
+    if (k.empty()) k = read_matrix(store, "cameraMatrix");
+    if (k.empty()) throw_input_error(file, "field camera_matrix: missing (expected a 3x3 matrix)");
+    if (k.rows != 3 || k.cols != 3)
+      throw_input_error(file, "field camera_matrix: expected a 3x3 matrix, got {}x{}", k.rows, k.cols);
+    m.fx = k.at<double>(0, 0);
+    m.fy = k.at<double>(1, 1);
+    m.cx = k.at<double>(0, 2);
+    m.cy = k.at<double>(1, 2);
+    if (!(m.fx > 0 && m.fy > 0)) throw_input_error(file, "field camera_matrix: focal lengths must be positive");
+    if (std::abs(k.at<double>(0, 1)) > 1e-12)
+      throw_input_error(file, "field camera_matrix: skew is not supported (K[0][1] = {})", k.at<double>(0, 1));
+    cv::Mat d = read_matrix(store, "distortion_coefficients");
+    if (d.empty()) d = read_matrix(store, "distCoeffs");
+    if (!d.empty()) {
+      if (d.rows != 1 && d.cols != 1)
+        throw_input_error(file, "field distortion_coefficients: expected a vector, got {}x{}", d.rows, d.cols);
+      const int n = static_cast<int>(d.total());
+      if (n != 4 && n != 5 && n != 8 && n != 12 && n != 14)
+        throw_input_error(file, "field distortion_coefficients: expected 4, 5, 8, 12 or 14 values, got {}", n);
+      for (int i = 0; i < n; ++i) {
+        const double v = d.at<double>(i);
+        if (i < 8) {
+          m.distortion[i] = v;
+        } else if (v != 0.0) {
+          throw_input_error(file, "field distortion_coefficients: thin-prism/tilt terms (index {}) are not supported",
+                            i);
+        }
+      }
+    }
+    m.width = static_cast<int>(store["image_width"]);
+    m.height = static_cast<int>(store["image_height"]);
+    if (m.width < 1 || m.height < 1)
+      throw_input_error(file, "fields image_width/image_height: missing or not positive");
+    cal.model = m;
+
+    cv::Mat rvec = read_matrix(store, "rvec"), tvec = read_matrix(store, "tvec");
+    cv::Mat rmat = read_matrix(store, "R"), tmat = read_matrix(store, "T");
+    if (!rvec.empty() || !tvec.empty()) {
+      if (rvec.total() != 3 || tvec.total() != 3)
+        throw_input_error(file, "fields rvec/tvec: expected 3 values each (cam_from_world)");
+      cal.cam_from_world = Rigid3::from_rotation_vector(
+          Vec3(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2)),
+          Vec3(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+    } else if (!rmat.empty() || !tmat.empty()) {
+      if (rmat.rows != 3 || rmat.cols != 3 || tmat.total() != 3)
+        throw_input_error(file, "fields R/T: expected a 3x3 rotation and 3 translation values");
+      Mat3 r;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) r(i, j) = rmat.at<double>(i, j);
+      if ((r * r.transpose() - Mat3::Identity()).norm() > 1e-6 || r.determinant() < 0)
+        throw_input_error(file, "field R: not a rotation matrix");
+      cal.cam_from_world = Rigid3(r, Vec3(tmat.at<double>(0), tmat.at<double>(1), tmat.at<double>(2)));
+    }
+    return cal;
+  } catch (const cv::Exception& e) {
+    throw_input_error(file, "malformed OpenCV calibration file: {}", e.msg);
+  }
+}
+
+void save_opencv_file(const CameraCalibration& cal, const fs::path& path) {
+  const auto* m = std::get_if<PinholeCamera>(&cal.model);
+  if (!m) throw_input_error(path.string(), "OpenCV YAML/XML can only hold pinhole cameras; use .txt or .json");
+  if (path.has_parent_path()) fs::create_directories(path.parent_path());
+  const fs::path tmp = path.parent_path() / ("." + path.stem().string() + ".tmp" + path.extension().string());
+  {
+    cv::FileStorage out(tmp.string(), cv::FileStorage::WRITE);
+    if (!out.isOpened()) throw_input_error(path.string(), "cannot write calibration file");
+    out << "camera_name" << cal.name;
+    out << "image_width" << m->width << "image_height" << m->height;
+    const cv::Mat k = (cv::Mat_<double>(3, 3) << m->fx, 0, m->cx, 0, m->fy, m->cy, 0, 0, 1);
+    out << "camera_matrix" << k;
+    const bool rational = m->distortion[5] != 0 || m->distortion[6] != 0 || m->distortion[7] != 0;
+    cv::Mat d(rational ? 8 : 5, 1, CV_64F);
+    for (int i = 0; i < d.rows; ++i) d.at<double>(i) = m->distortion[i];
+    out << "distortion_coefficients" << d;
+    if (cal.cam_from_world) {
+      const Vec3 r = cal.cam_from_world->rotation_vector(), t = cal.cam_from_world->translation;
+      out << "rvec" << (cv::Mat_<double>(3, 1) << r.x(), r.y(), r.z());
+      out << "tvec" << (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
+    }
+  }
+  fs::rename(tmp, path);
+}
+
+}  // namespace
+
+CameraCalibration load_camera_file(const fs::path& path) {
+  if (!fs::exists(path)) throw_input_error(path.string(), "camera file does not exist");
+  const std::string ext = lower_extension(path);
+  if (ext == ".txt") {
+    CameraCalibration cal;
+    cal.name = path.stem().string();
+    cal.model = load_ocam_txt(path);
+    return cal;
+  }
+  if (ext == ".json") {
+    const nlohmann::json j = read_json_file(path);
+    const std::string where = path.string();
+    CameraCalibration cal;
+    cal.name = j.value("name", path.stem().string());
+    if (j.contains("model") && j.at("model").is_object()) {
+      cal.model = camera_model_from_json(j.at("model"), where + " /model");
+      if (j.contains("cam_from_world")) cal.cam_from_world = rigid_from_json(j.at("cam_from_world"), where + " /cam_from_world");
+    } else {
+      cal.model = camera_model_from_json(j, where);
+    }
+    return cal;
+  }
+  if (ext == ".yml" || ext == ".yaml" || ext == ".xml") return load_opencv_file(path);
+  throw_input_error(path.string(), "unknown camera file type '{}' (expected .txt (OCamCalib), .json, .yml/.yaml/.xml)",
+                    ext);
+}
+
+void save_camera_file(const CameraCalibration& cal, const fs::path& path) {
+  const std::string ext = lower_extension(path);
+  if (ext == ".txt") {
+    const auto* m = std::get_if<OCamCamera>(&cal.model);
+    if (!m) throw_input_error(path.string(), ".txt is OCamCalib's format and holds only omnidirectional models");
+    save_ocam_txt(*m, path);
+  } else if (ext == ".json") {
+    nlohmann::json j = {{"name", cal.name}, {"model", camera_model_to_json(cal.model)}};
+    if (cal.cam_from_world) j["cam_from_world"] = rigid_to_json(*cal.cam_from_world);
+    write_json_file(path, j);
+  } else if (ext == ".yml" || ext == ".yaml" || ext == ".xml") {
+    save_opencv_file(cal, path);
+  } else {
+    throw_input_error(path.string(), "unknown camera file type '{}'", ext);
+  }
+}
+
+}  // namespace egocap

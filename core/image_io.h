@@ -1,0 +1,25 @@
+#pragma once
+// Image files through OpenImageIO; pixels in cv::Mat (OpenCV does the pixel
+// work, OIIO the file formats). Mats are BGR(A) like the rest of OpenCV, 8 or
+// 16 bit. PNG compression defaults to level 1 (OIIO's default 6 is ~7x slower
+// for little gain, see FIELD-NOTES), JPEG quality to 95.
+
+#include <filesystem>
+
+#include <opencv2/core.hpp>
+
+namespace egocap {
+
+struct ImageWriteOptions {
+  int png_compression = 1;  ///< 0..9
+  int jpeg_quality = 95;    ///< 1..100
+};
+
+/// Reads an image; throws InputError naming the file when it cannot.
+/// Grey images come back 1-channel, colour BGR(A).
+cv::Mat read_image(const std::filesystem::path& path);
+/// Writes atomically (temporary file, then rename); format from the extension.
+void write_image(const std::filesystem::path& path, const cv::Mat& image,
+                 const ImageWriteOptions& options = {});
+
+}  // namespace egocap

@@ -1,0 +1,107 @@
+#include "core/json_io.h"
+
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <sstream>
+
+#include <valijson/adapters/nlohmann_json_adapter.hpp>
+#include <valijson/schema.hpp>
+#include <valijson/schema_parser.hpp>
+#include <valijson/validator.hpp>
+
+#include "core/error.h"
+
+namespace egocap {
+
+nlohmann::json read_json_file(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) throw_input_error(path.string(), "cannot open file");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw_input_error(path.string(), "invalid JSON at byte {}: {}", e.byte, e.what());
+  }
+}
+
+void write_text_file_atomic(const std::filesystem::path& path, const std::string& text) {
+  if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw_input_error(path.string(), "cannot write file");
+    out << text;
+    if (!out.flush()) throw_input_error(path.string(), "write failed (disk full?)");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+void write_json_file(const std::filesystem::path& path, const nlohmann::json& j) {
+  write_text_file_atomic(path, j.dump(2) + "\n");
+}
+
+std::filesystem::path schema_dir() {
+  if (const char* env = std::getenv("EGOCAP_SCHEMA_DIR"); env && *env) return env;
+#ifdef EGOCAP_SCHEMA_DIR
+  return EGOCAP_SCHEMA_DIR;
+#else
+  return "schemas";
+#endif
+}
+
+namespace {
+
+struct CompiledSchema {
+  nlohmann::json document;  // the adapter refers into it; keep it alive
+  valijson::Schema schema;
+};
+
+const valijson::Schema& compiled_schema(const std::string& name) {
+  static std::mutex mutex;
+  static std::map<std::string, std::unique_ptr<CompiledSchema>> cache;
+  std::lock_guard lock(mutex);
+  auto& slot = cache[name];
+  if (!slot) {
+    const auto path = schema_dir() / (name + ".schema.json");
+    auto compiled = std::make_unique<CompiledSchema>();
+    compiled->document = read_json_file(path);
+    valijson::SchemaParser parser;
+    valijson::adapters::NlohmannJsonAdapter adapter(compiled->document);
+    parser.populateSchema(adapter, compiled->schema);
+    slot = std::move(compiled);
+  }
+  return slot->schema;
+}
+
+}  // namespace
+
+void validate_json(const nlohmann::json& j, const std::string& schema_name, const std::string& where) {
+  const valijson::Schema& schema = compiled_schema(schema_name);
+  valijson::Validator validator;
+  valijson::ValidationResults results;
+  valijson::adapters::NlohmannJsonAdapter target(j);
+  if (validator.validate(schema, target, &results)) return;
+  // valijson reports from the outermost context inwards; the deepest error is
+  // the one a user can act on.
+  valijson::ValidationResults::Error error, deepest;
+  size_t depth = 0;
+  while (results.popError(error)) {
+    if (error.context.size() >= depth) {
+      depth = error.context.size();
+      deepest = error;
+    }
+  }
+  std::string field;
+  for (const auto& part : deepest.context) {
+    if (part == "<root>") continue;
+    std::string p = part;
+    if (p.size() >= 2 && p.front() == '[' && p.back() == ']') p = p.substr(1, p.size() - 2);
+    if (p.size() >= 2 && p.front() == '"' && p.back() == '"') p = p.substr(1, p.size() - 2);
+    field += "/" + p;
+  }
+  if (field.empty()) field = "/";
+  throw_input_error(where, "field {}: {} (schema {})", field, deepest.description, schema_name);
+}
+
+}  // namespace egocap

@@ -1,0 +1,26 @@
+#pragma once
+// JSON files: read with file/line errors, validate against the workbench's
+// schemas (schemas/<name>.schema.json, JSON Schema draft 7, via valijson) with
+// the failing field's path in the message, write atomically.
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace egocap {
+
+/// Parses a JSON file; InputError "<file>: invalid JSON at byte N: ..." on failure.
+nlohmann::json read_json_file(const std::filesystem::path& path);
+/// Writes pretty-printed JSON via a temporary file and rename.
+void write_json_file(const std::filesystem::path& path, const nlohmann::json& j);
+/// Writes a text file atomically (temporary + rename).
+void write_text_file_atomic(const std::filesystem::path& path, const std::string& text);
+
+/// Directory holding the schemas (compiled in; EGOCAP_SCHEMA_DIR overrides at run time).
+std::filesystem::path schema_dir();
+/// Validates `j` against schemas/<schema_name>.schema.json; InputError
+/// "<where>: field /a/b/0: <reason>" on the first failure.
+void validate_json(const nlohmann::json& j, const std::string& schema_name, const std::string& where);
+
+}  // namespace egocap
