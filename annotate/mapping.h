@@ -1,0 +1,76 @@
+#pragma once
+// From a mocap skeleton's names to EgoCap's 18 labels (core/skeleton.h).
+//
+// A mapping file (schemas/mocap-mapping.schema.json) gives, for every label,
+// one of:
+//   {"point": "LeftForeArm"}                 a joint, or an End Site written
+//                                            "<parent>.end" (annotate/bvh.h)
+//   {"from": "Head", "toward": "Head.end", "fraction": 0.5}
+//                                            the point a fraction of the way
+//                                            from one point toward another
+//   {"point": "LeftFoot", "offset_m": [0, -0.05, 0.12]}
+//                                            a fixed offset (metres) in the
+//                                            joint's own frame (BVH only: a CSV
+//                                            of positions has no joint frames)
+// Built-in mappings live in schemas/mappings/<name>.json: "captury" (Captury /
+// Mixamo-like: Hips, Spine, LeftArm, LeftForeArm, LeftHand, LeftUpLeg, ...),
+// "cmu" (CMU cgspeed BVH: LHipJoint, LeftUpLeg, ..., LeftFingerBase), "vicon"
+// (Plug-in Gait segment names: LFemur, LTibia, LFoot, LToes, LHumerus, ...), and
+// "egocap" (the workbench's own joint names, as the software studio writes them).
+
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "annotate/mocap.h"
+#include "core/geometry.h"
+#include "core/skeleton.h"
+
+namespace egocap::annotate {
+
+struct LabelSource {
+  enum class Kind { kPoint, kBetween, kOffset };
+  Kind kind = Kind::kPoint;
+  std::string a;             ///< the point (kPoint, kOffset) or the start (kBetween)
+  std::string b;             ///< kBetween: the end
+  double fraction = 0;       ///< kBetween: 0 at a, 1 at b
+  Vec3 offset_m = Vec3::Zero();  ///< kOffset: in a's frame
+};
+
+struct MocapMapping {
+  std::string name;
+  std::string source;  ///< file it came from (for errors)
+  std::array<LabelSource, kNumLabels> labels;
+};
+
+/// Parses and validates a mapping (schema + every label present once).
+MocapMapping mapping_from_json(const nlohmann::json& j, const std::string& where);
+nlohmann::json mapping_to_json(const MocapMapping& m);
+/// A built-in name ("captury", "cmu", "vicon", "egocap") or a path to a JSON file.
+MocapMapping load_mapping(const std::string& name_or_path);
+/// Names of the built-in mappings found in schemas/mappings/.
+std::vector<std::string> builtin_mapping_names();
+
+/// A mapping bound to one clip: point indices instead of names.
+struct ResolvedMapping {
+  struct Entry {
+    LabelSource::Kind kind;
+    int a = -1, b = -1;
+    double fraction = 0;
+    Vec3 offset_m = Vec3::Zero();
+  };
+  std::array<Entry, kNumLabels> labels;
+};
+
+/// Binds `m` to `clip`. InputError naming the mapping, the label and the missing
+/// name (with the clip's file) when the clip lacks a point the mapping uses, or when
+/// an offset needs joint orientations the clip does not have.
+ResolvedMapping resolve_mapping(const MocapMapping& m, const MocapClip& clip);
+
+/// The 18 label points (same frame and units as `world_from_point`).
+std::array<Vec3, kNumLabels> label_points(const ResolvedMapping& m, const std::vector<Rigid3>& world_from_point);
+
+}  // namespace egocap::annotate
