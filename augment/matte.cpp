@@ -1,0 +1,250 @@
+#include "augment/matte.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc/edge_filter.hpp>
+
+#include "core/error.h"
+
+namespace egocap::augment {
+
+int key_channel(const cv::Vec3b& key_bgr) {
+  int k = 0;
+  for (int c = 1; c < 3; ++c)
+    if (key_bgr[c] > key_bgr[k]) k = c;
+  return k;
+}
+
+void KeyOptions::validate(const std::string& where) const {
+  const int k = key_channel(key_bgr);
+  const int other = std::max(key_bgr[(k + 1) % 3], key_bgr[(k + 2) % 3]);
+  if (key_bgr[k] - other < 20)
+    throw_input_error(where, "key colour ({}, {}, {}) BGR has no dominant channel (needs a lead of >= 20)",
+                      key_bgr[0], key_bgr[1], key_bgr[2]);
+  if (!(t_foreground >= 0 && t_foreground < t_background && t_background <= 1.5))
+    throw_input_error(where, "thresholds must satisfy 0 <= t_foreground < t_background <= 1.5, got {} and {}",
+                      t_foreground, t_background);
+  if (!(plate_ratio_fraction > 0 && plate_ratio_fraction < 1))
+    throw_input_error(where, "plate_ratio_fraction must be in (0, 1), got {}", plate_ratio_fraction);
+  if (plate_downscale < 1 || plate_downscale > 64)
+    throw_input_error(where, "plate_downscale must be in [1, 64], got {}", plate_downscale);
+  if (!(min_plate_difference > 0))
+    throw_input_error(where, "min_plate_difference must be > 0, got {}", min_plate_difference);
+  if (morph_radius_px < 0 || morph_radius_px > 20 || edge_band_px < 1 || edge_band_px > 20 ||
+      guided_radius_px < 0 || guided_radius_px > 20)
+    throw_input_error(where, "morph_radius_px, guided_radius_px must be in [0, 20], edge_band_px in [1, 20]");
+  if (!(guided_eps > 0)) throw_input_error(where, "guided_eps must be > 0, got {}", guided_eps);
+  if (!(min_component_area_px >= 0))
+    throw_input_error(where, "min_component_area_px must be >= 0, got {}", min_component_area_px);
+  if (circle && !(circle->radius_px > 0))
+    throw_input_error(where, "image circle radius must be > 0, got {}", circle->radius_px);
+}
+
+ImageCircle detect_image_circle(const cv::Mat& bgr, int black_level, double margin_px) {
+  CV_Assert(bgr.type() == CV_8UC3);
+  cv::Mat lit(bgr.size(), CV_8U);
+  for (int y = 0; y < bgr.rows; ++y) {
+    const uchar* p = bgr.ptr<uchar>(y);
+    uchar* q = lit.ptr<uchar>(y);
+    for (int x = 0; x < bgr.cols; ++x, p += 3)
+      q[x] = std::max({p[0], p[1], p[2]}) > black_level ? 255 : 0;
+  }
+  std::vector<std::vector<cv::Point>> contours;
+  cv::findContours(lit, contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+  ImageCircle circle{(bgr.cols - 1) * 0.5, (bgr.rows - 1) * 0.5,
+                     0.5 * std::hypot(bgr.cols, bgr.rows)};
+  double best = 0;
+  const std::vector<cv::Point>* largest = nullptr;
+  for (const auto& c : contours) {
+    const double a = cv::contourArea(c);
+    if (a > best) best = a, largest = &c;
+  }
+  if (largest && best > 0.05 * bgr.total()) {
+    cv::Point2f centre;
+    float radius = 0;
+    cv::minEnclosingCircle(*largest, centre, radius);
+    circle = {centre.x, centre.y, std::max(1.0, radius - margin_px)};
+  }
+  return circle;
+}
+
+namespace {
+
+// Normalised convolution of the confident-screen pixels at low resolution:
+// plate = blur(I·M) / blur(M), at two widths, blended by the support of the
+// narrow one; where even the wide one has no support, the mean screen colour.
+void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptions& o, Matte& m) {
+  const int f = o.plate_downscale;
+  const cv::Size low((bgr.cols + f - 1) / f, (bgr.rows + f - 1) / f);
+  // I·M in float, then area-downscale both.
+  m.work1.create(bgr.size(), CV_32FC4);  // B, G, R, M
+  double sum[4] = {0, 0, 0, 0};
+  for (int y = 0; y < bgr.rows; ++y) {
+    const uchar* p = bgr.ptr<uchar>(y);
+    const uchar* c = confident.ptr<uchar>(y);
+    float* q = m.work1.ptr<float>(y);
+    for (int x = 0; x < bgr.cols; ++x, p += 3, q += 4) {
+      const float w = c[x] ? 1.f : 0.f;
+      q[0] = p[0] * w, q[1] = p[1] * w, q[2] = p[2] * w, q[3] = w;
+      for (int i = 0; i < 4; ++i) sum[i] += q[i];
+    }
+  }
+  cv::resize(m.work1, m.low1, low, 0, 0, cv::INTER_AREA);
+  cv::GaussianBlur(m.low1, m.low2, cv::Size(), 24.0 / f);   // wide: ~24 px sigma
+  cv::GaussianBlur(m.low1, m.low1, cv::Size(), 10.0 / f);  // narrow: ~10 px sigma
+  cv::Vec3f mean_screen(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]);
+  if (sum[3] > 0) mean_screen = cv::Vec3f(sum[0] / sum[3], sum[1] / sum[3], sum[2] / sum[3]);
+  cv::Mat plate_low(low, CV_32FC3);
+  for (int y = 0; y < low.height; ++y) {
+    const cv::Vec4f* n = m.low1.ptr<cv::Vec4f>(y);
+    const cv::Vec4f* w = m.low2.ptr<cv::Vec4f>(y);
+    cv::Vec3f* q = plate_low.ptr<cv::Vec3f>(y);
+    for (int x = 0; x < low.width; ++x) {
+      cv::Vec3f wide = mean_screen;
+      if (w[x][3] > 1e-3f) wide = cv::Vec3f(w[x][0], w[x][1], w[x][2]) / w[x][3];
+      cv::Vec3f narrow = wide;
+      if (n[x][3] > 1e-4f) narrow = cv::Vec3f(n[x][0], n[x][1], n[x][2]) / n[x][3];
+      const float s = std::clamp(n[x][3] / 0.2f, 0.f, 1.f);
+      q[x] = s * narrow + (1 - s) * wide;
+    }
+  }
+  cv::resize(plate_low, m.plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
+}
+
+}  // namespace
+
+void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std::string& where) {
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    throw_input_error(where, "expected a non-empty 8-bit BGR image for chroma keying, got type {} ({}x{})",
+                      bgr.type(), bgr.cols, bgr.rows);
+  const int W = bgr.cols, H = bgr.rows;
+  const int k = key_channel(o.key_bgr);
+  const int ka = (k + 1) % 3, kb = (k + 2) % 3;
+  m.circle = o.circle ? *o.circle : detect_image_circle(bgr, 12, o.circle_margin_px);
+  m.circle_mask.create(bgr.size(), CV_8U);
+  m.circle_mask.setTo(0);
+  cv::circle(m.circle_mask, cv::Point2d(m.circle.cx_px, m.circle.cy_px) * 16.0,
+             static_cast<int>(std::lround(m.circle.radius_px * 16.0)), cv::Scalar(255), cv::FILLED,
+             cv::LINE_8, 4);
+
+  // D and the confident-screen mask.
+  const float key_d = float(o.key_bgr[k]) - std::max(o.key_bgr[ka], o.key_bgr[kb]);
+  const float ratio_min = float(o.plate_ratio_fraction) * key_d / float(o.key_bgr[k]);
+  m.diff.create(bgr.size(), CV_32F);
+  m.hard.create(bgr.size(), CV_8U);  // used as "confident" first
+  for (int y = 0; y < H; ++y) {
+    const uchar* p = bgr.ptr<uchar>(y);
+    const uchar* c = m.circle_mask.ptr<uchar>(y);
+    float* d = m.diff.ptr<float>(y);
+    uchar* conf = m.hard.ptr<uchar>(y);
+    for (int x = 0; x < W; ++x, p += 3) {
+      const float v = float(p[k]) - float(std::max(p[ka], p[kb]));
+      d[x] = v;
+      conf[x] = (c[x] && p[k] >= 16 && v >= ratio_min * p[k]) ? 255 : 0;
+    }
+  }
+  estimate_plate(bgr, m.hard, o, m);
+
+  // Soft alpha from the normalised difference.
+  m.alpha.create(bgr.size(), CV_32F);
+  const float tb = float(o.t_background), span = float(o.t_background - o.t_foreground);
+  const float dmin = float(o.min_plate_difference);
+  for (int y = 0; y < H; ++y) {
+    const float* d = m.diff.ptr<float>(y);
+    const float* pl = m.plate.ptr<float>(y);
+    const uchar* c = m.circle_mask.ptr<uchar>(y);
+    float* a = m.alpha.ptr<float>(y);
+    uchar* h = m.hard.ptr<uchar>(y);
+    for (int x = 0; x < W; ++x, pl += 3) {
+      const float dp = std::max(dmin, colour_difference(pl, k));
+      const float v = c[x] ? std::clamp((tb - d[x] / dp) / span, 0.f, 1.f) : 0.f;
+      a[x] = v;
+      h[x] = v >= 0.5f ? 255 : 0;
+    }
+  }
+
+  // Clean-up of the hard mask.
+  if (o.morph_radius_px > 0) {
+    const int r = o.morph_radius_px;
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
+    cv::morphologyEx(m.hard, m.hard, cv::MORPH_OPEN, se);
+  }
+  if (o.min_component_area_px > 0) {
+    cv::Mat labels, stats, centroids;
+    for (int pass = 0; pass < 2; ++pass) {
+      // pass 0: foreground islands; pass 1: holes (background inside the circle)
+      if (pass == 0) {
+        m.hard.copyTo(m.work2);
+      } else {
+        cv::bitwise_not(m.hard, m.work2);
+        cv::bitwise_and(m.work2, m.circle_mask, m.work2);
+      }
+      const int n = cv::connectedComponentsWithStats(m.work2, labels, stats, centroids, 8, CV_32S);
+      std::vector<uchar> drop(n, 0);
+      bool any = false;
+      for (int i = 1; i < n; ++i)
+        if (stats.at<int>(i, cv::CC_STAT_AREA) < o.min_component_area_px) drop[i] = 1, any = true;
+      if (!any) continue;
+      for (int y = 0; y < H; ++y) {
+        const int* l = labels.ptr<int>(y);
+        uchar* h = m.hard.ptr<uchar>(y);
+        for (int x = 0; x < W; ++x)
+          if (drop[l[x]]) h[x] = pass == 0 ? 0 : 255;
+      }
+    }
+  }
+
+  // Edge band and its soft alpha.
+  {
+    const int r = o.edge_band_px;
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
+    cv::dilate(m.hard, m.band, se);
+    cv::erode(m.hard, m.work2, se);
+    cv::subtract(m.band, m.work2, m.band);
+  }
+  const cv::Mat* soft = &m.alpha;
+  if (o.guided_radius_px > 0) {
+    cv::ximgproc::guidedFilter(bgr, m.alpha, m.work1, o.guided_radius_px,
+                               o.guided_eps * 255.0 * 255.0, -1);
+    soft = &m.work1;
+  }
+  for (int y = 0; y < H; ++y) {
+    const float* s = soft->ptr<float>(y);
+    const uchar* h = m.hard.ptr<uchar>(y);
+    const uchar* b = m.band.ptr<uchar>(y);
+    const uchar* c = m.circle_mask.ptr<uchar>(y);
+    float* a = m.alpha.ptr<float>(y);
+    for (int x = 0; x < W; ++x) {
+      float v = b[x] ? std::clamp(s[x], 0.f, 1.f) : (h[x] ? 1.f : 0.f);
+      a[x] = c[x] ? v : 0.f;
+    }
+  }
+}
+
+void extract_foreground(const cv::Mat& bgr, const Matte& m, const KeyOptions& o, cv::Mat& fg) {
+  CV_Assert(bgr.type() == CV_8UC3 && m.alpha.size() == bgr.size());
+  const int k = key_channel(o.key_bgr);
+  const int ka = (k + 1) % 3, kb = (k + 2) % 3;
+  fg.create(bgr.size(), CV_32FC3);
+  for (int y = 0; y < bgr.rows; ++y) {
+    const uchar* p = bgr.ptr<uchar>(y);
+    const float* a = m.alpha.ptr<float>(y);
+    const float* pl = m.plate.ptr<float>(y);
+    float* q = fg.ptr<float>(y);
+    for (int x = 0; x < bgr.cols; ++x, p += 3, pl += 3, q += 3) {
+      const float al = a[x];
+      if (al <= 0.f) {
+        q[0] = q[1] = q[2] = 0.f;
+        continue;
+      }
+      const float hi = 255.f * al, bgw = 1.f - al;
+      for (int c = 0; c < 3; ++c) q[c] = std::clamp(float(p[c]) - bgw * pl[c], 0.f, hi);
+      if (o.suppress_spill) q[k] = std::min(q[k], std::max(q[ka], q[kb]));
+    }
+  }
+}
+
+}  // namespace egocap::augment

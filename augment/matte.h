@@ -1,0 +1,106 @@
+#pragma once
+// Chroma keying of green-screen fisheye frames: a soft alpha matte, the clean
+// key plate behind the subject, and the spill-free premultiplied foreground.
+//
+// Colour difference keying. With k the key colour's dominant channel (G for a
+// green screen) and a, b the other two:
+//     D(I) = I_k − max(I_a, I_b)            (8-bit units)
+// D is large on the screen, ≤ 0 on most foregrounds (skin, cloth) and, for a
+// pixel mixing foreground F and screen B with coverage α, close to
+// α·D(F) + (1 − α)·D(B). The screen is not uniform (floor gradient, fall-off,
+// noise), so D is normalised by the *local* screen strength D(P(x)), where the
+// key plate P is estimated from confidently-screen pixels by normalised
+// convolution at low resolution (two widths: near the subject and far inside
+// it). Then with d = D(I) / D(P):
+//     α = clamp((t_background − d) / (t_background − t_foreground), 0, 1)
+// For a neutral foreground (D(F) ≈ 0) this is unbiased around α = 0.5.
+//
+// Clean-up: the hard mask α ≥ 0.5 is opened (morphology), foreground islands
+// and background holes smaller than `min_component_area_px` are removed; away
+// from the mask's edge band α is set to exactly 0 or 1; inside the band the
+// soft α is smoothed by a colour-guided filter (He et al., ximgproc).
+//
+// The fisheye image circle: outside it the sensor is black (D = 0 would read
+// as foreground), so α = 0 there. It is given or detected (largest bright
+// region, minimum enclosing circle).
+//
+// Spill: the premultiplied foreground is unmixed against the plate,
+//     αF = I − (1 − α)·P, clamped to [0, 255·α],
+// and then "limit" despilled, (αF)_k ≤ max((αF)_a, (αF)_b), so neither a
+// green fringe nor green bounce light survives compositing.
+//
+// All images: OpenCV pixel convention, BGR 8-bit inputs, α CV_32F in [0, 1].
+
+#include <optional>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+namespace egocap::augment {
+
+/// The lens' image circle, pixels (OpenCV convention).
+struct ImageCircle {
+  double cx_px = 0, cy_px = 0, radius_px = 0;
+  bool contains(double x, double y) const {
+    const double dx = x - cx_px, dy = y - cy_px;
+    return dx * dx + dy * dy <= radius_px * radius_px;
+  }
+};
+
+/// Detects the image circle: pixels whose brightest channel exceeds
+/// `black_level` form the exposed region; returns the minimum enclosing circle
+/// of its largest connected part shrunk by `margin_px`. For an image without a
+/// black border that circle encloses the whole image.
+ImageCircle detect_image_circle(const cv::Mat& bgr, int black_level = 12, double margin_px = 1.0);
+
+struct KeyOptions {
+  cv::Vec3b key_bgr{40, 170, 40};   ///< nominal key colour (BGR); its dominant channel is keyed
+  double t_background = 0.85;       ///< d ≥ this: α = 0 (screen)
+  double t_foreground = 0.15;       ///< d ≤ this: α = 1 (subject)
+  /// A pixel is "confidently screen" for the plate estimate when its chroma
+  /// ratio D/I_k is at least this fraction of the key's and I_k ≥ 16.
+  double plate_ratio_fraction = 0.6;
+  int plate_downscale = 8;          ///< plate estimated at 1/this resolution
+  double min_plate_difference = 10; ///< floor on D(P) (8-bit units) against division blow-up
+  int morph_radius_px = 1;          ///< opening radius of the hard mask; 0 = none
+  double min_component_area_px = 40;///< islands/holes smaller than this are removed/filled
+  int edge_band_px = 2;             ///< soft α kept within this distance of the mask edge
+  int guided_radius_px = 2;         ///< guided filter radius in the band; 0 = no filtering
+  double guided_eps = 0.02;         ///< guided filter regulariser, in (intensity / 255)²
+  bool suppress_spill = true;
+  std::optional<ImageCircle> circle;///< empty: detect_image_circle()
+  double circle_margin_px = 1.0;    ///< shrink of a detected circle
+
+  /// Throws InputError "<where>: <field> ..." when a setting is out of range.
+  void validate(const std::string& where) const;
+};
+
+/// The matte of one frame. Buffers are reused when the object is reused.
+struct Matte {
+  cv::Mat alpha;        ///< CV_32F in [0, 1], 0 outside the circle
+  cv::Mat plate;        ///< CV_32FC3, the estimated clean screen behind each pixel (0..255)
+  ImageCircle circle;
+  cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
+  // scratch
+  cv::Mat diff, hard, band, work1, work2, low1, low2;
+};
+
+/// Computes the matte of a BGR 8-bit frame. Throws InputError for an empty or
+/// non-BGR image (`where` names it).
+void compute_matte(const cv::Mat& bgr, const KeyOptions& options, Matte& matte,
+                   const std::string& where = "image");
+
+/// The premultiplied foreground αF (CV_32FC3, 0..255), unmixed against the
+/// plate and despilled (see above). Zero where α = 0.
+void extract_foreground(const cv::Mat& bgr, const Matte& matte, const KeyOptions& options,
+                        cv::Mat& premultiplied);
+
+/// Colour difference D of one pixel for the key's dominant channel.
+inline float colour_difference(const float* bgr, int k) {
+  const int a = (k + 1) % 3, b = (k + 2) % 3;
+  return bgr[k] - (bgr[a] > bgr[b] ? bgr[a] : bgr[b]);
+}
+/// Index (0 = B, 1 = G, 2 = R) of the dominant channel of a key colour.
+int key_channel(const cv::Vec3b& key_bgr);
+
+}  // namespace egocap::augment

@@ -1,0 +1,97 @@
+#pragma once
+// Intrinsic recolouring of clothing (after Meka et al. 2016, without the
+// neural network): the foreground is split into shading and reflectance, the
+// reflectance of selected garments is replaced, and the shading is put back,
+// so folds and fall-off survive while the colour changes. Skin is never touched.
+//
+// Decomposition (Retinex-style, per frame), on the unpremultiplied foreground
+// F = αF / α where α ≥ `min_alpha`, with Y = luminance (Rec. 601, as
+// cv::COLOR_BGR2GRAY) in 0..255:
+//     S = exp(G(log Y))      shading: an edge-preserving (self-guided filter)
+//                            smoothing of log-luminance, radius `shading_radius_px`
+//     R = F / S              reflectance (3 channels, ≈ 1 in luminance)
+// Garments: the pixels are clustered in CIE Lab (k-means, L weighted by
+// `lightness_weight`) inside the matte, or taken from a garment-id mask when
+// one is given (synth writes one as truth). A cluster is skin when its Lab
+// centre falls inside the skin-tone prior (L, chroma and hue-angle ranges
+// below); with a mask, the ids listed as skin are.
+//
+// Recolouring one garment g with target colour c (BGR in [0,1], from hue and
+// saturation), brightness b and texture keep β ∈ [0, 1]:
+//     F' = b · ĉ · ℓ(m_g) · (ℓ(R) / ℓ(m_g))^β · S,    ĉ = c / ℓ(c)
+// where ℓ is luminance and m_g the garment's mean reflectance. So ℓ(F') =
+// b · Y at β = 1 (shading and reflectance texture both kept) and b·ℓ(m_g)·S at
+// β = 0 (flat new albedo, shading kept). ĉ is desaturated toward grey just
+// enough that the garment's 98th-percentile pixel stays ≤ 255 (no clipping,
+// which would flatten the shading).
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace egocap::augment {
+
+constexpr int kMaxGarments = 16;  ///< garment slots 1..15 (0 = no garment)
+
+struct RecolourOptions {
+  int clusters = 5;                ///< k of k-means (used without a mask), 2..15
+  int max_cluster_samples = 6000;  ///< pixels fed to k-means (a fixed stride subsample)
+  double lightness_weight = 0.5;   ///< weight of L against a, b in the clustering
+  double min_alpha = 0.5;          ///< pixels clustered / recoloured need at least this α
+  int shading_radius_px = 8;
+  double shading_eps = 0.02;       ///< guided-filter regulariser in (log-luminance)²
+  // skin-tone prior on a cluster's Lab centre
+  double skin_min_l = 25, skin_max_l = 92;
+  double skin_min_chroma = 6, skin_max_chroma = 48;
+  double skin_min_hue_deg = 15, skin_max_hue_deg = 80;
+  /// Throws InputError "<where>: <field> ...".
+  void validate(const std::string& where) const;
+};
+
+/// Per-frame decomposition and garment map (computed once, used by every sample).
+struct GarmentInfo {
+  int pixels = 0;
+  cv::Vec3f lab_centre{0, 0, 0};
+  bool skin = false;
+  float mean_reflectance_luma = 1;  ///< ℓ(m_g)
+  float p98_luma = 0;               ///< 98th percentile of Y over the garment
+};
+struct IntrinsicFrame {
+  cv::Mat shading;       ///< CV_32F, S (luminance units 0..255); 0 where α < min_alpha
+  cv::Mat log_rel;       ///< CV_32F, log(ℓ(R)/ℓ(m_g)) per garment pixel
+  cv::Mat garment;       ///< CV_8U, garment slot per pixel (0 = none)
+  std::array<GarmentInfo, kMaxGarments> garments{};
+  // scratch
+  cv::Mat luma, log_luma, lab, work;
+};
+
+/// One garment's new look (drawn per sample; stored in its parameters).
+struct GarmentRecolour {
+  bool enabled = false;
+  double hue_deg = 0;        ///< [0, 360)
+  double saturation = 0.5;   ///< [0, 1]
+  double brightness = 1;     ///< b > 0
+  double texture_keep = 1;   ///< β in [0, 1]
+};
+using RecolourPlan = std::array<GarmentRecolour, kMaxGarments>;
+
+/// Decomposes the premultiplied foreground (CV_32FC3, 0..255) with its α.
+/// `garment_mask`: optional CV_8U id image (same size), ids < kMaxGarments;
+/// `skin_ids`: the ids in it that are skin. Without a mask, k-means is used
+/// (seeded deterministically: the result depends on the image only).
+void decompose_foreground(const cv::Mat& premultiplied, const cv::Mat& alpha,
+                          const RecolourOptions& options, IntrinsicFrame& frame,
+                          const cv::Mat& garment_mask = {}, const std::vector<int>& skin_ids = {});
+
+/// Applies a plan: writes the recoloured premultiplied foreground into `out`
+/// (same type/size). Pixels of skin, of disabled garments, of no garment, or
+/// with α < min_alpha are copied unchanged.
+void recolour_foreground(const cv::Mat& premultiplied, const cv::Mat& alpha, const IntrinsicFrame& frame,
+                         const RecolourPlan& plan, const RecolourOptions& options, cv::Mat& out);
+
+/// Luminance (Rec. 601, BGR order) of a BGR triple.
+inline float luma(float b, float g, float r) { return 0.114f * b + 0.587f * g + 0.299f * r; }
+
+}  // namespace egocap::augment

@@ -1,0 +1,306 @@
+#include "augment/render.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+#include "augment/sample_rng.h"
+#include "core/error.h"
+
+namespace egocap::augment {
+
+using nlohmann::json;
+
+namespace {
+
+double num(const json& j, const char* key, const std::string& where) {
+  if (!j.contains(key) || !j[key].is_number()) throw_input_error(where, "field '{}' missing or not a number", key);
+  return j[key].get<double>();
+}
+bool flag(const json& j, const char* key, const std::string& where) {
+  if (!j.contains(key) || !j[key].is_boolean()) throw_input_error(where, "field '{}' missing or not a boolean", key);
+  return j[key].get<bool>();
+}
+
+}  // namespace
+
+// --- settings ----------------------------------------------------------------
+
+void AugmentSettings::validate(const std::string& where) const {
+  if (output.width < 16 || output.height < 16 || output.width > 8192 || output.height > 8192)
+    throw_input_error(where, "output size must be within 16..8192 px, got {}x{}", output.width, output.height);
+  key.validate(where);
+  recolour.validate(where);
+}
+
+json AugmentSettings::to_json() const {
+  json k = {{"key_bgr", {key.key_bgr[0], key.key_bgr[1], key.key_bgr[2]}},
+            {"t_background", key.t_background},
+            {"t_foreground", key.t_foreground},
+            {"plate_ratio_fraction", key.plate_ratio_fraction},
+            {"plate_downscale", key.plate_downscale},
+            {"min_plate_difference", key.min_plate_difference},
+            {"morph_radius_px", key.morph_radius_px},
+            {"min_component_area_px", key.min_component_area_px},
+            {"edge_band_px", key.edge_band_px},
+            {"guided_radius_px", key.guided_radius_px},
+            {"guided_eps", key.guided_eps},
+            {"suppress_spill", key.suppress_spill},
+            {"circle_margin_px", key.circle_margin_px}};
+  if (key.circle) k["circle"] = {key.circle->cx_px, key.circle->cy_px, key.circle->radius_px};
+  json r = {{"clusters", recolour.clusters},
+            {"max_cluster_samples", recolour.max_cluster_samples},
+            {"lightness_weight", recolour.lightness_weight},
+            {"min_alpha", recolour.min_alpha},
+            {"shading_radius_px", recolour.shading_radius_px},
+            {"shading_eps", recolour.shading_eps},
+            {"skin_l", {recolour.skin_min_l, recolour.skin_max_l}},
+            {"skin_chroma", {recolour.skin_min_chroma, recolour.skin_max_chroma}},
+            {"skin_hue_deg", {recolour.skin_min_hue_deg, recolour.skin_max_hue_deg}}};
+  return {{"output", {output.width, output.height}}, {"key", k}, {"recolour", r}};
+}
+
+AugmentSettings AugmentSettings::from_json(const json& j, const std::string& where) {
+  AugmentSettings s;
+  const std::string w = where + ": settings";
+  if (!j.is_object() || !j.contains("output") || !j.contains("key") || !j.contains("recolour"))
+    throw_input_error(w, "expected an object with 'output', 'key' and 'recolour'");
+  s.output = cv::Size(j["output"].at(0).get<int>(), j["output"].at(1).get<int>());
+  const json& k = j["key"];
+  for (int c = 0; c < 3; ++c) s.key.key_bgr[c] = cv::saturate_cast<uchar>(k.at("key_bgr").at(c).get<int>());
+  s.key.t_background = num(k, "t_background", w);
+  s.key.t_foreground = num(k, "t_foreground", w);
+  s.key.plate_ratio_fraction = num(k, "plate_ratio_fraction", w);
+  s.key.plate_downscale = int(num(k, "plate_downscale", w));
+  s.key.min_plate_difference = num(k, "min_plate_difference", w);
+  s.key.morph_radius_px = int(num(k, "morph_radius_px", w));
+  s.key.min_component_area_px = num(k, "min_component_area_px", w);
+  s.key.edge_band_px = int(num(k, "edge_band_px", w));
+  s.key.guided_radius_px = int(num(k, "guided_radius_px", w));
+  s.key.guided_eps = num(k, "guided_eps", w);
+  s.key.suppress_spill = flag(k, "suppress_spill", w);
+  s.key.circle_margin_px = num(k, "circle_margin_px", w);
+  if (k.contains("circle"))
+    s.key.circle = ImageCircle{k["circle"].at(0).get<double>(), k["circle"].at(1).get<double>(),
+                               k["circle"].at(2).get<double>()};
+  const json& r = j["recolour"];
+  s.recolour.clusters = int(num(r, "clusters", w));
+  s.recolour.max_cluster_samples = int(num(r, "max_cluster_samples", w));
+  s.recolour.lightness_weight = num(r, "lightness_weight", w);
+  s.recolour.min_alpha = num(r, "min_alpha", w);
+  s.recolour.shading_radius_px = int(num(r, "shading_radius_px", w));
+  s.recolour.shading_eps = num(r, "shading_eps", w);
+  s.recolour.skin_min_l = r.at("skin_l").at(0), s.recolour.skin_max_l = r.at("skin_l").at(1);
+  s.recolour.skin_min_chroma = r.at("skin_chroma").at(0), s.recolour.skin_max_chroma = r.at("skin_chroma").at(1);
+  s.recolour.skin_min_hue_deg = r.at("skin_hue_deg").at(0), s.recolour.skin_max_hue_deg = r.at("skin_hue_deg").at(1);
+  s.validate(w);
+  return s;
+}
+
+void DrawOptions::validate(const std::string& where) const {
+  auto range = [&](const char* name, double lo, double hi, double min_lo, double max_hi) {
+    if (!(lo >= min_lo && lo <= hi && hi <= max_hi))
+      throw_input_error(where, "{} range must satisfy {} <= min <= max <= {}, got [{}, {}]", name, min_lo, max_hi, lo, hi);
+  };
+  range("gamma", gamma_min, gamma_max, 0.05, 20);
+  range("scale", scale_min, scale_max, 0.1, 10);
+  range("saturation", saturation_min, saturation_max, 0, 1);
+  range("brightness", brightness_min, brightness_max, 0.05, 20);
+  range("texture_keep", texture_keep_min, texture_keep_max, 0, 1);
+  range("background_gain", background_gain_min, background_gain_max, 0.01, 10);
+  if (!(mirror_probability >= 0 && mirror_probability <= 1 && recolour_probability >= 0 &&
+        recolour_probability <= 1))
+    throw_input_error(where, "probabilities must be in [0, 1]");
+  if (!(background_scale_max >= 1 && background_scale_max <= 10))
+    throw_input_error(where, "background_scale_max must be in [1, 10], got {}", background_scale_max);
+  if (!(background_tint >= 0 && background_tint < 1))
+    throw_input_error(where, "background_tint must be in [0, 1), got {}", background_tint);
+}
+
+json DrawOptions::to_json() const {
+  return {{"gamma", {gamma_min, gamma_max}},
+          {"scale", {scale_min, scale_max}},
+          {"mirror_probability", mirror_probability},
+          {"recolour_probability", recolour_probability},
+          {"saturation", {saturation_min, saturation_max}},
+          {"brightness", {brightness_min, brightness_max}},
+          {"texture_keep", {texture_keep_min, texture_keep_max}},
+          {"background_scale_max", background_scale_max},
+          {"background_gain", {background_gain_min, background_gain_max}},
+          {"background_tint", background_tint}};
+}
+
+// --- parameters ----------------------------------------------------------------
+
+json SampleParams::to_json() const {
+  json rec = json::array();
+  for (int id = 1; id < kMaxGarments; ++id) {
+    const GarmentRecolour& r = recolour[id];
+    rec.push_back({{"garment", id},
+                   {"enabled", r.enabled},
+                   {"hue_deg", r.hue_deg},
+                   {"saturation", r.saturation},
+                   {"brightness", r.brightness},
+                   {"texture_keep", r.texture_keep}});
+  }
+  return {{"job_seed", job_seed},
+          {"sample_key", sample_key},
+          {"rng_seed", rng_seed},
+          {"background", background.to_json()},
+          {"placement",
+           {{"angle_rad", placement.angle_rad},
+            {"scale", placement.scale},
+            {"offset_px", {placement.offset_x_px, placement.offset_y_px}},
+            {"mirror", placement.mirror},
+            {"gain", placement.gain},
+            {"tint_bgr", placement.tint_bgr}}},
+          {"recolour", rec},
+          {"gamma", gamma},
+          {"geometry", {{"scale", geometry.scale}, {"mirror", geometry.mirror}}}};
+}
+
+SampleParams SampleParams::from_json(const json& j, const std::string& where) {
+  SampleParams p;
+  if (!j.is_object()) throw_input_error(where, "sample parameters must be a JSON object");
+  if (!j.contains("job_seed") || !j["job_seed"].is_number_unsigned())
+    throw_input_error(where, "field 'job_seed' missing or not an unsigned integer");
+  p.job_seed = j["job_seed"].get<uint64_t>();
+  if (!j.contains("sample_key") || !j["sample_key"].is_string())
+    throw_input_error(where, "field 'sample_key' missing or not a string");
+  p.sample_key = j["sample_key"];
+  p.rng_seed = j.value("rng_seed", uint64_t{0});
+  if (!j.contains("background")) throw_input_error(where, "field 'background' missing");
+  p.background = BackgroundRef::from_json(j["background"], where);
+  if (!j.contains("placement") || !j["placement"].is_object()) throw_input_error(where, "field 'placement' missing");
+  const json& pl = j["placement"];
+  const std::string wpl = where + ": placement";
+  p.placement.angle_rad = num(pl, "angle_rad", wpl);
+  p.placement.scale = num(pl, "scale", wpl);
+  p.placement.offset_x_px = pl.at("offset_px").at(0).get<double>();
+  p.placement.offset_y_px = pl.at("offset_px").at(1).get<double>();
+  p.placement.mirror = flag(pl, "mirror", wpl);
+  p.placement.gain = num(pl, "gain", wpl);
+  for (int c = 0; c < 3; ++c) p.placement.tint_bgr[c] = pl.at("tint_bgr").at(c).get<double>();
+  if (!j.contains("recolour") || !j["recolour"].is_array()) throw_input_error(where, "field 'recolour' missing");
+  for (const json& r : j["recolour"]) {
+    const std::string wr = where + ": recolour";
+    const int id = int(num(r, "garment", wr));
+    if (id < 1 || id >= kMaxGarments) throw_input_error(wr, "garment must be in [1, {}], got {}", kMaxGarments - 1, id);
+    GarmentRecolour& g = p.recolour[id];
+    g.enabled = flag(r, "enabled", wr);
+    g.hue_deg = num(r, "hue_deg", wr);
+    g.saturation = num(r, "saturation", wr);
+    g.brightness = num(r, "brightness", wr);
+    g.texture_keep = num(r, "texture_keep", wr);
+  }
+  p.gamma = num(j, "gamma", where);
+  if (!(p.gamma > 0)) throw_input_error(where, "gamma must be > 0, got {}", p.gamma);
+  if (!j.contains("geometry")) throw_input_error(where, "field 'geometry' missing");
+  p.geometry.scale = num(j["geometry"], "scale", where + ": geometry");
+  p.geometry.mirror = flag(j["geometry"], "mirror", where + ": geometry");
+  if (!(p.geometry.scale > 0)) throw_input_error(where, "geometry.scale must be > 0, got {}", p.geometry.scale);
+  return p;
+}
+
+SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key, const DrawOptions& d,
+                                const BackgroundLibrary& library, cv::Size output) {
+  if (library.size() == 0) throw_input_error("backgrounds", "the background library is empty");
+  SampleParams p;
+  p.job_seed = job_seed;
+  p.sample_key = sample_key;
+  p.rng_seed = sample_seed(job_seed, hash_string(sample_key));
+  SampleRng rng(p.rng_seed);
+  // Fixed draw order (changing it changes every sample: bump the params version).
+  const size_t bg = rng.below(library.size());
+  p.background = library.ref(bg);
+  BackgroundPlacement& pl = p.placement;
+  pl.angle_rad = rng.uniform(0, 2 * 3.14159265358979323846);
+  pl.scale = rng.uniform(1.0, d.background_scale_max);
+  const double reach =
+      std::max(0.0, 0.5 * (library.canvas_side_px() - 1) * pl.scale - 0.5 * std::hypot(output.width, output.height) - 1);
+  const double r = reach * std::sqrt(rng.uniform()), phi = rng.uniform(0, 2 * 3.14159265358979323846);
+  pl.offset_x_px = r * std::cos(phi);
+  pl.offset_y_px = r * std::sin(phi);
+  pl.mirror = rng.bernoulli(0.5);
+  pl.gain = rng.uniform(d.background_gain_min, d.background_gain_max);
+  for (double& t : pl.tint_bgr) t = rng.uniform(1 - d.background_tint, 1 + d.background_tint);
+  for (int id = 1; id < kMaxGarments; ++id) {
+    GarmentRecolour& g = p.recolour[id];
+    g.enabled = rng.bernoulli(d.recolour_probability);
+    g.hue_deg = rng.uniform(0, 360);
+    g.saturation = rng.uniform(d.saturation_min, d.saturation_max);
+    g.brightness = rng.log_uniform(d.brightness_min, d.brightness_max);
+    g.texture_keep = rng.uniform(d.texture_keep_min, d.texture_keep_max);
+  }
+  p.gamma = rng.log_uniform(d.gamma_min, d.gamma_max);
+  p.geometry.scale = rng.uniform(d.scale_min, d.scale_max);
+  p.geometry.mirror = rng.bernoulli(d.mirror_probability);
+  return p;
+}
+
+// --- rendering -------------------------------------------------------------------
+
+void prepare_frame(const SourceFrame& src, const AugmentSettings& s, PreparedFrame& f, const std::string& where) {
+  if (src.image.empty() || src.image.type() != CV_8UC3)
+    throw_input_error(where, "expected a non-empty 8-bit BGR image, got type {} ({}x{})", src.image.type(),
+                      src.image.cols, src.image.rows);
+  const cv::Mat* img = &src.image;
+  cv::Mat flipped;
+  if (src.flip_source) {
+    cv::flip(src.image, flipped, 1);
+    img = &flipped;
+  }
+  if (img->size() == s.output)
+    img->copyTo(f.resized);
+  else
+    cv::resize(*img, f.resized, s.output, 0, 0, cv::INTER_AREA);
+  const cv::Matx23d to_out = resize_transform(img->size(), s.output);
+  KeyOptions key = s.key;
+  if (key.circle) {  // given in source pixels (of the flipped image when flipped)
+    const ImageCircle c = *key.circle;
+    key.circle = ImageCircle{to_out(0, 0) * c.cx_px + to_out(0, 2), to_out(1, 1) * c.cy_px + to_out(1, 2),
+                             c.radius_px * std::min(to_out(0, 0), to_out(1, 1))};
+  }
+  compute_matte(f.resized, key, f.matte, where);
+  extract_foreground(f.resized, f.matte, key, f.foreground);
+  cv::Mat mask;
+  if (!src.garment_mask.empty()) {
+    cv::Mat m = src.garment_mask;
+    if (src.flip_source) cv::flip(src.garment_mask, m, 1);
+    cv::resize(m, mask, s.output, 0, 0, cv::INTER_NEAREST);
+  }
+  decompose_foreground(f.foreground, f.matte.alpha, s.recolour, f.intrinsic, mask, src.skin_ids);
+  f.labels = transform_keypoints(src.labels, to_out, false, s.output);
+}
+
+void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat& canvas, const AugmentSettings& s,
+                   RenderBuffers& b, cv::Mat& out, Keypoints& labels) {
+  const cv::Size size = f.resized.size();
+  place_background(canvas, p.placement, size, b.background);
+  recolour_foreground(f.foreground, f.matte.alpha, f.intrinsic, p.recolour, s.recolour, b.recoloured);
+  const std::array<uchar, 256> lut = gamma_table(p.gamma);
+  b.composite.create(size, CV_8UC3);
+  for (int y = 0; y < size.height; ++y) {
+    const float* fg = b.recoloured.ptr<float>(y);
+    const float* a = f.matte.alpha.ptr<float>(y);
+    const uchar* bg = b.background.ptr<uchar>(y);
+    const uchar* c = f.matte.circle_mask.ptr<uchar>(y);
+    uchar* q = b.composite.ptr<uchar>(y);
+    for (int x = 0; x < size.width; ++x, fg += 3, bg += 3, q += 3) {
+      if (!c[x]) {
+        q[0] = q[1] = q[2] = lut[0];
+        continue;
+      }
+      const float w = 1.f - a[x];
+      for (int k = 0; k < 3; ++k) {
+        const int v = static_cast<int>(fg[k] + w * bg[k] + 0.5f);
+        q[k] = lut[v > 255 ? 255 : (v < 0 ? 0 : v)];
+      }
+    }
+  }
+  apply_jitter(b.composite, p.geometry, out);
+  labels = transform_keypoints(f.labels, jitter_transform(size, p.geometry), p.geometry.mirror, size);
+}
+
+}  // namespace egocap::augment

@@ -1,0 +1,169 @@
+// Chroma keying against exact truth: synthetic green-screen frames whose
+// coverage α is known (tests/augment/synthetic_frame.h).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "augment/backgrounds.h"
+#include "core/error.h"
+#include "augment/matte.h"
+#include "synthetic_frame.h"
+
+namespace egocap::augment {
+namespace {
+
+struct MatteScore {
+  double iou = 0, mae = 0, mae_edge = 0;
+};
+
+MatteScore score(const cv::Mat& alpha, const testing::SyntheticFrame& f) {
+  int64_t inter = 0, uni = 0, n = 0, n_edge = 0;
+  double err = 0, err_edge = 0;
+  for (int y = 0; y < alpha.rows; ++y)
+    for (int x = 0; x < alpha.cols; ++x) {
+      if (!f.circle.contains(x, y)) continue;
+      const float a = alpha.at<float>(y, x), t = f.alpha.at<float>(y, x);
+      const bool pa = a >= 0.5f, pt = t >= 0.5f;
+      inter += pa && pt;
+      uni += pa || pt;
+      err += std::abs(a - t);
+      ++n;
+      if (t > 0.02f && t < 0.98f) err_edge += std::abs(a - t), ++n_edge;
+    }
+  return {double(inter) / uni, err / n, n_edge ? err_edge / n_edge : 0.0};
+}
+
+TEST(Matte, MatchesTruthAlphaOnSyntheticFrames) {
+  for (unsigned seed : {1u, 2u, 3u}) {
+    const auto f = testing::render_synthetic_frame({640, 512}, seed, 18, (double(seed) - 2.0) * 25.0);
+    KeyOptions o;  // defaults, circle detected from the image
+    Matte m;
+    compute_matte(f.image, o, m);
+    const MatteScore s = score(m.alpha, f);
+    std::printf("matte seed %u: IoU %.4f  mean |alpha error| %.4f (inside circle)  %.4f (soft-edge pixels)\n",
+                seed, s.iou, s.mae, s.mae_edge);
+    // The must-show bar of the issue.
+    EXPECT_GE(s.iou, 0.98);
+    // Noise σ = 2.5 on a screen of D ≈ 100 gives α noise ≈ 0.03 only in the
+    // 2-px edge band; everywhere else α is exactly 0 or 1: 1 % is generous.
+    EXPECT_LT(s.mae, 0.01);
+    EXPECT_LT(s.mae_edge, 0.15);
+    // The detected circle is the rendered one to about a pixel.
+    EXPECT_NEAR(m.circle.cx_px, f.circle.cx_px, 1.5);
+    EXPECT_NEAR(m.circle.cy_px, f.circle.cy_px, 1.5);
+    EXPECT_NEAR(m.circle.radius_px, f.circle.radius_px, 2.5);
+  }
+}
+
+TEST(Matte, OutsideTheImageCircleIsNeverForeground) {
+  const auto f = testing::render_synthetic_frame();
+  Matte m;
+  compute_matte(f.image, KeyOptions{}, m);
+  for (int y = 0; y < f.image.rows; ++y)
+    for (int x = 0; x < f.image.cols; ++x)
+      if (!m.circle.contains(x, y)) {
+        ASSERT_EQ(m.alpha.at<float>(y, x), 0.f) << x << "," << y;
+      }
+  // Without the circle, the black corners (D = 0) would read as foreground.
+  KeyOptions whole;
+  whole.circle = ImageCircle{319.5, 255.5, 1000};
+  Matte m2;
+  compute_matte(f.image, whole, m2);
+  EXPECT_EQ(m2.alpha.at<float>(0, 0), 1.f);
+}
+
+// "Key-coloured": the key channel leads the others by more than T = 12
+// (8-bit units) — the key's hue with a visible margin; the screen has
+// g − max(r, b) ≈ 70..130, the background below ≤ a few units.
+int count_key_coloured(const cv::Mat& img, const cv::Mat& where, int T = 12) {
+  int n = 0;
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x) {
+      if (!where.at<uchar>(y, x)) continue;
+      const cv::Vec3b p = img.at<cv::Vec3b>(y, x);
+      n += p[1] > std::max(p[0], p[2]) + T;
+    }
+  return n;
+}
+
+cv::Mat composite(const cv::Mat& premult, const cv::Mat& alpha, const cv::Mat& bg) {
+  cv::Mat out(bg.size(), CV_8UC3);
+  for (int y = 0; y < bg.rows; ++y)
+    for (int x = 0; x < bg.cols; ++x) {
+      const float a = alpha.at<float>(y, x);
+      const cv::Vec3f F = premult.at<cv::Vec3f>(y, x);
+      const cv::Vec3b B = bg.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) out.at<cv::Vec3b>(y, x)[c] = cv::saturate_cast<uchar>(F[c] + (1 - a) * B[c]);
+    }
+  return out;
+}
+
+TEST(Matte, NoKeyColouredPixelsLeftInTheCompositedForeground) {
+  const auto f = testing::render_synthetic_frame({640, 512}, 7, 18);
+  KeyOptions o;
+  Matte m;
+  compute_matte(f.image, o, m);
+  cv::Mat premult;
+  extract_foreground(f.image, m, o, premult);
+  // A grey concrete floor: not key-coloured itself.
+  cv::Mat canvas = render_procedural_background(BackgroundKind::kConcrete, 5, 832);
+  cv::Mat bg = canvas(cv::Rect(0, 0, 640, 512)).clone();
+  // bg itself: a hue-jittered grey — check it is clean, or the test means nothing.
+  cv::Mat all(bg.size(), CV_8U, cv::Scalar(255));
+  ASSERT_EQ(count_key_coloured(bg, all), 0);
+  cv::Mat fg_region;  // every pixel the matte or the truth gives any coverage
+  cv::Mat t = f.alpha > 0.01f, a = m.alpha > 0.f;
+  cv::bitwise_or(t, a, fg_region);
+  const int n_fg = cv::countNonZero(fg_region);
+  const cv::Mat out = composite(premult, m.alpha, bg);
+  const int left = count_key_coloured(out, fg_region);
+  std::printf("key-coloured pixels in the composited foreground: %d of %d\n", left, n_fg);
+  EXPECT_EQ(left, 0);
+
+  // The test has teeth: the same frame keyed without spill suppression leaves
+  // green fringes and bounce light behind.
+  KeyOptions raw = o;
+  raw.suppress_spill = false;
+  cv::Mat premult_raw;
+  extract_foreground(f.image, m, raw, premult_raw);
+  const int left_raw = count_key_coloured(composite(premult_raw, m.alpha, bg), fg_region);
+  std::printf("... without spill suppression: %d\n", left_raw);
+  EXPECT_GT(left_raw, 100);
+}
+
+TEST(Matte, ForegroundColourIsRecovered) {
+  // Unmixing against the plate: inside the subject, αF equals the truth up to
+  // noise (σ 2.5) and the despill of the +18 green bounce (key channel clamp).
+  const auto f = testing::render_synthetic_frame({640, 512}, 4, 0);
+  KeyOptions o;
+  Matte m;
+  compute_matte(f.image, o, m);
+  cv::Mat premult;
+  extract_foreground(f.image, m, o, premult);
+  double err = 0;
+  int n = 0;
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 640; ++x)
+      if (f.alpha.at<float>(y, x) > 0.999f) {
+        const cv::Vec3f d = premult.at<cv::Vec3f>(y, x) - f.premult.at<cv::Vec3f>(y, x);
+        err += std::abs(d[0]) + std::abs(d[2]);  // non-key channels are untouched by despill
+        n += 2;
+      }
+  EXPECT_LT(err / n, 2.5);
+}
+
+TEST(Matte, BadInputIsAnInputError) {
+  Matte m;
+  EXPECT_THROW(compute_matte(cv::Mat(), KeyOptions{}, m, "x.png"), InputError);
+  EXPECT_THROW(compute_matte(cv::Mat(10, 10, CV_8U), KeyOptions{}, m, "x.png"), InputError);
+  KeyOptions o;
+  o.key_bgr = cv::Vec3b(100, 100, 100);
+  EXPECT_THROW(o.validate("settings"), InputError);
+  o = KeyOptions{};
+  o.t_foreground = 0.9;
+  EXPECT_THROW(o.validate("settings"), InputError);
+}
+
+}  // namespace
+}  // namespace egocap::augment
