@@ -309,7 +309,9 @@ struct LabeledImage {
 class Store;
 
 /// Iterates labels ordered by session name, sequence name, frame index,
-/// camera name, image camera name, label — one row in memory at a time.
+/// camera id, image camera id, label (camera ids follow insertion order) — one
+/// row in memory at a time: the query walks the indices in that order and
+/// never sorts (tested with EXPLAIN QUERY PLAN).
 /// Owns its statement; must not outlive the Store. Not copyable, movable.
 class Label2dReader {
  public:
@@ -338,7 +340,9 @@ class Label2dReader {
 struct OpenOptions {
   bool create_if_missing = true;   ///< false: a missing file is an InputError
   bool migrate = true;             ///< false: an older schema is an InputError (no writes happen)
-  bool read_only = false;          ///< implies migrate = false, create_if_missing = false
+  /// Opens without writing anything (no WAL switch, no migration); an older
+  /// schema is accepted for inspection. Implies create_if_missing = false.
+  bool read_only = false;
   int busy_timeout_ms = 10000;     ///< wait this long for another writer's lock
   /// Migrations folder; empty = egocap::schema_dir() / "sql".
   std::filesystem::path migrations_dir;
@@ -356,6 +360,12 @@ struct StoreInfo {
   int64_t page_size = 0;
   std::vector<std::pair<std::string, int64_t>> row_counts;  ///< table name -> rows, schema order
 };
+
+/// The info as `egocap db info` prints it (aligned text, one table per line).
+std::string format_info(const StoreInfo& info);
+/// The same as JSON: {"path", "schema_version", "supported_version", "journal_mode",
+/// "page_size", "row_counts": {"table": n, ...}}.
+nlohmann::json info_to_json(const StoreInfo& info);
 
 /// One SQL migration file.
 struct Migration {
