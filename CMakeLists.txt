@@ -22,8 +22,8 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
 endif()
 
-add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-enum-enum-conversion
-                    -Wno-deprecated-anon-enum-enum-conversion)
+# OpenCV 4.6's headers mix enums in arithmetic, which C++20 deprecates.
+add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-enum-enum-conversion)
 if(EGOCAP_WERROR)
   add_compile_options(-Werror)
 endif()

@@ -82,14 +82,18 @@ void validate_json(const nlohmann::json& j, const std::string& schema_name, cons
   valijson::ValidationResults results;
   valijson::adapters::NlohmannJsonAdapter target(j);
   if (validator.validate(schema, target, &results)) return;
-  // valijson reports from the outermost context inwards; the deepest error is
-  // the one a user can act on.
+  // valijson reports from the outermost context inwards; the deepest error
+  // that is not a combinator summary ("failed to validate against ...") is the
+  // one a user can act on.
   valijson::ValidationResults::Error error, deepest;
   size_t depth = 0;
+  bool have = false;
   while (results.popError(error)) {
-    if (error.context.size() >= depth) {
-      depth = error.context.size();
+    const bool summary = error.description.find("Failed to validate against") != std::string::npos;
+    if (!have || (!summary && error.context.size() > depth)) {
+      depth = summary ? 0 : error.context.size();
       deepest = error;
+      have = true;
     }
   }
   std::string field;

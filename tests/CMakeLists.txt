@@ -12,14 +12,23 @@ foreach(dir ${_test_dirs})
     if(_srcs)
       add_executable(test_${module} ${_srcs})
       target_include_directories(test_${module} PRIVATE ${EGOCAP_SOURCE_ROOT})
-      target_link_libraries(test_${module} PRIVATE ${EGOCAP_ALL_LIBS} ${OpenCV_LIBS}
+      # A module's tests link that module (and, through it, what it may use),
+      # so one stage's tests build while another stage is mid-edit. Folders
+      # that are not a stage (e2e/) link everything.
+      if(TARGET egocap_${module})
+        set(_libs egocap_${module})
+      else()
+        set(_libs ${EGOCAP_ALL_LIBS})
+      endif()
+      target_link_libraries(test_${module} PRIVATE ${_libs} ${OpenCV_LIBS}
         GTest::gtest GTest::gtest_main GTest::gmock)
       target_compile_definitions(test_${module} PRIVATE
         EGOCAP_SOURCE_DIR="${EGOCAP_SOURCE_ROOT}"
         EGOCAP_SCHEMA_DIR="${EGOCAP_SCHEMA_DIR}"
         EGOCAP_CLI="$<TARGET_FILE:egocap>"
         EGOCAP_TEST_TMP="${CMAKE_BINARY_DIR}/test-tmp")
-      add_dependencies(test_${module} egocap)
+      # Tests that drive the CLI (EGOCAP_CLI) need `egocap` built: the full
+      # build (scripts/test.sh) builds it; `ninja test_<module> egocap` by hand.
       gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60
         PROPERTIES LABELS ${module})
     endif()

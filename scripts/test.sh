@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The whole test suite, from a fresh machine: installs what is missing, builds
+# with warnings as errors, runs every test; then the same suite again under
+# AddressSanitizer + UndefinedBehaviorSanitizer (skip with EGOCAP_NO_SANITIZER=1).
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+jobs=$(nproc)
+export CCACHE_NOHASHDIR=true
+start=$(date +%s)
+
+"$here/scripts/setup.sh" "$here/build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOCAP_WERROR=ON
+echo "== tests (RelWithDebInfo, -Werror) =="
+ctest --test-dir "$here/build" --output-on-failure -j "$jobs" --timeout 900
+
+if [ "${EGOCAP_NO_SANITIZER:-0}" != "1" ]; then
+  echo "== tests under ASan + UBSan =="
+  cmake -S "$here" -B "$here/build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DEGOCAP_WERROR=ON -DEGOCAP_SANITIZE=ON -DEGOCAP_BUILD_BENCH=OFF
+  cmake --build "$here/build-asan" -j "$jobs"
+  # detect_leaks=0: LeakSanitizer needs ptrace, which some sandboxes forbid.
+  ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+    ctest --test-dir "$here/build-asan" --output-on-failure -j "$jobs" --timeout 1800 -LE slow
+fi
+echo "== all tests done in $(( $(date +%s) - start )) s =="
