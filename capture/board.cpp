@@ -1,0 +1,262 @@
+#include "capture/board.h"
+
+#include <cmath>
+#include <memory>
+
+#include <apriltag/apriltag.h>
+#include <apriltag/tag16h5.h>
+#include <apriltag/tag25h9.h>
+#include <apriltag/tag36h11.h>
+
+#include "core/error.h"
+#include "core/json_io.h"
+
+namespace egocap {
+using nlohmann::json;
+
+namespace {
+
+struct FamilyFns {
+  apriltag_family_t* (*create)();
+  void (*destroy)(apriltag_family_t*);
+};
+
+std::optional<FamilyFns> family_fns(const std::string& name) {
+  if (name == "tag36h11") return FamilyFns{tag36h11_create, tag36h11_destroy};
+  if (name == "tag25h9") return FamilyFns{tag25h9_create, tag25h9_destroy};
+  if (name == "tag16h5") return FamilyFns{tag16h5_create, tag16h5_destroy};
+  return std::nullopt;
+}
+
+// Owns one family object for the scope of a call (create/destroy pair of AprilTag 3).
+struct FamilyHandle {
+  explicit FamilyHandle(const FamilyFns& f) : fns(f), fam(f.create()) {}
+  ~FamilyHandle() { fns.destroy(fam); }
+  FamilyHandle(const FamilyHandle&) = delete;
+  FamilyHandle& operator=(const FamilyHandle&) = delete;
+  FamilyFns fns;
+  apriltag_family_t* fam;
+};
+
+double num_field(const json& j, const char* key, double dflt, const std::string& where) {
+  if (!j.contains(key)) return dflt;
+  if (!j[key].is_number()) throw_input_error(where, "field /{}: expected a number, got {}", key, j[key].dump());
+  return j[key].get<double>();
+}
+int int_field(const json& j, const char* key, int dflt, const std::string& where) {
+  if (!j.contains(key)) return dflt;
+  if (!j[key].is_number_integer())
+    throw_input_error(where, "field /{}: expected an integer, got {}", key, j[key].dump());
+  return j[key].get<int>();
+}
+
+}  // namespace
+
+TagFamilyInfo tag_family_info(const std::string& family, const std::string& where) {
+  const auto fns = family_fns(family);
+  if (!fns) throw_input_error(where, "field /family: unsupported tag family '{}' (expected tag36h11, tag25h9 or tag16h5)", family);
+  FamilyHandle h(*fns);
+  TagFamilyInfo info;
+  info.ncodes = static_cast<int>(h.fam->ncodes);
+  info.width_at_border = h.fam->width_at_border;
+  info.total_width = h.fam->total_width;
+  // The classic families draw a one-bit black border inside width_at_border.
+  info.border_bits = 1;
+  return info;
+}
+
+Board Board::from_spec(const BoardSpec& spec, const std::string& where) {
+  Board b;
+  b.spec_ = spec;
+  if (spec.type == BoardType::aprilgrid) {
+    const TagFamilyInfo info = tag_family_info(spec.family, where);
+    if (spec.rows < 1) throw_input_error(where, "field /rows: must be >= 1, got {}", spec.rows);
+    if (spec.cols < 1) throw_input_error(where, "field /cols: must be >= 1, got {}", spec.cols);
+    if (!(spec.tag_size_m > 0) || !std::isfinite(spec.tag_size_m))
+      throw_input_error(where, "field /tag_size_m: must be > 0 metres, got {}", spec.tag_size_m);
+    const double bit = spec.tag_size_m / info.width_at_border;
+    if (!(spec.tag_spacing_m > 0) || !std::isfinite(spec.tag_spacing_m))
+      throw_input_error(where, "field /tag_spacing_m: must be > 0 metres (separated tags), got {}",
+                        spec.tag_spacing_m);
+    if (spec.tag_spacing_m < bit * (1 - 1e-9))
+      throw_input_error(where,
+                        "field /tag_spacing_m: {} m is less than one tag bit ({} m = tag_size_m / {}): "
+                        "touching tags break the white border AprilTag 3 needs",
+                        spec.tag_spacing_m, bit, info.width_at_border);
+    if (spec.first_id < 0) throw_input_error(where, "field /first_id: must be >= 0, got {}", spec.first_id);
+    if (spec.first_id + spec.rows * spec.cols > info.ncodes)
+      throw_input_error(where, "{} rows x {} cols from first_id {} need tags up to id {}, but {} has only {} tags",
+                        spec.rows, spec.cols, spec.first_id, spec.first_id + spec.rows * spec.cols - 1,
+                        spec.family, info.ncodes);
+    if (spec.border_bits != info.border_bits)
+      throw_input_error(where, "field /border_bits: {} has a {}-bit black border, got {}", spec.family,
+                        info.border_bits, spec.border_bits);
+    const double margin = spec.margin_m < 0 ? spec.tag_size_m : spec.margin_m;
+    if (margin < bit * (1 - 1e-9))
+      throw_input_error(where, "field /margin_m: {} m is less than one tag bit ({} m): the outer tags need a white border",
+                        margin, bit);
+    b.spec_.margin_m = margin;
+    b.total_width_ = info.total_width;
+    b.width_at_border_ = info.width_at_border;
+    const double pitch = spec.tag_size_m + spec.tag_spacing_m;
+    const Vec2 extent(spec.cols * pitch - spec.tag_spacing_m, spec.rows * pitch - spec.tag_spacing_m);
+    b.min_xy_ = Vec2(-margin, -margin);
+    b.max_xy_ = extent + Vec2(margin, margin);
+    // Bit images of every tag, as AprilTag 3 renders them.
+    FamilyHandle h(*family_fns(spec.family));
+    const int n = spec.rows * spec.cols;
+    const int tw = info.total_width;
+    b.tag_bits_.resize(static_cast<size_t>(n) * tw * tw);
+    for (int t = 0; t < n; ++t) {
+      image_u8_t* im = apriltag_to_image(h.fam, spec.first_id + t);  // we own im
+      for (int y = 0; y < tw; ++y)
+        for (int x = 0; x < tw; ++x)
+          b.tag_bits_[(static_cast<size_t>(t) * tw + y) * tw + x] = im->buf[y * im->stride + x] > 127 ? 1 : 0;
+      image_u8_destroy(im);
+    }
+    // Corners in AprilTag order per tag (see header).
+    const double s = spec.tag_size_m;
+    for (int r = 0; r < spec.rows; ++r)
+      for (int c = 0; c < spec.cols; ++c) {
+        const double x0 = c * pitch, y0 = r * pitch;
+        const std::array<Vec3, 4> pts = {Vec3(x0, y0 + s, 0), Vec3(x0 + s, y0 + s, 0), Vec3(x0 + s, y0, 0),
+                                         Vec3(x0, y0, 0)};
+        for (int k = 0; k < 4; ++k) {
+          b.corner_ids_.push_back((r * spec.cols + c) * 4 + k);
+          b.corner_points_.push_back(pts[k]);
+        }
+      }
+  } else {
+    if (spec.inner_cols < 2) throw_input_error(where, "field /inner_cols: must be >= 2, got {}", spec.inner_cols);
+    if (spec.inner_rows < 2) throw_input_error(where, "field /inner_rows: must be >= 2, got {}", spec.inner_rows);
+    if (!(spec.square_size_m > 0) || !std::isfinite(spec.square_size_m))
+      throw_input_error(where, "field /square_size_m: must be > 0 metres, got {}", spec.square_size_m);
+    if ((spec.inner_cols % 2) == (spec.inner_rows % 2))
+      throw_input_error(where,
+                        "inner_cols {} x inner_rows {} are both {}: the checkerboard looks the same after a "
+                        "half turn, so its corner order is ambiguous; use one odd and one even count (e.g. 9 x 6)",
+                        spec.inner_cols, spec.inner_rows, spec.inner_cols % 2 ? "odd" : "even");
+    const double s = spec.square_size_m;
+    const double margin = spec.margin_m < 0 ? s : spec.margin_m;
+    b.spec_.margin_m = margin;
+    b.min_xy_ = Vec2(-s - margin, -s - margin);
+    b.max_xy_ = Vec2(spec.inner_cols * s + margin, spec.inner_rows * s + margin);
+    for (int r = 0; r < spec.inner_rows; ++r)
+      for (int c = 0; c < spec.inner_cols; ++c) {
+        b.corner_ids_.push_back(r * spec.inner_cols + c);
+        b.corner_points_.emplace_back(c * s, r * s, 0);
+      }
+  }
+  return b;
+}
+
+Board Board::from_json(const json& j, const std::string& where) {
+  if (!j.is_object() || !j.contains("type") || !j["type"].is_string())
+    throw_input_error(where, "field /type: missing (expected \"aprilgrid\" or \"checkerboard\")");
+  const std::string type = j["type"].get<std::string>();
+  BoardSpec s;
+  std::vector<const char*> required;
+  if (type == "aprilgrid") {
+    s.type = BoardType::aprilgrid;
+    required = {"rows", "cols", "tag_size_m", "tag_spacing_m"};
+  } else if (type == "checkerboard") {
+    s.type = BoardType::checkerboard;
+    required = {"inner_cols", "inner_rows", "square_size_m"};
+  } else {
+    throw_input_error(where, "field /type: unknown board type '{}' (expected aprilgrid or checkerboard)", type);
+  }
+  for (const char* k : required)
+    if (!j.contains(k)) throw_input_error(where, "field /{}: missing (required for a {})", k, type);
+  if (j.contains("family")) {
+    if (!j["family"].is_string()) throw_input_error(where, "field /family: expected a string");
+    s.family = j["family"].get<std::string>();
+  }
+  s.rows = int_field(j, "rows", 0, where);
+  s.cols = int_field(j, "cols", 0, where);
+  s.tag_size_m = num_field(j, "tag_size_m", 0, where);
+  s.tag_spacing_m = num_field(j, "tag_spacing_m", 0, where);
+  s.first_id = int_field(j, "first_id", 0, where);
+  s.border_bits = int_field(j, "border_bits", 1, where);
+  s.inner_cols = int_field(j, "inner_cols", 0, where);
+  s.inner_rows = int_field(j, "inner_rows", 0, where);
+  s.square_size_m = num_field(j, "square_size_m", 0, where);
+  s.margin_m = num_field(j, "margin_m", -1, where);
+  if (j.contains("margin_m") && s.margin_m < 0)
+    throw_input_error(where, "field /margin_m: must be >= 0 metres, got {}", s.margin_m);
+  Board b = from_spec(s, where);  // geometry first: clearer messages than the schema's
+  validate_json(j, "board", where);
+  return b;
+}
+
+Board Board::load(const std::filesystem::path& path) { return from_json(read_json_file(path), path.string()); }
+
+json Board::to_json() const {
+  json j;
+  if (spec_.type == BoardType::aprilgrid) {
+    j = {{"type", "aprilgrid"},           {"family", spec_.family},
+         {"rows", spec_.rows},            {"cols", spec_.cols},
+         {"tag_size_m", spec_.tag_size_m}, {"tag_spacing_m", spec_.tag_spacing_m},
+         {"first_id", spec_.first_id},    {"border_bits", spec_.border_bits},
+         {"margin_m", spec_.margin_m}};
+  } else {
+    j = {{"type", "checkerboard"},
+         {"inner_cols", spec_.inner_cols},
+         {"inner_rows", spec_.inner_rows},
+         {"square_size_m", spec_.square_size_m},
+         {"margin_m", spec_.margin_m}};
+  }
+  return j;
+}
+
+void Board::save(const std::filesystem::path& path) const { write_json_file(path, to_json()); }
+
+std::optional<Vec3> Board::corner_point(int corner_id) const {
+  if (corner_id < 0 || corner_id >= static_cast<int>(corner_points_.size())) return std::nullopt;
+  return corner_points_[static_cast<size_t>(corner_id)];
+}
+
+std::optional<std::array<int, 4>> Board::tag_corner_ids(int tag_id) const {
+  if (spec_.type != BoardType::aprilgrid) return std::nullopt;
+  const int t = tag_id - spec_.first_id;
+  if (t < 0 || t >= num_tags()) return std::nullopt;
+  return std::array<int, 4>{t * 4, t * 4 + 1, t * 4 + 2, t * 4 + 3};
+}
+
+Vec3 Board::centre_m() const {
+  if (spec_.type == BoardType::aprilgrid) {
+    const double pitch = spec_.tag_size_m + spec_.tag_spacing_m;
+    return Vec3((spec_.cols * pitch - spec_.tag_spacing_m) / 2, (spec_.rows * pitch - spec_.tag_spacing_m) / 2, 0);
+  }
+  return Vec3((spec_.inner_cols - 1) * spec_.square_size_m / 2, (spec_.inner_rows - 1) * spec_.square_size_m / 2, 0);
+}
+
+double Board::feature_size_m() const {
+  if (spec_.type == BoardType::aprilgrid) return spec_.tag_size_m / width_at_border_;
+  return spec_.square_size_m;
+}
+
+double Board::albedo(const Vec2& xy) const {
+  if (!on_board(xy)) return kOffBoard;
+  if (spec_.type == BoardType::checkerboard) {
+    const double s = spec_.square_size_m;
+    const int sx = static_cast<int>(std::floor(xy.x() / s));
+    const int sy = static_cast<int>(std::floor(xy.y() / s));
+    if (sx < -1 || sx > spec_.inner_cols - 1 || sy < -1 || sy > spec_.inner_rows - 1) return 1.0;
+    return ((sx + sy) & 1) == 0 ? 0.0 : 1.0;
+  }
+  const double pitch = spec_.tag_size_m + spec_.tag_spacing_m;
+  const int c = static_cast<int>(std::floor(xy.x() / pitch));
+  const int r = static_cast<int>(std::floor(xy.y() / pitch));
+  if (c < 0 || c >= spec_.cols || r < 0 || r >= spec_.rows) return 1.0;
+  const double lx = xy.x() - c * pitch, ly = xy.y() - r * pitch;
+  const double s = spec_.tag_size_m;
+  if (lx >= s || ly >= s) return 1.0;  // in the spacing
+  const double bit = s / width_at_border_;
+  const int off = (total_width_ - width_at_border_) / 2;
+  const int bx = std::min(width_at_border_ - 1, static_cast<int>(lx / bit)) + off;
+  const int by = std::min(width_at_border_ - 1, static_cast<int>(ly / bit)) + off;
+  const size_t t = static_cast<size_t>(r * spec_.cols + c);
+  return tag_bits_[(t * total_width_ + by) * total_width_ + bx];
+}
+
+}  // namespace egocap
