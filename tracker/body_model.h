@@ -156,7 +156,9 @@ struct BodyShape {
   /// index = joint (the head's entry is unused).
   std::array<double, kNumJoints> bone_scale;
   /// Multiplies σ (and the centre offsets across the bone) of the Gaussians
-  /// attached to joint j: a thicker or thinner segment.
+  /// attached to joint j: a thicker or thinner segment. Along the bone, the
+  /// Gaussians of joint j stretch with the bone_scale of j's first child
+  /// (leaves — wrists, ankles — with their own): they follow the bone length.
   std::array<double, kNumJoints> girth_scale;
   BodyShape() { bone_scale.fill(1.0); girth_scale.fill(1.0); }
 };
@@ -190,6 +192,9 @@ class BodyModel {
   /// Label offset from its joint (kLabelJoint) in the joint's frame, metres.
   const Vec3& label_offset(Label l) const { return label_offset_[static_cast<std::size_t>(l)]; }
   const std::vector<BodyGaussian>& gaussians() const { return gaussians_; }
+  /// Mirror partner of each Gaussian (index into gaussians(); itself on the
+  /// midline). The model is left/right symmetric: every entry is found.
+  std::vector<int> gaussian_mirror() const;
   /// Replace the appearance (e.g. per-subject colours) keeping the shape.
   void set_appearance(const Appearance& appearance) { appearance_ = appearance; }
 

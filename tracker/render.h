@@ -76,6 +76,7 @@ struct RenderOptions {
   int supersample = 1;                  ///< k×k rays per pixel (1 = pixel centres only)
   int num_threads = 0;                  ///< 0 = std::thread::hardware_concurrency()
   double min_transmittance = 1e-4;      ///< stop marching a ray below this T
+  double panel_sigmas = kPanelSigmas;   ///< quadrature panel width, in σ (see kPanelSigmas)
   double id_min_alpha = 0.5;            ///< ids are written where alpha ≥ this
   bool want_premultiplied = false;      ///< also fill RenderResult::premultiplied_bgr
 };
