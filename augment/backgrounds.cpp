@@ -264,7 +264,7 @@ BackgroundLibrary BackgroundLibrary::procedural(int per_kind, uint64_t seed, int
     for (size_t k = 0; k < kBackgroundKindNames.size(); ++k) {
       BackgroundRef r;
       r.kind = static_cast<BackgroundKind>(k);
-      r.seed = mix64(seed + 1000003ull * i + k);
+      r.seed = mix64(seed + 1000003ull * i + k) >> 11;  // < 2^53: exact in any JSON reader
       lib.canvases_.push_back(load_background(r, side));
       lib.refs_.push_back(r);
     }
@@ -303,6 +303,13 @@ BackgroundLibrary BackgroundLibrary::from_folder(const std::filesystem::path& fo
   lib.description_ = {{"source", "folder"}, {"folder", fs::absolute(folder).string()}, {"files", names},
                       {"canvas_side_px", side}};
   return lib;
+}
+
+size_t BackgroundLibrary::index_of(const BackgroundRef& ref) const {
+  const nlohmann::json want = ref.to_json();
+  for (size_t i = 0; i < refs_.size(); ++i)
+    if (refs_[i].to_json() == want) return i;
+  throw_input_error("backgrounds", "background {} is not in the library", want.dump());
 }
 
 nlohmann::json BackgroundLibrary::describe() const { return description_; }

@@ -61,6 +61,8 @@ class BackgroundLibrary {
   size_t size() const { return refs_.size(); }
   const BackgroundRef& ref(size_t i) const { return refs_[i]; }
   const cv::Mat& canvas(size_t i) const { return canvases_[i]; }
+  /// Index of `ref` in the library; InputError if it is not one of them.
+  size_t index_of(const BackgroundRef& ref) const;
   int canvas_side_px() const { return side_; }
   /// A stable description of the library for job parameters.
   nlohmann::json describe() const;

@@ -40,8 +40,8 @@ struct RecolourOptions {
   int max_cluster_samples = 6000;  ///< pixels fed to k-means (a fixed stride subsample)
   double lightness_weight = 0.5;   ///< weight of L against a, b in the clustering
   double min_alpha = 0.5;          ///< pixels clustered / recoloured need at least this α
-  int shading_radius_px = 8;
-  double shading_eps = 0.02;       ///< guided-filter regulariser in (log-luminance)²
+  int shading_radius_px = 6;
+  double shading_eps = 0.002;      ///< guided-filter regulariser in (log-luminance)²
   // skin-tone prior on a cluster's Lab centre
   double skin_min_l = 25, skin_max_l = 92;
   double skin_min_chroma = 6, skin_max_chroma = 48;

@@ -7,6 +7,7 @@
 
 #include "augment/sample_rng.h"
 #include "core/error.h"
+#include "core/json_io.h"
 
 namespace egocap::augment {
 
@@ -146,7 +147,7 @@ json SampleParams::to_json() const {
   }
   return {{"job_seed", job_seed},
           {"sample_key", sample_key},
-          {"rng_seed", rng_seed},
+          {"rng_seed", fmt::format("{:016x}", rng_seed)},
           {"background", background.to_json()},
           {"placement",
            {{"angle_rad", placement.angle_rad},
@@ -169,7 +170,8 @@ SampleParams SampleParams::from_json(const json& j, const std::string& where) {
   if (!j.contains("sample_key") || !j["sample_key"].is_string())
     throw_input_error(where, "field 'sample_key' missing or not a string");
   p.sample_key = j["sample_key"];
-  p.rng_seed = j.value("rng_seed", uint64_t{0});
+  if (j.contains("rng_seed") && j["rng_seed"].is_string())
+    p.rng_seed = std::stoull(j["rng_seed"].get<std::string>(), nullptr, 16);
   if (!j.contains("background")) throw_input_error(where, "field 'background' missing");
   p.background = BackgroundRef::from_json(j["background"], where);
   if (!j.contains("placement") || !j["placement"].is_object()) throw_input_error(where, "field 'placement' missing");
@@ -201,6 +203,39 @@ SampleParams SampleParams::from_json(const json& j, const std::string& where) {
   p.geometry.mirror = flag(j["geometry"], "mirror", where + ": geometry");
   if (!(p.geometry.scale > 0)) throw_input_error(where, "geometry.scale must be > 0, got {}", p.geometry.scale);
   return p;
+}
+
+json SampleDocument::to_json() const {
+  json j = params.to_json();
+  j["format"] = "egocap-augment-sample";
+  j["version"] = 1;
+  j["settings"] = settings.to_json();
+  json src = {{"image", source.image}, {"flip", source.flip}};
+  if (!source.garment_mask.empty()) {
+    src["garment_mask"] = source.garment_mask;
+    src["skin_ids"] = source.skin_ids;
+  }
+  for (const auto& [k, v] : source.context.items()) src[k] = v;
+  j["source"] = src;
+  j["output_format"] = output_format;
+  return j;
+}
+
+SampleDocument SampleDocument::from_json(const json& j, const std::string& where) {
+  validate_json(j, "augment-params", where);
+  SampleDocument d;
+  d.params = SampleParams::from_json(j, where);
+  d.settings = AugmentSettings::from_json(j["settings"], where);
+  const json& s = j["source"];
+  d.source.image = s["image"];
+  d.source.flip = s["flip"];
+  d.source.garment_mask = s.value("garment_mask", std::string());
+  if (s.contains("skin_ids")) d.source.skin_ids = s["skin_ids"].get<std::vector<int>>();
+  d.source.context = json::object();
+  for (const char* k : {"session", "sequence", "frame_index", "camera", "image_camera"})
+    if (s.contains(k)) d.source.context[k] = s[k];
+  d.output_format = j.value("output_format", std::string("png"));
+  return d;
 }
 
 SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key, const DrawOptions& d,

@@ -57,7 +57,7 @@ struct DrawOptions {
 
 /// Everything random about one sample, plus what it was drawn from.
 struct SampleParams {
-  uint64_t job_seed = 0;
+  uint64_t job_seed = 0;    ///< < 2^53 (exact in every JSON reader)
   std::string sample_key;   ///< stable identity of the sample (hashed with the job seed)
   uint64_t rng_seed = 0;    ///< sample_seed(job_seed, hash_string(sample_key)), for reference
   BackgroundRef background;
@@ -69,6 +69,26 @@ struct SampleParams {
   nlohmann::json to_json() const;
   /// Validates against schemas/augment-params.schema.json then parses.
   static SampleParams from_json(const nlohmann::json& j, const std::string& where);
+};
+
+/// Where a sample's pixels come from.
+struct SampleSource {
+  std::string image;             ///< path of the source image (absolute or relative to the cwd)
+  bool flip = false;             ///< mirror the source first (a mirrored camera view)
+  std::string garment_mask;      ///< optional garment-id mask path (synth truth); empty = k-means
+  std::vector<int> skin_ids;     ///< ids of skin in that mask
+  nlohmann::json context = nlohmann::json::object();  ///< session, sequence, frame_index, camera, image_camera
+};
+
+/// The document stored in samples.params (schemas/augment-params.schema.json).
+struct SampleDocument {
+  SampleParams params;
+  AugmentSettings settings;
+  SampleSource source;
+  std::string output_format = "png";  ///< "png" or "jpg"
+  nlohmann::json to_json() const;
+  /// Validates against the schema (field path in the message), then parses.
+  static SampleDocument from_json(const nlohmann::json& j, const std::string& where);
 };
 
 /// Draws a sample's parameters. `library` supplies the background choice.

@@ -59,8 +59,8 @@ inline double shading_at(double X, double Y) {
 /// Renders a frame of `size`; `spill` adds green bounce light to the subject
 /// (percent extra green illumination, low down).
 inline SyntheticFrame render_synthetic_frame(cv::Size size = {640, 512}, unsigned seed = 1, double spill = 18,
-                                             double dx = 0) {
-  const int f = 4;
+                                             double dx = 0, int supersample = 4) {
+  const int f = supersample;
   const cv::Size hi(size.width * f, size.height * f);
   SyntheticFrame out;
   out.circle = {size.width * 0.5 - 0.5 + 3, size.height * 0.5 - 0.5 - 2, size.height * 0.5 - 6};

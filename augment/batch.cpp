@@ -1,0 +1,348 @@
+#include "augment/batch.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/progress.h"
+
+namespace egocap::augment {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+void BatchOptions::validate() const {
+  if (db.empty()) throw_input_error("--db", "a database file is required");
+  if (out_dir.empty()) throw_input_error("--out", "an output folder is required");
+  if (per_frame < 1 || per_frame > 10000) throw_input_error("--per-frame", "must be in [1, 10000], got {}", per_frame);
+  if (format != "png" && format != "jpg") throw_input_error("--format", "expected png or jpg, got '{}'", format);
+  if (seed >= (uint64_t{1} << 53)) throw_input_error("--seed", "must be < 2^53 (exact in JSON), got {}", seed);
+  if (threads < 0 || threads > 1024) throw_input_error("--threads", "must be in [0, 1024], got {}", threads);
+  if (chunk_images < 1) throw_input_error("chunk_images", "must be >= 1, got {}", chunk_images);
+  if (procedural_per_kind < 1 || procedural_per_kind > 1000)
+    throw_input_error("procedural_per_kind", "must be in [1, 1000], got {}", procedural_per_kind);
+  settings.validate("augment settings");
+  draw.validate("augment draw options");
+}
+
+std::string BatchSummary::brief() const {
+  const double cpu = decode_s + prepare_s + render_s + encode_s;
+  auto pct = [&](double v) { return cpu > 0 ? 100.0 * v / cpu : 0.0; };
+  return fmt::format(
+      "{} samples from {} images in {:.2f} s ({:.1f} samples/s){}{}; worker time: decode {:.0f} %, "
+      "key+decompose {:.0f} %, render {:.0f} %, encode+write {:.0f} %; store writes {:.2f} s",
+      samples_written, images_rendered, wall_s, wall_s > 0 ? samples_written / wall_s : 0.0,
+      images_before ? fmt::format(", resumed after {} images", images_before) : "",
+      images_skipped ? fmt::format(", {} images skipped", images_skipped) : "", pct(decode_s), pct(prepare_s),
+      pct(render_s), pct(encode_s), db_s);
+}
+
+namespace {
+
+struct ImageTask {
+  std::string session, sequence, camera, image_camera;
+  int64_t frame_index = 0;
+  storage::FrameId frame;
+  storage::CameraId camera_id;
+  fs::path image;
+  storage::ImageStatus status = storage::ImageStatus::kOk;
+  bool flip = false;
+  fs::path garment_mask;
+  Keypoints labels{};
+};
+
+struct TaskResult {
+  std::vector<storage::SampleRow> rows;
+  bool skipped = false;
+  std::string message;
+};
+
+struct Timers {
+  double decode = 0, prepare = 0, render = 0, encode = 0;
+};
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+std::vector<ImageTask> list_tasks(const storage::Store& store, const BatchOptions& o) {
+  std::vector<ImageTask> tasks;
+  std::map<std::string, fs::path> roots;
+  storage::Label2dReader reader = store.read_labels_2d(o.query);
+  storage::LabeledImage img;
+  while (reader.next_image(img)) {
+    const storage::Label2dRecord& r = img.first;
+    ImageTask t;
+    t.session = r.session, t.sequence = r.sequence, t.camera = r.camera_name, t.image_camera = r.image_camera_name;
+    t.frame_index = r.frame_index, t.frame = r.frame, t.camera_id = r.camera, t.status = r.image_status;
+    t.flip = r.image_camera_name != r.camera_name;
+    auto it = roots.find(r.session);
+    if (it == roots.end()) {
+      const auto id = store.find_session(r.session);
+      fs::path root = id ? fs::path(store.get_session(*id).root_path) : fs::path();
+      it = roots.emplace(r.session, root.empty() ? fs::path() : fs::absolute(root)).first;
+    }
+    if (!r.image_path.empty()) t.image = it->second / r.image_path;
+    if (o.use_truth_masks) {
+      const fs::path m = it->second / "truth" / r.sequence / ("garment_" + r.image_camera_name) /
+                         fmt::format("{:06d}.png", r.frame_index);
+      std::error_code ec;
+      if (fs::is_regular_file(m, ec)) t.garment_mask = m;
+    }
+    for (const storage::Label2dRecord& l : img.labels) {
+      const int i = static_cast<int>(l.label);
+      if (i < 0 || i >= kNumLabels) continue;
+      t.labels[i] = {l.uv_px.x(), l.uv_px.y(), l.visibility};
+    }
+    tasks.push_back(std::move(t));
+  }
+  return tasks;
+}
+
+SourceFrame load_source(const SampleSource& s, const std::string& where) {
+  SourceFrame f;
+  f.image = read_image(s.image);
+  if (f.image.depth() != CV_8U) throw_input_error(s.image, "expected an 8-bit image for augmentation");
+  if (f.image.channels() == 1) cv::cvtColor(f.image, f.image, cv::COLOR_GRAY2BGR);
+  if (f.image.channels() == 4) cv::cvtColor(f.image, f.image, cv::COLOR_BGRA2BGR);
+  f.flip_source = s.flip;
+  if (!s.garment_mask.empty()) {
+    f.garment_mask = read_image(s.garment_mask);
+    if (f.garment_mask.type() != CV_8U || f.garment_mask.size() != f.image.size())
+      throw_input_error(s.garment_mask, "{}: garment mask must be 8-bit single-channel {}x{}", where,
+                        f.image.cols, f.image.rows);
+    f.skin_ids = s.skin_ids;
+  }
+  return f;
+}
+
+ImageWriteOptions write_options() {
+  ImageWriteOptions w;
+  w.png_compression = 1;
+  w.jpeg_quality = 95;
+  return w;
+}
+
+std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
+  std::vector<storage::SampleLabel> out;
+  out.reserve(kNumLabels);
+  for (int i = 0; i < kNumLabels; ++i)
+    out.push_back({static_cast<Label>(i), Vec2(k[i].x_px, k[i].y_px), k[i].visibility});
+  return out;
+}
+
+}  // namespace
+
+void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& labels) {
+  SourceFrame src = load_source(doc.source, "sample " + doc.params.sample_key);
+  // labels of the source are not stored in the document: render pixels only here
+  PreparedFrame frame;
+  prepare_frame(src, doc.settings, frame, doc.source.image);
+  const cv::Mat canvas =
+      load_background(doc.params.background, canvas_side_for(doc.settings.output.width, doc.settings.output.height));
+  RenderBuffers buffers;
+  render_sample(frame, doc.params, canvas, doc.settings, buffers, image, labels);
+}
+
+void rerender_sample(const fs::path& db, storage::SampleId id, const fs::path& out) {
+  storage::OpenOptions oo;
+  oo.read_only = true;
+  storage::Store store = storage::Store::open(db, oo);
+  storage::SampleRow row;
+  try {
+    row = store.get_sample(id);
+  } catch (const InputError&) {
+    throw;
+  }
+  const std::string where = fmt::format("{}: samples row {}", db.string(), id.value);
+  const SampleDocument doc = SampleDocument::from_json(row.params, where);
+  cv::Mat image;
+  Keypoints labels;
+  render_document(doc, image, labels);
+  if (!out.parent_path().empty()) fs::create_directories(out.parent_path());
+  write_image(out, image, write_options());
+}
+
+BatchSummary run_batch(const BatchOptions& o) {
+  o.validate();
+  const auto t_start = std::chrono::steady_clock::now();
+  storage::Store store = storage::Store::open(o.db);
+  BatchSummary summary;
+
+  const int side = canvas_side_for(o.settings.output.width, o.settings.output.height);
+  const BackgroundLibrary library = o.backgrounds ? BackgroundLibrary::from_folder(*o.backgrounds, side)
+                                                  : BackgroundLibrary::procedural(o.procedural_per_kind, o.seed, side);
+  std::vector<ImageTask> tasks = list_tasks(store, o);
+  summary.images_total = static_cast<int64_t>(tasks.size());
+
+  const fs::path out_abs = fs::absolute(o.out_dir);
+  const std::string job_name =
+      o.job_name.empty() ? fmt::format("augment seed={} out={}", o.seed, out_abs.string()) : o.job_name;
+  json query = json::object();
+  if (o.query.session) query["session"] = *o.query.session;
+  if (o.query.camera) query["camera"] = *o.query.camera;
+  if (o.query.sequence) query["sequence"] = *o.query.sequence;
+  if (o.query.split) query["split"] = storage::to_string(*o.query.split);
+  query["include_mirrored"] = o.query.include_mirrored;
+  const json job_params = {{"stage", "augment"},    {"seed", o.seed},          {"per_frame", o.per_frame},
+                           {"format", o.format},     {"out_dir", out_abs.string()},
+                           {"backgrounds", library.describe()},
+                           {"settings", o.settings.to_json()}, {"draw", o.draw.to_json()},
+                           {"query", query},         {"use_truth_masks", o.use_truth_masks}};
+  const storage::JobResume job = store.begin_or_resume_job(job_name, job_params);
+  summary.resumed = job.resumed;
+  summary.images_before = std::min<int64_t>(job.cursor, summary.images_total);
+  if (job.status == storage::JobStatus::kDone) {
+    summary.finished = true;
+    summary.wall_s = seconds_since(t_start);
+    return summary;
+  }
+  fs::create_directories(out_abs);
+
+  int64_t end = summary.images_total;
+  if (o.max_images >= 0) end = std::min(end, summary.images_before + o.max_images);
+  const int n_threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
+  const int saved_cv_threads = cv::getNumThreads();
+  cv::setNumThreads(1);  // parallelism is ours: one sample pipeline per worker
+  struct RestoreThreads {
+    int n;
+    ~RestoreThreads() { cv::setNumThreads(n); }
+  } restore{saved_cv_threads};
+
+  Progress progress("augment", end - summary.images_before, "images", o.quiet);
+  std::mutex timer_mutex;
+  Timers totals;
+
+  for (int64_t chunk_begin = summary.images_before; chunk_begin < end; chunk_begin += o.chunk_images) {
+    const int64_t chunk_end = std::min(end, chunk_begin + o.chunk_images);
+    std::vector<TaskResult> results(chunk_end - chunk_begin);
+    std::atomic<int64_t> next{chunk_begin};
+    std::exception_ptr failure;
+    std::mutex failure_mutex;
+    auto worker = [&]() {
+      PreparedFrame frame;
+      RenderBuffers buffers;
+      cv::Mat image;
+      Timers t;
+      for (int64_t i; (i = next.fetch_add(1)) < chunk_end;) {
+        const ImageTask& task = tasks[i];
+        TaskResult& res = results[i - chunk_begin];
+        try {
+          if (task.status != storage::ImageStatus::kOk || task.image.empty())
+            throw_input_error(task.image.string(), "frame {} of {} / {}: no usable image (status {})",
+                              task.frame_index, task.sequence, task.image_camera, storage::to_string(task.status));
+          SampleSource source;
+          source.image = task.image.string();
+          source.flip = task.flip;
+          if (!task.garment_mask.empty()) {
+            source.garment_mask = task.garment_mask.string();
+            source.skin_ids = o.truth_skin_ids;
+          }
+          source.context = {{"session", task.session},   {"sequence", task.sequence},
+                            {"frame_index", task.frame_index}, {"camera", task.camera},
+                            {"image_camera", task.image_camera}};
+          auto t0 = std::chrono::steady_clock::now();
+          SourceFrame src = load_source(source, task.image.string());
+          src.labels = task.labels;
+          t.decode += seconds_since(t0);
+          t0 = std::chrono::steady_clock::now();
+          prepare_frame(src, o.settings, frame, task.image.string());
+          t.prepare += seconds_since(t0);
+          const int m = task.flip ? 1 : 0;
+          const fs::path rel_dir = fs::path(task.session) / task.sequence / task.camera;
+          fs::create_directories(out_abs / rel_dir);
+          for (int k = 0; k < o.per_frame; ++k) {
+            t0 = std::chrono::steady_clock::now();
+            SampleDocument doc;
+            doc.settings = o.settings;
+            doc.source = source;
+            doc.output_format = o.format;
+            const std::string key = fmt::format("{}/{}/{}/{}/{}/{}", task.session, task.sequence, task.frame_index,
+                                                task.camera, task.image_camera, k);
+            doc.params = draw_sample_params(o.seed, key, o.draw, library, o.settings.output);
+            Keypoints labels;
+            render_sample(frame, doc.params, library.canvas(library.index_of(doc.params.background)), o.settings,
+                          buffers, image, labels);
+            t.render += seconds_since(t0);
+            t0 = std::chrono::steady_clock::now();
+            const fs::path rel = rel_dir / fmt::format("{:06d}_{}_{}.{}", task.frame_index,
+                                                       task.flip ? "from_" + task.image_camera : "own", k, o.format);
+            write_image(out_abs / rel, image, write_options());
+            t.encode += seconds_since(t0);
+            storage::SampleRow row;
+            row.source_frame = task.frame;
+            row.source_camera = task.camera_id;
+            row.job = job.id;
+            row.job_seed = o.seed;
+            row.sample_index = k + static_cast<int64_t>(o.per_frame) * m;
+            row.params = doc.to_json();
+            row.image_path = rel.generic_string();
+            row.width_px = image.cols;
+            row.height_px = image.rows;
+            row.labels = to_rows(labels);
+            res.rows.push_back(std::move(row));
+          }
+        } catch (const InputError& e) {
+          res.rows.clear();
+          res.skipped = true;
+          res.message = e.what();
+        } catch (...) {
+          std::lock_guard lock(failure_mutex);
+          if (!failure) failure = std::current_exception();
+          next.store(chunk_end);
+        }
+        progress.advance();
+      }
+      std::lock_guard lock(timer_mutex);
+      totals.decode += t.decode, totals.prepare += t.prepare, totals.render += t.render, totals.encode += t.encode;
+    };
+    std::vector<std::thread> pool;
+    for (int w = 1; w < n_threads; ++w) pool.emplace_back(worker);
+    worker();
+    for (auto& th : pool) th.join();
+    if (failure) {
+      store.finish_job(job.id, storage::JobStatus::kFailed, "augment: a worker failed; rerun to resume");
+      std::rethrow_exception(failure);
+    }
+    const auto t_db = std::chrono::steady_clock::now();
+    std::vector<storage::SampleRow> rows;
+    for (TaskResult& r : results) {
+      if (r.skipped) {
+        spdlog::warn("augment: skipped: {}", r.message);
+        ++summary.images_skipped;
+        continue;
+      }
+      ++summary.images_rendered;
+      for (auto& row : r.rows) rows.push_back(std::move(row));
+    }
+    storage::Transaction tx = store.transaction();
+    store.upsert_samples(rows);
+    store.advance_job_cursor(job.id, chunk_end);
+    tx.commit();
+    summary.samples_written += static_cast<int64_t>(rows.size());
+    summary.db_s += seconds_since(t_db);
+  }
+  progress.finish();
+  if (end == summary.images_total) {
+    store.finish_job(job.id, storage::JobStatus::kDone);
+    summary.finished = true;
+  }
+  summary.decode_s = totals.decode, summary.prepare_s = totals.prepare;
+  summary.render_s = totals.render, summary.encode_s = totals.encode;
+  summary.wall_s = seconds_since(t_start);
+  return summary;
+}
+
+}  // namespace egocap::augment

@@ -1,0 +1,78 @@
+#pragma once
+// Batch augmentation over the label store, and bit-exact re-rendering of one
+// stored sample.
+//
+// run_batch: for every labelled fisheye image in the store (labels_2d joined
+// with its frame image — annotate's output; mirrored camera views included,
+// their source image is flipped first) it renders `per_frame` samples, writes
+// them as image files under `out_dir` and as `samples` rows whose `params` is
+// the full SampleDocument (schemas/augment-params.schema.json).
+//   - All cores: a pool of worker threads, each with its own reusable buffers;
+//     OpenCV's own threading is switched off meanwhile (no oversubscription).
+//   - Transactions: rows of `chunk_images` images are written in one
+//     transaction together with the job cursor (the number of images done, in
+//     the reader's fixed order). An interrupted job resumes at the cursor;
+//     images of an unfinished chunk are rendered again (same bytes).
+//   - A bad image (missing, unreadable) is skipped with a warning and counted,
+//     never a crash.
+// Sample identity: key "<session>/<sequence>/<frame>/<camera>/<image camera>/<k>",
+// sample_index = k + per_frame · m (m = 0 for the camera's own image, 1 for a
+// mirrored view); every random choice comes from (seed, key).
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "augment/render.h"
+#include "storage/store.h"
+
+namespace egocap::augment {
+
+struct BatchOptions {
+  std::filesystem::path db;
+  std::filesystem::path out_dir;
+  int per_frame = 4;                                  ///< samples per labelled image, ≥ 1
+  std::optional<std::filesystem::path> backgrounds;  ///< folder of images; empty = procedural set
+  int procedural_per_kind = 8;                       ///< size of the default set: 5 kinds × this
+  uint64_t seed = 1;                                  ///< job seed, < 2^53
+  std::string format = "png";                         ///< "png" (compression 1) or "jpg" (quality 95)
+  int threads = 0;                                    ///< 0 = all hardware threads
+  int chunk_images = 32;                              ///< images per transaction
+  bool use_truth_masks = true;   ///< use <session>/truth/<seq>/garment_<cam>/%06d.png when present
+  std::vector<int> truth_skin_ids = {1};  ///< skin id in those masks (synth: tracker::Garment::kSkin = 1)
+  int64_t max_images = -1;       ///< stop after this many images this run (-1 = all); the job stays resumable
+  std::string job_name;          ///< empty: "augment seed=<seed> out=<absolute out_dir>"
+  storage::Label2dQuery query;   ///< which labels (session, split, camera, sequence)
+  AugmentSettings settings;
+  DrawOptions draw;
+  bool quiet = false;
+  void validate() const;  ///< InputError naming the option
+};
+
+struct BatchSummary {
+  int64_t images_total = 0;      ///< labelled images the query yields
+  int64_t images_before = 0;     ///< already done by an earlier run of the job
+  int64_t images_rendered = 0;   ///< rendered in this run
+  int64_t images_skipped = 0;    ///< missing / unreadable sources
+  int64_t samples_written = 0;
+  bool resumed = false;
+  bool finished = false;         ///< the job is done
+  double wall_s = 0;
+  // CPU-seconds summed over workers
+  double decode_s = 0, prepare_s = 0, render_s = 0, encode_s = 0;
+  double db_s = 0;               ///< wall seconds in store writes
+  std::string brief() const;
+};
+
+BatchSummary run_batch(const BatchOptions& options);
+
+/// Renders a stored document (as `run_batch` does, uncached): the image and its labels.
+void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& labels);
+
+/// Re-renders sample `id` of `db` into `out` (format from the extension).
+/// InputError if the sample does not exist or its source is gone.
+void rerender_sample(const std::filesystem::path& db, storage::SampleId id, const std::filesystem::path& out);
+
+}  // namespace egocap::augment

@@ -1,0 +1,207 @@
+// Augmentation throughput at 640×512 (bench/augment.sh runs it beside the
+// python3-opencv baseline bench/augment_baseline.py on the same inputs).
+//
+//   bench_augment --prepare DIR     writes the inputs: DIR/frames/*.png (1280×1024
+//                                   synthetic green-screen fisheye frames) and
+//                                   DIR/backgrounds/*.png (the procedural floors)
+//   bench_augment --inputs DIR [--per-frame K] [google-benchmark flags]
+//
+// BM_AugmentFiles: the whole job on files with 2 worker threads — decode, key,
+//   decompose, K × (background, recolour, composite, gamma, scale/mirror),
+//   PNG encode (compression 1) + write. Counters: samples/s and the share of
+//   worker time spent in decode and in encode+write.
+// BM_AugmentInMemory: the same without decode and encode (inputs pre-decoded).
+// BM_PrepareFrame / BM_RenderSample: the per-frame and per-sample stages, one thread.
+
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include <unistd.h>
+
+#include <fmt/format.h>
+#include <opencv2/core/utility.hpp>
+
+#include "augment/render.h"
+#include "core/image_io.h"
+#include "tests/augment/synthetic_frame.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace egocap;
+using namespace egocap::augment;
+
+fs::path g_inputs;
+int g_per_frame = 4;
+
+std::vector<fs::path> list_png(const fs::path& dir) {
+  std::vector<fs::path> v;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().extension() == ".png") v.push_back(e.path());
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+void prepare_inputs(const fs::path& dir, int n_frames) {
+  fs::create_directories(dir / "frames");
+  fs::create_directories(dir / "backgrounds");
+  for (int i = 0; i < n_frames; ++i) {
+    const auto f = testing::render_synthetic_frame({1280, 1024}, 100 + i, 12, 15.0 * (i % 5) - 30, 2);
+    write_image(dir / "frames" / fmt::format("{:06d}.png", i), f.image);
+  }
+  const BackgroundLibrary lib = BackgroundLibrary::procedural(2, 2026, canvas_side_for(640, 512));
+  for (size_t i = 0; i < lib.size(); ++i)
+    write_image(dir / "backgrounds" / fmt::format("{:02d}_{}.png", i, to_string(lib.ref(i).kind)), lib.canvas(i));
+}
+
+struct Job {
+  std::vector<fs::path> frames;
+  BackgroundLibrary library;
+  AugmentSettings settings;
+};
+
+Job& job() {
+  static Job j = [] {
+    Job j;
+    j.frames = list_png(g_inputs / "frames");
+    j.library = BackgroundLibrary::from_folder(g_inputs / "backgrounds", canvas_side_for(640, 512));
+    return j;
+  }();
+  return j;
+}
+
+struct StageTimes {
+  double decode = 0, encode = 0, total = 0;
+};
+
+// One pass over all frames with `threads` workers; returns worker-time shares.
+StageTimes run_pass(int threads, bool with_io, const std::vector<cv::Mat>* decoded, const fs::path& out) {
+  Job& j = job();
+  std::atomic<size_t> next{0};
+  std::mutex m;
+  StageTimes all;
+  auto worker = [&] {
+    PreparedFrame frame;
+    RenderBuffers buffers;
+    cv::Mat image;
+    StageTimes t;
+    using clk = std::chrono::steady_clock;
+    for (size_t i; (i = next.fetch_add(1)) < j.frames.size();) {
+      const auto t0 = clk::now();
+      SourceFrame src;
+      src.image = with_io ? read_image(j.frames[i]) : (*decoded)[i];
+      const auto t1 = clk::now();
+      prepare_frame(src, j.settings, frame);
+      for (int k = 0; k < g_per_frame; ++k) {
+        const SampleParams p = draw_sample_params(1, fmt::format("{}/{}", i, k), DrawOptions{}, j.library, j.settings.output);
+        Keypoints labels;
+        render_sample(frame, p, j.library.canvas(j.library.index_of(p.background)), j.settings, buffers, image, labels);
+        if (with_io) {
+          const auto e0 = clk::now();
+          write_image(out / fmt::format("{:06d}_{}.png", i, k), image);
+          t.encode += std::chrono::duration<double>(clk::now() - e0).count();
+        }
+        benchmark::DoNotOptimize(image.data);
+      }
+      t.decode += std::chrono::duration<double>(t1 - t0).count();
+      t.total += std::chrono::duration<double>(clk::now() - t0).count();
+    }
+    std::lock_guard lock(m);
+    all.decode += t.decode, all.encode += t.encode, all.total += t.total;
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < threads; ++w) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  return all;
+}
+
+void BM_AugmentFiles(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  cv::setNumThreads(1);
+  const fs::path out = fs::temp_directory_path() / fmt::format("egocap_bench_augment_{}", ::getpid());
+  fs::create_directories(out);
+  StageTimes sum;
+  for (auto _ : state) {
+    const StageTimes t = run_pass(threads, true, nullptr, out);
+    sum.decode += t.decode, sum.encode += t.encode, sum.total += t.total;
+  }
+  const double samples = double(job().frames.size()) * g_per_frame;
+  state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["decode_share"] = sum.decode / sum.total;
+  state.counters["encode_share"] = sum.encode / sum.total;
+  fs::remove_all(out);
+}
+BENCHMARK(BM_AugmentFiles)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+
+void BM_AugmentInMemory(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  cv::setNumThreads(1);
+  std::vector<cv::Mat> decoded;
+  for (const auto& f : job().frames) decoded.push_back(read_image(f));
+  for (auto _ : state) run_pass(threads, false, &decoded, {});
+  const double samples = double(job().frames.size()) * g_per_frame;
+  state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_AugmentInMemory)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+
+void BM_PrepareFrame(benchmark::State& state) {
+  cv::setNumThreads(1);
+  SourceFrame src;
+  src.image = read_image(job().frames[0]);
+  PreparedFrame frame;
+  for (auto _ : state) prepare_frame(src, job().settings, frame);
+}
+BENCHMARK(BM_PrepareFrame)->Unit(benchmark::kMillisecond);
+
+void BM_RenderSample(benchmark::State& state) {
+  cv::setNumThreads(1);
+  SourceFrame src;
+  src.image = read_image(job().frames[0]);
+  PreparedFrame frame;
+  prepare_frame(src, job().settings, frame);
+  RenderBuffers buffers;
+  cv::Mat image;
+  Keypoints labels;
+  int k = 0;
+  for (auto _ : state) {
+    const SampleParams p = draw_sample_params(1, std::to_string(k++ % 64), DrawOptions{}, job().library, {640, 512});
+    render_sample(frame, p, job().library.canvas(job().library.index_of(p.background)), job().settings, buffers,
+                  image, labels);
+  }
+}
+BENCHMARK(BM_RenderSample)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<char*> rest = {argv[0]};
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--prepare") && i + 1 < argc) {
+      prepare_inputs(argv[++i], 8);
+      return 0;
+    } else if (!std::strcmp(argv[i], "--inputs") && i + 1 < argc) {
+      g_inputs = argv[++i];
+    } else if (!std::strcmp(argv[i], "--per-frame") && i + 1 < argc) {
+      g_per_frame = std::atoi(argv[++i]);
+    } else {
+      rest.push_back(argv[i]);
+    }
+  }
+  if (g_inputs.empty()) {
+    std::fprintf(stderr, "usage: bench_augment --prepare DIR | --inputs DIR [--per-frame K] [benchmark flags]\n");
+    return 2;
+  }
+  int n = static_cast<int>(rest.size());
+  benchmark::Initialize(&n, rest.data());
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

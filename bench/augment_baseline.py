@@ -1,0 +1,203 @@
+#!/usr/bin/python3
+"""Baseline for bench/augment.sh: the augment pipeline written the straightforward
+way with python3-opencv + numpy (Debian packages; run with /usr/bin/python3).
+
+Same operations on the same inputs as bench_augment's BM_AugmentFiles:
+per frame  decode PNG, resize to 640x512 (INTER_AREA), image circle, colour
+           difference key normalised by a key plate (normalised convolution at
+           1/8 resolution, two widths), morphology + small-component clean-up,
+           guided filter in the edge band (cv2.ximgproc), unmix + despill,
+           Retinex shading (self-guided filter of log-luminance), k-means in Lab;
+per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
+           recolour of non-skin garments, composite inside the circle, gamma
+           LUT, scale about the centre + mirror (warpAffine / flip), PNG
+           encode (compression 1) + write.
+One process; OpenCV uses its own threads (all cores) where it can.
+Prints one JSON line: samples, seconds, samples_per_s, decode_s, encode_s.
+"""
+import argparse
+import glob
+import json
+import math
+import os
+import time
+
+import cv2
+import numpy as np
+
+W, H = 640, 512
+
+
+def image_circle(img):
+    lit = (img.max(axis=2) > 12).astype(np.uint8) * 255
+    contours, _ = cv2.findContours(lit, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    c = max(contours, key=cv2.contourArea)
+    (cx, cy), r = cv2.minEnclosingCircle(c)
+    return cx, cy, r - 1.0
+
+
+def key_frame(img):
+    cx, cy, r = image_circle(img)
+    circle = np.zeros((H, W), np.uint8)
+    cv2.circle(circle, (int(round(cx * 16)), int(round(cy * 16))), int(round(r * 16)), 255, -1, cv2.LINE_8, 4)
+    f = img.astype(np.float32)
+    b, g, rr = f[..., 0], f[..., 1], f[..., 2]
+    d = g - np.maximum(b, rr)
+    key = np.array([40, 170, 40], np.float32)
+    ratio_min = 0.6 * (key[1] - max(key[0], key[2])) / key[1]
+    conf = ((circle > 0) & (g >= 16) & (d >= ratio_min * g)).astype(np.float32)
+    im = np.dstack([f * conf[..., None], conf])
+    low = cv2.resize(im, ((W + 7) // 8, (H + 7) // 8), interpolation=cv2.INTER_AREA)
+    wide = cv2.GaussianBlur(low, (0, 0), 24.0 / 8)
+    narrow = cv2.GaussianBlur(low, (0, 0), 10.0 / 8)
+    mean = (f * conf[..., None]).reshape(-1, 3).sum(0) / max(conf.sum(), 1)
+    wp = np.where(wide[..., 3:] > 1e-3, wide[..., :3] / np.maximum(wide[..., 3:], 1e-9), mean)
+    npl = np.where(narrow[..., 3:] > 1e-4, narrow[..., :3] / np.maximum(narrow[..., 3:], 1e-9), wp)
+    s = np.clip(narrow[..., 3:] / 0.2, 0, 1)
+    plate = cv2.resize((s * npl + (1 - s) * wp).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+    dp = np.maximum(10.0, plate[..., 1] - np.maximum(plate[..., 0], plate[..., 2]))
+    alpha = np.clip((0.85 - d / dp) / 0.7, 0, 1) * (circle > 0)
+    hard = (alpha >= 0.5).astype(np.uint8) * 255
+    hard = cv2.morphologyEx(hard, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
+    for hole in (False, True):
+        src = cv2.bitwise_and(cv2.bitwise_not(hard), circle) if hole else hard
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(src, connectivity=8)
+        small = np.where(stats[:, cv2.CC_STAT_AREA] < 40)[0]
+        small = small[small > 0]
+        if len(small):
+            hard[np.isin(labels, small)] = 255 if hole else 0
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    band = cv2.subtract(cv2.dilate(hard, se), cv2.erode(hard, se)) > 0
+    soft = cv2.ximgproc.guidedFilter(img, alpha.astype(np.float32), 2, 0.02 * 255 * 255)
+    alpha = np.where(band, np.clip(soft, 0, 1), (hard > 0).astype(np.float32)) * (circle > 0)
+    alpha = alpha.astype(np.float32)
+    fg = np.clip(f - (1 - alpha[..., None]) * plate, 0, 255 * alpha[..., None])
+    fg[..., 1] = np.minimum(fg[..., 1], np.maximum(fg[..., 0], fg[..., 2]))
+    fg[alpha <= 0] = 0
+    return alpha, fg.astype(np.float32), circle
+
+
+def decompose(fg, alpha):
+    fgm = alpha >= 0.5
+    a = np.maximum(alpha, 1e-6)[..., None]
+    unp = fg / a
+    y = np.maximum(1.0, 0.114 * unp[..., 0] + 0.587 * unp[..., 1] + 0.299 * unp[..., 2])
+    logy = np.where(fgm, np.log(y), np.log(y[fgm]).mean() if fgm.any() else 0).astype(np.float32)
+    shading = np.exp(cv2.ximgproc.guidedFilter(logy, logy, 6, 0.002)) * fgm
+    lab = cv2.cvtColor(np.clip(unp / 255.0, 0, 1).astype(np.float32), cv2.COLOR_BGR2Lab)
+    feats = lab[fgm] * np.array([0.5, 1, 1], np.float32)
+    stride = max(1, len(feats) // 6000)
+    cv2.setRNGSeed(1)
+    _, _, centres = cv2.kmeans(feats[::stride].copy(), 5, None,
+                               (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.05), 2, cv2.KMEANS_PP_CENTERS)
+    dist = ((feats[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+    garment = np.zeros(alpha.shape, np.uint8)
+    garment[fgm] = dist.argmin(1) + 1
+    info = {}
+    refl = np.where(fgm, y / np.maximum(shading, 1e-6), 0)
+    for gid in range(1, 6):
+        m = garment == gid
+        if not m.any():
+            continue
+        L, A, B = lab[m].mean(0)
+        chroma, hue = math.hypot(A, B), math.degrees(math.atan2(B, A))
+        skin = 25 <= L <= 92 and 6 <= chroma <= 48 and 15 <= hue <= 80
+        mean_r = refl[m].mean()
+        info[gid] = dict(skin=skin, mean_r=mean_r, p98=np.percentile(y[m], 98))
+    log_rel = np.zeros_like(y)
+    for gid, gi in info.items():
+        m = garment == gid
+        log_rel[m] = np.log(refl[m] / gi['mean_r'])
+    return dict(shading=shading.astype(np.float32), garment=garment, info=info, log_rel=log_rel, fgm=fgm)
+
+
+def hsv_unit_bgr(h, s):
+    px = np.array([[[h, s, 1.0]]], np.float32)
+    return cv2.cvtColor(px, cv2.COLOR_HSV2BGR)[0, 0]
+
+
+def render(alpha, fg, circle, dec, canvas, rng):
+    side = canvas.shape[0]
+    # background placement
+    ang = rng.uniform(0, 2 * math.pi)
+    scale = rng.uniform(1.0, 1.5)
+    reach = max(0.0, 0.5 * (side - 1) * scale - 0.5 * math.hypot(W, H) - 1)
+    rr, phi = reach * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+    mirror = rng.uniform() < 0.5
+    gain = rng.uniform(0.7, 1.3)
+    tint = rng.uniform(0.92, 1.08, 3)
+    c = (side - 1) * 0.5
+    cs, sn, m = math.cos(ang) * scale, math.sin(ang) * scale, (-1.0 if mirror else 1.0)
+    M = np.array([[cs * m, -sn, 0], [sn * m, cs, 0]], np.float64)
+    M[0, 2] = (W - 1) * 0.5 + rr * math.cos(phi) - (M[0, 0] * c + M[0, 1] * c)
+    M[1, 2] = (H - 1) * 0.5 + rr * math.sin(phi) - (M[1, 0] * c + M[1, 1] * c)
+    bg = cv2.warpAffine(canvas, M, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    bg = cv2.multiply(bg, (gain * tint[0], gain * tint[1], gain * tint[2], 0))
+    # recolour
+    out_fg = fg.copy()
+    for gid, gi in dec['info'].items():
+        enabled = rng.uniform() < 0.7
+        hue, sat = rng.uniform(0, 360), rng.uniform(0.15, 0.8)
+        bright = math.exp(rng.uniform(math.log(0.6), math.log(1.5)))
+        beta = rng.uniform(0.5, 1.0)
+        if not enabled or gi['skin']:
+            continue
+        col = hsv_unit_bgr(hue, sat)
+        chat = col / (0.114 * col[0] + 0.587 * col[1] + 0.299 * col[2])
+        peak = bright * gi['p98']
+        w = 1.0 if chat.max() <= 1 else float(np.clip((255 / peak - 1) / (chat.max() - 1), 0, 1))
+        target = w * chat + (1 - w)
+        msk = (dec['garment'] == gid) & (alpha >= 0.5)
+        v = alpha[msk] * bright * gi['mean_r'] * dec['shading'][msk] * np.exp(beta * dec['log_rel'][msk])
+        out_fg[msk] = np.minimum(255 * alpha[msk][:, None], v[:, None] * target[None, :])
+    # composite, gamma
+    comp = out_fg + (1 - alpha[..., None]) * bg.astype(np.float32)
+    comp = np.clip(comp + 0.5, 0, 255).astype(np.uint8)
+    comp[circle == 0] = 0
+    gamma = math.exp(rng.uniform(math.log(0.5), math.log(2.0)))
+    lut = np.clip(255.0 * (np.arange(256) / 255.0) ** gamma + 0.5, 0, 255).astype(np.uint8)
+    comp = cv2.LUT(comp, lut)
+    # geometry
+    s = rng.uniform(0.85, 1.15)
+    flip = rng.uniform() < 0.5
+    cx, cy = (W - 1) * 0.5, (H - 1) * 0.5
+    mm = -1.0 if flip else 1.0
+    A = np.array([[mm * s, 0, cx - mm * s * cx], [0, s, cy - s * cy]], np.float64)
+    return cv2.warpAffine(comp, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--inputs', required=True)
+    ap.add_argument('--out', required=True)
+    ap.add_argument('--per-frame', type=int, default=4)
+    ap.add_argument('--passes', type=int, default=1)
+    args = ap.parse_args()
+    frames = sorted(glob.glob(os.path.join(args.inputs, 'frames', '*.png')))
+    canvases = [cv2.imread(p) for p in sorted(glob.glob(os.path.join(args.inputs, 'backgrounds', '*.png')))]
+    os.makedirs(args.out, exist_ok=True)
+    rng = np.random.default_rng(1)
+    decode_s = encode_s = 0.0
+    t0 = time.perf_counter()
+    n = 0
+    for _ in range(args.passes):
+        for i, path in enumerate(frames):
+            t = time.perf_counter()
+            img = cv2.imread(path, cv2.IMREAD_COLOR)
+            decode_s += time.perf_counter() - t
+            img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA)
+            alpha, fg, circle = key_frame(img)
+            dec = decompose(fg, alpha)
+            for k in range(args.per_frame):
+                out = render(alpha, fg, circle, dec, canvases[rng.integers(len(canvases))], rng)
+                t = time.perf_counter()
+                cv2.imwrite(os.path.join(args.out, '%06d_%d.png' % (i, k)), out, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                encode_s += time.perf_counter() - t
+                n += 1
+    secs = time.perf_counter() - t0
+    print(json.dumps(dict(samples=n, seconds=secs, samples_per_s=n / secs, decode_s=decode_s, encode_s=encode_s,
+                          decode_share=decode_s / secs, encode_share=encode_s / secs)))
+
+
+if __name__ == '__main__':
+    main()

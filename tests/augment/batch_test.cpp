@@ -1,0 +1,183 @@
+// End to end through the store: labelled fisheye images in, sample images and
+// rows out; resume after interruption; bit-identical re-rendering from a row.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <set>
+
+#include <unistd.h>
+
+#include "augment/batch.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/progress.h"
+#include "synthetic_frame.h"
+
+namespace egocap::augment {
+namespace {
+
+namespace fs = std::filesystem;
+using storage::CameraId;
+using storage::FrameId;
+
+struct Fixture {
+  fs::path dir, db, root;
+  std::vector<FrameId> frames;
+  CameraId left, right;
+  Keypoints truth_left{};  // the labels of every frame's left image (same pose: enough here)
+};
+
+Fixture make_store(const std::string& name, int n_frames) {
+  Fixture fx;
+  fx.dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("augment_{}_{}", name, ::getpid());
+  fs::remove_all(fx.dir);
+  fx.root = fx.dir / "session";
+  fs::create_directories(fx.root / "walk" / "fisheye_left");
+  fs::create_directories(fx.root / "walk" / "fisheye_right");
+  fx.db = fx.dir / "store.sqlite";
+  storage::Store store = storage::Store::open(fx.db);
+  const auto session = store.upsert_session({"synthA", fx.root.string(), nlohmann::json::object()});
+  const auto subject = store.upsert_subject({session, "s01", storage::Split::kTrain});
+  fx.left = store.upsert_camera({session, "fisheye_left", storage::CameraKind::kFisheye, {}, std::nullopt, Rigid3()});
+  fx.right = store.upsert_camera({session, "fisheye_right", storage::CameraKind::kFisheye, {}, std::nullopt, Rigid3()});
+  storage::SequenceRow seq{session, subject, "walk", storage::SequenceKind::kCapture, 30.0, n_frames};
+  const auto seq_id = store.upsert_sequence(seq);
+  std::vector<storage::FrameRow> frows;
+  for (int i = 0; i < n_frames; ++i) frows.push_back({seq_id, i, i / 30.0});
+  fx.frames = store.upsert_frames(frows);
+  std::vector<storage::FrameImageRow> images;
+  std::vector<storage::Label2dRow> labels;
+  for (int l = 0; l < kNumLabels; ++l)
+    fx.truth_left[l] = {150.0 + 20 * l, 60.0 + 22 * l, l % 5 == 0 ? Visibility::kOccluded : Visibility::kVisible};
+  for (int i = 0; i < n_frames; ++i) {
+    for (int c = 0; c < 2; ++c) {
+      const std::string cam = c ? "fisheye_right" : "fisheye_left";
+      const std::string rel = fmt::format("walk/{}/{:06d}.png", cam, i);
+      write_image(fx.root / rel, testing::render_synthetic_frame({640, 512}, 10 + i * 2 + c, 12, 8.0 * i - 10 * c).image);
+      images.push_back({fx.frames[i], c ? fx.right : fx.left, rel, storage::ImageStatus::kOk});
+    }
+    for (int l = 0; l < kNumLabels; ++l) {
+      const Keypoint& k = fx.truth_left[l];
+      labels.push_back({fx.frames[i], fx.left, std::nullopt, static_cast<Label>(l), Vec2(k.x_px, k.y_px), k.visibility, 0});
+      // the right camera's image mirrored into a left view (annotate's derived rows)
+      labels.push_back({fx.frames[i], fx.left, fx.right, static_cast<Label>(l), Vec2(639.0 - k.x_px, k.y_px),
+                        k.visibility, storage::label_flags::kMirrored});
+    }
+  }
+  store.upsert_frame_images(images);
+  store.upsert_labels_2d(labels);
+  return fx;
+}
+
+BatchOptions options_for(const Fixture& fx) {
+  BatchOptions o;
+  o.db = fx.db;
+  o.out_dir = fx.dir / "out";
+  o.per_frame = 2;
+  o.seed = 77;
+  o.threads = 2;
+  o.chunk_images = 2;
+  o.procedural_per_kind = 1;
+  o.quiet = true;
+  return o;
+}
+
+TEST(Batch, RendersResumesAndRerendersBitForBit) {
+  Progress::set_enabled(false);
+  const Fixture fx = make_store("batch", 3);  // 3 frames × (own + mirrored) = 6 images
+  BatchOptions o = options_for(fx);
+  o.max_images = 3;  // "interrupted" after 3 images (the second chunk is cut short)
+  const BatchSummary first = run_batch(o);
+  EXPECT_EQ(first.images_total, 6);
+  EXPECT_EQ(first.images_rendered, 3);
+  EXPECT_FALSE(first.finished);
+  std::printf("first run: %s\n", first.brief().c_str());
+
+  o.max_images = -1;
+  const BatchSummary second = run_batch(o);
+  EXPECT_TRUE(second.resumed);
+  EXPECT_EQ(second.images_before, 3);
+  EXPECT_EQ(second.images_rendered, 3);
+  EXPECT_TRUE(second.finished);
+  const BatchSummary third = run_batch(o);  // done: nothing to do
+  EXPECT_EQ(third.images_rendered, 0);
+  EXPECT_TRUE(third.finished);
+
+  storage::Store store = storage::Store::open(fx.db);
+  const auto job = store.find_job(fmt::format("augment seed=77 out={}", fs::absolute(o.out_dir).string()));
+  ASSERT_TRUE(job);
+  const auto samples = store.samples(*job);
+  ASSERT_EQ(samples.size(), 12u);  // 6 images × 2, no duplicates after the resume
+  std::set<std::string> paths;
+  for (const auto& s : samples) {
+    paths.insert(s.row.image_path);
+    EXPECT_TRUE(fs::is_regular_file(o.out_dir / s.row.image_path)) << s.row.image_path;
+    EXPECT_EQ(s.row.width_px, 640);
+    EXPECT_EQ(s.row.height_px, 512);
+    // labels against the transformed truth
+    const SampleDocument doc = SampleDocument::from_json(s.row.params, "row");
+    Keypoints src = fx.truth_left;
+    if (doc.source.flip)
+      for (auto& k : src) k.x_px = 639.0 - k.x_px;  // the mirrored rows' labels (already left-looking)
+    const Keypoints want = transform_keypoints(src, jitter_transform({640, 512}, doc.params.geometry),
+                                               doc.params.geometry.mirror, {640, 512});
+    ASSERT_EQ(s.row.labels.size(), static_cast<size_t>(kNumLabels));
+    for (const auto& l : s.row.labels) {
+      const Keypoint& w = want[static_cast<int>(l.label)];
+      EXPECT_EQ(l.visibility, w.visibility);
+      if (w.visibility != Visibility::kNotLabelled) {
+        EXPECT_NEAR(l.uv_px.x(), w.x_px, 1e-9);
+        EXPECT_NEAR(l.uv_px.y(), w.y_px, 1e-9);
+      }
+    }
+  }
+  EXPECT_EQ(paths.size(), 12u);
+
+  // Re-render a mirrored-source sample and an own-image sample: same pixels.
+  for (const auto& s : {samples.front(), samples.back()}) {
+    const fs::path again = fx.dir / fmt::format("rerender_{}.png", s.id.value);
+    rerender_sample(fx.db, s.id, again);
+    const cv::Mat a = read_image(o.out_dir / s.row.image_path), b = read_image(again);
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "sample " << s.id.value;
+  }
+  // ... and through the command line, when the binary is built.
+  if (fs::exists(EGOCAP_CLI)) {
+    const auto& s = samples[5];
+    const fs::path again = fx.dir / "cli_rerender.png";
+    const std::string cmd = fmt::format("'{}' -q augment --rerender {} --db '{}' --out '{}'", EGOCAP_CLI, s.id.value,
+                                        fx.db.string(), again.string());
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    EXPECT_EQ(cv::norm(read_image(o.out_dir / s.row.image_path), read_image(again), cv::NORM_INF), 0.0);
+  }
+}
+
+TEST(Batch, MissingImagesAreSkippedNotFatal) {
+  Progress::set_enabled(false);
+  const Fixture fx = make_store("missing", 1);
+  fs::remove(fx.root / "walk/fisheye_right/000000.png");
+  BatchOptions o = options_for(fx);
+  const BatchSummary s = run_batch(o);
+  EXPECT_EQ(s.images_total, 2);
+  EXPECT_EQ(s.images_skipped, 1);
+  EXPECT_EQ(s.samples_written, 2);
+  EXPECT_TRUE(s.finished);
+}
+
+TEST(Batch, BadOptionsAreInputErrors) {
+  BatchOptions o;
+  EXPECT_THROW(o.validate(), InputError);
+  o.db = "x.sqlite";
+  o.out_dir = "out";
+  o.format = "gif";
+  EXPECT_THROW(o.validate(), InputError);
+  o.format = "jpg";
+  o.seed = uint64_t{1} << 60;
+  EXPECT_THROW(o.validate(), InputError);
+  storage::Store store = storage::Store::open(fs::path(EGOCAP_TEST_TMP) / fmt::format("augment_bad_{}.sqlite", ::getpid()));
+  EXPECT_THROW(rerender_sample(store.path(), storage::SampleId{12345}, "x.png"), InputError);
+}
+
+}  // namespace
+}  // namespace egocap::augment

@@ -1,0 +1,142 @@
+// Samples are reproducible: the same (job seed, sample key) draws the same
+// parameters, and the same parameters render the same bytes — also after a
+// JSON round trip through the stored document (validated by the schema).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "augment/render.h"
+#include "augment/sample_rng.h"
+#include "core/error.h"
+#include "synthetic_frame.h"
+
+namespace egocap::augment {
+namespace {
+
+SourceFrame source_from(const testing::SyntheticFrame& f) {
+  SourceFrame s;
+  s.image = f.image;
+  s.labels[0] = {305, 105, Visibility::kVisible};                                      // head
+  s.labels[static_cast<int>(Label::kLeftWrist)] = {190, 260, Visibility::kVisible};
+  s.labels[static_cast<int>(Label::kRightWrist)] = {430, 270, Visibility::kOccluded};
+  return s;
+}
+
+TEST(Render, SameParametersSameBytes) {
+  const auto f = testing::render_synthetic_frame();
+  const AugmentSettings settings;
+  PreparedFrame a, b;
+  prepare_frame(source_from(f), settings, a);
+  prepare_frame(source_from(f), settings, b);  // a second, independent preparation
+  const int side = canvas_side_for(640, 512);
+  const BackgroundLibrary lib = BackgroundLibrary::procedural(1, 7, side);
+  RenderBuffers buf1, buf2;
+  for (const char* key : {"s/seq/0/cam/0/0", "s/seq/0/cam/0/1", "s/seq/0/cam/0/2"}) {
+    const SampleParams p = draw_sample_params(42, key, DrawOptions{}, lib, settings.output);
+    cv::Mat out1, out2, out3;
+    Keypoints k1, k2, k3;
+    const cv::Mat& bg = lib.canvas(lib.index_of(p.background));
+    render_sample(a, p, bg, settings, buf1, out1, k1);
+    render_sample(b, p, bg, settings, buf2, out2, k2);
+    render_sample(a, p, bg, settings, buf1, out3, k3);  // reused buffers
+    ASSERT_EQ(out1.size(), cv::Size(640, 512));
+    EXPECT_EQ(cv::norm(out1, out2, cv::NORM_INF), 0.0) << key;
+    EXPECT_EQ(cv::norm(out1, out3, cv::NORM_INF), 0.0) << key;
+    for (int i = 0; i < kNumLabels; ++i) EXPECT_EQ(k1[i].x_px, k2[i].x_px);
+
+    // Through the stored document (schema-validated) and back.
+    SampleDocument doc;
+    doc.params = p;
+    doc.settings = settings;
+    doc.source.image = "frame.png";
+    const SampleDocument back = SampleDocument::from_json(nlohmann::json::parse(doc.to_json().dump()), "row");
+    EXPECT_EQ(back.to_json(), doc.to_json());
+    const cv::Mat canvas = load_background(back.params.background, side);
+    EXPECT_EQ(cv::norm(canvas, bg, cv::NORM_INF), 0.0) << "procedural background not reproduced";
+    PreparedFrame c;
+    prepare_frame(source_from(f), back.settings, c);
+    RenderBuffers buf3;
+    render_sample(c, back.params, canvas, back.settings, buf3, out2, k2);
+    EXPECT_EQ(cv::norm(out1, out2, cv::NORM_INF), 0.0) << key;
+  }
+}
+
+TEST(Render, DrawsDependOnSeedAndKeyOnly) {
+  const BackgroundLibrary lib = BackgroundLibrary::procedural(2, 1, 64);
+  const DrawOptions d;
+  const auto p1 = draw_sample_params(5, "k", d, lib, {640, 512}).to_json();
+  const auto p2 = draw_sample_params(5, "k", d, lib, {640, 512}).to_json();
+  const auto p3 = draw_sample_params(6, "k", d, lib, {640, 512}).to_json();
+  const auto p4 = draw_sample_params(5, "k2", d, lib, {640, 512}).to_json();
+  EXPECT_EQ(p1, p2);
+  EXPECT_NE(p1, p3);
+  EXPECT_NE(p1, p4);
+  // Ranges of the paper over many draws: γ ∈ [0.5, 2] log-uniform, scale ±15 %.
+  double log_gamma_sum = 0;
+  int mirrors = 0;
+  std::set<size_t> kinds;
+  const int n = 2000;
+  for (int i = 0; i < n; ++i) {
+    const SampleParams p = draw_sample_params(9, std::to_string(i), d, lib, {640, 512});
+    ASSERT_GE(p.gamma, 0.5);
+    ASSERT_LE(p.gamma, 2.0);
+    ASSERT_GE(p.geometry.scale, 0.85);
+    ASSERT_LE(p.geometry.scale, 1.15);
+    log_gamma_sum += std::log(p.gamma);
+    mirrors += p.geometry.mirror;
+    kinds.insert(static_cast<size_t>(p.background.kind));
+  }
+  EXPECT_NEAR(log_gamma_sum / n, 0.0, 0.03);  // E[log γ] = 0, sd(log γ)/√n ≈ 0.009
+  EXPECT_NEAR(mirrors / double(n), 0.5, 0.05);
+  EXPECT_EQ(kinds.size(), 5u);
+}
+
+TEST(Render, OutsideTheCircleStaysBlackAndLabelsFollow) {
+  const auto f = testing::render_synthetic_frame();
+  AugmentSettings settings;
+  PreparedFrame pf;
+  prepare_frame(source_from(f), settings, pf);
+  const BackgroundLibrary lib = BackgroundLibrary::procedural(1, 3, canvas_side_for(640, 512));
+  SampleParams p = draw_sample_params(1, "x", DrawOptions{}, lib, settings.output);
+  p.geometry = {1.0, true};
+  p.gamma = 1.0;
+  RenderBuffers buf;
+  cv::Mat out;
+  Keypoints k;
+  render_sample(pf, p, lib.canvas(lib.index_of(p.background)), settings, buf, out, k);
+  EXPECT_EQ(out.at<cv::Vec3b>(0, 0), cv::Vec3b(0, 0, 0));
+  EXPECT_EQ(out.at<cv::Vec3b>(511, 639), cv::Vec3b(0, 0, 0));
+  // mirrored: the subject's left wrist label is now the right wrist at 639 − x
+  EXPECT_DOUBLE_EQ(k[static_cast<int>(Label::kRightWrist)].x_px, 639.0 - 190.0);
+  EXPECT_EQ(k[static_cast<int>(Label::kLeftWrist)].visibility, Visibility::kOccluded);
+  // the foreground is there: the head pixel (mirrored) is skin-coloured, not key-coloured
+  const cv::Vec3b head = out.at<cv::Vec3b>(105, 639 - 305);
+  EXPECT_LE(head[1], std::max(head[0], head[2]));
+}
+
+TEST(Render, StoredDocumentErrorsNameTheField) {
+  nlohmann::json j = {{"format", "egocap-augment-sample"}, {"version", 1}};
+  try {
+    SampleDocument::from_json(j, "samples row 7");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("samples row 7"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(BackgroundRef::from_json({{"source", "procedural"}, {"kind", "marble"}, {"seed", 1}}, "row"),
+               InputError);
+}
+
+TEST(Render, RngIsStable) {
+  // Pinned values: if these change, every stored sample changes.
+  EXPECT_EQ(mix64(0), 0xe220a8397b1dcdafull);
+  SampleRng r(sample_seed(1, hash_string("a")));
+  const double u = r.uniform();
+  EXPECT_GE(u, 0.0);
+  EXPECT_LT(u, 1.0);
+  SampleRng r2(sample_seed(1, hash_string("a")));
+  EXPECT_EQ(r2.uniform(), u);
+}
+
+}  // namespace
+}  // namespace egocap::augment
