@@ -610,6 +610,14 @@ void Store::upsert_labels_2d(std::span<const Label2dRow> rows) {
                               {{"frames", r.frame.value},
                                {"cameras", r.camera.value},
                                {"cameras", r.mirrored_from ? r.mirrored_from->value : r.camera.value}});
+        for (const CameraId c : {r.camera, r.mirrored_from.value_or(r.camera)}) {
+          if (!diag.empty()) break;
+          auto kind = impl_->stmt(db_, "SELECT kind FROM cameras WHERE id = ?1", "checking camera kind");
+          kind.bind(1, c.value);
+          if (kind.step() && kind.col_text(0) != "fisheye")
+            diag = fmt::format("camera {} is a {} camera; 2D labels are only for fisheye cameras", c.value,
+                               kind.col_text(0));
+        }
         bad = k;
       }
       const int primary = rc & 0xff;

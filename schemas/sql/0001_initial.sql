@@ -41,6 +41,7 @@ CREATE TABLE cameras (
   cam_from_world_json  TEXT CHECK (cam_from_world_json IS NULL OR json_valid(cam_from_world_json)),
   rig_from_camera_json TEXT CHECK (rig_from_camera_json IS NULL OR json_valid(rig_from_camera_json)),
   UNIQUE (session_id, name),
+  UNIQUE (id, kind),  -- target of labels_2d's (camera_id, 'fisheye') foreign keys
   CHECK (kind = 'static' OR cam_from_world_json IS NULL),
   CHECK (kind = 'fisheye' OR rig_from_camera_json IS NULL)
 );
@@ -112,28 +113,26 @@ CREATE TABLE mocap_joints (
 -- then carry flag bit 4 = mirrored). flags: 1 weak rig pose, 2 interpolated rig
 -- pose, 4 mirrored. u/v in pixels (OpenCV convention), NULL only if unlabelled.
 -- Visibility: 0 not labelled, 1 occluded, 2 visible (COCO).
+-- Labels exist only for fisheye cameras: both camera references are composite
+-- foreign keys (id, kind) with the kind fixed to 'fisheye' by a VIRTUAL
+-- generated column (stored nowhere), so the check costs no more than the
+-- foreign key itself (a trigger doing the same cost ~20 % of the insert rate).
 CREATE TABLE labels_2d (
   frame_id         INTEGER NOT NULL REFERENCES frames(id) ON DELETE CASCADE,
-  camera_id        INTEGER NOT NULL REFERENCES cameras(id) ON DELETE CASCADE,
-  image_camera_id  INTEGER NOT NULL REFERENCES cameras(id) ON DELETE CASCADE,
+  camera_id        INTEGER NOT NULL,
+  image_camera_id  INTEGER NOT NULL,
   label            INTEGER NOT NULL CHECK (label BETWEEN 0 AND 17),
   u_px             REAL,
   v_px             REAL,
   visibility       INTEGER NOT NULL CHECK (visibility IN (0, 1, 2)),
   flags            INTEGER NOT NULL CHECK (flags BETWEEN 0 AND 7),
+  camera_kind      TEXT GENERATED ALWAYS AS ('fisheye') VIRTUAL,
   PRIMARY KEY (frame_id, camera_id, image_camera_id, label),
+  FOREIGN KEY (camera_id, camera_kind) REFERENCES cameras(id, kind) ON DELETE CASCADE,
+  FOREIGN KEY (image_camera_id, camera_kind) REFERENCES cameras(id, kind) ON DELETE CASCADE,
   CHECK (visibility = 0 OR (u_px IS NOT NULL AND v_px IS NOT NULL)),
   CHECK (((flags & 4) <> 0) = (image_camera_id <> camera_id))
 ) WITHOUT ROWID;
-
--- Labels exist only for fisheye cameras. (A trigger, because a CHECK cannot
--- look at another table; it costs one lookup in the small cameras table.)
-CREATE TRIGGER labels_2d_fisheye_only BEFORE INSERT ON labels_2d
-WHEN (SELECT kind FROM cameras WHERE id = NEW.camera_id) IS NOT 'fisheye'
-  OR (SELECT kind FROM cameras WHERE id = NEW.image_camera_id) IS NOT 'fisheye'
-BEGIN
-  SELECT RAISE(ABORT, 'labels_2d: camera_id and image_camera_id must be fisheye cameras');
-END;
 
 CREATE TABLE jobs (
   id           INTEGER PRIMARY KEY,

@@ -6,6 +6,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 #include "storage/store.h"
 #include "tests/storage/fixture.h"
@@ -234,13 +236,22 @@ TEST(StoreTables, MocapJointsLabelsSamplesQcRoundTrip) {
     EXPECT_THAT(e.what(), HasSubstr("row 7"));
     EXPECT_THAT(e.what(), HasSubstr("kMirrored"));
   }
-  // Labels only for fisheye cameras (a trigger).
+  // Labels only for fisheye cameras (composite foreign key on (id, kind)),
+  // also as the image camera of a mirrored label.
   try {
     store.upsert_labels_2d(labels_for(f, s.static_cam, std::nullopt, 1));
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_THAT(e.what(), HasSubstr("must be fisheye cameras"));
+    EXPECT_THAT(e.what(), HasSubstr("FOREIGN KEY constraint failed"));
+    EXPECT_THAT(e.what(), HasSubstr(fmt::format("camera {} is a static camera", s.static_cam.value)));
   }
+  EXPECT_THROW(store.upsert_labels_2d(labels_for(f, s.fisheye_left, s.static_cam, 1)), InputError);
+  // A camera that has labels cannot silently become static.
+  CameraRow now_static = store.get_camera(s.fisheye_left);
+  now_static.kind = CameraKind::kStatic;
+  now_static.rig_from_camera.reset();
+  EXPECT_THROW(store.upsert_camera(now_static), InputError);
+  EXPECT_EQ(store.get_camera(s.fisheye_left).kind, CameraKind::kFisheye);
 
   // Samples with their labels; upsert by (frame, camera, seed, index).
   const JobResume job = store.begin_or_resume_job("augment-v1", {{"seed", 42}});
