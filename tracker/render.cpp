@@ -17,9 +17,37 @@ constexpr double kInvSqrt2 = 0.70710678118654752440;
 /// |u| beyond which erf(u) is ±1 to 7.5e-7 (erfc(3.5) = 7.4e-7).
 constexpr double kErfSaturation = 3.5;
 
-// 3-point Gauss–Legendre on [-1, 1]: exact for polynomials of degree ≤ 5.
-constexpr std::array<double, 3> kGlNode = {-0.77459666924148337704, 0.0, 0.77459666924148337704};
-constexpr std::array<double, 3> kGlWeight = {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0};
+// Gauss–Legendre rules on [-1, 1] with n = 2..6 nodes (exact to degree 2n − 1).
+struct GlRule {
+  int n;
+  std::array<double, 6> x, w;
+};
+constexpr std::array<GlRule, 5> kGl = {{
+    {2, {-0.57735026918962576451, 0.57735026918962576451}, {1.0, 1.0}},
+    {3, {-0.77459666924148337704, 0.0, 0.77459666924148337704}, {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0}},
+    {4, {-0.86113631159405257522, -0.33998104358485626480, 0.33998104358485626480, 0.86113631159405257522},
+     {0.34785484513745385737, 0.65214515486254614263, 0.65214515486254614263, 0.34785484513745385737}},
+    {5, {-0.90617984593866399280, -0.53846931010568309104, 0.0, 0.53846931010568309104, 0.90617984593866399280},
+     {0.23692688505618908751, 0.47862867049936646804, 0.56888888888888888889, 0.47862867049936646804,
+      0.23692688505618908751}},
+    {6, {-0.93246951420315202781, -0.66120938646626451366, -0.23861918608319690863, 0.23861918608319690863,
+         0.66120938646626451366, 0.93246951420315202781},
+     {0.17132449237917034504, 0.36076157304813860757, 0.46791393078498044623, 0.46791393078498044623,
+      0.36076157304813860757, 0.17132449237917034504}},
+}};
+
+/// erf by Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7): one exp instead of
+/// glibc's erf, in the per-node optical depth only (a 1.5e-7 error in erf
+/// changes τ by < 1e-6, far below the quadrature's 2e-4).
+/// `exp_minus_x2` = exp(−x²), which the caller also needs for g(x).
+inline double erf_from_exp(double x, double exp_minus_x2) {
+  const double ax = std::abs(x);
+  const double t = 1.0 / (1.0 + 0.3275911 * ax);
+  const double poly =
+      t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+  const double y = 1.0 - poly * exp_minus_x2;
+  return x < 0.0 ? -y : y;
+}
 
 /// A Gaussian in the camera frame, with what every ray needs.
 struct CamGaussian {
@@ -92,7 +120,8 @@ inline void consider(const CamGaussian& g, const Vec3& o, const Vec3& n, int slo
 
 /// Integrates one ray: fills vis[i] (aligned with `gs`) and returns alpha.
 /// `gs` is sorted here by support start.
-double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_sigmas, double min_t) {
+double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_sigmas, int nodes, double min_t) {
+  const GlRule& rule = kGl[static_cast<std::size_t>(nodes - 2)];
   const std::size_t m = gs.size();
   vis.assign(m, 0.0);
   if (m == 0) return 0.0;
@@ -101,48 +130,88 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
   for (const RayG& g : gs) tau_inf += g.a * (1.0 + g.e0);
   const double alpha = -std::expm1(-tau_inf);
 
-  // Optical depth at s (closed form, erf).
-  auto tau_at = [&](double s) {
-    double t = 0.0;
-    for (const RayG& g : gs) {
-      const double u = (s - g.b) * g.k;
-      const double e = u > kErfSaturation ? 1.0 : (u < -kErfSaturation ? -1.0 : std::erf(u));
-      t += g.a * (e + g.e0);
-    }
-    return t;
-  };
-
-  std::array<std::size_t, 128> current{};
-  std::size_t n_current = 0;
-  std::size_t next = 0;  // first Gaussian not yet started
+  // The march: panels [s, s + h] with h = panel_sigmas × the smallest σ of
+  // the Gaussians whose support ±4σ overlaps the panel; gaps with no support
+  // are skipped. At every node x one pass over the ray's Gaussians gives the
+  // optical depth in closed form (erf; saturated to ±1 beyond ±4.95σ) and,
+  // from the same exp(−u²), g_i(x) of every Gaussian within ±4.95σ — so a
+  // Gaussian hidden behind another is integrated over its visible front tail
+  // too. What lies beyond ±4σ of a lone Gaussian (6.3e-5 of its mass) is lost.
+  double hi_max = 0.0;
+  for (const RayG& g : gs) hi_max = std::max(hi_max, g.hi);
+  thread_local std::vector<double> gval;
+  thread_local std::vector<std::uint8_t> in_window;
+  thread_local std::vector<std::size_t> act;
+  act.resize(m);
+  gval.assign(m, 0.0);
+  in_window.assign(m, 0);
+  const std::size_t mm = m;
+  std::size_t first_open = 0;  // Gaussians before it have hi <= s
   double s = gs[0].lo;
-  while (true) {
-    // Drop finished supports, add started ones.
-    std::size_t w = 0;
-    for (std::size_t i = 0; i < n_current; ++i)
-      if (gs[current[i]].hi > s) current[w++] = current[i];
-    n_current = w;
-    while (next < m && gs[next].lo <= s) {
-      if (gs[next].hi > s && n_current < current.size()) current[n_current++] = next;
-      ++next;
+  while (s < hi_max) {
+    while (first_open < mm && gs[first_open].hi <= s) ++first_open;
+    double h = 1e300;
+    bool covered = false;
+    double next_lo = 1e300;
+    for (std::size_t i = first_open; i < mm; ++i) {
+      const RayG& g = gs[i];
+      if (g.lo > s) {
+        next_lo = std::min(next_lo, g.lo);
+        continue;
+      }
+      if (g.hi > s) {
+        covered = true;
+        h = std::min(h, panel_sigmas * g.sigma);
+      }
     }
-    if (n_current == 0) {
-      if (next >= m) break;
-      s = gs[next].lo;
+    if (!covered) {
+      if (next_lo >= 1e300) break;
+      s = next_lo;
       continue;
     }
-    double h = 1e300;
-    for (std::size_t i = 0; i < n_current; ++i) h = std::min(h, panel_sigmas * gs[current[i]].sigma);
-    if (next < m) h = std::min(h, gs[next].lo - s);
+    // Supports starting inside the panel may shrink it (sorted by lo).
+    for (std::size_t i = first_open; i < mm && gs[i].lo < s + h; ++i)
+      if (gs[i].lo > s) h = std::min(h, std::max(panel_sigmas * gs[i].sigma, gs[i].lo - s));
+    // Gaussians saturated over the whole panel add a constant to τ; only the
+    // others are visited at the nodes.
+    double tau_const = 0.0;
+    std::size_t n_act = 0;
+    for (std::size_t i = 0; i < mm; ++i) {
+      const RayG& g = gs[i];
+      if ((s - g.b) * g.k > kErfSaturation) {
+        tau_const += g.a * (1.0 + g.e0);
+      } else if ((s + h - g.b) * g.k < -kErfSaturation) {
+        tau_const += g.a * (g.e0 - 1.0);
+      } else {
+        act[n_act++] = i;
+      }
+    }
     double t_last = 1.0;
-    for (std::size_t q = 0; q < 3; ++q) {
-      const double x = s + 0.5 * h * (1.0 + kGlNode[q]);
-      const double wt = 0.5 * h * kGlWeight[q];
-      const double t = std::exp(-tau_at(x));
-      for (std::size_t i = 0; i < n_current; ++i) {
-        const RayG& g = gs[current[i]];
+    for (std::size_t q = 0; q < static_cast<std::size_t>(rule.n); ++q) {
+      const double x = s + 0.5 * h * (1.0 + rule.x[q]);
+      const double wt = 0.5 * h * rule.w[q];
+      double tau = tau_const;
+      for (std::size_t a = 0; a < n_act; ++a) {
+        const std::size_t i = act[a];
+        const RayG& g = gs[i];
         const double u = (x - g.b) * g.k;
-        vis[current[i]] += wt * t * g.pk * std::exp(-u * u);
+        if (u > kErfSaturation) {
+          tau += g.a * (1.0 + g.e0);
+          in_window[i] = 0;
+        } else if (u < -kErfSaturation) {
+          tau += g.a * (g.e0 - 1.0);
+          in_window[i] = 0;
+        } else {
+          const double e = std::exp(-u * u);
+          tau += g.a * (erf_from_exp(u, e) + g.e0);
+          gval[i] = g.pk * e;
+          in_window[i] = 1;
+        }
+      }
+      const double t = std::exp(-tau);
+      for (std::size_t a = 0; a < n_act; ++a) {
+        const std::size_t i = act[a];
+        if (in_window[i]) vis[i] += wt * t * gval[i];
       }
       t_last = t;
     }
@@ -161,7 +230,18 @@ void validate(const RenderOptions& o) {
     throw_input_error("RenderOptions", "panel_sigmas must be in (0, 4], got {}", o.panel_sigmas);
   if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
     throw_input_error("RenderOptions", "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
+  if (o.quadrature_nodes < 2 || o.quadrature_nodes > 6)
+    throw_input_error("RenderOptions", "quadrature_nodes must be in [2, 6], got {}", o.quadrature_nodes);
   if (o.num_threads < 0) throw_input_error("RenderOptions", "num_threads must be >= 0, got {}", o.num_threads);
+}
+
+void check_gaussians(std::span<const PosedGaussian> gaussians) {
+  for (std::size_t q = 0; q < gaussians.size(); ++q) {
+    const auto& g = gaussians[q];
+    if (!(g.sigma_m > 0.0) || !(g.density_per_m >= 0.0) || !g.centre_in_world.allFinite())
+      throw_input_error("render", "Gaussian {}: expected a finite centre, sigma > 0 and density >= 0 (got sigma {}, density {})",
+                        q, g.sigma_m, g.density_per_m);
+  }
 }
 
 int thread_count(int requested) {
@@ -284,6 +364,7 @@ std::shared_ptr<const RayTable> cached_ray_table(const CameraModel& camera, int 
 RenderResult render(std::span<const PosedGaussian> gaussians, const CameraModel& camera,
                     const Rigid3& cam_from_world, const RenderOptions& options) {
   validate(options);
+  check_gaussians(gaussians);
   return render(gaussians, *cached_ray_table(camera, options.supersample), cam_from_world, options);
 }
 
@@ -304,14 +385,10 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
   out.valid.create(h, w, CV_8U);
   if (options.want_premultiplied) out.premultiplied_bgr.create(h, w, CV_32FC3);
 
+  check_gaussians(gaussians);
   std::vector<CamGaussian> cam;
   cam.reserve(gaussians.size());
-  for (const auto& g : gaussians) {
-    if (!(g.sigma_m > 0.0) || !(g.density_per_m >= 0.0) || !g.centre_in_world.allFinite())
-      throw_input_error("render", "Gaussian {}: sigma must be > 0 and density >= 0 (got {}, {})",
-                        &g - gaussians.data(), g.sigma_m, g.density_per_m);
-    cam.push_back(to_camera(g, cam_from_world, options.cull_sigmas));
-  }
+  for (const auto& g : gaussians) cam.push_back(to_camera(g, cam_from_world, options.cull_sigmas));
   const Vec3 bg = options.background_rgb, outside = options.outside_rgb;
   std::atomic<std::int64_t> rays_integrated{0}, pairs{0};
 
@@ -353,7 +430,7 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
             if (active.empty()) continue;
             ++local_rays;
             local_pairs += static_cast<std::int64_t>(active.size());
-            alpha_sum += integrate(active, vis, options.panel_sigmas, options.min_transmittance);
+            alpha_sum += integrate(active, vis, options.panel_sigmas, options.quadrature_nodes, options.min_transmittance);
             for (std::size_t a = 0; a < active.size(); ++a) {
               const int l = active[a].slot;
               acc[static_cast<std::size_t>(l)] += vis[a];
@@ -403,6 +480,7 @@ RayIntegral integrate_ray(std::span<const PosedGaussian> gaussians, const Vec3& 
   validate(options);
   if (!(direction.norm() > 0.0) || !direction.allFinite() || !origin.allFinite())
     throw_input_error("integrate_ray", "origin must be finite and direction non-zero");
+  check_gaussians(gaussians);
   const Vec3 n = direction.normalized();
   std::vector<RayG> active;
   for (std::size_t q = 0; q < gaussians.size(); ++q) {
@@ -412,7 +490,7 @@ RayIntegral integrate_ray(std::span<const PosedGaussian> gaussians, const Vec3& 
   std::vector<double> vis;
   RayIntegral out;
   out.visibility.assign(gaussians.size(), 0.0);
-  out.alpha = integrate(active, vis, options.panel_sigmas, options.min_transmittance);
+  out.alpha = integrate(active, vis, options.panel_sigmas, options.quadrature_nodes, options.min_transmittance);
   for (std::size_t a = 0; a < active.size(); ++a) {
     const std::size_t q = static_cast<std::size_t>(active[a].slot);
     out.visibility[q] = vis[a];

@@ -12,11 +12,14 @@
 //   τ(s) = Σ_i c̄_i σ_i √(π/2) [erf((s − μ̄_i)/(√2 σ_i)) + erf(μ̄_i/(√2 σ_i))],
 //   T(s) = exp(−τ(s)),  alpha = 1 − T(∞)  (exact).
 // Visibility of each Gaussian  V_q = ∫_0^∞ T(s) g_q(s) ds  by a composite
-// Gauss–Legendre quadrature (3 nodes per panel) marching front to back over
+// Gauss–Legendre quadrature (6 nodes per panel) marching front to back over
 // the union of the supports [μ̄_i − 4σ_i, μ̄_i + 4σ_i]; a panel is never wider
-// than the smallest σ of the Gaussians it overlaps (kPanelSigmas × σ), and
-// every support start is a panel boundary. The march stops once T falls
-// below min_transmittance (what lies behind changes colour by less than that).
+// than kPanelSigmas × the smallest σ of the Gaussians it overlaps, and
+// supports starting inside a panel can only shrink it. At each node one pass
+// over the ray's Gaussians gives τ (erf) and, from the same exp, g_i of every
+// Gaussian within ±4.95σ, so a Gaussian hidden behind another is integrated
+// over its visible front tail too. The march stops once T falls below min_transmittance (what lies
+// behind changes the colour by less than that: 1e-3 = 0.26 of an 8-bit level).
 // Σ_q V_q equals alpha up to the quadrature error (tests/tracker bound both).
 //   colour = Σ_q V_q a_q + T(∞) · background
 //   dominant Gaussian = argmax_q V_q, garment = argmax_g Σ_{q in g} V_q
@@ -64,8 +67,13 @@
 namespace egocap::tracker {
 
 /// Panel width of the visibility quadrature, in units of the smallest σ of
-/// the Gaussians a panel overlaps (justified by tests/tracker/render_test.cpp).
-constexpr double kPanelSigmas = 1.0;
+/// the Gaussians a panel overlaps, and Gauss–Legendre nodes per panel: 6
+/// nodes on 3σ (2 nodes per σ) give a worst relative error of 1.5e-4 on the
+/// test rays (tests/tracker/render_test.cpp, QuadratureRuleTable; 1.5e-4 is
+/// the floor set by the support ±4σ, finer rules do not go below it; 5 nodes
+/// on 3σ reach only 1.5e-3, 3 nodes on 1σ 2e-4 with 1.5× the work).
+constexpr double kPanelSigmas = 3.0;
+constexpr int kQuadratureNodes = 6;
 /// Half-width, in σ, of the support over which g_q is integrated.
 constexpr double kSupportSigmas = 4.0;
 
@@ -75,8 +83,9 @@ struct RenderOptions {
   double cull_sigmas = 4.0;             ///< ray–centre distance beyond which a Gaussian is skipped
   int supersample = 1;                  ///< k×k rays per pixel (1 = pixel centres only)
   int num_threads = 0;                  ///< 0 = std::thread::hardware_concurrency()
-  double min_transmittance = 1e-4;      ///< stop marching a ray below this T
+  double min_transmittance = 1e-3;      ///< stop marching a ray below this T
   double panel_sigmas = kPanelSigmas;   ///< quadrature panel width, in σ (see kPanelSigmas)
+  int quadrature_nodes = kQuadratureNodes;  ///< Gauss–Legendre nodes per panel, 2..6
   double id_min_alpha = 0.5;            ///< ids are written where alpha ≥ this
   bool want_premultiplied = false;      ///< also fill RenderResult::premultiplied_bgr
 };
