@@ -1,11 +1,12 @@
 #include "augment/matte.h"
 
+#include "augment/filters.h"
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
-#include <opencv2/ximgproc/edge_filter.hpp>
 
 #include "core/error.h"
 
@@ -205,14 +206,30 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     cv::erode(m.hard, m.work2, se);
     cv::subtract(m.band, m.work2, m.band);
   }
-  const cv::Mat* soft = &m.alpha;
-  if (o.guided_radius_px > 0) {
-    cv::ximgproc::guidedFilter(bgr, m.alpha, m.work1, o.guided_radius_px,
-                               o.guided_eps * 255.0 * 255.0, -1);
-    soft = &m.work1;
+  // The guided filter runs only on the band's bounding box, padded by the
+  // filter's reach (two box filters of radius r): the band's values are the
+  // same as a full-frame filter's, at a fraction of the cost.
+  const cv::Rect band_box = cv::boundingRect(m.band);
+  cv::Rect roi;
+  const bool filtered = o.guided_radius_px > 0 && band_box.area() > 0;
+  if (filtered) {
+    const int pad = 2 * o.guided_radius_px + 2;
+    roi = cv::Rect(band_box.x - pad, band_box.y - pad, band_box.width + 2 * pad, band_box.height + 2 * pad) &
+          cv::Rect(0, 0, W, H);
+    // guide: the normalised colour difference d (where the screen/subject edge shows best)
+    m.guide.create(roi.size(), CV_32F);
+    for (int y = 0; y < roi.height; ++y) {
+      const float* d = m.diff.ptr<float>(y + roi.y) + roi.x;
+      const float* pl = m.plate.ptr<float>(y + roi.y) + 3 * roi.x;
+      float* g = m.guide.ptr<float>(y);
+      for (int x = 0; x < roi.width; ++x, pl += 3)
+        g[x] = d[x] / std::max(dmin, colour_difference(pl, k));
+    }
+    guided_filter_gray(m.guide, m.alpha(roi), o.guided_radius_px, o.guided_eps, m.work1, m.scratch);
   }
   for (int y = 0; y < H; ++y) {
-    const float* s = soft->ptr<float>(y);
+    const bool in_rows = filtered && y >= roi.y && y < roi.y + roi.height;
+    const float* s = in_rows ? m.work1.ptr<float>(y - roi.y) - roi.x : m.alpha.ptr<float>(y);
     const uchar* h = m.hard.ptr<uchar>(y);
     const uchar* b = m.band.ptr<uchar>(y);
     const uchar* c = m.circle_mask.ptr<uchar>(y);

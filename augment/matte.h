@@ -18,7 +18,8 @@
 // Clean-up: the hard mask α ≥ 0.5 is opened (morphology), foreground islands
 // and background holes smaller than `min_component_area_px` are removed; away
 // from the mask's edge band α is set to exactly 0 or 1; inside the band the
-// soft α is smoothed by a colour-guided filter (He et al., ximgproc).
+// soft α is smoothed by a guided filter (He et al.) whose guide is the
+// normalised difference d, on the band's bounding box only.
 //
 // The fisheye image circle: outside it the sensor is black (D = 0 would read
 // as foreground), so α = 0 there. It is given or detected (largest bright
@@ -35,6 +36,8 @@
 #include <string>
 
 #include <opencv2/core.hpp>
+
+#include "augment/filters.h"
 
 namespace egocap::augment {
 
@@ -66,7 +69,7 @@ struct KeyOptions {
   double min_component_area_px = 40;///< islands/holes smaller than this are removed/filled
   int edge_band_px = 2;             ///< soft α kept within this distance of the mask edge
   int guided_radius_px = 2;         ///< guided filter radius in the band; 0 = no filtering
-  double guided_eps = 0.02;         ///< guided filter regulariser, in (intensity / 255)²
+  double guided_eps = 0.01;         ///< guided filter regulariser, in units of d²
   bool suppress_spill = true;
   std::optional<ImageCircle> circle;///< empty: detect_image_circle()
   double circle_margin_px = 1.0;    ///< shrink of a detected circle
@@ -82,7 +85,8 @@ struct Matte {
   ImageCircle circle;
   cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
   // scratch
-  cv::Mat diff, hard, band, work1, work2, low1, low2;
+  cv::Mat diff, hard, band, work1, work2, low1, low2, guide;
+  GuidedScratch scratch;
 };
 
 /// Computes the matte of a BGR 8-bit frame. Throws InputError for an empty or

@@ -4,8 +4,8 @@
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
-#include <opencv2/ximgproc/edge_filter.hpp>
 
+#include "augment/filters.h"
 #include "core/error.h"
 
 namespace egocap::augment {
@@ -67,18 +67,30 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     }
   }
   const float mean_log = n_fg ? float(sum_log / n_fg) : 0.f;
-  for (int y = 0; y < H; ++y) {
+  // Everything below works on the foreground's bounding box, padded by the
+  // guided filter's reach (2r): outside it there is no foreground.
+  cv::Rect roi;
+  {
+    cv::Mat fg_mask = f.luma > 0;
+    const cv::Rect box = cv::boundingRect(fg_mask);
+    const int pad = 2 * o.shading_radius_px + 2;
+    roi = box.area() > 0 ? cv::Rect(box.x - pad, box.y - pad, box.width + 2 * pad, box.height + 2 * pad) &
+                               cv::Rect(0, 0, W, H)
+                         : cv::Rect(0, 0, std::min(W, 1), std::min(H, 1));
+  }
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
     const float* l = f.luma.ptr<float>(y);
     float* g = f.log_luma.ptr<float>(y);
-    for (int x = 0; x < W; ++x) g[x] = l[x] > 0 ? std::log(l[x]) : mean_log;
+    for (int x = roi.x; x < roi.x + roi.width; ++x) g[x] = l[x] > 0 ? std::log(l[x]) : mean_log;
   }
-  cv::ximgproc::guidedFilter(f.log_luma, f.log_luma, f.work, o.shading_radius_px, o.shading_eps, -1);
+  guided_filter_gray(f.log_luma(roi), f.log_luma(roi), o.shading_radius_px, o.shading_eps, f.work, f.scratch);
   f.shading.create(fg.size(), CV_32F);
-  for (int y = 0; y < H; ++y) {
-    const float* g = f.work.ptr<float>(y);
+  f.shading.setTo(0);
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
+    const float* g = f.work.ptr<float>(y - roi.y) - roi.x;
     const float* l = f.luma.ptr<float>(y);
     float* s = f.shading.ptr<float>(y);
-    for (int x = 0; x < W; ++x) s[x] = l[x] > 0 ? std::exp(g[x]) : 0.f;
+    for (int x = roi.x; x < roi.x + roi.width; ++x) s[x] = l[x] > 0 ? std::exp(g[x]) : 0.f;
   }
 
   // Garment map.
@@ -86,17 +98,20 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   f.garment.setTo(0);
   f.garments = {};
   // Lab of the unpremultiplied foreground (BGR in [0, 1]).
-  f.lab.create(fg.size(), CV_32FC3);
-  for (int y = 0; y < H; ++y) {
-    const float* p = fg.ptr<float>(y);
+  f.lab.create(fg.size(), CV_32FC3);  // valid inside roi only (where the foreground is)
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
+    const float* p = fg.ptr<float>(y) + 3 * roi.x;
     const float* a = alpha.ptr<float>(y);
-    float* q = f.lab.ptr<float>(y);
-    for (int x = 0; x < W; ++x, p += 3, q += 3) {
+    float* q = f.lab.ptr<float>(y) + 3 * roi.x;
+    for (int x = roi.x; x < roi.x + roi.width; ++x, p += 3, q += 3) {
       const float inv = a[x] > 0 ? 1.f / (255.f * a[x]) : 0.f;
       for (int c = 0; c < 3; ++c) q[c] = std::min(1.f, p[c] * inv);
     }
   }
-  cv::cvtColor(f.lab, f.lab, cv::COLOR_BGR2Lab);
+  {
+    cv::Mat lab_roi = f.lab(roi);
+    cv::cvtColor(lab_roi, lab_roi, cv::COLOR_BGR2Lab);
+  }
   const float wl = float(o.lightness_weight);
 
   if (!garment_mask.empty()) {

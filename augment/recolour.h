@@ -31,6 +31,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "augment/filters.h"
+
 namespace egocap::augment {
 
 constexpr int kMaxGarments = 16;  ///< garment slots 1..15 (0 = no garment)
@@ -65,6 +67,7 @@ struct IntrinsicFrame {
   std::array<GarmentInfo, kMaxGarments> garments{};
   // scratch
   cv::Mat luma, log_luma, lab, work;
+  GuidedScratch scratch;
 };
 
 /// One garment's new look (drawn per sample; stored in its parameters).

@@ -6,7 +6,7 @@ Same operations on the same inputs as bench_augment's BM_AugmentFiles:
 per frame  decode PNG, resize to 640x512 (INTER_AREA), image circle, colour
            difference key normalised by a key plate (normalised convolution at
            1/8 resolution, two widths), morphology + small-component clean-up,
-           guided filter in the edge band (cv2.ximgproc), unmix + despill,
+           guided filter (guide: normalised difference) in the edge band, unmix + despill,
            Retinex shading (self-guided filter of log-luminance), k-means in Lab;
 per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
            recolour of non-skin garments, composite inside the circle, gamma
@@ -26,6 +26,15 @@ import cv2
 import numpy as np
 
 W, H = 640, 512
+
+
+def guided_gray(I, p, r, eps):
+    k = (2 * r + 1, 2 * r + 1)
+    box = lambda x: cv2.boxFilter(x, cv2.CV_32F, k, borderType=cv2.BORDER_REFLECT)
+    mi, mp = box(I), box(p)
+    a = (box(I * p) - mi * mp) / (box(I * I) - mi * mi + eps)
+    b = mp - a * mi
+    return box(a) * I + box(b)
 
 
 def image_circle(img):
@@ -68,7 +77,7 @@ def key_frame(img):
             hard[np.isin(labels, small)] = 255 if hole else 0
     se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     band = cv2.subtract(cv2.dilate(hard, se), cv2.erode(hard, se)) > 0
-    soft = cv2.ximgproc.guidedFilter(img, alpha.astype(np.float32), 2, 0.02 * 255 * 255)
+    soft = guided_gray((d / dp).astype(np.float32), alpha.astype(np.float32), 2, 0.01)
     alpha = np.where(band, np.clip(soft, 0, 1), (hard > 0).astype(np.float32)) * (circle > 0)
     alpha = alpha.astype(np.float32)
     fg = np.clip(f - (1 - alpha[..., None]) * plate, 0, 255 * alpha[..., None])
@@ -83,7 +92,7 @@ def decompose(fg, alpha):
     unp = fg / a
     y = np.maximum(1.0, 0.114 * unp[..., 0] + 0.587 * unp[..., 1] + 0.299 * unp[..., 2])
     logy = np.where(fgm, np.log(y), np.log(y[fgm]).mean() if fgm.any() else 0).astype(np.float32)
-    shading = np.exp(cv2.ximgproc.guidedFilter(logy, logy, 6, 0.002)) * fgm
+    shading = np.exp(guided_gray(logy, logy, 6, 0.002)) * fgm
     lab = cv2.cvtColor(np.clip(unp / 255.0, 0, 1).astype(np.float32), cv2.COLOR_BGR2Lab)
     feats = lab[fgm] * np.array([0.5, 1, 1], np.float32)
     stride = max(1, len(feats) // 6000)

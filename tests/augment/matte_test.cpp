@@ -121,14 +121,14 @@ TEST(Matte, NoKeyColouredPixelsLeftInTheCompositedForeground) {
   std::printf("key-coloured pixels in the composited foreground: %d of %d\n", left, n_fg);
   EXPECT_EQ(left, 0);
 
-  // The test has teeth: the same frame keyed without spill suppression leaves
-  // green fringes and bounce light behind.
-  KeyOptions raw = o;
-  raw.suppress_spill = false;
-  cv::Mat premult_raw;
-  extract_foreground(f.image, m, raw, premult_raw);
+  // The test has teeth: compositing the raw pixels with the same matte (no
+  // unmixing against the plate, no despill) leaves green fringes behind.
+  cv::Mat premult_raw(f.image.size(), CV_32FC3);
+  for (int y = 0; y < f.image.rows; ++y)
+    for (int x = 0; x < f.image.cols; ++x)
+      premult_raw.at<cv::Vec3f>(y, x) = cv::Vec3f(f.image.at<cv::Vec3b>(y, x)) * m.alpha.at<float>(y, x);
   const int left_raw = count_key_coloured(composite(premult_raw, m.alpha, bg), fg_region);
-  std::printf("... without spill suppression: %d\n", left_raw);
+  std::printf("... naive compositing (no unmixing, no despill): %d\n", left_raw);
   EXPECT_GT(left_raw, 100);
 }
 
