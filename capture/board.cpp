@@ -1,6 +1,7 @@
 #include "capture/board.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <memory>
 
 #include <apriltag/apriltag.h>
@@ -112,7 +113,9 @@ Board Board::from_spec(const BoardSpec& spec, const std::string& where) {
       for (int y = 0; y < tw; ++y)
         for (int x = 0; x < tw; ++x)
           b.tag_bits_[(static_cast<size_t>(t) * tw + y) * tw + x] = im->buf[y * im->stride + x] > 127 ? 1 : 0;
-      image_u8_destroy(im);
+      // image_u8_destroy is not exported by Debian's libapriltag; it frees buf, then the struct.
+      std::free(im->buf);
+      std::free(im);
     }
     // Corners in AprilTag order per tag (see header).
     const double s = spec.tag_size_m;

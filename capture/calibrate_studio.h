@@ -1,0 +1,37 @@
+#pragma once
+// Intrinsic calibration of a static (pinhole) camera from board images:
+// detection (capture/detect.h) + cv::calibrateCamera (Levenberg–Marquardt on
+// all reprojections). Images where the board is not found (or with fewer than
+// min_corners corners) are skipped and listed.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "capture/board.h"
+#include "capture/detect.h"
+#include "core/camera.h"
+
+namespace egocap {
+
+struct IntrinsicsOptions {
+  bool fix_aspect_ratio = false;  ///< CALIB_FIX_ASPECT_RATIO (fx = fy)
+  bool zero_tangential = false;   ///< CALIB_ZERO_TANGENT_DIST
+  int radial_terms = 3;           ///< k1..k3 (2: fix k3 = 0)
+  int min_corners = 12;
+  DetectorOptions detector;
+};
+
+struct IntrinsicsResult {
+  PinholeCamera camera;
+  double rms_px = 0;  ///< cv::calibrateCamera's RMS over all corners
+  std::vector<std::filesystem::path> images_used;
+  std::vector<std::filesystem::path> images_skipped;  ///< board not found / unreadable
+  std::vector<Rigid3> cam_from_board;                 ///< per used image
+};
+
+/// InputError when fewer than 3 images show the board or the images disagree in size.
+IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
+                                      const IntrinsicsOptions& options = {});
+
+}  // namespace egocap

@@ -1,0 +1,188 @@
+#include "capture/detect.h"
+
+#include <algorithm>
+#include <map>
+
+#include <apriltag/apriltag.h>
+#include <apriltag/tag16h5.h>
+#include <apriltag/tag25h9.h>
+#include <apriltag/tag36h11.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace egocap {
+
+cv::Mat to_grey8(const cv::Mat& image) {
+  if (image.empty()) throw InputError("detect: empty image");
+  cv::Mat m = image;
+  if (m.depth() == CV_16U) m.convertTo(m, CV_8U, 1.0 / 257.0);
+  else if (m.depth() == CV_32F) m.convertTo(m, CV_8U, 255.0);
+  else if (m.depth() != CV_8U) throw InputError("detect: unsupported image depth (expected 8/16-bit or float)");
+  if (m.channels() == 3) cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
+  else if (m.channels() == 4) cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
+  else if (m.channels() != 1) throw InputError("detect: unsupported channel count");
+  if (!m.isContinuous()) m = m.clone();
+  return m;
+}
+
+struct BoardDetector::Impl {
+  Board board;
+  DetectorOptions options;
+  apriltag_family_t* family = nullptr;  // owned; destroyed after the detector
+  void (*family_destroy)(apriltag_family_t*) = nullptr;
+  apriltag_detector_t* detector = nullptr;  // owned
+
+  Impl(Board b, DetectorOptions o) : board(std::move(b)), options(o) {
+    if (board.type() != BoardType::aprilgrid) return;
+    const std::string& f = board.spec().family;
+    if (f == "tag36h11") family = tag36h11_create(), family_destroy = tag36h11_destroy;
+    else if (f == "tag25h9") family = tag25h9_create(), family_destroy = tag25h9_destroy;
+    else if (f == "tag16h5") family = tag16h5_create(), family_destroy = tag16h5_destroy;
+    else throw InputError("board: unsupported tag family '" + f + "'");
+    detector = apriltag_detector_create();
+    apriltag_detector_add_family_bits(detector, family, std::min(2, std::max(0, options.max_hamming)));
+    detector->quad_decimate = options.quad_decimate;
+    detector->nthreads = std::max(1, options.nthreads);
+    detector->refine_edges = options.refine_edges;
+  }
+  ~Impl() {
+    if (detector) apriltag_detector_destroy(detector);  // does not free the family
+    if (family) family_destroy(family);
+  }
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
+
+  BoardDetection detect_tags(const cv::Mat& grey) {
+    image_u8_t im{grey.cols, grey.rows, static_cast<int32_t>(grey.step[0]), const_cast<uint8_t*>(grey.ptr<uint8_t>())};
+    zarray_t* dets = apriltag_detector_detect(detector, &im);  // we own dets and its detections
+    std::map<int, int> count;
+    std::vector<std::pair<int, std::array<Vec2, 4>>> tags;
+    for (int i = 0; i < zarray_size(dets); ++i) {
+      apriltag_detection_t* d = nullptr;
+      zarray_get(dets, i, &d);
+      if (d->hamming > options.max_hamming || d->decision_margin < options.min_decision_margin) continue;
+      if (!board.tag_corner_ids(d->id)) continue;
+      ++count[d->id];
+      std::array<Vec2, 4> p;
+      for (int k = 0; k < 4; ++k) p[k] = Vec2(d->p[k][0] - 0.5, d->p[k][1] - 0.5);  // AprilTag's +0.5 convention
+      tags.emplace_back(d->id, p);
+    }
+    apriltag_detections_destroy(dets);
+    BoardDetection out;
+    std::vector<cv::Point2f> pts;
+    for (const auto& [id, p] : tags) {
+      if (count[id] != 1) continue;  // a tag seen twice: one of them is a false decode
+      const auto ids = *board.tag_corner_ids(id);
+      for (int k = 0; k < 4; ++k) out.corners.push_back({ids[k], p[k]});
+      ++out.tags_found;
+    }
+    if (options.refine_subpix && !out.corners.empty()) {
+      for (const auto& c : out.corners) pts.emplace_back(static_cast<float>(c.uv_px.x()), static_cast<float>(c.uv_px.y()));
+      const int w = options.subpix_half_window;
+      cv::cornerSubPix(grey, pts, cv::Size(w, w), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+      for (size_t i = 0; i < pts.size(); ++i) out.corners[i].uv_px = Vec2(pts[i].x, pts[i].y);
+    }
+    std::sort(out.corners.begin(), out.corners.end(),
+              [](const CornerObservation& a, const CornerObservation& b) { return a.corner_id < b.corner_id; });
+    return out;
+  }
+
+  // Mean grey value in a small window around a pixel; nullopt outside the image.
+  static std::optional<double> sample(const cv::Mat& grey, const cv::Point2d& p, int r) {
+    const int x = static_cast<int>(std::lround(p.x)), y = static_cast<int>(std::lround(p.y));
+    if (x - r < 0 || y - r < 0 || x + r >= grey.cols || y + r >= grey.rows) return std::nullopt;
+    double s = 0;
+    for (int dy = -r; dy <= r; ++dy)
+      for (int dx = -r; dx <= r; ++dx) s += grey.at<uint8_t>(y + dy, x + dx);
+    return s / ((2 * r + 1) * (2 * r + 1));
+  }
+
+  BoardDetection detect_checkerboard(const cv::Mat& grey) {
+    BoardDetection out;
+    const int C = board.spec().inner_cols, R = board.spec().inner_rows;
+    std::vector<cv::Point2f> found;
+    const int flags = options.chessboard_flags >= 0 ? options.chessboard_flags
+                                                    : (cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+    if (!cv::findChessboardCornersSB(grey, cv::Size(C, R), found, flags)) return out;
+    if (static_cast<int>(found.size()) != C * R) return out;
+    const double s = board.spec().square_size_m;
+    // Board-plane coordinates (in squares) of each detected grid slot under the 4 orderings.
+    double best_score = -2;
+    int best = -1;
+    cv::Mat best_H;
+    for (int variant = 0; variant < 4; ++variant) {
+      const bool flip_r = variant & 1, flip_c = variant & 2;
+      std::vector<cv::Point2f> board_xy(found.size());
+      for (int i = 0; i < R; ++i)
+        for (int j = 0; j < C; ++j) {
+          const int r = flip_r ? R - 1 - i : i, c = flip_c ? C - 1 - j : j;
+          board_xy[static_cast<size_t>(i * C + j)] = cv::Point2f(static_cast<float>(c), static_cast<float>(r));
+        }
+      const cv::Mat H = cv::findHomography(board_xy, found, 0);
+      if (H.empty()) continue;
+      // Handedness: the image of +x crossed with the image of +y must be positive (front seen).
+      const auto map = [&](double x, double y) {
+        const cv::Mat p = H * (cv::Mat_<double>(3, 1) << x, y, 1.0);
+        return cv::Point2d(p.at<double>(0) / p.at<double>(2), p.at<double>(1) / p.at<double>(2));
+      };
+      const cv::Point2d o = map((C - 1) / 2.0, (R - 1) / 2.0), ex = map((C - 1) / 2.0 + 1, (R - 1) / 2.0),
+                        ey = map((C - 1) / 2.0, (R - 1) / 2.0 + 1);
+      const double cross = (ex - o).x * (ey - o).y - (ex - o).y * (ey - o).x;
+      if (cross <= 0) continue;
+      // Colour correlation over every square centre that lands in the image.
+      std::vector<double> img, expect;
+      for (int sy = -1; sy < R; ++sy)
+        for (int sx = -1; sx < C; ++sx) {
+          const cv::Point2d p = map(sx + 0.5, sy + 0.5);
+          const double side = std::hypot((ex - o).x, (ex - o).y);
+          const auto v = sample(grey, p, std::max(0, static_cast<int>(side / 6)));
+          if (!v) continue;
+          img.push_back(*v);
+          expect.push_back(board.albedo(Vec2((sx + 0.5) * s, (sy + 0.5) * s)));
+        }
+      if (img.size() < 4) continue;
+      double mi = 0, me = 0;
+      for (size_t k = 0; k < img.size(); ++k) mi += img[k], me += expect[k];
+      mi /= img.size(), me /= img.size();
+      double sie = 0, sii = 0, see = 0;
+      for (size_t k = 0; k < img.size(); ++k) {
+        sie += (img[k] - mi) * (expect[k] - me);
+        sii += (img[k] - mi) * (img[k] - mi);
+        see += (expect[k] - me) * (expect[k] - me);
+      }
+      const double corr = (sii > 0 && see > 0) ? sie / std::sqrt(sii * see) : -1;
+      if (corr > best_score) best_score = corr, best = variant;
+    }
+    if (best < 0 || best_score < 0.5) return out;  // orientation not decidable: report nothing rather than guess
+    const bool flip_r = best & 1, flip_c = best & 2;
+    for (int i = 0; i < R; ++i)
+      for (int j = 0; j < C; ++j) {
+        const int r = flip_r ? R - 1 - i : i, c = flip_c ? C - 1 - j : j;
+        const cv::Point2f& p = found[static_cast<size_t>(i * C + j)];
+        out.corners.push_back({r * C + c, Vec2(p.x, p.y)});
+      }
+    std::sort(out.corners.begin(), out.corners.end(),
+              [](const CornerObservation& a, const CornerObservation& b) { return a.corner_id < b.corner_id; });
+    out.tags_found = 1;
+    return out;
+  }
+};
+
+BoardDetector::BoardDetector(Board board, DetectorOptions options)
+    : impl_(std::make_unique<Impl>(std::move(board), options)) {}
+BoardDetector::~BoardDetector() = default;
+BoardDetector::BoardDetector(BoardDetector&&) noexcept = default;
+BoardDetector& BoardDetector::operator=(BoardDetector&&) noexcept = default;
+
+const Board& BoardDetector::board() const { return impl_->board; }
+
+BoardDetection BoardDetector::detect(const cv::Mat& image) {
+  const cv::Mat grey = to_grey8(image);
+  if (impl_->board.type() == BoardType::aprilgrid) return impl_->detect_tags(grey);
+  return impl_->detect_checkerboard(grey);
+}
+
+}  // namespace egocap

@@ -1,0 +1,85 @@
+#pragma once
+// Board detection in one image: corner ids (capture/board.h numbering) and
+// sub-pixel positions in OpenCV's pixel convention (centre of the top-left
+// pixel at (0, 0)).
+//
+//   aprilgrid     AprilTag 3 (apriltag_detector_detect). Its corners are at
+//                 +0.5 px (apriltag#121): converted once here (subtract 0.5).
+//                 Its corner k is p[k] (counter-clockwise), which is the board's
+//                 corner k of that tag. Tags not on the board, decoded with
+//                 more than `max_hamming` corrected bits or below
+//                 `min_decision_margin`, or seen twice, are dropped.
+//   checkerboard  cv::findChessboardCornersSB (whole board only). Its corner
+//                 order may start at any end of the grid (opencv#22083); the
+//                 origin is found from the layout: of the orderings that keep
+//                 the board's handedness (the front is seen), the one whose
+//                 predicted square colours correlate with the image wins.
+// Partially visible / occluded boards are normal: what was found is returned
+// (for a checkerboard, all or nothing).
+//
+// Ownership: a BoardDetector owns its AprilTag detector and family objects
+// (created in the constructor, destroyed in the destructor). detect() mutates
+// the AprilTag detector's internal state: use one BoardDetector per thread.
+
+#include <memory>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "capture/board.h"
+#include "core/geometry.h"
+
+namespace egocap {
+
+struct CornerObservation {
+  int corner_id = -1;  ///< Board corner id
+  Vec2 uv_px = Vec2::Zero();  ///< OpenCV pixel convention
+};
+
+struct BoardDetection {
+  std::vector<CornerObservation> corners;  ///< sorted by corner_id
+  int tags_found = 0;  ///< aprilgrid: tags kept; checkerboard: 1 when found
+  bool empty() const { return corners.empty(); }
+};
+
+struct DetectorOptions {
+  // AprilTag 3
+  float quad_decimate = 2.0f;  ///< detection on a decimated image; corners refined at full resolution
+  int nthreads = 1;
+  bool refine_edges = true;
+  int max_hamming = 1;
+  double min_decision_margin = 25.0;
+  /// Refine AprilTag corners with cv::cornerSubPix (window half-size below).
+  /// Off by default: AprilTag's edge refinement is unbiased on the tag's
+  /// L-shaped outer corners, cornerSubPix (built for saddle points) is not —
+  /// see tests/capture/detect_test.cpp for the measurement.
+  bool refine_subpix = false;
+  int subpix_half_window = 2;
+  // checkerboard
+  int chessboard_flags = -1;  ///< -1: CALIB_CB_EXHAUSTIVE | CALIB_CB_ACCURACY
+};
+
+class BoardDetector {
+ public:
+  explicit BoardDetector(Board board, DetectorOptions options = {});
+  ~BoardDetector();
+  BoardDetector(BoardDetector&&) noexcept;
+  BoardDetector& operator=(BoardDetector&&) noexcept;
+  BoardDetector(const BoardDetector&) = delete;
+  BoardDetector& operator=(const BoardDetector&) = delete;
+
+  /// `image`: 8-bit grey or BGR(A), any size. Never throws for image content;
+  /// InputError for an empty image or an unsupported type.
+  BoardDetection detect(const cv::Mat& image);
+
+  const Board& board() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// 8-bit single-channel view/copy of an image (BGR/BGRA → grey, 16-bit scaled).
+cv::Mat to_grey8(const cv::Mat& image);
+
+}  // namespace egocap

@@ -1,0 +1,106 @@
+#pragma once
+// The rig board's rigid pose in the studio (world) frame for one frame, from
+// every static view that sees it, and a trajectory over a sequence.
+//
+// Per frame:
+//  1. Initialise: per view with >= min_corners_per_view corners, planar PnP
+//     (cv::solvePnPGeneric, IPPE: both planar solutions) gives candidates
+//     world_from_board = world_from_cam · cam_from_board; the candidate with the
+//     smallest truncated reprojection cost over ALL views wins.
+//  2. Refine: one Ceres problem over every observed corner's reprojection error
+//     (pixels) in every view, pinhole + OpenCV distortion (templated copy of
+//     core's PinholeCamera::project, tested against it), Huber loss.
+//  3. Reject outlier views (RMS > outlier_view_rms_px after the solve), worst
+//     first, re-solving each time.
+//  4. Uncertainty: ceres::Covariance of (rotation vector, translation), scaled
+//     by the residual variance; reported as 1-sigma totals
+//     sigma_rotation_rad = sqrt(trace Σ_rot), sigma_translation_m = sqrt(trace Σ_t)
+//     (translation of the board centre).
+// Status: ok (>= 2 views used), single_view (1 view: weak depth), missing
+// (no usable view), interpolated (a short gap bridged by bridge_gaps()).
+// world_from_rig = world_from_board · board_from_rig.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "capture/board.h"
+#include "capture/detect.h"
+#include "core/camera.h"
+#include "core/geometry.h"
+
+namespace egocap {
+
+/// A calibrated static camera. Only the pinhole model is supported for studio cameras.
+struct StaticView {
+  std::string name;
+  PinholeCamera camera;
+  Rigid3 cam_from_world;
+};
+
+/// Loads a studio camera file (core load_camera_file); InputError naming the
+/// file when the model is not pinhole or the extrinsics are missing.
+StaticView load_static_view(const std::string& name, const std::filesystem::path& calibration_file);
+
+/// The corners one view saw in one frame.
+struct ViewObservations {
+  int view = -1;  ///< index into the StaticView list
+  std::vector<CornerObservation> corners;
+};
+
+struct RigPoseOptions {
+  double huber_px = 1.0;            ///< Huber loss scale
+  double outlier_view_rms_px = 3.0; ///< a view above this RMS after the solve is rejected
+  int min_corners_per_view = 4;
+  int max_iterations = 50;
+  bool compute_covariance = true;
+  int max_gap_frames = 5;           ///< bridge_gaps(): longest run of missing frames interpolated
+};
+
+enum class RigPoseStatus { ok, single_view, interpolated, missing };
+std::string to_string(RigPoseStatus s);
+
+struct FramePose {
+  int frame = -1;
+  RigPoseStatus status = RigPoseStatus::missing;
+  Rigid3 world_from_board;
+  Rigid3 world_from_rig;
+  int num_views = 0;    ///< views used in the final solve
+  int num_corners = 0;  ///< corners used in the final solve
+  double rms_px = 0;    ///< reprojection RMS over the corners used
+  double sigma_rotation_rad = 0;
+  double sigma_translation_m = 0;
+  /// 6x6 covariance of (rotation vector rad, board-centre translation m) in
+  /// the order [rx ry rz tx ty tz], scaled by the residual variance; zero when unknown.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  std::vector<std::string> views_used;
+  std::vector<std::string> views_rejected;  ///< outliers (RMS too high) or failed PnP
+};
+
+/// Solves one frame. Never throws for bad observations: the status says what happened.
+FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& views,
+                           const std::vector<ViewObservations>& observations, const Rigid3& board_from_rig,
+                           const RigPoseOptions& options = {});
+
+/// Fills runs of at most max_gap_frames missing frames lying between two solved
+/// frames (ok / single_view) by interpolation (core interpolate()); they get
+/// status interpolated. `frames` must be sorted by frame index.
+void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid3& board_from_rig);
+
+/// Reprojection of a world point into a pinhole camera, templated for Ceres
+/// autodiff; the same formula as core's PinholeCamera::project. Returns false for Z <= 0.
+template <typename T>
+bool project_pinhole(const PinholeCamera& c, const T p_in_cam[3], T uv[2]) {
+  if (!(p_in_cam[2] > T(0))) return false;
+  const T x = p_in_cam[0] / p_in_cam[2], y = p_in_cam[1] / p_in_cam[2];
+  const auto& d = c.distortion;
+  const T r2 = x * x + y * y, r4 = r2 * r2, r6 = r4 * r2;
+  const T radial = (T(1) + d[0] * r2 + d[1] * r4 + d[4] * r6) / (T(1) + d[5] * r2 + d[6] * r4 + d[7] * r6);
+  const T xd = x * radial + T(2) * d[2] * x * y + d[3] * (r2 + T(2) * x * x);
+  const T yd = y * radial + d[2] * (r2 + T(2) * y * y) + T(2) * d[3] * x * y;
+  uv[0] = c.fx * xd + c.cx;
+  uv[1] = c.fy * yd + c.cy;
+  return true;
+}
+
+}  // namespace egocap

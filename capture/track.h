@@ -1,0 +1,96 @@
+#pragma once
+// Tracking the rig board through a session's sequence: frame reading from
+// image sequences (printf patterns) or videos, per-view detection, per-frame
+// pose (capture/rig_pose.h). Storage-free: the CLI writes what it returns.
+//
+// Frame status per view: ok, missing (no file / past the video's end),
+// unreadable (a file that does not decode). Neither is fatal.
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "capture/board.h"
+#include "capture/detect.h"
+#include "capture/rig_pose.h"
+#include "capture/session.h"
+
+namespace egocap {
+
+enum class FrameImageStatus { ok, missing, unreadable };
+std::string to_string(FrameImageStatus s);
+
+/// Reads the frames of one view. Owns its cv::VideoCapture for a video view
+/// (sequential reads are fast; a jump re-seeks).
+class FrameReader {
+ public:
+  explicit FrameReader(ViewSource source);
+  /// Frame `frame` (0-based); empty Mat with `status` set when not ok, and
+  /// `message` saying why.
+  cv::Mat read(int frame, FrameImageStatus* status, std::string* message = nullptr);
+  /// Existence only (no decoding) — what ingest records. Videos: frame < frame count.
+  FrameImageStatus probe(int frame);
+  /// Image path of a frame (empty for videos).
+  std::string path_of(int frame) const;
+
+ private:
+  ViewSource source_;
+  std::unique_ptr<cv::VideoCapture> video_;
+  int next_video_frame_ = 0;
+  int video_frames_ = -1;
+};
+
+struct TrackOptions {
+  DetectorOptions detector;
+  RigPoseOptions pose;
+};
+
+struct TrackedFrame {
+  FramePose pose;
+  std::map<std::string, FrameImageStatus> image_status;  ///< per static camera
+  std::map<std::string, std::string> image_message;     ///< why, when not ok
+  std::map<std::string, int> corners_seen;             ///< per static camera
+};
+
+/// Tracks one capture sequence of a session. The studio cameras come from the
+/// session's static calibrations (InputError naming the file for a camera
+/// that is not pinhole or has no extrinsics, or for a view whose camera is
+/// missing from the calibration list); board_from_rig from the session's rig
+/// file when it has one, else identity (rig frame = board frame).
+class RigTracker {
+ public:
+  RigTracker(const Session& session, const std::string& sequence, TrackOptions options = {});
+  int num_frames() const { return num_frames_; }
+  const std::vector<StaticView>& views() const { return views_; }
+  const Rigid3& board_from_rig() const { return board_from_rig_; }
+  const Board& board() const { return board_; }
+  /// Reads, detects and solves frame `frame` (never throws for bad frames).
+  TrackedFrame track(int frame);
+  /// Detection only, for the benchmark: per-view observations of images given in view order.
+  std::vector<ViewObservations> detect_views(const std::vector<cv::Mat>& images);
+
+ private:
+  Board board_;
+  TrackOptions options_;
+  std::vector<StaticView> views_;
+  std::vector<FrameReader> readers_;  // parallel to views_
+  std::vector<BoardDetector> detectors_;  // one per view (parallel detection)
+  Rigid3 board_from_rig_;
+  int num_frames_ = 0;
+};
+
+/// Detects the board in view v's image with detectors[v] (one detector per
+/// view, so each is used by one thread only), on `threads` worker threads.
+/// Empty images give empty observations.
+std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detectors,
+                                              const std::vector<cv::Mat>& images, int threads = 2);
+
+/// The rig definition's board_from_rig for a session (identity without a rig file).
+Rigid3 session_board_from_rig(const Session& session);
+
+}  // namespace egocap
