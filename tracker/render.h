@@ -18,8 +18,10 @@
 // supports starting inside a panel can only shrink it. At each node one pass
 // over the ray's Gaussians gives τ (erf) and, from the same exp, g_i of every
 // Gaussian within ±4.95σ, so a Gaussian hidden behind another is integrated
-// over its visible front tail too. The march stops once T falls below min_transmittance (what lies
-// behind changes the colour by less than that: 1e-3 = 0.26 of an 8-bit level).
+// over its visible front tail too. The march stops once T falls below
+// min_transmittance (what lies behind changes the colour by less than that:
+// 1e-3 = 0.26 of an 8-bit level). erf in the march is Abramowitz–Stegun
+// 7.1.26 (|error| 1.5e-7) sharing the exp with g_i.
 // Σ_q V_q equals alpha up to the quadrature error (tests/tracker bound both).
 //   colour = Σ_q V_q a_q + T(∞) · background
 //   dominant Gaussian = argmax_q V_q, garment = argmax_g Σ_{q in g} V_q
@@ -34,7 +36,11 @@
 // exact and conservative for any projection (fisheye included), no image-space
 // bounding box is needed.
 //
-// Threads: tiles are shared by `num_threads` std::threads (0 = all cores).
+// Threads: tiles are shared by `num_threads` std::threads (0 = all cores);
+// the result does not depend on the thread count (tested, byte for byte).
+// Cost (bench/render.cpp): ~2.9 µs per body ray on one core (≈ 5 panels of
+// 6 nodes × 7 Gaussians per ray); a 1280×1024 fisheye view of the body
+// ≈ 0.5 s, a static view at 4 m ≈ 0.1 s on 2 cores.
 //
 // Output images (all width × height of the camera):
 //   colour_bgr8   CV_8UC3  BGR, colour composited over `background_rgb`,
