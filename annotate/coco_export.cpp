@@ -1,0 +1,220 @@
+#include "annotate/coco_export.h"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/json_io.h"
+#include "core/progress.h"
+#include "core/skeleton.h"
+
+namespace egocap::annotate {
+
+const std::array<double, 18>& oks_sigmas() {
+  static const std::array<double, 18> s = {0.079, 0.079,                        // head, neck
+                                           0.079, 0.072, 0.062, 0.062,          // right arm
+                                           0.079, 0.072, 0.062, 0.062,          // left arm
+                                           0.107, 0.087, 0.089, 0.089,          // right leg
+                                           0.107, 0.087, 0.089, 0.089};         // left leg
+  return s;
+}
+
+std::string CocoExportSummary::brief() const {
+  return fmt::format("export coco: {} images, {} annotations ({} images skipped: not ok; {} image files written)",
+                     images, annotations, skipped_images, images_written);
+}
+
+namespace {
+
+nlohmann::json category() {
+  nlohmann::json names = nlohmann::json::array(), skel = nlohmann::json::array(), sig = nlohmann::json::array();
+  for (auto n : kLabelNames) names.push_back(std::string(n));
+  for (auto [a, b] : kLabelBones) skel.push_back({a + 1, b + 1});
+  for (double s : oks_sigmas()) sig.push_back(s);
+  return {{"id", 1},           {"name", "person"}, {"supercategory", "person"},
+          {"keypoints", names}, {"skeleton", skel}, {"oks_sigmas", sig}};
+}
+
+struct Context {
+  std::filesystem::path root;  ///< session root
+  int width = 0, height = 0;
+};
+
+class Writer {
+ public:
+  Writer(const std::filesystem::path& path) : path_(path), tmp_(path.string() + ".tmp") {
+    f_ = std::fopen(tmp_.c_str(), "wb");
+    if (!f_) throw JobError(fmt::format("{}: cannot write", tmp_.string()));
+  }
+  ~Writer() {
+    if (f_) {
+      std::fclose(f_);
+      std::filesystem::remove(tmp_);
+    }
+  }
+  void put(const std::string& s) {
+    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) throw JobError(fmt::format("{}: write failed", tmp_.string()));
+  }
+  void close() {
+    if (std::fclose(f_) != 0) throw JobError(fmt::format("{}: write failed", tmp_.string()));
+    f_ = nullptr;
+    std::filesystem::rename(tmp_, path_);
+  }
+
+ private:
+  std::filesystem::path path_, tmp_;
+  FILE* f_ = nullptr;
+};
+
+std::string relative_or_absolute(const std::filesystem::path& p, const std::filesystem::path& base) {
+  std::error_code ec;
+  auto r = std::filesystem::relative(std::filesystem::absolute(p), std::filesystem::absolute(base), ec);
+  return ec || r.empty() ? std::filesystem::absolute(p).string() : r.generic_string();
+}
+
+}  // namespace
+
+CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options) {
+  CocoExportSummary summary;
+  std::filesystem::create_directories(options.out_dir);
+  // Session roots and camera sizes (small tables).
+  std::map<std::string, std::filesystem::path> roots;
+  std::map<int64_t, std::pair<int, int>> sizes;
+  for (const auto& s : store.sessions()) {
+    roots[s.row.name] = s.row.root_path;
+    for (const auto& c : store.cameras(s.id)) {
+      const auto& m = c.row.model;
+      sizes[c.id.value] = {m.value("width", 0), m.value("height", 0)};
+    }
+  }
+  for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
+    const std::string split_name = storage::to_string(split);
+    const auto path = options.out_dir / (split_name + ".json");
+    Writer w(path);
+    w.put("{\"info\": ");
+    w.put(nlohmann::json({{"description", "EgoCap Workbench automatic annotation (mocap projected into fisheye)"},
+                          {"version", "1"},
+                          {"split", split_name}})
+              .dump());
+    w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
+    storage::Label2dQuery q;
+    q.split = split;
+    q.session = options.session;
+    q.include_mirrored = options.include_mirrored;
+    for (int pass = 0; pass < 2; ++pass) {
+      w.put(pass == 0 ? "\"images\": [" : ",\n\"annotations\": [");
+      storage::Label2dReader reader = store.read_labels_2d(q);
+      storage::LabeledImage img;
+      int64_t id = 0;
+      bool first = true;
+      while (reader.next_image(img)) {
+        const auto& r = img.first;
+        if (r.image_status != storage::ImageStatus::kOk) {
+          if (pass == 0) ++summary.skipped_images;
+          continue;
+        }
+        ++id;
+        const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
+        const auto size = sizes[r.camera.value];
+        nlohmann::json j;
+        if (pass == 0) {
+          const std::filesystem::path src = roots[r.session] / r.image_path;
+          std::string file_name;
+          const std::string ext = std::filesystem::path(r.image_path).extension().string();
+          const std::filesystem::path rel_out =
+              std::filesystem::path("images") / r.session / r.sequence /
+              (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
+              fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
+          if (options.images == CocoImageMode::kNone) {
+            file_name = mirrored ? "" : r.image_path;
+            if (mirrored) file_name = rel_out.generic_string();
+          } else if (mirrored) {
+            const cv::Mat im = read_image(src);
+            cv::Mat flipped;
+            cv::flip(im, flipped, 1);
+            std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+            write_image(options.out_dir / rel_out, flipped);
+            ++summary.images_written;
+            file_name = rel_out.generic_string();
+          } else if (options.images == CocoImageMode::kCopy) {
+            std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+            std::filesystem::copy_file(src, options.out_dir / rel_out, std::filesystem::copy_options::overwrite_existing);
+            ++summary.images_written;
+            file_name = rel_out.generic_string();
+          } else {
+            file_name = relative_or_absolute(src, options.out_dir);
+          }
+          j = {{"id", id},
+               {"file_name", file_name},
+               {"width", size.first},
+               {"height", size.second},
+               {"egocap",
+                {{"session", r.session},
+                 {"subject", r.subject},
+                 {"sequence", r.sequence},
+                 {"frame_index", r.frame_index},
+                 {"timestamp_s", r.timestamp_s},
+                 {"camera", r.camera_name},
+                 {"image_camera", r.image_camera_name},
+                 {"mirrored", mirrored}}}};
+          ++summary.images;
+        } else {
+          std::array<double, 3 * kNumLabels> kp{};
+          int num = 0;
+          uint32_t flags = 0;
+          double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+          for (const auto& l : img.labels) {
+            flags |= l.flags;
+            const int k = static_cast<int>(l.label);
+            const int v = static_cast<int>(l.visibility);
+            if (v == 0 || !std::isfinite(l.uv_px.x()) || !std::isfinite(l.uv_px.y())) continue;
+            kp[3 * k] = l.uv_px.x();
+            kp[3 * k + 1] = l.uv_px.y();
+            kp[3 * k + 2] = v;
+            ++num;
+            x0 = std::min(x0, l.uv_px.x());
+            y0 = std::min(y0, l.uv_px.y());
+            x1 = std::max(x1, l.uv_px.x());
+            y1 = std::max(y1, l.uv_px.y());
+          }
+          nlohmann::json kps = nlohmann::json::array();
+          for (int k = 0; k < kNumLabels; ++k) {
+            kps.push_back(kp[3 * k]);
+            kps.push_back(kp[3 * k + 1]);
+            kps.push_back(static_cast<int>(kp[3 * k + 2]));
+          }
+          const double bw = num ? x1 - x0 : 0, bh = num ? y1 - y0 : 0;
+          j = {{"id", id},
+               {"image_id", id},
+               {"category_id", 1},
+               {"keypoints", kps},
+               {"num_keypoints", num},
+               {"bbox", {num ? x0 : 0.0, num ? y0 : 0.0, bw, bh}},
+               {"area", bw * bh},
+               {"iscrowd", 0},
+               {"egocap_flags", flags}};
+          ++summary.annotations;
+        }
+        w.put(first ? "\n" : ",\n");
+        first = false;
+        w.put(j.dump());
+      }
+      w.put("]");
+    }
+    w.put("}\n");
+    w.close();
+    summary.files.push_back(path);
+    // Validation reads the file back whole: only for files a loader can hold anyway.
+    if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
+      validate_json(read_json_file(path), "coco-keypoints", path.string());
+  }
+  return summary;
+}
+
+}  // namespace egocap::annotate

@@ -1,0 +1,71 @@
+#pragma once
+// COCO keypoints export of the 2D labels (`egocap export coco`). Lives here
+// rather than in storage/ (DESIGN puts exporters there) while the storage
+// engineer is busy; it only reads through storage's public streaming reader.
+//
+// Output, in `out_dir`: one file per split, `<split>.json` ("train",
+// "validation", by the subject's split in the manifest), each
+//   {"info": {...}, "licenses": [],
+//    "images": [{"id", "file_name", "width", "height", "egocap": {session,
+//                sequence, frame_index, camera, image_camera, mirrored}}],
+//    "annotations": [{"id", "image_id", "category_id": 1, "keypoints": [x, y, v] × 18,
+//                     "num_keypoints": count of v > 0, "bbox": [x, y, w, h] of the
+//                     labelled keypoints, "area": w·h, "iscrowd": 0,
+//                     "egocap_flags": label_flags bits OR-ed over the image}],
+//    "categories": [{"id": 1, "name": "person", "supercategory": "person",
+//                    "keypoints": the 18 label names (core order),
+//                    "skeleton": core kLabelBones as 1-based pairs,
+//                    "oks_sigmas": 18 per-keypoint OKS sigmas}]}
+// v = 0 entries are written as (0, 0, 0) (COCO's convention). Ids start at 1 (pycocotools
+// treats 0 as unmatched): image ids and annotation ids are equal, one person per image.
+// Validates against schemas/coco-keypoints.schema.json.
+//
+// Streaming: images and annotations are written while walking the store's
+// ordered label reader (one image in memory), in two passes (images, then
+// annotations) so the file is never built in memory.
+//
+// Images: `link` writes file_name as the path of the original image relative to
+// `out_dir` (nothing copied); `copy` copies each original into
+// out_dir/images/<session>/<sequence>/<camera>/<frame>.<ext>; `none` writes the
+// path relative to the session root. Mirrored records need a flipped image: it is
+// always written (cv::flip of the source) into out_dir/images/... except with
+// `none`. Images whose status is not ok are skipped and counted.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "storage/store.h"
+
+namespace egocap::annotate {
+
+enum class CocoImageMode { kLink, kCopy, kNone };
+
+struct CocoExportOptions {
+  std::filesystem::path out_dir;
+  CocoImageMode images = CocoImageMode::kLink;
+  bool include_mirrored = true;
+  std::optional<std::string> session;
+  bool validate = true;  ///< validate each written file against the schema (reads it back)
+  uint64_t validate_max_bytes = 256ull << 20;  ///< larger files are not read back
+  bool quiet = false;
+};
+
+struct CocoExportSummary {
+  int64_t images = 0;
+  int64_t annotations = 0;
+  int64_t skipped_images = 0;  ///< image status not ok
+  int64_t images_written = 0;  ///< files copied or flipped
+  std::vector<std::filesystem::path> files;  ///< the JSON files written
+  std::string brief() const;
+};
+
+/// The OKS sigmas shipped for the 18 labels (core order): COCO's values for the
+/// joints COCO has (shoulders .079, elbows .072, wrists .062, hips .107, knees .087,
+/// ankles .089), hands as wrists, feet as ankles, head and neck as shoulders.
+const std::array<double, 18>& oks_sigmas();
+
+CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options);
+
+}  // namespace egocap::annotate

@@ -1,0 +1,90 @@
+#include "annotate/labels.h"
+
+#include "core/error.h"
+
+namespace egocap::annotate {
+
+Labels2d unlabelled() { return Labels2d{}; }
+
+Labels2d project_labels(const Labels3d& labels_in_world, const Rigid3& world_from_rig, const RigCamera& camera,
+                        const OcclusionBody* body, const OcclusionOptions& occlusion) {
+  const Rigid3 world_from_cam = world_from_rig * camera.rig_from_camera;
+  const Rigid3 cam_from_world = world_from_cam.inverse();
+  const Vec3 centre = world_from_cam.translation;
+  Labels2d out;
+  for (int l = 0; l < kNumLabels; ++l) {
+    const auto uv = project(camera.model, cam_from_world * labels_in_world[l]);
+    if (!uv || !in_image(camera.model, *uv)) continue;
+    out[l].uv_px = *uv;
+    out[l].visibility = body && body->occluded(centre, l, occlusion) ? Visibility::kOccluded : Visibility::kVisible;
+  }
+  return out;
+}
+
+Labels2d mirror_labels(const Labels2d& labels, int width_px) {
+  Labels2d out;
+  for (int l = 0; l < kNumLabels; ++l) {
+    Label2d m = labels[l];
+    m.uv_px.x() = (width_px - 1) - m.uv_px.x();
+    out[kLabelFlip[l]] = m;
+  }
+  return out;
+}
+
+Rigid3 world_from_mocap_axes(const std::string& spec_in, const std::string& where) {
+  std::string spec = spec_in;
+  if (spec == "z_up") spec = "xyz";
+  if (spec == "y_up") spec = "x-zy";
+  Mat3 r = Mat3::Zero();
+  int row = 0;
+  double sign = 1;
+  for (char c : spec) {
+    if (c == '-' || c == '+') {
+      sign = c == '-' ? -1 : 1;
+      continue;
+    }
+    const int axis = std::tolower(static_cast<unsigned char>(c)) - 'x';
+    if (axis < 0 || axis > 2 || row > 2)
+      throw_input_error(where, "mocap axes '{}': expected three signed axes like 'xyz', 'x-zy', 'zxy', or z_up / y_up",
+                        spec_in);
+    r(row, axis) = sign;
+    sign = 1;
+    ++row;
+  }
+  if (row != 3 || std::abs(r.determinant() - 1) > 1e-9)
+    throw_input_error(where, "mocap axes '{}' do not form a rotation (need each of x, y, z once, determinant +1)",
+                      spec_in);
+  return Rigid3(r, Vec3::Zero());
+}
+
+std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const ResolvedMapping& mapping,
+                                                 const std::vector<double>& video_times_s, const SyncOptions& options,
+                                                 const std::string& where) {
+  std::vector<std::optional<Labels3d>> out(video_times_s.size());
+  const double eps = 1e-9;
+  int first_bad = -1, last_bad = -1, bad = 0;
+  for (size_t i = 0; i < video_times_s.size(); ++i) {
+    const double t = video_times_s[i] + options.mocap_offset_s;
+    if (t < clip.start_s() - eps || t > clip.end_s() + eps) {
+      if (first_bad < 0) first_bad = static_cast<int>(i);
+      last_bad = static_cast<int>(i);
+      ++bad;
+      continue;
+    }
+    const auto pose = clip.sample(std::clamp(t, clip.start_s(), clip.end_s()));
+    Labels3d p = label_points(mapping, pose);
+    for (auto& x : p) x = options.world_from_mocap * x;
+    out[i] = p;
+  }
+  if (bad > 0 && !options.allow_partial)
+    throw_input_error(where,
+                      "mocap {} covers mocap time [{:.4f}, {:.4f}] s but {} of {} video frames fall outside it "
+                      "(frames {}..{}, at mocap time {:.4f}..{:.4f} s with offset {:.4f} s): the mocap is shorter than "
+                      "the video; fix the offset or allow partial mocap (those frames then get visibility 0)",
+                      clip.source(), clip.start_s(), clip.end_s(), bad, video_times_s.size(), first_bad, last_bad,
+                      video_times_s[first_bad] + options.mocap_offset_s, video_times_s[last_bad] + options.mocap_offset_s,
+                      options.mocap_offset_s);
+  return out;
+}
+
+}  // namespace egocap::annotate

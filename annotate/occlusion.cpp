@@ -1,0 +1,155 @@
+#include "annotate/occlusion.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace egocap::annotate {
+namespace {
+
+using L = Label;
+int li(L l) { return static_cast<int>(l); }
+int ji(Joint j) { return static_cast<int>(j); }
+
+// world_from_torso axes (body frame convention: x forward, y left, z up) from labels.
+Mat3 torso_frame(const std::array<Vec3, kNumLabels>& p) {
+  const Vec3 mid_hip = 0.5 * (p[li(L::kRightHip)] + p[li(L::kLeftHip)]);
+  Vec3 z = p[li(L::kNeck)] - mid_hip;
+  if (z.norm() < 1e-9) z = Vec3::UnitZ();
+  z.normalize();
+  Vec3 y = p[li(L::kLeftShoulder)] - p[li(L::kRightShoulder)];
+  y -= y.dot(z) * z;
+  if (y.norm() < 1e-9) y = z.unitOrthogonal();
+  y.normalize();
+  Mat3 r;
+  r.col(0) = y.cross(z);
+  r.col(1) = y;
+  r.col(2) = z;
+  return r;
+}
+
+// The point each joint's segment runs to (its child for the purpose of stretching), as a
+// label index, or -1 for torso joints that move rigidly with the torso.
+int segment_end_label(int joint) {
+  switch (static_cast<Joint>(joint)) {
+    case Joint::kHead: return li(L::kNeck);
+    case Joint::kRightShoulder: return li(L::kRightElbow);
+    case Joint::kRightElbow: return li(L::kRightWrist);
+    case Joint::kRightWrist: return li(L::kRightHand);
+    case Joint::kLeftShoulder: return li(L::kLeftElbow);
+    case Joint::kLeftElbow: return li(L::kLeftWrist);
+    case Joint::kLeftWrist: return li(L::kLeftHand);
+    case Joint::kRightHip: return li(L::kRightKnee);
+    case Joint::kRightKnee: return li(L::kRightAnkle);
+    case Joint::kRightAnkle: return li(L::kRightFoot);
+    case Joint::kLeftHip: return li(L::kLeftKnee);
+    case Joint::kLeftKnee: return li(L::kLeftAnkle);
+    case Joint::kLeftAnkle: return li(L::kLeftFoot);
+    default: return -1;
+  }
+}
+
+// The label sitting on a joint, -1 for spine_upper, spine_lower, pelvis.
+int joint_label(int joint) {
+  for (int l = 0; l < kNumLabels; ++l)
+    if (kLabelJoint[l] == joint && l != li(L::kRightHand) && l != li(L::kLeftHand) && l != li(L::kRightFoot) &&
+        l != li(L::kLeftFoot))
+      return l;
+  return -1;
+}
+
+}  // namespace
+
+OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels)
+    : labels_(labels) {
+  const tracker::PosedBody rest = model.forward(Rigid3::identity(), tracker::Pose{});
+  std::array<Vec3, kNumLabels> rest_labels = rest.labels_in_world;
+  std::array<Vec3, kNumJoints> rest_joint;
+  for (int j = 0; j < kNumJoints; ++j) rest_joint[j] = rest.world_from_joint[j].translation;
+
+  const Mat3 r_torso = torso_frame(labels) * torso_frame(rest_labels).transpose();  // world_from_rest
+  const Vec3 mid = 0.5 * (labels[li(L::kRightHip)] + labels[li(L::kLeftHip)]);
+  const Vec3 mid_rest = 0.5 * (rest_labels[li(L::kRightHip)] + rest_labels[li(L::kLeftHip)]);
+  const double rest_torso = (rest_labels[li(L::kNeck)] - mid_rest).norm();
+  const double scale = rest_torso > 1e-9 ? (labels[li(L::kNeck)] - mid).norm() / rest_torso : 1.0;
+
+  // Joint positions in the world.
+  std::array<Vec3, kNumJoints> joint_pos;
+  for (int j = 0; j < kNumJoints; ++j) {
+    const int l = joint_label(j);
+    joint_pos[j] = l >= 0 ? labels[l]
+                          : Vec3(labels[li(L::kNeck)] + scale * r_torso * (rest_joint[j] - rest_joint[ji(Joint::kNeck)]));
+  }
+  // Segment rotations (world_from_rest) and along-bone stretch per joint.
+  std::array<Mat3, kNumJoints> seg_rot;
+  std::array<Vec3, kNumJoints> rest_dir;
+  std::array<double, kNumJoints> stretch;
+  for (int j = 0; j < kNumJoints; ++j) {
+    seg_rot[j] = r_torso;
+    rest_dir[j] = Vec3::Zero();
+    stretch[j] = scale;
+    const int end = segment_end_label(j);
+    if (end < 0) continue;
+    const Vec3 d_rest = rest_labels[end] - rest_joint[j];
+    const Vec3 d_now = labels[end] - joint_pos[j];
+    if (d_rest.norm() < 1e-9 || d_now.norm() < 1e-9) continue;
+    const Eigen::Quaterniond swing = Eigen::Quaterniond::FromTwoVectors(r_torso * d_rest, d_now);
+    seg_rot[j] = swing.toRotationMatrix() * r_torso;
+    rest_dir[j] = d_rest.normalized();
+    stretch[j] = d_now.norm() / d_rest.norm();
+  }
+  // Rest joint frames are parallel to the head (= world at identity), so a Gaussian's
+  // centre in its joint frame is also its rest offset in world axes.
+  for (const auto& g : model.gaussians()) {
+    const int j = ji(g.joint);
+    Vec3 mu = g.centre_in_joint_m;
+    if (rest_dir[j].squaredNorm() > 0) {
+      const double along = mu.dot(rest_dir[j]);
+      mu = along * stretch[j] * rest_dir[j] + scale * (mu - along * rest_dir[j]);
+    } else {
+      mu *= scale;
+    }
+    OcclusionGaussian og;
+    og.centre_in_world = joint_pos[j] + seg_rot[j] * mu;
+    og.sigma_m = g.sigma_m * scale;
+    // Keep each Gaussian's central optical depth (density · σ) as in the model.
+    og.density_per_m = g.density_per_m / scale;
+    og.joint = j;
+    gaussians_.push_back(og);
+  }
+}
+
+OcclusionBody::OcclusionBody(std::vector<OcclusionGaussian> gaussians, const std::array<Vec3, kNumLabels>& labels)
+    : gaussians_(std::move(gaussians)), labels_(labels) {
+}
+
+double OcclusionBody::optical_depth(const Vec3& origin, const Vec3& target, double cull_sigmas, int skip_a,
+                                    int skip_b) const {
+  Vec3 n = target - origin;
+  const double len = n.norm();
+  if (len <= 0) return 0;
+  n /= len;
+  double depth = 0;
+  constexpr double kSqrtHalfPi = 1.2533141373155003;
+  constexpr double kInvSqrt2 = 0.7071067811865476;
+  for (const auto& g : gaussians_) {
+    if (g.joint == skip_a || g.joint == skip_b) continue;
+    const Vec3 d = g.centre_in_world - origin;
+    const double mu_bar = d.dot(n);
+    const double perp2 = d.squaredNorm() - mu_bar * mu_bar;
+    const double s2 = g.sigma_m * g.sigma_m;
+    const double cull = cull_sigmas * g.sigma_m;
+    if (perp2 > cull * cull) continue;
+    if (mu_bar < -cull || mu_bar > len + cull) continue;
+    const double peak = g.density_per_m * std::exp(-perp2 / (2 * s2));
+    const double k = kInvSqrt2 / g.sigma_m;
+    depth += peak * g.sigma_m * kSqrtHalfPi * (std::erf((len - mu_bar) * k) + std::erf(mu_bar * k));
+  }
+  return depth;
+}
+
+double OcclusionBody::label_transmittance(const Vec3& camera_centre, int label, const OcclusionOptions& options) const {
+  const int j = kLabelJoint[label];
+  return std::exp(-optical_depth(camera_centre, labels_[label], options.cull_sigmas, j, kJointParent[j]));
+}
+
+}  // namespace egocap::annotate

@@ -1,0 +1,83 @@
+#pragma once
+// Occlusion of a label by the body, for COCO visibility 1 ("labelled but
+// occluded").
+//
+// The body is the tracker's Gaussian body model (tracker/body_model.h, 91
+// isotropic Gaussians attached to the 17 joints) FITTED TO THE MOCAP SKELETON:
+//   - joint positions: the 18 mocap label points give head, neck, shoulders,
+//     elbows, wrists, hips, knees, ankles directly; spine_upper, spine_lower and
+//     pelvis are placed rigidly with the torso (their rest positions relative to
+//     the neck, scaled to the mocap's neck-to-hip length);
+//   - joint frames: torso frame from the labels (z = mid-hip -> neck, y =
+//     right -> left shoulder orthogonalised, x = y × z, the body frame's axes);
+//     each limb segment (upper arm, forearm, hand, thigh, shin, foot, head) is
+//     the torso frame swung by the minimal rotation that turns the segment's
+//     rest direction into its mocap direction (limb Gaussians are nearly
+//     axisymmetric about the bone, so the unobserved twist hardly matters);
+//   - along-bone coordinates of each Gaussian stretch with the mocap bone
+//     length; σ and girth scale with the subject's size (mocap neck-to-hip
+//     length over the model's).
+// Test: the ray from the camera centre to the label point. The label is a joint
+// centre, inside its own limb, so integrating through every Gaussian would call
+// every label occluded by its own flesh. The Gaussians of the label's own
+// segments — those attached to its joint (kLabelJoint) and to that joint's
+// parent: the two segments meeting at the joint; for hands and feet the hand /
+// foot and the forearm / shin — are left out, so "occluded" means "hidden by
+// another body part", which is what an annotator marks (and the rule the
+// software studio's truth uses, synth/views.h, so the two agree by definition
+// and only the fitted body can differ). Occluded iff the transmittance
+// exp(−depth) < `min_transmittance` (default 0.5: the half-opaque iso-surface,
+// the model's silhouette edge).
+// Transmittance has a closed form per Gaussian (FIELD-NOTES, "The paper's
+// tracker"): along o + s·n, G is a 1-D Gaussian with mean μ̄ = (μ − o)·n,
+// σ, peak c·exp(−(|μ − o|² − μ̄²)/2σ²); its integral over [0, L] is
+// peak·σ·√(π/2)·[erf((L − μ̄)/(σ√2)) + erf(μ̄/(σ√2))]. Gaussians further than
+// 4σ from the segment are skipped (their contribution is < 4e-4 of a central
+// pass).
+
+#include <array>
+#include <vector>
+
+#include "core/geometry.h"
+#include "core/skeleton.h"
+#include "tracker/body_model.h"
+
+namespace egocap::annotate {
+
+struct OcclusionOptions {
+  double min_transmittance = 0.5;  ///< visible iff T(camera -> label surface) > this
+  double cull_sigmas = 4.0;        ///< Gaussians further than this many σ from the ray are skipped
+};
+
+struct OcclusionGaussian {
+  Vec3 centre_in_world;
+  double sigma_m;
+  double density_per_m;
+  int joint;  ///< core Joint it is attached to
+};
+
+/// The posed occlusion body of one frame.
+class OcclusionBody {
+ public:
+  /// Fits `model`'s Gaussians to the 18 mocap label points (world frame, metres).
+  OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world);
+  /// A body from given Gaussians (e.g. the tracker's own PosedBody).
+  OcclusionBody(std::vector<OcclusionGaussian> gaussians, const std::array<Vec3, kNumLabels>& labels_in_world);
+
+  const std::vector<OcclusionGaussian>& gaussians() const { return gaussians_; }
+  /// Optical depth from `origin` along the segment to `target` (world, metres),
+  /// skipping the Gaussians attached to joints `skip_a` and `skip_b` (-1: none).
+  double optical_depth(const Vec3& origin, const Vec3& target, double cull_sigmas = 4.0, int skip_a = -1,
+                       int skip_b = -1) const;
+  /// Transmittance from `camera_centre` to label `label`, its own segments left out (see top).
+  double label_transmittance(const Vec3& camera_centre, int label, const OcclusionOptions& options = {}) const;
+  bool occluded(const Vec3& camera_centre, int label, const OcclusionOptions& options = {}) const {
+    return label_transmittance(camera_centre, label, options) < options.min_transmittance;
+  }
+
+ private:
+  std::vector<OcclusionGaussian> gaussians_;
+  std::array<Vec3, kNumLabels> labels_;
+};
+
+}  // namespace egocap::annotate

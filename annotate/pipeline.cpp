@@ -1,0 +1,208 @@
+#include "annotate/pipeline.h"
+
+#include <map>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "annotate/labels.h"
+#include "annotate/mapping.h"
+#include "annotate/mocap.h"
+#include "core/camera_io.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "tracker/body_model.h"
+
+namespace egocap::annotate {
+
+nlohmann::json AnnotateOptions::to_json() const {
+  return {{"mapping", mapping},
+          {"units", units},
+          {"axes", axes},
+          {"mocap_offset_s", mocap_offset_s},
+          {"allow_partial_mocap", allow_partial_mocap},
+          {"occlusion", occlusion},
+          {"min_transmittance", occlusion_options.min_transmittance},
+          {"mirror", mirror},
+          {"mirror_from", mirror_from},
+          {"mirror_to", mirror_to}};
+}
+
+std::string AnnotateSummary::brief() const {
+  return fmt::format(
+      "annotate: {} sequences ({} skipped), {} frames, {} label rows written; originals: {} visible, {} occluded, {} "
+      "not labelled; {} frames without rig pose",
+      sequences, sequences_skipped, frames, labels_written, visible, occluded, not_labelled, frames_without_rig_pose);
+}
+
+namespace {
+
+struct SeqWork {
+  storage::SessionId session;
+  std::string session_name;
+  storage::Stored<storage::SequenceId, storage::SequenceRow> seq;
+  std::filesystem::path mocap_file;
+  std::string mocap_format;
+};
+
+}  // namespace
+
+AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& options) {
+  AnnotateSummary summary;
+  const MocapMapping mapping = load_mapping(options.mapping);
+  const Rigid3 world_from_mocap = world_from_mocap_axes(options.axes, "--axes");
+  const tracker::BodyModel body_model;  // sizes of the occlusion body (scaled to the mocap)
+
+  // Collect work.
+  std::vector<SeqWork> work;
+  int64_t total_frames = 0;
+  for (const auto& s : store.sessions()) {
+    if (options.session && s.row.name != *options.session) continue;
+    const auto& manifest = s.row.manifest;
+    for (const auto& q : store.sequences(s.id)) {
+      if (options.sequence && q.row.name != *options.sequence) continue;
+      if (q.row.kind != storage::SequenceKind::kCapture) continue;
+      const nlohmann::json* mj = nullptr;
+      if (manifest.contains("sequences"))
+        for (const auto& js : manifest.at("sequences"))
+          if (js.value("name", "") == q.row.name && js.contains("mocap")) mj = &js.at("mocap");
+      if (!mj) {
+        spdlog::info("annotate: {}/{} has no mocap, skipped", s.row.name, q.row.name);
+        ++summary.sequences_skipped;
+        continue;
+      }
+      SeqWork w;
+      w.session = s.id;
+      w.session_name = s.row.name;
+      w.seq = q;
+      w.mocap_file = std::filesystem::path(s.row.root_path) / mj->at("file").get<std::string>();
+      w.mocap_format = mj->value("format", "auto");
+      work.push_back(w);
+      total_frames += q.row.num_frames;
+    }
+  }
+  Progress progress("annotate", total_frames, "frames", options.quiet);
+
+  for (const auto& w : work) {
+    const std::string where = fmt::format("{}: sequence '{}'", store.path().string(), w.seq.row.name);
+    // The options are part of the job's name: re-running with other options (a corrected
+    // offset) is a new job that overwrites the labels; the same options resume.
+    const std::string job_name = fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.seq.row.name,
+                                             std::hash<std::string>{}(options.to_json().dump()));
+    const storage::JobResume job = store.begin_or_resume_job(job_name, options.to_json());
+    if (job.status == storage::JobStatus::kDone) {
+      ++summary.sequences_skipped;
+      progress.advance(w.seq.row.num_frames);
+      continue;
+    }
+    try {
+      // Cameras.
+      std::vector<std::pair<storage::CameraId, RigCamera>> cams;
+      for (const auto& c : store.cameras(w.session)) {
+        if (c.row.kind != storage::CameraKind::kFisheye) continue;
+        if (!c.row.rig_from_camera)
+          throw_input_error(where, "fisheye camera '{}' has no rig_from_camera (run hand-eye calibration / ingest the rig)",
+                            c.row.name);
+        cams.push_back({c.id, RigCamera{c.row.name, camera_model_from_json(c.row.model, where + ": camera " + c.row.name),
+                                        *c.row.rig_from_camera}});
+      }
+      if (cams.empty()) throw_input_error(where, "the session has no fisheye cameras");
+      int from = -1, to = -1;
+      if (options.mirror) {
+        for (size_t i = 0; i < cams.size(); ++i) {
+          const std::string& n = cams[i].second.name;
+          if (options.mirror_from.empty() ? n.find("right") != std::string::npos : n == options.mirror_from)
+            from = static_cast<int>(i);
+          if (options.mirror_to.empty() ? n.find("left") != std::string::npos : n == options.mirror_to)
+            to = static_cast<int>(i);
+        }
+        if ((from < 0 || to < 0) && (!options.mirror_from.empty() || !options.mirror_to.empty()))
+          throw_input_error(where, "mirroring: camera '{}' or '{}' not found", options.mirror_from, options.mirror_to);
+      }
+      // Mocap.
+      MocapReadOptions mo;
+      mo.format = w.mocap_format;
+      mo.units = options.units;
+      const MocapClip clip = load_mocap(w.mocap_file, mo);
+      const ResolvedMapping resolved = resolve_mapping(mapping, clip);
+      const auto frames = store.frames(w.seq.id);
+      std::vector<double> times;
+      for (const auto& f : frames) times.push_back(f.row.timestamp_s);
+      SyncOptions so;
+      so.mocap_offset_s = options.mocap_offset_s;
+      so.allow_partial = options.allow_partial_mocap;
+      so.world_from_mocap = world_from_mocap;
+      const auto labels3d = sync_labels(clip, resolved, times, so, where);
+      // Rig poses by frame id.
+      std::map<int64_t, storage::RigPoseRow> poses;
+      for (auto& p : store.rig_poses(w.seq.id)) poses.emplace(p.frame.value, p);
+      const std::string source = "mocap:" + w.mocap_file.filename().string();
+
+      size_t start = 0;
+      while (start < frames.size() && frames[start].row.index < job.cursor) ++start;
+      progress.advance(static_cast<int64_t>(start));
+      std::vector<storage::Label2dRow> rows;
+      std::vector<storage::MocapJointRow> joints;
+      for (size_t b = start; b < frames.size(); b += options.batch_frames) {
+        const size_t e = std::min(frames.size(), b + options.batch_frames);
+        rows.clear();
+        joints.clear();
+        for (size_t i = b; i < e; ++i) {
+          const storage::FrameId fid = frames[i].id;
+          const auto pit = poses.find(fid.value);
+          const storage::RigPoseRow* pose =
+              pit != poses.end() && pit->second.world_from_rig && pit->second.status != storage::RigPoseStatus::kMissing
+                  ? &pit->second
+                  : nullptr;
+          uint32_t flags = 0;
+          if (pose && pose->status == storage::RigPoseStatus::kSingleView) flags |= storage::label_flags::kWeakRigPose;
+          if (pose && pose->status == storage::RigPoseStatus::kInterpolated)
+            flags |= storage::label_flags::kInterpolatedRigPose;
+          if (!pose) ++summary.frames_without_rig_pose;
+          std::optional<OcclusionBody> body;
+          if (labels3d[i]) {
+            for (int l = 0; l < kNumLabels; ++l)
+              joints.push_back({fid, static_cast<Label>(l), (*labels3d[i])[l], source});
+            if (options.occlusion && pose) body.emplace(body_model, *labels3d[i]);
+          }
+          std::vector<Labels2d> per_cam(cams.size());
+          for (size_t c = 0; c < cams.size(); ++c) {
+            per_cam[c] = pose && labels3d[i] ? project_labels(*labels3d[i], *pose->world_from_rig, cams[c].second,
+                                                              body ? &*body : nullptr, options.occlusion_options)
+                                             : unlabelled();
+            for (int l = 0; l < kNumLabels; ++l) {
+              const Label2d& x = per_cam[c][l];
+              rows.push_back({fid, cams[c].first, std::nullopt, static_cast<Label>(l), x.uv_px, x.visibility, flags});
+              if (x.visibility == Visibility::kVisible) ++summary.visible;
+              else if (x.visibility == Visibility::kOccluded) ++summary.occluded;
+              else ++summary.not_labelled;
+            }
+          }
+          if (from >= 0 && to >= 0 && from != to) {
+            const Labels2d m = mirror_labels(per_cam[from], image_width(cams[from].second.model));
+            for (int l = 0; l < kNumLabels; ++l)
+              rows.push_back({fid, cams[to].first, cams[from].first, static_cast<Label>(l), m[l].uv_px,
+                              m[l].visibility, flags | storage::label_flags::kMirrored});
+          }
+        }
+        storage::Transaction tx = store.transaction();
+        store.upsert_mocap_joints(joints);
+        store.upsert_labels_2d(rows);
+        store.advance_job_cursor(job.id, frames[e - 1].row.index + 1);
+        tx.commit();
+        summary.labels_written += static_cast<int64_t>(rows.size());
+        summary.frames += static_cast<int64_t>(e - b);
+        progress.advance(static_cast<int64_t>(e - b));
+      }
+      store.finish_job(job.id, storage::JobStatus::kDone);
+      ++summary.sequences;
+    } catch (const Error& e) {
+      store.finish_job(job.id, storage::JobStatus::kFailed, e.what());
+      throw;
+    }
+  }
+  progress.finish();
+  return summary;
+}
+
+}  // namespace egocap::annotate

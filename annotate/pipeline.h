@@ -1,0 +1,64 @@
+#pragma once
+// `egocap annotate`: for every capture sequence with mocap in the store, read
+// the mocap, map it onto the 18 labels, sync it to the frames, project it into
+// every fisheye camera with the rig trajectory, decide visibility, mirror the
+// right camera onto the left, and write MocapJointRow + Label2dRow rows.
+//
+// Inputs (all from the store, written by `egocap ingest` / `egocap track-rig`):
+//   SessionRow root_path + manifest (the sequence's "mocap": {file, format});
+//   fisheye CameraRows with model JSON and rig_from_camera (hand-eye); a
+//   fisheye camera without rig_from_camera is an InputError naming it;
+//   FrameRows (timestamp_s) and RigPoseRows. A frame without a rig pose or with
+//   status missing gets visibility 0 for every label; single_view carries
+//   label_flags::kWeakRigPose, interpolated kInterpolatedRigPose.
+// Resumable: one job per sequence and options ("annotate:<session>/<sequence>@<hash
+// of the options>", params = the options); every batch of frames commits together with the job cursor, so
+// a killed run resumes at the first uncommitted batch and a finished sequence
+// is skipped. Progress: one Progress over all frames.
+// Mirroring: the labels of camera `mirror_from` are stored again as derived rows
+// for camera `mirror_to` (mirrored_from = mirror_from, kMirrored flag), through
+// mirror_labels() with the source image's width. Defaults: the fisheye camera
+// whose name contains "right" onto the one containing "left".
+
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "annotate/occlusion.h"
+#include "storage/store.h"
+
+namespace egocap::annotate {
+
+struct AnnotateOptions {
+  std::string mapping = "captury";  ///< built-in name or mapping .json path
+  std::string units = "auto";       ///< mocap units (annotate/bvh.h)
+  std::string axes = "y_up";        ///< world_from_mocap axes spec (annotate/labels.h)
+  double mocap_offset_s = 0;        ///< t_mocap = t_video + offset
+  bool allow_partial_mocap = false; ///< frames outside the mocap get visibility 0 instead of an error
+  bool occlusion = true;            ///< the body occlusion test (else visible = in image)
+  OcclusionOptions occlusion_options;
+  bool mirror = true;
+  std::string mirror_from;          ///< empty = auto ("right" in the name)
+  std::string mirror_to;            ///< empty = auto ("left" in the name)
+  std::optional<std::string> session;   ///< only this session
+  std::optional<std::string> sequence;  ///< only this sequence
+  int batch_frames = 200;           ///< frames per transaction
+  bool quiet = false;
+
+  nlohmann::json to_json() const;
+};
+
+struct AnnotateSummary {
+  int sequences = 0;        ///< sequences annotated in this run
+  int sequences_skipped = 0;  ///< already done (job finished) or without mocap
+  int64_t frames = 0;
+  int64_t labels_written = 0;   ///< Label2dRows incl. mirrored
+  int64_t visible = 0, occluded = 0, not_labelled = 0;  ///< original labels by visibility
+  int64_t frames_without_rig_pose = 0;
+  std::string brief() const;
+};
+
+AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& options);
+
+}  // namespace egocap::annotate
