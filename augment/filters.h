@@ -1,8 +1,8 @@
 #pragma once
 // Guided filter with a single-channel guide (He, Sun, Tang 2013, Alg. 1),
 // written on cv::boxFilter so that it reuses caller-owned scratch buffers and
-// costs six box filters (ximgproc's colour-guided version costs ~30× more on
-// these images, see bench/augment.cpp).
+// costs six box filters (ximgproc's colour-guided version cost ~10× more per
+// matte on 640×512 frames).
 //   mean_I = f(I), mean_p = f(p), cov = f(I·p) − mean_I·mean_p,
 //   var = f(I²) − mean_I², a = cov / (var + eps), b = mean_p − a·mean_I,
 //   q = f(a)·I + f(b),   f = normalised box filter of radius r.

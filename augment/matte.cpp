@@ -98,7 +98,8 @@ void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptio
   cv::GaussianBlur(m.low1, m.low1, cv::Size(), 10.0 / f);  // narrow: ~10 px sigma
   cv::Vec3f mean_screen(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]);
   if (sum[3] > 0) mean_screen = cv::Vec3f(sum[0] / sum[3], sum[1] / sum[3], sum[2] / sum[3]);
-  cv::Mat plate_low(low, CV_32FC3);
+  cv::Mat& plate_low = m.plate_low;
+  plate_low.create(low, CV_32FC3);
   for (int y = 0; y < low.height; ++y) {
     const cv::Vec4f* n = m.low1.ptr<cv::Vec4f>(y);
     const cv::Vec4f* w = m.low2.ptr<cv::Vec4f>(y);
@@ -174,7 +175,9 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     cv::morphologyEx(m.hard, m.hard, cv::MORPH_OPEN, se);
   }
   if (o.min_component_area_px > 0) {
-    cv::Mat labels, stats, centroids;
+    cv::Mat& labels = m.cc_labels;
+    cv::Mat& stats = m.cc_stats;
+    cv::Mat& centroids = m.cc_centroids;
     for (int pass = 0; pass < 2; ++pass) {
       // pass 0: foreground islands; pass 1: holes (background inside the circle)
       if (pass == 0) {

@@ -85,7 +85,7 @@ struct Matte {
   ImageCircle circle;
   cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
   // scratch
-  cv::Mat diff, hard, band, work1, work2, low1, low2, guide;
+  cv::Mat diff, hard, band, work1, work2, low1, low2, guide, plate_low, cc_labels, cc_stats, cc_centroids;
   GuidedScratch scratch;
 };
 

@@ -71,8 +71,8 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   // guided filter's reach (2r): outside it there is no foreground.
   cv::Rect roi;
   {
-    cv::Mat fg_mask = f.luma > 0;
-    const cv::Rect box = cv::boundingRect(fg_mask);
+    cv::compare(f.luma, 0, f.mask, cv::CMP_GT);
+    const cv::Rect box = cv::boundingRect(f.mask);
     const int pad = 2 * o.shading_radius_px + 2;
     roi = box.area() > 0 ? cv::Rect(box.x - pad, box.y - pad, box.width + 2 * pad, box.height + 2 * pad) &
                                cv::Rect(0, 0, W, H)
