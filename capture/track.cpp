@@ -23,7 +23,8 @@ std::string to_string(FrameImageStatus s) {
 FrameReader::FrameReader(ViewSource source) : source_(std::move(source)) {}
 
 std::string FrameReader::path_of(int frame) const {
-  return source_.images ? source_.frame_path(frame).string() : std::string();
+  if (source_.images) return source_.frame_path(frame).string();
+  return source_.video->string() + "#" + std::to_string(frame);
 }
 
 FrameImageStatus FrameReader::probe(int frame) {

@@ -35,7 +35,7 @@ class FrameReader {
   cv::Mat read(int frame, FrameImageStatus* status, std::string* message = nullptr);
   /// Existence only (no decoding) — what ingest records. Videos: frame < frame count.
   FrameImageStatus probe(int frame);
-  /// Image path of a frame (empty for videos).
+  /// Image path of a frame; for a video "<video file>#<frame>".
   std::string path_of(int frame) const;
 
  private:
