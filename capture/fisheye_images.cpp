@@ -1,0 +1,144 @@
+#include "capture/fisheye_images.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "core/error.h"
+
+namespace egocap {
+namespace fs = std::filesystem;
+
+namespace {
+
+bool is_image_file(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff";
+}
+
+cv::Mat to_gray(const cv::Mat& img) {
+  if (img.channels() == 1) return img;
+  cv::Mat g;
+  cv::cvtColor(img, g, img.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return g;
+}
+
+}  // namespace
+
+std::vector<CalibrationFrame> read_calibration_frames(const fs::path& source, int video_stride) {
+  if (video_stride < 1) throw_input_error(source.string(), "video stride: expected >= 1, got {}", video_stride);
+  std::vector<CalibrationFrame> frames;
+  if (!fs::exists(source)) throw_input_error(source.string(), "no such file or folder (expected images or a video)");
+  if (fs::is_directory(source)) {
+    std::vector<fs::path> files;
+    for (const auto& entry : fs::directory_iterator(source))
+      if (entry.is_regular_file() && is_image_file(entry.path())) files.push_back(entry.path());
+    std::sort(files.begin(), files.end());
+    for (const auto& f : files) {
+      cv::Mat img = cv::imread(f.string(), cv::IMREAD_GRAYSCALE);
+      if (img.empty()) throw_input_error(f.string(), "cannot decode image");
+      frames.push_back({f.filename().string(), img});
+    }
+    if (frames.empty())
+      throw_input_error(source.string(), "folder holds no images (.png .jpg .jpeg .bmp .tif .tiff)");
+  } else {
+    cv::VideoCapture cap(source.string());
+    if (!cap.isOpened()) throw_input_error(source.string(), "cannot open as a video (and it is not a folder)");
+    cv::Mat img;
+    for (int i = 0; cap.read(img); ++i) {
+      if (i % video_stride) continue;
+      frames.push_back({fmt::format("{}#{}", source.filename().string(), i), to_gray(img).clone()});
+    }
+    if (frames.empty()) throw_input_error(source.string(), "video has no frames");
+  }
+  for (const auto& f : frames)
+    if (f.gray.size() != frames.front().gray.size())
+      throw_input_error(f.name, "image is {}x{} but {} is {}x{}: one camera's images must share a size",
+                        f.gray.cols, f.gray.rows, frames.front().name, frames.front().gray.cols,
+                        frames.front().gray.rows);
+  return frames;
+}
+
+BoardObservation detect_calibration_board(const CalibrationFrame& frame, const Board& board,
+                                          const FisheyeDetectionOptions& options) {
+  BoardObservation obs;
+  obs.image_name = frame.name;
+  if (board.type() != BoardType::checkerboard)
+    throw_input_error("board", "fisheye calibration detects checkerboards only so far (got an AprilTag grid)");
+  const cv::Size pattern(board.spec().inner_cols, board.spec().inner_rows);
+  std::vector<cv::Point2f> corners;
+  bool found = cv::findChessboardCorners(frame.gray, pattern, corners,
+                                         cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
+  if (found) {
+    // Refinement window: under 40 % of the closest corner spacing (small squares at a fisheye rim).
+    double spacing = 1e9;
+    for (int r = 0; r < pattern.height; ++r)
+      for (int c = 0; c < pattern.width; ++c) {
+        const auto& p = corners[r * pattern.width + c];
+        if (c + 1 < pattern.width) spacing = std::min(spacing, cv::norm(p - corners[r * pattern.width + c + 1]));
+        if (r + 1 < pattern.height) spacing = std::min(spacing, cv::norm(p - corners[(r + 1) * pattern.width + c]));
+      }
+    const int win = std::clamp(static_cast<int>(0.4 * spacing), 2, 11);
+    cv::cornerSubPix(frame.gray, corners, cv::Size(win, win), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
+  } else if (options.try_sb) {
+    found = cv::findChessboardCornersSB(frame.gray, pattern, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+  }
+  if (!found) return obs;
+  const auto& pts = board.corner_points();
+  for (size_t k = 0; k < corners.size(); ++k) {
+    obs.corners_px.emplace_back(corners[k].x, corners[k].y);
+    obs.points_in_board.push_back(pts[k]);
+  }
+  return obs;
+}
+
+FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
+                                               const OCamCalibrationOptions& options,
+                                               const FisheyeDetectionOptions& detection) {
+  options.validate();
+  if (frames.empty()) throw_input_error("fisheye calibration", "no images given");
+  if (board.type() != BoardType::checkerboard)
+    throw_input_error("board", "fisheye calibration detects checkerboards only so far (got an AprilTag grid)");
+  FisheyeCalibrationRun run;
+  run.num_frames = static_cast<int>(frames.size());
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<BoardObservation> obs(frames.size());
+  std::atomic<size_t> next{0};
+  auto worker = [&] {
+    for (size_t i = next++; i < frames.size(); i = next++) obs[i] = detect_calibration_board(frames[i], board, detection);
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < detection.num_threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  run.detection_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const auto& o : obs) run.num_detected += o.corners_px.empty() ? 0 : 1;
+  if (run.num_detected == 0)
+    throw_input_error("fisheye calibration",
+                      "the board ({}x{} inner corners checkerboard) was not found in any of the {} images: check "
+                      "that --board matches the printed target (inner corner counts, not squares) and that the "
+                      "whole board is visible in some images",
+                      board.spec().inner_cols, board.spec().inner_rows, frames.size());
+  try {
+    run.result = calibrate_ocam(obs, frames.front().gray.cols, frames.front().gray.rows, options);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{} (board found in {} of {} images)", e.what(), run.num_detected, frames.size()));
+  }
+  for (size_t i = 0; i < obs.size(); ++i) {
+    if (!obs[i].corners_px.empty()) continue;
+    auto& ir = run.result.report.images[i];
+    ir.rejection = "board not found";
+    ir.detail = "the detector found no complete board";
+  }
+  return run;
+}
+
+}  // namespace egocap

@@ -1,0 +1,59 @@
+#pragma once
+// Fisheye calibration from images: read a folder of images or a video, detect
+// the board in each frame, calibrate (capture/ocam_calibration.h).
+//
+// Detection (checkerboards): OpenCV's classic cv::findChessboardCorners
+// (adaptive threshold, normalised image) refined by cv::cornerSubPix with a
+// window sized to the local corner spacing (fisheye rims shrink squares), then
+// cv::findChessboardCornersSB as the fallback. Corner k of OpenCV's row-major
+// order is board corner id k (capture/board.h: id = r·inner_cols + c); a
+// half-turn ambiguity of the order is a rigid motion of the board and does not
+// change the intrinsics. AprilTag grids need the capture detector.
+// Pixels are OpenCV's (centre of the top-left pixel at (0, 0)).
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "capture/board.h"
+#include "capture/ocam_calibration.h"
+
+namespace egocap {
+
+/// One frame to calibrate from.
+struct CalibrationFrame {
+  std::string name;  ///< file name, or "<video>#<frame index>"
+  cv::Mat gray;      ///< CV_8UC1
+};
+
+/// Reads a folder (every .png .jpg .jpeg .bmp .tif .tiff, sorted by name) or a
+/// video file (every `video_stride`-th frame). InputError when the path does not
+/// exist, holds no images, or the images differ in size.
+std::vector<CalibrationFrame> read_calibration_frames(const std::filesystem::path& source, int video_stride = 1);
+
+struct FisheyeDetectionOptions {
+  int num_threads = 2;    ///< frames detected in parallel
+  bool try_sb = true;     ///< fall back to findChessboardCornersSB when the classic detector fails
+};
+
+/// Detects the board in one frame; empty corners when not found.
+BoardObservation detect_calibration_board(const CalibrationFrame& frame, const Board& board,
+                                          const FisheyeDetectionOptions& options = {});
+
+struct FisheyeCalibrationRun {
+  OCamCalibrationResult result;
+  double detection_time_s = 0;
+  int num_frames = 0;
+  int num_detected = 0;
+};
+
+/// Detects the board in every frame and calibrates. Frames without a board are
+/// reported with rejection "board not found". InputError when no frame shows
+/// the board, when the board type cannot be detected, or as calibrate_ocam.
+FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
+                                               const OCamCalibrationOptions& options = {},
+                                               const FisheyeDetectionOptions& detection = {});
+
+}  // namespace egocap
