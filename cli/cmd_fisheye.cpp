@@ -1,0 +1,73 @@
+// egocap calibrate fisheye --images DIR|VIDEO --board BOARD.json --out calib_results.txt
+//                          [--json MODEL.json] [--report REPORT.json]
+// Detects the board in every image (or video frame), calibrates the OCamCalib
+// model (capture/fisheye_images.h) and writes OCamCalib's calib_results.txt.
+
+#include <iostream>
+
+#include "capture/fisheye_images.h"
+#include "cli/registry.h"
+#include "core/camera_io.h"
+#include "core/json_io.h"
+#include "core/log.h"
+
+namespace {
+
+struct FisheyeArgs {
+  std::string images, board, out, json, report;
+  int pol_degree = 4;
+  int threads = 2;
+  int video_stride = 1;
+};
+
+void register_fisheye(CLI::App& root) {
+  CLI::App* calibrate = egocap::cli::subcommand(root, "calibrate", "Calibrate cameras (fisheye intrinsics, studio, rig)");
+  static FisheyeArgs args;  // CLI11 binds options to storage that outlives parse()
+  CLI::App* cmd = calibrate->add_subcommand(
+      "fisheye", "Calibrate a fisheye camera (OCamCalib model) from images of a checkerboard");
+  cmd->add_option("--images", args.images, "Folder of images (.png/.jpg/...) or a video file")->required();
+  cmd->add_option("--board", args.board, "Board file (schemas/board.schema.json)")->required();
+  cmd->add_option("--out", args.out, "OCamCalib calib_results.txt to write")->required();
+  cmd->add_option("--json", args.json, "Also write the model as workbench JSON (camera-model schema)");
+  cmd->add_option("--report", args.report, "Write the calibration report (per-image RMS, rejections) as JSON");
+  cmd->add_option("--pol-degree", args.pol_degree, "Degree N of the direct polynomial (toolbox default 4)")
+      ->check(CLI::Range(2, 8));
+  cmd->add_option("--threads", args.threads, "Threads for detection and the solver")->check(CLI::Range(1, 64));
+  cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")->check(CLI::Range(1, 100000));
+  cmd->callback([] {
+    const egocap::Board board = egocap::Board::load(args.board);
+    const auto frames = egocap::read_calibration_frames(args.images, args.video_stride);
+    if (!egocap::cli::quiet()) spdlog::info("detecting the board in {} images from {}", frames.size(), args.images);
+    egocap::OCamCalibrationOptions opt;
+    opt.pol_degree = args.pol_degree;
+    opt.num_threads = args.threads;
+    egocap::FisheyeDetectionOptions det;
+    det.num_threads = args.threads;
+    const egocap::FisheyeCalibrationRun run = egocap::calibrate_fisheye_frames(frames, board, opt, det);
+    const auto& rep = run.result.report;
+    for (const auto& ir : rep.images)
+      if (!ir.used) spdlog::warn("{}: not used: {} ({})", ir.image_name, ir.rejection, ir.detail);
+    egocap::save_ocam_txt(run.result.camera, args.out);
+    if (!args.json.empty()) {
+      egocap::CameraCalibration cal;
+      cal.name = "fisheye";
+      cal.model = run.result.camera;
+      egocap::save_camera_file(cal, args.json);
+    }
+    if (!args.report.empty()) {
+      nlohmann::json j = rep.to_json();
+      j["detection_time_s"] = run.detection_time_s;
+      j["images_source"] = args.images;
+      j["board"] = args.board;
+      egocap::write_json_file(args.report, j);
+    }
+    if (!egocap::cli::quiet()) spdlog::info("{}", rep.brief());
+    std::cout << fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f} -> {}\n", rep.rms_px,
+                             rep.num_used_images, rep.images.size(), egocap::rad_to_deg(rep.observed_max_angle_rad),
+                             args.out);
+  });
+}
+
+}  // namespace
+
+EGOCAP_REGISTER_COMMANDS(40, register_fisheye);
