@@ -8,7 +8,7 @@
 // 2×2 supersampled, with mild noise. Counters: detected images, RMS, model error
 // against the truth over the observed field of view.
 //
-//   bench_fisheye_calibration --benchmark_min_time=1x   (one run of each)
+//   taskset -c 0,1 bench_fisheye_calibration --benchmark_min_time=0.01   (2 cores, one run of each)
 
 #include <random>
 
