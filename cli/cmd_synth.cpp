@@ -1,0 +1,127 @@
+// egocap synth --out DIR [options]   the software studio (synth/session_synth.h)
+//
+// --motion FILE.bvh is read here with annotate's mocap reader and label
+// mapping (stages meet only in the CLI), turned into label tracks in the
+// studio frame, and handed to synth, which fits its body to them.
+
+#include <algorithm>
+#include <iostream>
+#include <regex>
+
+#include <fmt/format.h>
+
+#include "annotate/mapping.h"
+#include "annotate/mocap.h"
+#include "cli/registry.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "synth/session_synth.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Studio (z up) point from a mocap point for the axis convention.
+egocap::Vec3 studio_from_mocap(const egocap::Vec3& p, const std::string& axes) {
+  if (axes == "y_up") return {p.z(), p.x(), p.y()};  // inverse of synth's x_m = y_w, y_m = z_w, z_m = x_w
+  return p;                                          // z_up
+}
+
+egocap::synth::Motion motion_from_bvh(const fs::path& file, const std::string& mapping_name, const std::string& units,
+                                      const std::string& axes, const egocap::tracker::BodyModel& body,
+                                      double duration_s, double rate_hz) {
+  egocap::annotate::MocapReadOptions ro;
+  ro.units = units;
+  const egocap::annotate::MocapClip clip = egocap::annotate::load_mocap(file, ro);
+  const auto mapping = egocap::annotate::resolve_mapping(egocap::annotate::load_mapping(mapping_name), clip);
+  egocap::synth::LabelTrack track;
+  track.observed.fill(true);
+  // Sample the clip at the video rate from its start, as long as the session lasts.
+  const double end = std::min(clip.end_s(), clip.start_s() + duration_s + 1.0 / rate_hz);
+  for (double t = clip.start_s(); t <= end + 1e-9; t += 1.0 / rate_hz) {
+    const auto pts = egocap::annotate::label_points(mapping, clip.sample(std::min(t, clip.end_s())));
+    std::array<egocap::Vec3, egocap::kNumLabels> studio;
+    for (int l = 0; l < egocap::kNumLabels; ++l) studio[l] = studio_from_mocap(pts[l], axes);
+    track.times_s.push_back(t - clip.start_s());
+    track.positions_m.push_back(studio);
+  }
+  double rms = 0;
+  auto motion = egocap::synth::make_tracked_motion(track, body, &rms);
+  spdlog::info("synth: fitted the body to {} samples of {} (RMS label residual {:.3f} m)", track.times_s.size(),
+               file.string(), rms);
+  return motion;
+}
+
+void register_synth(CLI::App& root) {
+  static egocap::synth::SynthOptions opt;
+  static std::string out, resolution = "1280x1024", motion = "walk", bvh_mapping = "captury", bvh_units = "auto",
+                     bvh_axes = "y_up", mocap_units = "mm";
+  static double mocap_noise = 0.015, mocap_rate = 50.0, mocap_offset = -0.137;
+  CLI::App* c = root.add_subcommand("synth",
+                                    "Write a synthetic studio session (static + fisheye views, calibrations, BVH mocap) "
+                                    "with ground truth under truth/");
+  c->add_option("--out", out, "output folder (must be empty or absent unless --force)")->required();
+  c->add_flag("--force", opt.force, "replace a non-empty output folder");
+  c->add_option("--frames", opt.frames, "frames per capture sequence")->capture_default_str();
+  c->add_option("--calib-frames", opt.calibration_frames,
+                "frames of the fisheye_calibration and hand_eye sequences (0: none)")
+      ->capture_default_str();
+  c->add_option("--seed", opt.seed, "random seed (same seed and options: same bytes)")->capture_default_str();
+  c->add_option("--cameras", opt.cameras, "number of static cameras")->capture_default_str();
+  c->add_option("--board", opt.board, "rig and calibration board type")
+      ->check(CLI::IsMember({"aprilgrid", "checkerboard"}))
+      ->capture_default_str();
+  c->add_option("--motion", motion, "walk, gesture, crouch or a .bvh file")->capture_default_str();
+  c->add_option("--bvh-mapping", bvh_mapping, "label mapping of --motion FILE.bvh (annotate built-in or .json)")
+      ->capture_default_str();
+  c->add_option("--bvh-units", bvh_units, "units of --motion FILE.bvh (auto, m, cm, mm, ...)")->capture_default_str();
+  c->add_option("--bvh-axes", bvh_axes, "up axis of --motion FILE.bvh")
+      ->check(CLI::IsMember({"y_up", "z_up"}))
+      ->capture_default_str();
+  c->add_option("--resolution", resolution, "WxH of every camera")->capture_default_str();
+  c->add_option("--noise", opt.noise_sigma, "image noise sigma, 8-bit grey levels")->capture_default_str();
+  c->add_option("--mocap-noise", mocap_noise, "mocap joint noise sigma per axis, metres")->capture_default_str();
+  c->add_option("--mocap-rate", mocap_rate, "mocap frame rate, Hz")->capture_default_str();
+  c->add_option("--mocap-offset", mocap_offset, "video time of mocap frame 0, seconds (<= 0)")->capture_default_str();
+  c->add_option("--mocap-units", mocap_units, "BVH units written")
+      ->check(CLI::IsMember({"mm", "cm", "m"}))
+      ->capture_default_str();
+  c->add_option("--subjects", opt.subjects, "number of subjects (one capture sequence each)")->capture_default_str();
+  c->add_flag("--video", opt.video, "write mp4 videos (cv::VideoWriter) instead of PNG sequences");
+  c->add_option("--threads", opt.num_threads, "renderer threads (0: all cores)")->capture_default_str();
+  c->callback([] {
+    opt.out_dir = out;
+    static const std::regex res_re(R"((\d+)[xX](\d+))");
+    std::smatch m;
+    if (!std::regex_match(resolution, m, res_re))
+      throw egocap::InputError("--resolution: expected WxH, e.g. 1280x1024, got '" + resolution + "'");
+    opt.width = std::stoi(m[1]);
+    opt.height = std::stoi(m[2]);
+    opt.mocap.noise_sigma_m = mocap_noise;
+    opt.mocap.frame_rate_hz = mocap_rate;
+    opt.mocap.time_offset_s = mocap_offset;
+    opt.mocap.units_name = mocap_units;
+    opt.mocap.metres_per_unit = mocap_units == "mm" ? 0.001 : mocap_units == "cm" ? 0.01 : 1.0;
+    opt.quiet = egocap::cli::quiet();
+    const fs::path mp(motion);
+    if (mp.extension() == ".bvh" || mp.extension() == ".BVH") {
+      if (!fs::exists(mp)) throw egocap::InputError(motion + ": --motion file does not exist");
+      if (opt.subjects != 1) throw egocap::InputError("--subjects: a BVH motion drives one subject only");
+      const auto body = egocap::synth::subject_body(opt.seed, 0);
+      opt.custom_motion = motion_from_bvh(mp, bvh_mapping, bvh_units, bvh_axes, body,
+                                          (opt.frames - 1) / opt.frame_rate_hz, opt.frame_rate_hz);
+      opt.custom_motion_name = mp.stem().string();
+      static const std::regex bad(R"([^A-Za-z0-9_\-])");
+      opt.custom_motion_name = std::regex_replace(opt.custom_motion_name, bad, "_");
+    } else {
+      opt.motion = motion;
+    }
+    const auto s = egocap::synth::synthesize_session(opt);
+    std::cout << fmt::format("synth: {} sequences, {} images in {:.1f} s -> {}\n", s.sequences, s.images_written,
+                             s.seconds, s.session_json.string());
+  });
+}
+
+}  // namespace
+
+EGOCAP_REGISTER_COMMANDS(20, register_synth);

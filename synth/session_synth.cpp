@@ -1,0 +1,605 @@
+#include "synth/session_synth.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <map>
+
+#include <fmt/format.h>
+#include <opencv2/videoio.hpp>
+
+#include "capture/session.h"
+#include "core/camera_io.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/json_io.h"
+#include "core/progress.h"
+#include "synth/random.h"
+#include "synth/studio.h"
+
+namespace egocap::synth {
+namespace fs = std::filesystem;
+using nlohmann::json;
+using tracker::BodyModel;
+using tracker::PosedBody;
+
+namespace {
+
+json vec_json(const Vec3& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+/// One camera's frames: PNG files or an mp4 (VideoWriter opened on the first frame).
+class ViewSink {
+ public:
+  ViewSink(fs::path root, std::string rel_dir, bool video, double fps)
+      : root_(std::move(root)), rel_dir_(std::move(rel_dir)), video_(video), fps_(fps) {}
+  void write(int frame, const cv::Mat& bgr8) {
+    if (video_) {
+      if (!writer_.isOpened()) {
+        fs::create_directories((root_ / rel_dir_).parent_path());
+        writer_.open((root_ / (rel_dir_ + ".mp4")).string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_,
+                     bgr8.size());
+        if (!writer_.isOpened()) throw JobError("synth: cannot open a video writer for " + rel_dir_ + ".mp4");
+      }
+      writer_.write(bgr8);
+    } else {
+      write_image(root_ / rel_dir_ / fmt::format("{:06d}.png", frame), bgr8);
+    }
+  }
+  json manifest_entry() const {
+    return video_ ? json{{"video", rel_dir_ + ".mp4"}} : json{{"images", rel_dir_ + "/%06d.png"}};
+  }
+  ViewSource source() const {
+    ViewSource s;
+    if (video_)
+      s.video = rel_dir_ + ".mp4";
+    else
+      s.images = rel_dir_ + "/%06d.png";
+    return s;
+  }
+
+ private:
+  fs::path root_;
+  std::string rel_dir_;
+  bool video_;
+  double fps_;
+  cv::VideoWriter writer_;
+};
+
+struct Studio {
+  std::vector<CameraCalibration> statics;
+  std::vector<cv::Mat> static_backgrounds;
+  HeadRig rig;
+  Board rig_board = Board::from_spec(rig_board_spec("aprilgrid"));
+  Board calib_board = Board::from_spec(calibration_board_spec("aprilgrid"));
+};
+
+json corners_json(const std::vector<CornerView>& corners) {
+  json a = json::array();
+  for (const CornerView& c : corners) a.push_back(json::array({c.id, c.uv.x(), c.uv.y(), c.visibility}));
+  return a;
+}
+
+/// Corners of a board seen by a fisheye (no body): 2 when in the valid FOV and
+/// the printed side faces the camera, else 0.
+std::vector<CornerView> fisheye_corners(const Board& board, const Rigid3& cam_from_board, const CameraModel& cam,
+                                        const PosedBody* body, const Rigid3& world_from_cam) {
+  std::vector<CornerView> out;
+  const bool front = cam_from_board.inverse().translation.z() < 0;
+  for (size_t i = 0; i < board.corner_ids().size(); ++i) {
+    CornerView c;
+    c.id = board.corner_ids()[i];
+    const Vec3 p = cam_from_board * board.corner_points()[i];
+    const auto uv = project(cam, p);
+    if (uv) c.uv = *uv;
+    if (uv && in_image(cam, *uv) && front) {
+      c.visibility = 2;
+      if (body) {
+        const Vec3 pw = world_from_cam * p;
+        const Vec3 d = pw - world_from_cam.translation;
+        if (transmittance(body->gaussians, world_from_cam.translation, d.normalized(), d.norm()) < 0.5)
+          c.visibility = 1;
+      }
+    }
+    out.push_back(c);
+  }
+  return out;
+}
+
+MotionSample look_around(const BodyModel& body, double t) {
+  // Stands at the origin facing +x, looks down at the floor board and around.
+  MotionSample s;
+  tracker::Pose p{};
+  const double yaw = 0.5 * std::sin(2.0 * kPi * t / 6.0);
+  const double pitch = 0.55 + 0.3 * std::sin(2.0 * kPi * t / 4.3);
+  const double roll = 0.15 * std::sin(2.0 * kPi * t / 5.1);
+  p[tracker::pose_index("neck_flex")] = pitch - 0.05;
+  p[tracker::pose_index("neck_twist")] = -0.6 * yaw;
+  p[tracker::pose_index("neck_lateral")] = -roll;
+  p[tracker::pose_index("right_shoulder_abduct")] = 0.15;
+  p[tracker::pose_index("left_shoulder_abduct")] = 0.15;
+  p = tracker::clamp_to_limits(p);
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitY()) *
+                             Eigen::AngleAxisd(roll, Vec3::UnitX()));
+  s.pose = p;
+  s.world_from_head = Rigid3(q, Vec3(-0.05, 0, floor_contact_head_height(body, q, p)));
+  return s;
+}
+
+std::string subject_id(int i) { return fmt::format("s{:02d}", i + 1); }
+
+}  // namespace
+
+BoardSpec rig_board_spec(const std::string& type) {
+  BoardSpec s;
+  if (type == "aprilgrid") {
+    s.type = BoardType::aprilgrid;
+    s.rows = 3;
+    s.cols = 4;
+    s.tag_size_m = 0.08;
+    s.tag_spacing_m = 0.024;
+    s.margin_m = 0.03;
+  } else if (type == "checkerboard") {
+    s.type = BoardType::checkerboard;
+    s.inner_cols = 7;
+    s.inner_rows = 6;
+    s.square_size_m = 0.05;
+    s.margin_m = 0.03;
+  } else {
+    throw InputError("--board: expected aprilgrid or checkerboard, got '" + type + "'");
+  }
+  return s;
+}
+
+BoardSpec calibration_board_spec(const std::string& type) {
+  BoardSpec s = rig_board_spec(type);
+  if (s.type == BoardType::aprilgrid) {
+    s.rows = 5;
+    s.cols = 6;
+    s.tag_size_m = 0.06;
+    s.tag_spacing_m = 0.018;
+    s.first_id = 100;  // distinct from the rig board's tags
+  } else {
+    s.inner_cols = 9;
+    s.inner_rows = 6;
+    s.square_size_m = 0.06;
+  }
+  return s;
+}
+
+BodyModel subject_body(uint64_t seed, int subject_index) {
+  Random rng = stream(seed, "subject", static_cast<uint64_t>(subject_index));
+  tracker::BodyShape shape;
+  shape.height_m = rng.uniform(1.62, 1.88);
+  for (int j = 0; j < kNumJoints; ++j) shape.bone_scale[j] = 1.0 + rng.uniform(-0.03, 0.03);
+  const double build = rng.uniform(0.9, 1.15);
+  for (int j = 0; j < kNumJoints; ++j) shape.girth_scale[j] = build * (1.0 + rng.uniform(-0.04, 0.04));
+  // Keep the body symmetric: the left side copies the right.
+  for (int j = 0; j < kNumJoints; ++j) {
+    const int m = kJointFlip[j];
+    if (m > j) {
+      shape.bone_scale[m] = shape.bone_scale[j];
+      shape.girth_scale[m] = shape.girth_scale[j];
+    }
+  }
+  tracker::Appearance look;
+  const std::array<Vec3, 6> shirts = {Vec3(0.20, 0.35, 0.75), Vec3(0.75, 0.20, 0.20), Vec3(0.85, 0.75, 0.20),
+                                      Vec3(0.55, 0.25, 0.60), Vec3(0.90, 0.90, 0.88), Vec3(0.20, 0.55, 0.60)};
+  const std::array<Vec3, 4> skins = {Vec3(0.85, 0.62, 0.50), Vec3(0.70, 0.50, 0.38), Vec3(0.50, 0.34, 0.24),
+                                     Vec3(0.93, 0.76, 0.65)};
+  look.colour_rgb[static_cast<int>(tracker::Garment::kShirt)] = shirts[rng.next_u64() % shirts.size()];
+  look.colour_rgb[static_cast<int>(tracker::Garment::kSkin)] = skins[rng.next_u64() % skins.size()];
+  const double tr = rng.uniform(0.12, 0.40);
+  look.colour_rgb[static_cast<int>(tracker::Garment::kTrousers)] = Vec3(tr, tr * 0.95, tr * 1.1);
+  return BodyModel(shape, look);
+}
+
+void validate(const SynthOptions& o) {
+  if (o.out_dir.empty()) throw InputError("--out: an output folder is required");
+  if (o.frames < 1 || o.frames > 100000) throw InputError(fmt::format("--frames: expected 1..100000, got {}", o.frames));
+  if (o.calibration_frames < 0) throw InputError("--calib-frames: must be >= 0");
+  if (o.cameras < 2 || o.cameras > 64) throw InputError(fmt::format("--cameras: expected 2..64, got {}", o.cameras));
+  if (o.width < 64 || o.height < 64 || o.width > 8192 || o.height > 8192)
+    throw InputError(fmt::format("--resolution: expected 64..8192 per side, got {}x{}", o.width, o.height));
+  if (o.noise_sigma < 0 || o.noise_sigma > 50) throw InputError("--noise: expected 0..50 grey levels");
+  if (o.subjects < 1 || o.subjects > 16) throw InputError("--subjects: expected 1..16");
+  if (o.mocap.noise_sigma_m < 0 || o.mocap.noise_sigma_m > 0.2) throw InputError("--mocap-noise: expected 0..0.2 m");
+  rig_board_spec(o.board);
+  if (!o.custom_motion) make_builtin_motion(o.motion, BodyModel());
+}
+
+SynthSummary synthesize_session(const SynthOptions& o) {
+  validate(o);
+  const auto t0 = std::chrono::steady_clock::now();
+  const fs::path target = fs::absolute(o.out_dir).lexically_normal();
+  if (fs::exists(target)) {
+    if (!fs::is_directory(target)) throw InputError(target.string() + ": exists and is not a folder");
+    if (!fs::is_empty(target) && !o.force)
+      throw InputError(target.string() + ": folder is not empty (use --force to replace it)");
+  }
+  const fs::path parent = target.has_parent_path() ? target.parent_path() : fs::current_path();
+  fs::create_directories(parent);
+  const fs::path tmp = parent / fmt::format(".{}.synth-tmp-{}", target.filename().string(), ::getpid());
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+
+  SynthSummary summary;
+  try {
+    // ---------------------------------------------------------------- studio
+    Studio st;
+    StaticCameraOptions sco;
+    sco.count = o.cameras;
+    sco.width = o.width;
+    sco.height = o.height;
+    st.statics = make_static_cameras(sco, o.seed);
+    st.rig_board = Board::from_spec(rig_board_spec(o.board), "rig board");
+    st.calib_board = Board::from_spec(calibration_board_spec(o.board), "calibration board");
+    HeadRigOptions hro;
+    hro.width = o.width;
+    hro.height = o.height;
+    hro.board_min_m = st.rig_board.min_xy_m();
+    hro.board_max_m = st.rig_board.max_xy_m();
+    st.rig = make_head_rig(hro, o.seed);
+    for (const auto& c : st.statics) st.static_backgrounds.push_back(static_background(c.model, *c.cam_from_world));
+
+    fs::create_directories(tmp / "boards");
+    st.rig_board.save(tmp / "boards/rig_board.json");
+    st.calib_board.save(tmp / "boards/calib_board.json");
+    Session session;
+    session.name = fmt::format("synth-seed{}", o.seed);
+    session.created_by = "egocap synth 0.1.0";
+    session.board = "boards/rig_board.json";
+    for (const auto& c : st.statics) {
+      const std::string rel = "calibration/static/" + c.name + ".yml";
+      fs::create_directories(tmp / "calibration/static");
+      save_camera_file(c, tmp / rel);
+      session.static_cameras.push_back({c.name, rel});
+    }
+    for (const auto& f : st.rig.fisheyes) {
+      const std::string rel = "calibration/fisheye/" + f.name + ".txt";
+      fs::create_directories(tmp / "calibration/fisheye");
+      save_ocam_txt(std::get<OCamCamera>(f.model), tmp / rel);
+      session.fisheye_cameras.push_back({f.name, rel, std::nullopt});
+    }
+    const int n_fish = static_cast<int>(st.rig.fisheyes.size());
+
+    // Truth: the studio and the rig.
+    fs::create_directories(tmp / "truth");
+    {
+      json rig = {{"format", "egocap-rig"}, {"version", 1}, {"rig_from_board", rigid_to_json(st.rig.rig_from_board)}};
+      json cams = json::array();
+      for (int c = 0; c < n_fish; ++c) {
+        cams.push_back({{"name", st.rig.fisheyes[c].name}, {"rig_from_camera", rigid_to_json(st.rig.rig_from_fisheye[c])}});
+        write_json_file(tmp / "truth" / ("board_from_" + st.rig.fisheyes[c].name + ".json"),
+                        rigid_to_json(st.rig.rig_from_board.inverse() * st.rig.rig_from_fisheye[c]));
+      }
+      rig["cameras"] = cams;
+      write_json_file(tmp / "truth/rig.json", rig);
+    }
+
+    // ------------------------------------------------------------- subjects
+    std::vector<BodyModel> bodies;
+    for (int s = 0; s < o.subjects; ++s) {
+      bodies.push_back(subject_body(o.seed, s));
+      const bool validation = o.subjects >= 2 && s >= o.subjects - std::max(1, o.subjects / 4);
+      session.subjects.push_back({subject_id(s), validation ? "validation" : "train"});
+    }
+
+    const int64_t total = static_cast<int64_t>(o.subjects) * o.frames +
+                          (o.calibration_frames > 0 ? 2 * o.calibration_frames : 0);
+    Progress progress("synth", total, "frames", o.quiet);
+    const std::string motion_name = o.custom_motion ? o.custom_motion_name : o.motion;
+    json mocap_truth = {{"format", "egocap-truth-mocap-set"}, {"version", 1}, {"sequences", json::object()}};
+    json studio_truth = {{"format", "egocap-truth-studio"},
+                         {"version", 1},
+                         {"seed", o.seed},
+                         {"world_frame", "studio: z up, metres, origin on the floor at the volume centre"},
+                         {"rig_frame", "origin between the fisheye centres, axes as the head (x forward, y left, z up)"},
+                         {"head_from_rig", rigid_to_json(st.rig.head_from_rig)},
+                         {"image_noise_sigma", o.noise_sigma},
+                         {"static_cameras", json::array()},
+                         {"fisheye_cameras", json::array()},
+                         {"subjects", json::array()},
+                         {"sequences", json::array()}};
+    for (const auto& c : st.statics)
+      studio_truth["static_cameras"].push_back({{"name", c.name}, {"calibration", camera_model_to_json(c.model)},
+                                                {"cam_from_world", rigid_to_json(*c.cam_from_world)}});
+    for (int c = 0; c < n_fish; ++c) {
+      const auto& oc = std::get<OCamCamera>(st.rig.fisheyes[c].model);
+      studio_truth["fisheye_cameras"].push_back({{"name", st.rig.fisheyes[c].name},
+                                                 {"calibration", camera_model_to_json(oc)},
+                                                 {"valid_fov_deg", 2.0 * rad_to_deg(oc.max_angle_rad)},
+                                                 {"rig_from_camera", rigid_to_json(st.rig.rig_from_fisheye[c])}});
+    }
+    for (int s = 0; s < o.subjects; ++s)
+      studio_truth["subjects"].push_back({{"id", subject_id(s)}, {"height_m", bodies[s].shape().height_m}});
+
+    auto rig_frame_json = [&](int i, double t, const Rigid3& world_from_rig, const Rigid3* world_from_head) {
+      json f = {{"frame", i}, {"time_s", t}, {"world_from_rig", rigid_to_json(world_from_rig)}};
+      if (world_from_head) f["world_from_head"] = rigid_to_json(*world_from_head);
+      return f;
+    };
+
+    // ------------------------------------------------------ capture sequences
+    for (int s = 0; s < o.subjects; ++s) {
+      const BodyModel& body = bodies[s];
+      const Motion motion = o.custom_motion ? *o.custom_motion : make_builtin_motion(o.motion, body);
+      const std::string seq = o.subjects > 1 ? fmt::format("{}_{}", motion_name, subject_id(s)) : motion_name;
+      const std::string sdir = "sequences/" + seq;
+      const fs::path tdir = tmp / "truth" / seq;
+      fs::create_directories(tdir);
+      SessionSequence ss;
+      ss.name = seq;
+      ss.subject = subject_id(s);
+      ss.kind = SequenceKind::capture;
+      ss.num_frames = o.frames;
+      ss.frame_rate_hz = o.frame_rate_hz;
+      std::vector<ViewSink> static_sinks, fish_sinks;
+      for (const auto& c : st.statics) static_sinks.emplace_back(tmp, sdir + "/static/" + c.name, o.video, o.frame_rate_hz);
+      for (const auto& c : st.rig.fisheyes) fish_sinks.emplace_back(tmp, sdir + "/fisheye/" + c.name, o.video, o.frame_rate_hz);
+      std::vector<std::vector<bool>> own(kNumLabels);
+      for (int l = 0; l < kNumLabels; ++l) own[l] = label_own_segments(body, static_cast<Label>(l));
+
+      json rig_poses = {{"format", "egocap-truth-rig-poses"}, {"version", 1}, {"sequence", seq},
+                        {"frame_rate_hz", o.frame_rate_hz}, {"frames", json::array()}};
+      json body_poses = {{"format", "egocap-truth-body-poses"}, {"version", 1}, {"sequence", seq},
+                         {"subject", subject_id(s)}, {"height_m", body.shape().height_m},
+                         {"parameters", json::array()}, {"frames", json::array()}};
+      for (const auto& d : tracker::pose_dofs()) body_poses["parameters"].push_back(std::string(d.name));
+      json labels3d = {{"format", "egocap-truth-labels3d"}, {"version", 1}, {"sequence", seq},
+                       {"frame", "world"}, {"labels", json::array()}, {"frames", json::array()}};
+      for (const auto& n : kLabelNames) labels3d["labels"].push_back(std::string(n));
+      std::vector<json> labels2d(n_fish);
+      for (int c = 0; c < n_fish; ++c) {
+        labels2d[c] = {{"format", "egocap-truth-labels2d"}, {"version", 1}, {"sequence", seq},
+                       {"camera", st.rig.fisheyes[c].name}, {"width", o.width}, {"height", o.height},
+                       {"labels", labels3d["labels"]},
+                       {"visibility", "COCO: 0 outside the valid field of view or the image, 1 occluded by the body, 2 visible"},
+                       {"frames", json::array()}};
+        fs::create_directories(tdir / ("alpha_" + st.rig.fisheyes[c].name));
+        fs::create_directories(tdir / ("garment_" + st.rig.fisheyes[c].name));
+      }
+      json corners = {{"format", "egocap-truth-board-corners"}, {"version", 1}, {"sequence", seq},
+                      {"board", "boards/rig_board.json"}, {"frames", json::array()}};
+      ViewOptions vo;
+      vo.noise_sigma = o.noise_sigma;
+      vo.body_supersampling = o.body_supersampling;
+      vo.num_threads = o.num_threads;
+      for (int i = 0; i < o.frames; ++i) {
+        const double t = i / o.frame_rate_hz;
+        const MotionSample ms = motion(t);
+        const PosedBody posed = body.forward(ms.world_from_head, ms.pose);
+        const Rigid3 world_from_rig = ms.world_from_head * st.rig.head_from_rig;
+        const Rigid3 world_from_board = world_from_rig * st.rig.rig_from_board;
+        rig_poses["frames"].push_back(rig_frame_json(i, t, world_from_rig, &ms.world_from_head));
+        json theta = json::array();
+        for (double v : ms.pose.theta_rad) theta.push_back(v);
+        body_poses["frames"].push_back({{"frame", i}, {"world_from_head", rigid_to_json(ms.world_from_head)}, {"theta_rad", theta}});
+        json pts = json::array();
+        for (const Vec3& p : posed.labels_in_world) pts.push_back(vec_json(p));
+        labels3d["frames"].push_back({{"frame", i}, {"points_m", pts}});
+        json views = json::object();
+        for (size_t c = 0; c < st.statics.size(); ++c) {
+          const StaticFrame sf = render_static_view(posed, st.rig_board, world_from_board, st.statics[c].model,
+                                                    *st.statics[c].cam_from_world, st.static_backgrounds[c], vo,
+                                                    stream_seed(o.seed, "static-noise", static_cast<uint64_t>(s * 100000 + i), c));
+          static_sinks[c].write(i, sf.image_bgr8);
+          views[st.statics[c].name] = corners_json(sf.corners);
+          ++summary.images_written;
+        }
+        corners["frames"].push_back({{"frame", i}, {"static_views", views}});
+        for (int c = 0; c < n_fish; ++c) {
+          const Rigid3 world_from_cam = world_from_rig * st.rig.rig_from_fisheye[c];
+          const Rigid3 cam_from_world = world_from_cam.inverse();
+          const CameraModel& model = st.rig.fisheyes[c].model;
+          const FisheyeFrame ff = render_fisheye_view(posed, model, cam_from_world, vo,
+                                                      stream_seed(o.seed, "fisheye-noise", static_cast<uint64_t>(s * 100000 + i), c));
+          fish_sinks[c].write(i, ff.image_bgr8);
+          cv::Mat alpha8;
+          ff.alpha.convertTo(alpha8, CV_8U, 255.0);
+          const std::string name = st.rig.fisheyes[c].name;
+          write_image(tdir / ("alpha_" + name) / fmt::format("{:06d}.png", i), alpha8);
+          write_image(tdir / ("garment_" + name) / fmt::format("{:06d}.png", i), ff.garment_id);
+          summary.images_written += 3;
+          json kps = json::array();
+          for (int l = 0; l < kNumLabels; ++l) {
+            const Vec3& pw = posed.labels_in_world[l];
+            const auto uv = project(model, cam_from_world * pw);
+            int vis = 0;
+            if (uv && in_image(model, *uv)) {
+              const int u = std::clamp(static_cast<int>(std::lround(uv->x())), 0, o.width - 1);
+              const int v = std::clamp(static_cast<int>(std::lround(uv->y())), 0, o.height - 1);
+              if (ff.valid.at<uint8_t>(v, u) != 0) {
+                const Vec3 d = pw - world_from_cam.translation;
+                vis = transmittance(posed.gaussians, world_from_cam.translation, d.normalized(), d.norm(), own[l]) >= 0.5
+                          ? 2 : 1;
+              }
+            }
+            if (vis == 0)
+              kps.push_back(json::array({0.0, 0.0, 0}));
+            else
+              kps.push_back(json::array({uv->x(), uv->y(), vis}));
+          }
+          labels2d[c]["frames"].push_back({{"frame", i}, {"keypoints", kps}});
+        }
+        progress.advance();
+      }
+      for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].source();
+      for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].source();
+      // Mocap for the whole clip.
+      const MocapExport mx = export_mocap_bvh(body, motion, (o.frames - 1) / o.frame_rate_hz, o.mocap,
+                                              stream_seed(o.seed, "mocap", static_cast<uint64_t>(s)));
+      fs::create_directories(tmp / sdir);
+      write_text_file_atomic(tmp / sdir / "mocap.bvh", mx.bvh_text);
+      json mt = mx.truth;
+      mt["file"] = sdir + "/mocap.bvh";
+      mocap_truth["sequences"][seq] = mt;
+      ss.mocap = SessionMocap{sdir + "/mocap.bvh", "bvh"};
+      write_json_file(tdir / "rig_poses.json", rig_poses);
+      write_json_file(tdir / "body_poses.json", body_poses);
+      write_json_file(tdir / "labels3d.json", labels3d);
+      for (int c = 0; c < n_fish; ++c)
+        write_json_file(tdir / ("labels2d_" + st.rig.fisheyes[c].name + ".json"), labels2d[c]);
+      write_json_file(tdir / "board_corners.json", corners);
+      session.sequences.push_back(ss);
+      studio_truth["sequences"].push_back({{"name", seq}, {"kind", "capture"}, {"subject", subject_id(s)},
+                                           {"motion", motion_name}});
+    }
+
+    // -------------------------------------------------- calibration sequences
+    if (o.calibration_frames > 0) {
+      ViewOptions vo;
+      vo.noise_sigma = o.noise_sigma;
+      vo.num_threads = o.num_threads;
+      // Fisheye intrinsics: a static vertical board, the rig moved in front of it
+      // so that the board appears all over each lens's field of view.
+      {
+        const std::string seq = "fisheye_calibration";
+        const fs::path tdir = tmp / "truth" / seq;
+        fs::create_directories(tdir);
+        const Vec3 centre_b = st.calib_board.centre_m();
+        Mat3 rb;
+        rb.col(0) = Vec3(0, -1, 0);
+        rb.col(1) = Vec3(0, 0, -1);
+        rb.col(2) = Vec3(1, 0, 0);
+        const Vec3 board_centre_w(1.5, 0.0, 1.2);
+        const Rigid3 world_from_calib(rb, board_centre_w - rb * centre_b);
+        SessionSequence ss;
+        ss.name = seq;
+        ss.subject = subject_id(0);
+        ss.kind = SequenceKind::fisheye_calibration;
+        ss.num_frames = o.calibration_frames;
+        ss.frame_rate_hz = o.frame_rate_hz;
+        ss.calibration_board = "boards/calib_board.json";
+        std::vector<ViewSink> sinks;
+        for (const auto& c : st.rig.fisheyes) sinks.emplace_back(tmp, "sequences/" + seq + "/fisheye/" + c.name, o.video, o.frame_rate_hz);
+        json rig_poses = {{"format", "egocap-truth-rig-poses"}, {"version", 1}, {"sequence", seq},
+                          {"frame_rate_hz", o.frame_rate_hz}, {"world_from_calibration_board", rigid_to_json(world_from_calib)},
+                          {"frames", json::array()}};
+        json corners = {{"format", "egocap-truth-board-corners"}, {"version", 1}, {"sequence", seq},
+                        {"board", "boards/calib_board.json"}, {"frames", json::array()}};
+        Random rng = stream(o.seed, "fisheye-calibration");
+        for (int i = 0; i < o.calibration_frames; ++i) {
+          const int cam = i % n_fish;
+          // Direction of the board centre in the camera: angle from the axis
+          // sweeping 0..80°, azimuth by the golden angle.
+          const double alpha = deg_to_rad(80.0) * std::sqrt((i / n_fish + 0.5) / ((o.calibration_frames + n_fish - 1) / n_fish));
+          const double phi = 2.39996323 * i + rng.uniform(-0.2, 0.2);
+          const Vec3 u(std::sin(alpha) * std::cos(phi), std::sin(alpha) * std::sin(phi), std::cos(alpha));
+          const double dist = rng.uniform(0.45, 0.85);
+          // Viewing direction towards the board, tilted up to 35° off its normal.
+          const double tilt = deg_to_rad(rng.uniform(0.0, 35.0)), tilt_az = rng.uniform(0.0, 2 * kPi);
+          const Vec3 w = (Vec3(1, 0, 0) + std::tan(tilt) * Vec3(0, std::cos(tilt_az), std::sin(tilt_az))).normalized();
+          const Mat3 r_wc = Eigen::Quaterniond::FromTwoVectors(u, w).toRotationMatrix() *
+                            Eigen::AngleAxisd(rng.uniform(-kPi, kPi), u).toRotationMatrix();
+          const Rigid3 world_from_cam(r_wc, board_centre_w - dist * w);
+          const Rigid3 world_from_rig = world_from_cam * st.rig.rig_from_fisheye[cam].inverse();
+          rig_poses["frames"].push_back(rig_frame_json(i, i / o.frame_rate_hz, world_from_rig, nullptr));
+          json fviews = json::object();
+          for (int c = 0; c < n_fish; ++c) {
+            const Rigid3 wfc = world_from_rig * st.rig.rig_from_fisheye[c];
+            const cv::Mat img = render_fisheye_board_view(st.calib_board, world_from_calib, st.rig.fisheyes[c].model,
+                                                          wfc.inverse(), nullptr, vo,
+                                                          stream_seed(o.seed, "fcal-noise", static_cast<uint64_t>(i), c));
+            sinks[c].write(i, img);
+            ++summary.images_written;
+            fviews[st.rig.fisheyes[c].name] =
+                corners_json(fisheye_corners(st.calib_board, wfc.inverse() * world_from_calib, st.rig.fisheyes[c].model,
+                                             nullptr, wfc));
+          }
+          corners["frames"].push_back({{"frame", i}, {"fisheye_views", fviews}});
+          progress.advance();
+        }
+        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = sinks[c].source();
+        write_json_file(tdir / "rig_poses.json", rig_poses);
+        write_json_file(tdir / "board_corners.json", corners);
+        session.sequences.push_back(ss);
+        studio_truth["sequences"].push_back({{"name", seq}, {"kind", "fisheye_calibration"}, {"subject", subject_id(0)}});
+      }
+      // Hand–eye: a board on the floor in front of the wearer; the static
+      // cameras see the rig's board while the head looks around.
+      {
+        const std::string seq = "hand_eye";
+        const fs::path tdir = tmp / "truth" / seq;
+        fs::create_directories(tdir);
+        const BodyModel& body = bodies[0];
+        Mat3 rb;
+        rb.col(0) = Vec3(0, 1, 0);
+        rb.col(1) = Vec3(1, 0, 0);
+        rb.col(2) = Vec3(0, 0, -1);
+        const Vec3 board_centre_w(0.62, 0.0, 0.002);
+        const Rigid3 world_from_calib(rb, board_centre_w - rb * st.calib_board.centre_m());
+        SessionSequence ss;
+        ss.name = seq;
+        ss.subject = subject_id(0);
+        ss.kind = SequenceKind::hand_eye;
+        ss.num_frames = o.calibration_frames;
+        ss.frame_rate_hz = o.frame_rate_hz;
+        ss.calibration_board = "boards/calib_board.json";
+        std::vector<ViewSink> static_sinks, fish_sinks;
+        for (const auto& c : st.statics) static_sinks.emplace_back(tmp, "sequences/" + seq + "/static/" + c.name, o.video, o.frame_rate_hz);
+        for (const auto& c : st.rig.fisheyes) fish_sinks.emplace_back(tmp, "sequences/" + seq + "/fisheye/" + c.name, o.video, o.frame_rate_hz);
+        json rig_poses = {{"format", "egocap-truth-rig-poses"}, {"version", 1}, {"sequence", seq},
+                          {"frame_rate_hz", o.frame_rate_hz}, {"world_from_calibration_board", rigid_to_json(world_from_calib)},
+                          {"frames", json::array()}};
+        json corners = {{"format", "egocap-truth-board-corners"}, {"version", 1}, {"sequence", seq},
+                        {"board", "boards/rig_board.json"}, {"calibration_board", "boards/calib_board.json"},
+                        {"frames", json::array()}};
+        for (int i = 0; i < o.calibration_frames; ++i) {
+          const double t = i / o.frame_rate_hz * 4.0;  // a faster look-around: poses differ between frames
+          const MotionSample ms = look_around(body, t);
+          const PosedBody posed = body.forward(ms.world_from_head, ms.pose);
+          const Rigid3 world_from_rig = ms.world_from_head * st.rig.head_from_rig;
+          const Rigid3 world_from_board = world_from_rig * st.rig.rig_from_board;
+          rig_poses["frames"].push_back(rig_frame_json(i, i / o.frame_rate_hz, world_from_rig, &ms.world_from_head));
+          json sviews = json::object(), fviews = json::object();
+          for (size_t c = 0; c < st.statics.size(); ++c) {
+            const StaticFrame sf = render_static_view(posed, st.rig_board, world_from_board, st.statics[c].model,
+                                                      *st.statics[c].cam_from_world, st.static_backgrounds[c], vo,
+                                                      stream_seed(o.seed, "he-static-noise", static_cast<uint64_t>(i), c));
+            static_sinks[c].write(i, sf.image_bgr8);
+            sviews[st.statics[c].name] = corners_json(sf.corners);
+            ++summary.images_written;
+          }
+          for (int c = 0; c < n_fish; ++c) {
+            const Rigid3 wfc = world_from_rig * st.rig.rig_from_fisheye[c];
+            const cv::Mat img = render_fisheye_board_view(st.calib_board, world_from_calib, st.rig.fisheyes[c].model,
+                                                          wfc.inverse(), &posed, vo,
+                                                          stream_seed(o.seed, "he-fish-noise", static_cast<uint64_t>(i), c));
+            fish_sinks[c].write(i, img);
+            ++summary.images_written;
+            fviews[st.rig.fisheyes[c].name] = corners_json(
+                fisheye_corners(st.calib_board, wfc.inverse() * world_from_calib, st.rig.fisheyes[c].model, &posed, wfc));
+          }
+          corners["frames"].push_back({{"frame", i}, {"static_views", sviews}, {"fisheye_views", fviews}});
+          progress.advance();
+        }
+        for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].source();
+        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].source();
+        write_json_file(tdir / "rig_poses.json", rig_poses);
+        write_json_file(tdir / "board_corners.json", corners);
+        session.sequences.push_back(ss);
+        studio_truth["sequences"].push_back({{"name", seq}, {"kind", "hand_eye"}, {"subject", subject_id(0)}});
+      }
+    }
+    progress.finish();
+    write_json_file(tmp / "truth/mocap.json", mocap_truth);
+    write_json_file(tmp / "truth/studio.json", studio_truth);
+    write_session(session, tmp);
+    summary.sequences = static_cast<int>(session.sequences.size());
+
+    // Publish: replace the target only now that everything is written.
+    if (fs::exists(target)) fs::remove_all(target);
+    fs::rename(tmp, target);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+  summary.session_json = target / "session.json";
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return summary;
+}
+
+}  // namespace egocap::synth

@@ -1,0 +1,88 @@
+#pragma once
+// `egocap synth`: writes a complete studio session (manifest + images +
+// calibrations + mocap) and its ground truth under `truth/`.
+//
+// Layout written into the output folder (paths relative to it):
+//   session.json                              capture/session.h manifest
+//   boards/rig_board.json, boards/calib_board.json
+//   calibration/static/camNN.yml              OpenCV FileStorage, cam_from_world (rvec/tvec)
+//   calibration/fisheye/fisheye_{left,right}.txt   OCamCalib calib_results.txt
+//   sequences/<seq>/static/<cam>/%06d.png     capture and hand_eye sequences
+//   sequences/<seq>/fisheye/<cam>/%06d.png
+//   sequences/<seq>/mocap.bvh                 capture sequences (mocap.h)
+//   truth/studio.json                         schemas/truth-studio.schema.json
+//   truth/rig.json                            schemas/rig.schema.json (rig_from_board, rig_from_<camera>)
+//   truth/board_from_<fisheye>.json           core rigid_to_json: board→fisheye transforms
+//   truth/mocap.json                          schemas/truth-mocap.schema.json (per capture sequence)
+//   truth/<seq>/rig_poses.json                schemas/truth-rig-poses.schema.json
+//   truth/<seq>/body_poses.json               schemas/truth-body-poses.schema.json
+//   truth/<seq>/labels3d.json                 schemas/truth-labels3d.schema.json
+//   truth/<seq>/labels2d_<fisheye>.json       schemas/truth-labels2d.schema.json
+//   truth/<seq>/board_corners.json            schemas/truth-board-corners.schema.json
+//   truth/<seq>/alpha_<fisheye>/%06d.png      8-bit, round(255 · alpha)
+//   truth/<seq>/garment_<fisheye>/%06d.png    8-bit tracker::Garment ids
+// Sequences: one capture sequence per subject (named after the motion, with
+// "_sNN" when there are several subjects), then "fisheye_calibration" and
+// "hand_eye" (unless calibration_frames = 0).
+//
+// Determinism: every random choice comes from synth/random.h streams of the
+// seed, image noise from cv::RNG seeded per (sequence, frame, camera); the same
+// options give byte-identical files (PNG; mp4 with --video depends on the codec).
+// The folder is written under a temporary name beside the target and renamed
+// at the end: a failed run leaves nothing half-written at the target.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "synth/mocap.h"
+#include "synth/motion.h"
+#include "synth/views.h"
+
+namespace egocap::synth {
+
+struct SynthOptions {
+  std::filesystem::path out_dir;
+  bool force = false;             ///< replace a non-empty out_dir
+  int frames = 30;                ///< frames per capture sequence
+  int calibration_frames = 24;    ///< frames of each calibration sequence (0 = none)
+  uint64_t seed = 1;
+  int cameras = 8;                ///< static cameras
+  std::string board = "aprilgrid";  ///< "aprilgrid" | "checkerboard"
+  std::string motion = "walk";    ///< built-in name; ignored when custom_motion is set
+  std::optional<Motion> custom_motion;  ///< e.g. from a BVH file (the CLI builds it)
+  std::string custom_motion_name = "bvh";
+  int width = 1280, height = 1024;  ///< every camera's resolution
+  double noise_sigma = 2.0;       ///< image noise, 8-bit levels
+  int subjects = 1;
+  bool video = false;             ///< mp4 instead of PNG sequences for the camera views
+  double frame_rate_hz = 30.0;
+  MocapOptions mocap;             ///< noise_sigma_m is --mocap-noise
+  int body_supersampling = 1;
+  int num_threads = 0;            ///< renderer threads (0 = all cores)
+  bool quiet = false;             ///< no progress output
+};
+
+struct SynthSummary {
+  std::filesystem::path session_json;
+  int sequences = 0;
+  int64_t images_written = 0;
+  double seconds = 0;
+};
+
+/// InputError for impossible options (naming the option).
+void validate(const SynthOptions& options);
+
+/// Writes the session. InputError when out_dir is a non-empty folder and
+/// !force, or options are invalid.
+SynthSummary synthesize_session(const SynthOptions& options);
+
+/// The subject's body (shape and colours drawn from the seed), as used by the session.
+tracker::BodyModel subject_body(uint64_t seed, int subject_index);
+
+/// The rig board and calibration board specs for a board type.
+BoardSpec rig_board_spec(const std::string& type);
+BoardSpec calibration_board_spec(const std::string& type);
+
+}  // namespace egocap::synth

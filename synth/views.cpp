@@ -1,0 +1,286 @@
+#include "synth/views.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace egocap::synth {
+namespace {
+
+using tracker::PosedBody;
+using tracker::PosedGaussian;
+
+// Studio colours, RGB display values in [0, 1].
+const Vec3 kStudioFloor(0.36, 0.35, 0.33);
+const Vec3 kStudioWall(0.62, 0.63, 0.65);
+const Vec3 kGreenFloor(0.16, 0.50, 0.20);
+const Vec3 kGreenScreen(0.22, 0.62, 0.27);
+const Vec3 kCeiling(0.22, 0.22, 0.23);
+// Board print: black ink and white paper under studio light.
+constexpr double kInk = 0.06, kPaper = 0.92;
+
+/// Background colour seen along a world ray from `o` (metres) in direction `d` (unit).
+Vec3 studio_colour(const Vec3& o, const Vec3& d, bool green) {
+  const double wall_r = green ? 4.5 : 6.0;
+  // Cylinder |xy| = wall_r.
+  const double a = d.x() * d.x() + d.y() * d.y();
+  const double b = 2 * (o.x() * d.x() + o.y() * d.y());
+  const double c = o.x() * o.x() + o.y() * o.y() - wall_r * wall_r;
+  double t_wall = 1e9;
+  if (a > 1e-12) {
+    const double disc = b * b - 4 * a * c;
+    if (disc >= 0) t_wall = (-b + std::sqrt(disc)) / (2 * a);
+  }
+  if (d.z() < -1e-9) {
+    const double t_floor = -o.z() / d.z();
+    if (t_floor < t_wall) {
+      const Vec3 p = o + t_floor * d;
+      const double r = std::hypot(p.x(), p.y()) / wall_r;
+      const double shade = 1.0 - 0.25 * r * r;  // light pool in the middle
+      return (green ? kGreenFloor : kStudioFloor) * shade;
+    }
+  }
+  const double z = o.z() + t_wall * d.z();
+  if (z > 3.0) return kCeiling;
+  const double shade = 0.85 + 0.15 * std::clamp(z / 3.0, 0.0, 1.0);
+  return (green ? kGreenScreen : kStudioWall) * shade;
+}
+
+void blur_noise_to_bgr8(cv::Mat& rgb, const ViewOptions& o, uint64_t noise_seed, cv::Mat& out) {
+  if (o.blur_sigma_px > 0) cv::GaussianBlur(rgb, rgb, cv::Size(0, 0), o.blur_sigma_px);
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  bgr.convertTo(bgr, CV_32FC3, 255.0);
+  if (o.noise_sigma > 0) {
+    cv::Mat noise(bgr.size(), CV_32FC3);
+    cv::RNG rng(noise_seed);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
+    bgr += noise;
+  }
+  bgr.convertTo(out, CV_8UC3);  // rounds and saturates
+}
+
+}  // namespace
+
+double transmittance(std::span<const PosedGaussian> gaussians, const Vec3& origin, const Vec3& direction,
+                     double s_m, const std::vector<bool>& ignore) {
+  double tau = 0;
+  const double sqrt_half_pi = std::sqrt(kPi / 2.0);
+  for (size_t i = 0; i < gaussians.size(); ++i) {
+    if (!ignore.empty() && ignore[i]) continue;
+    const PosedGaussian& g = gaussians[i];
+    const Vec3 m = g.centre_in_world - origin;
+    const double mu = m.dot(direction);
+    const double perp2 = m.squaredNorm() - mu * mu;
+    const double s2 = g.sigma_m * g.sigma_m;
+    if (perp2 > 16.0 * s2) continue;
+    const double cbar = g.density_per_m * std::exp(-perp2 / (2 * s2));
+    const double k = 1.0 / (std::sqrt(2.0) * g.sigma_m);
+    tau += cbar * g.sigma_m * sqrt_half_pi * (std::erf((s_m - mu) * k) + std::erf(mu * k));
+  }
+  return std::exp(-tau);
+}
+
+std::vector<bool> label_own_segments(const tracker::BodyModel& body, Label label) {
+  const int j = kLabelJoint[static_cast<int>(label)];
+  const int parent = kJointParent[j];
+  std::vector<bool> own(body.gaussians().size(), false);
+  for (size_t i = 0; i < own.size(); ++i) {
+    const int gj = static_cast<int>(body.gaussians()[i].joint);
+    own[i] = gj == j || (parent >= 0 && gj == parent && label != Label::kHead);
+  }
+  return own;
+}
+
+cv::Mat static_background(const CameraModel& camera, const Rigid3& cam_from_world) {
+  const int w = image_width(camera), h = image_height(camera);
+  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
+  const Rigid3 world_from_cam = cam_from_world.inverse();
+  const auto rays = tracker::cached_ray_table(camera, 1);
+  const Mat3 r = world_from_cam.rotation_matrix();
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      auto* row = bg.ptr<cv::Vec3f>(v);
+      for (int u = 0; u < w; ++u) {
+        if (!rays->valid(u, v)) continue;
+        const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
+        const Vec3 c = studio_colour(world_from_cam.translation, d, false);
+        row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
+      }
+    }
+  });
+  return bg;
+}
+
+namespace {
+
+tracker::RenderResult render_body(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
+                                  const ViewOptions& o) {
+  tracker::RenderOptions ro;
+  ro.want_premultiplied = true;
+  ro.supersample = o.body_supersampling;
+  ro.num_threads = o.num_threads;
+  return tracker::render(body, camera, cam_from_world, ro);
+}
+
+/// Composites the board layer under the body: I = C_body (1 − T_b) + T_b (c·B + (1 − c)·bg).
+void composite_board(cv::Mat& rgb, const BoardLayer& layer, const cv::Mat& premult_bgr, const cv::Mat& alpha,
+                     std::span<const PosedGaussian> gaussians, const CameraModel& camera,
+                     const Rigid3& cam_from_world) {
+  if (layer.roi.empty()) return;
+  const Rigid3 world_from_cam = cam_from_world.inverse();
+  const Mat3 r = world_from_cam.rotation_matrix();
+  for (int y = 0; y < layer.roi.height; ++y) {
+    const int v = y + layer.roi.y;
+    for (int x = 0; x < layer.roi.width; ++x) {
+      const float cov = layer.coverage.at<float>(y, x);
+      if (cov <= 0) continue;
+      const int u = x + layer.roi.x;
+      const double s_b = layer.depth_m.at<float>(y, x);
+      const double a = alpha.at<float>(v, u);
+      double t_b = 1.0;
+      if (a > 1e-4) {
+        const auto ray = unproject(camera, Vec2(u, v));
+        if (ray) t_b = transmittance(gaussians, world_from_cam.translation, (r * *ray).normalized(), s_b);
+      }
+      const double board = kInk + (kPaper - kInk) * layer.albedo.at<float>(y, x);
+      cv::Vec3f& px = rgb.at<cv::Vec3f>(v, u);
+      // px holds premult + (1 − alpha)·bg; recover bg and the body colour.
+      const cv::Vec3f pm = premult_bgr.at<cv::Vec3f>(v, u);
+      const cv::Vec3f pm_rgb(pm[2], pm[1], pm[0]);
+      cv::Vec3f bg = a < 1.0 - 1e-6 ? (px - pm_rgb) * static_cast<float>(1.0 / (1.0 - a)) : cv::Vec3f(0, 0, 0);
+      const cv::Vec3f body_colour = a > 1e-6 ? pm_rgb * static_cast<float>(1.0 / a) : cv::Vec3f(0, 0, 0);
+      const cv::Vec3f behind = static_cast<float>(cov * board) * cv::Vec3f(1, 1, 1) + (1.0f - cov) * bg;
+      px = body_colour * static_cast<float>(1.0 - t_b) + behind * static_cast<float>(t_b);
+    }
+  }
+}
+
+cv::Mat composite_body(const tracker::RenderResult& rr, const cv::Mat& background_rgb) {
+  cv::Mat rgb(background_rgb.size(), CV_32FC3);
+  const int h = rgb.rows, w = rgb.cols;
+  for (int v = 0; v < h; ++v) {
+    const auto* bg = background_rgb.ptr<cv::Vec3f>(v);
+    const auto* pm = rr.premultiplied_bgr.ptr<cv::Vec3f>(v);
+    const float* al = rr.alpha.ptr<float>(v);
+    auto* out = rgb.ptr<cv::Vec3f>(v);
+    for (int u = 0; u < w; ++u) {
+      const cv::Vec3f p(pm[u][2], pm[u][1], pm[u][0]);
+      out[u] = p + (1.0f - al[u]) * bg[u];
+    }
+  }
+  return rgb;
+}
+
+}  // namespace
+
+StaticFrame render_static_view(const PosedBody& body, const Board& board, const Rigid3& world_from_board,
+                               const CameraModel& camera, const Rigid3& cam_from_world, const cv::Mat& background,
+                               const ViewOptions& o, uint64_t noise_seed) {
+  StaticFrame f;
+  const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
+  cv::Mat rgb = composite_body(rr, background);
+  BoardRenderOptions bo;
+  bo.supersampling = o.board_supersampling;
+  const Rigid3 cam_from_board = cam_from_world * world_from_board;
+  const BoardLayer layer = render_board_layer(board, camera, cam_from_board, bo);
+  composite_board(rgb, layer, rr.premultiplied_bgr, rr.alpha, body.gaussians, camera, cam_from_world);
+  blur_noise_to_bgr8(rgb, o, noise_seed, f.image_bgr8);
+
+  // Corners: where they are and whether this camera sees them.
+  const Rigid3 world_from_cam = cam_from_world.inverse();
+  const std::vector<int>& ids = board.corner_ids();
+  const std::vector<Vec3>& pts = board.corner_points();
+  for (size_t i = 0; i < ids.size(); ++i) {
+    CornerView cv_;
+    cv_.id = ids[i];
+    const Vec3 p_cam = cam_from_board * pts[i];
+    const auto uv = project(camera, p_cam);
+    if (uv && in_image(camera, *uv) && layer.front_facing) {
+      cv_.uv = *uv;
+      const Vec3 p_world = world_from_board * pts[i];
+      const Vec3 d = (p_world - world_from_cam.translation);
+      const double t = transmittance(body.gaussians, world_from_cam.translation, d.normalized(), d.norm());
+      cv_.visibility = t >= 0.5 ? 2 : 1;
+    } else if (uv) {
+      cv_.uv = *uv;
+    }
+    f.corners.push_back(cv_);
+  }
+  return f;
+}
+
+namespace {
+
+cv::Mat fisheye_background(const CameraModel& camera, const Rigid3& cam_from_world) {
+  const int w = image_width(camera), h = image_height(camera);
+  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
+  const Rigid3 world_from_cam = cam_from_world.inverse();
+  const auto rays = tracker::cached_ray_table(camera, 1);
+  const Mat3 r = world_from_cam.rotation_matrix();
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      auto* row = bg.ptr<cv::Vec3f>(v);
+      for (int u = 0; u < w; ++u) {
+        if (!rays->valid(u, v)) continue;
+        const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
+        const Vec3 c = studio_colour(world_from_cam.translation, d, true);
+        row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
+      }
+    }
+  });
+  return bg;
+}
+
+void black_outside(cv::Mat& bgr8, const CameraModel& camera) {
+  const auto rays = tracker::cached_ray_table(camera, 1);
+  for (int v = 0; v < bgr8.rows; ++v)
+    for (int u = 0; u < bgr8.cols; ++u)
+      if (!rays->valid(u, v)) bgr8.at<cv::Vec3b>(v, u) = cv::Vec3b(0, 0, 0);
+}
+
+}  // namespace
+
+FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
+                                 const ViewOptions& o, uint64_t noise_seed) {
+  FisheyeFrame f;
+  const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
+  cv::Mat rgb = composite_body(rr, fisheye_background(camera, cam_from_world));
+  blur_noise_to_bgr8(rgb, o, noise_seed, f.image_bgr8);
+  black_outside(f.image_bgr8, camera);
+  f.alpha = rr.alpha;
+  f.garment_id = rr.garment_id;
+  f.valid = rr.valid;
+  return f;
+}
+
+cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
+                                  const Rigid3& cam_from_world, const PosedBody* body, const ViewOptions& o,
+                                  uint64_t noise_seed) {
+  cv::Mat rgb = fisheye_background(camera, cam_from_world);
+  const int w = image_width(camera), h = image_height(camera);
+  tracker::RenderResult rr;
+  if (body) {
+    rr = render_body(*body, camera, cam_from_world, o);
+    rgb = composite_body(rr, rgb);
+  } else {
+    rr.premultiplied_bgr = cv::Mat::zeros(h, w, CV_32FC3);
+    rr.alpha = cv::Mat::zeros(h, w, CV_32F);
+  }
+  BoardRenderOptions bo;
+  bo.supersampling = o.board_supersampling;
+  const BoardLayer layer = render_board_layer(board, camera, cam_from_world * world_from_board, bo);
+  static const std::vector<PosedGaussian> kNone;
+  composite_board(rgb, layer, rr.premultiplied_bgr, rr.alpha, body ? std::span<const PosedGaussian>(body->gaussians)
+                                                                   : std::span<const PosedGaussian>(kNone),
+                  camera, cam_from_world);
+  cv::Mat out;
+  blur_noise_to_bgr8(rgb, o, noise_seed, out);
+  black_outside(out, camera);
+  return out;
+}
+
+}  // namespace egocap::synth
