@@ -54,7 +54,7 @@ Fixture make_store(const std::string& name, int n_frames) {
     for (int c = 0; c < 2; ++c) {
       const std::string cam = c ? "fisheye_right" : "fisheye_left";
       const std::string rel = fmt::format("walk/{}/{:06d}.png", cam, i);
-      write_image(fx.root / rel, testing::render_synthetic_frame({640, 512}, 10 + i * 2 + c, 12, 8.0 * i - 10 * c).image);
+      write_image(fx.root / rel, testing::render_synthetic_frame({640, 512}, 10 + i * 2 + c, 12, 8.0 * i - 10 * c, 2).image);
       images.push_back({fx.frames[i], c ? fx.right : fx.left, rel, storage::ImageStatus::kOk});
     }
     for (int l = 0; l < kNumLabels; ++l) {
