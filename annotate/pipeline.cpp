@@ -10,6 +10,7 @@
 #include "annotate/mocap.h"
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/json_io.h"
 #include "core/progress.h"
 #include "tracker/body_model.h"
 
@@ -25,7 +26,8 @@ nlohmann::json AnnotateOptions::to_json() const {
           {"min_transmittance", occlusion_options.min_transmittance},
           {"mirror", mirror},
           {"mirror_from", mirror_from},
-          {"mirror_to", mirror_to}};
+          {"mirror_to", mirror_to},
+          {"rig_file", rig_file}};
 }
 
 std::string AnnotateSummary::brief() const {
@@ -51,6 +53,15 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
   AnnotateSummary summary;
   const MocapMapping mapping = load_mapping(options.mapping);
   const Rigid3 world_from_mocap = world_from_mocap_axes(options.axes, "--axes");
+  std::map<std::string, Rigid3> rig_file_cams;
+  if (!options.rig_file.empty()) {
+    const nlohmann::json rj = read_json_file(options.rig_file);
+    if (!rj.contains("cameras") || !rj.at("cameras").is_array())
+      throw_input_error(options.rig_file, "field /cameras: expected an array of {{name, rig_from_camera}}");
+    for (const auto& c : rj.at("cameras"))
+      rig_file_cams[c.at("name").get<std::string>()] =
+          rigid_from_json(c.at("rig_from_camera"), options.rig_file + ": camera " + c.at("name").get<std::string>());
+  }
   const tracker::BodyModel body_model;  // sizes of the occlusion body (scaled to the mocap)
 
   // Collect work.
@@ -100,11 +111,13 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       std::vector<std::pair<storage::CameraId, RigCamera>> cams;
       for (const auto& c : store.cameras(w.session)) {
         if (c.row.kind != storage::CameraKind::kFisheye) continue;
-        if (!c.row.rig_from_camera)
-          throw_input_error(where, "fisheye camera '{}' has no rig_from_camera (run hand-eye calibration / ingest the rig)",
+        std::optional<Rigid3> rig_from_camera = c.row.rig_from_camera;
+        if (!rig_from_camera && rig_file_cams.count(c.row.name)) rig_from_camera = rig_file_cams.at(c.row.name);
+        if (!rig_from_camera)
+          throw_input_error(where, "fisheye camera '{}' has no rig_from_camera (run hand-eye calibration, or give a rig file)",
                             c.row.name);
         cams.push_back({c.id, RigCamera{c.row.name, camera_model_from_json(c.row.model, where + ": camera " + c.row.name),
-                                        *c.row.rig_from_camera}});
+                                        *rig_from_camera}});
       }
       if (cams.empty()) throw_input_error(where, "the session has no fisheye cameras");
       int from = -1, to = -1;

@@ -8,7 +8,8 @@
 //   SessionRow root_path + manifest (the sequence's "mocap": {file, format});
 //   fisheye CameraRows with model JSON and rig_from_camera (hand-eye); a
 //   fisheye camera without rig_from_camera is an InputError naming it;
-//   FrameRows (timestamp_s) and RigPoseRows. A frame without a rig pose or with
+//   FrameRows (timestamp_s) and RigPoseRows. AnnotateOptions::rig_file may supply
+//   rig_from_camera for cameras the store has none for. A frame without a rig pose or with
 //   status missing gets visibility 0 for every label; single_view carries
 //   label_flags::kWeakRigPose, interpolated kInterpolatedRigPose.
 // Resumable: one job per sequence and options ("annotate:<session>/<sequence>@<hash
@@ -41,6 +42,9 @@ struct AnnotateOptions {
   bool mirror = true;
   std::string mirror_from;          ///< empty = auto ("right" in the name)
   std::string mirror_to;            ///< empty = auto ("left" in the name)
+  /// A rig definition (schemas/rig.schema.json: {"cameras": [{"name", "rig_from_camera"}]})
+  /// giving rig_from_camera for fisheye cameras whose store row has none (no hand-eye run).
+  std::string rig_file;
   std::optional<std::string> session;   ///< only this session
   std::optional<std::string> sequence;  ///< only this sequence
   int batch_frames = 200;           ///< frames per transaction
