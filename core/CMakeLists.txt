@@ -1,5 +1,6 @@
 # core: geometry, camera models, skeleton and labels, errors, logging, progress.
-# Imports nothing of ours. opencv_core is used only for cv::FileStorage (the
-# OpenCV YAML/XML calibration files studios deliver), nothing else of OpenCV.
+# Imports nothing of ours. Of OpenCV it uses core (cv::Mat as the image type,
+# cv::FileStorage for the YAML/XML calibrations studios deliver) and imgcodecs
+# (PNG/JPEG, measurably faster here than OIIO's; OIIO does every other format).
 egocap_stage_library(core DEPS Eigen3::Eigen nlohmann_json::nlohmann_json
-  spdlog::spdlog fmt::fmt opencv_core OpenImageIO::OpenImageIO Threads::Threads)
+  spdlog::spdlog fmt::fmt opencv_core opencv_imgcodecs OpenImageIO::OpenImageIO Threads::Threads)

@@ -3,6 +3,7 @@
 #include <OpenImageIO/imageio.h>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/error.h"
 
@@ -20,9 +21,30 @@ cv::Mat swap_red_blue(const cv::Mat& image) {
   return out;
 }
 
+// PNG and JPEG go through OpenCV's codecs: measured on these 2-core machines,
+// OIIO's PNG path decodes a 1280x1024 frame in ~116 ms against ~57 ms for
+// cv::imread, and the RGB<->BGR copy comes on top. Every other format (TIFF,
+// EXR, DPX, ...) goes through OpenImageIO.
+bool is_png_or_jpeg(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg";
+}
+
 }  // namespace
 
 cv::Mat read_image(const std::filesystem::path& path) {
+  if (is_png_or_jpeg(path)) {
+    if (!std::filesystem::is_regular_file(path)) throw_input_error(path.string(), "cannot read image: no such file");
+    cv::Mat image;
+    try {
+      image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception& e) {
+      throw_input_error(path.string(), "corrupt or truncated image: {}", e.msg);
+    }
+    if (image.empty()) throw_input_error(path.string(), "corrupt, truncated or unsupported image");
+    return image;
+  }
   auto in = OIIO::ImageInput::open(path.string());
   if (!in) throw_input_error(path.string(), "cannot read image: {}", OIIO::geterror());
   const OIIO::ImageSpec& spec = in->spec();
@@ -46,6 +68,19 @@ void write_image(const std::filesystem::path& path, const cv::Mat& image, const 
   // Same extension on the temporary file: OIIO picks the format from it.
   const std::filesystem::path tmp =
       path.parent_path() / ("." + path.stem().string() + ".tmp" + path.extension().string());
+  if (is_png_or_jpeg(path)) {
+    const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, options.png_compression,
+                                     cv::IMWRITE_JPEG_QUALITY, options.jpeg_quality};
+    bool ok = false;
+    try {
+      ok = cv::imwrite(tmp.string(), image, params);
+    } catch (const cv::Exception& e) {
+      throw_input_error(path.string(), "cannot write image: {}", e.msg);
+    }
+    if (!ok) throw_input_error(path.string(), "cannot write image (disk full or unwritable folder?)");
+    std::filesystem::rename(tmp, path);
+    return;
+  }
   auto out = OIIO::ImageOutput::create(tmp.string());
   if (!out) throw_input_error(path.string(), "no image writer for this extension: {}", OIIO::geterror());
   const cv::Mat rgb = swap_red_blue(image.isContinuous() ? image : image.clone());
@@ -53,7 +88,7 @@ void write_image(const std::filesystem::path& path, const cv::Mat& image, const 
   OIIO::ImageSpec spec(image.cols, image.rows, image.channels(),
                        image.depth() == CV_16U ? OIIO::TypeDesc::UINT16 : OIIO::TypeDesc::UINT8);
   spec.attribute("png:compressionLevel", options.png_compression);
-  spec.attribute("Compression", "jpeg:" + std::to_string(options.jpeg_quality));
+  // No "Compression" attribute: for TIFF it would select lossy JPEG compression.
   spec.attribute("CompressionQuality", options.jpeg_quality);
   // Reproducible bytes: no timestamps or software tags that change between runs.
   spec.erase_attribute("DateTime");

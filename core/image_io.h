@@ -1,8 +1,10 @@
 #pragma once
-// Image files through OpenImageIO; pixels in cv::Mat (OpenCV does the pixel
-// work, OIIO the file formats). Mats are BGR(A) like the rest of OpenCV, 8 or
-// 16 bit. PNG compression defaults to level 1 (OIIO's default 6 is ~7x slower
-// for little gain, see FIELD-NOTES), JPEG quality to 95.
+// Image files; pixels in cv::Mat, BGR(A) like the rest of OpenCV, 8 or 16 bit.
+// PNG and JPEG use OpenCV's codecs (about twice as fast as OIIO's PNG path on
+// these machines, measured); every other format (TIFF, EXR, ...) OpenImageIO.
+// PNG compression defaults to level 1 (level 6 is ~7x slower for little gain,
+// see FIELD-NOTES), JPEG quality to 95. Writes are deterministic: the same
+// pixels give the same bytes.
 
 #include <filesystem>
 

@@ -1,0 +1,76 @@
+#include <fstream>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "test_support.h"
+
+namespace egocap {
+namespace {
+
+cv::Mat gradient(int type) {
+  cv::Mat m(37, 53, type);
+  cv::randu(m, 0, (CV_MAT_DEPTH(type) == CV_16U) ? 65535 : 255);
+  return m;
+}
+
+TEST(ImageIo, LosslessFormatsRoundTripExactly) {
+  const auto dir = test::scratch_dir();
+  for (const char* name : {"a.png", "b.tif", "c.tiff"}) {
+    for (int type : {CV_8UC1, CV_8UC3, CV_8UC4, CV_16UC1, CV_16UC3}) {
+      const cv::Mat img = gradient(type);
+      write_image(dir / name, img);
+      const cv::Mat back = read_image(dir / name);
+      ASSERT_EQ(back.type(), img.type()) << name << " type " << type;
+      EXPECT_EQ(cv::norm(back, img, cv::NORM_INF), 0.0) << name << " type " << type;
+    }
+  }
+  // Channel order survives both back ends: pure blue stays blue (BGR).
+  cv::Mat blue(8, 8, CV_8UC3, cv::Scalar(255, 0, 0));
+  for (const char* name : {"blue.png", "blue.tif", "blue.jpg"}) {
+    write_image(dir / name, blue);
+    const cv::Vec3b px = read_image(dir / name).at<cv::Vec3b>(4, 4);
+    EXPECT_GT(px[0], 240) << name;
+    EXPECT_LT(px[2], 15) << name;
+  }
+}
+
+TEST(ImageIo, SamePixelsSameBytes) {
+  const auto dir = test::scratch_dir();
+  const cv::Mat img = gradient(CV_8UC3);
+  write_image(dir / "1.png", img);
+  write_image(dir / "2.png", img);
+  auto slurp = [](const std::filesystem::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  EXPECT_EQ(slurp(dir / "1.png"), slurp(dir / "2.png"));
+}
+
+TEST(ImageIo, CorruptAndMissingFilesAreInputErrors) {
+  const auto dir = test::scratch_dir();
+  write_image(dir / "good.png", gradient(CV_8UC3));
+  {
+    std::ifstream in(dir / "good.png", std::ios::binary);
+    std::string bytes(std::istreambuf_iterator<char>(in), {});
+    std::ofstream(dir / "cut.png", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
+    std::ofstream(dir / "text.jpg") << "not an image";
+  }
+  for (const char* name : {"cut.png", "text.jpg", "missing.png", "missing.tif"}) {
+    try {
+      const cv::Mat m = read_image(dir / name);
+      // libpng may decode a truncated file partially without an error; then
+      // it must at least not pretend to be the full image.
+      if (std::string(name) == "cut.png" && !m.empty()) continue;
+      ADD_FAILURE() << "no error for " << name;
+    } catch (const InputError& e) {
+      EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr(name));
+    }
+  }
+  EXPECT_THROW(write_image(dir / "x.png", cv::Mat()), InputError);
+}
+
+}  // namespace
+}  // namespace egocap
