@@ -56,7 +56,11 @@ struct DetectorOptions {
   bool refine_subpix = false;
   int subpix_half_window = 2;
   // checkerboard
-  int chessboard_flags = -1;  ///< -1: CALIB_CB_EXHAUSTIVE | CALIB_CB_ACCURACY
+  /// -1: CALIB_CB_EXHAUSTIVE | CALIB_CB_ACCURACY (0.03-0.05 px RMS on rendered
+  /// boards). Measured: NORMALIZE_IMAGE | ACCURACY is much faster on views
+  /// without a board but only ~0.15 px RMS (tests/capture/detect_test.cpp);
+  /// EXHAUSTIVE costs ~2 s per 1280x1024 view on a loaded 2-core machine (bench_capture).
+  int chessboard_flags = -1;
 };
 
 class BoardDetector {

@@ -1,6 +1,6 @@
 #pragma once
 // Test-only renderer: a board's albedo seen through an undistorted pinhole
-// camera, supersampled S×S per pixel (OpenCV pixel centres), grey levels
+// camera (the back of the board is a plain plate), supersampled S×S per pixel (OpenCV pixel centres), grey levels
 // black = 30, white = 220, background 128, plus Gaussian noise. Independent of
 // synth/ so capture's tests do not depend on it.
 
@@ -21,6 +21,7 @@ inline cv::Mat render_board(const Board& board, const PinholeCamera& cam, const 
   const Rigid3 board_from_cam = cam_from_board.inverse();
   const Mat3 R = board_from_cam.rotation_matrix();
   const Vec3 o = board_from_cam.translation;
+  const bool back = o.z() > 0;  // camera behind the board: an opaque plain back plate
   // Bounding box of the board's outline.
   double u0 = 1e9, v0 = 1e9, u1 = -1e9, v1 = -1e9;
   const Vec2 lo = board.min_xy_m(), hi = board.max_xy_m();
@@ -44,7 +45,7 @@ inline cv::Mat render_board(const Board& board, const PinholeCamera& cam, const 
             if (t > 0) {
               const Vec3 p = o + t * d;
               const double a = board.albedo(Vec2(p.x(), p.y()));
-              if (a >= 0) val = 30 + 190 * a;
+              if (a >= 0) val = back ? 90 : 30 + 190 * a;
             }
           }
           sum += val;
