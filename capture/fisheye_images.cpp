@@ -1,5 +1,7 @@
 #include "capture/fisheye_images.h"
 
+#include "capture/detect.h"
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -70,8 +72,19 @@ BoardObservation detect_calibration_board(const CalibrationFrame& frame, const B
                                           const FisheyeDetectionOptions& options) {
   BoardObservation obs;
   obs.image_name = frame.name;
-  if (board.type() != BoardType::checkerboard)
-    throw_input_error("board", "fisheye calibration detects checkerboards only so far (got an AprilTag grid)");
+  if (board.type() == BoardType::aprilgrid) {
+    // AprilTag grids: every decoded tag counts, partial boards at the rim of
+    // the fisheye circle included. One detector per call: BoardDetector is not
+    // thread-safe and calibration runs one call per image.
+    BoardDetector detector(board);
+    for (const CornerObservation& c : detector.detect(frame.gray).corners) {
+      const auto point = board.corner_point(c.corner_id);
+      if (!point) continue;
+      obs.corners_px.push_back(c.uv_px);
+      obs.points_in_board.push_back(*point);
+    }
+    return obs;
+  }
   const cv::Size pattern(board.spec().inner_cols, board.spec().inner_rows);
   std::vector<cv::Point2f> corners;
   bool found = cv::findChessboardCorners(frame.gray, pattern, corners,
@@ -105,8 +118,6 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
                                                const FisheyeDetectionOptions& detection) {
   options.validate();
   if (frames.empty()) throw_input_error("fisheye calibration", "no images given");
-  if (board.type() != BoardType::checkerboard)
-    throw_input_error("board", "fisheye calibration detects checkerboards only so far (got an AprilTag grid)");
   FisheyeCalibrationRun run;
   run.num_frames = static_cast<int>(frames.size());
   const auto t0 = std::chrono::steady_clock::now();
@@ -123,10 +134,14 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
   for (const auto& o : obs) run.num_detected += o.corners_px.empty() ? 0 : 1;
   if (run.num_detected == 0)
     throw_input_error("fisheye calibration",
-                      "the board ({}x{} inner corners checkerboard) was not found in any of the {} images: check "
-                      "that --board matches the printed target (inner corner counts, not squares) and that the "
-                      "whole board is visible in some images",
-                      board.spec().inner_cols, board.spec().inner_rows, frames.size());
+                      "the board ({}) was not found in any of the {} images: check that --board matches the "
+                      "printed target (checkerboards: inner corner counts, not squares; AprilTag grids: family, "
+                      "first id, layout) and that the board is visible in some images",
+                      board.type() == BoardType::checkerboard
+                          ? fmt::format("{}x{} inner corners checkerboard", board.spec().inner_cols,
+                                        board.spec().inner_rows)
+                          : fmt::format("{}x{} AprilTag grid", board.spec().cols, board.spec().rows),
+                      frames.size());
   try {
     run.result = calibrate_ocam(obs, frames.front().gray.cols, frames.front().gray.rows, options);
   } catch (const InputError& e) {
