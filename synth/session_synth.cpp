@@ -276,6 +276,14 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       }
       rig["cameras"] = cams;
       write_json_file(tmp / "truth/rig.json", rig);
+      // The session also carries the rig calibration, as a lab's session does
+      // once the rig is calibrated (board and fisheye poses in the rig frame),
+      // so that capture's poses are world_from_rig and annotate has each
+      // camera's rig_from_camera. Until `egocap calibrate rig` (hand-eye) is
+      // built, the studio ships its true rig geometry here.
+      fs::create_directories(tmp / "calibration/rig");
+      write_json_file(tmp / "calibration/rig/rig.json", rig);
+      session.rig = "calibration/rig/rig.json";
     }
 
     // ------------------------------------------------------------- subjects
