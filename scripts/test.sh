@@ -5,7 +5,8 @@
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 jobs=$(nproc)
-export CCACHE_NOHASHDIR=true
+# ccache: paths relative to the checkout, so any clone of it reuses the cache.
+export CCACHE_NOHASHDIR=true CCACHE_BASEDIR="$here"
 start=$(date +%s)
 
 "$here/scripts/setup.sh" "$here/build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOCAP_WERROR=ON
