@@ -31,6 +31,10 @@ if(EGOCAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # GCC 12 reports false -Wmaybe-uninitialized inside libstdc++ (<regex>,
+  # std::function) when ASan instruments it; GCC's manual warns that
+  # -fsanitize=address can cause such false positives.
+  add_compile_options(-Wno-maybe-uninitialized)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
