@@ -47,6 +47,9 @@ step "6/7 augment: green-screen keying, floor backgrounds, recolouring, gamma, m
 step "7/7 export coco: keypoints JSON split by subject"
 "$egocap" export coco --db "$db" --out "$out/coco"
 
+step "accuracy against the studio's truth"
+/usr/bin/python3 "$here/scripts/compare_labels.py" "$out" walk
+
 step "the store"
 "$egocap" db info --db "$db"
 echo
