@@ -314,9 +314,8 @@ size_t BackgroundLibrary::index_of(const BackgroundRef& ref) const {
 
 nlohmann::json BackgroundLibrary::describe() const { return description_; }
 
-void place_background(const cv::Mat& canvas, const BackgroundPlacement& p, cv::Size out, cv::Mat& dst) {
-  CV_Assert(canvas.type() == CV_8UC3 && canvas.cols == canvas.rows);
-  const double c = (canvas.cols - 1) * 0.5;
+cv::Matx23d background_transform(int side, const BackgroundPlacement& p, cv::Size out) {
+  const double c = (side - 1) * 0.5;
   const double ox = (out.width - 1) * 0.5 + p.offset_x_px, oy = (out.height - 1) * 0.5 + p.offset_y_px;
   const double cs = std::cos(p.angle_rad) * p.scale, sn = std::sin(p.angle_rad) * p.scale;
   const double m = p.mirror ? -1.0 : 1.0;
@@ -324,7 +323,12 @@ void place_background(const cv::Mat& canvas, const BackgroundPlacement& p, cv::S
   cv::Matx23d M(cs * m, -sn, 0, sn * m, cs, 0);
   M(0, 2) = ox - (M(0, 0) * c + M(0, 1) * c);
   M(1, 2) = oy - (M(1, 0) * c + M(1, 1) * c);
-  cv::warpAffine(canvas, dst, M, out, cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  return M;
+}
+
+void place_background(const cv::Mat& canvas, const BackgroundPlacement& p, cv::Size out, cv::Mat& dst) {
+  CV_Assert(canvas.type() == CV_8UC3 && canvas.cols == canvas.rows);
+  cv::warpAffine(canvas, dst, background_transform(canvas.cols, p, out), out, cv::INTER_LINEAR, cv::BORDER_REFLECT);
   const bool tinted = p.gain != 1 || p.tint_bgr != std::array<double, 3>{1, 1, 1};
   if (tinted)
     cv::multiply(dst, cv::Scalar(p.gain * p.tint_bgr[0], p.gain * p.tint_bgr[1], p.gain * p.tint_bgr[2]), dst);

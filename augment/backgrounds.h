@@ -85,6 +85,10 @@ struct BackgroundPlacement {
   std::array<double, 3> tint_bgr{1, 1, 1};  ///< per-channel factors
 };
 
+/// out = M·canvas of a placement (rotation about the canvas centre, scale,
+/// mirror, offset), for a canvas of `canvas_side_px` and an output of size `out`.
+cv::Matx23d background_transform(int canvas_side_px, const BackgroundPlacement& placement, cv::Size out);
+
 /// Renders the placed background into `dst` (BGR 8-bit, `out` size, reused).
 void place_background(const cv::Mat& canvas, const BackgroundPlacement& placement, cv::Size out,
                       cv::Mat& dst);

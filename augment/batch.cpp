@@ -14,6 +14,7 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "augment/png_writer.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/progress.h"
@@ -128,13 +129,6 @@ SourceFrame load_source(const SampleSource& s, const std::string& where) {
   return f;
 }
 
-ImageWriteOptions write_options() {
-  ImageWriteOptions w;
-  w.png_compression = 1;
-  w.jpeg_quality = 95;
-  return w;
-}
-
 std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
   std::vector<storage::SampleLabel> out;
   out.reserve(kNumLabels);
@@ -172,7 +166,7 @@ void rerender_sample(const fs::path& db, storage::SampleId id, const fs::path& o
   Keypoints labels;
   render_document(doc, image, labels);
   if (!out.parent_path().empty()) fs::create_directories(out.parent_path());
-  write_image(out, image, write_options());
+  write_sample_image(out, image);
 }
 
 BatchSummary run_batch(const BatchOptions& o) {
@@ -279,7 +273,7 @@ BatchSummary run_batch(const BatchOptions& o) {
             t0 = std::chrono::steady_clock::now();
             const fs::path rel = rel_dir / fmt::format("{:06d}_{}_{}.{}", task.frame_index,
                                                        task.flip ? "from_" + task.image_camera : "own", k, o.format);
-            write_image(out_abs / rel, image, write_options());
+            write_sample_image(out_abs / rel, image);
             t.encode += seconds_since(t0);
             storage::SampleRow row;
             row.source_frame = task.frame;

@@ -210,16 +210,8 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   }
 }
 
-void recolour_foreground(const cv::Mat& fg, const cv::Mat& alpha, const IntrinsicFrame& f,
-                         const RecolourPlan& plan, const RecolourOptions& o, cv::Mat& out) {
-  CV_Assert(fg.type() == CV_32FC3 && f.garment.size() == fg.size());
-  fg.copyTo(out);
-  struct Target {
-    bool on = false;
-    float c[3] = {1, 1, 1};
-    float scale = 1, beta = 1;
-  };
-  std::array<Target, kMaxGarments> t{};
+bool recolour_targets(const IntrinsicFrame& f, const RecolourPlan& plan, RecolourTargets& t) {
+  t = {};
   bool any = false;
   for (int id = 1; id < kMaxGarments; ++id) {
     const GarmentInfo& gi = f.garments[id];
@@ -232,14 +224,22 @@ void recolour_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Intrinsi
     const float peak = float(r.brightness) * gi.p98_luma;
     float w = 1.f;
     if (mx > 1.f && peak > 0.f) w = std::clamp((255.f / peak - 1.f) / (mx - 1.f), 0.f, 1.f);
-    Target& tg = t[id];
+    RecolourTarget& tg = t[id];
     tg.on = true;
     for (int k = 0; k < 3; ++k) tg.c[k] = w * chat[k] + (1.f - w);
     tg.scale = float(r.brightness) * gi.mean_reflectance_luma;
     tg.beta = float(r.texture_keep);
     any = true;
   }
-  if (!any) return;
+  return any;
+}
+
+void recolour_foreground(const cv::Mat& fg, const cv::Mat& alpha, const IntrinsicFrame& f,
+                         const RecolourPlan& plan, const RecolourOptions& o, cv::Mat& out) {
+  CV_Assert(fg.type() == CV_32FC3 && f.garment.size() == fg.size());
+  fg.copyTo(out);
+  RecolourTargets t;
+  if (!recolour_targets(f, plan, t)) return;
   const float amin = float(o.min_alpha);
   for (int y = 0; y < fg.rows; ++y) {
     const uchar* g = f.garment.ptr<uchar>(y);
@@ -248,9 +248,9 @@ void recolour_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Intrinsi
     const float* lr = f.log_rel.ptr<float>(y);
     float* q = out.ptr<float>(y);
     for (int x = 0; x < fg.cols; ++x) {
-      const Target& tg = t[g[x]];
+      const RecolourTarget& tg = t[g[x]];
       if (!tg.on || a[x] < amin) continue;
-      const float v = a[x] * tg.scale * s[x] * (tg.beta == 1.f ? std::exp(lr[x]) : std::exp(tg.beta * lr[x]));
+      const float v = a[x] * tg.scale * s[x] * std::exp(tg.beta * lr[x]);
       for (int k = 0; k < 3; ++k) q[3 * x + k] = std::min(255.f * a[x], v * tg.c[k]);
     }
   }

@@ -88,6 +88,18 @@ void decompose_foreground(const cv::Mat& premultiplied, const cv::Mat& alpha,
                           const RecolourOptions& options, IntrinsicFrame& frame,
                           const cv::Mat& garment_mask = {}, const std::vector<int>& skin_ids = {});
 
+/// What a plan does to one garment slot, resolved against the frame (the
+/// formula above): F' = min(255·α, α · scale · S · exp(β · log_rel) · c).
+struct RecolourTarget {
+  bool on = false;          ///< false: the slot's pixels are left unchanged
+  float c[3] = {1, 1, 1};   ///< ĉ after the anti-clipping desaturation (BGR)
+  float scale = 1;          ///< b · ℓ(m_g)
+  float beta = 1;           ///< texture keep
+};
+using RecolourTargets = std::array<RecolourTarget, kMaxGarments>;
+/// Resolves a plan; returns whether any slot is on.
+bool recolour_targets(const IntrinsicFrame& frame, const RecolourPlan& plan, RecolourTargets& targets);
+
 /// Applies a plan: writes the recoloured premultiplied foreground into `out`
 /// (same type/size). Pixels of skin, of disabled garments, of no garment, or
 /// with α < min_alpha are copied unchanged.

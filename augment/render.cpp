@@ -307,30 +307,74 @@ void prepare_frame(const SourceFrame& src, const AugmentSettings& s, PreparedFra
   }
   decompose_foreground(f.foreground, f.matte.alpha, s.recolour, f.intrinsic, mask, src.skin_ids);
   f.labels = transform_keypoints(src.labels, to_out, false, s.output);
+  // Row spans for render_sample.
+  const int H = s.output.height, W = s.output.width;
+  f.circle_rows.assign(H, RowSpan{});
+  f.foreground_rows.assign(H, RowSpan{});
+  for (int y = 0; y < H; ++y) {
+    const uchar* c = f.matte.circle_mask.ptr<uchar>(y);
+    const float* a = f.matte.alpha.ptr<float>(y);
+    int x0 = 0, x1 = W;
+    while (x0 < W && !c[x0]) ++x0;
+    while (x1 > x0 && !c[x1 - 1]) --x1;
+    f.circle_rows[y] = {x0, x1};
+    int f0 = 0, f1 = W;
+    while (f0 < W && !(a[f0] > 0.f)) ++f0;
+    while (f1 > f0 && !(a[f1 - 1] > 0.f)) --f1;
+    f.foreground_rows[y] = {f0, f1};
+  }
 }
 
 void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat& canvas, const AugmentSettings& s,
                    RenderBuffers& b, cv::Mat& out, Keypoints& labels) {
   const cv::Size size = f.resized.size();
-  place_background(canvas, p.placement, size, b.background);
-  recolour_foreground(f.foreground, f.matte.alpha, f.intrinsic, p.recolour, s.recolour, b.recoloured);
-  const std::array<uchar, 256> lut = gamma_table(p.gamma);
-  b.composite.create(size, CV_8UC3);
-  for (int y = 0; y < size.height; ++y) {
-    const float* fg = b.recoloured.ptr<float>(y);
+  const int W = size.width, H = size.height;
+  CV_Assert(canvas.type() == CV_8UC3 && canvas.cols == canvas.rows);
+  CV_Assert(static_cast<int>(f.circle_rows.size()) == H && static_cast<int>(f.foreground_rows.size()) == H);
+  // Background: one warp of the cached canvas, then per channel v → gamma(sat(gain·tint_c·v)).
+  cv::warpAffine(canvas, b.background, background_transform(canvas.cols, p.placement, size), size,
+                 cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  const std::array<uchar, 256> gamma = gamma_table(p.gamma);
+  uchar tint[3][256];
+  b.lut.create(1, 256, CV_8UC3);
+  for (int c = 0; c < 3; ++c) {
+    const double g = p.placement.gain * p.placement.tint_bgr[c];
+    for (int v = 0; v < 256; ++v) {
+      tint[c][v] = cv::saturate_cast<uchar>(g * v);
+      b.lut.ptr<uchar>(0)[3 * v + c] = gamma[tint[c][v]];
+    }
+  }
+  cv::LUT(b.background, b.lut, b.composite);
+  // Foreground spans: recolour (recolour.h) and blend over the tinted background.
+  RecolourTargets targets;
+  recolour_targets(f.intrinsic, p.recolour, targets);
+  const float amin = float(s.recolour.min_alpha);
+  for (int y = 0; y < H; ++y) {
+    uchar* q = b.composite.ptr<uchar>(y);
+    const RowSpan cs = f.circle_rows[y];
+    for (int x = 0; x < std::min(cs.x0, W); ++x) q[3 * x] = q[3 * x + 1] = q[3 * x + 2] = gamma[0];
+    for (int x = std::max(cs.x1, 0); x < W; ++x) q[3 * x] = q[3 * x + 1] = q[3 * x + 2] = gamma[0];
+    const RowSpan fs = f.foreground_rows[y];
+    if (fs.x0 >= fs.x1) continue;
+    const float* fg = f.foreground.ptr<float>(y);
     const float* a = f.matte.alpha.ptr<float>(y);
     const uchar* bg = b.background.ptr<uchar>(y);
-    const uchar* c = f.matte.circle_mask.ptr<uchar>(y);
-    uchar* q = b.composite.ptr<uchar>(y);
-    for (int x = 0; x < size.width; ++x, fg += 3, bg += 3, q += 3) {
-      if (!c[x]) {
-        q[0] = q[1] = q[2] = lut[0];
-        continue;
+    const uchar* g = f.intrinsic.garment.ptr<uchar>(y);
+    const float* sh = f.intrinsic.shading.ptr<float>(y);
+    const float* lr = f.intrinsic.log_rel.ptr<float>(y);
+    for (int x = fs.x0; x < fs.x1; ++x) {
+      const float al = a[x];
+      if (!(al > 0.f)) continue;  // (α is 0 outside the circle)
+      float F[3] = {fg[3 * x], fg[3 * x + 1], fg[3 * x + 2]};
+      const RecolourTarget& tg = targets[g[x]];
+      if (tg.on && al >= amin) {
+        const float v = al * tg.scale * sh[x] * std::exp(tg.beta * lr[x]);
+        for (int k = 0; k < 3; ++k) F[k] = std::min(255.f * al, v * tg.c[k]);
       }
-      const float w = 1.f - a[x];
+      const float w = 1.f - al;
       for (int k = 0; k < 3; ++k) {
-        const int v = static_cast<int>(fg[k] + w * bg[k] + 0.5f);
-        q[k] = lut[v > 255 ? 255 : (v < 0 ? 0 : v)];
+        const int v = static_cast<int>(F[k] + w * tint[k][bg[3 * x + k]] + 0.5f);
+        q[3 * x + k] = gamma[v > 255 ? 255 : (v < 0 ? 0 : v)];
       }
     }
   }

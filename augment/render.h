@@ -12,6 +12,10 @@
 //     recolour garments → composite over the placed background inside the
 //     image circle (outside stays black) → gamma (8-bit table) → scale about
 //     the centre and mirror (jitter.h) → labels transformed the same way.
+//   Per sample the work is one fused pass: the placed background (one
+//   cv::warpAffine of the cached canvas) goes through a per-channel table
+//   (gain·tint, then gamma) with cv::LUT, and only the foreground's row spans
+//   are recoloured and blended (α > 0 there); then the jitter warp.
 // Rendering is deterministic: the same frame and parameters give the same
 // bytes (no hidden randomness; OpenCV's k-means RNG is seeded per frame).
 
@@ -95,6 +99,11 @@ struct SampleDocument {
 SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key, const DrawOptions& draw,
                                 const BackgroundLibrary& library, cv::Size output);
 
+/// Half-open column range [x0, x1) of one image row (empty when x0 >= x1).
+struct RowSpan {
+  int x0 = 0, x1 = 0;
+};
+
 /// The per-frame products shared by the samples of one source image.
 struct PreparedFrame {
   cv::Mat resized;       ///< BGR 8-bit at the output size
@@ -102,6 +111,9 @@ struct PreparedFrame {
   cv::Mat foreground;    ///< premultiplied αF, CV_32FC3
   IntrinsicFrame intrinsic;
   Keypoints labels;      ///< in `resized` pixels
+  // Per row, for the compositing loop: the image circle's span (a filled
+  // circle: one run per row) and the span holding every pixel with α > 0.
+  std::vector<RowSpan> circle_rows, foreground_rows;
 };
 
 /// Source of a frame: the image as stored and its labels in that image.
@@ -119,7 +131,7 @@ void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, P
 /// Reusable per-thread buffers of render_sample (fresh full-size allocations
 /// per sample cost ~10×, FIELD-NOTES).
 struct RenderBuffers {
-  cv::Mat background, recoloured, composite;
+  cv::Mat background, composite, lut;
 };
 
 /// Renders one sample: `out` BGR 8-bit at the output size, labels in `out`.
