@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh machine: installs what is missing, builds
 # with warnings as errors, runs every test; then the same suite again under
-# AddressSanitizer + UndefinedBehaviorSanitizer (skip with EGOCAP_NO_SANITIZER=1).
+# AddressSanitizer + UndefinedBehaviorSanitizer (skip with EGOCAP_NO_SANITIZER=1);
+# a finding there fails the run.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 jobs=$(nproc)
@@ -19,24 +20,23 @@ if [ "${EGOCAP_NO_SANITIZER:-0}" != "1" ]; then
     -DEGOCAP_WERROR=ON -DEGOCAP_SANITIZE=ON -DEGOCAP_BUILD_BENCH=OFF
   cmake --build "$here/build-asan" -j "$jobs"
   # detect_leaks=0: LeakSanitizer needs ptrace, which some sandboxes forbid.
-  # The sanitizer run is advisory until it has been seen green once
-  # (EGOCAP_SANITIZER_STRICT=1 makes a failure fail the script): its log is
-  # build-asan/sanitizer-tests.log and its verdict is printed below.
+  # A sanitizer finding fails the script (seen clean on every module in
+  # session 2); its log is build-asan/sanitizer-tests.log and the failing
+  # tests are echoed as "sanitizer finding: ...".
   set +e
   ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir "$here/build-asan" --output-on-failure -j "$jobs" --timeout 1800 \
     > "$here/build-asan/sanitizer-tests.log" 2>&1
   sanitizer_rc=$?
   set -e
-  # Only the failing tests' names are echoed here (not ctest's closing line:
-  # the suite's verdict above is the RelWithDebInfo run's).
   grep -E '\((Failed|Timeout|SEGFAULT|Subprocess aborted|Child aborted)\)' \
     "$here/build-asan/sanitizer-tests.log" | sed 's/^/sanitizer finding: /' || true
   if [ "$sanitizer_rc" -ne 0 ]; then
     echo "sanitizer: FAILURES under ASan/UBSan (see build-asan/sanitizer-tests.log)"
-    [ "${EGOCAP_SANITIZER_STRICT:-0}" = "1" ] && exit 1
-  else
-    echo "sanitizer: clean"
+    grep -E 'runtime error|ERROR: AddressSanitizer|Failure$|exception with description' \
+      "$here/build-asan/sanitizer-tests.log" | head -20 || true
+    exit 1
   fi
+  echo "sanitizer: clean"
 fi
 echo "== all tests done in $(( $(date +%s) - start )) s =="
