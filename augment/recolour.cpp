@@ -49,9 +49,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   const int W = fg.cols, H = fg.rows;
   const float amin = float(o.min_alpha);
   f.luma.create(fg.size(), CV_32F);
-  f.log_luma.create(fg.size(), CV_32F);
-  double sum_log = 0;
-  int64_t n_fg = 0;
+  int x_lo = W, x_hi = -1, y_lo = H, y_hi = -1;
   for (int y = 0; y < H; ++y) {
     const float* p = fg.ptr<float>(y);
     const float* a = alpha.ptr<float>(y);
@@ -59,80 +57,114 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     for (int x = 0; x < W; ++x, p += 3) {
       if (a[x] >= amin) {
         l[x] = std::max(1.f, luma(p[0], p[1], p[2]) / a[x]);
-        sum_log += std::log(l[x]);
-        ++n_fg;
+        x_lo = std::min(x_lo, x), x_hi = std::max(x_hi, x), y_lo = std::min(y_lo, y), y_hi = y;
       } else {
         l[x] = 0;
       }
     }
   }
-  const float mean_log = n_fg ? float(sum_log / n_fg) : 0.f;
   // Everything below works on the foreground's bounding box, padded by the
   // guided filter's reach (2r): outside it there is no foreground.
-  cv::Rect roi;
-  {
-    cv::compare(f.luma, 0, f.mask, cv::CMP_GT);
-    const cv::Rect box = cv::boundingRect(f.mask);
+  cv::Rect roi(0, 0, std::min(W, 1), std::min(H, 1));
+  if (x_hi >= 0) {
     const int pad = 2 * o.shading_radius_px + 2;
-    roi = box.area() > 0 ? cv::Rect(box.x - pad, box.y - pad, box.width + 2 * pad, box.height + 2 * pad) &
-                               cv::Rect(0, 0, W, H)
-                         : cv::Rect(0, 0, std::min(W, 1), std::min(H, 1));
+    roi = cv::Rect(x_lo - pad, y_lo - pad, x_hi - x_lo + 1 + 2 * pad, y_hi - y_lo + 1 + 2 * pad) &
+          cv::Rect(0, 0, W, H);
   }
-  for (int y = roi.y; y < roi.y + roi.height; ++y) {
-    const float* l = f.luma.ptr<float>(y);
-    float* g = f.log_luma.ptr<float>(y);
-    for (int x = roi.x; x < roi.x + roi.width; ++x) g[x] = l[x] > 0 ? std::log(l[x]) : mean_log;
+  // log Y (vectorised cv::log) on the box; outside the foreground the mean log Y
+  // (a neutral value for the guided filter).
+  f.log_luma.create(fg.size(), CV_32F);
+  {
+    cv::Mat lum = f.luma(roi), lg = f.log_luma(roi);
+    cv::max(lum, 1.f, lg);  // Y ≥ 1 on the foreground; placeholder elsewhere
+    cv::log(lg, lg);
+    double sum_log = 0;
+    int64_t n_fg = 0;
+    for (int y = 0; y < roi.height; ++y) {
+      const float* l = lum.ptr<float>(y);
+      const float* g = lg.ptr<float>(y);
+      for (int x = 0; x < roi.width; ++x)
+        if (l[x] > 0) sum_log += g[x], ++n_fg;
+    }
+    const float mean_log = n_fg ? float(sum_log / n_fg) : 0.f;
+    for (int y = 0; y < roi.height; ++y) {
+      const float* l = lum.ptr<float>(y);
+      float* g = lg.ptr<float>(y);
+      for (int x = 0; x < roi.width; ++x)
+        if (!(l[x] > 0)) g[x] = mean_log;
+    }
   }
+  // Shading S = exp(G(log Y)); f.work holds G(log Y) on the box.
   guided_filter_gray(f.log_luma(roi), f.log_luma(roi), o.shading_radius_px, o.shading_eps, f.work, f.scratch);
   f.shading.create(fg.size(), CV_32F);
   f.shading.setTo(0);
-  for (int y = roi.y; y < roi.y + roi.height; ++y) {
-    const float* g = f.work.ptr<float>(y - roi.y) - roi.x;
-    const float* l = f.luma.ptr<float>(y);
-    float* s = f.shading.ptr<float>(y);
-    for (int x = roi.x; x < roi.x + roi.width; ++x) s[x] = l[x] > 0 ? std::exp(g[x]) : 0.f;
+  {
+    cv::Mat sh = f.shading(roi);
+    cv::exp(f.work, sh);
+    for (int y = 0; y < roi.height; ++y) {
+      const float* l = f.luma.ptr<float>(y + roi.y) + roi.x;
+      float* s = sh.ptr<float>(y);
+      for (int x = 0; x < roi.width; ++x)
+        if (!(l[x] > 0)) s[x] = 0.f;
+    }
   }
 
   // Garment map.
   f.garment.create(fg.size(), CV_8U);
   f.garment.setTo(0);
   f.garments = {};
-  // Lab of the unpremultiplied foreground (BGR in [0, 1]).
+  // Lab of the unpremultiplied foreground, through OpenCV's 8-bit conversion
+  // (table-driven, ~10× faster than the float path; 8-bit quantisation is far
+  // below the cluster and skin-prior scales), then L in 0..100, a, b centred.
   f.lab.create(fg.size(), CV_32FC3);  // valid inside roi only (where the foreground is)
-  for (int y = roi.y; y < roi.y + roi.height; ++y) {
-    const float* p = fg.ptr<float>(y) + 3 * roi.x;
-    const float* a = alpha.ptr<float>(y);
-    float* q = f.lab.ptr<float>(y) + 3 * roi.x;
-    for (int x = roi.x; x < roi.x + roi.width; ++x, p += 3, q += 3) {
-      const float inv = a[x] > 0 ? 1.f / (255.f * a[x]) : 0.f;
-      for (int c = 0; c < 3; ++c) q[c] = std::min(1.f, p[c] * inv);
+  f.lab8.create(roi.size(), CV_8UC3);
+  for (int y = 0; y < roi.height; ++y) {
+    const float* p = fg.ptr<float>(y + roi.y) + 3 * roi.x;
+    const float* a = alpha.ptr<float>(y + roi.y) + roi.x;
+    uchar* q = f.lab8.ptr<uchar>(y);
+    for (int x = 0; x < roi.width; ++x, p += 3, q += 3) {
+      const float inv = a[x] > 0 ? 1.f / a[x] : 0.f;
+      for (int c = 0; c < 3; ++c) q[c] = cv::saturate_cast<uchar>(std::min(255.f, p[c] * inv));
     }
   }
-  {
-    cv::Mat lab_roi = f.lab(roi);
-    cv::cvtColor(lab_roi, lab_roi, cv::COLOR_BGR2Lab);
+  cv::cvtColor(f.lab8, f.lab8, cv::COLOR_BGR2Lab);
+  for (int y = 0; y < roi.height; ++y) {
+    const uchar* p = f.lab8.ptr<uchar>(y);
+    float* q = f.lab.ptr<float>(y + roi.y) + 3 * roi.x;
+    for (int x = 0; x < roi.width; ++x, p += 3, q += 3) {
+      q[0] = p[0] * (100.f / 255.f);
+      q[1] = float(p[1]) - 128.f;
+      q[2] = float(p[2]) - 128.f;
+    }
   }
   const float wl = float(o.lightness_weight);
+  const int x0 = roi.x, x1 = roi.x + roi.width, y0 = roi.y, y1 = roi.y + roi.height;
 
   if (!garment_mask.empty()) {
-    for (int y = 0; y < H; ++y) {
+    for (int y = y0; y < y1; ++y) {
       const uchar* m = garment_mask.ptr<uchar>(y);
       const float* l = f.luma.ptr<float>(y);
       uchar* g = f.garment.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x)
+      for (int x = x0; x < x1; ++x)
         if (l[x] > 0 && m[x] > 0 && m[x] < kMaxGarments) g[x] = m[x];
     }
     for (int id : skin_ids)
       if (id > 0 && id < kMaxGarments) f.garments[id].skin = true;
-  } else if (n_fg > 0) {
+  } else if (x_hi >= 0) {
+    int64_t n_fg = 0;
+    for (int y = y0; y < y1; ++y) {
+      const float* l = f.luma.ptr<float>(y);
+      for (int x = x0; x < x1; ++x) n_fg += l[x] > 0;
+    }
     const int64_t stride = std::max<int64_t>(1, n_fg / o.max_cluster_samples);
-    std::vector<cv::Vec3f> samples;
+    std::vector<cv::Vec3f>& samples = f.samples;
+    samples.clear();
     samples.reserve(n_fg / stride + 1);
     int64_t i = 0;
-    for (int y = 0; y < H; ++y) {
+    for (int y = y0; y < y1; ++y) {
       const float* l = f.luma.ptr<float>(y);
       const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
-      for (int x = 0; x < W; ++x)
+      for (int x = x0; x < x1; ++x)
         if (l[x] > 0 && (i++ % stride) == 0) samples.emplace_back(wl * lab[x][0], lab[x][1], lab[x][2]);
     }
     const int k = std::min<int>(o.clusters, static_cast<int>(samples.size()));
@@ -145,11 +177,11 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     cv::kmeans(data, k, labels, cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.05),
                2, cv::KMEANS_PP_CENTERS, centres);
     cv::theRNG() = saved;
-    for (int y = 0; y < H; ++y) {
+    for (int y = y0; y < y1; ++y) {
       const float* l = f.luma.ptr<float>(y);
       const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
       uchar* g = f.garment.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x) {
+      for (int x = x0; x < x1; ++x) {
         if (l[x] <= 0) continue;
         const cv::Vec3f v(wl * lab[x][0], lab[x][1], lab[x][2]);
         int best = 0;
@@ -169,12 +201,12 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   std::array<double, kMaxGarments> sum_l{}, sum_a{}, sum_b{}, sum_r{};
   std::vector<std::array<int, 256>> hist(kMaxGarments);
   for (auto& h : hist) h.fill(0);
-  for (int y = 0; y < H; ++y) {
+  for (int y = y0; y < y1; ++y) {
     const uchar* g = f.garment.ptr<uchar>(y);
     const float* l = f.luma.ptr<float>(y);
     const float* s = f.shading.ptr<float>(y);
     const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
-    for (int x = 0; x < W; ++x) {
+    for (int x = x0; x < x1; ++x) {
       const int id = g[x];
       if (!id) continue;
       GarmentInfo& gi = f.garments[id];
@@ -184,6 +216,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
       ++hist[id][std::min(255, static_cast<int>(l[x]))];
     }
   }
+  std::array<float, kMaxGarments> log_mean{};
   for (int id = 1; id < kMaxGarments; ++id) {
     GarmentInfo& gi = f.garments[id];
     if (!gi.pixels) continue;
@@ -191,6 +224,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
                               float(sum_b[id] / gi.pixels));
     if (garment_mask.empty()) gi.skin = skin_prior(o, gi.lab_centre);
     gi.mean_reflectance_luma = float(sum_r[id] / gi.pixels);
+    log_mean[id] = std::log(gi.mean_reflectance_luma);
     int acc = 0;
     const int target = static_cast<int>(std::ceil(0.98 * gi.pixels));
     for (int v = 0; v < 256; ++v)
@@ -199,14 +233,16 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
         break;
       }
   }
+  // log(ℓ(R)/ℓ(m_g)) = log Y − G(log Y) − log ℓ(m_g)   (log S = G(log Y))
   f.log_rel.create(fg.size(), CV_32F);
-  for (int y = 0; y < H; ++y) {
+  f.log_rel.setTo(0);
+  for (int y = y0; y < y1; ++y) {
     const uchar* g = f.garment.ptr<uchar>(y);
-    const float* l = f.luma.ptr<float>(y);
-    const float* s = f.shading.ptr<float>(y);
+    const float* lg = f.log_luma.ptr<float>(y);
+    const float* gs = f.work.ptr<float>(y - y0) - x0;
     float* r = f.log_rel.ptr<float>(y);
-    for (int x = 0; x < W; ++x)
-      r[x] = g[x] ? std::log(l[x] / s[x] / f.garments[g[x]].mean_reflectance_luma) : 0.f;
+    for (int x = x0; x < x1; ++x)
+      if (g[x]) r[x] = lg[x] - gs[x] - log_mean[g[x]];
   }
 }
 

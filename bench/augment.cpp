@@ -4,12 +4,14 @@
 //   bench_augment --prepare DIR     writes the inputs: DIR/frames/*.png (1280×1024
 //                                   synthetic green-screen fisheye frames) and
 //                                   DIR/backgrounds/*.png (the procedural floors)
-//   bench_augment --inputs DIR [--per-frame K] [google-benchmark flags]
+//   bench_augment --inputs DIR [--per-frame K] [--format png|jpg] [google-benchmark flags]
 //
-// BM_AugmentFiles: the whole job on files with 2 worker threads — decode, key,
-//   decompose, K × (background, recolour, composite, gamma, scale/mirror),
-//   PNG encode (compression 1) + write. Counters: samples/s and the share of
-//   worker time spent in decode and in encode+write.
+// BM_AugmentFiles: the whole job on files with 1 or 2 worker threads — decode,
+//   key, decompose, K × (background, recolour, composite, gamma, scale/mirror),
+//   encode + write as the batch does (augment/png_writer.h: PNG through libpng,
+//   Sub filter, zlib level 1, Z_RLE; or JPEG quality 95 through OpenCV).
+//   Counters: samples/s and the share of worker time spent in decode and in
+//   encode+write.
 // BM_AugmentInMemory: the same without decode and encode (inputs pre-decoded).
 // BM_PrepareFrame / BM_RenderSample: the per-frame and per-sample stages, one thread.
 
@@ -21,13 +23,16 @@
 #include <cstring>
 #include <filesystem>
 #include <mutex>
+#include <string>
 #include <thread>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
 #include <opencv2/core/utility.hpp>
 
+#include "augment/png_writer.h"
 #include "augment/render.h"
 #include "core/image_io.h"
 #include "tests/augment/synthetic_frame.h"
@@ -40,6 +45,7 @@ using namespace egocap::augment;
 
 fs::path g_inputs;
 int g_per_frame = 4;
+std::string g_format = "png";
 
 std::vector<fs::path> list_png(const fs::path& dir) {
   std::vector<fs::path> v;
@@ -77,6 +83,13 @@ Job& job() {
   return j;
 }
 
+// CPU seconds (user + system, all threads) of this process so far.
+double process_cpu_s() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 struct StageTimes {
   double decode = 0, encode = 0, total = 0;
 };
@@ -105,7 +118,7 @@ StageTimes run_pass(int threads, bool with_io, const std::vector<cv::Mat>* decod
         render_sample(frame, p, j.library.canvas(j.library.index_of(p.background)), j.settings, buffers, image, labels);
         if (with_io) {
           const auto e0 = clk::now();
-          write_image(out / fmt::format("{:06d}_{}.png", i, k), image);
+          write_sample_image(out / fmt::format("{:06d}_{}.{}", i, k, g_format), image);
           t.encode += std::chrono::duration<double>(clk::now() - e0).count();
         }
         benchmark::DoNotOptimize(image.data);
@@ -126,14 +139,19 @@ StageTimes run_pass(int threads, bool with_io, const std::vector<cv::Mat>* decod
 void BM_AugmentFiles(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
   cv::setNumThreads(1);
+  job();  // backgrounds loaded before timing (the batch loads them once per job)
   const fs::path out = fs::temp_directory_path() / fmt::format("egocap_bench_augment_{}", ::getpid());
   fs::create_directories(out);
   StageTimes sum;
+  const double cpu0 = process_cpu_s();
   for (auto _ : state) {
     const StageTimes t = run_pass(threads, true, nullptr, out);
     sum.decode += t.decode, sum.encode += t.encode, sum.total += t.total;
   }
   const double samples = double(job().frames.size()) * g_per_frame;
+  // process CPU time per sample: independent of how much of the machine the
+  // scheduler gave us (other load), unlike samples/s
+  state.counters["cpu_ms_per_sample"] = 1e3 * (process_cpu_s() - cpu0) / (samples * double(state.iterations()));
   state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["decode_share"] = sum.decode / sum.total;
   state.counters["encode_share"] = sum.encode / sum.total;
@@ -191,12 +209,18 @@ int main(int argc, char** argv) {
       g_inputs = argv[++i];
     } else if (!std::strcmp(argv[i], "--per-frame") && i + 1 < argc) {
       g_per_frame = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--format") && i + 1 < argc) {
+      g_format = argv[++i];
+      if (g_format != "png" && g_format != "jpg") {
+        std::fprintf(stderr, "--format: expected png or jpg, got '%s'\n", g_format.c_str());
+        return 2;
+      }
     } else {
       rest.push_back(argv[i]);
     }
   }
   if (g_inputs.empty()) {
-    std::fprintf(stderr, "usage: bench_augment --prepare DIR | --inputs DIR [--per-frame K] [benchmark flags]\n");
+    std::fprintf(stderr, "usage: bench_augment --prepare DIR | --inputs DIR [--per-frame K] [--format png|jpg] [benchmark flags]\n");
     return 2;
   }
   int n = static_cast<int>(rest.size());

@@ -10,8 +10,10 @@ per frame  decode PNG, resize to 640x512 (INTER_AREA), image circle, colour
            Retinex shading (self-guided filter of log-luminance), k-means in Lab;
 per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
            recolour of non-skin garments, composite inside the circle, gamma
-           LUT, scale about the centre + mirror (warpAffine / flip), PNG
-           encode (compression 1) + write.
+           LUT, scale about the centre + mirror (warpAffine), encode + write:
+           PNG at zlib level 1 with the Z_RLE strategy (the C++ writer's zlib
+           settings; cv2 4.6 cannot choose libpng's row filter, so it keeps
+           libpng's adaptive filtering) or JPEG quality 95 (--format jpg).
 One process; OpenCV uses its own threads (all cores) where it can.
 Prints one JSON line: samples, seconds, samples_per_s, decode_s, encode_s.
 """
@@ -181,13 +183,17 @@ def main():
     ap.add_argument('--out', required=True)
     ap.add_argument('--per-frame', type=int, default=4)
     ap.add_argument('--passes', type=int, default=1)
+    ap.add_argument('--format', choices=['png', 'jpg'], default='png')
     args = ap.parse_args()
     frames = sorted(glob.glob(os.path.join(args.inputs, 'frames', '*.png')))
     canvases = [cv2.imread(p) for p in sorted(glob.glob(os.path.join(args.inputs, 'backgrounds', '*.png')))]
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(1)
+    params = ([cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+              if args.format == 'png' else [cv2.IMWRITE_JPEG_QUALITY, 95])
     decode_s = encode_s = 0.0
     t0 = time.perf_counter()
+    cpu0 = time.process_time()  # user + system of the process, all threads
     n = 0
     for _ in range(args.passes):
         for i, path in enumerate(frames):
@@ -200,11 +206,13 @@ def main():
             for k in range(args.per_frame):
                 out = render(alpha, fg, circle, dec, canvases[rng.integers(len(canvases))], rng)
                 t = time.perf_counter()
-                cv2.imwrite(os.path.join(args.out, '%06d_%d.png' % (i, k)), out, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                cv2.imwrite(os.path.join(args.out, '%06d_%d.%s' % (i, k, args.format)), out, params)
                 encode_s += time.perf_counter() - t
                 n += 1
     secs = time.perf_counter() - t0
-    print(json.dumps(dict(samples=n, seconds=secs, samples_per_s=n / secs, decode_s=decode_s, encode_s=encode_s,
+    cpu = time.process_time() - cpu0
+    print(json.dumps(dict(samples=n, seconds=secs, samples_per_s=n / secs, cpu_ms_per_sample=1e3 * cpu / n,
+                          decode_s=decode_s, encode_s=encode_s,
                           decode_share=decode_s / secs, encode_share=encode_s / secs)))
 
 

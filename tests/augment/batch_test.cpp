@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <set>
 
 #include <unistd.h>
@@ -11,6 +12,7 @@
 #include "augment/batch.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/json_io.h"
 #include "core/progress.h"
 #include "synthetic_frame.h"
 
@@ -39,8 +41,9 @@ Fixture make_store(const std::string& name, int n_frames) {
   storage::Store store = storage::Store::open(fx.db);
   const auto session = store.upsert_session({"synthA", fx.root.string(), nlohmann::json::object()});
   const auto subject = store.upsert_subject({session, "s01", storage::Split::kTrain});
-  fx.left = store.upsert_camera({session, "fisheye_left", storage::CameraKind::kFisheye, {}, std::nullopt, Rigid3()});
-  fx.right = store.upsert_camera({session, "fisheye_right", storage::CameraKind::kFisheye, {}, std::nullopt, Rigid3()});
+  const nlohmann::json model = {{"width", 640}, {"height", 512}};  // what export coco reads of the model
+  fx.left = store.upsert_camera({session, "fisheye_left", storage::CameraKind::kFisheye, model, std::nullopt, Rigid3()});
+  fx.right = store.upsert_camera({session, "fisheye_right", storage::CameraKind::kFisheye, model, std::nullopt, Rigid3()});
   storage::SequenceRow seq{session, subject, "walk", storage::SequenceKind::kCapture, 30.0, n_frames};
   const auto seq_id = store.upsert_sequence(seq);
   std::vector<storage::FrameRow> frows;
@@ -150,6 +153,59 @@ TEST(Batch, RendersResumesAndRerendersBitForBit) {
                                         fx.db.string(), again.string());
     ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
     EXPECT_EQ(cv::norm(read_image(o.out_dir / s.row.image_path), read_image(again), cv::NORM_INF), 0.0);
+
+    // COCO export of the samples: `egocap export coco --augmented`, valid
+    // against the COCO schema (python3-jsonschema), keypoints = the source
+    // labels moved through scale and mirror (with the left/right swap).
+    const fs::path coco = fx.dir / "coco";
+    const std::string exp = fmt::format("'{}' -q export coco --db '{}' --out '{}' --augmented", EGOCAP_CLI,
+                                        fx.db.string(), coco.string());
+    ASSERT_EQ(std::system(exp.c_str()), 0) << exp;
+    const std::string check = fmt::format(
+        "/usr/bin/python3 -c \"import json,jsonschema,sys; s=json.load(open('{}')); "
+        "[jsonschema.validate(json.load(open(f)), s) for f in sys.argv[1:]]\" '{}' '{}'",
+        (fs::path(EGOCAP_SCHEMA_DIR) / "coco-keypoints.schema.json").string(),
+        (coco / "train_augmented.json").string(), (coco / "validation_augmented.json").string());
+    EXPECT_EQ(std::system(check.c_str()), 0) << check;
+    const nlohmann::json train = read_json_file(coco / "train_augmented.json");
+    ASSERT_EQ(train["images"].size(), samples.size());
+    ASSERT_EQ(train["annotations"].size(), samples.size());
+    EXPECT_TRUE(read_json_file(coco / "validation_augmented.json")["images"].empty());
+    std::map<int64_t, const storage::Stored<storage::SampleId, storage::SampleRow>*> by_id;
+    for (const auto& smp : samples) by_id[smp.id.value] = &smp;
+    int mirrored_sources = 0, flipped = 0;
+    for (size_t i = 0; i < train["images"].size(); ++i) {
+      const nlohmann::json& im = train["images"][i];
+      const nlohmann::json& an = train["annotations"][i];
+      ASSERT_EQ(an["image_id"], im["id"]);
+      EXPECT_EQ(im["width"], 640);
+      EXPECT_EQ(im["height"], 512);
+      EXPECT_TRUE(fs::is_regular_file(coco / im["file_name"].get<std::string>())) << im["file_name"];
+      const auto it = by_id.find(im["egocap"]["sample"]["id"].get<int64_t>());
+      ASSERT_NE(it, by_id.end());
+      const SampleDocument doc = SampleDocument::from_json(it->second->row.params, "row");
+      EXPECT_EQ(im["egocap"]["mirrored"].get<bool>(), doc.source.flip);
+      mirrored_sources += doc.source.flip;
+      flipped += doc.params.geometry.mirror;
+      Keypoints src = fx.truth_left;
+      if (doc.source.flip)
+        for (auto& k : src) k.x_px = 639.0 - k.x_px;
+      const Keypoints want = transform_keypoints(src, jitter_transform({640, 512}, doc.params.geometry),
+                                                 doc.params.geometry.mirror, {640, 512});
+      int n = 0;
+      for (int k = 0; k < kNumLabels; ++k) {
+        const nlohmann::json& kp = an["keypoints"];
+        EXPECT_EQ(kp[3 * k + 2].get<int>(), static_cast<int>(want[k].visibility)) << "label " << k;
+        // written with JSON's shortest round-trip form: exact
+        EXPECT_DOUBLE_EQ(kp[3 * k].get<double>(), want[k].x_px) << "label " << k;
+        EXPECT_DOUBLE_EQ(kp[3 * k + 1].get<double>(), want[k].y_px) << "label " << k;
+        n += want[k].visibility != Visibility::kNotLabelled;
+      }
+      EXPECT_EQ(an["num_keypoints"].get<int>(), n);
+    }
+    EXPECT_EQ(mirrored_sources, 6);  // 3 frames × 2 samples from the mirrored right view
+    EXPECT_GT(flipped, 0);           // some samples were mirrored by the jitter (seed 77)
+    EXPECT_LT(flipped, 12);
   }
 }
 
