@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <set>
 
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
@@ -211,6 +212,131 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
     w.close();
     summary.files.push_back(path);
     // Validation reads the file back whole: only for files a loader can hold anyway.
+    if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
+      validate_json(read_json_file(path), "coco-keypoints", path.string());
+  }
+  return summary;
+}
+
+// --- augmented samples (augment engineer) -------------------------------------
+
+CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoExportOptions& options) {
+  CocoExportSummary summary;
+  std::filesystem::create_directories(options.out_dir);
+  std::map<int64_t, std::filesystem::path> job_dirs;  // job id -> its out_dir
+  auto job_dir = [&](const storage::SampleRow& row) -> std::filesystem::path {
+    if (!row.job) return {};
+    auto it = job_dirs.find(row.job->value);
+    if (it == job_dirs.end()) {
+      const storage::JobRow job = store.get_job(*row.job);
+      std::filesystem::path dir;
+      if (job.params.is_object() && job.params.contains("out_dir") && job.params["out_dir"].is_string())
+        dir = job.params["out_dir"].get<std::string>();
+      it = job_dirs.emplace(row.job->value, dir).first;
+    }
+    return it->second;
+  };
+  for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
+    const std::string split_name = storage::to_string(split);
+    const auto path = options.out_dir / (split_name + "_augmented.json");
+    Writer w(path);
+    w.put("{\"info\": ");
+    w.put(nlohmann::json({{"description", "EgoCap Workbench augmented training samples (egocap augment)"},
+                          {"version", "1"},
+                          {"split", split_name}})
+              .dump());
+    w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
+    storage::Label2dQuery q;
+    q.split = split;
+    q.session = options.session;
+    q.include_mirrored = true;  // samples of a (frame, camera) are fetched once, mirrored ones included
+    for (int pass = 0; pass < 2; ++pass) {
+      w.put(pass == 0 ? "\"images\": [" : ",\n\"annotations\": [");
+      storage::Label2dReader reader = store.read_labels_2d(q);
+      storage::LabeledImage img;
+      std::set<std::pair<int64_t, int64_t>> seen;  // (frame, camera) already exported
+      int64_t id = 0;
+      bool first = true;
+      while (reader.next_image(img)) {
+        const auto& r = img.first;
+        if (!seen.insert({r.frame.value, r.camera.value}).second) continue;
+        for (const auto& s : store.samples(r.frame, r.camera)) {
+          const storage::SampleRow& row = s.row;
+          const nlohmann::json& src = row.params.value("source", nlohmann::json::object());
+          const bool mirrored = src.value("flip", false);
+          if (mirrored && !options.include_mirrored) continue;
+          ++id;
+          nlohmann::json j;
+          if (pass == 0) {
+            const std::filesystem::path dir = job_dir(row);
+            const std::filesystem::path image = dir.empty() ? std::filesystem::path(row.image_path) : dir / row.image_path;
+            const nlohmann::json& geo = row.params.value("geometry", nlohmann::json::object());
+            j = {{"id", id},
+                 {"file_name", relative_or_absolute(image, options.out_dir)},
+                 {"width", row.width_px},
+                 {"height", row.height_px},
+                 {"egocap",
+                  {{"session", r.session},
+                   {"subject", r.subject},
+                   {"sequence", r.sequence},
+                   {"frame_index", r.frame_index},
+                   {"timestamp_s", r.timestamp_s},
+                   {"camera", r.camera_name},
+                   {"image_camera", src.value("image_camera", r.camera_name)},
+                   {"mirrored", mirrored},
+                   {"sample",
+                    {{"id", s.id.value},
+                     {"job_seed", row.job_seed},
+                     {"sample_index", row.sample_index},
+                     {"key", row.params.value("sample_key", std::string())},
+                     {"scale", geo.value("scale", 1.0)},
+                     {"mirror", geo.value("mirror", false)}}}}}};
+            ++summary.images;
+          } else {
+            std::array<double, 3 * kNumLabels> kp{};
+            int num = 0;
+            double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+            for (const auto& l : row.labels) {
+              const int k = static_cast<int>(l.label);
+              const int v = static_cast<int>(l.visibility);
+              if (k < 0 || k >= kNumLabels || v == 0 || !std::isfinite(l.uv_px.x()) || !std::isfinite(l.uv_px.y()))
+                continue;
+              kp[3 * k] = l.uv_px.x();
+              kp[3 * k + 1] = l.uv_px.y();
+              kp[3 * k + 2] = v;
+              ++num;
+              x0 = std::min(x0, l.uv_px.x());
+              y0 = std::min(y0, l.uv_px.y());
+              x1 = std::max(x1, l.uv_px.x());
+              y1 = std::max(y1, l.uv_px.y());
+            }
+            nlohmann::json kps = nlohmann::json::array();
+            for (int k = 0; k < kNumLabels; ++k) {
+              kps.push_back(kp[3 * k]);
+              kps.push_back(kp[3 * k + 1]);
+              kps.push_back(static_cast<int>(kp[3 * k + 2]));
+            }
+            const double bw = num ? x1 - x0 : 0, bh = num ? y1 - y0 : 0;
+            j = {{"id", id},
+                 {"image_id", id},
+                 {"category_id", 1},
+                 {"keypoints", kps},
+                 {"num_keypoints", num},
+                 {"bbox", {num ? x0 : 0.0, num ? y0 : 0.0, bw, bh}},
+                 {"area", bw * bh},
+                 {"iscrowd", 0}};
+            ++summary.annotations;
+          }
+          w.put(first ? "\n" : ",\n");
+          first = false;
+          w.put(j.dump());
+        }
+      }
+      w.put("]");
+    }
+    w.put("}\n");
+    w.close();
+    summary.files.push_back(path);
     if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
       validate_json(read_json_file(path), "coco-keypoints", path.string());
   }

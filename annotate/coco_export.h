@@ -68,4 +68,23 @@ const std::array<double, 18>& oks_sigmas();
 
 CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options);
 
+/// COCO export of the augmented samples (augment's `samples` rows; owned by the
+/// augment engineer, added here because export is shared). One file per split,
+/// `<split>_augmented.json` in `out_dir`, same layout and schema as above, one
+/// image + one annotation per sample:
+///   file_name: the sample image (its job's `out_dir` / `image_path`) relative
+///              to `out_dir` (no copy; `images` is ignored),
+///   width/height: the sample's size (640×512 by default),
+///   keypoints: the sample's labels — already moved through resize, scale and
+///              mirror (with the left/right swap) by augment; labels that left
+///              the image are v = 0, written (0, 0, 0),
+///   egocap: the source image's session, subject, sequence, frame_index,
+///           camera, image_camera, mirrored (source was a mirrored view) plus
+///           "sample": {id, job_seed, sample_index, key, scale, mirror}.
+/// Split and session filter as for export_coco; `include_mirrored = false`
+/// leaves out the samples rendered from mirrored views. Samples whose source
+/// image has no labels row are not reachable (there are none: augment renders
+/// labelled images only).
+CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoExportOptions& options);
+
 }  // namespace egocap::annotate

@@ -56,6 +56,7 @@ void register_annotate(CLI::App& root) {
 void register_export(CLI::App& root) {
   static std::string db_path, out_dir, images = "link", session;
   static bool no_mirrored = false;
+  static bool augmented = false;
   CLI::App* ex = egocap::cli::subcommand(root, "export", "Write datasets in other tools' formats");
   CLI::App* c = ex->add_subcommand("coco", "COCO keypoints JSON, one file per split (train/validation by subject)");
   c->add_option("--db", db_path, "the label store")->required();
@@ -65,6 +66,8 @@ void register_export(CLI::App& root) {
       ->capture_default_str();
   c->add_option("--session", session, "only this session");
   c->add_flag("--no-mirrored", no_mirrored, "leave out the mirrored records");
+  c->add_flag("--augmented", augmented,
+              "also write <split>_augmented.json: the augmented samples (egocap augment), keypoints transformed");
   c->callback([] {
     egocap::annotate::CocoExportOptions o;
     o.out_dir = out_dir;
@@ -80,6 +83,11 @@ void register_export(CLI::App& root) {
     const auto summary = egocap::annotate::export_coco(store, o);
     std::cout << summary.brief() << "\n";
     for (const auto& f : summary.files) std::cout << f.string() << "\n";
+    if (augmented) {
+      const auto aug = egocap::annotate::export_coco_augmented(store, o);
+      std::cout << "augmented samples: " << aug.brief() << "\n";
+      for (const auto& f : aug.files) std::cout << f.string() << "\n";
+    }
   });
 }
 
