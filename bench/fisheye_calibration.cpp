@@ -2,8 +2,8 @@
 // checkerboard detection (2 threads) and the solve (linear estimate, centre
 // search, Ceres refinement, inverse polynomial).
 //
-// The images are rendered here, before timing, from a known 180° lens
-// (equidistant-like, off-centre, slight affine) seeing a 10 × 7 inner-corner
+// The images are rendered here, before timing, from the studio's 180° lens
+// (synth/lens.h: equidistant/equisolid blend, off-centre, slight affine) seeing a 10 × 7 inner-corner
 // checkerboard (40 mm squares) in 30 poses spread over the field of view,
 // 2×2 supersampled, with mild noise. Counters: detected images, RMS, model error
 // against the truth over the observed field of view.
@@ -19,34 +19,13 @@
 #include "capture/board.h"
 #include "capture/fisheye_images.h"
 #include "capture/ocam_calibration.h"
+#include "synth/lens.h"
 
 namespace {
 using namespace egocap;
 
-OCamCamera true_fisheye() {
-  OCamCamera cam;
-  cam.width = 1280;
-  cam.height = 1024;
-  const double k = 480.0 / (kPi / 2) * 1.03;
-  auto rho_of_alpha = [&](double a) { return k * a * (1.0 - 0.03 * a * a / (kPi * kPi / 4)); };
-  Eigen::MatrixXd A(400, 4);
-  Eigen::VectorXd b(400);
-  for (int i = 0; i < 400; ++i) {
-    const double alpha = deg_to_rad(0.1 + 109.9 * i / 399.0);
-    const double rho = rho_of_alpha(alpha);
-    A.row(i) << 1.0, rho * rho, rho * rho * rho, rho * rho * rho * rho;
-    b(i) = -rho / std::tan(alpha);
-  }
-  const Eigen::VectorXd a = A.colPivHouseholderQr().solve(b);
-  cam.pol = {a(0), 0.0, a(1), a(2), a(3)};
-  cam.xc = 517.3;
-  cam.yc = 646.8;
-  cam.c = 1.0007;
-  cam.d = 0.0005;
-  cam.e = -0.0004;
-  fit_inverse_polynomial(cam, deg_to_rad(105.0), 0.001, 30);
-  return cam;
-}
+/// The studio's lens (synth/lens.h): the one `egocap synth` puts on the rig.
+OCamCamera true_fisheye() { return synth::make_fisheye_lens(synth::FisheyeLensOptions{}); }
 
 Board bench_board() {
   BoardSpec spec;
