@@ -77,12 +77,12 @@ namespace {
 // Normalised convolution of the confident-screen pixels at low resolution:
 // plate = blur(I·M) / blur(M), at two widths, blended by the support of the
 // narrow one; where even the wide one has no support, the mean screen colour.
-void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptions& o, Matte& m) {
+void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptions& o, Matte& m, cv::Mat& plate,
+                    cv::Vec3f fallback) {
   const int f = o.plate_downscale;
   const cv::Size low((bgr.cols + f - 1) / f, (bgr.rows + f - 1) / f);
   // I·M in float, then area-downscale both.
   m.work1.create(bgr.size(), CV_32FC4);  // B, G, R, M
-  double sum[4] = {0, 0, 0, 0};
   for (int y = 0; y < bgr.rows; ++y) {
     const uchar* p = bgr.ptr<uchar>(y);
     const uchar* c = confident.ptr<uchar>(y);
@@ -90,13 +90,13 @@ void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptio
     for (int x = 0; x < bgr.cols; ++x, p += 3, q += 4) {
       const float w = c[x] ? 1.f : 0.f;
       q[0] = p[0] * w, q[1] = p[1] * w, q[2] = p[2] * w, q[3] = w;
-      for (int i = 0; i < 4; ++i) sum[i] += q[i];
     }
   }
+  const cv::Scalar sum = cv::sum(m.work1);  // vectorised, double accumulators
   cv::resize(m.work1, m.low1, low, 0, 0, cv::INTER_AREA);
   cv::GaussianBlur(m.low1, m.low2, cv::Size(), 24.0 / f);   // wide: ~24 px sigma
   cv::GaussianBlur(m.low1, m.low1, cv::Size(), 10.0 / f);  // narrow: ~10 px sigma
-  cv::Vec3f mean_screen(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]);
+  cv::Vec3f mean_screen = fallback;
   if (sum[3] > 0) mean_screen = cv::Vec3f(sum[0] / sum[3], sum[1] / sum[3], sum[2] / sum[3]);
   cv::Mat& plate_low = m.plate_low;
   plate_low.create(low, CV_32FC3);
@@ -113,7 +113,7 @@ void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptio
       q[x] = s * narrow + (1 - s) * wide;
     }
   }
-  cv::resize(plate_low, m.plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
+  cv::resize(plate_low, plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
 }
 
 }  // namespace
@@ -148,7 +148,7 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       conf[x] = (c[x] && p[k] >= 16 && v >= ratio_min * p[k]) ? 255 : 0;
     }
   }
-  estimate_plate(bgr, m.hard, o, m);
+  estimate_plate(bgr, m.hard, o, m, m.plate, cv::Vec3f(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]));
 
   // Soft alpha from the normalised difference.
   m.alpha.create(bgr.size(), CV_32F);
@@ -178,24 +178,39 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     cv::Mat& labels = m.cc_labels;
     cv::Mat& stats = m.cc_stats;
     cv::Mat& centroids = m.cc_centroids;
-    for (int pass = 0; pass < 2; ++pass) {
+    // Both passes on the hard mask's bounding box padded by 1 px: islands lie
+    // inside it (exact); a background region is a hole when it lies inside it
+    // too — regions reaching the box's border connect to the rest of the
+    // screen (a tiny pocket between the subject and the circle's rim that
+    // crosses the box is kept as background).
+    const cv::Rect box = cv::boundingRect(m.hard);
+    const cv::Rect roi = box.area() > 0 ? cv::Rect(box.x - 1, box.y - 1, box.width + 2, box.height + 2) &
+                                              cv::Rect(0, 0, W, H)
+                                        : cv::Rect();
+    for (int pass = 0; pass < 2 && roi.area() > 0; ++pass) {
       // pass 0: foreground islands; pass 1: holes (background inside the circle)
+      const cv::Mat hard = m.hard(roi);
       if (pass == 0) {
-        m.hard.copyTo(m.work2);
+        hard.copyTo(m.work2);
       } else {
-        cv::bitwise_not(m.hard, m.work2);
-        cv::bitwise_and(m.work2, m.circle_mask, m.work2);
+        cv::bitwise_not(hard, m.work2);
+        cv::bitwise_and(m.work2, m.circle_mask(roi), m.work2);
       }
       const int n = cv::connectedComponentsWithStats(m.work2, labels, stats, centroids, 8, CV_32S);
       std::vector<uchar> drop(n, 0);
       bool any = false;
-      for (int i = 1; i < n; ++i)
-        if (stats.at<int>(i, cv::CC_STAT_AREA) < o.min_component_area_px) drop[i] = 1, any = true;
+      for (int i = 1; i < n; ++i) {
+        const int* st = stats.ptr<int>(i);
+        const bool touches_border = st[cv::CC_STAT_LEFT] == 0 || st[cv::CC_STAT_TOP] == 0 ||
+                                    st[cv::CC_STAT_LEFT] + st[cv::CC_STAT_WIDTH] == roi.width ||
+                                    st[cv::CC_STAT_TOP] + st[cv::CC_STAT_HEIGHT] == roi.height;
+        if (st[cv::CC_STAT_AREA] < o.min_component_area_px && !(pass == 1 && touches_border)) drop[i] = 1, any = true;
+      }
       if (!any) continue;
-      for (int y = 0; y < H; ++y) {
+      for (int y = 0; y < roi.height; ++y) {
         const int* l = labels.ptr<int>(y);
-        uchar* h = m.hard.ptr<uchar>(y);
-        for (int x = 0; x < W; ++x)
+        uchar* h = m.hard.ptr<uchar>(y + roi.y) + roi.x;
+        for (int x = 0; x < roi.width; ++x)
           if (drop[l[x]]) h[x] = pass == 0 ? 0 : 255;
       }
     }
@@ -208,6 +223,32 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     cv::dilate(m.hard, m.band, se);
     cv::erode(m.hard, m.work2, se);
     cv::subtract(m.band, m.work2, m.band);
+  }
+  // Foreground unmixing in the band: with the local foreground colour F (a
+  // plate of the confident foreground, the hard mask eroded past the band),
+  // I = αF + (1 − α)P gives D(I) = α·D(F) + (1 − α)·D(P), so
+  //     d' = (D(I) − D(F)) / (D(P) − D(F))  estimates 1 − α
+  // without the bias of d = D(I)/D(P) for strongly coloured foregrounds
+  // (skin, saturated cloth: D(F) ≪ 0 pushes soft edges outward).
+  if (o.unmix_foreground) {
+    const int r = o.edge_band_px + 2;
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
+    cv::erode(m.hard, m.work2, se);
+    estimate_plate(bgr, m.work2, o, m, m.fg_plate, cv::Vec3f(128, 128, 128));
+    for (int y = 0; y < H; ++y) {
+      const uchar* b = m.band.ptr<uchar>(y);
+      const float* d = m.diff.ptr<float>(y);
+      const float* pl = m.plate.ptr<float>(y);
+      const float* fp = m.fg_plate.ptr<float>(y);
+      const uchar* c = m.circle_mask.ptr<uchar>(y);
+      float* a = m.alpha.ptr<float>(y);
+      for (int x = 0; x < W; ++x) {
+        if (!b[x] || !c[x]) continue;
+        const float dp = std::max(dmin, colour_difference(pl + 3 * x, k));
+        const float df = std::min(colour_difference(fp + 3 * x, k), dp - dmin);
+        a[x] = std::clamp((tb - (d[x] - df) / (dp - df)) / span, 0.f, 1.f);
+      }
+    }
   }
   // The guided filter runs only on the band's bounding box, padded by the
   // filter's reach (two box filters of radius r): the band's values are the

@@ -67,10 +67,14 @@ struct KeyOptions {
   double min_plate_difference = 10; ///< floor on D(P) (8-bit units) against division blow-up
   int morph_radius_px = 1;          ///< opening radius of the hard mask; 0 = none
   double min_component_area_px = 40;///< islands/holes smaller than this are removed/filled
-  int edge_band_px = 2;             ///< soft α kept within this distance of the mask edge
+  int edge_band_px = 6;             ///< soft α kept within this distance of the mask edge (6: soft
+                                    ///< Gaussian-body edges of the studio keep their falloff, measured)
   int guided_radius_px = 2;         ///< guided filter radius in the band; 0 = no filtering
   double guided_eps = 0.01;         ///< guided filter regulariser, in units of d²
   bool suppress_spill = true;
+  /// Estimate α in the edge band against the local foreground colour too (see
+  /// compute_matte); false: the plain d = D(I)/D(P) of the header.
+  bool unmix_foreground = true;
   std::optional<ImageCircle> circle;///< empty: detect_image_circle()
   double circle_margin_px = 1.0;    ///< shrink of a detected circle
 
@@ -85,6 +89,7 @@ struct Matte {
   ImageCircle circle;
   cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
   // scratch
+  cv::Mat fg_plate;     ///< CV_32FC3, local foreground colour (only meaningful near the edge)
   cv::Mat diff, hard, band, work1, work2, low1, low2, guide, plate_low, cc_labels, cc_stats, cc_centroids;
   GuidedScratch scratch;
 };

@@ -48,6 +48,7 @@ json AugmentSettings::to_json() const {
             {"guided_radius_px", key.guided_radius_px},
             {"guided_eps", key.guided_eps},
             {"suppress_spill", key.suppress_spill},
+            {"unmix_foreground", key.unmix_foreground},
             {"circle_margin_px", key.circle_margin_px}};
   if (key.circle) k["circle"] = {key.circle->cx_px, key.circle->cy_px, key.circle->radius_px};
   json r = {{"clusters", recolour.clusters},
@@ -81,6 +82,8 @@ AugmentSettings AugmentSettings::from_json(const json& j, const std::string& whe
   s.key.guided_radius_px = int(num(k, "guided_radius_px", w));
   s.key.guided_eps = num(k, "guided_eps", w);
   s.key.suppress_spill = flag(k, "suppress_spill", w);
+  // absent in documents written before foreground unmixing existed
+  s.key.unmix_foreground = k.contains("unmix_foreground") ? flag(k, "unmix_foreground", w) : false;
   s.key.circle_margin_px = num(k, "circle_margin_px", w);
   if (k.contains("circle"))
     s.key.circle = ImageCircle{k["circle"].at(0).get<double>(), k["circle"].at(1).get<double>(),
