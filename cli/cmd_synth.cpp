@@ -56,7 +56,7 @@ void register_synth(CLI::App& root) {
   static egocap::synth::SynthOptions opt;
   static std::string out, resolution = "1280x1024", motion = "walk", bvh_mapping = "captury", bvh_units = "auto",
                      bvh_axes = "y_up", mocap_units = "mm";
-  static double mocap_noise = 0.015, mocap_rate = 50.0, mocap_offset = -0.137;
+  static double mocap_noise = 0.015, mocap_rate = 50.0, mocap_offset = 0.137;
   CLI::App* c = root.add_subcommand("synth",
                                     "Write a synthetic studio session (static + fisheye views, calibrations, BVH mocap) "
                                     "with ground truth under truth/");
@@ -82,7 +82,7 @@ void register_synth(CLI::App& root) {
   c->add_option("--noise", opt.noise_sigma, "image noise sigma, 8-bit grey levels")->capture_default_str();
   c->add_option("--mocap-noise", mocap_noise, "mocap joint noise sigma per axis, metres")->capture_default_str();
   c->add_option("--mocap-rate", mocap_rate, "mocap frame rate, Hz")->capture_default_str();
-  c->add_option("--mocap-offset", mocap_offset, "video time of mocap frame 0, seconds (<= 0)")->capture_default_str();
+  c->add_option("--mocap-offset", mocap_offset, "mocap clock offset, seconds (>= 0): t_mocap = t_video + offset (annotate's --mocap-offset)")->capture_default_str();
   c->add_option("--mocap-units", mocap_units, "BVH units written")
       ->check(CLI::IsMember({"mm", "cm", "m"}))
       ->capture_default_str();
@@ -99,7 +99,7 @@ void register_synth(CLI::App& root) {
     opt.height = std::stoi(m[2]);
     opt.mocap.noise_sigma_m = mocap_noise;
     opt.mocap.frame_rate_hz = mocap_rate;
-    opt.mocap.time_offset_s = mocap_offset;
+    opt.mocap.mocap_offset_s = mocap_offset;
     opt.mocap.units_name = mocap_units;
     opt.mocap.metres_per_unit = mocap_units == "mm" ? 0.001 : mocap_units == "cm" ? 0.01 : 1.0;
     opt.quiet = egocap::cli::quiet();

@@ -37,8 +37,8 @@ step "4/7 track-rig: the head rig's pose per frame from the static cameras"
 step "5/7 annotate: mocap (BVH) -> 18 labels -> world -> rig -> fisheye pixels, visibility, mirroring"
 # The mocap system's clock offset and axes are what a lab knows from its sync
 # event and its mocap export settings; the studio writes them in truth/mocap.json
-# (there: video time = offset + mocap time; annotate wants mocap = video + offset).
-offset=$(/usr/bin/python3 -c "import json,sys; print(-json.load(open(sys.argv[1]))['sequences']['walk']['time_offset_s'])" "$session/truth/mocap.json")
+# (mocap_offset_s: t_mocap = t_video + offset, exactly annotate's --mocap-offset).
+offset=$(/usr/bin/python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['sequences']['walk']['mocap_offset_s'])" "$session/truth/mocap.json")
 "$egocap" annotate --db "$db" --mapping captury --units mm --axes zxy --mocap-offset "$offset"
 
 step "6/7 augment: green-screen keying, floor backgrounds, recolouring, gamma, mirror, scale, 640x512"

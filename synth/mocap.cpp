@@ -125,7 +125,9 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
                              const MocapOptions& o, uint64_t seed) {
   if (!(o.frame_rate_hz > 0) || !(o.metres_per_unit > 0))
     throw InputError("mocap: frame rate and unit must be positive");
-  if (o.time_offset_s > 0) throw InputError("mocap: time_offset_s must be <= 0 (the mocap starts first)");
+  if (!(o.mocap_offset_s >= 0) || !std::isfinite(o.mocap_offset_s))
+    throw InputError(fmt::format("mocap: mocap_offset_s must be >= 0 (t_mocap = t_video + offset; the mocap starts "
+                                 "first), got {}", o.mocap_offset_s));
   if (o.rotation_order != "ZXY" && o.rotation_order != "XYZ")
     throw InputError("mocap: rotation order must be ZXY or XYZ, got " + o.rotation_order);
   if (o.noise_sigma_m < 0) throw InputError("mocap: noise sigma must be >= 0");
@@ -175,10 +177,10 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
   }
 
   const double dt = 1.0 / o.frame_rate_hz;
-  const int frames = static_cast<int>(std::ceil((video_duration_s - o.time_offset_s) * o.frame_rate_hz)) + 3;
+  const int frames = static_cast<int>(std::ceil((video_duration_s + o.mocap_offset_s) * o.frame_rate_hz)) + 3;
   text += fmt::format("MOTION\nFrames: {}\nFrame Time: {:.8f}\n", frames, dt);
   for (int k = 0; k < frames; ++k) {
-    const double t = o.time_offset_s + k * dt;
+    const double t = k * dt - o.mocap_offset_s;  // video time of mocap frame k
     const MotionSample s = motion(t);
     const auto joints = body.joint_poses(s.world_from_head, s.pose);
     const std::vector<Vec3> truth = node_positions(joints);
@@ -223,8 +225,9 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
       {"version", 1},
       {"frame_rate_hz", o.frame_rate_hz},
       {"num_frames", frames},
-      {"time_offset_s", o.time_offset_s},
-      {"time_convention", "mocap frame k was captured at video time time_offset_s + k / frame_rate_hz"},
+      {"mocap_offset_s", o.mocap_offset_s},
+      {"time_convention", "t_mocap = t_video + mocap_offset_s (mocap frame k at t_mocap = k / frame_rate_hz); "
+                          "pass mocap_offset_s to egocap annotate --mocap-offset"},
       {"units", o.units_name},
       {"metres_per_unit", o.metres_per_unit},
       {"up_axis", "y"},

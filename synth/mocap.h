@@ -28,8 +28,12 @@
 // same origin, in `metres_per_unit` units (default millimetres). In the rest
 // pose the actor faces +Z.
 //
-// Clock: mocap frame k was captured at video time time_offset_s + k / frame_rate_hz
-// (video frame i is at i / video rate). The file covers the whole video.
+// Clock (annotate's convention, `egocap annotate --mocap-offset`):
+//   t_mocap = t_video + mocap_offset_s,
+// where mocap frame k is at mocap time k / frame_rate_hz and video frame i at
+// video time i / video rate; so mocap frame k was captured at video time
+// k / frame_rate_hz − mocap_offset_s. mocap_offset_s ≥ 0: the mocap starts
+// first. The file covers the whole video.
 //
 // Noise: each joint's (and End Site's) position gets independent Gaussian
 // noise, sigma `noise_sigma_m` per axis, per frame; the root takes its noisy
@@ -53,7 +57,7 @@ struct MocapOptions {
   double metres_per_unit = 0.001;  ///< file unit (0.001 = millimetres, 0.01 = centimetres)
   std::string units_name = "mm";
   double noise_sigma_m = 0.015;
-  double time_offset_s = -0.137;   ///< video time of mocap frame 0
+  double mocap_offset_s = 0.137;   ///< t_mocap = t_video + mocap_offset_s, seconds (>= 0)
   std::string rotation_order = "ZXY";  ///< "ZXY" or "XYZ"
 };
 

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "synth/random.h"
 
 namespace egocap::synth {
 namespace {
@@ -49,18 +50,59 @@ Vec3 studio_colour(const Vec3& o, const Vec3& d, bool green) {
   return (green ? kGreenScreen : kStudioWall) * shade;
 }
 
-void blur_noise_to_bgr8(cv::Mat& rgb, const ViewOptions& o, uint64_t noise_seed, cv::Mat& out) {
-  if (o.blur_sigma_px > 0) cv::GaussianBlur(rgb, rgb, cv::Size(0, 0), o.blur_sigma_px);
-  cv::Mat bgr;
-  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-  bgr.convertTo(bgr, CV_32FC3, 255.0);
-  if (o.noise_sigma > 0) {
-    cv::Mat noise(bgr.size(), CV_32FC3);
-    cv::RNG rng(noise_seed);
-    rng.fill(noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
-    bgr += noise;
-  }
-  bgr.convertTo(out, CV_8UC3);  // rounds and saturates
+/// Blur (in place) and sensor noise of a linear BGR image in 8-bit units
+/// (CV_32FC3, 0..255), rounded and saturated to CV_8UC3; pixels where
+/// `valid` (optional, CV_8U) is 0 are black (outside a fisheye circle).
+/// Noise: N(0, noise_sigma) per channel from one cv::RNG per image row, seeded
+/// by (noise_seed, row) — rows are independent, so the image does not depend
+/// on how rows are shared among threads.
+void blur_noise_to_bgr8(cv::Mat& bgr255, const cv::Mat* valid, const ViewOptions& o, uint64_t noise_seed,
+                        cv::Mat& out) {
+  if (o.blur_sigma_px > 0) cv::GaussianBlur(bgr255, bgr255, cv::Size(0, 0), o.blur_sigma_px);
+  out.create(bgr255.size(), CV_8UC3);
+  const int w = bgr255.cols;
+  cv::parallel_for_(cv::Range(0, bgr255.rows), [&](const cv::Range& range) {
+    cv::Mat noise(1, w, CV_32FC3, cv::Scalar(0, 0, 0));
+    for (int v = range.start; v < range.end; ++v) {
+      if (o.noise_sigma > 0) {
+        cv::RNG rng(stream_seed(noise_seed, "row-noise", static_cast<uint64_t>(v)));
+        rng.fill(noise, cv::RNG::NORMAL, 0.0, o.noise_sigma);
+      }
+      const auto* in = bgr255.ptr<cv::Vec3f>(v);
+      const auto* nz = noise.ptr<cv::Vec3f>(0);
+      const std::uint8_t* va = valid ? valid->ptr<std::uint8_t>(v) : nullptr;
+      auto* px = out.ptr<cv::Vec3b>(v);
+      for (int u = 0; u < w; ++u) {
+        if (va && va[u] == 0) {
+          px[u] = cv::Vec3b(0, 0, 0);
+          continue;
+        }
+        for (int c = 0; c < 3; ++c) px[u][c] = cv::saturate_cast<std::uint8_t>(in[u][c] + nz[u][c]);
+      }
+    }
+  });
+}
+
+/// The studio seen by a camera (RGB float, 0..1; black where there is no
+/// ray): the plain studio (`green` = false) or the green screen (true).
+cv::Mat studio_background(const CameraModel& camera, const Rigid3& cam_from_world, bool green) {
+  const int w = image_width(camera), h = image_height(camera);
+  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
+  const Rigid3 world_from_cam = cam_from_world.inverse();
+  const auto rays = tracker::cached_ray_table(camera, 1);
+  const Mat3 r = world_from_cam.rotation_matrix();
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      auto* row = bg.ptr<cv::Vec3f>(v);
+      for (int u = 0; u < w; ++u) {
+        if (!rays->valid(u, v)) continue;
+        const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
+        const Vec3 c = studio_colour(world_from_cam.translation, d, green);
+        row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
+      }
+    }
+  });
+  return bg;
 }
 
 }  // namespace
@@ -96,23 +138,7 @@ std::vector<bool> label_own_segments(const tracker::BodyModel& body, Label label
 }
 
 cv::Mat static_background(const CameraModel& camera, const Rigid3& cam_from_world) {
-  const int w = image_width(camera), h = image_height(camera);
-  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
-  const Rigid3 world_from_cam = cam_from_world.inverse();
-  const auto rays = tracker::cached_ray_table(camera, 1);
-  const Mat3 r = world_from_cam.rotation_matrix();
-  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& range) {
-    for (int v = range.start; v < range.end; ++v) {
-      auto* row = bg.ptr<cv::Vec3f>(v);
-      for (int u = 0; u < w; ++u) {
-        if (!rays->valid(u, v)) continue;
-        const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
-        const Vec3 c = studio_colour(world_from_cam.translation, d, false);
-        row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
-      }
-    }
-  });
-  return bg;
+  return studio_background(camera, cam_from_world, false);
 }
 
 namespace {
@@ -126,53 +152,61 @@ tracker::RenderResult render_body(const PosedBody& body, const CameraModel& came
   return tracker::render(body, camera, cam_from_world, ro);
 }
 
-/// Composites the board layer under the body: I = C_body (1 − T_b) + T_b (c·B + (1 − c)·bg).
-void composite_board(cv::Mat& rgb, const BoardLayer& layer, const cv::Mat& premult_bgr, const cv::Mat& alpha,
+/// The body over a background: BGR in 8-bit units (CV_32FC3, 0..255),
+/// I = 255 (premultiplied + (1 − alpha) · background); no body → background.
+cv::Mat composite_body(const tracker::RenderResult* rr, const cv::Mat& background_rgb) {
+  cv::Mat bgr(background_rgb.size(), CV_32FC3);
+  const int w = bgr.cols;
+  cv::parallel_for_(cv::Range(0, bgr.rows), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      const auto* bg = background_rgb.ptr<cv::Vec3f>(v);
+      const auto* pm = rr ? rr->premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr;
+      const float* al = rr ? rr->alpha.ptr<float>(v) : nullptr;
+      auto* out = bgr.ptr<cv::Vec3f>(v);
+      for (int u = 0; u < w; ++u) {
+        const cv::Vec3f b(bg[u][2], bg[u][1], bg[u][0]);
+        out[u] = pm ? 255.0f * (pm[u] + (1.0f - al[u]) * b) : 255.0f * b;
+      }
+    }
+  });
+  return bgr;
+}
+
+/// Composites the board layer under the body: I = C_body (1 − T_b) + T_b (c·B + (1 − c)·bg),
+/// T_b the body's transmittance up to the board along the pixel's ray.
+/// `bgr255` holds composite_body()'s output; `rr` is null when there is no body.
+void composite_board(cv::Mat& bgr255, const BoardLayer& layer, const tracker::RenderResult* rr,
                      std::span<const PosedGaussian> gaussians, const CameraModel& camera,
                      const Rigid3& cam_from_world) {
   if (layer.roi.empty()) return;
   const Rigid3 world_from_cam = cam_from_world.inverse();
   const Mat3 r = world_from_cam.rotation_matrix();
+  const auto rays = tracker::cached_ray_table(camera, 1);
   for (int y = 0; y < layer.roi.height; ++y) {
     const int v = y + layer.roi.y;
+    const float* cov_row = layer.coverage.ptr<float>(y);
+    const float* depth_row = layer.depth_m.ptr<float>(y);
+    const float* albedo_row = layer.albedo.ptr<float>(y);
+    auto* px_row = bgr255.ptr<cv::Vec3f>(v);
     for (int x = 0; x < layer.roi.width; ++x) {
-      const float cov = layer.coverage.at<float>(y, x);
+      const float cov = cov_row[x];
       if (cov <= 0) continue;
       const int u = x + layer.roi.x;
-      const double s_b = layer.depth_m.at<float>(y, x);
-      const double a = alpha.at<float>(v, u);
+      const double a = rr ? rr->alpha.at<float>(v, u) : 0.0;
       double t_b = 1.0;
-      if (a > 1e-4) {
-        const auto ray = unproject(camera, Vec2(u, v));
-        if (ray) t_b = transmittance(gaussians, world_from_cam.translation, (r * *ray).normalized(), s_b);
-      }
-      const double board = kInk + (kPaper - kInk) * layer.albedo.at<float>(y, x);
-      cv::Vec3f& px = rgb.at<cv::Vec3f>(v, u);
-      // px holds premult + (1 − alpha)·bg; recover bg and the body colour.
-      const cv::Vec3f pm = premult_bgr.at<cv::Vec3f>(v, u);
-      const cv::Vec3f pm_rgb(pm[2], pm[1], pm[0]);
-      cv::Vec3f bg = a < 1.0 - 1e-6 ? (px - pm_rgb) * static_cast<float>(1.0 / (1.0 - a)) : cv::Vec3f(0, 0, 0);
-      const cv::Vec3f body_colour = a > 1e-6 ? pm_rgb * static_cast<float>(1.0 / a) : cv::Vec3f(0, 0, 0);
+      if (a > 1e-4 && rays->valid(u, v))
+        t_b = transmittance(gaussians, world_from_cam.translation, (r * rays->ray(u, v).cast<double>()).normalized(),
+                            depth_row[x]);
+      const double board = 255.0 * (kInk + (kPaper - kInk) * albedo_row[x]);
+      cv::Vec3f& px = px_row[x + layer.roi.x];
+      // px holds 255 (premult + (1 − alpha)·bg); recover bg and the body colour.
+      const cv::Vec3f pm = rr ? 255.0f * rr->premultiplied_bgr.at<cv::Vec3f>(v, u) : cv::Vec3f(0, 0, 0);
+      const cv::Vec3f bg = a < 1.0 - 1e-6 ? (px - pm) * static_cast<float>(1.0 / (1.0 - a)) : cv::Vec3f(0, 0, 0);
+      const cv::Vec3f body_colour = a > 1e-6 ? pm * static_cast<float>(1.0 / a) : cv::Vec3f(0, 0, 0);
       const cv::Vec3f behind = static_cast<float>(cov * board) * cv::Vec3f(1, 1, 1) + (1.0f - cov) * bg;
       px = body_colour * static_cast<float>(1.0 - t_b) + behind * static_cast<float>(t_b);
     }
   }
-}
-
-cv::Mat composite_body(const tracker::RenderResult& rr, const cv::Mat& background_rgb) {
-  cv::Mat rgb(background_rgb.size(), CV_32FC3);
-  const int h = rgb.rows, w = rgb.cols;
-  for (int v = 0; v < h; ++v) {
-    const auto* bg = background_rgb.ptr<cv::Vec3f>(v);
-    const auto* pm = rr.premultiplied_bgr.ptr<cv::Vec3f>(v);
-    const float* al = rr.alpha.ptr<float>(v);
-    auto* out = rgb.ptr<cv::Vec3f>(v);
-    for (int u = 0; u < w; ++u) {
-      const cv::Vec3f p(pm[u][2], pm[u][1], pm[u][0]);
-      out[u] = p + (1.0f - al[u]) * bg[u];
-    }
-  }
-  return rgb;
 }
 
 }  // namespace
@@ -182,13 +216,13 @@ StaticFrame render_static_view(const PosedBody& body, const Board& board, const 
                                const ViewOptions& o, uint64_t noise_seed) {
   StaticFrame f;
   const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
-  cv::Mat rgb = composite_body(rr, background);
+  cv::Mat bgr = composite_body(&rr, background);
   BoardRenderOptions bo;
   bo.supersampling = o.board_supersampling;
   const Rigid3 cam_from_board = cam_from_world * world_from_board;
   const BoardLayer layer = render_board_layer(board, camera, cam_from_board, bo);
-  composite_board(rgb, layer, rr.premultiplied_bgr, rr.alpha, body.gaussians, camera, cam_from_world);
-  blur_noise_to_bgr8(rgb, o, noise_seed, f.image_bgr8);
+  composite_board(bgr, layer, &rr, body.gaussians, camera, cam_from_world);
+  blur_noise_to_bgr8(bgr, nullptr, o, noise_seed, f.image_bgr8);
 
   // Corners: where they are and whether this camera sees them.
   const Rigid3 world_from_cam = cam_from_world.inverse();
@@ -213,44 +247,12 @@ StaticFrame render_static_view(const PosedBody& body, const Board& board, const 
   return f;
 }
 
-namespace {
-
-cv::Mat fisheye_background(const CameraModel& camera, const Rigid3& cam_from_world) {
-  const int w = image_width(camera), h = image_height(camera);
-  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
-  const Rigid3 world_from_cam = cam_from_world.inverse();
-  const auto rays = tracker::cached_ray_table(camera, 1);
-  const Mat3 r = world_from_cam.rotation_matrix();
-  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& range) {
-    for (int v = range.start; v < range.end; ++v) {
-      auto* row = bg.ptr<cv::Vec3f>(v);
-      for (int u = 0; u < w; ++u) {
-        if (!rays->valid(u, v)) continue;
-        const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
-        const Vec3 c = studio_colour(world_from_cam.translation, d, true);
-        row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
-      }
-    }
-  });
-  return bg;
-}
-
-void black_outside(cv::Mat& bgr8, const CameraModel& camera) {
-  const auto rays = tracker::cached_ray_table(camera, 1);
-  for (int v = 0; v < bgr8.rows; ++v)
-    for (int u = 0; u < bgr8.cols; ++u)
-      if (!rays->valid(u, v)) bgr8.at<cv::Vec3b>(v, u) = cv::Vec3b(0, 0, 0);
-}
-
-}  // namespace
-
 FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
                                  const ViewOptions& o, uint64_t noise_seed) {
   FisheyeFrame f;
   const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
-  cv::Mat rgb = composite_body(rr, fisheye_background(camera, cam_from_world));
-  blur_noise_to_bgr8(rgb, o, noise_seed, f.image_bgr8);
-  black_outside(f.image_bgr8, camera);
+  cv::Mat bgr = composite_body(&rr, studio_background(camera, cam_from_world, true));
+  blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, f.image_bgr8);
   f.alpha = rr.alpha;
   f.garment_id = rr.garment_id;
   f.valid = rr.valid;
@@ -260,26 +262,18 @@ FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camer
 cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
                                   const Rigid3& cam_from_world, const PosedBody* body, const ViewOptions& o,
                                   uint64_t noise_seed) {
-  cv::Mat rgb = fisheye_background(camera, cam_from_world);
-  const int w = image_width(camera), h = image_height(camera);
   tracker::RenderResult rr;
-  if (body) {
-    rr = render_body(*body, camera, cam_from_world, o);
-    rgb = composite_body(rr, rgb);
-  } else {
-    rr.premultiplied_bgr = cv::Mat::zeros(h, w, CV_32FC3);
-    rr.alpha = cv::Mat::zeros(h, w, CV_32F);
-  }
+  if (body) rr = render_body(*body, camera, cam_from_world, o);
+  cv::Mat bgr = composite_body(body ? &rr : nullptr, studio_background(camera, cam_from_world, true));
   BoardRenderOptions bo;
   bo.supersampling = o.board_supersampling;
   const BoardLayer layer = render_board_layer(board, camera, cam_from_world * world_from_board, bo);
   static const std::vector<PosedGaussian> kNone;
-  composite_board(rgb, layer, rr.premultiplied_bgr, rr.alpha, body ? std::span<const PosedGaussian>(body->gaussians)
-                                                                   : std::span<const PosedGaussian>(kNone),
+  composite_board(bgr, layer, body ? &rr : nullptr,
+                  body ? std::span<const PosedGaussian>(body->gaussians) : std::span<const PosedGaussian>(kNone),
                   camera, cam_from_world);
   cv::Mat out;
-  blur_noise_to_bgr8(rgb, o, noise_seed, out);
-  black_outside(out, camera);
+  blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, out);
   return out;
 }
 

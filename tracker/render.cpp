@@ -186,6 +186,29 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
         act[n_act++] = i;
       }
     }
+    // A lone unsaturated Gaussian: while every other one stays saturated,
+    // dτ/dx = g(x) exactly, so ∫ T g dx = T(s) − T(E) in closed form up to
+    // E = b + 4.95σ, where it saturates (halo rays grazing one Gaussian, the
+    // front and back tails of a surface).
+    if (n_act == 1) {
+      const RayG& g = gs[act[0]];
+      const double end = g.b + kErfSaturation / g.k;
+      bool alone = true;
+      for (std::size_t i = 0; i < mm && alone; ++i)
+        if (i != act[0] && !((s - gs[i].b) * gs[i].k > kErfSaturation) && !((end - gs[i].b) * gs[i].k < -kErfSaturation))
+          alone = false;
+      if (alone) {
+        const double u_s = (s - g.b) * g.k;
+        const double erf_s = u_s < -kErfSaturation ? -1.0 : std::erf(u_s);
+        const double tau_s = tau_const + g.a * (erf_s + g.e0);
+        const double d_tau = g.a * (1.0 - erf_s);
+        const double t_s = std::exp(-tau_s);
+        vis[act[0]] += -t_s * std::expm1(-d_tau);
+        s = end;
+        if (t_s * std::exp(-d_tau) < min_t) break;
+        continue;
+      }
+    }
     double t_last = 1.0;
     for (std::size_t q = 0; q < static_cast<std::size_t>(rule.n); ++q) {
       const double x = s + 0.5 * h * (1.0 + rule.x[q]);
@@ -335,6 +358,11 @@ RayTable::RayTable(const CameraModel& camera, int supersample)
     cone.sin_half = std::sin(half);
     cone.empty = false;
   });
+  valid_mask_.create(height_, width_, CV_8U);
+  for (int v = 0; v < height_; ++v) {
+    auto* row = valid_mask_.ptr<std::uint8_t>(v);
+    for (int u = 0; u < width_; ++u) row[u] = pixel_valid(u, v) ? 255 : 0;
+  }
 }
 
 bool RayTable::pixel_valid(int u, int v) const {
@@ -392,6 +420,15 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
   const Vec3 bg = options.background_rgb, outside = options.outside_rgb;
   std::atomic<std::int64_t> rays_integrated{0}, pairs{0};
 
+  // Colour of a pixel with no body: a fraction f_valid of its samples has a ray.
+  const auto to_bgr8 = [](const Vec3& rgb) {
+    cv::Vec3b px;
+    for (int c = 0; c < 3; ++c)
+      px[c] = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(rgb[2 - c], 0.0, 1.0)));
+    return px;
+  };
+  const cv::Vec3b bg_px = to_bgr8(bg), outside_px = to_bgr8(outside);
+
   parallel_for(rays.tiles_x() * rays.tiles_y(), thread_count(options.num_threads), [&](int t) {
     const int tx = t % rays.tiles_x(), ty = t / rays.tiles_x();
     const int u0 = tx * RayTable::kTile, v0 = ty * RayTable::kTile;
@@ -408,33 +445,75 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
         }
         list.push_back(q);
       }
+    if (list.empty()) {
+      // No Gaussian can reach a ray of this tile: background, no body.
+      for (int v = v0; v < v1; ++v) {
+        auto* col = out.colour_bgr8.ptr<cv::Vec3b>(v);
+        auto* al = out.alpha.ptr<float>(v);
+        auto* va = out.valid.ptr<std::uint8_t>(v);
+        auto* gi = out.gaussian_id.ptr<std::uint16_t>(v);
+        auto* ga = out.garment_id.ptr<std::uint8_t>(v);
+        cv::Vec3f* pm = options.want_premultiplied ? out.premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr;
+        for (int u = u0; u < u1; ++u) {
+          int n_valid = 0;
+          for (int j = 0; j < ss; ++j)
+            for (int i = 0; i < ss; ++i) n_valid += rays.valid(u, v, i, j) ? 1 : 0;
+          if (n_valid == ss * ss) {
+            col[u] = bg_px;
+          } else if (n_valid == 0) {
+            col[u] = outside_px;
+          } else {
+            const double f_valid = n_valid / static_cast<double>(ss * ss);
+            col[u] = to_bgr8(f_valid * bg + (1.0 - f_valid) * outside);
+          }
+          al[u] = 0.0f;
+          va[u] = n_valid > 0 ? 255 : 0;
+          gi[u] = 0;
+          ga[u] = 0;
+          if (pm) pm[u] = cv::Vec3f(0, 0, 0);
+        }
+      }
+      return;
+    }
+    std::vector<CamGaussian> tile_gs;
+    tile_gs.reserve(list.size());
+    for (const int q : list) tile_gs.push_back(cam[static_cast<std::size_t>(q)]);
     std::vector<RayG> active;
     std::vector<double> vis;
     std::vector<double> acc(list.size(), 0.0);  // Σ V over a pixel's samples, per listed Gaussian
     std::int64_t local_rays = 0, local_pairs = 0;
-    for (int v = v0; v < v1; ++v)
+    for (int v = v0; v < v1; ++v) {
+      auto* col = out.colour_bgr8.ptr<cv::Vec3b>(v);
+      auto* al = out.alpha.ptr<float>(v);
+      auto* va = out.valid.ptr<std::uint8_t>(v);
+      auto* gi = out.gaussian_id.ptr<std::uint16_t>(v);
+      auto* ga = out.garment_id.ptr<std::uint8_t>(v);
+      cv::Vec3f* pm = options.want_premultiplied ? out.premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr;
       for (int u = u0; u < u1; ++u) {
         Vec3 premult = Vec3::Zero();
         double alpha_sum = 0.0;
         int n_valid = 0;
-        std::fill(acc.begin(), acc.end(), 0.0);
+        bool any_hit = false;
         for (int j = 0; j < ss; ++j)
           for (int i = 0; i < ss; ++i) {
             if (!rays.valid(u, v, i, j)) continue;
             ++n_valid;
-            if (list.empty()) continue;
             const Vec3 n = rays.ray(u, v, i, j).cast<double>();
             active.clear();
-            for (std::size_t l = 0; l < list.size(); ++l)
-              consider(cam[static_cast<std::size_t>(list[l])], Vec3::Zero(), n, static_cast<int>(l), active);
+            for (std::size_t l = 0; l < tile_gs.size(); ++l)
+              consider(tile_gs[l], Vec3::Zero(), n, static_cast<int>(l), active);
             if (active.empty()) continue;
+            if (!any_hit) {
+              std::fill(acc.begin(), acc.end(), 0.0);
+              any_hit = true;
+            }
             ++local_rays;
             local_pairs += static_cast<std::int64_t>(active.size());
             alpha_sum += integrate(active, vis, options.panel_sigmas, options.quadrature_nodes, options.min_transmittance);
             for (std::size_t a = 0; a < active.size(); ++a) {
-              const int l = active[a].slot;
-              acc[static_cast<std::size_t>(l)] += vis[a];
-              premult += vis[a] * cam[static_cast<std::size_t>(list[static_cast<std::size_t>(l)])].colour;
+              const std::size_t l = static_cast<std::size_t>(active[a].slot);
+              acc[l] += vis[a];
+              premult += vis[a] * tile_gs[l].colour;
             }
           }
         const double inv = 1.0 / (ss * ss);
@@ -442,31 +521,27 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
         premult *= inv;
         // Samples without a ray show `outside`; the rest the body over bg.
         const double f_valid = n_valid * inv;
-        const Vec3 colour = premult + (f_valid - alpha) * bg + (1.0 - f_valid) * outside;
-        auto& px = out.colour_bgr8.at<cv::Vec3b>(v, u);
-        for (int c = 0; c < 3; ++c)
-          px[c] = static_cast<std::uint8_t>(std::lround(255.0 * std::clamp(colour[2 - c], 0.0, 1.0)));
-        out.alpha.at<float>(v, u) = static_cast<float>(std::clamp(alpha, 0.0, 1.0));
-        out.valid.at<std::uint8_t>(v, u) = n_valid > 0 ? 255 : 0;
-        if (options.want_premultiplied)
-          out.premultiplied_bgr.at<cv::Vec3f>(v, u) =
-              cv::Vec3f(float(premult[2]), float(premult[1]), float(premult[0]));
+        col[u] = to_bgr8(premult + (f_valid - alpha) * bg + (1.0 - f_valid) * outside);
+        al[u] = static_cast<float>(std::clamp(alpha, 0.0, 1.0));
+        va[u] = n_valid > 0 ? 255 : 0;
+        if (pm) pm[u] = cv::Vec3f(float(premult[2]), float(premult[1]), float(premult[0]));
         std::uint16_t gid = 0;
         std::uint8_t garment = 0;
-        if (alpha >= options.id_min_alpha && !list.empty()) {
+        if (any_hit && alpha >= options.id_min_alpha) {
           std::array<double, kNumGarments> per_garment{};
           std::size_t best = 0;
           for (std::size_t l = 0; l < list.size(); ++l) {
             if (acc[l] > acc[best]) best = l;
-            per_garment[static_cast<std::size_t>(cam[static_cast<std::size_t>(list[l])].garment)] += acc[l];
+            per_garment[static_cast<std::size_t>(tile_gs[l].garment)] += acc[l];
           }
           gid = static_cast<std::uint16_t>(list[best] + 1);
           garment = static_cast<std::uint8_t>(
               std::max_element(per_garment.begin() + 1, per_garment.end()) - per_garment.begin());
         }
-        out.gaussian_id.at<std::uint16_t>(v, u) = gid;
-        out.garment_id.at<std::uint8_t>(v, u) = garment;
+        gi[u] = gid;
+        ga[u] = garment;
       }
+    }
     rays_integrated += local_rays;
     pairs += local_pairs;
   });

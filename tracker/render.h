@@ -128,6 +128,8 @@ class RayTable {
   bool valid(int u, int v, int i = 0, int j = 0) const { return valid_[index(u, v, i, j)] != 0; }
   /// True if any sample of the pixel has a ray.
   bool pixel_valid(int u, int v) const;
+  /// CV_8U image of pixel_valid(): 255 where a pixel has a ray, else 0.
+  const cv::Mat& valid_mask() const { return valid_mask_; }
 
   struct TileCone {
     Eigen::Vector3d axis;  ///< unit
@@ -146,6 +148,7 @@ class RayTable {
   std::vector<Eigen::Vector3f> rays_;
   std::vector<std::uint8_t> valid_;
   std::vector<TileCone> cones_;
+  cv::Mat valid_mask_;
 };
 
 /// The ray table of a camera, built on first use and cached (process-wide,

@@ -218,8 +218,15 @@ TEST(StaticView, BoardCornersInTruthLandOnTheImage) {
         truth.push_back(cv_.uv);
       }
     if (pts.size() < board.corner_ids().size()) continue;
-    // Square side in pixels from two neighbouring corners: skip grazing views.
-    if ((truth[1] - truth[0]).norm() < 8.0) continue;
+    // Skip grazing views: cornerSubPix's 7×7 window (half-size 3) must stay
+    // inside the four squares around a corner, so the closest two corners
+    // (the most foreshortened square side) must be ≥ 12 px apart; on steeper
+    // views the window straddles a neighbouring edge and the saddle is biased
+    // (measured: 0.5 px at 10.7 px sides).
+    double min_side = 1e9;
+    for (size_t i = 0; i < truth.size(); ++i)
+      for (size_t j = i + 1; j < truth.size(); ++j) min_side = std::min(min_side, (truth[i] - truth[j]).norm());
+    if (min_side < 12.0) continue;
     cv::cornerSubPix(grey, pts, cv::Size(3, 3), cv::Size(-1, -1),
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
     for (size_t i = 0; i < pts.size(); ++i) {
@@ -229,7 +236,7 @@ TEST(StaticView, BoardCornersInTruthLandOnTheImage) {
       ++tested;
     }
   }
-  ASSERT_GT(tested, 40) << "no static camera saw the whole board";
+  ASSERT_GE(tested, static_cast<int>(board.corner_ids().size())) << "no static camera saw the whole board well";
   // Supersampled (4×4) edges + blur σ 0.6 + noise σ 2: cornerSubPix's saddle
   // estimate is unbiased; mean 0.1 px, any corner within 0.35 px.
   EXPECT_LT(sum / tested, 0.1);

@@ -217,7 +217,7 @@ double bvh_label_rms(double noise_m, double* max_err) {
   int n = 0;
   for (int k = 0; k < static_cast<int>(bvh.frames.size()); k += 7) {
     const auto fk = bvh.fk(k, mo.metres_per_unit);
-    const MotionSample s = motion(mo.time_offset_s + k / mo.frame_rate_hz);
+    const MotionSample s = motion(k / mo.frame_rate_hz - mo.mocap_offset_s);  // t_video = t_mocap − offset
     const auto posed = body.forward(s.world_from_head, s.pose);
     for (int l = 0; l < kNumLabels; ++l) {
       Vec3 p;
