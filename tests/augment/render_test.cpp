@@ -6,6 +6,8 @@
 #include <cmath>
 #include <set>
 
+#include <opencv2/imgproc.hpp>
+
 #include "augment/render.h"
 #include "augment/sample_rng.h"
 #include "core/error.h"
@@ -113,6 +115,62 @@ TEST(Render, OutsideTheCircleStaysBlackAndLabelsFollow) {
   // the foreground is there: the head pixel (mirrored) is skin-coloured, not key-coloured
   const cv::Vec3b head = out.at<cv::Vec3b>(105, 639 - 305);
   EXPECT_LE(head[1], std::max(head[0], head[2]));
+}
+
+// The fused per-sample pass (render.h) is the plain pipeline, pixel for pixel:
+// recolour_foreground (whose shading/skin guarantees recolour_test.cpp checks)
+// → composite over the placed, tinted background inside the circle → gamma
+// table → jitter. So the recolouring must-shows hold for the batch's output.
+TEST(Render, FusedPassEqualsThePlainPipeline) {
+  const auto f = testing::render_synthetic_frame();
+  const AugmentSettings settings;
+  PreparedFrame pf;
+  prepare_frame(source_from(f), settings, pf);
+  const BackgroundLibrary lib = BackgroundLibrary::procedural(1, 11, canvas_side_for(640, 512));
+  RenderBuffers buf;
+  int recoloured_samples = 0;
+  for (int i = 0; i < 4; ++i) {
+    SampleParams p = draw_sample_params(5, "fused/" + std::to_string(i), DrawOptions{}, lib, settings.output);
+    if (i == 0) p.geometry = {1.0, false};  // the exact-copy path of apply_jitter too
+    const cv::Mat& canvas = lib.canvas(lib.index_of(p.background));
+    cv::Mat out;
+    Keypoints k;
+    render_sample(pf, p, canvas, settings, buf, out, k);
+
+    // the plain pipeline, written out
+    cv::Mat bg;
+    cv::warpAffine(canvas, bg, background_transform(canvas.cols, p.placement, {640, 512}), {640, 512},
+                   cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    for (int y = 0; y < 512; ++y)
+      for (int x = 0; x < 640; ++x)
+        for (int c = 0; c < 3; ++c) {
+          uchar& v = bg.at<cv::Vec3b>(y, x)[c];
+          v = cv::saturate_cast<uchar>(p.placement.gain * p.placement.tint_bgr[c] * v);
+        }
+    cv::Mat rec;
+    recolour_foreground(pf.foreground, pf.matte.alpha, pf.intrinsic, p.recolour, settings.recolour, rec);
+    recoloured_samples += cv::norm(rec, pf.foreground, cv::NORM_INF) > 0;
+    const std::array<uchar, 256> lut = gamma_table(p.gamma);
+    cv::Mat comp(512, 640, CV_8UC3);
+    for (int y = 0; y < 512; ++y)
+      for (int x = 0; x < 640; ++x) {
+        cv::Vec3b& q = comp.at<cv::Vec3b>(y, x);
+        if (!pf.matte.circle_mask.at<uchar>(y, x)) {
+          q = cv::Vec3b(lut[0], lut[0], lut[0]);
+          continue;
+        }
+        const float a = pf.matte.alpha.at<float>(y, x);
+        const cv::Vec3f F = rec.at<cv::Vec3f>(y, x);
+        for (int c = 0; c < 3; ++c) {
+          const int v = static_cast<int>(F[c] + (1.f - a) * bg.at<cv::Vec3b>(y, x)[c] + 0.5f);
+          q[c] = lut[std::clamp(v, 0, 255)];
+        }
+      }
+    cv::Mat want;
+    apply_jitter(comp, p.geometry, want);
+    EXPECT_EQ(cv::norm(out, want, cv::NORM_INF), 0.0) << "sample " << i;
+  }
+  EXPECT_GT(recoloured_samples, 0);  // the comparison covered recoloured garments
 }
 
 TEST(Render, StoredDocumentErrorsNameTheField) {
