@@ -142,9 +142,9 @@ BoardSpec rig_board_spec(const std::string& type) {
     s.margin_m = 0.03;
   } else if (type == "checkerboard") {
     s.type = BoardType::checkerboard;
-    s.inner_cols = 7;
-    s.inner_rows = 6;
-    s.square_size_m = 0.05;
+    s.inner_cols = 5;  // few large squares: the static cameras see the board small and slanted
+    s.inner_rows = 4;
+    s.square_size_m = 0.07;
     s.margin_m = 0.03;
   } else {
     throw InputError("--board: expected aprilgrid or checkerboard, got '" + type + "'");
