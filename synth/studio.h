@@ -62,7 +62,7 @@ struct HeadRig {
 
 /// Geometry: the fisheye poses are tracker::default_rig_from_camera (optical
 /// axes down, tilted back towards the body, image up = backwards). The board
-/// is mounted above and behind the head, centred at rig (-0.24, 0, 0.16) m,
+/// is mounted above and behind the head, centred at head (-0.12, 0, 0.22) m,
 /// facing up and backwards (its front normal 45° above the backward
 /// direction), columns along the wearer's right (rig -y), rows running down
 /// the slope. The rig sits on the head at tracker::default_head_from_rig().

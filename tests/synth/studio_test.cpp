@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include <sstream>
 
@@ -12,6 +13,7 @@
 #include "synth/motion.h"
 #include "synth/session_synth.h"
 #include "synth/studio.h"
+#include "tracker/render.h"
 
 namespace egocap::synth {
 namespace {
@@ -103,6 +105,46 @@ TEST(HeadRig, BaselineAndBoardFacing) {
   const Vec3 front_normal = -(rig.rig_from_board.rotation_matrix() * Vec3::UnitZ());
   EXPECT_GT(front_normal.z(), 0.5);
   EXPECT_LT(front_normal.x(), -0.5);
+}
+
+// The wearer's own head must not dominate the fisheye views (paper, Fig. 1:
+// the body below, the head out of view): render the head's Gaussians alone
+// and the whole body through both lenses over a walk, and compare the pixels
+// of the image circle they cover (alpha ≥ 0.5). Measured (1280×1024, walk at
+// 0.5 s, left lens): head 5.9 % of the circle with the boom 0.25 m in front of
+// the head, 12.5 % with the former 0.12 m mount; the body ≈ 21 %.
+TEST(HeadRig, HeadStaysAtTheRimAndTheBodyFillsTheView) {
+  HeadRigOptions o;
+  o.width = 320;
+  o.height = 256;
+  const HeadRig rig = make_head_rig(o, 1);
+  const tracker::BodyModel body = subject_body(1, 0);
+  const Motion motion = make_builtin_motion("walk", body);
+  for (double t : {0.0, 0.5, 1.0}) {
+    const MotionSample ms = motion(t);
+    const tracker::PosedBody posed = body.forward(ms.world_from_head, ms.pose);
+    std::vector<tracker::PosedGaussian> head;
+    for (size_t i = 0; i < posed.gaussians.size(); ++i)
+      if (body.gaussians()[i].joint == Joint::kHead) head.push_back(posed.gaussians[i]);
+    ASSERT_FALSE(head.empty());
+    for (size_t k = 0; k < 2; ++k) {
+      const Rigid3 cam_from_world = (ms.world_from_head * rig.head_from_rig * rig.rig_from_fisheye[k]).inverse();
+      const auto whole = tracker::render(posed, rig.fisheyes[k].model, cam_from_world);
+      const auto only_head = tracker::render(std::span<const tracker::PosedGaussian>(head), rig.fisheyes[k].model,
+                                             cam_from_world);
+      const double circle = cv::countNonZero(whole.valid);
+      const double head_frac = cv::countNonZero(only_head.alpha >= 0.5) / circle;
+      const double body_frac = cv::countNonZero(whole.alpha >= 0.5) / circle;
+      EXPECT_LT(head_frac, 0.09) << "t " << t << " camera " << k;
+      EXPECT_GT(body_frac, 0.12) << "t " << t << " camera " << k;
+      EXPECT_GT(body_frac, 2.0 * head_frac) << "t " << t << " camera " << k;
+      // The head shows (if at all) in the top third: image up = backwards.
+      const cv::Moments m = cv::moments(only_head.alpha, false);
+      if (m.m00 > 1.0) {
+        EXPECT_LT(m.m01 / m.m00, o.height / 3.0) << "t " << t << " camera " << k;
+      }
+    }
+  }
 }
 
 // A minimal BVH reader for this test (the test executable links synth only, not
