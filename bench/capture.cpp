@@ -1,7 +1,14 @@
 // Capture benchmark: one 8-view frame at 1280x1024 (the paper's studio size),
 // detection (8 images, 2 threads as RigTracker does) and the pose solve
 // (PnP init + Ceres + covariance) measured separately.
-//   build-*/bench/bench_capture --benchmark_min_time=2
+// Detection variants side by side (same frame, same run):
+//   full      every view searched in the whole image (the first frame, or lost);
+//   roi       each view searched only around the board's predicted position
+//             (predict_board_roi from the previous frame's pose, here the true
+//             pose moved by 2 cm and 1 degree, as between two 30 Hz frames);
+//             views that see the board's back are skipped;
+//   roi_dec3  roi with AprilTag quad_decimate = 3.
+//   build-*/bench/bench_capture --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <fmt/format.h>
 
@@ -17,6 +24,7 @@ struct Frame {
   Board board;
   std::vector<StaticView> views;
   std::vector<cv::Mat> images;
+  Rigid3 world_from_board;
 };
 
 Frame make_frame(BoardType type) {
@@ -26,9 +34,10 @@ Frame make_frame(BoardType type) {
   } else {
     s.type = BoardType::checkerboard, s.inner_cols = 9, s.inner_rows = 6, s.square_size_m = 0.05;
   }
-  Frame f{Board::from_spec(s), {}, {}};
+  Frame f{Board::from_spec(s), {}, {}, {}};
   const Rigid3 world_from_board =
       test::board_pose_facing(f.board, Vec3(0.05, 0.0, 1.7), Vec3(0.6, 0.2, 0.8), 0.2);
+  f.world_from_board = world_from_board;
   for (int i = 0; i < 8; ++i) {
     const double az = 2 * kPi * i / 8;
     PinholeCamera c;
@@ -40,19 +49,29 @@ Frame make_frame(BoardType type) {
   return f;
 }
 
+// range(0): 0 aprilgrid / 1 checkerboard; range(1): 0 full, 1 roi, 2 roi + quad_decimate 3.
 void BM_Detect8Views(benchmark::State& state) {
   const Frame f = make_frame(state.range(0) == 0 ? BoardType::aprilgrid : BoardType::checkerboard);
+  DetectorOptions opt;
+  if (state.range(1) == 2) opt.quad_decimate = 3.0f;
   std::vector<BoardDetector> det;
-  for (int i = 0; i < 8; ++i) det.emplace_back(f.board);
+  for (int i = 0; i < 8; ++i) det.emplace_back(f.board, opt);
+  // Previous frame's pose: 2 cm and 1 degree away from this frame's.
+  const Rigid3 previous = Rigid3::from_rotation_vector(Vec3(0, 0, deg_to_rad(1.0)), Vec3(0.02, 0.0, 0.0)) *
+                          f.world_from_board;
+  std::vector<cv::Rect> rois;
+  for (const auto& v : f.views) rois.push_back(predict_board_roi(f.board, v, previous, 0.5, 24));
+  const std::vector<cv::Rect>* use_rois = state.range(1) == 0 ? nullptr : &rois;
   int views_seeing = 0;
   for (auto _ : state) {
-    const auto obs = detect_parallel(det, f.images, 2);
+    const auto obs = detect_parallel(det, f.images, 2, use_rois);
     views_seeing = 0;
     for (const auto& o : obs) views_seeing += o.corners.empty() ? 0 : 1;
     benchmark::DoNotOptimize(obs);
   }
   state.counters["views_with_board"] = views_seeing;
-  state.SetLabel(state.range(0) == 0 ? "aprilgrid 4x6" : "checkerboard 9x6");
+  state.SetLabel(fmt::format("{} {}", state.range(0) == 0 ? "aprilgrid 4x6" : "checkerboard 9x6",
+                             state.range(1) == 0 ? "full" : state.range(1) == 1 ? "roi" : "roi_dec3"));
 }
 
 void BM_Solve(benchmark::State& state) {
@@ -74,6 +93,8 @@ void BM_Solve(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_Detect8Views)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Detect8Views)
+    ->Args({0, 0})->Args({0, 1})->Args({0, 2})->Args({1, 0})->Args({1, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Solve)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -108,6 +108,19 @@ struct BoardDetector::Impl {
                                                     : (cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
     if (!cv::findChessboardCornersSB(grey, cv::Size(C, R), found, flags)) return out;
     if (static_cast<int>(found.size()) != C * R) return out;
+    if (options.chessboard_subpix) {
+      double d_min = 1e9;
+      for (int i = 0; i < R; ++i)
+        for (int j = 0; j < C; ++j) {
+          const cv::Point2f& p = found[static_cast<size_t>(i * C + j)];
+          if (j + 1 < C) d_min = std::min(d_min, cv::norm(p - found[static_cast<size_t>(i * C + j + 1)]));
+          if (i + 1 < R) d_min = std::min(d_min, cv::norm(p - found[static_cast<size_t>((i + 1) * C + j)]));
+        }
+      const int w = std::min(5, static_cast<int>(0.35 * d_min));
+      if (w >= 2)
+        cv::cornerSubPix(grey, found, cv::Size(w, w), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 0.001));
+    }
     const double s = board.spec().square_size_m;
     // Board-plane coordinates (in squares) of each detected grid slot under the 4 orderings.
     double best_score = -2;
@@ -183,6 +196,18 @@ BoardDetection BoardDetector::detect(const cv::Mat& image) {
   const cv::Mat grey = to_grey8(image);
   if (impl_->board.type() == BoardType::aprilgrid) return impl_->detect_tags(grey);
   return impl_->detect_checkerboard(grey);
+}
+
+BoardDetection BoardDetector::detect(const cv::Mat& image, const cv::Rect& roi_px) {
+  if (image.empty()) throw InputError("detect: empty image");
+  const cv::Rect r = roi_px & cv::Rect(0, 0, image.cols, image.rows);
+  if (r.width < 8 || r.height < 8) return {};
+  // A continuous copy of the crop (AprilTag and to_grey8 want contiguous rows).
+  if (impl_->detector) impl_->detector->quad_decimate = impl_->options.roi_quad_decimate;
+  BoardDetection d = detect(image(r).clone());
+  if (impl_->detector) impl_->detector->quad_decimate = impl_->options.quad_decimate;
+  for (auto& c : d.corners) c.uv_px += Vec2(r.x, r.y);
+  return d;
 }
 
 }  // namespace egocap

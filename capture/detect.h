@@ -45,6 +45,10 @@ struct BoardDetection {
 struct DetectorOptions {
   // AprilTag 3
   float quad_decimate = 2.0f;  ///< detection on a decimated image; corners refined at full resolution
+  /// quad_decimate for detect(image, roi): a search region is small, so quads
+  /// are found at full resolution. Measured on synth's studio (tags ~20 px):
+  /// decimation 2 misses most tags of the slanted views.
+  float roi_quad_decimate = 1.0f;
   int nthreads = 1;
   bool refine_edges = true;
   int max_hamming = 1;
@@ -61,6 +65,11 @@ struct DetectorOptions {
   /// without a board but only ~0.15 px RMS (tests/capture/detect_test.cpp);
   /// EXHAUSTIVE costs ~2 s per 1280x1024 view on a loaded 2-core machine (bench_capture).
   int chessboard_flags = -1;
+  /// Refine findChessboardCornersSB's corners with cv::cornerSubPix (saddle
+  /// points: what it is built for), window half-size 0.35 x the smallest corner
+  /// spacing, 2..5 px. Measured on synth's slanted 1280x1024 studio views:
+  /// 0.15 px RMS -> 0.09-0.11 px against the true corners.
+  bool chessboard_subpix = true;
 };
 
 class BoardDetector {
@@ -75,6 +84,10 @@ class BoardDetector {
   /// `image`: 8-bit grey or BGR(A), any size. Never throws for image content;
   /// InputError for an empty image or an unsupported type.
   BoardDetection detect(const cv::Mat& image);
+  /// Detection inside `roi_px` only (clipped to the image; corners in full-image
+  /// pixels). An empty or off-image ROI gives an empty detection. The search
+  /// region is what makes tracking cheap: the board covers ~1 % of a studio view.
+  BoardDetection detect(const cv::Mat& image, const cv::Rect& roi_px);
 
   const Board& board() const;
 

@@ -50,7 +50,10 @@ struct ViewObservations {
 
 struct RigPoseOptions {
   double huber_px = 1.0;            ///< Huber loss scale
-  double outlier_view_rms_px = 3.0; ///< a view above this RMS after the solve is rejected
+  /// A view above this RMS after the solve is rejected. Good views of synth's
+  /// studio sit at 0.1-0.4 px; a checkerboard found on a grazing view came
+  /// out 1.7 px off (opencv#15712) and pulled the pose by millimetres at 3 px.
+  double outlier_view_rms_px = 1.0;
   int min_corners_per_view = 4;
   int max_iterations = 50;
   bool compute_covariance = true;

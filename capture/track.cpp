@@ -1,5 +1,7 @@
 #include "capture/track.h"
 
+#include <algorithm>
+#include <cmath>
 #include <thread>
 
 #include <opencv2/imgcodecs.hpp>
@@ -99,14 +101,42 @@ RigTracker::RigTracker(const Session& session, const std::string& sequence, Trac
   board_from_rig_ = session_board_from_rig(session);
 }
 
+cv::Rect predict_board_roi(const Board& board, const StaticView& view, const Rigid3& world_from_board,
+                           double margin_frac, int margin_px) {
+  const Rigid3 cam_from_board = view.cam_from_world * world_from_board;
+  const cv::Rect image(0, 0, view.camera.width, view.camera.height);
+  // Camera centre in the board frame: z < 0 is the printed side (board z points into it).
+  if (cam_from_board.inverse().translation.z() >= 0) return {};
+  const Vec2 lo = board.min_xy_m(), hi = board.max_xy_m();
+  double u0 = 1e18, v0 = 1e18, u1 = -1e18, v1 = -1e18;
+  for (const Vec2& c : {lo, Vec2(hi.x(), lo.y()), hi, Vec2(lo.x(), hi.y())}) {
+    const Vec3 p = cam_from_board * Vec3(c.x(), c.y(), 0);
+    const auto uv = p.z() > 0 ? view.camera.project(p) : std::nullopt;
+    if (!uv) return image;
+    u0 = std::min(u0, uv->x()), v0 = std::min(v0, uv->y()), u1 = std::max(u1, uv->x()), v1 = std::max(v1, uv->y());
+  }
+  const double mu = margin_frac * (u1 - u0) + margin_px, mv = margin_frac * (v1 - v0) + margin_px;
+  const double x0 = std::clamp(u0 - mu, -1.0, image.width + 1.0), x1 = std::clamp(u1 + mu, -1.0, image.width + 1.0);
+  const double y0 = std::clamp(v0 - mv, -1.0, image.height + 1.0), y1 = std::clamp(v1 + mv, -1.0, image.height + 1.0);
+  const cv::Rect r(static_cast<int>(std::floor(x0)), static_cast<int>(std::floor(y0)),
+                   static_cast<int>(std::ceil(x1 - x0)), static_cast<int>(std::ceil(y1 - y0)));
+  return r & image;
+}
+
 std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detectors,
-                                              const std::vector<cv::Mat>& images, int threads) {
+                                              const std::vector<cv::Mat>& images, int threads,
+                                              const std::vector<cv::Rect>* rois) {
   std::vector<ViewObservations> obs(images.size());
   const size_t n_threads = static_cast<size_t>(std::max(1, threads));
   const auto work = [&](size_t start) {
     for (size_t v = start; v < images.size(); v += n_threads) {
       obs[v].view = static_cast<int>(v);
-      if (!images[v].empty()) obs[v].corners = detectors[v].detect(images[v]).corners;
+      if (images[v].empty()) continue;
+      if (!rois) {
+        obs[v].corners = detectors[v].detect(images[v]).corners;
+      } else if (v < rois->size() && !(*rois)[v].empty()) {
+        obs[v].corners = detectors[v].detect(images[v], (*rois)[v]).corners;
+      }
     }
   };
   std::vector<std::thread> pool;
@@ -116,8 +146,9 @@ std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detect
   return obs;
 }
 
-std::vector<ViewObservations> RigTracker::detect_views(const std::vector<cv::Mat>& images) {
-  return detect_parallel(detectors_, images, 2);
+std::vector<ViewObservations> RigTracker::detect_views(const std::vector<cv::Mat>& images,
+                                                       const std::vector<cv::Rect>* rois) {
+  return detect_parallel(detectors_, images, 2, rois);
 }
 
 TrackedFrame RigTracker::track(int frame) {
@@ -130,10 +161,28 @@ TrackedFrame RigTracker::track(int frame) {
     out.image_status[views_[v].name] = st;
     if (st != FrameImageStatus::ok) out.image_message[views_[v].name] = msg;
   }
-  std::vector<ViewObservations> obs = detect_views(images);
-  for (size_t v = 0; v < views_.size(); ++v) out.corners_seen[views_[v].name] = static_cast<int>(obs[v].corners.size());
-  std::erase_if(obs, [](const ViewObservations& o) { return o.corners.empty(); });
-  out.pose = solve_board_pose(board_, views_, obs, board_from_rig_, options_.pose);
+  const auto detect_and_solve = [&](const std::vector<cv::Rect>* rois) {
+    std::vector<ViewObservations> obs = detect_views(images, rois);
+    for (size_t v = 0; v < views_.size(); ++v) out.corners_seen[views_[v].name] = static_cast<int>(obs[v].corners.size());
+    std::erase_if(obs, [](const ViewObservations& o) { return o.corners.empty(); });
+    out.pose = solve_board_pose(board_, views_, obs, board_from_rig_, options_.pose);
+    out.observations = std::move(obs);
+  };
+  const int age = frame - last_pose_frame_;
+  const bool predict = options_.predict_roi && last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
+  if (predict) {
+    std::vector<cv::Rect> rois;
+    for (const auto& v : views_)
+      rois.push_back(predict_board_roi(board_, v, last_world_from_board_, options_.roi_margin_frac,
+                                       options_.roi_margin_px));
+    detect_and_solve(&rois);
+    out.roi_search = out.pose.status != RigPoseStatus::missing;
+  }
+  if (!out.roi_search) detect_and_solve(nullptr);  // no prediction, or lost: full images
+  if (out.pose.status == RigPoseStatus::ok || out.pose.status == RigPoseStatus::single_view) {
+    last_world_from_board_ = out.pose.world_from_board;
+    last_pose_frame_ = frame;
+  }
   out.pose.frame = frame;
   return out;
 }

@@ -48,6 +48,16 @@ class FrameReader {
 struct TrackOptions {
   DetectorOptions detector;
   RigPoseOptions pose;
+  /// Search each view only around the board's predicted position: the last
+  /// solved pose (at most roi_max_age_frames frames back) projected into the
+  /// view, its bounding box grown by roi_margin_frac of its size plus
+  /// roi_margin_px on every side. Views that would see the board's back are
+  /// not searched. When the ROI search yields no pose (board lost, a jump),
+  /// the frame is searched again in full images.
+  bool predict_roi = true;
+  double roi_margin_frac = 0.5;
+  int roi_margin_px = 24;
+  int roi_max_age_frames = 3;
 };
 
 struct TrackedFrame {
@@ -55,7 +65,16 @@ struct TrackedFrame {
   std::map<std::string, FrameImageStatus> image_status;  ///< per static camera
   std::map<std::string, std::string> image_message;     ///< why, when not ok
   std::map<std::string, int> corners_seen;             ///< per static camera
+  bool roi_search = false;  ///< the pose came from the predicted-ROI search (false: full images)
+  std::vector<ViewObservations> observations;  ///< the detections the pose was solved from (views with corners)
 };
+
+/// Where the board at world_from_board would appear in a view: the bounding
+/// box of its outline, grown by margin_frac of its size + margin_px, clipped
+/// to the image. Empty when the view would see the board's back or the box
+/// misses the image; the whole image when part of the board is behind the camera.
+cv::Rect predict_board_roi(const Board& board, const StaticView& view, const Rigid3& world_from_board,
+                           double margin_frac, int margin_px);
 
 /// Tracks one capture sequence of a session. The studio cameras come from the
 /// session's static calibrations (InputError naming the file for a camera
@@ -71,8 +90,12 @@ class RigTracker {
   const Board& board() const { return board_; }
   /// Reads, detects and solves frame `frame` (never throws for bad frames).
   TrackedFrame track(int frame);
-  /// Detection only, for the benchmark: per-view observations of images given in view order.
-  std::vector<ViewObservations> detect_views(const std::vector<cv::Mat>& images);
+  /// Detection only, for the benchmark: per-view observations of images given
+  /// in view order; with `rois`, view v is searched in rois[v] only (empty: skipped).
+  std::vector<ViewObservations> detect_views(const std::vector<cv::Mat>& images,
+                                             const std::vector<cv::Rect>* rois = nullptr);
+  /// Forgets the last pose (the next frame is searched in full images).
+  void reset_prediction() { last_pose_frame_ = -1; }
 
  private:
   Board board_;
@@ -82,13 +105,16 @@ class RigTracker {
   std::vector<BoardDetector> detectors_;  // one per view (parallel detection)
   Rigid3 board_from_rig_;
   int num_frames_ = 0;
+  Rigid3 last_world_from_board_;
+  int last_pose_frame_ = -1;
 };
 
 /// Detects the board in view v's image with detectors[v] (one detector per
 /// view, so each is used by one thread only), on `threads` worker threads.
 /// Empty images give empty observations.
 std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detectors,
-                                              const std::vector<cv::Mat>& images, int threads = 2);
+                                              const std::vector<cv::Mat>& images, int threads = 2,
+                                              const std::vector<cv::Rect>* rois = nullptr);
 
 /// The rig definition's board_from_rig for a session (identity without a rig file).
 Rigid3 session_board_from_rig(const Session& session);
