@@ -79,14 +79,15 @@ TEST(SynthMatte, MatchesTheStudioTruthAlpha) {
                   cam, frame, iou, mae, static_cast<long long>(n), static_cast<long long>(n_off));
       worst_iou = std::min(worst_iou, iou);
       worst_mae = std::max(worst_mae, mae);
-      // The bar. Measured 0.9807–0.9850 here (seed 3; synth output is
-      // deterministic). Tight: the body is a sum of Gaussians whose coverage
-      // falls off over ~20 px, so a sub-pixel shift of the 0.5 contour costs
-      // ~1 % IoU (seed 1 gives 0.9785–0.983); sharp-edged frames (matte_test)
-      // reach 0.998.
+      // The bar. Measured 0.9944–0.9959 here (seed 3; synth output is
+      // deterministic; rig of commit 0e7ea43, head 6 % of the circle). With the
+      // earlier boom (head 12 %, very close and blurry) it was 0.9807–0.9850:
+      // the body is a sum of Gaussians whose coverage falls off over ~20 px
+      // there, and a sub-pixel shift of the 0.5 contour costs ~1 % IoU.
       EXPECT_GE(iou, 0.98) << cam << " " << frame;
       // α is soft only within 6 px of the contour (edge_band_px); the truth's
-      // falloff is wider, so the error concentrates there: measured ≤ 0.0242.
+      // falloff is wider, so the error concentrates there: measured ≤ 0.0149
+      // (≤ 0.0242 with the earlier, closer rig).
       EXPECT_LT(mae, 0.035) << cam << " " << frame;
 
       // No key-coloured pixel left where the composite shows foreground.
