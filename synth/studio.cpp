@@ -87,7 +87,7 @@ HeadRig make_head_rig(const HeadRigOptions& o, uint64_t seed) {
   const Vec3 y_board = z_board.cross(x_board);
   const Mat3 r = frame_from_axes(x_board, y_board, z_board);
   const Vec2 centre_b = 0.5 * (o.board_min_m + o.board_max_m);
-  rig.head_from_rig = tracker::default_head_from_rig();
+  rig.head_from_rig = o.head_from_rig;
   // The board's centre sits 0.12 m behind and 0.22 m above the head centre,
   // wherever the camera boom is mounted.
   const Vec3 mount = rig.head_from_rig.inverse() * Vec3(-0.12, 0, 0.22);

@@ -7,9 +7,9 @@
 //          the capture volume.
 //   rig    the head rig's frame (tracker/body_model.h): origin midway between
 //          the two fisheye centres, axes parallel to the head frame (x forward,
-//          y to the wearer's left, z up), metres. head_from_rig and
-//          rig_from_fisheye are the tracker's defaults, so synth and the
-//          tracker put the rig in the same place.
+//          y to the wearer's left, z up), metres. rig_from_fisheye is the
+//          tracker's default; head_from_rig is HeadRigOptions::head_from_rig
+//          (written to truth/studio.json).
 //   board  capture/board.h: origin at the first corner, x along columns,
 //          y along rows, z into the board (away from the viewer).
 //   cam    OpenCV camera frame of every camera.
@@ -49,6 +49,15 @@ struct HeadRigOptions {
   /// board_min_m and ends at board_max_m; the board is centred on its mount).
   Vec2 board_min_m = {0, 0};
   Vec2 board_max_m = {0.3, 0.2};
+  /// Where the camera boom sits on the head: the rig origin 0.25 m in front
+  /// of and 0.04 m below the head centre (lenses at nose height), axes as the
+  /// head. The head centre is then ~88° off the optical axes: only the front
+  /// of the face shows at the top rim of the fisheye circle (~6 % of it) and
+  /// the body fills the view below (the paper's Fig. 1). The tracker's
+  /// default_head_from_rig() (0.12 m in front, 0.06 m above) put the head over
+  /// 12 % of the circle; it is kept for the annotate tests that are tuned to
+  /// it — the studio writes its own mount in truth/studio.json (head_from_rig).
+  Rigid3 head_from_rig = Rigid3(Eigen::Quaterniond::Identity(), Vec3(0.25, 0.0, -0.04));
 };
 
 /// The rig: fisheye lenses and the fixed poses of the cameras and the board in
@@ -65,7 +74,7 @@ struct HeadRig {
 /// is mounted above and behind the head, centred at head (-0.12, 0, 0.22) m,
 /// facing up and backwards (its front normal 45° above the backward
 /// direction), columns along the wearer's right (rig -y), rows running down
-/// the slope. The rig sits on the head at tracker::default_head_from_rig().
+/// the slope. The rig sits on the head at options.head_from_rig.
 /// The left and right lenses are fitted with slightly different centres,
 /// circle sizes and affine terms (two real lenses are never identical).
 HeadRig make_head_rig(const HeadRigOptions& options, uint64_t seed);

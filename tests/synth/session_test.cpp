@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "capture/session.h"
 #include "core/camera_io.h"
@@ -241,6 +242,59 @@ TEST(StaticView, BoardCornersInTruthLandOnTheImage) {
   // estimate is unbiased; mean 0.1 px, any corner within 0.35 px.
   EXPECT_LT(sum / tested, 0.1);
   EXPECT_LT(worst, 0.35);
+}
+
+// --video: every camera view of every sequence is one mp4 (OpenCV's
+// VideoWriter, FFmpeg's MPEG-4 Part 2 'mp4v' in Debian's build) that
+// cv::VideoCapture reads back with the right number and size of frames, and
+// each decoded frame is the PNG the same options write without --video, up to
+// the codec's loss: mean |difference| < 6 grey levels (measured ≈ 1–2 on these
+// smooth 160×128 views at the writer's default quality; sensor noise σ 2 is
+// not kept by the codec, which is what most of the difference is).
+TEST(SynthVideo, Mp4ViewsDecodeToThePngFrames) {
+  SynthOptions o;
+  o.frames = 5;
+  o.calibration_frames = 0;
+  o.cameras = 2;
+  o.width = 160;
+  o.height = 128;
+  o.motion = "walk";
+  o.quiet = true;
+  o.seed = 9;
+  o.out_dir = tmp_dir("video_png");
+  synthesize_session(o);
+  const fs::path png_dir = o.out_dir;
+  o.video = true;
+  o.out_dir = tmp_dir("video_mp4");
+  synthesize_session(o);
+  const Session png = read_session(png_dir);
+  const Session mp4 = read_session(o.out_dir);
+  ASSERT_EQ(mp4.sequences.size(), 1u);
+  const SessionSequence& seq = mp4.sequences[0];
+  int views = 0;
+  auto check = [&](const std::string& cam, const ViewSource& view, const ViewSource& png_view) {
+    ASSERT_TRUE(view.video.has_value()) << cam;
+    EXPECT_EQ(view.video->extension(), ".mp4");
+    cv::VideoCapture cap(view.video->string());
+    ASSERT_TRUE(cap.isOpened()) << *view.video;
+    int n = 0;
+    cv::Mat frame;
+    while (cap.read(frame)) {
+      ASSERT_EQ(frame.cols, 160);
+      ASSERT_EQ(frame.rows, 128);
+      ASSERT_LT(n, seq.num_frames) << "more frames than written";
+      const cv::Mat ref = read_image(png_view.frame_path(n));
+      cv::Mat diff;
+      cv::absdiff(frame, ref, diff);
+      EXPECT_LT(cv::mean(diff)[0], 6.0) << cam << " frame " << n;
+      ++n;
+    }
+    EXPECT_EQ(n, seq.num_frames) << cam;
+    ++views;
+  };
+  for (const auto& [cam, view] : seq.static_views) check(cam, view, png.sequences[0].static_views.at(cam));
+  for (const auto& [cam, view] : seq.fisheye_views) check(cam, view, png.sequences[0].fisheye_views.at(cam));
+  EXPECT_EQ(views, 4);
 }
 
 std::map<std::string, std::string> hash_tree(const fs::path& root) {
