@@ -53,7 +53,7 @@ Frame make_frame(BoardType type) {
 void BM_Detect8Views(benchmark::State& state) {
   const Frame f = make_frame(state.range(0) == 0 ? BoardType::aprilgrid : BoardType::checkerboard);
   DetectorOptions opt;
-  if (state.range(1) == 2) opt.quad_decimate = 3.0f;
+  if (state.range(1) == 2) opt.quad_decimate = opt.roi_quad_decimate = 3.0f;
   std::vector<BoardDetector> det;
   for (int i = 0; i < 8; ++i) det.emplace_back(f.board, opt);
   // Previous frame's pose: 2 cm and 1 degree away from this frame's.
