@@ -348,7 +348,7 @@ PosedBody BodyModel::forward(const Rigid3& world_from_head, const Pose& pose) co
   return out;
 }
 
-Rigid3 default_head_from_rig() { return Rigid3(Eigen::Quaterniond::Identity(), Vec3(0.25, 0.0, -0.04)); }
+Rigid3 default_head_from_rig() { return Rigid3(Eigen::Quaterniond::Identity(), Vec3(0.12, 0.0, 0.06)); }
 
 Rigid3 default_rig_from_camera(bool left, double baseline_m, double tilt_back_rad) {
   const double s = std::sin(tilt_back_rad), c = std::cos(tilt_back_rad);

@@ -218,12 +218,12 @@ class BodyModel {
 // place. The rig frame has its origin between the two fisheye cameras and its
 // axes parallel to the head frame (x forward, y left, z up).
 
-/// head_from_rig: the rig origin 0.25 m in front of and 0.04 m below the head
-/// centre (a helmet-mounted boom reaching out in front of the face, the
-/// lenses at nose height), axes as the head. The head centre is then ~88° off
-/// the optical axes: only the front of the face shows at the top rim of the
-/// fisheye circle (~6 % of it) and the body fills the view below (the
-/// paper's Fig. 1); with the boom at 0.12 m the head took 12 % of the circle.
+/// head_from_rig: the rig origin 0.12 m in front of and 0.06 m above the head
+/// centre (a helmet-mounted boom in front of the forehead), axes as the head.
+/// The tracker's and the annotate tests' default. The software studio mounts
+/// its boom further out (synth/studio.h HeadRigOptions::head_from_rig, 0.25 m
+/// in front, 0.04 m below) and writes its mount in truth/studio.json; the
+/// product always takes the mount from the session, never from this default.
 Rigid3 default_head_from_rig();
 
 /// rig_from_camera of a downward-looking fisheye camera (OpenCV camera axes):

@@ -25,7 +25,8 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 fs::path tmp_dir(const std::string& name) {
-  const fs::path d = fs::path(EGOCAP_TEST_TMP) / ("synth_" + name);
+  // Per process: ctest runs each test in its own process, in parallel.
+  const fs::path d = fs::path(EGOCAP_TEST_TMP) / ("synth_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   return d;
 }

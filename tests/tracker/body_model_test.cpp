@@ -293,7 +293,7 @@ TEST(BodyModel, SubjectScalingOfHeightBonesAndGirth) {
 
 TEST(BodyModel, DefaultRigLooksDownAtTheBody) {
   const Rigid3 head_from_rig = default_head_from_rig();
-  EXPECT_NEAR(head_from_rig.translation.x(), 0.25, 1e-15);
+  EXPECT_NEAR(head_from_rig.translation.x(), 0.12, 1e-15);
   for (bool left : {true, false}) {
     const Rigid3 rig_from_cam = default_rig_from_camera(left, 0.35);
     const Mat3 r = rig_from_cam.rotation_matrix();
