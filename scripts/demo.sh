@@ -44,8 +44,8 @@ offset=$(/usr/bin/python3 -c "import json,sys; print(json.load(open(sys.argv[1])
 step "6/7 augment: green-screen keying, floor backgrounds, recolouring, gamma, mirror, scale, 640x512"
 "$egocap" augment --db "$db" --out "$out/samples" --per-frame 2 --seed 7
 
-step "7/7 export coco: keypoints JSON split by subject"
-"$egocap" export coco --db "$db" --out "$out/coco"
+step "7/7 export coco: keypoints JSON split by subject, the augmented samples too"
+"$egocap" export coco --db "$db" --out "$out/coco" --augmented
 
 step "accuracy against the studio's truth"
 /usr/bin/python3 "$here/scripts/compare_labels.py" "$out" walk
