@@ -2,6 +2,8 @@
 // track-rig on a rendered session (poses read back with sqlite3), calibrate
 // studio on the opencv-doc photos, and bad input exit codes.
 // Needs `egocap` built (the full build does; `ninja test_capture egocap` by hand).
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -20,7 +22,8 @@ namespace fs = std::filesystem;
 namespace {
 
 int run(const std::string& cmd, std::string* out = nullptr) {
-  const fs::path log = fs::path(EGOCAP_TEST_TMP) / "capture_cli_last.txt";
+  // One log per process: ctest runs the tests of this file in parallel processes.
+  const fs::path log = fs::path(EGOCAP_TEST_TMP) / fmt::format("capture_cli_last_{}.txt", ::getpid());
   const int rc = std::system((cmd + " > '" + log.string() + "' 2>&1").c_str());
   std::ifstream f(log);
   const std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
