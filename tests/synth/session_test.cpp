@@ -315,7 +315,10 @@ std::map<std::string, std::string> hash_tree(const fs::path& root) {
 }
 
 TEST(SynthCli, SameSeedSameBytesOtherSeedOtherBytes) {
-  const fs::path a = tmp_dir("det_a"), b = tmp_dir("det_b"), c = tmp_dir("det_c");
+  // Own parent folder: the leftover check below must not see other tests' work in progress.
+  const fs::path parent = tmp_dir("det");
+  const fs::path a = parent / "a", b = parent / "b", c = parent / "c";
+  fs::create_directories(parent);
   const std::string args = " --frames 2 --calib-frames 1 --cameras 2 --resolution 160x128 --board checkerboard";
   ASSERT_EQ(run_cli("synth --out " + a.string() + args + " --seed 9"), 0);
   ASSERT_EQ(run_cli("synth --out " + b.string() + args + " --seed 9"), 0);
