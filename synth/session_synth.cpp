@@ -16,6 +16,7 @@
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "core/progress.h"
+#include "synth/hand_eye_motion.h"
 #include "synth/random.h"
 #include "synth/studio.h"
 
@@ -105,26 +106,6 @@ std::vector<CornerView> fisheye_corners(const Board& board, const Rigid3& cam_fr
     out.push_back(c);
   }
   return out;
-}
-
-MotionSample look_around(const BodyModel& body, double t) {
-  // Stands at the origin facing +x, looks down at the floor board and around.
-  MotionSample s;
-  tracker::Pose p{};
-  const double yaw = 0.5 * std::sin(2.0 * kPi * t / 6.0);
-  const double pitch = 0.55 + 0.3 * std::sin(2.0 * kPi * t / 4.3);
-  const double roll = 0.15 * std::sin(2.0 * kPi * t / 5.1);
-  p[tracker::pose_index("neck_flex")] = pitch - 0.05;
-  p[tracker::pose_index("neck_twist")] = -0.6 * yaw;
-  p[tracker::pose_index("neck_lateral")] = -roll;
-  p[tracker::pose_index("right_shoulder_abduct")] = 0.15;
-  p[tracker::pose_index("left_shoulder_abduct")] = 0.15;
-  p = tracker::clamp_to_limits(p);
-  const Eigen::Quaterniond q(Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitY()) *
-                             Eigen::AngleAxisd(roll, Vec3::UnitX()));
-  s.pose = p;
-  s.world_from_head = Rigid3(q, Vec3(-0.05, 0, floor_contact_head_height(body, q, p)));
-  return s;
 }
 
 std::string subject_id(int i) { return fmt::format("s{:02d}", i + 1); }
@@ -532,12 +513,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         const fs::path tdir = tmp / "truth" / seq;
         fs::create_directories(tdir);
         const BodyModel& body = bodies[0];
-        Mat3 rb;
-        rb.col(0) = Vec3(0, 1, 0);
-        rb.col(1) = Vec3(1, 0, 0);
-        rb.col(2) = Vec3(0, 0, -1);
-        const Vec3 board_centre_w(0.62, 0.0, 0.002);
-        const Rigid3 world_from_calib(rb, board_centre_w - rb * st.calib_board.centre_m());
+        const Rigid3 world_from_calib = hand_eye_world_from_calibration_board(st.calib_board);
         SessionSequence ss;
         ss.name = seq;
         ss.subject = subject_id(0);
@@ -556,7 +532,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
                         {"frames", json::array()}};
         for (int i = 0; i < o.calibration_frames; ++i) {
           const double t = i / o.frame_rate_hz * 4.0;  // a faster look-around: poses differ between frames
-          const MotionSample ms = look_around(body, t);
+          const MotionSample ms = hand_eye_motion(body, t);
           const PosedBody posed = body.forward(ms.world_from_head, ms.pose);
           const Rigid3 world_from_rig = ms.world_from_head * st.rig.head_from_rig;
           const Rigid3 world_from_board = world_from_rig * st.rig.rig_from_board;
