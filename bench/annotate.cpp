@@ -10,7 +10,7 @@
 #include <filesystem>
 #include <random>
 
-#include "annotate/coco_export.h"
+#include "storage/coco_export.h"
 #include "annotate/labels.h"
 #include "annotate/occlusion.h"
 #include "core/camera_io.h"
@@ -21,6 +21,9 @@
 
 using namespace egocap;
 using namespace egocap::annotate;
+using egocap::storage::CocoExportOptions;
+using egocap::storage::CocoImageMode;
+using egocap::storage::export_coco;
 
 namespace {
 

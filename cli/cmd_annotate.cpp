@@ -1,9 +1,7 @@
 // egocap annotate --db FILE [options]       mocap -> 2D fisheye labels (annotate/pipeline.h)
-// egocap export coco --db FILE --out DIR    COCO keypoints JSON per split (annotate/coco_export.h)
 
 #include <iostream>
 
-#include "annotate/coco_export.h"
 #include "annotate/pipeline.h"
 #include "cli/registry.h"
 #include "core/error.h"
@@ -53,45 +51,6 @@ void register_annotate(CLI::App& root) {
   });
 }
 
-void register_export(CLI::App& root) {
-  static std::string db_path, out_dir, images = "link", session;
-  static bool no_mirrored = false;
-  static bool augmented = false;
-  CLI::App* ex = egocap::cli::subcommand(root, "export", "Write datasets in other tools' formats");
-  CLI::App* c = ex->add_subcommand("coco", "COCO keypoints JSON, one file per split (train/validation by subject)");
-  c->add_option("--db", db_path, "the label store")->required();
-  c->add_option("--out", out_dir, "output folder")->required();
-  c->add_option("--images", images, "link (relative paths), copy, or none")
-      ->check(CLI::IsMember({"link", "copy", "none"}))
-      ->capture_default_str();
-  c->add_option("--session", session, "only this session");
-  c->add_flag("--no-mirrored", no_mirrored, "leave out the mirrored records");
-  c->add_flag("--augmented", augmented,
-              "also write <split>_augmented.json: the augmented samples (egocap augment), keypoints transformed");
-  c->callback([] {
-    egocap::annotate::CocoExportOptions o;
-    o.out_dir = out_dir;
-    o.images = images == "copy"   ? egocap::annotate::CocoImageMode::kCopy
-               : images == "none" ? egocap::annotate::CocoImageMode::kNone
-                                  : egocap::annotate::CocoImageMode::kLink;
-    o.include_mirrored = !no_mirrored;
-    if (!session.empty()) o.session = session;
-    o.quiet = egocap::cli::quiet();
-    egocap::storage::OpenOptions so;
-    so.read_only = true;
-    const auto store = egocap::storage::Store::open(db_path, so);
-    const auto summary = egocap::annotate::export_coco(store, o);
-    std::cout << summary.brief() << "\n";
-    for (const auto& f : summary.files) std::cout << f.string() << "\n";
-    if (augmented) {
-      const auto aug = egocap::annotate::export_coco_augmented(store, o);
-      std::cout << "augmented samples: " << aug.brief() << "\n";
-      for (const auto& f : aug.files) std::cout << f.string() << "\n";
-    }
-  });
-}
-
 }  // namespace
 
 EGOCAP_REGISTER_COMMANDS(60, register_annotate);
-EGOCAP_REGISTER_COMMANDS(90, register_export);

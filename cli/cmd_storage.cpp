@@ -1,9 +1,11 @@
 // egocap db info|migrate --db FILE
+// egocap export coco --db FILE --out DIR    COCO keypoints JSON per split (storage/coco_export.h)
 
 #include <iostream>
 
 #include "cli/registry.h"
 #include "core/log.h"
+#include "storage/coco_export.h"
 #include "storage/store.h"
 
 namespace {
@@ -46,6 +48,45 @@ void register_db(CLI::App& root) {
   });
 }
 
+void register_export(CLI::App& root) {
+  static std::string db_path, out_dir, images = "link", session;
+  static bool no_mirrored = false;
+  static bool augmented = false;
+  CLI::App* ex = egocap::cli::subcommand(root, "export", "Write datasets in other tools' formats");
+  CLI::App* c = ex->add_subcommand("coco", "COCO keypoints JSON, one file per split (train/validation by subject)");
+  c->add_option("--db", db_path, "the label store")->required();
+  c->add_option("--out", out_dir, "output folder")->required();
+  c->add_option("--images", images, "link (relative paths), copy, or none")
+      ->check(CLI::IsMember({"link", "copy", "none"}))
+      ->capture_default_str();
+  c->add_option("--session", session, "only this session");
+  c->add_flag("--no-mirrored", no_mirrored, "leave out the mirrored records");
+  c->add_flag("--augmented", augmented,
+              "also write <split>_augmented.json: the augmented samples (egocap augment), keypoints transformed");
+  c->callback([] {
+    egocap::storage::CocoExportOptions o;
+    o.out_dir = out_dir;
+    o.images = images == "copy"   ? egocap::storage::CocoImageMode::kCopy
+               : images == "none" ? egocap::storage::CocoImageMode::kNone
+                                  : egocap::storage::CocoImageMode::kLink;
+    o.include_mirrored = !no_mirrored;
+    if (!session.empty()) o.session = session;
+    o.quiet = egocap::cli::quiet();
+    egocap::storage::OpenOptions so;
+    so.read_only = true;
+    const auto store = egocap::storage::Store::open(db_path, so);
+    const auto summary = egocap::storage::export_coco(store, o);
+    std::cout << summary.brief() << "\n";
+    for (const auto& f : summary.files) std::cout << f.string() << "\n";
+    if (augmented) {
+      const auto aug = egocap::storage::export_coco_augmented(store, o);
+      std::cout << "augmented samples: " << aug.brief() << "\n";
+      for (const auto& f : aug.files) std::cout << f.string() << "\n";
+    }
+  });
+}
+
 }  // namespace
 
 EGOCAP_REGISTER_COMMANDS(80, register_db);
+EGOCAP_REGISTER_COMMANDS(90, register_export);

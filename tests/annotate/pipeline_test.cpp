@@ -18,7 +18,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "annotate/coco_export.h"
+#include "storage/coco_export.h"
 #include "annotate/labels.h"
 #include "annotate/pipeline.h"
 #include "core/camera_io.h"
@@ -31,6 +31,9 @@
 
 using namespace egocap;
 using namespace egocap::annotate;
+using egocap::storage::CocoExportOptions;
+using egocap::storage::CocoImageMode;
+using egocap::storage::export_coco;
 namespace fs = std::filesystem;
 
 namespace {

@@ -1,7 +1,7 @@
 #pragma once
-// COCO keypoints export of the 2D labels (`egocap export coco`). Lives here
-// rather than in storage/ (DESIGN puts exporters there) while the storage
-// engineer is busy; it only reads through storage's public streaming reader.
+// COCO keypoints export of the 2D labels (`egocap export coco`): an exporter,
+// so it lives in storage/ (DESIGN.md) and reads only through the store's
+// public streaming reader.
 //
 // Output, in `out_dir`: one file per split, `<split>.json` ("train",
 // "validation", by the subject's split in the manifest), each
@@ -38,7 +38,7 @@
 
 #include "storage/store.h"
 
-namespace egocap::annotate {
+namespace egocap::storage {
 
 enum class CocoImageMode { kLink, kCopy, kNone };
 
@@ -66,10 +66,9 @@ struct CocoExportSummary {
 /// ankles .089), hands as wrists, feet as ankles, head and neck as shoulders.
 const std::array<double, 18>& oks_sigmas();
 
-CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options);
+CocoExportSummary export_coco(const Store& store, const CocoExportOptions& options);
 
-/// COCO export of the augmented samples (augment's `samples` rows; owned by the
-/// augment engineer, added here because export is shared). One file per split,
+/// COCO export of the augmented samples (augment's `samples` rows). One file per split,
 /// `<split>_augmented.json` in `out_dir`, same layout and schema as above, one
 /// image + one annotation per sample:
 ///   file_name: the sample image (its job's `out_dir` / `image_path`) relative
@@ -85,6 +84,6 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
 /// leaves out the samples rendered from mirrored views. Samples whose source
 /// image has no labels row are not reachable (there are none: augment renders
 /// labelled images only).
-CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoExportOptions& options);
+CocoExportSummary export_coco_augmented(const Store& store, const CocoExportOptions& options);
 
-}  // namespace egocap::annotate
+}  // namespace egocap::storage

@@ -1,4 +1,4 @@
-#include "annotate/coco_export.h"
+#include "storage/coco_export.h"
 
 #include <cmath>
 #include <cstdio>
@@ -15,7 +15,7 @@
 #include "core/progress.h"
 #include "core/skeleton.h"
 
-namespace egocap::annotate {
+namespace egocap::storage {
 
 const std::array<double, 18>& oks_sigmas() {
   static const std::array<double, 18> s = {0.079, 0.079,                        // head, neck
@@ -77,6 +77,44 @@ std::string relative_or_absolute(const std::filesystem::path& p, const std::file
   std::error_code ec;
   auto r = std::filesystem::relative(std::filesystem::absolute(p), std::filesystem::absolute(base), ec);
   return ec || r.empty() ? std::filesystem::absolute(p).string() : r.generic_string();
+}
+
+/// The COCO annotation of one person: 18 keypoint triplets (v = 0 written as
+/// (0, 0, 0)), num_keypoints, and the bbox/area of the labelled keypoints.
+/// Labels out of range or with a non-finite position count as not labelled.
+template <typename LabelT>
+nlohmann::json annotation_json(int64_t id, const std::vector<LabelT>& labels) {
+  std::array<double, 3 * kNumLabels> kp{};
+  int num = 0;
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (const auto& l : labels) {
+    const int k = static_cast<int>(l.label);
+    const int v = static_cast<int>(l.visibility);
+    if (k < 0 || k >= kNumLabels || v == 0 || !std::isfinite(l.uv_px.x()) || !std::isfinite(l.uv_px.y())) continue;
+    kp[3 * k] = l.uv_px.x();
+    kp[3 * k + 1] = l.uv_px.y();
+    kp[3 * k + 2] = v;
+    ++num;
+    x0 = std::min(x0, l.uv_px.x());
+    y0 = std::min(y0, l.uv_px.y());
+    x1 = std::max(x1, l.uv_px.x());
+    y1 = std::max(y1, l.uv_px.y());
+  }
+  nlohmann::json kps = nlohmann::json::array();
+  for (int k = 0; k < kNumLabels; ++k) {
+    kps.push_back(kp[3 * k]);
+    kps.push_back(kp[3 * k + 1]);
+    kps.push_back(static_cast<int>(kp[3 * k + 2]));
+  }
+  const double bw = num ? x1 - x0 : 0, bh = num ? y1 - y0 : 0;
+  return {{"id", id},
+          {"image_id", id},
+          {"category_id", 1},
+          {"keypoints", kps},
+          {"num_keypoints", num},
+          {"bbox", {num ? x0 : 0.0, num ? y0 : 0.0, bw, bh}},
+          {"area", bw * bh},
+          {"iscrowd", 0}};
 }
 
 }  // namespace
@@ -166,40 +204,10 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
                  {"mirrored", mirrored}}}};
           ++summary.images;
         } else {
-          std::array<double, 3 * kNumLabels> kp{};
-          int num = 0;
           uint32_t flags = 0;
-          double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-          for (const auto& l : img.labels) {
-            flags |= l.flags;
-            const int k = static_cast<int>(l.label);
-            const int v = static_cast<int>(l.visibility);
-            if (v == 0 || !std::isfinite(l.uv_px.x()) || !std::isfinite(l.uv_px.y())) continue;
-            kp[3 * k] = l.uv_px.x();
-            kp[3 * k + 1] = l.uv_px.y();
-            kp[3 * k + 2] = v;
-            ++num;
-            x0 = std::min(x0, l.uv_px.x());
-            y0 = std::min(y0, l.uv_px.y());
-            x1 = std::max(x1, l.uv_px.x());
-            y1 = std::max(y1, l.uv_px.y());
-          }
-          nlohmann::json kps = nlohmann::json::array();
-          for (int k = 0; k < kNumLabels; ++k) {
-            kps.push_back(kp[3 * k]);
-            kps.push_back(kp[3 * k + 1]);
-            kps.push_back(static_cast<int>(kp[3 * k + 2]));
-          }
-          const double bw = num ? x1 - x0 : 0, bh = num ? y1 - y0 : 0;
-          j = {{"id", id},
-               {"image_id", id},
-               {"category_id", 1},
-               {"keypoints", kps},
-               {"num_keypoints", num},
-               {"bbox", {num ? x0 : 0.0, num ? y0 : 0.0, bw, bh}},
-               {"area", bw * bh},
-               {"iscrowd", 0},
-               {"egocap_flags", flags}};
+          for (const auto& l : img.labels) flags |= l.flags;
+          j = annotation_json(id, img.labels);
+          j["egocap_flags"] = flags;
           ++summary.annotations;
         }
         w.put(first ? "\n" : ",\n");
@@ -218,7 +226,6 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
   return summary;
 }
 
-// --- augmented samples (augment engineer) -------------------------------------
 
 CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoExportOptions& options) {
   CocoExportSummary summary;
@@ -293,38 +300,7 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
                      {"mirror", geo.value("mirror", false)}}}}}};
             ++summary.images;
           } else {
-            std::array<double, 3 * kNumLabels> kp{};
-            int num = 0;
-            double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-            for (const auto& l : row.labels) {
-              const int k = static_cast<int>(l.label);
-              const int v = static_cast<int>(l.visibility);
-              if (k < 0 || k >= kNumLabels || v == 0 || !std::isfinite(l.uv_px.x()) || !std::isfinite(l.uv_px.y()))
-                continue;
-              kp[3 * k] = l.uv_px.x();
-              kp[3 * k + 1] = l.uv_px.y();
-              kp[3 * k + 2] = v;
-              ++num;
-              x0 = std::min(x0, l.uv_px.x());
-              y0 = std::min(y0, l.uv_px.y());
-              x1 = std::max(x1, l.uv_px.x());
-              y1 = std::max(y1, l.uv_px.y());
-            }
-            nlohmann::json kps = nlohmann::json::array();
-            for (int k = 0; k < kNumLabels; ++k) {
-              kps.push_back(kp[3 * k]);
-              kps.push_back(kp[3 * k + 1]);
-              kps.push_back(static_cast<int>(kp[3 * k + 2]));
-            }
-            const double bw = num ? x1 - x0 : 0, bh = num ? y1 - y0 : 0;
-            j = {{"id", id},
-                 {"image_id", id},
-                 {"category_id", 1},
-                 {"keypoints", kps},
-                 {"num_keypoints", num},
-                 {"bbox", {num ? x0 : 0.0, num ? y0 : 0.0, bw, bh}},
-                 {"area", bw * bh},
-                 {"iscrowd", 0}};
+            j = annotation_json(id, row.labels);
             ++summary.annotations;
           }
           w.put(first ? "\n" : ",\n");
@@ -343,4 +319,4 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
   return summary;
 }
 
-}  // namespace egocap::annotate
+}  // namespace egocap::storage
