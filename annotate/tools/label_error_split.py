@@ -15,12 +15,15 @@ both call labelled (mean, median, p99, max), the visibility agreement and the
 confusion of visibilities (truth -> ours). Originals only (mirrored rows left out).
 """
 import json
-import math
 import os
 import shutil
 import sqlite3
 import subprocess
 import sys
+
+# The statistics are the demo's (scripts/compare_labels.py), with the details on.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))
+from compare_labels import compare, describe  # noqa: E402
 
 egocap, session, work = sys.argv[1], sys.argv[2], sys.argv[3]
 seq = sys.argv[4] if len(sys.argv) > 4 else "walk"
@@ -62,33 +65,6 @@ db.commit()
 db.close()
 
 
-def compare(dbfile):
-    db = sqlite3.connect(f"file:{dbfile}?mode=ro", uri=True)
-    cams = dict(db.execute("SELECT name, id FROM cameras WHERE kind = 'fisheye'").fetchall())
-    errors, confusion, total = [], {}, 0
-    for name, cam in sorted(cams.items()):
-        truth = json.load(open(f"{session}/truth/{seq}/labels2d_{name}.json"))
-        for frame in truth["frames"]:
-            rows = db.execute(
-                "SELECT l.label, l.u_px, l.v_px, l.visibility FROM labels_2d l"
-                " JOIN frames f ON f.id = l.frame_id JOIN sequences s ON s.id = f.sequence_id"
-                " WHERE s.name = ? AND f.frame_index = ? AND l.camera_id = ? AND l.image_camera_id = ?",
-                (seq, frame["frame"], cam, cam)).fetchall()
-            for label, u, v, vis in rows:
-                tu, tv, tvis = frame["keypoints"][label]
-                total += 1
-                confusion[(tvis, vis)] = confusion.get((tvis, vis), 0) + 1
-                if vis > 0 and tvis > 0:
-                    errors.append(math.hypot(u - tu, v - tv))
-    errors.sort()
-    pct = lambda q: errors[min(len(errors) - 1, int(q * len(errors)))]
-    agree = sum(n for (a, b), n in confusion.items() if a == b)
-    conf = " ".join(f"{a}->{b}:{n}" for (a, b), n in sorted(confusion.items()))
-    return (f"{total} labels, {len(errors)} labelled in both: mean {sum(errors) / len(errors):.3f} px, median "
-            f"{pct(0.5):.3f}, p99 {pct(0.99):.3f}, max {errors[-1]:.3f}; visibility agreement "
-            f"{100 * agree / total:.2f} % (truth->ours {conf})")
-
-
 offset = f"{mocap_offset():.9f}"
 est_ok = sqlite3.connect(est).execute("SELECT count(*) FROM rig_poses WHERE status != 'missing'").fetchone()[0] > 0
 runs = ((est, "estimated rig poses"), (tru, "truth rig poses")) if est_ok else ((tru, "truth rig poses"),)
@@ -99,4 +75,4 @@ for dbfile, what in runs:
         if not occl:
             args.append("--no-occlusion")
         run(*args)
-        print(f"{what}, occlusion {'on' if occl else 'off'}: {compare(dbfile)}")
+        print(f"{what}, occlusion {'on' if occl else 'off'}: {describe(compare(dbfile, session, seq), 3, True)}")
