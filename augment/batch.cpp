@@ -114,13 +114,13 @@ std::vector<ImageTask> list_tasks(const storage::Store& store, const BatchOption
 
 SourceFrame load_source(const SampleSource& s, const std::string& where) {
   SourceFrame f;
-  f.image = read_image(s.image);
+  f.image = read_image_fast(s.image);
   if (f.image.depth() != CV_8U) throw_input_error(s.image, "expected an 8-bit image for augmentation");
   if (f.image.channels() == 1) cv::cvtColor(f.image, f.image, cv::COLOR_GRAY2BGR);
   if (f.image.channels() == 4) cv::cvtColor(f.image, f.image, cv::COLOR_BGRA2BGR);
   f.flip_source = s.flip;
   if (!s.garment_mask.empty()) {
-    f.garment_mask = read_image(s.garment_mask);
+    f.garment_mask = read_image_fast(s.garment_mask);
     if (f.garment_mask.type() != CV_8U || f.garment_mask.size() != f.image.size())
       throw_input_error(s.garment_mask, "{}: garment mask must be 8-bit single-channel {}x{}", where,
                         f.image.cols, f.image.rows);

@@ -1,14 +1,16 @@
 #include "augment/png_writer.h"
 
-#include <png.h>
-#include <zlib.h>
+#include <libdeflate.h>
 
 #include <cctype>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <system_error>
+
+#include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 #include "core/image_io.h"
@@ -17,49 +19,80 @@ namespace egocap::augment {
 
 namespace {
 
-struct Sink {
-  std::vector<uint8_t>* bytes;
-  char message[256];
+constexpr uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+
+void put_u32(uint8_t* p, uint32_t v) {
+  p[0] = uint8_t(v >> 24), p[1] = uint8_t(v >> 16), p[2] = uint8_t(v >> 8), p[3] = uint8_t(v);
+}
+uint32_t get_u32(const uint8_t* p) {
+  return uint32_t(p[0]) << 24 | uint32_t(p[1]) << 16 | uint32_t(p[2]) << 8 | uint32_t(p[3]);
+}
+
+// Chunk at p: length, type, data already in place; writes both and the CRC
+// (over type and data). Returns the chunk's total size.
+size_t finish_chunk(uint8_t* p, const char type[4], size_t length) {
+  put_u32(p, static_cast<uint32_t>(length));
+  std::memcpy(p + 4, type, 4);
+  put_u32(p + 8 + length, libdeflate_crc32(0, p + 4, length + 4));
+  return length + 12;
+}
+
+struct CompressorDeleter {
+  void operator()(libdeflate_compressor* c) const { libdeflate_free_compressor(c); }
+};
+struct DecompressorDeleter {
+  void operator()(libdeflate_decompressor* d) const { libdeflate_free_decompressor(d); }
 };
 
-extern "C" void sink_write(png_structp png, png_bytep data, png_size_t n) {
-  Sink* s = static_cast<Sink*>(png_get_io_ptr(png));
-  s->bytes->insert(s->bytes->end(), data, data + n);
+libdeflate_compressor* compressor() {
+  thread_local std::unique_ptr<libdeflate_compressor, CompressorDeleter> c(libdeflate_alloc_compressor(1));
+  if (!c) throw std::bad_alloc();
+  return c.get();
 }
-extern "C" void sink_flush(png_structp) {}
-extern "C" void sink_error(png_structp png, png_const_charp msg) {
-  Sink* s = static_cast<Sink*>(png_get_error_ptr(png));
-  std::snprintf(s->message, sizeof(s->message), "%s", msg ? msg : "libpng error");
-  png_longjmp(png, 1);
+libdeflate_decompressor* decompressor() {
+  thread_local std::unique_ptr<libdeflate_decompressor, DecompressorDeleter> d(libdeflate_alloc_decompressor());
+  if (!d) throw std::bad_alloc();
+  return d.get();
 }
-extern "C" void sink_warning(png_structp, png_const_charp) {}
 
-// Only trivially destructible locals between setjmp and the longjmp target
-// (libpng reports errors by longjmp).
-bool encode_rows(const cv::Mat& bgr, Sink& sink) {
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &sink, sink_error, sink_warning);
-  if (!png) return false;
-  png_infop info = png_create_info_struct(png);
-  if (!info) {
-    png_destroy_write_struct(&png, nullptr);
-    return false;
+inline uint8_t paeth(int a, int b, int c) {
+  const int p = a + b - c;
+  const int pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
+  return static_cast<uint8_t>(pa <= pb && pa <= pc ? a : (pb <= pc ? b : c));
+}
+
+// Reverses one row's filter in place; `prior` is the reconstructed previous
+// row (zeros for the first). Returns false for an unknown filter type.
+template <int bpp>
+bool unfilter_row(int type, uint8_t* r, const uint8_t* prior, size_t n) {
+  switch (type) {
+    case 0:
+      return true;
+    case 1:
+      for (size_t i = bpp; i < n; ++i) r[i] = uint8_t(r[i] + r[i - bpp]);
+      return true;
+    case 2:
+      for (size_t i = 0; i < n; ++i) r[i] = uint8_t(r[i] + prior[i]);
+      return true;
+    case 3:
+      for (size_t i = 0; i < bpp && i < n; ++i) r[i] = uint8_t(r[i] + (prior[i] >> 1));
+      for (size_t i = bpp; i < n; ++i) r[i] = uint8_t(r[i] + ((r[i - bpp] + prior[i]) >> 1));
+      return true;
+    case 4:
+      for (size_t i = 0; i < bpp && i < n; ++i) r[i] = uint8_t(r[i] + prior[i]);
+      for (size_t i = bpp; i < n; ++i) r[i] = uint8_t(r[i] + paeth(r[i - bpp], prior[i], prior[i - bpp]));
+      return true;
+    default:
+      return false;
   }
-  if (setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    return false;
+}
+
+bool unfilter_row(int bpp, int type, uint8_t* r, const uint8_t* prior, size_t n) {
+  switch (bpp) {
+    case 1: return unfilter_row<1>(type, r, prior, n);
+    case 3: return unfilter_row<3>(type, r, prior, n);
+    default: return unfilter_row<4>(type, r, prior, n);
   }
-  png_set_write_fn(png, &sink, sink_write, sink_flush);
-  png_set_IHDR(png, info, static_cast<png_uint_32>(bgr.cols), static_cast<png_uint_32>(bgr.rows), 8,
-               PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-  png_set_compression_level(png, 1);
-  png_set_compression_strategy(png, Z_RLE);
-  png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
-  png_write_info(png, info);
-  png_set_bgr(png);
-  for (int y = 0; y < bgr.rows; ++y) png_write_row(png, const_cast<png_bytep>(bgr.ptr<uint8_t>(y)));
-  png_write_end(png, info);
-  png_destroy_write_struct(&png, &info);
-  return true;
 }
 
 }  // namespace
@@ -68,10 +101,124 @@ void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes) {
   if (bgr.empty() || bgr.type() != CV_8UC3)
     throw_input_error("png", "expected a non-empty 8-bit BGR image, got type {} ({}x{})", bgr.type(), bgr.cols,
                       bgr.rows);
-  bytes.clear();
-  bytes.reserve(static_cast<size_t>(bgr.total()) * 3 / 2 + 1024);
-  Sink sink{&bytes, {0}};
-  if (!encode_rows(bgr, sink)) throw_input_error("png", "libpng could not encode the image: {}", sink.message);
+  const int W = bgr.cols, H = bgr.rows;
+  const size_t stride = 1 + 3 * static_cast<size_t>(W);
+  // The filtered scanlines: type byte 1 (Sub), then RGB differences to the pixel on the left.
+  thread_local std::vector<uint8_t> rows;
+  rows.resize(stride * static_cast<size_t>(H));
+  for (int y = 0; y < H; ++y) {
+    const uint8_t* p = bgr.ptr<uint8_t>(y);
+    uint8_t* o = rows.data() + stride * static_cast<size_t>(y);
+    o[0] = 1;
+    o[1] = p[2], o[2] = p[1], o[3] = p[0];
+    for (int x = 1; x < W; ++x) {
+      const uint8_t* q = p + 3 * x;
+      uint8_t* d = o + 1 + 3 * x;
+      d[0] = uint8_t(q[2] - q[-1]);
+      d[1] = uint8_t(q[1] - q[-2]);
+      d[2] = uint8_t(q[0] - q[-3]);
+    }
+  }
+  libdeflate_compressor* c = compressor();
+  const size_t bound = libdeflate_zlib_compress_bound(c, rows.size());
+  bytes.resize(8 + 25 + 12 + bound + 12);
+  uint8_t* p = bytes.data();
+  std::memcpy(p, kSignature, 8);
+  size_t at = 8;
+  uint8_t* ihdr = p + at + 8;
+  put_u32(ihdr, static_cast<uint32_t>(W));
+  put_u32(ihdr + 4, static_cast<uint32_t>(H));
+  ihdr[8] = 8, ihdr[9] = 2, ihdr[10] = 0, ihdr[11] = 0, ihdr[12] = 0;  // 8-bit RGB, deflate, adaptive, no interlace
+  at += finish_chunk(p + at, "IHDR", 13);
+  const size_t n = libdeflate_zlib_compress(c, rows.data(), rows.size(), p + at + 8, bound);
+  if (n == 0) throw_input_error("png", "libdeflate could not compress the image");
+  at += finish_chunk(p + at, "IDAT", n);
+  at += finish_chunk(p + at, "IEND", 0);
+  bytes.resize(at);
+}
+
+bool decode_png_fast(const uint8_t* data, size_t size, cv::Mat& out, const std::string& where) {
+  if (size < 8 + 25 || std::memcmp(data, kSignature, 8) != 0) return false;
+  if (get_u32(data + 8) != 13 || std::memcmp(data + 12, "IHDR", 4) != 0) return false;
+  const uint8_t* h = data + 16;
+  const uint32_t W = get_u32(h), H = get_u32(h + 4);
+  const int depth = h[8], colour = h[9];
+  if (depth != 8 || h[10] != 0 || h[11] != 0 || h[12] != 0) return false;  // 8-bit, non-interlaced only
+  int channels = 0;
+  if (colour == 0) channels = 1;
+  else if (colour == 2) channels = 3;
+  else if (colour == 6) channels = 4;
+  else return false;  // palette, grey+alpha: cv::imread's conversions
+  if (W == 0 || H == 0 || W > (1u << 15) || H > (1u << 15)) return false;
+  thread_local std::vector<uint8_t> idat;
+  idat.clear();
+  size_t at = 8;
+  bool ended = false;
+  while (!ended) {
+    if (at + 12 > size) throw_input_error(where, "truncated PNG (chunk header past the end of the file)");
+    const uint32_t len = get_u32(data + at);
+    if (len > size - at - 12) throw_input_error(where, "truncated PNG (chunk of {} bytes past the end)", len);
+    const uint8_t* type = data + at + 4;
+    if (libdeflate_crc32(0, type, len + 4) != get_u32(data + at + 8 + len))
+      throw_input_error(where, "corrupt PNG (CRC mismatch in a '{:.4s}' chunk)", reinterpret_cast<const char*>(type));
+    if (!std::memcmp(type, "IDAT", 4)) {
+      idat.insert(idat.end(), type + 4, type + 4 + len);
+    } else if (!std::memcmp(type, "IEND", 4)) {
+      ended = true;
+    } else if (!std::memcmp(type, "tRNS", 4)) {
+      return false;  // cv::imread turns a tRNS key colour into an alpha channel
+    } else if (!(type[0] & 0x20) && std::memcmp(type, "IHDR", 4) && std::memcmp(type, "PLTE", 4)) {
+      return false;  // an unknown critical chunk
+    }
+    at += 12 + len;
+  }
+  const size_t stride = 1 + static_cast<size_t>(W) * channels;
+  thread_local std::vector<uint8_t> raw, zeros;
+  raw.resize(stride * H);
+  size_t actual = 0;
+  if (libdeflate_zlib_decompress(decompressor(), idat.data(), idat.size(), raw.data(), raw.size(), &actual) !=
+          LIBDEFLATE_SUCCESS ||
+      actual != raw.size())
+    throw_input_error(where, "corrupt or truncated PNG (the image data does not inflate to {}x{} pixels)", W, H);
+  zeros.assign(stride, 0);
+  const size_t n = stride - 1;
+  for (uint32_t y = 0; y < H; ++y) {
+    uint8_t* r = raw.data() + stride * y;
+    const uint8_t* prior = y ? r - stride + 1 : zeros.data();
+    if (!unfilter_row(channels, r[0], r + 1, prior, n))
+      throw_input_error(where, "corrupt PNG (row {} has filter type {})", y, r[0]);
+  }
+  out.create(static_cast<int>(H), static_cast<int>(W), CV_8UC(channels));
+  // View of the unfiltered rows (each after its filter byte) in the file's channel order.
+  const cv::Mat rows(static_cast<int>(H), static_cast<int>(W), CV_8UC(channels), raw.data() + 1, stride);
+  if (channels == 3)
+    cv::cvtColor(rows, out, cv::COLOR_RGB2BGR);
+  else if (channels == 4)
+    cv::cvtColor(rows, out, cv::COLOR_RGBA2BGRA);
+  else
+    rows.copyTo(out);
+  return true;
+}
+
+cv::Mat read_image_fast(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext != ".png") return read_image(path);
+  thread_local std::vector<uint8_t> bytes;
+  {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return read_image(path);  // its message names the problem
+    std::fseek(f, 0, SEEK_END);
+    const long n = std::ftell(f);
+    std::fseek(f, 0, SEEK_SET);
+    bytes.resize(n > 0 ? static_cast<size_t>(n) : 0);
+    const size_t got = bytes.empty() ? 0 : std::fread(bytes.data(), 1, bytes.size(), f);
+    std::fclose(f);
+    if (n <= 0 || got != bytes.size()) return read_image(path);
+  }
+  cv::Mat image;
+  if (decode_png_fast(bytes.data(), bytes.size(), image, path.string())) return image;
+  return read_image(path);
 }
 
 void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr) {
@@ -79,11 +226,14 @@ void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr) {
   encode_png_fast(bgr, bytes);
   const std::filesystem::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
   {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f) throw_input_error(path.string(), "cannot open '{}' for writing", tmp.string());
-    f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-    f.close();
-    if (!f) throw_input_error(path.string(), "writing failed (disk full?)");
+    const size_t put = std::fwrite(bytes.data(), 1, bytes.size(), f);
+    if (std::fclose(f) != 0 || put != bytes.size()) {
+      std::error_code ec;
+      std::filesystem::remove(tmp, ec);
+      throw_input_error(path.string(), "writing failed (disk full?)");
+    }
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);

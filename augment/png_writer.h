@@ -1,13 +1,19 @@
 #pragma once
-// Fast lossless PNG output for augmented samples, through libpng directly.
+// Fast lossless PNG input and output for augmentation, on libdeflate.
 //
-// OpenCV's PNG encoder (core's write_image) lets libpng try all five row
-// filters on every row (adaptive filtering) and uses zlib's default strategy.
-// For training samples (photographic, noisy textures) a fixed "Sub" filter with
-// zlib level 1 and the Z_RLE strategy is ~2.2× faster to encode and gives
-// files ~10 % smaller (measured on 640×512 samples: 7.2 ms / 181 kB against
-// 16.1 ms / 200 kB; see bench/augment.sh). The file is an ordinary 8-bit RGB
-// PNG: any reader (OpenCV, OIIO, PIL) decodes exactly the same pixels.
+// Output: an ordinary 8-bit RGB PNG, every row with the "Sub" filter, the
+// filtered rows compressed in one call to libdeflate at level 1. These are the
+// row-filter and speed settings of cv::imwrite's PNG defaults in OpenCV 4.6
+// (Sub filter, zlib level 1, Z_RLE; bench/augment_baseline.py uses exactly
+// those defaults); libdeflate's level 1 compresses the same rows ~2–3× faster
+// than zlib's and to files of about the same size (bench/augment.sh prints
+// both). Any reader (OpenCV, OIIO, PIL) decodes exactly the same pixels.
+//
+// Input: read_png_fast decodes 8-bit, non-interlaced grey / grey+alpha / RGB /
+// RGBA PNGs (all five row filters) with libdeflate's inflate (~2–3× zlib's)
+// and checks every chunk's CRC; anything else (16-bit, palette, interlaced,
+// other formats) goes through core's read_image. The pixels are exactly
+// those of cv::imread (tests/augment/png_codec_test.cpp).
 
 #include <cstdint>
 #include <filesystem>
@@ -17,7 +23,7 @@
 
 namespace egocap::augment {
 
-/// Encodes a BGR 8-bit image as PNG (RGB, filter Sub, zlib level 1, Z_RLE).
+/// Encodes a BGR 8-bit image as PNG (RGB, filter Sub, deflate level 1).
 /// Deterministic: the same pixels give the same bytes.
 void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes);
 
@@ -28,5 +34,15 @@ void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr);
 /// Writes a sample image: ".png" through write_png_fast, anything else through
 /// core's write_image (JPEG at quality 95).
 void write_sample_image(const std::filesystem::path& path, const cv::Mat& bgr);
+
+/// Decodes PNG bytes of the fast-path kinds above into `out` (CV_8UC1, CV_8UC2,
+/// CV_8UC3 BGR or CV_8UC4 BGRA, as cv::IMREAD_UNCHANGED gives). Returns false
+/// (out untouched) when the stream is not one of those kinds; InputError
+/// naming `where` when it is one but is corrupt or truncated.
+bool decode_png_fast(const uint8_t* data, size_t size, cv::Mat& out, const std::string& where);
+
+/// Reads an image file: PNGs of the fast-path kinds through decode_png_fast,
+/// everything else through core's read_image (same pixels either way).
+cv::Mat read_image_fast(const std::filesystem::path& path);
 
 }  // namespace egocap::augment

@@ -76,7 +76,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   f.log_luma.create(fg.size(), CV_32F);
   {
     cv::Mat lum = f.luma(roi), lg = f.log_luma(roi);
-    cv::max(lum, 1.f, lg);  // Y ≥ 1 on the foreground; placeholder elsewhere
+    cv::max(lum, 1.f, lg);  // ≥ 1 so that the log is finite; off-foreground values are replaced just below
     cv::log(lg, lg);
     double sum_log = 0;
     int64_t n_fg = 0;

@@ -8,10 +8,11 @@
 //
 // BM_AugmentFiles: the whole job on files with 1 or 2 worker threads — decode,
 //   key, decompose, K × (background, recolour, composite, gamma, scale/mirror),
-//   encode + write as the batch does (augment/png_writer.h: PNG through libpng,
-//   Sub filter, zlib level 1, Z_RLE; or JPEG quality 95 through OpenCV).
-//   Counters: samples/s and the share of worker time spent in decode and in
-//   encode+write.
+//   encode + write as the batch does (augment/png_writer.h: decode and encode
+//   through libdeflate, Sub filter, level 1; or JPEG quality 95 through OpenCV).
+//   Counters: samples/s, process CPU ms per sample, and per stage the worker
+//   threads' CPU ms per sample (decode, prepare, render, encode+write) and the
+//   shares of decode and encode+write in the workers' CPU time.
 // BM_AugmentInMemory: the same without decode and encode (inputs pre-decoded).
 // BM_PrepareFrame / BM_RenderSample: the per-frame and per-sample stages, one thread.
 
@@ -27,10 +28,12 @@
 #include <thread>
 
 #include <sys/resource.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "augment/png_writer.h"
 #include "augment/render.h"
@@ -90,8 +93,15 @@ double process_cpu_s() {
   return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
+// CPU seconds of the calling thread (independent of other load on the machine).
+double thread_cpu_s() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
 struct StageTimes {
-  double decode = 0, encode = 0, total = 0;
+  double decode = 0, prepare = 0, render = 0, encode = 0, total = 0;  // thread CPU seconds
 };
 
 // One pass over all frames with `threads` workers; returns worker-time shares.
@@ -105,29 +115,31 @@ StageTimes run_pass(int threads, bool with_io, const std::vector<cv::Mat>* decod
     RenderBuffers buffers;
     cv::Mat image;
     StageTimes t;
-    using clk = std::chrono::steady_clock;
     for (size_t i; (i = next.fetch_add(1)) < j.frames.size();) {
-      const auto t0 = clk::now();
+      double c0 = thread_cpu_s();
       SourceFrame src;
-      src.image = with_io ? read_image(j.frames[i]) : (*decoded)[i];
-      const auto t1 = clk::now();
+      src.image = with_io ? read_image_fast(j.frames[i]) : (*decoded)[i];
+      double c1 = thread_cpu_s();
+      t.decode += c1 - c0;
       prepare_frame(src, j.settings, frame);
+      c0 = thread_cpu_s();
+      t.prepare += c0 - c1;
       for (int k = 0; k < g_per_frame; ++k) {
         const SampleParams p = draw_sample_params(1, fmt::format("{}/{}", i, k), DrawOptions{}, j.library, j.settings.output);
         Keypoints labels;
         render_sample(frame, p, j.library.canvas(j.library.index_of(p.background)), j.settings, buffers, image, labels);
-        if (with_io) {
-          const auto e0 = clk::now();
-          write_sample_image(out / fmt::format("{:06d}_{}.{}", i, k, g_format), image);
-          t.encode += std::chrono::duration<double>(clk::now() - e0).count();
-        }
+        c1 = thread_cpu_s();
+        t.render += c1 - c0;
+        if (with_io) write_sample_image(out / fmt::format("{:06d}_{}.{}", i, k, g_format), image);
+        c0 = thread_cpu_s();
+        t.encode += c0 - c1;
         benchmark::DoNotOptimize(image.data);
       }
-      t.decode += std::chrono::duration<double>(t1 - t0).count();
-      t.total += std::chrono::duration<double>(clk::now() - t0).count();
     }
+    t.total = t.decode + t.prepare + t.render + t.encode;
     std::lock_guard lock(m);
-    all.decode += t.decode, all.encode += t.encode, all.total += t.total;
+    all.decode += t.decode, all.prepare += t.prepare, all.render += t.render, all.encode += t.encode;
+    all.total += t.total;
   };
   std::vector<std::thread> pool;
   for (int w = 1; w < threads; ++w) pool.emplace_back(worker);
@@ -146,13 +158,19 @@ void BM_AugmentFiles(benchmark::State& state) {
   const double cpu0 = process_cpu_s();
   for (auto _ : state) {
     const StageTimes t = run_pass(threads, true, nullptr, out);
-    sum.decode += t.decode, sum.encode += t.encode, sum.total += t.total;
+    sum.decode += t.decode, sum.prepare += t.prepare, sum.render += t.render, sum.encode += t.encode;
+    sum.total += t.total;
   }
   const double samples = double(job().frames.size()) * g_per_frame;
   // process CPU time per sample: independent of how much of the machine the
   // scheduler gave us (other load), unlike samples/s
   state.counters["cpu_ms_per_sample"] = 1e3 * (process_cpu_s() - cpu0) / (samples * double(state.iterations()));
   state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);
+  const double per = 1e3 / (samples * double(state.iterations()));  // s → ms per sample
+  state.counters["decode_ms"] = sum.decode * per;
+  state.counters["prepare_ms"] = sum.prepare * per;
+  state.counters["render_ms"] = sum.render * per;
+  state.counters["encode_ms"] = sum.encode * per;
   state.counters["decode_share"] = sum.decode / sum.total;
   state.counters["encode_share"] = sum.encode / sum.total;
   fs::remove_all(out);
@@ -163,7 +181,7 @@ void BM_AugmentInMemory(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
   cv::setNumThreads(1);
   std::vector<cv::Mat> decoded;
-  for (const auto& f : job().frames) decoded.push_back(read_image(f));
+  for (const auto& f : job().frames) decoded.push_back(read_image_fast(f));
   for (auto _ : state) run_pass(threads, false, &decoded, {});
   const double samples = double(job().frames.size()) * g_per_frame;
   state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);
@@ -173,7 +191,7 @@ BENCHMARK(BM_AugmentInMemory)->Arg(2)->UseRealTime()->Unit(benchmark::kMilliseco
 void BM_PrepareFrame(benchmark::State& state) {
   cv::setNumThreads(1);
   SourceFrame src;
-  src.image = read_image(job().frames[0]);
+  src.image = read_image_fast(job().frames[0]);
   PreparedFrame frame;
   for (auto _ : state) prepare_frame(src, job().settings, frame);
 }
@@ -182,7 +200,7 @@ BENCHMARK(BM_PrepareFrame)->Unit(benchmark::kMillisecond);
 void BM_RenderSample(benchmark::State& state) {
   cv::setNumThreads(1);
   SourceFrame src;
-  src.image = read_image(job().frames[0]);
+  src.image = read_image_fast(job().frames[0]);
   PreparedFrame frame;
   prepare_frame(src, job().settings, frame);
   RenderBuffers buffers;
@@ -196,6 +214,42 @@ void BM_RenderSample(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_RenderSample)->Unit(benchmark::kMillisecond);
+
+// Codec costs, one thread: arg 0 = OpenCV (libpng + zlib, what the python
+// baseline uses), 1 = augment/png_writer.h (libdeflate). Decode: one source
+// frame; encode: one rendered 640×512 sample (file size as a counter).
+void BM_DecodeFrame(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const fs::path f = job().frames[0];
+  for (auto _ : state) {
+    const cv::Mat m = state.range(0) ? read_image_fast(f) : cv::imread(f.string(), cv::IMREAD_UNCHANGED);
+    benchmark::DoNotOptimize(m.data);
+  }
+}
+BENCHMARK(BM_DecodeFrame)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+void BM_EncodeSamplePng(benchmark::State& state) {
+  cv::setNumThreads(1);
+  SourceFrame src;
+  src.image = read_image_fast(job().frames[0]);
+  PreparedFrame frame;
+  prepare_frame(src, job().settings, frame);
+  RenderBuffers buffers;
+  cv::Mat image;
+  Keypoints labels;
+  const SampleParams p = draw_sample_params(1, "0/0", DrawOptions{}, job().library, {640, 512});
+  render_sample(frame, p, job().library.canvas(job().library.index_of(p.background)), job().settings, buffers, image,
+                labels);
+  std::vector<uint8_t> bytes;
+  for (auto _ : state) {
+    if (state.range(0))
+      encode_png_fast(image, bytes);
+    else
+      cv::imencode(".png", image, bytes);  // cv::imwrite's defaults: Sub filter, zlib level 1, Z_RLE
+  }
+  state.counters["bytes"] = double(bytes.size());
+}
+BENCHMARK(BM_EncodeSamplePng)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -33,9 +33,10 @@ for fmt in $FORMATS; do
     rm -rf "$work/py_out"
   done
 done
-# stage costs, one thread, once (in memory: no decode / encode)
+# stage costs, one thread, once (in memory: no decode / encode); codecs:
+# BM_DecodeFrame / BM_EncodeSamplePng arg 0 = OpenCV's libpng (the baseline's), 1 = libdeflate
 taskset -c "$cores" "$bin" --inputs "$work/in" --per-frame "$K" \
-  --benchmark_filter='BM_AugmentInMemory|BM_PrepareFrame|BM_RenderSample' --benchmark_format=json \
+  --benchmark_filter='BM_AugmentInMemory|BM_PrepareFrame|BM_RenderSample|BM_DecodeFrame|BM_EncodeSamplePng' --benchmark_format=json \
   --benchmark_out="$work/stages.json" --benchmark_out_format=json >/dev/null 2>"$work/cpp.err" || { cat "$work/cpp.err"; exit 1; }
 /usr/bin/python3 - "$work" "$REPS" "$FORMATS" <<'PY'
 import json, statistics, sys
@@ -47,9 +48,12 @@ for fmt in formats:
     c_rate = [b['samples_per_s'] for b in cpp]
     p_rate = [p['samples_per_s'] for p in py]
     print(f"[{fmt}] C++ 2 threads : samples/s {' '.join(f'{v:.1f}' for v in c_rate)}  median {med(c_rate):.1f}"
-          f"  (decode {100*med(b['decode_share'] for b in cpp):.0f} %, encode+write {100*med(b['encode_share'] for b in cpp):.0f} % of worker time)")
+          f"  (decode {100*med(b['decode_share'] for b in cpp):.0f} %, encode+write {100*med(b['encode_share'] for b in cpp):.0f} % of worker CPU time)")
+    print(f"[{fmt}]   C++ worker CPU ms per sample: decode {med(b['decode_ms'] for b in cpp):.2f}, prepare {med(b['prepare_ms'] for b in cpp):.2f},"
+          f" render {med(b['render_ms'] for b in cpp):.2f}, encode+write {med(b['encode_ms'] for b in cpp):.2f}")
     print(f"[{fmt}] python3-opencv: samples/s {' '.join(f'{v:.1f}' for v in p_rate)}  median {med(p_rate):.1f}"
-          f"  (decode {100*med(p['decode_share'] for p in py):.0f} %, encode+write {100*med(p['encode_share'] for p in py):.0f} % of wall time)")
+          f"  (decode {100*med(p['decode_share'] for p in py):.0f} %, encode+write {100*med(p['encode_share'] for p in py):.0f} % of wall time;"
+          f" CPU ms per sample: decode {med(p['decode_cpu_ms'] for p in py):.2f}, encode+write {med(p['encode_cpu_ms'] for p in py):.2f})")
     print(f"[{fmt}] ratio of medians C++ / python: {med(c_rate) / med(p_rate):.1f}x"
           f"  (per run: {' '.join(f'{c / p:.1f}' for c, p in zip(c_rate, p_rate))})")
     c_cpu = [b['cpu_ms_per_sample'] for b in cpp]
@@ -61,5 +65,6 @@ for b in json.load(open(f"{work}/stages.json"))['benchmarks']:
     if rate:
         print(f"C++ {b['name']:44s} {rate:8.1f} samples/s")
     else:
-        print(f"C++ {b['name']:44s} {b['cpu_time']:8.2f} {b['time_unit']} CPU per call")
+        extra = f"  {b['bytes'] / 1e3:.0f} kB" if 'bytes' in b else ''
+        print(f"C++ {b['name']:44s} {b['cpu_time']:8.2f} {b['time_unit']} CPU per call{extra}")
 PY

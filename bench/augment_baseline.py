@@ -11,9 +11,10 @@ per frame  decode PNG, resize to 640x512 (INTER_AREA), image circle, colour
 per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
            recolour of non-skin garments, composite inside the circle, gamma
            LUT, scale about the centre + mirror (warpAffine), encode + write:
-           PNG at zlib level 1 with the Z_RLE strategy (the C++ writer's zlib
-           settings; cv2 4.6 cannot choose libpng's row filter, so it keeps
-           libpng's adaptive filtering) or JPEG quality 95 (--format jpg).
+           PNG with cv2.imwrite's defaults (OpenCV 4.6: Sub row filter, zlib
+           level 1, Z_RLE: the C++ writer's filter and speed setting; passing
+           IMWRITE_PNG_COMPRESSION explicitly would switch libpng to adaptive
+           filtering, ~2x slower) or JPEG quality 95 (--format jpg).
 One process; OpenCV uses its own threads (all cores) where it can.
 Prints one JSON line: samples, seconds, samples_per_s, decode_s, encode_s.
 """
@@ -189,30 +190,32 @@ def main():
     canvases = [cv2.imread(p) for p in sorted(glob.glob(os.path.join(args.inputs, 'backgrounds', '*.png')))]
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(1)
-    params = ([cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
-              if args.format == 'png' else [cv2.IMWRITE_JPEG_QUALITY, 95])
-    decode_s = encode_s = 0.0
+    params = [] if args.format == 'png' else [cv2.IMWRITE_JPEG_QUALITY, 95]
+    decode_s = encode_s = decode_cpu = encode_cpu = 0.0
     t0 = time.perf_counter()
     cpu0 = time.process_time()  # user + system of the process, all threads
     n = 0
     for _ in range(args.passes):
         for i, path in enumerate(frames):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             img = cv2.imread(path, cv2.IMREAD_COLOR)
             decode_s += time.perf_counter() - t
+            decode_cpu += time.process_time() - c
             img = cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA)
             alpha, fg, circle = key_frame(img)
             dec = decompose(fg, alpha)
             for k in range(args.per_frame):
                 out = render(alpha, fg, circle, dec, canvases[rng.integers(len(canvases))], rng)
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 cv2.imwrite(os.path.join(args.out, '%06d_%d.%s' % (i, k, args.format)), out, params)
                 encode_s += time.perf_counter() - t
+                encode_cpu += time.process_time() - c
                 n += 1
     secs = time.perf_counter() - t0
     cpu = time.process_time() - cpu0
     print(json.dumps(dict(samples=n, seconds=secs, samples_per_s=n / secs, cpu_ms_per_sample=1e3 * cpu / n,
                           decode_s=decode_s, encode_s=encode_s,
+                          decode_cpu_ms=1e3 * decode_cpu / n, encode_cpu_ms=1e3 * encode_cpu / n,
                           decode_share=decode_s / secs, encode_share=encode_s / secs)))
 
 

@@ -32,7 +32,7 @@ void register_augment(CLI::App& root) {
   cmd->add_option("--per-frame", a.per_frame, "samples per labelled image")->check(CLI::Range(1, 10000));
   cmd->add_option("--backgrounds", a.backgrounds, "folder of floor images (default: the procedural set)");
   cmd->add_option("--seed", a.seed, "job seed; every random choice comes from (seed, sample)");
-  cmd->add_option("--format", a.format, "png (libpng: Sub filter, zlib level 1, Z_RLE) or jpg (quality 95)")->check(CLI::IsMember({"png", "jpg"}));
+  cmd->add_option("--format", a.format, "png (Sub filter, libdeflate level 1) or jpg (quality 95)")->check(CLI::IsMember({"png", "jpg"}));
   cmd->add_option("--threads", a.threads, "worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
   cmd->add_option("--camera", a.camera, "only labels for this camera");
   cmd->add_option("--sequence", a.sequence, "only this sequence");
