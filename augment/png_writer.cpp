@@ -104,20 +104,20 @@ void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes) {
   const int W = bgr.cols, H = bgr.rows;
   const size_t stride = 1 + 3 * static_cast<size_t>(W);
   // The filtered scanlines: type byte 1 (Sub), then RGB differences to the pixel on the left.
-  thread_local std::vector<uint8_t> rows;
+  thread_local std::vector<uint8_t> rows, rgb;
   rows.resize(stride * static_cast<size_t>(H));
+  rgb.resize(3 * static_cast<size_t>(W));
+  const int n = 3 * W;
   for (int y = 0; y < H; ++y) {
-    const uint8_t* p = bgr.ptr<uint8_t>(y);
+    // BGR → RGB (OpenCV's SIMD swap), then the Sub differences (a plain, vectorisable loop)
+    cv::Mat rgb_row(1, W, CV_8UC3, rgb.data());
+    cv::cvtColor(bgr.row(y), rgb_row, cv::COLOR_BGR2RGB);
+    const uint8_t* s = rgb.data();
     uint8_t* o = rows.data() + stride * static_cast<size_t>(y);
     o[0] = 1;
-    o[1] = p[2], o[2] = p[1], o[3] = p[0];
-    for (int x = 1; x < W; ++x) {
-      const uint8_t* q = p + 3 * x;
-      uint8_t* d = o + 1 + 3 * x;
-      d[0] = uint8_t(q[2] - q[-1]);
-      d[1] = uint8_t(q[1] - q[-2]);
-      d[2] = uint8_t(q[0] - q[-3]);
-    }
+    o[1] = s[0], o[2] = s[1], o[3] = s[2];
+    uint8_t* d = o + 1;
+    for (int i = 3; i < n; ++i) d[i] = uint8_t(s[i] - s[i - 3]);
   }
   libdeflate_compressor* c = compressor();
   const size_t bound = libdeflate_zlib_compress_bound(c, rows.size());
@@ -130,9 +130,9 @@ void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes) {
   put_u32(ihdr + 4, static_cast<uint32_t>(H));
   ihdr[8] = 8, ihdr[9] = 2, ihdr[10] = 0, ihdr[11] = 0, ihdr[12] = 0;  // 8-bit RGB, deflate, adaptive, no interlace
   at += finish_chunk(p + at, "IHDR", 13);
-  const size_t n = libdeflate_zlib_compress(c, rows.data(), rows.size(), p + at + 8, bound);
-  if (n == 0) throw_input_error("png", "libdeflate could not compress the image");
-  at += finish_chunk(p + at, "IDAT", n);
+  const size_t z = libdeflate_zlib_compress(c, rows.data(), rows.size(), p + at + 8, bound);
+  if (z == 0) throw_input_error("png", "libdeflate could not compress the image");
+  at += finish_chunk(p + at, "IDAT", z);
   at += finish_chunk(p + at, "IEND", 0);
   bytes.resize(at);
 }

@@ -338,30 +338,36 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
   cv::warpAffine(canvas, b.background, background_transform(canvas.cols, p.placement, size), size,
                  cv::INTER_LINEAR, cv::BORDER_REFLECT);
   const std::array<uchar, 256> gamma = gamma_table(p.gamma);
-  uchar tint[3][256];
-  b.lut.create(1, 256, CV_8UC3);
+  uchar tint[3][256], lut[3][256];  // lut = gamma ∘ tint, per channel
   for (int c = 0; c < 3; ++c) {
     const double g = p.placement.gain * p.placement.tint_bgr[c];
     for (int v = 0; v < 256; ++v) {
       tint[c][v] = cv::saturate_cast<uchar>(g * v);
-      b.lut.ptr<uchar>(0)[3 * v + c] = gamma[tint[c][v]];
+      lut[c][v] = gamma[tint[c][v]];
     }
   }
-  cv::LUT(b.background, b.lut, b.composite);
+  b.composite.create(size, CV_8UC3);
   // Foreground spans: recolour (recolour.h) and blend over the tinted background.
   RecolourTargets targets;
   recolour_targets(f.intrinsic, p.recolour, targets);
   const float amin = float(s.recolour.min_alpha);
   for (int y = 0; y < H; ++y) {
     uchar* q = b.composite.ptr<uchar>(y);
+    const uchar* bg = b.background.ptr<uchar>(y);
+    // outside the circle: black (through the gamma table); inside: the tinted background
     const RowSpan cs = f.circle_rows[y];
-    for (int x = 0; x < std::min(cs.x0, W); ++x) q[3 * x] = q[3 * x + 1] = q[3 * x + 2] = gamma[0];
-    for (int x = std::max(cs.x1, 0); x < W; ++x) q[3 * x] = q[3 * x + 1] = q[3 * x + 2] = gamma[0];
+    const int c0 = std::clamp(cs.x0, 0, W), c1 = std::clamp(cs.x1, c0, W);
+    std::fill(q, q + 3 * c0, gamma[0]);
+    std::fill(q + 3 * c1, q + 3 * W, gamma[0]);
+    for (int x = c0; x < c1; ++x) {
+      q[3 * x] = lut[0][bg[3 * x]];
+      q[3 * x + 1] = lut[1][bg[3 * x + 1]];
+      q[3 * x + 2] = lut[2][bg[3 * x + 2]];
+    }
     const RowSpan fs = f.foreground_rows[y];
     if (fs.x0 >= fs.x1) continue;
     const float* fg = f.foreground.ptr<float>(y);
     const float* a = f.matte.alpha.ptr<float>(y);
-    const uchar* bg = b.background.ptr<uchar>(y);
     const uchar* g = f.intrinsic.garment.ptr<uchar>(y);
     const float* sh = f.intrinsic.shading.ptr<float>(y);
     const float* lr = f.intrinsic.log_rel.ptr<float>(y);

@@ -14,8 +14,9 @@
 //     the centre and mirror (jitter.h) → labels transformed the same way.
 //   Per sample the work is one fused pass: the placed background (one
 //   cv::warpAffine of the cached canvas) goes through a per-channel table
-//   (gain·tint, then gamma) with cv::LUT, and only the foreground's row spans
-//   are recoloured and blended (α > 0 there); then the jitter warp.
+//   (gain·tint, then gamma) inside the image circle's row spans only (outside
+//   is black), and only the foreground's row spans are recoloured and blended
+//   (α > 0 there); then the jitter warp.
 // Rendering is deterministic: the same frame and parameters give the same
 // bytes (no hidden randomness; OpenCV's k-means RNG is seeded per frame).
 
@@ -131,7 +132,7 @@ void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, P
 /// Reusable per-thread buffers of render_sample (fresh full-size allocations
 /// per sample cost ~10×, FIELD-NOTES).
 struct RenderBuffers {
-  cv::Mat background, composite, lut;
+  cv::Mat background, composite;
 };
 
 /// Renders one sample: `out` BGR 8-bit at the output size, labels in `out`.

@@ -12,7 +12,8 @@
 //   through libdeflate, Sub filter, level 1; or JPEG quality 95 through OpenCV).
 //   Counters: samples/s, process CPU ms per sample, and per stage the worker
 //   threads' CPU ms per sample (decode, prepare, render, encode+write) and the
-//   shares of decode and encode+write in the workers' CPU time.
+//   shares of decode and encode+write in the workers' CPU time. One untimed
+//   warm-up pass first (steady state, as in a long batch job).
 // BM_AugmentInMemory: the same without decode and encode (inputs pre-decoded).
 // BM_PrepareFrame / BM_RenderSample: the per-frame and per-sample stages, one thread.
 
@@ -154,6 +155,11 @@ void BM_AugmentFiles(benchmark::State& state) {
   job();  // backgrounds loaded before timing (the batch loads them once per job)
   const fs::path out = fs::temp_directory_path() / fmt::format("egocap_bench_augment_{}", ::getpid());
   fs::create_directories(out);
+  // One untimed warm-up pass (first-touch page faults of the reused buffers,
+  // lazy symbol binding, OpenCV's lazy initialisation): a batch job runs for
+  // thousands of frames, so steady state is what it sees; the python baseline
+  // gets the same warm-up pass (bench/augment.sh --warmup 1).
+  run_pass(threads, true, nullptr, out);
   StageTimes sum;
   const double cpu0 = process_cpu_s();
   for (auto _ : state) {
@@ -182,6 +188,7 @@ void BM_AugmentInMemory(benchmark::State& state) {
   cv::setNumThreads(1);
   std::vector<cv::Mat> decoded;
   for (const auto& f : job().frames) decoded.push_back(read_image_fast(f));
+  run_pass(threads, false, &decoded, {});  // warm-up, as in BM_AugmentFiles
   for (auto _ : state) run_pass(threads, false, &decoded, {});
   const double samples = double(job().frames.size()) * g_per_frame;
   state.counters["samples_per_s"] = benchmark::Counter(samples, benchmark::Counter::kIsIterationInvariantRate);

@@ -4,6 +4,8 @@
 # process, OpenCV's own threads) on the same inputs, interleaved
 # (C++, python, C++, python, ...) REPS times per output format so that both
 # see the same machine load; prints the medians and the ratio of medians.
+# Each side first runs one untimed warm-up pass over the frames (steady state,
+# as in a long batch job), then one timed pass.
 #   BUILD=build-dir bench/augment.sh [per_frame] [reps] [formats]
 #   e.g. BUILD=build-augment bench/augment.sh 4 3 "png jpg"
 set -euo pipefail
@@ -29,7 +31,7 @@ for fmt in $FORMATS; do
       --benchmark_out="$work/cpp_${fmt}_$r.json" --benchmark_out_format=json >/dev/null 2>"$work/cpp.err" \
       || { cat "$work/cpp.err"; exit 1; }
     taskset -c "$cores" /usr/bin/python3 "$here/augment_baseline.py" --inputs "$work/in" --out "$work/py_out" \
-      --per-frame "$K" --passes 1 --format "$fmt" > "$work/py_${fmt}_$r.json"
+      --per-frame "$K" --passes 1 --warmup 1 --format "$fmt" > "$work/py_${fmt}_$r.json"
     rm -rf "$work/py_out"
   done
 done

@@ -185,12 +185,21 @@ def main():
     ap.add_argument('--per-frame', type=int, default=4)
     ap.add_argument('--passes', type=int, default=1)
     ap.add_argument('--format', choices=['png', 'jpg'], default='png')
+    ap.add_argument('--warmup', type=int, default=0, help='untimed passes first (as bench_augment does one)')
     args = ap.parse_args()
     frames = sorted(glob.glob(os.path.join(args.inputs, 'frames', '*.png')))
     canvases = [cv2.imread(p) for p in sorted(glob.glob(os.path.join(args.inputs, 'backgrounds', '*.png')))]
     os.makedirs(args.out, exist_ok=True)
     rng = np.random.default_rng(1)
     params = [] if args.format == 'png' else [cv2.IMWRITE_JPEG_QUALITY, 95]
+    for _ in range(args.warmup):
+        for i, path in enumerate(frames):
+            img = cv2.resize(cv2.imread(path, cv2.IMREAD_COLOR), (W, H), interpolation=cv2.INTER_AREA)
+            alpha, fg, circle = key_frame(img)
+            dec = decompose(fg, alpha)
+            for k in range(args.per_frame):
+                out = render(alpha, fg, circle, dec, canvases[rng.integers(len(canvases))], rng)
+                cv2.imwrite(os.path.join(args.out, '%06d_%d.%s' % (i, k, args.format)), out, params)
     decode_s = encode_s = decode_cpu = encode_cpu = 0.0
     t0 = time.perf_counter()
     cpu0 = time.process_time()  # user + system of the process, all threads
