@@ -1,5 +1,9 @@
 #include "augment/batch.h"
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -167,6 +171,13 @@ void rerender_sample(const fs::path& db, storage::SampleId id, const fs::path& o
   render_document(doc, image, labels);
   if (!out.parent_path().empty()) fs::create_directories(out.parent_path());
   write_sample_image(out, image);
+}
+
+void tune_allocator_for_batch() {
+#if defined(__GLIBC__)
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
 }
 
 BatchSummary run_batch(const BatchOptions& o) {

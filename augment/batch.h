@@ -68,6 +68,18 @@ struct BatchSummary {
 
 BatchSummary run_batch(const BatchOptions& options);
 
+/// Process-wide glibc malloc setting for a long multi-threaded batch (call it
+/// once from the executable, before the workers start; the CLI's `augment`
+/// and bench_augment do): buffers up to 64 MiB come from the heap
+/// (M_MMAP_THRESHOLD) and up to 256 MiB of freed memory is kept
+/// (M_TRIM_THRESHOLD). Otherwise the multi-MB temporaries of every frame
+/// (OpenCV's internal buffers, decoded images) are mmapped and unmapped each
+/// time, and in a multi-threaded process every munmap costs a TLB shoot-down
+/// on the other cores: ~20 % of the CPU per sample on the 2-core VM
+/// (bench/augment.sh, which runs the python baseline with the same settings
+/// through GLIBC_TUNABLES). No effect with other C libraries.
+void tune_allocator_for_batch();
+
 /// Renders a stored document (as `run_batch` does, uncached): the image and its labels.
 void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& labels);
 

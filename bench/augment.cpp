@@ -36,6 +36,7 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "augment/batch.h"
 #include "augment/png_writer.h"
 #include "augment/render.h"
 #include "core/image_io.h"
@@ -284,6 +285,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: bench_augment --prepare DIR | --inputs DIR [--per-frame K] [--format png|jpg] [benchmark flags]\n");
     return 2;
   }
+  tune_allocator_for_batch();  // as the CLI's batch does (augment/batch.h)
   int n = static_cast<int>(rest.size());
   benchmark::Initialize(&n, rest.data());
   benchmark::RunSpecifiedBenchmarks();

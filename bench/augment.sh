@@ -19,6 +19,10 @@ bin="$BUILD/bench/bench_augment"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 cores="0,1"   # 2 cores for both sides
+# The C++ side sets glibc malloc's mmap / trim thresholds to 64 / 256 MiB
+# (augment::tune_allocator_for_batch); the python process gets the same
+# settings, so that both allocate alike.
+py_malloc="glibc.malloc.mmap_threshold=67108864:glibc.malloc.trim_threshold=268435456"
 "$bin" --prepare "$work/in"
 # Note: with the kernel's autogroup scheduling a busy machine gives each session
 # a share of the CPUs whatever its thread count, so under load samples/s
@@ -30,7 +34,7 @@ for fmt in $FORMATS; do
       --benchmark_filter='BM_AugmentFiles/2/' --benchmark_format=json \
       --benchmark_out="$work/cpp_${fmt}_$r.json" --benchmark_out_format=json >/dev/null 2>"$work/cpp.err" \
       || { cat "$work/cpp.err"; exit 1; }
-    taskset -c "$cores" /usr/bin/python3 "$here/augment_baseline.py" --inputs "$work/in" --out "$work/py_out" \
+    GLIBC_TUNABLES="$py_malloc" taskset -c "$cores" /usr/bin/python3 "$here/augment_baseline.py" --inputs "$work/in" --out "$work/py_out" \
       --per-frame "$K" --passes 1 --warmup 1 --format "$fmt" > "$work/py_${fmt}_$r.json"
     rm -rf "$work/py_out"
   done

@@ -46,6 +46,7 @@ void register_augment(CLI::App& root) {
       spdlog::info("augment: sample {} re-rendered into {}", a.rerender, a.out);
       return;
     }
+    egocap::augment::tune_allocator_for_batch();
     egocap::augment::BatchOptions o;
     o.db = a.db;
     o.out_dir = a.out;
