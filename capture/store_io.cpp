@@ -1,0 +1,246 @@
+#include "capture/store_io.h"
+
+#include <cmath>
+#include <map>
+
+#include <fmt/format.h>
+
+#include "capture/rig.h"
+#include "core/camera_io.h"
+#include "core/error.h"
+#include "core/json_io.h"
+#include "core/log.h"
+#include "core/progress.h"
+
+namespace egocap {
+namespace st = storage;
+namespace fs = std::filesystem;
+
+st::SequenceKind to_store(SequenceKind k) {
+  switch (k) {
+    case SequenceKind::capture: return st::SequenceKind::kCapture;
+    case SequenceKind::fisheye_calibration: return st::SequenceKind::kFisheyeCalibration;
+    case SequenceKind::hand_eye: return st::SequenceKind::kHandEye;
+  }
+  return st::SequenceKind::kCapture;
+}
+st::ImageStatus to_store(FrameImageStatus s) {
+  switch (s) {
+    case FrameImageStatus::ok: return st::ImageStatus::kOk;
+    case FrameImageStatus::missing: return st::ImageStatus::kMissing;
+    case FrameImageStatus::unreadable: return st::ImageStatus::kUnreadable;
+  }
+  return st::ImageStatus::kMissing;
+}
+st::RigPoseStatus to_store(RigPoseStatus s) {
+  switch (s) {
+    case RigPoseStatus::ok: return st::RigPoseStatus::kOk;
+    case RigPoseStatus::single_view: return st::RigPoseStatus::kSingleView;
+    case RigPoseStatus::interpolated: return st::RigPoseStatus::kInterpolated;
+    case RigPoseStatus::missing: return st::RigPoseStatus::kMissing;
+  }
+  return st::RigPoseStatus::kMissing;
+}
+RigPoseStatus rig_pose_status_from_store(st::RigPoseStatus s) {
+  switch (s) {
+    case st::RigPoseStatus::kOk: return RigPoseStatus::ok;
+    case st::RigPoseStatus::kSingleView: return RigPoseStatus::single_view;
+    case st::RigPoseStatus::kInterpolated: return RigPoseStatus::interpolated;
+    default: return RigPoseStatus::missing;
+  }
+}
+
+st::RigPoseRow rig_pose_row(st::FrameId frame, const FramePose& f) {
+  st::RigPoseRow r;
+  r.frame = frame;
+  r.status = to_store(f.status);
+  if (f.status != RigPoseStatus::missing) {
+    r.world_from_rig = f.world_from_rig;
+    r.rms_px = f.status == RigPoseStatus::interpolated ? NAN : f.rms_px;
+    r.sigma_rotation_rad = f.sigma_rotation_rad;
+    r.sigma_translation_m = f.sigma_translation_m;
+    if (f.status != RigPoseStatus::interpolated && !f.covariance.isZero()) r.covariance = f.covariance;
+  }
+  r.num_views = f.num_views;
+  r.num_corners = f.num_corners;
+  return r;
+}
+
+FramePose frame_pose_from_row(const st::RigPoseRow& r, int frame_index, const Rigid3& rig_from_board) {
+  FramePose p;
+  p.frame = frame_index;
+  p.status = r.world_from_rig ? rig_pose_status_from_store(r.status) : RigPoseStatus::missing;
+  if (p.status != RigPoseStatus::missing) {
+    p.world_from_rig = *r.world_from_rig;
+    p.world_from_board = p.world_from_rig * rig_from_board;
+    p.sigma_rotation_rad = r.sigma_rotation_rad;
+    p.sigma_translation_m = r.sigma_translation_m;
+    p.rms_px = std::isnan(r.rms_px) ? 0 : r.rms_px;
+  }
+  p.num_views = r.num_views;
+  p.num_corners = r.num_corners;
+  return p;
+}
+
+namespace {
+std::string rel(const fs::path& p, const fs::path& root) {
+  if (p.empty()) return {};
+  if (p.is_relative()) return p.generic_string();
+  const fs::path r = p.lexically_relative(root);
+  return r.empty() ? p.string() : r.generic_string();
+}
+}  // namespace
+
+IngestSummary ingest_session(const Session& s, st::Store& store) {
+  IngestSummary out;
+  st::Transaction tx(store);
+  const st::SessionId sid = store.upsert_session({s.name, s.root.string(), read_json_file(s.root / "session.json")});
+  std::map<std::string, st::SubjectId> subjects;
+  for (const auto& sub : s.subjects)
+    subjects[sub.id] =
+        store.upsert_subject({sid, sub.id, sub.split == "validation" ? st::Split::kValidation : st::Split::kTrain});
+  std::optional<RigDefinition> rig;
+  if (s.rig) rig = load_rig(*s.rig);
+  std::map<std::string, st::CameraId> cams;
+  for (const auto& c : s.static_cameras) {
+    const StaticView v = load_static_view(c.name, c.calibration);
+    cams[c.name] =
+        store.upsert_camera({sid, c.name, st::CameraKind::kStatic, camera_model_to_json(v.camera), v.cam_from_world, std::nullopt});
+  }
+  for (const auto& c : s.fisheye_cameras) {
+    const CameraCalibration cal = load_camera_file(c.calibration);
+    std::optional<Rigid3> rig_from_camera;
+    if (rig && rig->rig_from_camera.count(c.name)) {
+      rig_from_camera = rig->rig_from_camera.at(c.name);
+    } else if (c.board_from_camera) {
+      const auto board_from_camera = rigid_from_json(read_json_file(*c.board_from_camera), c.board_from_camera->string());
+      rig_from_camera = (rig ? rig->rig_from_board : Rigid3::identity()) * board_from_camera;
+    }
+    cams[c.name] = store.upsert_camera(
+        {sid, c.name, st::CameraKind::kFisheye, camera_model_to_json(cal.model), std::nullopt, rig_from_camera});
+  }
+  for (const auto& q : s.sequences) {
+    st::SequenceRow row{sid, std::nullopt, q.name, to_store(q.kind), q.frame_rate_hz, q.num_frames};
+    if (subjects.count(q.subject)) row.subject = subjects.at(q.subject);
+    const st::SequenceId qid = store.upsert_sequence(row);
+    std::vector<st::FrameRow> frames;
+    for (int i = 0; i < q.num_frames; ++i) frames.push_back({qid, i, q.frame_time_s(i)});
+    const std::vector<st::FrameId> fids = store.upsert_frames(frames);
+    std::vector<st::FrameImageRow> images;
+    std::map<std::string, int> missing_per_cam;
+    for (const auto* views : {&q.static_views, &q.fisheye_views})
+      for (const auto& [cam, src] : *views) {
+        FrameReader reader(src);
+        for (int i = 0; i < q.num_frames; ++i) {
+          const auto status = reader.probe(i);
+          if (status != FrameImageStatus::ok) ++missing_per_cam[cam], ++out.frame_images_missing;
+          images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), rel(reader.path_of(i), s.root), to_store(status)});
+        }
+      }
+    store.upsert_frame_images(images);
+    out.frames += q.num_frames;
+    for (const auto& [cam, n] : missing_per_cam)
+      spdlog::warn("{}: sequence '{}', camera '{}': {} of {} frames missing", s.name, q.name, cam, n, q.num_frames);
+  }
+  tx.commit();
+  out.cameras = static_cast<int>(cams.size());
+  out.sequences = static_cast<int>(s.sequences.size());
+  return out;
+}
+
+TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::SessionId sid, const SessionSequence& q,
+                                       bool quiet, TrackOptions options) {
+  TrackSummary out;
+  out.frames = q.num_frames;
+  const auto qid = store.find_sequence(sid, q.name);
+  if (!qid)
+    throw InputError(fmt::format("{}: sequence '{}' not ingested; run egocap ingest first", store.path().string(), q.name));
+  RigTracker tracker(s, q.name, options);
+  std::map<std::string, st::CameraId> cams;
+  for (const auto& v : tracker.views()) {
+    const auto c = store.find_camera(sid, v.name);
+    if (!c) throw InputError(fmt::format("{}: camera '{}' not ingested", store.path().string(), v.name));
+    cams[v.name] = *c;
+  }
+  const std::string job_name = fmt::format("track-rig:{}:{}", s.name, q.name);
+  const st::JobResume job = store.begin_or_resume_job(job_name, {{"session", s.name}, {"sequence", q.name}});
+  if (job.status == st::JobStatus::kDone) {
+    spdlog::info("track-rig: {} already done", q.name);
+    out.already_done = true;
+    return out;
+  }
+  if (job.resumed) spdlog::info("track-rig: resuming {} at frame {}", q.name, job.cursor);
+  Progress progress("track-rig " + q.name, q.num_frames, "frames", quiet);
+  progress.advance(job.cursor);
+  const int batch = 10;
+  for (int start = static_cast<int>(job.cursor); start < q.num_frames; start += batch) {
+    std::vector<st::RigPoseRow> rows;
+    std::vector<st::FrameImageRow> bad_images;
+    const int end = std::min(q.num_frames, start + batch);
+    for (int i = start; i < end; ++i) {
+      const TrackedFrame t = tracker.track(i);
+      const auto fid = store.find_frame(*qid, i);
+      if (!fid) throw InputError(fmt::format("{}: frame {} of '{}' not ingested", store.path().string(), i, q.name));
+      rows.push_back(rig_pose_row(*fid, t.pose));
+      for (const auto& [cam, status] : t.image_status)
+        if (status == FrameImageStatus::unreadable) {
+          spdlog::warn("{}: {}", q.name, t.image_message.at(cam));
+          bad_images.push_back({*fid, cams.at(cam), "", st::ImageStatus::kUnreadable});
+        }
+      progress.advance();
+    }
+    st::Transaction tx(store);
+    store.upsert_rig_poses(rows);
+    for (auto& b : bad_images) {  // keep the recorded path
+      for (const auto& r : store.frame_images(b.frame))
+        if (r.camera == b.camera) b.image_path = r.image_path;
+    }
+    if (!bad_images.empty()) store.upsert_frame_images(bad_images);
+    store.advance_job_cursor(job.id, end);
+    tx.commit();
+  }
+  progress.finish();
+  // Bridge short gaps over the whole sequence (also across resumed runs).
+  const auto frames = store.frames(*qid);
+  std::vector<FramePose> poses;
+  std::vector<st::FrameId> fids;
+  const Rigid3 rig_from_board = tracker.board_from_rig().inverse();
+  for (const auto& f : frames) {
+    const auto r = store.rig_pose(f.id);
+    FramePose p;
+    p.frame = static_cast<int>(f.row.index);
+    if (r) {
+      p = frame_pose_from_row(*r, static_cast<int>(f.row.index), rig_from_board);
+      if (p.status == RigPoseStatus::interpolated) p.status = RigPoseStatus::missing;  // re-bridged below
+    }
+    if (p.status == RigPoseStatus::ok || p.status == RigPoseStatus::single_view) {
+      ++out.solved;
+      out.single_view += p.status == RigPoseStatus::single_view;
+    }
+    poses.push_back(p);
+    fids.push_back(f.id);
+  }
+  if (out.solved == 0) {
+    const std::string msg = fmt::format(
+        "sequence '{}': the board was not found in any view of any of its {} frames; check that the board file ({}) "
+        "matches the printed board (type, family, sizes) and that the static views see it",
+        q.name, q.num_frames, s.board.string());
+    store.finish_job(job.id, st::JobStatus::kFailed, msg);
+    throw JobError(msg);
+  }
+  bridge_gaps(poses, options.pose.max_gap_frames, tracker.board_from_rig());
+  std::vector<st::RigPoseRow> interp;
+  for (size_t k = 0; k < poses.size(); ++k)
+    if (poses[k].status == RigPoseStatus::interpolated) interp.push_back(rig_pose_row(fids[k], poses[k]));
+  st::Transaction tx(store);
+  if (!interp.empty()) store.upsert_rig_poses(interp);
+  store.finish_job(job.id, st::JobStatus::kDone);
+  tx.commit();
+  out.interpolated = static_cast<int>(interp.size());
+  out.missing = q.num_frames - out.solved - out.interpolated;
+  spdlog::info("track-rig '{}': {} frames, {} solved ({} single-view, weak), {} interpolated, {} missing", q.name,
+               q.num_frames, out.solved, out.single_view, out.interpolated, out.missing);
+  return out;
+}
+
+}  // namespace egocap

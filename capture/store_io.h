@@ -1,0 +1,61 @@
+#pragma once
+// Capture ↔ store: how a session, its cameras, sequences and frames, and the
+// rig poses of track-rig are recorded in the label store (storage/store.h).
+// The CLI (cli/cmd_capture.cpp) only parses arguments and calls these.
+
+#include <cstdint>
+#include <string>
+
+#include "capture/rig_pose.h"
+#include "capture/session.h"
+#include "capture/track.h"
+#include "storage/store.h"
+
+namespace egocap {
+
+storage::SequenceKind to_store(SequenceKind kind);
+storage::ImageStatus to_store(FrameImageStatus status);
+storage::RigPoseStatus to_store(RigPoseStatus status);
+/// The store's status back (kMissing for anything unknown).
+RigPoseStatus rig_pose_status_from_store(storage::RigPoseStatus status);
+
+/// A frame's pose as a store row: world_from_rig, RMS (NaN for interpolated
+/// frames), uncertainty, covariance (solved frames only), views and corners used.
+storage::RigPoseRow rig_pose_row(storage::FrameId frame, const FramePose& pose);
+
+/// A stored row back as a FramePose (status, world_from_rig, world_from_board
+/// = world_from_rig · rig_from_board, sigmas); `frame_index` is the sequence index.
+FramePose frame_pose_from_row(const storage::RigPoseRow& row, int frame_index, const Rigid3& rig_from_board);
+
+struct IngestSummary {
+  int cameras = 0;
+  int sequences = 0;
+  int64_t frames = 0;
+  int64_t frame_images_missing = 0;
+};
+
+/// Records the session (manifest, subjects, cameras with their calibrations
+/// and rig poses, sequences, frames and per-frame image status) in one
+/// transaction. Missing frames are recorded, and logged per camera, not fatal.
+/// Fisheye rig_from_camera: from the session's rig file, else
+/// rig_from_board · board_from_camera from the camera's board_from_camera file.
+IngestSummary ingest_session(const Session& session, storage::Store& store);
+
+struct TrackSummary {
+  int frames = 0;
+  int solved = 0;
+  int single_view = 0;
+  int interpolated = 0;
+  int missing = 0;
+  bool already_done = false;
+};
+
+/// track-rig for one ingested sequence: resumable (a store job with a frame
+/// cursor, batches of 10 frames per transaction), unreadable frames recorded,
+/// short gaps bridged (rig_pose.h bridge_gaps) once all frames are solved.
+/// InputError when the sequence/cameras/frames are not ingested; JobError
+/// (and the job marked failed) when no view ever sees the board.
+TrackSummary track_sequence_into_store(storage::Store& store, const Session& session, storage::SessionId session_id,
+                                       const SessionSequence& sequence, bool quiet, TrackOptions options = {});
+
+}  // namespace egocap
