@@ -14,10 +14,12 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <unistd.h>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "capture/store_io.h"
 #include "capture/track.h"
 #include "core/camera_io.h"
 #include "core/json_io.h"
@@ -42,12 +44,13 @@ struct Accuracy {
   int ok = 0, single = 0, missing = 0, occluded_views = 0, full_views = 0, used_views = 0;
 };
 
-// Tracks the capture sequence "walk" and compares every solved frame with truth.
-Accuracy track_against_truth(const fs::path& root, const std::string& label) {
+// Tracks a sequence ("walk": the capture sequence) and compares every solved frame with truth.
+Accuracy track_against_truth(const fs::path& root, const std::string& label, const std::string& sequence = "walk",
+                             std::vector<int>* occluded_frames = nullptr, std::vector<FramePose>* poses = nullptr) {
   const Session s = read_session(root);
-  RigTracker tracker(s, "walk");
-  const nlohmann::json truth = read_json_file(root / "truth/walk/rig_poses.json");
-  const nlohmann::json corners = read_json_file(root / "truth/walk/board_corners.json");
+  RigTracker tracker(s, sequence);
+  const nlohmann::json truth = read_json_file(root / "truth" / sequence / "rig_poses.json");
+  const nlohmann::json corners = read_json_file(root / "truth" / sequence / "board_corners.json");
   Accuracy acc;
   for (int i = 0; i < tracker.num_frames(); ++i) {
     const TrackedFrame t = tracker.track(i);
@@ -67,6 +70,8 @@ Accuracy track_against_truth(const fs::path& root, const std::string& label) {
       }
     }
     acc.occluded_views += hidden_views;
+    if (occluded_frames && hidden_views > 0) occluded_frames->push_back(i);
+    if (poses) poses->push_back(t.pose);
     // Detector accuracy against the renderer's true corner positions.
     for (const auto& o : t.observations) {
       const std::string& cam = tracker.views()[static_cast<size_t>(o.view)].name;
@@ -86,7 +91,12 @@ Accuracy track_against_truth(const fs::path& root, const std::string& label) {
       acc.det_rms.push_back(std::sqrt(s2 / n));
       // Corner accuracy of the views the pose used. Checkerboard (SB + cornerSubPix):
       // measured 0.07-0.17 px; AprilTag 3 edge refinement on ~20 px slanted tags: 0.24-0.9 px.
-      if (used) {
+      // Views with corners behind the body are excluded: a corner at the arm's
+      // edge can still be found (SB fits the whole grid), its truth position is
+      // where it would be — 0.36 px off measured (checkerboard, hand_eye frame 6).
+      int hidden = 0;
+      for (const auto& c : corners["frames"][static_cast<size_t>(i)]["static_views"][cam]) hidden += c[3].get<int>() == 1;
+      if (used && hidden == 0) {
         EXPECT_LT(std::sqrt(s2 / n), tracker.board().type() == BoardType::checkerboard ? 0.3 : 1.0) << label << " " << cam;
       }
     }
@@ -140,8 +150,133 @@ void check_accuracy(const std::string& board, uint64_t seed) {
   }
 }
 
+
+// Arm occlusion: in synth's hand_eye sequence the right arm goes up over and
+// behind the head (synth/hand_eye_motion.h), hiding part of the rig board
+// from some static views (truth visibility 1). Those frames must stay solved
+// from several views and accurate: hidden corners are not reported (checked
+// in track_against_truth), views that lost the board or give bad corners are
+// dropped (outlier views), fewer corners are used.
+void check_arm_occlusion(const std::string& board, uint64_t seed) {
+  const fs::path root = test::synth_session(board, seed, 1, 16, test::kE2eResolution);
+  const std::string label = fmt::format("{}/seed{}/hand_eye", board, seed);
+  std::vector<int> occluded;
+  std::vector<FramePose> poses;
+  track_against_truth(root, label, "hand_eye", &occluded, &poses);
+  const nlohmann::json truth = read_json_file(root / "truth/hand_eye/rig_poses.json");
+  const nlohmann::json corners = read_json_file(root / "truth/hand_eye/board_corners.json");
+  ASSERT_GE(occluded.size(), 3u) << label << ": the staging should hide the board from some views";
+  std::vector<double> t_occ, r_occ;
+  int fewer = 0, hidden_used = 0, ok = 0, single = 0, missing = 0;
+  for (int i : occluded) {
+    const FramePose& p = poses[static_cast<size_t>(i)];
+    if (p.status == RigPoseStatus::missing) {  // every view lost the board: bridged later (track-rig)
+      ++missing;
+      continue;
+    }
+    ok += p.status == RigPoseStatus::ok, single += p.status == RigPoseStatus::single_view;
+    const Rigid3 tr = rigid_from_json(truth["frames"][static_cast<size_t>(i)]["world_from_rig"], "truth");
+    t_occ.push_back(1e3 * translation_distance_m(p.world_from_rig, tr));
+    r_occ.push_back(rad_to_deg(rotation_distance_rad(p.world_from_rig, tr)));
+    // Corners used vs what the used views' boards hold and really showed (visibility 2).
+    int visible = 0, on_board = 0;
+    for (const auto& cam : p.views_used)
+      for (const auto& c : corners["frames"][static_cast<size_t>(i)]["static_views"][cam])
+        visible += c[3].get<int>() == 2, ++on_board;
+    hidden_used += std::max(0, p.num_corners - visible);
+    fewer += p.num_corners < on_board;
+  }
+  ASSERT_FALSE(t_occ.empty()) << label;
+  // Most occluded frames stay solved from several views.
+  EXPECT_GE(ok, static_cast<int>(occluded.size()) / 2) << label;
+  std::printf("%s: occluded frames %zu: %d ok, %d single-view, %d missing; %d corners used that truth marks hidden\n",
+              label.c_str(), occluded.size(), ok, single, missing, hidden_used);
+  const double tm = quantile(t_occ, 0.5), rm = quantile(r_occ, 0.5);
+  std::printf("%s: %zu frames with the arm over the board in some views; rig error median %.3f mm %.4f deg, max "
+              "%.3f mm %.4f deg; %d frames solved from fewer corners than their views' boards hold\n",
+              label.c_str(), occluded.size(), tm, rm, *std::max_element(t_occ.begin(), t_occ.end()),
+              *std::max_element(r_occ.begin(), r_occ.end()), fewer);
+  // Bounds: the unoccluded figures of SynthE2E (checkerboard <= 1 mm / 0.05°
+  // median; AprilGrid 1.7 mm / 0.3°, its tag-corner accuracy) with the worst
+  // occluded frame allowed twice that.
+  const bool cb = board == "checkerboard";
+  EXPECT_LE(tm, cb ? 1.0 : 1.7) << label;
+  EXPECT_LE(rm, cb ? 0.05 : 0.3) << label;
+  EXPECT_LE(*std::max_element(t_occ.begin(), t_occ.end()), cb ? 2.0 : 3.4) << label;
+  EXPECT_LE(*std::max_element(r_occ.begin(), r_occ.end()), cb ? 0.1 : 0.6) << label;
+  EXPECT_LE(hidden_used, 3) << label;  // measured 1 (checkerboard and AprilGrid seed 1): a corner at the arm's edge
+  if (!cb) {
+    EXPECT_GE(fewer, 1) << label;  // AprilGrid: hidden tags dropped, the rest used
+  }
+}
+
+// Single-view frames: the hand_eye sequence seen by one static camera only
+// (a manifest copy that drops the other views) is tracked into a store
+// (capture/store_io.h, what `egocap track-rig` runs); every solved frame is
+// recorded as single_view with one view, none as ok.
+void check_single_view(const std::string& board, uint64_t seed) {
+  const fs::path root = test::synth_session(board, seed, 1, 16, test::kE2eResolution);
+  const std::string label = fmt::format("{}/seed{}/hand_eye one view", board, seed);
+  Session s = read_session(root);
+  // The camera that sees the whole board in most frames (truth).
+  const nlohmann::json corners = read_json_file(root / "truth/hand_eye/board_corners.json");
+  std::map<std::string, int> whole;
+  for (const auto& f : corners["frames"])
+    for (const auto& [cam, list] : f["static_views"].items()) {
+      int v2 = 0;
+      for (const auto& c : list) v2 += c[3].get<int>() == 2;
+      whole[cam] += v2 == static_cast<int>(list.size());
+    }
+  const auto best = std::max_element(whole.begin(), whole.end(), [](auto& a, auto& b) { return a.second < b.second; });
+  const fs::path dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("single_view_{}_{}_{}", board, seed, ::getpid());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  for (auto& q : s.sequences)
+    if (q.name == "hand_eye") {
+      const ViewSource keep = q.static_views.at(best->first);
+      q.static_views.clear();
+      q.static_views[best->first] = keep;
+    }
+  s.root = dir;
+  write_session(s, dir);
+  const Session variant = read_session(dir);
+  auto store = storage::Store::open(dir / "store.db");
+  ingest_session(variant, store);
+  const auto sid = store.find_session(variant.name);
+  ASSERT_TRUE(sid);
+  const TrackSummary sum = track_sequence_into_store(store, variant, *sid, *variant.find_sequence("hand_eye"), true);
+  const auto qid = store.find_sequence(*sid, "hand_eye");
+  ASSERT_TRUE(qid);
+  const nlohmann::json truth = read_json_file(root / "truth/hand_eye/rig_poses.json");
+  int single = 0;
+  std::vector<double> t_mm;
+  for (const auto& f : store.frames(*qid)) {
+    const auto r = store.rig_pose(f.id);
+    ASSERT_TRUE(r) << label << " frame " << f.row.index;
+    EXPECT_NE(r->status, storage::RigPoseStatus::kOk) << label << " frame " << f.row.index << ": one view cannot be ok";
+    if (r->status == storage::RigPoseStatus::kSingleView) {
+      ++single;
+      EXPECT_EQ(r->num_views, 1);
+      const Rigid3 tr = rigid_from_json(truth["frames"][static_cast<size_t>(f.row.index)]["world_from_rig"], "truth");
+      t_mm.push_back(1e3 * translation_distance_m(*r->world_from_rig, tr));
+    }
+  }
+  std::printf("%s (%s): %d of %d frames single_view (%d whole-board frames in truth), %d interpolated, %d missing; "
+              "rig error median %.2f mm (one view: weak depth)\n",
+              label.c_str(), best->first.c_str(), single, sum.frames, best->second, sum.interpolated, sum.missing,
+              quantile(t_mm, 0.5));
+  EXPECT_EQ(single, sum.single_view);
+  // Measured 11 of the 16 frames in which the camera saw the whole board
+  // (checkerboard seed 1; the others: SB missed the board or the lone view
+  // was rejected); most must be solved.
+  EXPECT_GE(single, best->second / 2) << label;
+  fs::remove_all(dir);
+}
 }  // namespace
 
+TEST(SynthE2E, ArmOcclusionCheckerboardSeed1) { check_arm_occlusion("checkerboard", 1); }
+TEST(SynthE2E, ArmOcclusionAprilGridSeed1) { check_arm_occlusion("aprilgrid", 1); }
+TEST(SynthE2E, SingleViewFlaggedCheckerboardSeed1) { check_single_view("checkerboard", 1); }
 TEST(SynthE2E, AprilGridSeed1) { check_accuracy("aprilgrid", 1); }
 TEST(SynthE2E, AprilGridSeed2) { check_accuracy("aprilgrid", 2); }
 TEST(SynthE2E, CheckerboardSeed1) { check_accuracy("checkerboard", 1); }
