@@ -3,8 +3,10 @@
 // lies and how the wearer's head moves while the fisheye cameras see it and
 // the static ring sees the rig's board (synth/session_synth.cpp renders it).
 //
-// Constraints the staging meets (checked geometrically, without rendering, by
-// tests/capture/calibrate_rig_test.cpp, HandEyeStaging.*):
+// Constraints the staging meets (checked from the geometry with
+// transmittance() for seeds 1-3, both boards, 16 frames, and on the rendered
+// sessions' truth/hand_eye/board_corners.json; the rendered consequences are
+// tested by tests/capture/calibrate_rig_test.cpp and synth_e2e_test.cpp):
 //  - the rig board (mounted above and behind the head, facing up and back at
 //    45°) keeps facing the static ring: the head pitch stays within
 //    −12°..+17°, so the board's normal stays 28°–57° above the horizontal
