@@ -12,7 +12,7 @@ packages=(
   libeigen3-dev libopencv-dev libopencv-contrib-dev libapriltag-dev libceres-dev
   libopenimageio-dev openimageio-tools nlohmann-json3-dev libvalijson-dev libsqlite3-dev sqlite3
   libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev libspdlog-dev libfmt-dev
-  libcpp-httplib-dev libpng-dev
+  libcpp-httplib-dev libpng-dev libdeflate-dev
   python3 python3-jsonschema python3-opencv python3-numpy
   opencv-doc
 )
