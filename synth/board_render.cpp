@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
+
+#include "tracker/render.h"
 
 namespace egocap::synth {
 
@@ -47,6 +50,23 @@ BoardLayer render_board_layer(const Board& board, const CameraModel& camera, con
 
   const int s = std::max(1, options.supersampling);
   const Mat3 r = board_from_cam.rotation_matrix();
+  // Sub-pixel rays: bilinear interpolation of the camera's (cached) pixel-
+  // centre rays, renormalised. The ray field is smooth: the interpolation
+  // error is ≤ |∂²d/∂u²|/8 per px² — for the studio's lenses < 1e-7 rad, i.e.
+  // < 1e-4 px, against ~1 µs of Newton undistortion per sample saved. Where a
+  // neighbour has no ray (image border, fisheye rim) the sample is unprojected.
+  const auto table = tracker::cached_ray_table(camera, 1);
+  const auto sample_ray = [&](int x, int y, double ox, double oy) -> std::optional<Vec3> {
+    const int xa = ox < 0 ? x - 1 : x, ya = oy < 0 ? y - 1 : y;
+    const double fx = ox < 0 ? 1.0 + ox : ox, fy = oy < 0 ? 1.0 + oy : oy;
+    if (xa >= 0 && ya >= 0 && xa + 1 < w && ya + 1 < h && table->valid(xa, ya) && table->valid(xa + 1, ya) &&
+        table->valid(xa, ya + 1) && table->valid(xa + 1, ya + 1)) {
+      const Vec3 d = (1 - fy) * ((1 - fx) * table->ray(xa, ya).cast<double>() + fx * table->ray(xa + 1, ya).cast<double>()) +
+                     fy * ((1 - fx) * table->ray(xa, ya + 1).cast<double>() + fx * table->ray(xa + 1, ya + 1).cast<double>());
+      return d.normalized();
+    }
+    return unproject(camera, Vec2(x + ox, y + oy));
+  };
   for (int y = y0; y < y1; ++y) {
     float* a_row = layer.albedo.ptr<float>(y - y0);
     float* c_row = layer.coverage.ptr<float>(y - y0);
@@ -56,8 +76,7 @@ BoardLayer render_board_layer(const Board& board, const CameraModel& camera, con
       int hits = 0;
       for (int sy = 0; sy < s; ++sy) {
         for (int sx = 0; sx < s; ++sx) {
-          const Vec2 uv(x + (sx + 0.5) / s - 0.5, y + (sy + 0.5) / s - 0.5);
-          const auto ray = unproject(camera, uv);
+          const auto ray = sample_ray(x, y, (sx + 0.5) / s - 0.5, (sy + 0.5) / s - 0.5);
           if (!ray) continue;
           const Vec3 d_b = r * *ray;
           if (std::abs(d_b.z()) < 1e-12) continue;

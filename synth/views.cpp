@@ -56,9 +56,17 @@ Vec3 studio_colour(const Vec3& o, const Vec3& d, bool green) {
 /// Noise: N(0, noise_sigma) per channel from one cv::RNG per image row, seeded
 /// by (noise_seed, row) — rows are independent, so the image does not depend
 /// on how rows are shared among threads.
-void blur_noise_to_bgr8(cv::Mat& bgr255, const cv::Mat* valid, const ViewOptions& o, uint64_t noise_seed,
+void blur_noise_to_bgr8(const cv::Mat& bgr255_in, const cv::Mat* valid, const ViewOptions& o, uint64_t noise_seed,
                         cv::Mat& out) {
-  if (o.blur_sigma_px > 0) cv::GaussianBlur(bgr255, bgr255, cv::Size(0, 0), o.blur_sigma_px);
+  // The blurred image lives in a per-thread buffer reused view after view
+  // (a fresh 15 MB image per view costs its page faults every time).
+  thread_local cv::Mat blurred;
+  const cv::Mat* src = &bgr255_in;
+  if (o.blur_sigma_px > 0) {
+    cv::GaussianBlur(bgr255_in, blurred, cv::Size(0, 0), o.blur_sigma_px);
+    src = &blurred;
+  }
+  const cv::Mat& bgr255 = *src;
   out.create(bgr255.size(), CV_8UC3);
   const int w = bgr255.cols;
   cv::parallel_for_(cv::Range(0, bgr255.rows), [&](const cv::Range& range) {
@@ -85,9 +93,9 @@ void blur_noise_to_bgr8(cv::Mat& bgr255, const cv::Mat* valid, const ViewOptions
 
 /// The studio seen by a camera (RGB float, 0..1; black where there is no
 /// ray): the plain studio (`green` = false) or the green screen (true).
-cv::Mat studio_background(const CameraModel& camera, const Rigid3& cam_from_world, bool green) {
+void studio_background_into(const CameraModel& camera, const Rigid3& cam_from_world, bool green, cv::Mat& bg) {
   const int w = image_width(camera), h = image_height(camera);
-  cv::Mat bg(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
+  bg.create(h, w, CV_32FC3);
   const Rigid3 world_from_cam = cam_from_world.inverse();
   const auto rays = tracker::cached_ray_table(camera, 1);
   const Mat3 r = world_from_cam.rotation_matrix();
@@ -95,13 +103,29 @@ cv::Mat studio_background(const CameraModel& camera, const Rigid3& cam_from_worl
     for (int v = range.start; v < range.end; ++v) {
       auto* row = bg.ptr<cv::Vec3f>(v);
       for (int u = 0; u < w; ++u) {
-        if (!rays->valid(u, v)) continue;
+        if (!rays->valid(u, v)) {
+          row[u] = cv::Vec3f(0, 0, 0);
+          continue;
+        }
         const Vec3 d = (r * rays->ray(u, v).cast<double>()).normalized();
         const Vec3 c = studio_colour(world_from_cam.translation, d, green);
         row[u] = cv::Vec3f(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
       }
     }
   });
+}
+
+cv::Mat studio_background(const CameraModel& camera, const Rigid3& cam_from_world, bool green) {
+  cv::Mat bg;
+  studio_background_into(camera, cam_from_world, green, bg);
+  return bg;
+}
+
+/// The green studio of a fisheye view, in a per-thread buffer reused view
+/// after view (valid until the next call on this thread).
+const cv::Mat& green_background(const CameraModel& camera, const Rigid3& cam_from_world) {
+  thread_local cv::Mat bg;
+  studio_background_into(camera, cam_from_world, true, bg);
   return bg;
 }
 
@@ -143,19 +167,27 @@ cv::Mat static_background(const CameraModel& camera, const Rigid3& cam_from_worl
 
 namespace {
 
-tracker::RenderResult render_body(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
-                                  const ViewOptions& o) {
+/// Renders the body into `rr` (its buffers reused; the views composite from
+/// the premultiplied colour, the renderer's own 8-bit colour is not needed).
+void render_body(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
+                 const ViewOptions& o, tracker::RenderResult& rr) {
   tracker::RenderOptions ro;
   ro.want_premultiplied = true;
+  ro.want_colour = false;
   ro.supersample = o.body_supersampling;
   ro.num_threads = o.num_threads;
-  return tracker::render(body, camera, cam_from_world, ro);
+  tracker::render_into(body.gaussians, *tracker::cached_ray_table(camera, ro.supersample), cam_from_world, ro, rr);
 }
 
 /// The body over a background: BGR in 8-bit units (CV_32FC3, 0..255),
 /// I = 255 (premultiplied + (1 − alpha) · background); no body → background.
-cv::Mat composite_body(const tracker::RenderResult* rr, const cv::Mat& background_rgb) {
-  cv::Mat bgr(background_rgb.size(), CV_32FC3);
+/// Written into a per-thread buffer (reused; valid until the next call).
+cv::Mat& composite_body(const tracker::RenderResult* rr, const cv::Mat& background_rgb) {
+  thread_local cv::Mat buffer;
+  // A plain reference: the lambda below runs on other threads, where the
+  // name `buffer` would denote their own thread_local object.
+  cv::Mat& bgr = buffer;
+  bgr.create(background_rgb.size(), CV_32FC3);
   const int w = bgr.cols;
   cv::parallel_for_(cv::Range(0, bgr.rows), [&](const cv::Range& range) {
     for (int v = range.start; v < range.end; ++v) {
@@ -215,8 +247,9 @@ StaticFrame render_static_view(const PosedBody& body, const Board& board, const 
                                const CameraModel& camera, const Rigid3& cam_from_world, const cv::Mat& background,
                                const ViewOptions& o, uint64_t noise_seed) {
   StaticFrame f;
-  const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
-  cv::Mat bgr = composite_body(&rr, background);
+  thread_local tracker::RenderResult rr;  // buffers reused view after view
+  render_body(body, camera, cam_from_world, o, rr);
+  cv::Mat& bgr = composite_body(&rr, background);
   BoardRenderOptions bo;
   bo.supersampling = o.board_supersampling;
   const Rigid3 cam_from_board = cam_from_world * world_from_board;
@@ -250,21 +283,26 @@ StaticFrame render_static_view(const PosedBody& body, const Board& board, const 
 FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
                                  const ViewOptions& o, uint64_t noise_seed) {
   FisheyeFrame f;
-  const tracker::RenderResult rr = render_body(body, camera, cam_from_world, o);
-  cv::Mat bgr = composite_body(&rr, studio_background(camera, cam_from_world, true));
+  thread_local tracker::RenderResult rr;  // buffers reused view after view
+  render_body(body, camera, cam_from_world, o, rr);
+  const cv::Mat& bgr = composite_body(&rr, green_background(camera, cam_from_world));
   blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, f.image_bgr8);
-  f.alpha = rr.alpha;
-  f.garment_id = rr.garment_id;
-  f.valid = rr.valid;
+  // Handed out: the next render must not write into them.
+  f.alpha = std::move(rr.alpha);
+  f.garment_id = std::move(rr.garment_id);
+  f.valid = std::move(rr.valid);
+  rr.alpha.release();
+  rr.garment_id.release();
+  rr.valid.release();
   return f;
 }
 
 cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
                                   const Rigid3& cam_from_world, const PosedBody* body, const ViewOptions& o,
                                   uint64_t noise_seed) {
-  tracker::RenderResult rr;
-  if (body) rr = render_body(*body, camera, cam_from_world, o);
-  cv::Mat bgr = composite_body(body ? &rr : nullptr, studio_background(camera, cam_from_world, true));
+  thread_local tracker::RenderResult rr;
+  if (body) render_body(*body, camera, cam_from_world, o, rr);
+  cv::Mat& bgr = composite_body(body ? &rr : nullptr, green_background(camera, cam_from_world));
   BoardRenderOptions bo;
   bo.supersampling = o.board_supersampling;
   const BoardLayer layer = render_board_layer(board, camera, cam_from_world * world_from_board, bo);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -17,12 +18,12 @@ constexpr double kInvSqrt2 = 0.70710678118654752440;
 /// |u| beyond which erf(u) is ±1 to 7.5e-7 (erfc(3.5) = 7.4e-7).
 constexpr double kErfSaturation = 3.5;
 
-// Gauss–Legendre rules on [-1, 1] with n = 2..6 nodes (exact to degree 2n − 1).
+// Gauss–Legendre rules on [-1, 1] with n = 2..8 nodes (exact to degree 2n − 1).
 struct GlRule {
   int n;
-  std::array<double, 6> x, w;
+  std::array<double, 8> x, w;
 };
-constexpr std::array<GlRule, 5> kGl = {{
+constexpr std::array<GlRule, 7> kGl = {{
     {2, {-0.57735026918962576451, 0.57735026918962576451}, {1.0, 1.0}},
     {3, {-0.77459666924148337704, 0.0, 0.77459666924148337704}, {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0}},
     {4, {-0.86113631159405257522, -0.33998104358485626480, 0.33998104358485626480, 0.86113631159405257522},
@@ -34,20 +35,15 @@ constexpr std::array<GlRule, 5> kGl = {{
          0.66120938646626451366, 0.93246951420315202781},
      {0.17132449237917034504, 0.36076157304813860757, 0.46791393078498044623, 0.46791393078498044623,
       0.36076157304813860757, 0.17132449237917034504}},
+    {7, {-0.94910791234275852453, -0.74153118559939443986, -0.40584515137739716691, 0.0, 0.40584515137739716691,
+         0.74153118559939443986, 0.94910791234275852453},
+     {0.12948496616886969327, 0.27970539148927666790, 0.38183005050511894495, 0.41795918367346938776,
+      0.38183005050511894495, 0.27970539148927666790, 0.12948496616886969327}},
+    {8, {-0.96028985649753623168, -0.79666647741362673959, -0.52553240991632898582, -0.18343464249564980494,
+         0.18343464249564980494, 0.52553240991632898582, 0.79666647741362673959, 0.96028985649753623168},
+     {0.10122853629037625915, 0.22238103445337447054, 0.31370664587788728734, 0.36268378337836198297,
+      0.36268378337836198297, 0.31370664587788728734, 0.22238103445337447054, 0.10122853629037625915}},
 }};
-
-/// erf by Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7): one exp instead of
-/// glibc's erf, in the per-node optical depth only (a 1.5e-7 error in erf
-/// changes τ by < 1e-6, far below the quadrature's 2e-4).
-/// `exp_minus_x2` = exp(−x²), which the caller also needs for g(x).
-inline double erf_from_exp(double x, double exp_minus_x2) {
-  const double ax = std::abs(x);
-  const double t = 1.0 / (1.0 + 0.3275911 * ax);
-  const double poly =
-      t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
-  const double y = 1.0 - poly * exp_minus_x2;
-  return x < 0.0 ? -y : y;
-}
 
 /// A Gaussian in the camera frame, with what every ray needs.
 struct CamGaussian {
@@ -111,11 +107,75 @@ inline void consider(const CamGaussian& g, const Vec3& o, const Vec3& n, int slo
   r.k = g.k;
   r.pk = g.density * std::exp(-d2 * g.inv_2s2);
   r.a = r.pk * g.sigma * kSqrtHalfPi;
-  r.e0 = std::erf(b * g.k);
+  // erf(4) = 1 − 1.5e-8: Gaussians in front of the camera skip the erf.
+  r.e0 = b * g.k > 4.0 ? 1.0 : std::erf(b * g.k);
   r.lo = std::max(0.0, b - kSupportSigmas * g.sigma);
   r.hi = hi;
   r.slot = slot;
   out.push_back(r);
+}
+
+// ---- 4-lane float arithmetic for the per-node loop (GCC/Clang vector
+// extensions: SSE on x86-64, NEON on ARM, scalar code elsewhere). Every lane
+// does the same operations in the same order, so results do not depend on
+// thread count or on which pixel a ray belongs to.
+using v4f = float __attribute__((vector_size(16)));
+using v4i = std::int32_t __attribute__((vector_size(16)));
+
+inline v4f splat(float x) { return v4f{x, x, x, x}; }
+inline v4f select(v4i mask, v4f a, v4f b) {
+  v4i ia, ib;
+  std::memcpy(&ia, &a, sizeof ia);
+  std::memcpy(&ib, &b, sizeof ib);
+  const v4i r = (mask & ia) | (~mask & ib);
+  v4f out;
+  std::memcpy(&out, &r, sizeof out);
+  return out;
+}
+inline float hsum(v4f x) { return (x[0] + x[1]) + (x[2] + x[3]); }
+
+/// exp(x) for x ≤ 0 (clamped below at −87, where it is < 1.7e-38): Cephes
+/// expf, range reduction x = n ln 2 + r, |r| ≤ ln2/2, degree-5 polynomial;
+/// relative error ≈ 1e-7 (float rounding dominates).
+inline v4f exp_nonpositive(v4f x) {
+  x = select(x < splat(-87.0f), splat(-87.0f), x);
+  const v4f fx = x * splat(1.44269504088896341f);
+  // Round to nearest by the 1.5·2^23 trick (no -ffast-math here, so it is kept).
+  const v4f fn = (fx + splat(12582912.0f)) - splat(12582912.0f);
+  const v4f r = (x - fn * splat(0.693359375f)) - fn * splat(-2.12194440e-4f);
+  v4f p = splat(1.9875691500e-4f);
+  p = p * r + splat(1.3981999507e-3f);
+  p = p * r + splat(8.3334519073e-3f);
+  p = p * r + splat(4.1665795894e-2f);
+  p = p * r + splat(1.6666665459e-1f);
+  p = p * r + splat(5.0000001201e-1f);
+  const v4f y = p * (r * r) + r + splat(1.0f);
+  const v4i n = __builtin_convertvector(fn, v4i);
+  const v4i bits = (n + 127) << 23;
+  v4f scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return y * scale;
+}
+
+/// erf(u) by Abramowitz–Stegun 7.1.26 (|error| ≤ 1.5e-7) from e = exp(−u²).
+inline v4f erf_from_exp4(v4f u, v4f e) {
+  v4i ui;
+  std::memcpy(&ui, &u, sizeof ui);
+  const v4i sign = ui & static_cast<std::int32_t>(0x80000000u);
+  const v4i abs_bits = ui & 0x7fffffff;
+  v4f au;
+  std::memcpy(&au, &abs_bits, sizeof au);
+  const v4f t = splat(1.0f) / (splat(1.0f) + splat(0.3275911f) * au);
+  const v4f poly =
+      t * (splat(0.254829592f) +
+           t * (splat(-0.284496736f) + t * (splat(1.421413741f) + t * (splat(-1.453152027f) + t * splat(1.061405429f)))));
+  const v4f y = splat(1.0f) - poly * e;
+  v4i yi;
+  std::memcpy(&yi, &y, sizeof yi);
+  yi ^= sign;
+  v4f out;
+  std::memcpy(&out, &yi, sizeof out);
+  return out;
 }
 
 /// Integrates one ray: fills vis[i] (aligned with `gs`) and returns alpha.
@@ -125,7 +185,16 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
   const std::size_t m = gs.size();
   vis.assign(m, 0.0);
   if (m == 0) return 0.0;
-  std::sort(gs.begin(), gs.end(), [](const RayG& x, const RayG& y) { return x.lo < y.lo; });
+  // Insertion sort by support start (a ray keeps a handful of Gaussians).
+  for (std::size_t i = 1; i < m; ++i) {
+    const RayG x = gs[i];
+    std::size_t j = i;
+    while (j > 0 && gs[j - 1].lo > x.lo) {
+      gs[j] = gs[j - 1];
+      --j;
+    }
+    gs[j] = x;
+  }
   double tau_inf = 0.0;
   for (const RayG& g : gs) tau_inf += g.a * (1.0 + g.e0);
   const double alpha = -std::expm1(-tau_inf);
@@ -133,27 +202,36 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
   // The march: panels [s, s + h] with h = panel_sigmas × the smallest σ of
   // the Gaussians whose support ±4σ overlaps the panel; gaps with no support
   // are skipped. At every node x one pass over the ray's Gaussians gives the
-  // optical depth in closed form (erf; saturated to ±1 beyond ±4.95σ) and,
-  // from the same exp(−u²), g_i(x) of every Gaussian within ±4.95σ — so a
-  // Gaussian hidden behind another is integrated over its visible front tail
-  // too. What lies beyond ±4σ of a lone Gaussian (6.3e-5 of its mass) is lost.
+  // optical depth in closed form (erf) and, from the same exp(−u²), g_i(x) of
+  // every Gaussian — so a Gaussian hidden behind another is integrated over
+  // its visible front tail too. What lies beyond ±4σ of a lone Gaussian
+  // (6.3e-5 of its mass) is lost. The nodes of a panel are evaluated 4 at a
+  // time in float, relative to the panel start (|x − s| ≤ a few cm, so float
+  // keeps u = (x − μ̄)/(√2σ) to ~1e-6).
   double hi_max = 0.0;
   for (const RayG& g : gs) hi_max = std::max(hi_max, g.hi);
-  thread_local std::vector<double> gval;
-  thread_local std::vector<std::uint8_t> in_window;
   thread_local std::vector<std::size_t> act;
+  thread_local std::vector<v4f> gval;  // per active Gaussian: 2 vectors (8 nodes)
   act.resize(m);
-  gval.assign(m, 0.0);
-  in_window.assign(m, 0);
-  const std::size_t mm = m;
+  gval.resize(2 * m);
+  // Node offsets (in units of h) and weights (in units of h), padded to 8
+  // lanes with zero weight at the panel centre.
+  float xs[8], ws[8];
+  for (int q = 0; q < 8; ++q) {
+    xs[q] = q < rule.n ? static_cast<float>(0.5 * (1.0 + rule.x[static_cast<std::size_t>(q)])) : 0.5f;
+    ws[q] = q < rule.n ? static_cast<float>(0.5 * rule.w[static_cast<std::size_t>(q)]) : 0.0f;
+  }
+  const v4f xs0{xs[0], xs[1], xs[2], xs[3]}, xs1{xs[4], xs[5], xs[6], xs[7]};
+  const v4f ws0{ws[0], ws[1], ws[2], ws[3]}, ws1{ws[4], ws[5], ws[6], ws[7]};
+  const int last_lane = rule.n - 1;
   std::size_t first_open = 0;  // Gaussians before it have hi <= s
   double s = gs[0].lo;
   while (s < hi_max) {
-    while (first_open < mm && gs[first_open].hi <= s) ++first_open;
+    while (first_open < m && gs[first_open].hi <= s) ++first_open;
     double h = 1e300;
     bool covered = false;
     double next_lo = 1e300;
-    for (std::size_t i = first_open; i < mm; ++i) {
+    for (std::size_t i = first_open; i < m; ++i) {
       const RayG& g = gs[i];
       if (g.lo > s) {
         next_lo = std::min(next_lo, g.lo);
@@ -170,13 +248,13 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
       continue;
     }
     // Supports starting inside the panel may shrink it (sorted by lo).
-    for (std::size_t i = first_open; i < mm && gs[i].lo < s + h; ++i)
+    for (std::size_t i = first_open; i < m && gs[i].lo < s + h; ++i)
       if (gs[i].lo > s) h = std::min(h, std::max(panel_sigmas * gs[i].sigma, gs[i].lo - s));
     // Gaussians saturated over the whole panel add a constant to τ; only the
     // others are visited at the nodes.
     double tau_const = 0.0;
     std::size_t n_act = 0;
-    for (std::size_t i = 0; i < mm; ++i) {
+    for (std::size_t i = 0; i < m; ++i) {
       const RayG& g = gs[i];
       if ((s - g.b) * g.k > kErfSaturation) {
         tau_const += g.a * (1.0 + g.e0);
@@ -194,7 +272,7 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
       const RayG& g = gs[act[0]];
       const double end = g.b + kErfSaturation / g.k;
       bool alone = true;
-      for (std::size_t i = 0; i < mm && alone; ++i)
+      for (std::size_t i = 0; i < m && alone; ++i)
         if (i != act[0] && !((s - gs[i].b) * gs[i].k > kErfSaturation) && !((end - gs[i].b) * gs[i].k < -kErfSaturation))
           alone = false;
       if (alone) {
@@ -209,35 +287,26 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
         continue;
       }
     }
-    double t_last = 1.0;
-    for (std::size_t q = 0; q < static_cast<std::size_t>(rule.n); ++q) {
-      const double x = s + 0.5 * h * (1.0 + rule.x[q]);
-      const double wt = 0.5 * h * rule.w[q];
-      double tau = tau_const;
-      for (std::size_t a = 0; a < n_act; ++a) {
-        const std::size_t i = act[a];
-        const RayG& g = gs[i];
-        const double u = (x - g.b) * g.k;
-        if (u > kErfSaturation) {
-          tau += g.a * (1.0 + g.e0);
-          in_window[i] = 0;
-        } else if (u < -kErfSaturation) {
-          tau += g.a * (g.e0 - 1.0);
-          in_window[i] = 0;
-        } else {
-          const double e = std::exp(-u * u);
-          tau += g.a * (erf_from_exp(u, e) + g.e0);
-          gval[i] = g.pk * e;
-          in_window[i] = 1;
-        }
-      }
-      const double t = std::exp(-tau);
-      for (std::size_t a = 0; a < n_act; ++a) {
-        const std::size_t i = act[a];
-        if (in_window[i]) vis[i] += wt * t * gval[i];
-      }
-      t_last = t;
+    const float hf = static_cast<float>(h);
+    const v4f x0 = xs0 * splat(hf), x1 = xs1 * splat(hf);  // node offsets from s, metres
+    v4f tau0 = splat(static_cast<float>(tau_const)), tau1 = tau0;
+    for (std::size_t a = 0; a < n_act; ++a) {
+      const RayG& g = gs[act[a]];
+      const v4f db = splat(static_cast<float>(g.b - s)), k = splat(static_cast<float>(g.k));
+      const v4f ga = splat(static_cast<float>(g.a)), ge0 = splat(static_cast<float>(g.e0));
+      const v4f pk = splat(static_cast<float>(g.pk));
+      const v4f u0 = (x0 - db) * k, u1 = (x1 - db) * k;
+      const v4f e0 = exp_nonpositive(-(u0 * u0)), e1 = exp_nonpositive(-(u1 * u1));
+      tau0 += ga * (erf_from_exp4(u0, e0) + ge0);
+      tau1 += ga * (erf_from_exp4(u1, e1) + ge0);
+      gval[2 * a] = pk * e0;
+      gval[2 * a + 1] = pk * e1;
     }
+    const v4f t0 = exp_nonpositive(-tau0), t1 = exp_nonpositive(-tau1);
+    const v4f wt0 = t0 * ws0 * splat(hf), wt1 = t1 * ws1 * splat(hf);
+    for (std::size_t a = 0; a < n_act; ++a)
+      vis[act[a]] += static_cast<double>(hsum(wt0 * gval[2 * a] + wt1 * gval[2 * a + 1]));
+    const double t_last = last_lane < 4 ? t0[last_lane] : t1[last_lane - 4];
     s += h;
     if (t_last < min_t) break;
   }
@@ -249,12 +318,12 @@ void validate(const RenderOptions& o) {
     throw_input_error("RenderOptions", "supersample must be in [1, 8], got {}", o.supersample);
   if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
     throw_input_error("RenderOptions", "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
-  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 4.0))
-    throw_input_error("RenderOptions", "panel_sigmas must be in (0, 4], got {}", o.panel_sigmas);
+  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
+    throw_input_error("RenderOptions", "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
   if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
     throw_input_error("RenderOptions", "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
-  if (o.quadrature_nodes < 2 || o.quadrature_nodes > 6)
-    throw_input_error("RenderOptions", "quadrature_nodes must be in [2, 6], got {}", o.quadrature_nodes);
+  if (o.quadrature_nodes < 2 || o.quadrature_nodes > 8)
+    throw_input_error("RenderOptions", "quadrature_nodes must be in [2, 8], got {}", o.quadrature_nodes);
   if (o.num_threads < 0) throw_input_error("RenderOptions", "num_threads must be >= 0, got {}", o.num_threads);
 }
 
@@ -403,15 +472,29 @@ RenderResult render(const PosedBody& body, const CameraModel& camera, const Rigi
 
 RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& rays,
                     const Rigid3& cam_from_world, const RenderOptions& options) {
+  RenderResult out;
+  render_into(gaussians, rays, cam_from_world, options, out);
+  return out;
+}
+
+void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays, const Rigid3& cam_from_world,
+                 const RenderOptions& options, RenderResult& out) {
   validate(options);
   const int w = rays.width(), h = rays.height(), ss = rays.supersample();
-  RenderResult out;
-  out.colour_bgr8.create(h, w, CV_8UC3);
+  out.rays_integrated = 0;
+  out.gaussian_ray_pairs = 0;
+  if (options.want_colour)
+    out.colour_bgr8.create(h, w, CV_8UC3);
+  else
+    out.colour_bgr8.release();
   out.alpha.create(h, w, CV_32F);
   out.garment_id.create(h, w, CV_8U);
   out.gaussian_id.create(h, w, CV_16U);
   out.valid.create(h, w, CV_8U);
-  if (options.want_premultiplied) out.premultiplied_bgr.create(h, w, CV_32FC3);
+  if (options.want_premultiplied)
+    out.premultiplied_bgr.create(h, w, CV_32FC3);
+  else
+    out.premultiplied_bgr.release();
 
   check_gaussians(gaussians);
   std::vector<CamGaussian> cam;
@@ -428,6 +511,50 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
     return px;
   };
   const cv::Vec3b bg_px = to_bgr8(bg), outside_px = to_bgr8(outside);
+  const int n_samples = ss * ss;
+  const double inv_samples = 1.0 / n_samples;
+  const bool want_pm = options.want_premultiplied, want_colour = options.want_colour;
+
+  // One output pixel: `n_valid` of its samples have a ray; premult and alpha
+  // are the means over all samples (zero where no Gaussian was hit). Samples
+  // without a ray show `outside`, the rest the body over the background.
+  struct Row {
+    cv::Vec3b* col;
+    float* al;
+    std::uint8_t* va;
+    std::uint16_t* gi;
+    std::uint8_t* ga;
+    cv::Vec3f* pm;
+  };
+  const auto row_of = [&](int v) {
+    return Row{want_colour ? out.colour_bgr8.ptr<cv::Vec3b>(v) : nullptr, out.alpha.ptr<float>(v), out.valid.ptr<std::uint8_t>(v),
+               out.gaussian_id.ptr<std::uint16_t>(v), out.garment_id.ptr<std::uint8_t>(v),
+               want_pm ? out.premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr};
+  };
+  const auto write_pixel = [&](const Row& row, int u, int n_valid, bool any_hit, const Vec3& premult, double alpha,
+                               std::uint16_t gid, std::uint8_t garment) {
+    if (!row.col) {
+      // colour not requested
+    } else if (!any_hit && n_valid == n_samples) {
+      row.col[u] = bg_px;
+    } else if (n_valid == 0) {
+      row.col[u] = outside_px;
+    } else {
+      const double f_valid = n_valid * inv_samples;
+      row.col[u] = to_bgr8(premult + (f_valid - alpha) * bg + (1.0 - f_valid) * outside);
+    }
+    row.al[u] = static_cast<float>(std::clamp(alpha, 0.0, 1.0));
+    row.va[u] = n_valid > 0 ? 255 : 0;
+    row.gi[u] = gid;
+    row.ga[u] = garment;
+    if (row.pm) row.pm[u] = cv::Vec3f(float(premult[2]), float(premult[1]), float(premult[0]));
+  };
+  const auto valid_samples = [&](int u, int v) {
+    int n_valid = 0;
+    for (int j = 0; j < ss; ++j)
+      for (int i = 0; i < ss; ++i) n_valid += rays.valid(u, v, i, j) ? 1 : 0;
+    return n_valid;
+  };
 
   parallel_for(rays.tiles_x() * rays.tiles_y(), thread_count(options.num_threads), [&](int t) {
     const int tx = t % rays.tiles_x(), ty = t / rays.tiles_x();
@@ -435,7 +562,8 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
     const int u1 = std::min(w, u0 + RayTable::kTile), v1 = std::min(h, v0 + RayTable::kTile);
     const auto& cone = rays.tile_cone(tx, ty);
     // Gaussians whose cull cone meets the tile's ray cone.
-    std::vector<int> list;
+    thread_local std::vector<int> list;
+    list.clear();
     if (!cone.empty)
       for (int q = 0; q < static_cast<int>(cam.size()); ++q) {
         const CamGaussian& g = cam[static_cast<std::size_t>(q)];
@@ -448,47 +576,21 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
     if (list.empty()) {
       // No Gaussian can reach a ray of this tile: background, no body.
       for (int v = v0; v < v1; ++v) {
-        auto* col = out.colour_bgr8.ptr<cv::Vec3b>(v);
-        auto* al = out.alpha.ptr<float>(v);
-        auto* va = out.valid.ptr<std::uint8_t>(v);
-        auto* gi = out.gaussian_id.ptr<std::uint16_t>(v);
-        auto* ga = out.garment_id.ptr<std::uint8_t>(v);
-        cv::Vec3f* pm = options.want_premultiplied ? out.premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr;
-        for (int u = u0; u < u1; ++u) {
-          int n_valid = 0;
-          for (int j = 0; j < ss; ++j)
-            for (int i = 0; i < ss; ++i) n_valid += rays.valid(u, v, i, j) ? 1 : 0;
-          if (n_valid == ss * ss) {
-            col[u] = bg_px;
-          } else if (n_valid == 0) {
-            col[u] = outside_px;
-          } else {
-            const double f_valid = n_valid / static_cast<double>(ss * ss);
-            col[u] = to_bgr8(f_valid * bg + (1.0 - f_valid) * outside);
-          }
-          al[u] = 0.0f;
-          va[u] = n_valid > 0 ? 255 : 0;
-          gi[u] = 0;
-          ga[u] = 0;
-          if (pm) pm[u] = cv::Vec3f(0, 0, 0);
-        }
+        const Row row = row_of(v);
+        for (int u = u0; u < u1; ++u) write_pixel(row, u, valid_samples(u, v), false, Vec3::Zero(), 0.0, 0, 0);
       }
       return;
     }
-    std::vector<CamGaussian> tile_gs;
-    tile_gs.reserve(list.size());
+    thread_local std::vector<CamGaussian> tile_gs;
+    tile_gs.clear();
     for (const int q : list) tile_gs.push_back(cam[static_cast<std::size_t>(q)]);
-    std::vector<RayG> active;
-    std::vector<double> vis;
-    std::vector<double> acc(list.size(), 0.0);  // Σ V over a pixel's samples, per listed Gaussian
+    thread_local std::vector<RayG> active;
+    thread_local std::vector<double> vis;
+    thread_local std::vector<double> acc;  // Σ V over a pixel's samples, per listed Gaussian
+    acc.assign(list.size(), 0.0);
     std::int64_t local_rays = 0, local_pairs = 0;
     for (int v = v0; v < v1; ++v) {
-      auto* col = out.colour_bgr8.ptr<cv::Vec3b>(v);
-      auto* al = out.alpha.ptr<float>(v);
-      auto* va = out.valid.ptr<std::uint8_t>(v);
-      auto* gi = out.gaussian_id.ptr<std::uint16_t>(v);
-      auto* ga = out.garment_id.ptr<std::uint8_t>(v);
-      cv::Vec3f* pm = options.want_premultiplied ? out.premultiplied_bgr.ptr<cv::Vec3f>(v) : nullptr;
+      const Row row = row_of(v);
       for (int u = u0; u < u1; ++u) {
         Vec3 premult = Vec3::Zero();
         double alpha_sum = 0.0;
@@ -516,15 +618,8 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
               premult += vis[a] * tile_gs[l].colour;
             }
           }
-        const double inv = 1.0 / (ss * ss);
-        const double alpha = alpha_sum * inv;
-        premult *= inv;
-        // Samples without a ray show `outside`; the rest the body over bg.
-        const double f_valid = n_valid * inv;
-        col[u] = to_bgr8(premult + (f_valid - alpha) * bg + (1.0 - f_valid) * outside);
-        al[u] = static_cast<float>(std::clamp(alpha, 0.0, 1.0));
-        va[u] = n_valid > 0 ? 255 : 0;
-        if (pm) pm[u] = cv::Vec3f(float(premult[2]), float(premult[1]), float(premult[0]));
+        const double alpha = alpha_sum * inv_samples;
+        premult *= inv_samples;
         std::uint16_t gid = 0;
         std::uint8_t garment = 0;
         if (any_hit && alpha >= options.id_min_alpha) {
@@ -538,8 +633,7 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
           garment = static_cast<std::uint8_t>(
               std::max_element(per_garment.begin() + 1, per_garment.end()) - per_garment.begin());
         }
-        gi[u] = gid;
-        ga[u] = garment;
+        write_pixel(row, u, n_valid, any_hit, premult, alpha, gid, garment);
       }
     }
     rays_integrated += local_rays;
@@ -547,7 +641,6 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
   });
   out.rays_integrated = rays_integrated.load();
   out.gaussian_ray_pairs = pairs.load();
-  return out;
 }
 
 RayIntegral integrate_ray(std::span<const PosedGaussian> gaussians, const Vec3& origin, const Vec3& direction,

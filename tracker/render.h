@@ -12,7 +12,7 @@
 //   τ(s) = Σ_i c̄_i σ_i √(π/2) [erf((s − μ̄_i)/(√2 σ_i)) + erf(μ̄_i/(√2 σ_i))],
 //   T(s) = exp(−τ(s)),  alpha = 1 − T(∞)  (exact).
 // Visibility of each Gaussian  V_q = ∫_0^∞ T(s) g_q(s) ds  by a composite
-// Gauss–Legendre quadrature (6 nodes per panel) marching front to back over
+// Gauss–Legendre quadrature (8 nodes per panel) marching front to back over
 // the union of the supports [μ̄_i − 4σ_i, μ̄_i + 4σ_i]; a panel is never wider
 // than kPanelSigmas × the smallest σ of the Gaussians it overlaps, and
 // supports starting inside a panel can only shrink it. At each node one pass
@@ -21,7 +21,8 @@
 // over its visible front tail too. The march stops once T falls below
 // min_transmittance (what lies behind changes the colour by less than that:
 // 1e-3 = 0.26 of an 8-bit level). erf in the march is Abramowitz–Stegun
-// 7.1.26 (|error| 1.5e-7) sharing the exp with g_i.
+// 7.1.26 (|error| 1.5e-7) sharing the exp with g_i; the nodes are evaluated
+// in float (4-lane vectors, a Cephes-style exp), relative to the panel start.
 // Σ_q V_q equals alpha up to the quadrature error (tests/tracker bound both).
 //   colour = Σ_q V_q a_q + T(∞) · background
 //   dominant Gaussian = argmax_q V_q, garment = argmax_g Σ_{q in g} V_q
@@ -38,9 +39,9 @@
 //
 // Threads: tiles are shared by `num_threads` std::threads (0 = all cores);
 // the result does not depend on the thread count (tested, byte for byte).
-// Cost (bench/render.cpp): ~2.9 µs per body ray on one core (≈ 5 panels of
-// 6 nodes × 7 Gaussians per ray); a 1280×1024 fisheye view of the body
-// ≈ 0.5 s, a static view at 4 m ≈ 0.1 s on 2 cores.
+// Cost (bench/synth.cpp, process CPU, loaded 2-core machine): a synth
+// fisheye view ≈ 0.6 s CPU (was 1.8 s with 6 double nodes per 3σ panel), a
+// static view ≈ 0.1 s CPU (was 0.36 s).
 //
 // Output images (all width × height of the camera):
 //   colour_bgr8   CV_8UC3  BGR, colour composited over `background_rgb`,
@@ -73,13 +74,16 @@
 namespace egocap::tracker {
 
 /// Panel width of the visibility quadrature, in units of the smallest σ of
-/// the Gaussians a panel overlaps, and Gauss–Legendre nodes per panel: 6
-/// nodes on 3σ (2 nodes per σ) give a worst relative error of 1.5e-4 on the
-/// test rays (tests/tracker/render_test.cpp, QuadratureRuleTable; 1.5e-4 is
-/// the floor set by the support ±4σ, finer rules do not go below it; 5 nodes
-/// on 3σ reach only 1.5e-3, 3 nodes on 1σ 2e-4 with 1.5× the work).
-constexpr double kPanelSigmas = 3.0;
-constexpr int kQuadratureNodes = 6;
+/// the Gaussians a panel overlaps, and Gauss–Legendre nodes per panel: 8
+/// nodes on 4σ (2 nodes per σ) give a worst relative error of 2.2e-4 on the
+/// test rays (tests/tracker/render_test.cpp, QuadratureRuleTable; the floor
+/// set by the ±4σ support is 1.6e-4). The 8 nodes of a panel are evaluated
+/// as two 4-lane float vectors, so 5..8 nodes cost the same and wide panels
+/// are what saves work: 8 on 4σ needs 3/4 of the panels of the former 6 on
+/// 3σ. 8 nodes on 5σ (1.0e-3 on the test rays) is too coarse on a real
+/// opaque limb: 2 of 255 levels off (OpaqueSingleGarmentRegionHasTheGarmentColour).
+constexpr double kPanelSigmas = 4.0;
+constexpr int kQuadratureNodes = 8;
 /// Half-width, in σ, of the support over which g_q is integrated.
 constexpr double kSupportSigmas = 4.0;
 
@@ -91,9 +95,10 @@ struct RenderOptions {
   int num_threads = 0;                  ///< 0 = std::thread::hardware_concurrency()
   double min_transmittance = 1e-3;      ///< stop marching a ray below this T
   double panel_sigmas = kPanelSigmas;   ///< quadrature panel width, in σ (see kPanelSigmas)
-  int quadrature_nodes = kQuadratureNodes;  ///< Gauss–Legendre nodes per panel, 2..6
+  int quadrature_nodes = kQuadratureNodes;  ///< Gauss–Legendre nodes per panel, 2..8
   double id_min_alpha = 0.5;            ///< ids are written where alpha ≥ this
   bool want_premultiplied = false;      ///< also fill RenderResult::premultiplied_bgr
+  bool want_colour = true;              ///< fill RenderResult::colour_bgr8 (false: left empty)
 };
 
 struct RenderResult {
@@ -164,6 +169,14 @@ RenderResult render(const PosedBody& body, const CameraModel& camera, const Rigi
 /// Same with an explicit ray table (its supersampling overrides options.supersample).
 RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& rays,
                     const Rigid3& cam_from_world, const RenderOptions& options = RenderOptions());
+/// Same, writing into `out`: its images are reused where they already have
+/// the right size and type (cv::Mat::create), so a caller rendering view
+/// after view saves the allocation and page faults of ~30 MB per 1280×1024
+/// view. Every pixel of every requested image is written. Images that `out`
+/// shares with others (e.g. handed out to a caller) are overwritten too —
+/// release those first.
+void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays, const Rigid3& cam_from_world,
+                 const RenderOptions& options, RenderResult& out);
 
 /// One ray, for tests and the tracker's energy: visibility V_q of every
 /// Gaussian (same order as the input), alpha = 1 − T(∞), and the

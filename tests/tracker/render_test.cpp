@@ -59,6 +59,9 @@ Brute brute_force(const std::vector<PosedGaussian>& gs, const Vec3& o, const Vec
   return out;
 }
 
+/// Relative tolerance on V_q (see VisibilityMatchesBruteForceIntegration).
+constexpr double kVisibilityTolerance = 5e-4;
+
 RenderOptions exact_options() {
   RenderOptions o;
   o.cull_sigmas = 10.0;      // no culling: compare the quadrature alone
@@ -96,14 +99,15 @@ std::vector<RayCase> ray_cases() {
   return cases;
 }
 
-// The visibility quadrature (composite 6-point Gauss–Legendre, panels of
-// kPanelSigmas·σ over ±4σ) against the brute force on rays through
-// overlapping Gaussians. Error sources: (1) the mass of a lone Gaussian
-// beyond ±4σ, erfc(4/√2) = 6.3e-5 (more, ~1.5e-4, where T varies across the
-// cut); (2) the quadrature error of the degree-11 rule on 3σ panels, below
-// that floor (QuadratureRuleTable). A relative error of 5e-4 on each
-// V_q (plus 1e-6 absolute for tiny ones) leaves margin; alpha is closed-form
-// and must agree to the brute force's own error (1e-6).
+// The visibility quadrature (composite 8-point Gauss–Legendre, panels of
+// kPanelSigmas = 4σ over ±4σ, nodes in float) against the brute force on rays
+// through overlapping Gaussians. Error sources: (1) the mass of a lone
+// Gaussian beyond ±4σ, erfc(4/√2) = 6.3e-5 (more, ~1.6e-4, where T varies
+// across the cut); (2) the quadrature error of the degree-15 rule on 4σ
+// panels, worst 2.2e-4 relative on these rays (QuadratureRuleTable); (3) float
+// nodes, ~1e-6. A relative error of 5e-4 on each V_q (plus 1e-6 absolute for
+// tiny ones) leaves margin and is 0.13 of an 8-bit level on the colour; alpha
+// is closed-form (double) and must agree to the brute force's own error (1e-6).
 TEST(RenderRay, VisibilityMatchesBruteForceIntegration) {
   const RenderOptions opts = exact_options();
   for (const RayCase& c : ray_cases()) {
@@ -115,10 +119,10 @@ TEST(RenderRay, VisibilityMatchesBruteForceIntegration) {
     double sum = 0.0;
     for (std::size_t q = 0; q < c.gs.size(); ++q) {
       sum += r.visibility[q];
-      EXPECT_NEAR(r.visibility[q], bf.visibility[q], 5e-4 * bf.visibility[q] + 1e-6) << c.name << " q=" << q;
+      EXPECT_NEAR(r.visibility[q], bf.visibility[q], kVisibilityTolerance * bf.visibility[q] + 1e-6) << c.name << " q=" << q;
     }
     // Σ_q V_q = 1 − T(∞): the fractions of light absorbed add up to alpha.
-    EXPECT_NEAR(sum, r.alpha, 5e-4 * r.alpha + 1e-6) << c.name;
+    EXPECT_NEAR(sum, r.alpha, kVisibilityTolerance * r.alpha + 1e-6) << c.name;
   }
 }
 
@@ -141,8 +145,8 @@ TEST(RenderRay, CoarserQuadratureFailsTheBound) {
       worst_default = std::max(worst_default, std::abs(b.visibility[q] / bf.visibility[q] - 1.0));
     }
   }
-  EXPECT_GT(worst_coarse, 5e-4);
-  EXPECT_LT(worst_default, 5e-4);
+  EXPECT_GT(worst_coarse, kVisibilityTolerance);
+  EXPECT_LT(worst_default, kVisibilityTolerance);
 }
 
 // Culling at 4σ and stopping at T < 1e-3 change alpha by at most the optical
@@ -357,7 +361,8 @@ TEST(RenderImage, SupersamplingKeepsCoverage) {
 namespace egocap::tracker {
 namespace {
 
-// Nodes per σ against accuracy (printed; the chosen default must meet 5e-4):
+// Nodes per σ against accuracy (printed; the chosen default must meet
+// kVisibilityTolerance):
 // the table is how kPanelSigmas / kQuadratureNodes were chosen.
 TEST(RenderRay, QuadratureRuleTable) {
   struct Ref {
@@ -370,8 +375,8 @@ TEST(RenderRay, QuadratureRuleTable) {
     for (const auto& g : c.gs) min_sigma = std::min(min_sigma, g.sigma_m);
     refs.push_back({c, brute_force(c.gs, c.origin, c.dir, 2.5, static_cast<int>(2.5 / (min_sigma / 500.0)))});
   }
-  for (int nodes = 2; nodes <= 6; ++nodes)
-    for (double width : {1.0, 1.5, 2.0, 2.5, 3.0}) {
+  for (int nodes = 2; nodes <= 8; ++nodes)
+    for (double width : {1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0}) {
       RenderOptions o = exact_options();
       o.quadrature_nodes = nodes;
       o.panel_sigmas = width;
@@ -384,7 +389,7 @@ TEST(RenderRay, QuadratureRuleTable) {
       std::printf("nodes %d panel %.1f sigma: %.2f nodes/sigma, worst relative error %.2e\n", nodes, width,
                   nodes / width, worst);
       if (nodes == kQuadratureNodes && width == kPanelSigmas) {
-        EXPECT_LT(worst, 5e-4);
+        EXPECT_LT(worst, kVisibilityTolerance);
       }
     }
 }
