@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
+
 namespace egocap::annotate {
 namespace {
 
@@ -59,8 +61,11 @@ int joint_label(int joint) {
 
 }  // namespace
 
-OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels)
+OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels,
+                             double girth_scale)
     : labels_(labels) {
+  if (!(girth_scale > 0.0) || !std::isfinite(girth_scale))
+    throw_input_error("occlusion body", "girth scale must be a positive number, got {}", girth_scale);
   const tracker::PosedBody rest = model.forward(Rigid3::identity(), tracker::Pose{});
   std::array<Vec3, kNumLabels> rest_labels = rest.labels_in_world;
   std::array<Vec3, kNumJoints> rest_joint;
@@ -104,15 +109,15 @@ OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<V
     Vec3 mu = g.centre_in_joint_m;
     if (rest_dir[j].squaredNorm() > 0) {
       const double along = mu.dot(rest_dir[j]);
-      mu = along * stretch[j] * rest_dir[j] + scale * (mu - along * rest_dir[j]);
+      mu = along * stretch[j] * rest_dir[j] + girth_scale * scale * (mu - along * rest_dir[j]);
     } else {
-      mu *= scale;
+      mu *= girth_scale * scale;
     }
     OcclusionGaussian og;
     og.centre_in_world = joint_pos[j] + seg_rot[j] * mu;
-    og.sigma_m = g.sigma_m * scale;
+    og.sigma_m = g.sigma_m * scale * girth_scale;
     // Keep each Gaussian's central optical depth (density · σ) as in the model.
-    og.density_per_m = g.density_per_m / scale;
+    og.density_per_m = g.density_per_m / (scale * girth_scale);
     og.joint = j;
     gaussians_.push_back(og);
   }

@@ -16,7 +16,8 @@
 //     axisymmetric about the bone, so the unobserved twist hardly matters);
 //   - along-bone coordinates of each Gaussian stretch with the mocap bone
 //     length; σ and girth scale with the subject's size (mocap neck-to-hip
-//     length over the model's).
+//     length over the model's) times `girth_scale`, the subject's build, which
+//     a skeleton cannot show (fitted to the fisheye silhouettes: girth_fit.h).
 // Test: the ray from the camera centre to the label point. The label is a joint
 // centre, inside its own limb, so integrating through every Gaussian would call
 // every label occluded by its own flesh. The Gaussians of the label's own
@@ -60,7 +61,10 @@ struct OcclusionGaussian {
 class OcclusionBody {
  public:
   /// Fits `model`'s Gaussians to the 18 mocap label points (world frame, metres).
-  OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world);
+  /// `girth_scale` multiplies every Gaussian's σ and its offset across the bone
+  /// (1 = the model's proportions); InputError unless > 0.
+  OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world,
+                double girth_scale = 1.0);
   /// A body from given Gaussians (e.g. the tracker's own PosedBody).
   OcclusionBody(std::vector<OcclusionGaussian> gaussians, const std::array<Vec3, kNumLabels>& labels_in_world);
 

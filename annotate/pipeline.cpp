@@ -5,11 +5,13 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "annotate/girth_fit.h"
 #include "annotate/labels.h"
 #include "annotate/mapping.h"
 #include "annotate/mocap.h"
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "tracker/body_model.h"
@@ -27,14 +29,19 @@ nlohmann::json AnnotateOptions::to_json() const {
           {"mirror", mirror},
           {"mirror_from", mirror_from},
           {"mirror_to", mirror_to},
-          {"rig_file", rig_file}};
+          {"rig_file", rig_file},
+          {"girth_scale", girth_scale ? nlohmann::json(*girth_scale) : nlohmann::json(nullptr)},
+          {"fit_girth", fit_girth && silhouette_alpha != nullptr},
+          {"girth_fit_frames", girth_fit_frames}};
 }
 
 std::string AnnotateSummary::brief() const {
-  return fmt::format(
+  std::string text = fmt::format(
       "annotate: {} sequences ({} skipped), {} frames, {} label rows written; originals: {} visible, {} occluded, {} "
       "not labelled; {} frames without rig pose",
       sequences, sequences_skipped, frames, labels_written, visible, occluded, not_labelled, frames_without_rig_pose);
+  for (const auto& g : girths) text += fmt::format("; {} girth {:.3f} ({})", g.sequence, g.scale, g.how);
+  return text;
 }
 
 namespace {
@@ -46,6 +53,50 @@ struct SeqWork {
   std::filesystem::path mocap_file;
   std::string mocap_format;
 };
+
+/// Fisheye views for the girth fit: up to `n` frames spread over the sequence
+/// with an ok rig pose and mocap, every camera whose image reads.
+std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const std::filesystem::path& root,
+                                             const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
+                                             const std::vector<std::optional<Labels3d>>& labels3d,
+                                             const std::map<int64_t, storage::RigPoseRow>& poses,
+                                             const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
+                                             const AnnotateOptions& options) {
+  std::vector<size_t> usable;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const auto p = poses.find(frames[i].id.value);
+    if (labels3d[i] && p != poses.end() && p->second.world_from_rig && p->second.status == storage::RigPoseStatus::kOk)
+      usable.push_back(i);
+  }
+  std::vector<SilhouetteView> views;
+  const size_t n = std::min(usable.size(), static_cast<size_t>(std::max(0, options.girth_fit_frames)));
+  for (size_t k = 0; k < n; ++k) {
+    const size_t i = usable[(2 * k + 1) * usable.size() / (2 * n)];  // centres of n equal parts
+    const auto images = store.frame_images(frames[i].id);
+    const Rigid3& world_from_rig = *poses.at(frames[i].id.value).world_from_rig;
+    for (const auto& [cam_id, cam] : cams) {
+      for (const auto& im : images) {
+        if (im.camera.value != cam_id.value || im.status != storage::ImageStatus::kOk || im.image_path.empty()) continue;
+        const std::filesystem::path path = root / im.image_path;
+        cv::Mat bgr;
+        try {
+          bgr = read_image(path);
+        } catch (const Error& e) {
+          spdlog::warn("annotate: girth fit skips {}: {}", path.string(), e.what());
+          continue;
+        }
+        SilhouetteView v;
+        v.camera = cam.model;
+        v.cam_from_world = (world_from_rig * cam.rig_from_camera).inverse();
+        v.labels_in_world = *labels3d[i];
+        v.alpha = options.silhouette_alpha(bgr);
+        if (v.alpha.size() != bgr.size() || v.alpha.type() != CV_32F) continue;
+        views.push_back(std::move(v));
+      }
+    }
+  }
+  return views;
+}
 
 }  // namespace
 
@@ -63,6 +114,8 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
           rigid_from_json(c.at("rig_from_camera"), options.rig_file + ": camera " + c.at("name").get<std::string>());
   }
   const tracker::BodyModel body_model;  // sizes of the occlusion body (scaled to the mocap)
+  if (options.girth_scale && !(*options.girth_scale > 0.0))
+    throw_input_error("--girth", "expected a positive girth scale, got {}", *options.girth_scale);
 
   // Collect work.
   std::vector<SeqWork> work;
@@ -150,6 +203,25 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       std::map<int64_t, storage::RigPoseRow> poses;
       for (auto& p : store.rig_poses(w.seq.id)) poses.emplace(p.frame.value, p);
       const std::string source = "mocap:" + w.mocap_file.filename().string();
+      // The subject's build for the occlusion body.
+      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, "default"};
+      if (options.girth_scale) {
+        girth.scale = *options.girth_scale;
+        girth.how = "given";
+      } else if (options.occlusion && options.fit_girth && options.silhouette_alpha) {
+        const auto views = silhouette_views(store, store.get_session(w.session).root_path, frames, labels3d, poses, cams, options);
+        if (views.empty()) {
+          spdlog::warn("annotate: {}: no fisheye image to fit the subject's girth to; the model's proportions are used",
+                       girth.sequence);
+        } else {
+          const GirthFit fit = fit_girth_scale(body_model, views);
+          girth.scale = fit.girth_scale;
+          girth.how = fmt::format("fitted to {} fisheye silhouettes: area ratio {:.3f}, soft IoU {:.3f}", fit.views,
+                                  fit.area_ratio, fit.soft_iou);
+        }
+      }
+      if (options.occlusion) spdlog::info("annotate: {}: girth scale {:.3f} ({})", girth.sequence, girth.scale, girth.how);
+      summary.girths.push_back(girth);
 
       size_t start = 0;
       while (start < frames.size() && frames[start].row.index < job.cursor) ++start;
@@ -176,7 +248,7 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
           if (labels3d[i]) {
             for (int l = 0; l < kNumLabels; ++l)
               joints.push_back({fid, static_cast<Label>(l), (*labels3d[i])[l], source});
-            if (options.occlusion && pose) body.emplace(body_model, *labels3d[i]);
+            if (options.occlusion && pose) body.emplace(body_model, *labels3d[i], girth.scale);
           }
           std::vector<Labels2d> per_cam(cams.size());
           for (size_t c = 0; c < cams.size(); ++c) {

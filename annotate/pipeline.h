@@ -21,8 +21,12 @@
 // mirror_labels() with the source image's width. Defaults: the fisheye camera
 // whose name contains "right" onto the one containing "left".
 
+#include <functional>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -39,6 +43,18 @@ struct AnnotateOptions {
   bool allow_partial_mocap = false; ///< frames outside the mocap get visibility 0 instead of an error
   bool occlusion = true;            ///< the body occlusion test (else visible = in image)
   OcclusionOptions occlusion_options;
+  /// The subject's build for the occlusion body (OcclusionBody girth_scale).
+  /// Given: used as is. Unset: fitted per sequence to the fisheye silhouettes
+  /// (girth_fit.h) when `silhouette_alpha` is set and fit_girth is on, from
+  /// `girth_fit_frames` frames spread over the sequence (rig pose ok, mocap
+  /// inside), every fisheye camera; else 1 (the model's proportions).
+  std::optional<double> girth_scale;
+  bool fit_girth = true;
+  int girth_fit_frames = 4;
+  /// The matte of a fisheye image (BGR 8-bit in, CV_32F alpha in [0, 1] out,
+  /// same size): the green-screen key. Supplied by the caller (the CLI wires
+  /// augment's chroma keyer), since annotate does not key images itself.
+  std::function<cv::Mat(const cv::Mat& bgr8)> silhouette_alpha;
   bool mirror = true;
   std::string mirror_from;          ///< empty = auto ("right" in the name)
   std::string mirror_to;            ///< empty = auto ("left" in the name)
@@ -60,6 +76,14 @@ struct AnnotateSummary {
   int64_t labels_written = 0;   ///< Label2dRows incl. mirrored
   int64_t visible = 0, occluded = 0, not_labelled = 0;  ///< original labels by visibility
   int64_t frames_without_rig_pose = 0;
+  /// Girth scale used per annotated sequence ("<session>/<sequence>", scale, how: "given",
+  /// "fitted (soft IoU x over n views)" or "default").
+  struct Girth {
+    std::string sequence;
+    double scale = 1.0;
+    std::string how;
+  };
+  std::vector<Girth> girths;
   std::string brief() const;
 };
 

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "annotate/pipeline.h"
+#include "augment/matte.h"
 #include "cli/registry.h"
 #include "core/error.h"
 #include "storage/store.h"
@@ -13,7 +14,8 @@ void register_annotate(CLI::App& root) {
   static std::string db_path;
   static egocap::annotate::AnnotateOptions opt;
   static std::string session, sequence;
-  static bool no_occlusion = false, no_mirror = false;
+  static bool no_occlusion = false, no_mirror = false, no_girth_fit = false;
+  static double girth = 0;
   CLI::App* a = root.add_subcommand("annotate",
                                     "Project the external mocap into every fisheye camera: 2D labels with COCO "
                                     "visibility, mirrored right->left records (resumable)");
@@ -29,6 +31,14 @@ void register_annotate(CLI::App& root) {
   a->add_flag("--allow-partial-mocap", opt.allow_partial_mocap,
               "frames outside the mocap get visibility 0 instead of an error");
   a->add_flag("--no-occlusion", no_occlusion, "skip the body occlusion test (visibility 2 inside the image)");
+  a->add_option("--girth", girth,
+                "the subject's build for the occlusion body (1 = the body model's proportions); default: fitted to "
+                "the fisheye silhouettes")
+      ->check(CLI::PositiveNumber);
+  a->add_flag("--no-girth-fit", no_girth_fit, "use the model's proportions instead of fitting the girth");
+  a->add_option("--girth-fit-frames", opt.girth_fit_frames, "frames per sequence the girth is fitted on")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   a->add_flag("--no-mirror", no_mirror, "do not store mirrored right->left records");
   a->add_option("--mirror-from", opt.mirror_from, "camera whose labels are mirrored (default: name with 'right')");
   a->add_option("--mirror-to", opt.mirror_to, "camera they are mirrored onto (default: name with 'left')");
@@ -40,6 +50,14 @@ void register_annotate(CLI::App& root) {
   a->callback([] {
     opt.occlusion = !no_occlusion;
     opt.mirror = !no_mirror;
+    if (girth > 0) opt.girth_scale = girth;
+    opt.fit_girth = !no_girth_fit;
+    // The silhouettes come from augment's green-screen keyer (default key).
+    opt.silhouette_alpha = [](const cv::Mat& bgr8) {
+      egocap::augment::Matte matte;
+      egocap::augment::compute_matte(bgr8, egocap::augment::KeyOptions{}, matte, "girth fit");
+      return matte.alpha.clone();
+    };
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     opt.quiet = egocap::cli::quiet();

@@ -4,7 +4,9 @@
 Usage: label_error_split.py EGOCAP SESSION WORKDIR [SEQUENCE]
 
 Runs, on a synthetic session (egocap synth, truth/ inside):
-  ingest + track-rig  -> WORKDIR/estimated.db   (rig poses estimated by capture)
+  ingest + track-rig  -> WORKDIR/capture.db     (rig poses estimated by capture; kept
+                         between runs, delete it after changing capture)
+  a copy of it        -> WORKDIR/estimated.db
   a copy of that store whose rig poses are replaced by truth/<seq>/rig_poses.json
                       -> WORKDIR/truth_rig.db   (the chain alone: interpolation,
                          board/camera transforms, projection, body model)
@@ -43,15 +45,18 @@ def mocap_offset():
     return -m["time_offset_s"]
 
 
-est = f"{work}/estimated.db"
-if not os.path.exists(est):
-    run("ingest", session, "--db", est)
+base = f"{work}/capture.db"
+if not os.path.exists(base):
+    run("ingest", session, "--db", base + ".tmp")
     try:
-        run("track-rig", "--db", est, "--sequence", seq)
+        run("track-rig", "--db", base + ".tmp", "--sequence", seq)
     except subprocess.CalledProcessError as e:
         print(f"track-rig failed ({e}); only the truth-rig run is meaningful", file=sys.stderr)
-tru = f"{work}/truth_rig.db"
-shutil.copy(est, tru)
+    os.replace(base + ".tmp", base)
+# Fresh copies every run: annotate resumes, and would keep an earlier run's labels.
+est, tru = f"{work}/estimated.db", f"{work}/truth_rig.db"
+shutil.copy(base, est)
+shutil.copy(base, tru)
 db = sqlite3.connect(tru)
 poses = json.load(open(f"{session}/truth/{seq}/rig_poses.json"))["frames"]
 for f in poses:

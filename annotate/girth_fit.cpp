@@ -1,0 +1,135 @@
+#include "annotate/girth_fit.h"
+
+#include <cmath>
+
+#include "annotate/occlusion.h"
+#include "core/error.h"
+
+namespace egocap::annotate {
+namespace {
+
+/// The grid rays of one view (camera frame, unit) and the matte there.
+struct ViewRays {
+  Vec3 origin_in_world;
+  std::vector<Vec3> dirs_in_world;
+  std::vector<float> alpha_image;
+};
+
+/// Rays are far longer than a body: the far end of the τ integral.
+constexpr double kRayLength_m = 20.0;
+constexpr int kHeadJoint = static_cast<int>(Joint::kHead);
+
+/// Optical depth of the body without the head's Gaussians (see the header).
+double body_depth(const OcclusionBody& body, const Vec3& origin, const Vec3& dir) {
+  return body.optical_depth(origin, origin + kRayLength_m * dir, 4.0, kHeadJoint);
+}
+
+std::vector<ViewRays> grid_rays(std::span<const SilhouetteView> views, int stride) {
+  std::vector<ViewRays> out;
+  for (size_t k = 0; k < views.size(); ++k) {
+    const SilhouetteView& v = views[k];
+    const int w = image_width(v.camera), h = image_height(v.camera);
+    if (v.alpha.type() != CV_32F || v.alpha.cols != w || v.alpha.rows != h)
+      throw_input_error("girth fit", "view {}: expected a CV_32F matte of {}x{} (the camera's size), got {}x{} type {}",
+                        k, w, h, v.alpha.cols, v.alpha.rows, v.alpha.type());
+    const Rigid3 world_from_cam = v.cam_from_world.inverse();
+    ViewRays r;
+    r.origin_in_world = world_from_cam.translation;
+    for (int y = stride / 2; y < h; y += stride)
+      for (int x = stride / 2; x < w; x += stride) {
+        const auto ray = unproject(v.camera, Vec2(x, y));
+        if (!ray || !ray->allFinite()) continue;
+        r.dirs_in_world.push_back(world_from_cam.rotation * ray->normalized());
+        r.alpha_image.push_back(std::clamp(v.alpha.at<float>(y, x), 0.0f, 1.0f));
+      }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+struct Sums {
+  double model_area = 0, image_area = 0, inter = 0, uni = 0;
+};
+
+Sums sums(const tracker::BodyModel& model, std::span<const SilhouetteView> views, const std::vector<ViewRays>& rays,
+          double girth) {
+  Sums out;
+  for (size_t k = 0; k < views.size(); ++k) {
+    const OcclusionBody body(model, views[k].labels_in_world, girth);
+    const ViewRays& r = rays[k];
+    for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
+      const double tau = body_depth(body, r.origin_in_world, r.dirs_in_world[i]);
+      const double a_model = -std::expm1(-tau);
+      const double a_image = r.alpha_image[i];
+      out.model_area += a_model;
+      out.image_area += a_image;
+      out.inter += std::min(a_model, a_image);
+      out.uni += std::max(a_model, a_image);
+    }
+  }
+  return out;
+}
+
+double soft_iou(const Sums& s) { return s.uni > 0 ? s.inter / s.uni : 0.0; }
+
+}  // namespace
+
+double silhouette_soft_iou(const tracker::BodyModel& model, std::span<const SilhouetteView> views, double girth_scale,
+                           int stride_px) {
+  if (stride_px < 1) throw_input_error("girth fit", "stride_px must be >= 1, got {}", stride_px);
+  return soft_iou(sums(model, views, grid_rays(views, stride_px), girth_scale));
+}
+
+GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
+                         const GirthFitOptions& o) {
+  if (views.empty()) throw_input_error("girth fit", "no fisheye view to fit the subject's girth to");
+  if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1))
+    throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1)");
+  std::vector<ViewRays> rays = grid_rays(views, o.stride_px);
+  // Rays that miss the body even at the widest girth and see screen add ≤ 1e-3
+  // each to the areas: dropped (most of the image). Rays near the head too.
+  for (size_t k = 0; k < views.size(); ++k) {
+    const OcclusionBody widest(model, views[k].labels_in_world, o.max_scale);
+    const Vec3 head = views[k].labels_in_world[static_cast<int>(Label::kHead)];
+    ViewRays& r = rays[k];
+    size_t kept = 0;
+    for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
+      const Vec3 to_head = head - r.origin_in_world;
+      const double along = std::max(0.0, to_head.dot(r.dirs_in_world[i]));
+      if ((to_head - along * r.dirs_in_world[i]).norm() < o.head_exclusion_m) continue;
+      const double tau = body_depth(widest, r.origin_in_world, r.dirs_in_world[i]);
+      if (tau < 1e-3) continue;
+      r.dirs_in_world[kept] = r.dirs_in_world[i];
+      r.alpha_image[kept] = r.alpha_image[i];
+      ++kept;
+    }
+    r.dirs_in_world.resize(kept);
+    r.alpha_image.resize(kept);
+  }
+  GirthFit fit;
+  fit.views = static_cast<int>(views.size());
+  for (const auto& r : rays) fit.pixels += static_cast<int64_t>(r.dirs_in_world.size());
+  const auto iou = [&](double g) { return soft_iou(sums(model, views, rays, g)); };
+  double lo = o.min_scale, hi = o.max_scale;
+  constexpr double kInvPhi = 0.61803398874989484820;
+  double c = hi - kInvPhi * (hi - lo), d = lo + kInvPhi * (hi - lo);
+  double fc = iou(c), fd = iou(d);
+  while (hi - lo > o.tolerance) {
+    if (fc > fd) {
+      hi = d, d = c, fd = fc;
+      c = hi - kInvPhi * (hi - lo);
+      fc = iou(c);
+    } else {
+      lo = c, c = d, fc = fd;
+      d = lo + kInvPhi * (hi - lo);
+      fd = iou(d);
+    }
+  }
+  fit.girth_scale = 0.5 * (lo + hi);
+  const Sums at = sums(model, views, rays, fit.girth_scale);
+  fit.soft_iou = soft_iou(at);
+  fit.area_ratio = at.image_area > 0 ? at.model_area / at.image_area : 0.0;
+  return fit;
+}
+
+}  // namespace egocap::annotate

@@ -1,0 +1,79 @@
+#pragma once
+// The subject's build (girth), fitted to the fisheye silhouettes.
+//
+// A mocap skeleton fixes bone lengths but not how thick the limbs and torso
+// are, and the occlusion test (occlusion.h) depends on it: a body 10 % too thin
+// calls a third of the truly hidden labels visible. EgoCap estimates each
+// actor's body model from images before tracking; here one number is fitted
+// per sequence: the OcclusionBody `girth_scale` whose silhouette best matches
+// the green-screen matte of a few fisheye frames.
+//
+// Model silhouette of a view: alpha_model(p) = 1 − exp(−τ(p)), τ the optical
+// depth of the occlusion body along the ray of pixel p, in closed form
+// (OcclusionBody::optical_depth), on a regular grid of pixels (every
+// `stride_px`-th in both directions) whose ray lies inside the camera's valid
+// field of view. Score: the soft IoU Σ min(alpha_model, alpha_image) /
+// Σ max(alpha_model, alpha_image) summed over all views, maximised by
+// golden-section search over [min_scale, max_scale] (unimodal: the silhouette
+// widens monotonically with the girth).
+// Only pixels the body can reach are scored: rays whose optical depth stays
+// below 1e-3 even at max_scale are left out, so keyed foreground away from the
+// body (a studio's backdrop above the green screen) does not count.
+// The head is left out on both sides — its Gaussians from the model, and every
+// ray passing within `head_exclusion_m` of the head label from the sums: seen
+// from the rig it fills the top of the image circle next to the backdrop, and
+// its orientation, which the labels do not give, decides where.
+// Measured on synth sessions (6 frames, truth rig poses, no mocap noise; truth
+// girth from synth's subject_body): seed 3 (truth build 1.07) fits 1.108,
+// visibility agreement 96.3 % → 97.7 %; seed 2 (0.99) fits 0.998, 98.6 %.
+// Matching areas instead of overlap was tried and fits 1.24–1.35: the keyed
+// matte holds more than the body (hair, backdrop near the head) and areas
+// have no way to tell.
+
+#include <array>
+#include <span>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/geometry.h"
+#include "core/skeleton.h"
+#include "tracker/body_model.h"
+
+namespace egocap::annotate {
+
+/// One fisheye image with what the fit needs.
+struct SilhouetteView {
+  CameraModel camera;                          ///< the fisheye camera's model (pixels)
+  Rigid3 cam_from_world;                       ///< camera pose at this frame (world: studio frame, metres)
+  std::array<Vec3, kNumLabels> labels_in_world;  ///< mocap label points at this frame (world, metres)
+  cv::Mat alpha;                               ///< CV_32F matte in [0, 1], the camera's image size
+};
+
+struct GirthFitOptions {
+  double min_scale = 0.75;  ///< search range of the girth scale
+  double max_scale = 1.35;
+  double tolerance = 0.002;  ///< golden-section search stops at this bracket width
+  int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
+  double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
+};
+
+struct GirthFit {
+  double girth_scale = 1.0;
+  double soft_iou = 0;    ///< overlap at the fitted scale, in [0, 1]
+  double area_ratio = 0;  ///< model / image silhouette area over the scored pixels at the fitted scale
+  int views = 0;
+  int64_t pixels = 0;   ///< grid pixels scored over all views
+};
+
+/// Fits the girth scale. InputError when there is no view, a matte's size
+/// differs from its camera's image, or options are out of range.
+GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
+                         const GirthFitOptions& options = {});
+
+/// The soft IoU of the model silhouette at one girth scale.
+double silhouette_soft_iou(const tracker::BodyModel& model, std::span<const SilhouetteView> views, double girth_scale,
+                           int stride_px);
+
+}  // namespace egocap::annotate

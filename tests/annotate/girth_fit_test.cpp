@@ -1,0 +1,126 @@
+// The girth fit (annotate/girth_fit.h) against silhouettes of known build.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "annotate/girth_fit.h"
+#include "annotate/occlusion.h"
+#include "core/error.h"
+#include "tracker/body_model.h"
+#include "tracker/render.h"
+
+namespace egocap::annotate {
+namespace {
+
+// An equidistant OCam lens: 190 degrees on a 1000 px circle, 1280x1024
+// (the pipeline test's lens, without its decentring).
+OCamCamera test_lens() {
+  OCamCamera c;
+  c.width = 1280;
+  c.height = 1024;
+  c.xc = 511.5;
+  c.yc = 639.5;
+  const double f = 500 / (kPi / 2);
+  c.invpol = {f * kPi / 2, f};
+  Eigen::MatrixXd A(200, 4);
+  Eigen::VectorXd b(200);
+  for (int i = 0; i < 200; ++i) {
+    const double rho = 1 + i * 2.6;
+    A.row(i) << 1, rho * rho, rho * rho * rho, rho * rho * rho * rho;
+    b[i] = -rho / std::tan(rho / f);
+  }
+  const Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
+  c.pol = {x[0], 0, x[1], x[2], x[3]};
+  c.max_angle_rad = deg_to_rad(95);
+  return c;
+}
+
+// One view of the default body in a walking-like pose from the rig's left
+// camera; its matte is the alpha of the occlusion body at `true_girth`,
+// rendered by the tracker's renderer (every Gaussian, the head included).
+SilhouetteView view_at(double true_girth, double arm_swing_rad) {
+  const tracker::BodyModel model;
+  tracker::Pose pose{};
+  pose[tracker::pose_index("right_shoulder_flex")] = arm_swing_rad;
+  pose[tracker::pose_index("left_shoulder_flex")] = -arm_swing_rad;
+  pose[tracker::pose_index("right_elbow_flex")] = 0.4;
+  pose[tracker::pose_index("right_hip_flex")] = -0.3;
+  pose[tracker::pose_index("left_hip_flex")] = 0.3;
+  pose = tracker::clamp_to_limits(pose);
+  const Rigid3 world_from_head(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3::UnitY())), Vec3(0, 0, 1.6));
+  const tracker::PosedBody posed = model.forward(world_from_head, pose);
+  SilhouetteView v;
+  v.camera = test_lens();
+  v.cam_from_world =
+      (world_from_head * tracker::default_head_from_rig() * tracker::default_rig_from_camera(true)).inverse();
+  v.labels_in_world = posed.labels_in_world;
+  const OcclusionBody truth(model, v.labels_in_world, true_girth);
+  std::vector<tracker::PosedGaussian> gs;
+  for (const auto& g : truth.gaussians()) {
+    tracker::PosedGaussian p;
+    p.centre_in_world = g.centre_in_world;
+    p.sigma_m = g.sigma_m;
+    p.density_per_m = g.density_per_m;
+    p.colour_rgb = Vec3(0.5, 0.5, 0.5);
+    p.garment = tracker::Garment::kShirt;
+    p.joint = g.joint;
+    gs.push_back(p);
+  }
+  v.alpha = tracker::render(gs, v.camera, v.cam_from_world).alpha.clone();
+  return v;
+}
+
+TEST(GirthFit, RecoversTheBuildOfASilhouette) {
+  const tracker::BodyModel model;
+  for (const double truth : {0.92, 1.0, 1.12}) {
+    const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
+    const GirthFit fit = fit_girth_scale(model, views);
+    // Model and matte come from the same body here, so the overlap peaks at
+    // the true scale; what limits the fit is the pixel grid (every 6th pixel)
+    // and the golden-section tolerance (0.002).
+    EXPECT_NEAR(fit.girth_scale, truth, 0.01) << "true girth " << truth;
+    EXPECT_GT(fit.soft_iou, 0.97);
+    EXPECT_EQ(fit.views, 2);
+    EXPECT_GT(fit.pixels, 1000);
+  }
+}
+
+TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {
+  // A studio backdrop above the green screen keys as foreground (the synth
+  // studio's grey band at the top of the circle): outside the body's reach it
+  // must not move the fit.
+  const tracker::BodyModel model;
+  std::vector<SilhouetteView> views = {view_at(1.05, 0.4)};
+  const GirthFit clean = fit_girth_scale(model, views);
+  cv::Mat& a = views[0].alpha;
+  // A disc of "foreground" inside the image circle (380 px from its centre)
+  // where the body's matte is empty.
+  bool placed = false;
+  for (int k = 0; k < 16 && !placed; ++k) {
+    const cv::Point c(static_cast<int>(639.5 + 380 * std::cos(k * kPi / 8)),
+                      static_cast<int>(511.5 + 380 * std::sin(k * kPi / 8)));
+    cv::Mat disc = cv::Mat::zeros(a.size(), CV_8U);
+    cv::circle(disc, c, 70, cv::Scalar(255), cv::FILLED);
+    double max_alpha = 0;
+    cv::minMaxLoc(a, nullptr, &max_alpha, nullptr, nullptr, disc);
+    if (max_alpha > 1e-3) continue;
+    a.setTo(cv::Scalar(1.0), disc);
+    placed = true;
+  }
+  ASSERT_TRUE(placed) << "no empty spot for the backdrop disc";
+  const GirthFit dirty = fit_girth_scale(model, views);
+  EXPECT_NEAR(dirty.girth_scale, clean.girth_scale, 0.005);
+  EXPECT_NEAR(clean.girth_scale, 1.05, 0.01);
+}
+
+TEST(GirthFit, BadInputsAreInputErrors) {
+  const tracker::BodyModel model;
+  EXPECT_THROW(fit_girth_scale(model, {}), InputError);
+  SilhouetteView v = view_at(1.0, 0.0);
+  v.alpha = cv::Mat(10, 10, CV_32F, cv::Scalar(0));
+  EXPECT_THROW(fit_girth_scale(model, std::vector<SilhouetteView>{v}), InputError);
+  EXPECT_THROW(OcclusionBody(model, v.labels_in_world, 0.0), InputError);
+}
+
+}  // namespace
+}  // namespace egocap::annotate
