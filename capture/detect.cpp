@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <optional>
 
 #include <apriltag/apriltag.h>
 #include <apriltag/tag16h5.h>
@@ -26,6 +27,162 @@ cv::Mat to_grey8(const cv::Mat& image) {
   if (!m.isContinuous()) m = m.clone();
   return m;
 }
+
+
+namespace {
+
+/// Bilinear grey value at (x, y) (OpenCV pixel centres); nullopt when the
+/// 2×2 neighbourhood leaves the image.
+std::optional<double> bilinear(const cv::Mat& grey, double x, double y) {
+  if (!(x >= 0 && y >= 0 && x < grey.cols - 1 && y < grey.rows - 1)) return std::nullopt;
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const double fx = x - x0, fy = y - y0;
+  const uint8_t* r0 = grey.ptr<uint8_t>(y0) + x0;
+  const uint8_t* r1 = grey.ptr<uint8_t>(y0 + 1) + x0;
+  return (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+}
+
+/// One outer edge of a tag, from corner `origin` (u = 0) to the next corner
+/// (u = 1): points origin + u·length·t + y(u)·n, y(u) = a + b·u + c·u²
+/// (pixels along the outward normal n). The quadratic term follows the edge's
+/// curvature under lens distortion.
+struct EdgeCurve {
+  Vec2 origin = Vec2::Zero(), t = Vec2::Zero(), n = Vec2::Zero();
+  double length = 0;
+  double a = 0, b = 0, c = 0;
+  Vec2 at(double u) const { return origin + u * length * t + (a + u * (b + u * c)) * n; }
+  Vec2 tangent(double u) const { return length * t + (b + 2 * c * u) * n; }
+};
+
+/// Fits one outer edge of a tag at full resolution. The black border (one bit
+/// wide) lies inside, white outside: along the outward normal the grey value
+/// rises. At samples u in [0.12, 0.88] (away from the corners, where the
+/// neighbouring edge blurs in) the edge's position is the centroid of the
+/// positive part of the intensity derivative along the normal, searched
+/// from `r_in` px inside to `r_out` px outside of the predicted curve
+/// (`sagitta_prev`·(u² − u): the previous pass's curvature). Falling
+/// derivatives (the data bits inside, a neighbour tag outside) are ignored.
+/// A quadratic (a line when the edge is short) is fitted by iteratively
+/// reweighted least squares (Huber, 0.25 px). nullopt when too few samples
+/// find an edge.
+std::optional<EdgeCurve> fit_edge(const cv::Mat& grey, const Vec2& p0, const Vec2& p1, const Vec2& tag_centre,
+                                  double sagitta_prev, double r_in, double r_out) {
+  EdgeCurve e;
+  e.origin = p0;
+  e.length = (p1 - p0).norm();
+  if (e.length < 6) return std::nullopt;
+  e.t = (p1 - p0) / e.length;
+  e.n = Vec2(e.t.y(), -e.t.x());
+  if (e.n.dot(0.5 * (p0 + p1) - tag_centre) < 0) e.n = -e.n;  // outward
+  const int num = std::max(5, static_cast<int>(std::lround(0.76 * e.length)));
+  constexpr double h = 0.25;  // profile step, px
+  const int steps_in = static_cast<int>(std::ceil(r_in / h)), steps_out = static_cast<int>(std::ceil(r_out / h));
+  std::vector<double> us, ys, prof(static_cast<size_t>(steps_in + steps_out + 1)), grad(prof.size());
+  for (int i = 0; i < num; ++i) {
+    const double u = 0.12 + 0.76 * i / (num - 1);
+    const double y0 = sagitta_prev * (u * u - u);
+    const Vec2 q = p0 + u * e.length * e.t + y0 * e.n;
+    bool inside = true;
+    for (int k = -steps_in; k <= steps_out && inside; ++k) {
+      const Vec2 x = q + (k * h) * e.n;
+      const auto v = bilinear(grey, x.x(), x.y());
+      if (!v) inside = false;
+      else prof[static_cast<size_t>(k + steps_in)] = *v;
+    }
+    if (!inside) continue;
+    // Central differences, positive part only; the centroid around the peak.
+    size_t peak = 0;
+    double gmax = 0;
+    for (size_t k = 1; k + 1 < prof.size(); ++k) {
+      grad[k] = std::max(0.0, (prof[k + 1] - prof[k - 1]) / (2 * h));
+      if (grad[k] > gmax) gmax = grad[k], peak = k;
+    }
+    if (gmax < 4.0) continue;  // < 4 grey levels per px: no edge here
+    size_t lo = peak, hi = peak;
+    while (lo > 1 && grad[lo - 1] > 0.1 * gmax) --lo;
+    while (hi + 2 < prof.size() && grad[hi + 1] > 0.1 * gmax) ++hi;
+    if (lo == 1 || hi + 2 == prof.size()) continue;  // the edge runs out of the window
+    double sw = 0, swr = 0;
+    for (size_t k = lo; k <= hi; ++k) sw += grad[k], swr += grad[k] * ((static_cast<double>(k) - steps_in) * h);
+    us.push_back(u);
+    ys.push_back(y0 + swr / sw);
+  }
+  const int m = static_cast<int>(us.size());
+  if (m < 4) return std::nullopt;
+  const bool quadratic = m >= 8 && e.length >= 16;
+  std::vector<double> w(static_cast<size_t>(m), 1.0);
+  Eigen::Vector3d coef = Eigen::Vector3d::Zero();
+  for (int it = 0; it < 4; ++it) {
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+    for (int i = 0; i < m; ++i) {
+      const Eigen::Vector3d phi(1.0, us[i], quadratic ? us[i] * us[i] : 0.0);
+      A += w[i] * phi * phi.transpose();
+      rhs += w[i] * ys[i] * phi;
+    }
+    if (!quadratic) A(2, 2) = 1.0;
+    coef = A.ldlt().solve(rhs);
+    if (!coef.allFinite()) return std::nullopt;
+    for (int i = 0; i < m; ++i) {
+      const double r = std::abs(ys[i] - (coef(0) + us[i] * (coef(1) + us[i] * coef(2))));
+      w[i] = r <= 0.25 ? 1.0 : 0.25 / r;
+    }
+  }
+  e.a = coef(0), e.b = coef(1), e.c = coef(2);
+  return e;
+}
+
+/// Refines a tag's four outer corners (OpenCV pixels, in the detector's
+/// order around the quad) from its edges: each corner is the intersection
+/// of the two edge curves that meet there (Newton from the curves' ends).
+/// Two passes: the second samples along the first pass's curves with a
+/// tighter window. A corner is kept as it was when an edge cannot be fitted
+/// or the intersection moves it by more than `max_shift_px`.
+void refine_tag_corners(const cv::Mat& grey, std::array<Vec2, 4>& p, double max_shift_px) {
+  const std::array<Vec2, 4> original = p;
+  std::array<double, 4> sag{0, 0, 0, 0};
+  for (int pass = 0; pass < 2; ++pass) {
+    const Vec2 centre = 0.25 * (p[0] + p[1] + p[2] + p[3]);
+    std::array<std::optional<EdgeCurve>, 4> edges;
+    for (int j = 0; j < 4; ++j) {
+      const Vec2 &a = p[static_cast<size_t>(j)], &b = p[static_cast<size_t>((j + 1) % 4)];
+      const double bit_px = (b - a).norm() / 8.0;  // tag36h11 / 25h9 / 16h5: the black border is one bit wide
+      const double scale = pass == 0 ? 1.0 : 0.75;
+      const double r_in = std::clamp(scale * 1.2 * bit_px, 1.25, 5.0);
+      const double r_out = std::clamp(scale * 1.5 * bit_px, 1.25, 6.0);
+      edges[static_cast<size_t>(j)] = fit_edge(grey, a, b, centre, sag[static_cast<size_t>(j)], r_in, r_out);
+    }
+    std::array<Vec2, 4> q = p;
+    for (int k = 0; k < 4; ++k) {
+      const auto& e_in = edges[static_cast<size_t>((k + 3) % 4)];  // ends at corner k (u = 1)
+      const auto& e_out = edges[static_cast<size_t>(k)];           // starts at corner k (u = 0)
+      if (!e_in || !e_out) continue;
+      double u1 = 1.0, u2 = 0.0;
+      bool ok = true;
+      for (int it = 0; it < 8; ++it) {
+        const Vec2 f = e_in->at(u1) - e_out->at(u2);
+        Eigen::Matrix2d J;
+        J.col(0) = e_in->tangent(u1);
+        J.col(1) = -e_out->tangent(u2);
+        const double det = J.determinant();
+        if (std::abs(det) < 1e-6 * e_in->length * e_out->length) { ok = false; break; }  // parallel edges
+        const Eigen::Vector2d d = J.inverse() * f;
+        u1 -= d(0), u2 -= d(1);
+        if (std::abs(u1 - 1.0) > 0.5 || std::abs(u2) > 0.5) { ok = false; break; }
+        if (d.norm() < 1e-9) break;
+      }
+      if (!ok) continue;
+      const Vec2 c = 0.5 * (e_in->at(u1) + e_out->at(u2));
+      if ((c - original[static_cast<size_t>(k)]).norm() <= max_shift_px) q[static_cast<size_t>(k)] = c;
+    }
+    // Each edge's curvature relative to its new chord, for the next pass.
+    for (int j = 0; j < 4; ++j)
+      if (edges[static_cast<size_t>(j)]) sag[static_cast<size_t>(j)] = edges[static_cast<size_t>(j)]->c;
+    p = q;
+  }
+}
+
+}  // namespace
 
 struct BoardDetector::Impl {
   Board board;
@@ -67,6 +224,7 @@ struct BoardDetector::Impl {
       ++count[d->id];
       std::array<Vec2, 4> p;
       for (int k = 0; k < 4; ++k) p[k] = Vec2(d->p[k][0] - 0.5, d->p[k][1] - 0.5);  // AprilTag's +0.5 convention
+      if (options.refine_tag_edges) refine_tag_corners(grey, p, options.max_edge_refine_shift_px);
       tags.emplace_back(d->id, p);
     }
     apriltag_detections_destroy(dets);

@@ -53,6 +53,20 @@ struct DetectorOptions {
   bool refine_edges = true;
   int max_hamming = 1;
   double min_decision_margin = 25.0;
+  /// Re-measure each tag's outer corners at full resolution from its four outer
+  /// edges (capture/detect.cpp refine_tag_corners): sub-pixel edge positions
+  /// along the edge normals, a robust quadratic per edge (edges curve under
+  /// fisheye distortion), corners where the curves meet. AprilTag 3's own
+  /// corners come from straight-line fits on the decimated segmentation and
+  /// are 0.2-0.9 px off on small slanted tags, more on curved fisheye edges.
+  /// Measured against synth's truth: fisheye calibration images median 0.268 →
+  /// 0.042 px, p95 1.02 → 0.18 px; the rig board's ~20 px tags in the studio
+  /// views 0.306 → 0.293 px median only, and SynthE2E's AprilGrid rig pose got
+  /// worse on seed 2 (1.88 mm): on by default in fisheye calibration
+  /// (capture/fisheye_images.cpp), off here until it helps small tags.
+  bool refine_tag_edges = false;
+  /// A refined corner further than this from AprilTag's is discarded (kept as AprilTag's).
+  double max_edge_refine_shift_px = 3.0;
   /// Refine AprilTag corners with cv::cornerSubPix (window half-size below).
   /// Off by default: AprilTag's edge refinement is unbiased on the tag's
   /// L-shaped outer corners, cornerSubPix (built for saddle points) is not —

@@ -76,7 +76,9 @@ BoardObservation detect_calibration_board(const CalibrationFrame& frame, const B
     // AprilTag grids: every decoded tag counts, partial boards at the rim of
     // the fisheye circle included. One detector per call: BoardDetector is not
     // thread-safe and calibration runs one call per image.
-    BoardDetector detector(board);
+    DetectorOptions opt;
+    opt.refine_tag_edges = true;  // curved edges: AprilTag's straight-line corners are 0.27 px off (median)
+    BoardDetector detector(board, opt);
     for (const CornerObservation& c : detector.detect(frame.gray).corners) {
       const auto point = board.corner_point(c.corner_id);
       if (!point) continue;

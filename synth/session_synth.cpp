@@ -135,16 +135,21 @@ BoardSpec rig_board_spec(const std::string& type) {
 
 BoardSpec calibration_board_spec(const std::string& type) {
   BoardSpec s = rig_board_spec(type);
+  // A board that fills a wide angle of the fisheye's view from 0.3-0.6 m (60-90°
+  // across): the views that make the OCam intrinsics observable to <= 0.1 px
+  // (capture's tests/capture/ocam_test_lens.h ViewDesign; a 0.42 m board at
+  // 0.45-0.85 m left 0.5 px of model error). 0.61 × 0.45 m of tags; 60 mm tags
+  // are 4-8 px per bit at 1280×1024 from that range.
   if (s.type == BoardType::aprilgrid) {
-    s.rows = 5;
-    s.cols = 6;
+    s.rows = 6;
+    s.cols = 8;
     s.tag_size_m = 0.06;
     s.tag_spacing_m = 0.018;
     s.first_id = 100;  // distinct from the rig board's tags
   } else {
-    s.inner_cols = 9;
-    s.inner_rows = 6;
-    s.square_size_m = 0.06;
+    s.inner_cols = 11;
+    s.inner_rows = 8;
+    s.square_size_m = 0.05;
   }
   return s;
 }
@@ -442,7 +447,14 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       vo.noise_sigma = o.noise_sigma;
       vo.num_threads = o.num_threads;
       // Fisheye intrinsics: a static vertical board, the rig moved in front of it
-      // so that the board appears all over each lens's field of view.
+      // so that the board appears all over each lens's field of view. Frame i
+      // places the board for camera i % n_fish (its view k = i / n_fish); the
+      // other lens sees the board where it happens to fall (or not at all).
+      // The design is the one that reaches <= 0.1 px of model error in capture's
+      // corner-level test (tests/capture/ocam_test_lens.h make_views): the board
+      // centre at 0.3-0.6 m, its direction cycling through 10 rings of off-axis
+      // angle up to 88° (so that even a short sequence reaches the rim), the
+      // board normal 10-55° off the viewing ray, any roll.
       {
         const std::string seq = "fisheye_calibration";
         const fs::path tdir = tmp / "truth" / seq;
@@ -470,15 +482,15 @@ SynthSummary synthesize_session(const SynthOptions& o) {
                         {"board", "boards/calib_board.json"}, {"frames", json::array()}};
         Random rng = stream(o.seed, "fisheye-calibration");
         for (int i = 0; i < o.calibration_frames; ++i) {
-          const int cam = i % n_fish;
-          // Direction of the board centre in the camera: angle from the axis
-          // sweeping 0..80°, azimuth by the golden angle.
-          const double alpha = deg_to_rad(80.0) * std::sqrt((i / n_fish + 0.5) / ((o.calibration_frames + n_fish - 1) / n_fish));
-          const double phi = 2.39996323 * i + rng.uniform(-0.2, 0.2);
+          const int cam = i % n_fish, k = i / n_fish;
+          // Direction of the board centre in the camera: off-axis angle in ring
+          // k % 10 of 10 (equal solid angle), azimuth by the golden angle.
+          const double alpha = deg_to_rad(88.0) * std::sqrt((k % 10 + rng.uniform(0.0, 1.0)) / 10.0);
+          const double phi = 2.39996323 * k + kPi * cam + rng.uniform(-0.3, 0.3);
           const Vec3 u(std::sin(alpha) * std::cos(phi), std::sin(alpha) * std::sin(phi), std::cos(alpha));
-          const double dist = rng.uniform(0.45, 0.85);
-          // Viewing direction towards the board, tilted up to 35° off its normal.
-          const double tilt = deg_to_rad(rng.uniform(0.0, 35.0)), tilt_az = rng.uniform(0.0, 2 * kPi);
+          const double dist = rng.uniform(0.3, 0.6);
+          // Viewing direction towards the board, tilted 10-55° off its normal.
+          const double tilt = deg_to_rad(rng.uniform(10.0, 55.0)), tilt_az = rng.uniform(0.0, 2 * kPi);
           const Vec3 w = (Vec3(1, 0, 0) + std::tan(tilt) * Vec3(0, std::cos(tilt_az), std::sin(tilt_az))).normalized();
           const Mat3 r_wc = Eigen::Quaterniond::FromTwoVectors(u, w).toRotationMatrix() *
                             Eigen::AngleAxisd(rng.uniform(-kPi, kPi), u).toRotationMatrix();

@@ -9,6 +9,8 @@
 #include "capture/detect.h"
 #include "core/image_io.h"
 #include "render_util.h"
+#include "tests/capture/fisheye_synth_util.h"
+#include "tests/capture/synth_util.h"
 
 using namespace egocap;
 namespace fs = std::filesystem;
@@ -131,4 +133,52 @@ TEST(Detect, OpenCvDocPhotos) {
     if (det.detect(read_image(p)).corners.size() == 54) ++found;
   }
   EXPECT_GE(found, 12);
+}
+
+// AprilTag corners on synth's studio views (the rig board's 80 mm tags, ~20 px
+// and slanted in the static cameras) against truth/walk/board_corners.json, as
+// tracking detects them (inside a window around the board), with and without
+// the edge refinement. Same session as SynthE2E (cached).
+TEST(Detect, AprilGridCornersOnSynthStudioViews) {
+  const fs::path root = test::synth_session("aprilgrid", 1, test::kE2eFrames, 0, test::kE2eResolution);
+  ASSERT_TRUE(fs::exists(root / "session.json"));
+  const Board board = Board::load(root / "boards/rig_board.json");
+  DetectorOptions raw_opt;
+  raw_opt.refine_tag_edges = false;
+  DetectorOptions ref_opt;
+  ref_opt.refine_tag_edges = true;
+  BoardDetector raw(board, raw_opt), refined(board, ref_opt);
+  std::vector<double> e_raw, e_ref;
+  for (int c = 0; c < 8; ++c) {
+    const std::string cam = fmt::format("cam{:02d}", c);
+    const auto truth = test::truth_board_corners(root, "walk", "static_views", cam);
+    for (size_t f = 0; f < truth.size(); ++f) {
+      if (truth[f].size() < 4) continue;
+      const cv::Mat img = read_image(root / fmt::format("sequences/walk/static/{}/{:06d}.png", cam, f));
+      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+      for (const auto& [id, uv] : truth[f])
+        x0 = std::min(x0, uv.x()), y0 = std::min(y0, uv.y()), x1 = std::max(x1, uv.x()), y1 = std::max(y1, uv.y());
+      const cv::Rect roi(static_cast<int>(x0) - 40, static_cast<int>(y0) - 40, static_cast<int>(x1 - x0) + 80,
+                         static_cast<int>(y1 - y0) + 80);
+      for (auto* pair : {&e_raw, &e_ref}) {
+        BoardDetector& det = pair == &e_raw ? raw : refined;
+        for (const CornerObservation& o : det.detect(img, roi).corners) {
+          const auto it = truth[f].find(o.corner_id);
+          ASSERT_NE(it, truth[f].end()) << cam << " frame " << f << " corner " << o.corner_id;
+          pair->push_back((o.uv_px - it->second).norm());
+        }
+      }
+    }
+  }
+  const auto before = test::percentiles(e_raw), after = test::percentiles(e_ref);
+  std::printf("rig board in the studio views: AprilTag median %.3f p95 %.3f max %.3f px (%zu corners); edge-refined "
+              "median %.3f p95 %.3f max %.3f px (%zu)\n",
+              before.median, before.p95, before.max, before.count, after.median, after.p95, after.max, after.count);
+  EXPECT_EQ(after.count, before.count);
+  EXPECT_GT(after.count, 100u);
+  // Measured (seed 1, 288 corners): AprilTag median 0.306 p95 0.882 px, edge-refined
+  // median 0.293 p95 0.852 px: on ~20 px tags (2.5 px bits) the refinement barely
+  // helps yet (issue 4 wants ~0.1 px); it must at least not make them worse.
+  EXPECT_LT(after.median, before.median);
+  EXPECT_LT(after.p95, before.p95);
 }

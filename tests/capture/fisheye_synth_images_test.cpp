@@ -3,61 +3,105 @@
 // fisheye through the studio's lens, synth/lens.h, anti-aliased, image noise) and
 // the true lens as calib_results.txt; detection (AprilTag grid through capture's
 // BoardDetector) and calibration run here on those PNGs, and the recovered model
-// is compared with the true file on a dense ray grid.
+// is compared with the true file on a dense ray grid. The detected corners are
+// also compared with truth/fisheye_calibration/board_corners.json (the corners
+// projected through the true lens).
 //
-// The session is rendered once per egocap binary (tests/capture/synth_util.h).
+// The session is rendered once per renderer source state (tests/capture/fisheye_synth_util.h).
 
 #include <filesystem>
 
 #include <gtest/gtest.h>
 
 #include "capture/board.h"
+#include "capture/detect.h"
 #include "capture/fisheye_images.h"
 #include "core/camera_io.h"
+#include "tests/capture/fisheye_synth_util.h"
 #include "tests/capture/ocam_test_lens.h"
-#include "tests/capture/synth_util.h"
 
 namespace egocap {
 namespace {
 namespace fs = std::filesystem;
 
+// synth's fisheye_calibration sequence at the studio's resolution: 40 frames
+// (the board staged for each lens in turn; most frames show it to both).
+constexpr int kCalibFrames = 40;
+constexpr const char* kResolution = "1280x1024";
+
+fs::path session() { return test::fisheye_synth_session(1, kCalibFrames, kResolution); }
+
+std::vector<double> corner_errors(const std::vector<CalibrationFrame>& frames, const std::vector<test::TrueCorners>& truth,
+                                  BoardDetector& det, int* unmatched) {
+  std::vector<double> err;
+  for (size_t f = 0; f < frames.size(); ++f)
+    for (const CornerObservation& c : det.detect(frames[f].gray).corners) {
+      const auto it = truth[f].find(c.corner_id);
+      if (it == truth[f].end()) ++*unmatched;
+      else err.push_back((c.uv_px - it->second).norm());
+    }
+  return err;
+}
+
+TEST(FisheyeSynthImages, DetectedCornersMatchTheTrueProjections) {
+  const fs::path root = session();
+  ASSERT_TRUE(fs::exists(root / "session.json"));
+  const Board board = Board::load(root / "boards/calib_board.json");
+  const std::string cam = "fisheye_left";
+  const auto frames = read_calibration_frames(root / "sequences/fisheye_calibration/fisheye" / cam);
+  const auto truth = test::truth_board_corners(root, "fisheye_calibration", "fisheye_views", cam);
+  ASSERT_EQ(frames.size(), truth.size());
+  DetectorOptions raw_opt;
+  raw_opt.refine_tag_edges = false;
+  DetectorOptions ref_opt;
+  ref_opt.refine_tag_edges = true;
+  BoardDetector raw(board, raw_opt), refined(board, ref_opt);
+  int unmatched_raw = 0, unmatched = 0;
+  const auto before = test::percentiles(corner_errors(frames, truth, raw, &unmatched_raw));
+  const auto after = test::percentiles(corner_errors(frames, truth, refined, &unmatched));
+  std::printf("%s corners vs truth: AprilTag median %.3f p95 %.3f max %.3f px (%zu); edge-refined median %.3f p95 %.3f "
+              "max %.3f px (%zu)\n",
+              cam.c_str(), before.median, before.p95, before.max, before.count, after.median, after.p95, after.max,
+              after.count);
+  EXPECT_EQ(unmatched, 0);  // every reported corner is a visible true corner
+  EXPECT_GT(after.count, 3000u);
+  EXPECT_EQ(after.count, before.count);  // refinement never drops a corner
+  // Measured (fisheye_left, 36 views, 5492 corners): AprilTag median 0.268 p95 1.02 px;
+  // edge-refined median 0.042 p95 0.177 px. Bounds with ~1.7-2× margin.
+  EXPECT_LT(after.median, 0.1);
+  EXPECT_LT(after.p95, 0.3);
+  EXPECT_LT(after.median, 0.7 * before.median);
+}
+
 TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
-  // 1 capture frame (unused here), 12 calibration frames per fisheye, 640×512:
-  // the sequence the demo calibrates from, at half resolution to keep the render short.
-  const fs::path root = test::synth_session("aprilgrid", 1, 1, 12, "640x512");
+  const fs::path root = session();
   ASSERT_TRUE(fs::exists(root / "session.json"));
   const Board board = Board::load(root / "boards/calib_board.json");
   for (const std::string cam : {"fisheye_left", "fisheye_right"}) {
     SCOPED_TRACE(cam);
     const auto frames = read_calibration_frames(root / "sequences/fisheye_calibration/fisheye" / cam);
-    ASSERT_EQ(frames.size(), 12u);
-    const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board);
+    ASSERT_EQ(frames.size(), static_cast<size_t>(kCalibFrames));
+    OCamCalibrationOptions opt;
+    opt.num_threads = 2;
+    const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board, opt);
     const auto& rep = run.result.report;
     const OCamCamera truth = load_ocam_txt(root / "calibration/fisheye" / (cam + ".txt"));
-    // Detection: views where the board leaves the image circle or is seen edge-on
-    // are lost (the detector wants each tag whole); measured 10 of 12 (left), 8 of 12 (right).
-    EXPECT_GE(run.num_detected, 7);
-    EXPECT_GE(rep.num_used_images, 7);
-    // Rendered corners carry detector error (2×2 supersampled edges, noise σ = 2
-    // grey levels, AprilTag quads fitted with straight edges on curved images):
-    // measured 2-D RMS 0.27 px (left), 0.25 px (right).
-    EXPECT_LT(rep.rms_px, 0.4) << rep.brief();
+    EXPECT_GE(run.num_detected, 25);
+    EXPECT_GE(rep.num_used_images, 25);
+    EXPECT_LT(rep.rms_per_axis_px, 0.25) << rep.brief();
     EXPECT_GT(rep.observed_max_angle_rad, deg_to_rad(80.0));  // boards reach the rim
-    EXPECT_EQ(truth.width, 640);
-    EXPECT_EQ(run.result.camera.width, 640);
-    // Model vs truth over the observed field of view. 12 views of a 0.42 × 0.35 m
-    // board at 0.45–0.85 m carry far less information than the 50 wide views of
-    // ocam_calibration_test (the bound there is the data's, not the solver's;
-    // see RecoversSyntheticFisheyeOnSeveralSeeds): measured 0.52 px over the 96°
-    // observed (0.31 px to 60°) left, 0.65 px over 95° (0.63 px to 60°) right, from
-    // 420 / 404 corners. The bound is 1.5× the worst measured: this checks the
-    // image path end to end, the 0.1 px accuracy needs the richer views.
+    EXPECT_EQ(run.result.camera.width, 1280);
     const double diff = test::aligned_difference(truth, run.result.camera, rep.observed_max_angle_rad);
     const double diff60 = test::aligned_difference(truth, run.result.camera, deg_to_rad(60.0));
-    EXPECT_LT(diff, 1.0) << rep.brief();
-    EXPECT_LT(diff60, 1.0) << rep.brief();
-    std::printf("%s: %s; model vs truth max %.3f px over %.1f deg, %.3f px to 60 deg\n", cam.c_str(),
-                rep.brief().c_str(), diff, rad_to_deg(rep.observed_max_angle_rad), diff60);
+    // Measured with the edge-refined corners: 0.089 px over 102° (left), 0.053 px
+    // over 102° (right); RMS 0.18 / 0.16 px (2-D). Issue 5's 0.1 px is for
+    // σ = 0.2 px corners (fisheye_synth_calibration_test.cpp); here the detector's
+    // own error (outliers to 5 px at the rim) is in the data: 0.15 px bound.
+    EXPECT_LT(diff, 0.15) << rep.brief();
+    EXPECT_LT(diff60, 0.15) << rep.brief();
+    std::printf("%s: %d of %d detected; %s; model vs truth max %.3f px over %.1f deg, %.3f px to 60 deg\n",
+                cam.c_str(), run.num_detected, run.num_frames, rep.brief().c_str(), diff,
+                rad_to_deg(rep.observed_max_angle_rad), diff60);
   }
 }
 
