@@ -8,32 +8,10 @@
 #include "core/error.h"
 #include "tracker/body_model.h"
 #include "tracker/render.h"
+#include "test_lens.h"
 
 namespace egocap::annotate {
 namespace {
-
-// An equidistant OCam lens: 190 degrees on a 1000 px circle, 1280x1024
-// (the pipeline test's lens, without its decentring).
-OCamCamera test_lens() {
-  OCamCamera c;
-  c.width = 1280;
-  c.height = 1024;
-  c.xc = 511.5;
-  c.yc = 639.5;
-  const double f = 500 / (kPi / 2);
-  c.invpol = {f * kPi / 2, f};
-  Eigen::MatrixXd A(200, 4);
-  Eigen::VectorXd b(200);
-  for (int i = 0; i < 200; ++i) {
-    const double rho = 1 + i * 2.6;
-    A.row(i) << 1, rho * rho, rho * rho * rho, rho * rho * rho * rho;
-    b[i] = -rho / std::tan(rho / f);
-  }
-  const Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
-  c.pol = {x[0], 0, x[1], x[2], x[3]};
-  c.max_angle_rad = deg_to_rad(95);
-  return c;
-}
 
 // One view of the default body in a walking-like pose from the rig's left
 // camera; its matte is the alpha of the occlusion body at `true_girth`,
@@ -50,7 +28,7 @@ SilhouetteView view_at(double true_girth, double arm_swing_rad) {
   const Rigid3 world_from_head(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3::UnitY())), Vec3(0, 0, 1.6));
   const tracker::PosedBody posed = model.forward(world_from_head, pose);
   SilhouetteView v;
-  v.camera = test_lens();
+  v.camera = test::annotate_test_lens();
   v.cam_from_world =
       (world_from_head * tracker::default_head_from_rig() * tracker::default_rig_from_camera(true)).inverse();
   v.labels_in_world = posed.labels_in_world;
@@ -98,7 +76,7 @@ TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {
   bool placed = false;
   for (int k = 0; k < 16 && !placed; ++k) {
     const cv::Point c(static_cast<int>(639.5 + 380 * std::cos(k * kPi / 8)),
-                      static_cast<int>(511.5 + 380 * std::sin(k * kPi / 8)));
+                      static_cast<int>(514.7 + 380 * std::sin(k * kPi / 8)));
     cv::Mat disc = cv::Mat::zeros(a.size(), CV_8U);
     cv::circle(disc, c, 70, cv::Scalar(255), cv::FILLED);
     double max_alpha = 0;

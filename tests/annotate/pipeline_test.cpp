@@ -28,6 +28,7 @@
 #include "storage/store.h"
 #include "annotate/bvh.h"
 #include "tracker/body_model.h"
+#include "test_lens.h"
 
 using namespace egocap;
 using namespace egocap::annotate;
@@ -119,27 +120,7 @@ std::string body_bvh(const tracker::BodyModel& body, const Motion& motion, doubl
   return format_bvh(b, {.metres_per_unit = 0.001, .precision = 12});
 }
 
-// An equidistant-like OCam lens: 180 degrees on a 1000 px circle, 1280x1024.
-OCamCamera lens(double centre_dx) {
-  OCamCamera c;
-  c.width = 1280;
-  c.height = 1024;
-  c.xc = 511.5 + 3.2;
-  c.yc = 639.5 + centre_dx;
-  const double f = 500 / (kPi / 2);
-  c.invpol = {f * kPi / 2, f};
-  Eigen::MatrixXd A(200, 4);
-  Eigen::VectorXd b(200);
-  for (int i = 0; i < 200; ++i) {
-    const double rho = 1 + i * 2.6;
-    A.row(i) << 1, rho * rho, rho * rho * rho, rho * rho * rho * rho;
-    b[i] = -rho / std::tan(rho / f);
-  }
-  Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
-  c.pol = {x[0], 0, x[1], x[2], x[3]};
-  c.max_angle_rad = deg_to_rad(95);
-  return c;
-}
+OCamCamera lens(double centre_dx) { return test::annotate_test_lens(centre_dx); }
 
 struct Scene {
   fs::path dir;
