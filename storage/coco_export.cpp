@@ -117,6 +117,36 @@ nlohmann::json annotation_json(int64_t id, const std::vector<LabelT>& labels) {
           {"iscrowd", 0}};
 }
 
+/// Writes one COCO file: info (description, version, split), licenses and
+/// categories, then the "images" and the "annotations" array, each filled by
+/// one call `pass(i, emit)` (i = 0 images, 1 annotations; `emit(json)` appends
+/// one element, streaming), then reads it back against the schema when asked
+/// (only files a loader can hold anyway). Returns `path`.
+template <typename Pass>
+std::filesystem::path write_coco_file(const std::filesystem::path& path, const std::string& description,
+                                      const std::string& split_name, const CocoExportOptions& options, Pass&& pass) {
+  Writer w(path);
+  w.put("{\"info\": ");
+  w.put(nlohmann::json({{"description", description}, {"version", "1"}, {"split", split_name}}).dump());
+  w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
+  for (int i = 0; i < 2; ++i) {
+    w.put(i == 0 ? "\"images\": [" : ",\n\"annotations\": [");
+    bool first = true;
+    const auto emit = [&](const nlohmann::json& element) {
+      w.put(first ? "\n" : ",\n");
+      first = false;
+      w.put(element.dump());
+    };
+    pass(i, emit);
+    w.put("]");
+  }
+  w.put("}\n");
+  w.close();
+  if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
+    validate_json(read_json_file(path), "coco-keypoints", path.string());
+  return path;
+}
+
 }  // namespace
 
 CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options) {
@@ -135,93 +165,77 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
   for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
     const std::string split_name = storage::to_string(split);
     const auto path = options.out_dir / (split_name + ".json");
-    Writer w(path);
-    w.put("{\"info\": ");
-    w.put(nlohmann::json({{"description", "EgoCap Workbench automatic annotation (mocap projected into fisheye)"},
-                          {"version", "1"},
-                          {"split", split_name}})
-              .dump());
-    w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
     storage::Label2dQuery q;
     q.split = split;
     q.session = options.session;
     q.include_mirrored = options.include_mirrored;
-    for (int pass = 0; pass < 2; ++pass) {
-      w.put(pass == 0 ? "\"images\": [" : ",\n\"annotations\": [");
-      storage::Label2dReader reader = store.read_labels_2d(q);
-      storage::LabeledImage img;
-      int64_t id = 0;
-      bool first = true;
-      while (reader.next_image(img)) {
-        const auto& r = img.first;
-        if (r.image_status != storage::ImageStatus::kOk) {
-          if (pass == 0) ++summary.skipped_images;
-          continue;
-        }
-        ++id;
-        const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
-        const auto size = sizes[r.camera.value];
-        nlohmann::json j;
-        if (pass == 0) {
-          const std::filesystem::path src = roots[r.session] / r.image_path;
-          std::string file_name;
-          const std::string ext = std::filesystem::path(r.image_path).extension().string();
-          const std::filesystem::path rel_out =
-              std::filesystem::path("images") / r.session / r.sequence /
-              (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
-              fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
-          if (options.images == CocoImageMode::kNone) {
-            file_name = mirrored ? "" : r.image_path;
-            if (mirrored) file_name = rel_out.generic_string();
-          } else if (mirrored) {
-            const cv::Mat im = read_image(src);
-            cv::Mat flipped;
-            cv::flip(im, flipped, 1);
-            std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-            write_image(options.out_dir / rel_out, flipped);
-            ++summary.images_written;
-            file_name = rel_out.generic_string();
-          } else if (options.images == CocoImageMode::kCopy) {
-            std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-            std::filesystem::copy_file(src, options.out_dir / rel_out, std::filesystem::copy_options::overwrite_existing);
-            ++summary.images_written;
-            file_name = rel_out.generic_string();
-          } else {
-            file_name = relative_or_absolute(src, options.out_dir);
+    summary.files.push_back(write_coco_file(
+        path, "EgoCap Workbench automatic annotation (mocap projected into fisheye)", split_name, options,
+        [&](int pass, const auto& emit) {
+          storage::Label2dReader reader = store.read_labels_2d(q);
+          storage::LabeledImage img;
+          int64_t id = 0;
+          while (reader.next_image(img)) {
+            const auto& r = img.first;
+            if (r.image_status != storage::ImageStatus::kOk) {
+              if (pass == 0) ++summary.skipped_images;
+              continue;
+            }
+            ++id;
+            const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
+            const auto size = sizes[r.camera.value];
+            nlohmann::json j;
+            if (pass == 0) {
+              const std::filesystem::path src = roots[r.session] / r.image_path;
+              std::string file_name;
+              const std::string ext = std::filesystem::path(r.image_path).extension().string();
+              const std::filesystem::path rel_out =
+                  std::filesystem::path("images") / r.session / r.sequence /
+                  (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
+                  fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
+              if (options.images == CocoImageMode::kNone) {
+                file_name = mirrored ? "" : r.image_path;
+                if (mirrored) file_name = rel_out.generic_string();
+              } else if (mirrored) {
+                const cv::Mat im = read_image(src);
+                cv::Mat flipped;
+                cv::flip(im, flipped, 1);
+                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                write_image(options.out_dir / rel_out, flipped);
+                ++summary.images_written;
+                file_name = rel_out.generic_string();
+              } else if (options.images == CocoImageMode::kCopy) {
+                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                std::filesystem::copy_file(src, options.out_dir / rel_out, std::filesystem::copy_options::overwrite_existing);
+                ++summary.images_written;
+                file_name = rel_out.generic_string();
+              } else {
+                file_name = relative_or_absolute(src, options.out_dir);
+              }
+              j = {{"id", id},
+                   {"file_name", file_name},
+                   {"width", size.first},
+                   {"height", size.second},
+                   {"egocap",
+                    {{"session", r.session},
+                     {"subject", r.subject},
+                     {"sequence", r.sequence},
+                     {"frame_index", r.frame_index},
+                     {"timestamp_s", r.timestamp_s},
+                     {"camera", r.camera_name},
+                     {"image_camera", r.image_camera_name},
+                     {"mirrored", mirrored}}}};
+              ++summary.images;
+            } else {
+              uint32_t flags = 0;
+              for (const auto& l : img.labels) flags |= l.flags;
+              j = annotation_json(id, img.labels);
+              j["egocap_flags"] = flags;
+              ++summary.annotations;
+            }
+            emit(j);
           }
-          j = {{"id", id},
-               {"file_name", file_name},
-               {"width", size.first},
-               {"height", size.second},
-               {"egocap",
-                {{"session", r.session},
-                 {"subject", r.subject},
-                 {"sequence", r.sequence},
-                 {"frame_index", r.frame_index},
-                 {"timestamp_s", r.timestamp_s},
-                 {"camera", r.camera_name},
-                 {"image_camera", r.image_camera_name},
-                 {"mirrored", mirrored}}}};
-          ++summary.images;
-        } else {
-          uint32_t flags = 0;
-          for (const auto& l : img.labels) flags |= l.flags;
-          j = annotation_json(id, img.labels);
-          j["egocap_flags"] = flags;
-          ++summary.annotations;
-        }
-        w.put(first ? "\n" : ",\n");
-        first = false;
-        w.put(j.dump());
-      }
-      w.put("]");
-    }
-    w.put("}\n");
-    w.close();
-    summary.files.push_back(path);
-    // Validation reads the file back whole: only for files a loader can hold anyway.
-    if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
-      validate_json(read_json_file(path), "coco-keypoints", path.string());
+        }));
   }
   return summary;
 }
@@ -246,75 +260,60 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
   for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
     const std::string split_name = storage::to_string(split);
     const auto path = options.out_dir / (split_name + "_augmented.json");
-    Writer w(path);
-    w.put("{\"info\": ");
-    w.put(nlohmann::json({{"description", "EgoCap Workbench augmented training samples (egocap augment)"},
-                          {"version", "1"},
-                          {"split", split_name}})
-              .dump());
-    w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
     storage::Label2dQuery q;
     q.split = split;
     q.session = options.session;
     q.include_mirrored = true;  // samples of a (frame, camera) are fetched once, mirrored ones included
-    for (int pass = 0; pass < 2; ++pass) {
-      w.put(pass == 0 ? "\"images\": [" : ",\n\"annotations\": [");
-      storage::Label2dReader reader = store.read_labels_2d(q);
-      storage::LabeledImage img;
-      std::set<std::pair<int64_t, int64_t>> seen;  // (frame, camera) already exported
-      int64_t id = 0;
-      bool first = true;
-      while (reader.next_image(img)) {
-        const auto& r = img.first;
-        if (!seen.insert({r.frame.value, r.camera.value}).second) continue;
-        for (const auto& s : store.samples(r.frame, r.camera)) {
-          const storage::SampleRow& row = s.row;
-          const nlohmann::json& src = row.params.value("source", nlohmann::json::object());
-          const bool mirrored = src.value("flip", false);
-          if (mirrored && !options.include_mirrored) continue;
-          ++id;
-          nlohmann::json j;
-          if (pass == 0) {
-            const std::filesystem::path dir = job_dir(row);
-            const std::filesystem::path image = dir.empty() ? std::filesystem::path(row.image_path) : dir / row.image_path;
-            const nlohmann::json& geo = row.params.value("geometry", nlohmann::json::object());
-            j = {{"id", id},
-                 {"file_name", relative_or_absolute(image, options.out_dir)},
-                 {"width", row.width_px},
-                 {"height", row.height_px},
-                 {"egocap",
-                  {{"session", r.session},
-                   {"subject", r.subject},
-                   {"sequence", r.sequence},
-                   {"frame_index", r.frame_index},
-                   {"timestamp_s", r.timestamp_s},
-                   {"camera", r.camera_name},
-                   {"image_camera", src.value("image_camera", r.camera_name)},
-                   {"mirrored", mirrored},
-                   {"sample",
-                    {{"id", s.id.value},
-                     {"job_seed", row.job_seed},
-                     {"sample_index", row.sample_index},
-                     {"key", row.params.value("sample_key", std::string())},
-                     {"scale", geo.value("scale", 1.0)},
-                     {"mirror", geo.value("mirror", false)}}}}}};
-            ++summary.images;
-          } else {
-            j = annotation_json(id, row.labels);
-            ++summary.annotations;
+    summary.files.push_back(write_coco_file(
+        path, "EgoCap Workbench augmented training samples (egocap augment)", split_name, options,
+        [&](int pass, const auto& emit) {
+          storage::Label2dReader reader = store.read_labels_2d(q);
+          storage::LabeledImage img;
+          std::set<std::pair<int64_t, int64_t>> seen;  // (frame, camera) already exported
+          int64_t id = 0;
+          while (reader.next_image(img)) {
+            const auto& r = img.first;
+            if (!seen.insert({r.frame.value, r.camera.value}).second) continue;
+            for (const auto& s : store.samples(r.frame, r.camera)) {
+              const storage::SampleRow& row = s.row;
+              const nlohmann::json& src = row.params.value("source", nlohmann::json::object());
+              const bool mirrored = src.value("flip", false);
+              if (mirrored && !options.include_mirrored) continue;
+              ++id;
+              nlohmann::json j;
+              if (pass == 0) {
+                const std::filesystem::path dir = job_dir(row);
+                const std::filesystem::path image = dir.empty() ? std::filesystem::path(row.image_path) : dir / row.image_path;
+                const nlohmann::json& geo = row.params.value("geometry", nlohmann::json::object());
+                j = {{"id", id},
+                     {"file_name", relative_or_absolute(image, options.out_dir)},
+                     {"width", row.width_px},
+                     {"height", row.height_px},
+                     {"egocap",
+                      {{"session", r.session},
+                       {"subject", r.subject},
+                       {"sequence", r.sequence},
+                       {"frame_index", r.frame_index},
+                       {"timestamp_s", r.timestamp_s},
+                       {"camera", r.camera_name},
+                       {"image_camera", src.value("image_camera", r.camera_name)},
+                       {"mirrored", mirrored},
+                       {"sample",
+                        {{"id", s.id.value},
+                         {"job_seed", row.job_seed},
+                         {"sample_index", row.sample_index},
+                         {"key", row.params.value("sample_key", std::string())},
+                         {"scale", geo.value("scale", 1.0)},
+                         {"mirror", geo.value("mirror", false)}}}}}};
+                ++summary.images;
+              } else {
+                j = annotation_json(id, row.labels);
+                ++summary.annotations;
+              }
+              emit(j);
+            }
           }
-          w.put(first ? "\n" : ",\n");
-          first = false;
-          w.put(j.dump());
-        }
-      }
-      w.put("]");
-    }
-    w.put("}\n");
-    w.close();
-    summary.files.push_back(path);
-    if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
-      validate_json(read_json_file(path), "coco-keypoints", path.string());
+        }));
   }
   return summary;
 }
