@@ -24,6 +24,11 @@ if [ "${EGOCAP_NO_SANITIZER:-0}" != "1" ]; then
   # session 2); its log is build-asan/sanitizer-tests.log and the failing
   # tests are echoed as "sanitizer finding: ...".
   set +e
+  # The capture tests' synth sessions (hundreds of 1280x1024 frames) are taken
+  # from the -Werror run above (same sources, deterministic renderer) instead
+  # of being rendered again ~3x slower under the sanitizers; the renderer and
+  # `egocap synth` stay covered by the tracker and synth tests here.
+  EGOCAP_CAPTURE_SYNTH_DIR="$here/build/test-tmp/capture_synth" \
   ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir "$here/build-asan" --output-on-failure -j "$jobs" --timeout 1800 \
     > "$here/build-asan/sanitizer-tests.log" 2>&1
