@@ -117,6 +117,15 @@ nlohmann::json annotation_json(int64_t id, const std::vector<LabelT>& labels) {
           {"iscrowd", 0}};
 }
 
+/// The "egocap" provenance block of a COCO image: where the frame comes from
+/// (session, subject, sequence, frame, time, the labels' camera and the camera
+/// whose image it is) and whether it is a mirrored copy.
+nlohmann::json image_provenance_json(const Label2dRecord& r, const std::string& image_camera, bool mirrored) {
+  return {{"session", r.session},     {"subject", r.subject},   {"sequence", r.sequence},
+          {"frame_index", r.frame_index}, {"timestamp_s", r.timestamp_s}, {"camera", r.camera_name},
+          {"image_camera", image_camera}, {"mirrored", mirrored}};
+}
+
 /// Writes one COCO file: info (description, version, split), licenses and
 /// categories, then the "images" and the "annotations" array, each filled by
 /// one call `pass(i, emit)` (i = 0 images, 1 annotations; `emit(json)` appends
@@ -216,15 +225,7 @@ CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptio
                    {"file_name", file_name},
                    {"width", size.first},
                    {"height", size.second},
-                   {"egocap",
-                    {{"session", r.session},
-                     {"subject", r.subject},
-                     {"sequence", r.sequence},
-                     {"frame_index", r.frame_index},
-                     {"timestamp_s", r.timestamp_s},
-                     {"camera", r.camera_name},
-                     {"image_camera", r.image_camera_name},
-                     {"mirrored", mirrored}}}};
+                   {"egocap", image_provenance_json(r, r.image_camera_name, mirrored)}};
               ++summary.images;
             } else {
               uint32_t flags = 0;
@@ -289,22 +290,13 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
                      {"file_name", relative_or_absolute(image, options.out_dir)},
                      {"width", row.width_px},
                      {"height", row.height_px},
-                     {"egocap",
-                      {{"session", r.session},
-                       {"subject", r.subject},
-                       {"sequence", r.sequence},
-                       {"frame_index", r.frame_index},
-                       {"timestamp_s", r.timestamp_s},
-                       {"camera", r.camera_name},
-                       {"image_camera", src.value("image_camera", r.camera_name)},
-                       {"mirrored", mirrored},
-                       {"sample",
-                        {{"id", s.id.value},
-                         {"job_seed", row.job_seed},
-                         {"sample_index", row.sample_index},
-                         {"key", row.params.value("sample_key", std::string())},
-                         {"scale", geo.value("scale", 1.0)},
-                         {"mirror", geo.value("mirror", false)}}}}}};
+                     {"egocap", image_provenance_json(r, src.value("image_camera", r.camera_name), mirrored)}};
+                j["egocap"]["sample"] = {{"id", s.id.value},
+                                         {"job_seed", row.job_seed},
+                                         {"sample_index", row.sample_index},
+                                         {"key", row.params.value("sample_key", std::string())},
+                                         {"scale", geo.value("scale", 1.0)},
+                                         {"mirror", geo.value("mirror", false)}};
                 ++summary.images;
               } else {
                 j = annotation_json(id, row.labels);
