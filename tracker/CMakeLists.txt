@@ -1,2 +1,2 @@
 # tracker: Gaussian body model, ray-casting renderer, energies, optimizer.
-egocap_stage_library(tracker DEPS egocap_core egocap_storage)
+egocap_stage_library(tracker DEPS egocap_core)
