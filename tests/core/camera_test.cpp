@@ -17,6 +17,24 @@
 namespace egocap {
 namespace {
 
+/// The analytic projection Jacobian of `cam` at `p` against central
+/// differences (h = 1e-6 m: exact to O(h^2) times the third derivative,
+/// about 1e-7 px/m at these scales, so 1e-4 relative leaves room only for a
+/// wrong derivative).
+template <typename Camera>
+void expect_jacobian_matches_central_differences(const Camera& cam, const Vec3& p) {
+  Mat23 j;
+  ASSERT_TRUE(cam.project(p, &j));
+  for (int k = 0; k < 3; ++k) {
+    const double h = 1e-6;
+    Vec3 dp = Vec3::Zero();
+    dp[k] = h;
+    const Vec2 num = (*cam.project(p + dp) - *cam.project(p - dp)) / (2 * h);
+    EXPECT_NEAR(j(0, k), num.x(), 1e-4 * (1 + std::abs(num.x()))) << "point " << p.transpose() << " axis " << k;
+    EXPECT_NEAR(j(1, k), num.y(), 1e-4 * (1 + std::abs(num.y()))) << "point " << p.transpose() << " axis " << k;
+  }
+}
+
 PinholeCamera studio_pinhole() {
   PinholeCamera cam;
   cam.width = 1280;
@@ -52,19 +70,7 @@ TEST(Pinhole, AgreesWithCvProjectPointsTo1e9Px) {
 }
 
 TEST(Pinhole, JacobianMatchesCentralDifferences) {
-  const PinholeCamera cam = studio_pinhole();
-  const Vec3 p(0.4, -0.3, 2.5);
-  Mat23 j;
-  ASSERT_TRUE(cam.project(p, &j));
-  for (int k = 0; k < 3; ++k) {
-    const double h = 1e-6;
-    Vec3 dp = Vec3::Zero();
-    dp[k] = h;
-    const Vec2 num = (*cam.project(p + dp) - *cam.project(p - dp)) / (2 * h);
-    // Central differences are exact to O(h²·f''') ≈ 1e-7 px/m at this scale.
-    EXPECT_NEAR(j(0, k), num.x(), 1e-4 * (1 + std::abs(num.x())));
-    EXPECT_NEAR(j(1, k), num.y(), 1e-4 * (1 + std::abs(num.y())));
-  }
+  expect_jacobian_matches_central_differences(studio_pinhole(), Vec3(0.4, -0.3, 2.5));
 }
 
 TEST(Pinhole, UnprojectInvertsProject) {
@@ -204,18 +210,8 @@ TEST_P(RealOCamFile, AxisBehindAndBeyondTheFovAreHandled) {
 
 TEST_P(RealOCamFile, JacobianMatchesCentralDifferences) {
   const OCamCamera cam = load_ocam_txt(test::data_path(GetParam()));
-  for (const Vec3& p : {Vec3(0.3, -0.2, 1.0), Vec3(1.0, 0.5, 0.2), Vec3(-0.05, 0.02, 1.5)}) {
-    Mat23 j;
-    ASSERT_TRUE(cam.project(p, &j));
-    for (int k = 0; k < 3; ++k) {
-      const double h = 1e-6;
-      Vec3 dp = Vec3::Zero();
-      dp[k] = h;
-      const Vec2 num = (*cam.project(p + dp) - *cam.project(p - dp)) / (2 * h);
-      EXPECT_NEAR(j(0, k), num.x(), 1e-4 * (1 + std::abs(num.x())));
-      EXPECT_NEAR(j(1, k), num.y(), 1e-4 * (1 + std::abs(num.y())));
-    }
-  }
+  for (const Vec3& p : {Vec3(0.3, -0.2, 1.0), Vec3(1.0, 0.5, 0.2), Vec3(-0.05, 0.02, 1.5)})
+    expect_jacobian_matches_central_differences(cam, p);
 }
 
 TEST_P(RealOCamFile, TextAndJsonFormsLoadBackExactly) {
