@@ -432,6 +432,20 @@ TEST(StoreJobs, ResumeFromTheLastCommittedCursor) {
   const nlohmann::json params = {{"seed", 1234}, {"samples_per_image", 2}, {"gamma", {0.5, 2.0}}};
   JobId job;
   testing::SmallSession s;
+  // The sample the job writes for frame i (what an augment run would record).
+  const auto sample_of_frame = [&](int64_t i) {
+    SampleRow r;
+    r.source_frame = s.walk_frames[static_cast<size_t>(i)];
+    r.source_camera = s.fisheye_left;
+    r.job = job;
+    r.job_seed = 1234;
+    r.sample_index = i;
+    r.params = {{"i", i}};
+    r.image_path = "samples/" + std::to_string(i) + ".jpg";
+    r.width_px = 640;
+    r.height_px = 512;
+    return std::vector<SampleRow>{r};
+  };
   {
     Store store = Store::open(path);
     s = make_small_session(store, 6);
@@ -444,17 +458,7 @@ TEST(StoreJobs, ResumeFromTheLastCommittedCursor) {
     // Process frames; "crash" while writing frame 3 (its transaction never commits).
     for (int64_t i = first.cursor; i < 6; ++i) {
       Transaction tx = store.transaction();
-      SampleRow r;
-      r.source_frame = s.walk_frames[static_cast<size_t>(i)];
-      r.source_camera = s.fisheye_left;
-      r.job = job;
-      r.job_seed = 1234;
-      r.sample_index = i;
-      r.params = {{"i", i}};
-      r.image_path = "samples/" + std::to_string(i) + ".jpg";
-      r.width_px = 640;
-      r.height_px = 512;
-      store.upsert_samples(std::vector<SampleRow>{r});
+      store.upsert_samples(sample_of_frame(i));
       if (i == 3) break;  // the process dies here: tx rolls back
       store.advance_job_cursor(job, i + 1);
       tx.commit();
@@ -475,16 +479,7 @@ TEST(StoreJobs, ResumeFromTheLastCommittedCursor) {
   EXPECT_EQ(store.samples(job).size(), 3u);  // frames 0..2; frame 3's sample rolled back
   for (int64_t i = resumed.cursor; i < 6; ++i) {
     Transaction tx = store.transaction();
-    SampleRow r;
-    r.source_frame = s.walk_frames[static_cast<size_t>(i)];
-    r.source_camera = s.fisheye_left;
-    r.job = job;
-    r.job_seed = 1234;
-    r.sample_index = i;
-    r.image_path = "samples/" + std::to_string(i) + ".jpg";
-    r.width_px = 640;
-    r.height_px = 512;
-    store.upsert_samples(std::vector<SampleRow>{r});
+    store.upsert_samples(sample_of_frame(i));
     store.advance_job_cursor(job, i + 1);
     tx.commit();
   }
