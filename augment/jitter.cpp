@@ -1,5 +1,8 @@
 #include "augment/jitter.h"
 
+#include <cstring>
+#include <vector>
+
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
@@ -44,6 +47,34 @@ Keypoints transform_keypoints(const Keypoints& in, const cv::Matx23d& t, bool mi
   return out;
 }
 
+namespace {
+
+// Taps of a 1-D bilinear resampling x_src = c + (x_dst − c)·inv (the inverse of
+// a scale about c), for every destination index: sources i0, i1 = i0 + 1 with
+// weights w0 + w1 = 256 (8-bit fixed point); a tap outside [0, n) gets weight
+// 0 (the black border of cv::BORDER_CONSTANT) and a valid index.
+struct Taps {
+  std::vector<int> i0, i1;
+  std::vector<int> w0, w1;
+};
+void taps_1d(int n, double c, double inv, bool mirror, Taps& t) {
+  t.i0.resize(n), t.i1.resize(n), t.w0.resize(n), t.w1.resize(n);
+  for (int d = 0; d < n; ++d) {
+    const double xd = mirror ? (n - 1) - d : d;  // the mirror maps d to the unmirrored position
+    const double x = c + (xd - c) * inv;
+    const double fl = std::floor(x);
+    const int i = static_cast<int>(fl);
+    const int w = static_cast<int>(std::lround((x - fl) * 256.0));
+    int w0 = 256 - w, w1 = w;
+    int i0 = i, i1 = i + 1;
+    if (i0 < 0 || i0 >= n) w0 = 0, i0 = 0;
+    if (i1 < 0 || i1 >= n) w1 = 0, i1 = 0;
+    t.i0[d] = i0, t.i1[d] = i1, t.w0[d] = w0, t.w1[d] = w1;
+  }
+}
+
+}  // namespace
+
 void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst) {
   CV_Assert(src.data != dst.data || src.empty());
   if (j.scale == 1.0) {
@@ -53,8 +84,45 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst) {
       src.copyTo(dst);
     return;
   }
-  cv::warpAffine(src, dst, jitter_transform(src.size(), j), src.size(), cv::INTER_LINEAR,
-                 cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  CV_Assert(src.type() == CV_8UC3);
+  // Scale about the centre and mirror are separable: per output row a blend of
+  // two source rows (16-bit), then per output pixel a blend of two of its
+  // columns. Bilinear like cv::warpAffine(INTER_LINEAR, BORDER_CONSTANT 0),
+  // with 1/256 instead of 1/32 px weights.
+  const int W = src.cols, H = src.rows;
+  dst.create(src.size(), CV_8UC3);
+  thread_local Taps tx, ty;
+  thread_local std::vector<uint16_t> row;
+  taps_1d(W, (W - 1) * 0.5, 1.0 / j.scale, j.mirror, tx);
+  taps_1d(H, (H - 1) * 0.5, 1.0 / j.scale, false, ty);
+  row.resize(3 * static_cast<size_t>(W));
+  // locals: the uchar stores below may alias anything, so the tables are read
+  // through plain pointers held in registers
+  const int* const xi0 = tx.i0.data();
+  const int* const xi1 = tx.i1.data();
+  const int* const xw0 = tx.w0.data();
+  const int* const xw1 = tx.w1.data();
+  uint16_t* const r = row.data();
+  for (int y = 0; y < H; ++y) {
+    uchar* q = dst.ptr<uchar>(y);
+    const int wa = ty.w0[y], wb = ty.w1[y];
+    if (wa == 0 && wb == 0) {
+      std::memset(q, 0, 3 * static_cast<size_t>(W));
+      continue;
+    }
+    const uchar* a = src.ptr<uchar>(ty.i0[y]);
+    const uchar* b = src.ptr<uchar>(ty.i1[y]);
+    for (int i = 0; i < 3 * W; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
+    for (int x = 0; x < W; ++x) {
+      const uint16_t* p0 = r + 3 * xi0[x];
+      const uint16_t* p1 = r + 3 * xi1[x];
+      const uint32_t w0 = static_cast<uint32_t>(xw0[x]), w1 = static_cast<uint32_t>(xw1[x]);
+      const uint32_t v0 = (p0[0] * w0 + p1[0] * w1 + 32768u) >> 16;
+      const uint32_t v1 = (p0[1] * w0 + p1[1] * w1 + 32768u) >> 16;
+      const uint32_t v2 = (p0[2] * w0 + p1[2] * w1 + 32768u) >> 16;
+      q[3 * x] = static_cast<uchar>(v0), q[3 * x + 1] = static_cast<uchar>(v1), q[3 * x + 2] = static_cast<uchar>(v2);
+    }
+  }
 }
 
 std::array<uchar, 256> gamma_table(double gamma) {

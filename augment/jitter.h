@@ -42,7 +42,8 @@ cv::Matx23d compose(const cv::Matx23d& b, const cv::Matx23d& a);
 Keypoints transform_keypoints(const Keypoints& in, const cv::Matx23d& transform, bool mirrored, cv::Size size);
 
 /// Applies the jitter to an 8-bit image (bilinear, black outside) into `dst`
-/// (dst must not alias src). Pure mirrors and the identity are exact.
+/// (dst must not alias src). Pure mirrors and the identity are exact; a scale is
+/// separable bilinear with 1/256 px weights.
 void apply_jitter(const cv::Mat& src, const GeometricJitter& jitter, cv::Mat& dst);
 
 /// 256-entry gamma table.

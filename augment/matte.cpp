@@ -74,31 +74,46 @@ ImageCircle detect_image_circle(const cv::Mat& bgr, int black_level, double marg
 
 namespace {
 
-// Normalised convolution of the confident-screen pixels at low resolution:
+// Normalised convolution of the confident pixels at low resolution:
 // plate = blur(I·M) / blur(M), at two widths, blended by the support of the
-// narrow one; where even the wide one has no support, the mean screen colour.
-void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptions& o, Matte& m, cv::Mat& plate,
-                    cv::Vec3f fallback) {
+// narrow one; where even the wide one has no support, the mean colour of the
+// confident pixels (or `fallback` when there are none). The low-resolution
+// I·M and M are the means over f×f blocks (what cv::INTER_AREA gives for an
+// integer factor; a partial block at the right/bottom edge is the mean of its
+// pixels), summed in one pass over `box` (outside it M = 0) straight from the
+// 8-bit image. Writes `plate_low` (CV_32FC3, ceil(W/f) × ceil(H/f)).
+void estimate_plate_low(const cv::Mat& bgr, const cv::Mat& confident, cv::Rect box, const KeyOptions& o, Matte& m,
+                        cv::Mat& plate_low, cv::Vec3f fallback) {
   const int f = o.plate_downscale;
-  const cv::Size low((bgr.cols + f - 1) / f, (bgr.rows + f - 1) / f);
-  // I·M in float, then area-downscale both.
-  m.work1.create(bgr.size(), CV_32FC4);  // B, G, R, M
-  for (int y = 0; y < bgr.rows; ++y) {
+  const int W = bgr.cols, H = bgr.rows;
+  const cv::Size low((W + f - 1) / f, (H + f - 1) / f);
+  m.low1.create(low, CV_32FC4);
+  m.low1.setTo(0);
+  box &= cv::Rect(0, 0, W, H);
+  for (int y = box.y; y < box.y + box.height; ++y) {
     const uchar* p = bgr.ptr<uchar>(y);
     const uchar* c = confident.ptr<uchar>(y);
-    float* q = m.work1.ptr<float>(y);
-    for (int x = 0; x < bgr.cols; ++x, p += 3, q += 4) {
-      const float w = c[x] ? 1.f : 0.f;
-      q[0] = p[0] * w, q[1] = p[1] * w, q[2] = p[2] * w, q[3] = w;
+    float* q = m.low1.ptr<float>(y / f);
+    for (int x = box.x; x < box.x + box.width; ++x) {
+      if (!c[x]) continue;
+      float* b = q + 4 * (x / f);
+      b[0] += p[3 * x], b[1] += p[3 * x + 1], b[2] += p[3 * x + 2], b[3] += 1.f;
     }
   }
-  const cv::Scalar sum = cv::sum(m.work1);  // vectorised, double accumulators
-  cv::resize(m.work1, m.low1, low, 0, 0, cv::INTER_AREA);
+  double sum[4] = {0, 0, 0, 0};
+  for (int by = 0; by < low.height; ++by) {
+    float* q = m.low1.ptr<float>(by);
+    const int rows = std::min(f, H - by * f);
+    for (int bx = 0; bx < low.width; ++bx, q += 4) {
+      for (int c = 0; c < 4; ++c) sum[c] += q[c];
+      const float inv = 1.f / float(rows * std::min(f, W - bx * f));
+      for (int c = 0; c < 4; ++c) q[c] *= inv;
+    }
+  }
   cv::GaussianBlur(m.low1, m.low2, cv::Size(), 24.0 / f);   // wide: ~24 px sigma
   cv::GaussianBlur(m.low1, m.low1, cv::Size(), 10.0 / f);  // narrow: ~10 px sigma
   cv::Vec3f mean_screen = fallback;
-  if (sum[3] > 0) mean_screen = cv::Vec3f(sum[0] / sum[3], sum[1] / sum[3], sum[2] / sum[3]);
-  cv::Mat& plate_low = m.plate_low;
+  if (sum[3] > 0) mean_screen = cv::Vec3f(float(sum[0] / sum[3]), float(sum[1] / sum[3]), float(sum[2] / sum[3]));
   plate_low.create(low, CV_32FC3);
   for (int y = 0; y < low.height; ++y) {
     const cv::Vec4f* n = m.low1.ptr<cv::Vec4f>(y);
@@ -113,7 +128,31 @@ void estimate_plate(const cv::Mat& bgr, const cv::Mat& confident, const KeyOptio
       q[x] = s * narrow + (1 - s) * wide;
     }
   }
-  cv::resize(plate_low, plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
+}
+
+// Bilinear taps of cv::resize(INTER_LINEAR) from `src_n` samples to `dst_n`,
+// for destination indices [d0, d1): tap i reads src[idx[i]] and src[idx[i] + 1]
+// (the latter with weight w[i]; clamped at the borders).
+void linear_taps(int src_n, int dst_n, int d0, int d1, std::vector<int>& idx, std::vector<float>& w) {
+  idx.resize(std::max(0, d1 - d0));
+  w.resize(idx.size());
+  const double inv = double(src_n) / dst_n;
+  for (int d = d0; d < d1; ++d) {
+    const double fx = (d + 0.5) * inv - 0.5;
+    int sx = static_cast<int>(std::floor(fx));
+    float t = float(fx - sx);
+    if (sx < 0) sx = 0, t = 0;
+    if (sx >= src_n - 1) sx = src_n - 1, t = 0;
+    idx[d - d0] = sx;
+    w[d - d0] = t;
+  }
+}
+
+// Padded bounding box of the non-zero pixels of an 8-bit mask (empty when none).
+cv::Rect padded_box(const cv::Mat& mask, int pad) {
+  const cv::Rect b = cv::boundingRect(mask);
+  if (b.area() == 0) return {};
+  return cv::Rect(b.x - pad, b.y - pad, b.width + 2 * pad, b.height + 2 * pad) & cv::Rect(0, 0, mask.cols, mask.rows);
 }
 
 }  // namespace
@@ -148,7 +187,9 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       conf[x] = (c[x] && p[k] >= 16 && v >= ratio_min * p[k]) ? 255 : 0;
     }
   }
-  estimate_plate(bgr, m.hard, o, m, m.plate, cv::Vec3f(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]));
+  estimate_plate_low(bgr, m.hard, cv::Rect(0, 0, W, H), o, m, m.plate_low,
+                     cv::Vec3f(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]));
+  cv::resize(m.plate_low, m.plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
 
   // Soft alpha from the normalised difference.
   m.alpha.create(bgr.size(), CV_32F);
@@ -172,7 +213,15 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
   if (o.morph_radius_px > 0) {
     const int r = o.morph_radius_px;
     const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
-    cv::morphologyEx(m.hard, m.hard, cv::MORPH_OPEN, se);
+    // on the mask's bounding box padded by 2r + 1: the opening is 0 outside the
+    // mask, and inside the box it is the full-frame one (OpenCV's filters read
+    // a view's parent beyond the view)
+    const cv::Rect box = padded_box(m.hard, 2 * r + 1);
+    if (box.area() > 0) {
+      cv::Mat h = m.hard(box);
+      cv::morphologyEx(h, m.work2, cv::MORPH_OPEN, se);
+      m.work2.copyTo(h);
+    }
   }
   if (o.min_component_area_px > 0) {
     cv::Mat& labels = m.cc_labels;
@@ -216,36 +265,67 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     }
   }
 
-  // Edge band and its soft alpha.
-  {
-    const int r = o.edge_band_px;
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
-    cv::dilate(m.hard, m.band, se);
-    cv::erode(m.hard, m.work2, se);
-    cv::subtract(m.band, m.work2, m.band);
+  // Edge band and its soft alpha: dilate − erode of the hard mask, on its
+  // bounding box padded past the reach of both (outside it the band is 0;
+  // OpenCV's filters read a view's parent beyond the view, so inside the box
+  // the result is the full-frame one).
+  m.band.create(bgr.size(), CV_8U);
+  m.band.setTo(0);
+  const int r_band = o.edge_band_px, r_inner = o.edge_band_px + 2;
+  const cv::Rect hard_box = padded_box(m.hard, std::max(r_band, r_inner) + 1);
+  if (hard_box.area() > 0) {
+    const cv::Mat hard = m.hard(hard_box);
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r_band + 1, 2 * r_band + 1));
+    cv::Mat band = m.band(hard_box);
+    cv::dilate(hard, band, se);
+    cv::erode(hard, m.work2, se);
+    cv::subtract(band, m.work2, band);
   }
   // Foreground unmixing in the band: with the local foreground colour F (a
   // plate of the confident foreground, the hard mask eroded past the band),
   // I = αF + (1 − α)P gives D(I) = α·D(F) + (1 − α)·D(P), so
   //     d' = (D(I) − D(F)) / (D(P) − D(F))  estimates 1 − α
   // without the bias of d = D(I)/D(P) for strongly coloured foregrounds
-  // (skin, saturated cloth: D(F) ≪ 0 pushes soft edges outward).
-  if (o.unmix_foreground) {
-    const int r = o.edge_band_px + 2;
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
-    cv::erode(m.hard, m.work2, se);
-    estimate_plate(bgr, m.work2, o, m, m.fg_plate, cv::Vec3f(128, 128, 128));
-    for (int y = 0; y < H; ++y) {
+  // (skin, saturated cloth: D(F) ≪ 0 pushes soft edges outward). F is only
+  // needed in the band: it is interpolated there from the low-resolution
+  // plate (the taps of cv::resize INTER_LINEAR), never at full size.
+  const cv::Rect band_box = hard_box.area() > 0 ? padded_box(m.band, 0) : cv::Rect();
+  if (o.unmix_foreground && band_box.area() > 0) {
+    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r_inner + 1, 2 * r_inner + 1));
+    m.work2.create(bgr.size(), CV_8U);
+    m.work2.setTo(0);
+    cv::Mat inner = m.work2(hard_box);
+    cv::erode(m.hard(hard_box), inner, se);
+    estimate_plate_low(bgr, m.work2, hard_box, o, m, m.fg_plate, cv::Vec3f(128, 128, 128));
+    const cv::Mat& fl = m.fg_plate;
+    std::vector<int> xi, yi;
+    std::vector<float> xw, yw;
+    linear_taps(fl.cols, W, band_box.x, band_box.x + band_box.width, xi, xw);
+    linear_taps(fl.rows, H, band_box.y, band_box.y + band_box.height, yi, yw);
+    const int last_x = fl.cols - 1, last_y = fl.rows - 1;
+    for (int y = band_box.y; y < band_box.y + band_box.height; ++y) {
       const uchar* b = m.band.ptr<uchar>(y);
       const float* d = m.diff.ptr<float>(y);
       const float* pl = m.plate.ptr<float>(y);
-      const float* fp = m.fg_plate.ptr<float>(y);
       const uchar* c = m.circle_mask.ptr<uchar>(y);
       float* a = m.alpha.ptr<float>(y);
-      for (int x = 0; x < W; ++x) {
+      const int j = y - band_box.y;
+      const float* r0 = fl.ptr<float>(yi[j]);
+      const float* r1 = fl.ptr<float>(std::min(yi[j] + 1, last_y));
+      const float ty = yw[j];
+      for (int x = band_box.x; x < band_box.x + band_box.width; ++x) {
         if (!b[x] || !c[x]) continue;
+        const int i = x - band_box.x;
+        const int x0 = 3 * xi[i], x1 = 3 * std::min(xi[i] + 1, last_x);
+        const float tx = xw[i];
+        float fp[3];
+        for (int ch = 0; ch < 3; ++ch) {
+          const float top = r0[x0 + ch] + tx * (r0[x1 + ch] - r0[x0 + ch]);
+          const float bot = r1[x0 + ch] + tx * (r1[x1 + ch] - r1[x0 + ch]);
+          fp[ch] = top + ty * (bot - top);
+        }
         const float dp = std::max(dmin, colour_difference(pl + 3 * x, k));
-        const float df = std::min(colour_difference(fp + 3 * x, k), dp - dmin);
+        const float df = std::min(colour_difference(fp, k), dp - dmin);
         a[x] = std::clamp((tb - (d[x] - df) / (dp - df)) / span, 0.f, 1.f);
       }
     }
@@ -253,7 +333,6 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
   // The guided filter runs only on the band's bounding box, padded by the
   // filter's reach (two box filters of radius r): the band's values are the
   // same as a full-frame filter's, at a fraction of the cost.
-  const cv::Rect band_box = cv::boundingRect(m.band);
   cv::Rect roi;
   const bool filtered = o.guided_radius_px > 0 && band_box.area() > 0;
   if (filtered) {

@@ -89,7 +89,7 @@ struct Matte {
   ImageCircle circle;
   cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
   // scratch
-  cv::Mat fg_plate;     ///< CV_32FC3, local foreground colour (only meaningful near the edge)
+  cv::Mat fg_plate;     ///< CV_32FC3 at 1/plate_downscale: local foreground colour (meaningful near the edge only)
   cv::Mat diff, hard, band, work1, work2, low1, low2, guide, plate_low, cc_labels, cc_stats, cc_centroids;
   GuidedScratch scratch;
 };

@@ -113,28 +113,54 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   f.garment.create(fg.size(), CV_8U);
   f.garment.setTo(0);
   f.garments = {};
-  // Lab of the unpremultiplied foreground, through OpenCV's 8-bit conversion
-  // (table-driven, ~10× faster than the float path; 8-bit quantisation is far
-  // below the cluster and skin-prior scales), then L in 0..100, a, b centred.
-  f.lab.create(fg.size(), CV_32FC3);  // valid inside roi only (where the foreground is)
-  f.lab8.create(roi.size(), CV_8UC3);
-  for (int y = 0; y < roi.height; ++y) {
-    const float* p = fg.ptr<float>(y + roi.y) + 3 * roi.x;
-    const float* a = alpha.ptr<float>(y + roi.y) + roi.x;
-    uchar* q = f.lab8.ptr<uchar>(y);
-    for (int x = 0; x < roi.width; ++x, p += 3, q += 3) {
-      const float inv = a[x] > 0 ? 1.f / a[x] : 0.f;
-      for (int c = 0; c < 3; ++c) q[c] = cv::saturate_cast<uchar>(std::min(255.f, p[c] * inv));
-    }
-  }
-  cv::cvtColor(f.lab8, f.lab8, cv::COLOR_BGR2Lab);
-  for (int y = 0; y < roi.height; ++y) {
-    const uchar* p = f.lab8.ptr<uchar>(y);
-    float* q = f.lab.ptr<float>(y + roi.y) + 3 * roi.x;
-    for (int x = 0; x < roi.width; ++x, p += 3, q += 3) {
-      q[0] = p[0] * (100.f / 255.f);
-      q[1] = float(p[1]) - 128.f;
-      q[2] = float(p[2]) - 128.f;
+  // CIE Lab (D65, sRGB primaries and transfer: cv::COLOR_BGR2Lab's
+  // definition, L in 0..100, a and b unscaled) of the unpremultiplied
+  // foreground rounded to 8 bits, on its pixels only: the transfer through a
+  // 256-entry table, the cube root through a 4096-segment linear table
+  // (error < 1e-3 in L, far below the cluster and skin-prior scales). ~10×
+  // cheaper than cv::cvtColor's 8-bit Lab on the foreground's box.
+  f.lab.create(fg.size(), CV_32FC3);  // valid where the foreground is
+  {
+    static const auto tables = [] {
+      struct T {
+        std::array<float, 256> linear;
+        std::array<float, 4098> cbrt;  // f(t) at t = i / 4096, one spare entry
+      } t{};
+      for (int v = 0; v < 256; ++v) {
+        const double c = v / 255.0;
+        t.linear[v] = float(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
+      }
+      for (int i = 0; i < 4098; ++i) {
+        const double x = i / 4096.0;
+        t.cbrt[i] = float(x > 0.008856 ? std::cbrt(x) : 7.787 * x + 16.0 / 116.0);
+      }
+      return t;
+    }();
+    auto lab_f = [](float t) {
+      const float u = std::clamp(t, 0.f, 1.f) * 4096.f;
+      const int i = static_cast<int>(u);
+      return tables.cbrt[i] + (u - float(i)) * (tables.cbrt[i + 1] - tables.cbrt[i]);
+    };
+    for (int y = roi.y; y < roi.y + roi.height; ++y) {
+      const float* p = fg.ptr<float>(y);
+      const float* a = alpha.ptr<float>(y);
+      const float* l = f.luma.ptr<float>(y);
+      float* q = f.lab.ptr<float>(y);
+      for (int x = roi.x; x < roi.x + roi.width; ++x) {
+        if (!(l[x] > 0)) continue;
+        const float inv = 1.f / a[x];
+        float c[3];
+        for (int ch = 0; ch < 3; ++ch)
+          c[ch] = tables.linear[cv::saturate_cast<uchar>(std::min(255.f, p[3 * x + ch] * inv))];
+        const float B = c[0], G = c[1], R = c[2];
+        const float X = (0.412453f * R + 0.357580f * G + 0.180423f * B) * (1.f / 0.950456f);
+        const float Y = 0.212671f * R + 0.715160f * G + 0.072169f * B;
+        const float Z = (0.019334f * R + 0.119193f * G + 0.950227f * B) * (1.f / 1.088754f);
+        const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
+        q[3 * x] = 116.f * fy - 16.f;
+        q[3 * x + 1] = 500.f * (fx - fy);
+        q[3 * x + 2] = 200.f * (fy - fz);
+      }
     }
   }
   const float wl = float(o.lightness_weight);

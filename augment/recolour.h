@@ -66,7 +66,7 @@ struct IntrinsicFrame {
   cv::Mat garment;       ///< CV_8U, garment slot per pixel (0 = none)
   std::array<GarmentInfo, kMaxGarments> garments{};
   // scratch
-  cv::Mat luma, log_luma, lab, lab8, work, mask;
+  cv::Mat luma, log_luma, lab, work, mask;
   std::vector<cv::Vec3f> samples;
   GuidedScratch scratch;
 };

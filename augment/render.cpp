@@ -335,8 +335,22 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
   CV_Assert(canvas.type() == CV_8UC3 && canvas.cols == canvas.rows);
   CV_Assert(static_cast<int>(f.circle_rows.size()) == H && static_cast<int>(f.foreground_rows.size()) == H);
   // Background: one warp of the cached canvas, then per channel v → gamma(sat(gain·tint_c·v)).
-  cv::warpAffine(canvas, b.background, background_transform(canvas.cols, p.placement, size), size,
-                 cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  // Only the image circle's bounding box is warped (outside the circle the
+  // sample is black): the transform shifted to the box's corner.
+  int bx0 = W, bx1 = 0, by0 = H, by1 = 0;
+  for (int y = 0; y < H; ++y) {
+    const RowSpan cs = f.circle_rows[y];
+    if (cs.x0 >= cs.x1) continue;
+    bx0 = std::min(bx0, cs.x0), bx1 = std::max(bx1, cs.x1), by0 = std::min(by0, y), by1 = y + 1;
+  }
+  b.background.create(size, CV_8UC3);
+  if (bx0 < bx1) {
+    bx0 = std::max(bx0, 0), bx1 = std::min(bx1, W);
+    cv::Matx23d M = background_transform(canvas.cols, p.placement, size);
+    M(0, 2) -= bx0, M(1, 2) -= by0;
+    cv::Mat roi = b.background(cv::Rect(bx0, by0, bx1 - bx0, by1 - by0));
+    cv::warpAffine(canvas, roi, M, roi.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  }
   const std::array<uchar, 256> gamma = gamma_table(p.gamma);
   uchar tint[3][256], lut[3][256];  // lut = gamma ∘ tint, per channel
   for (int c = 0; c < 3; ++c) {

@@ -13,7 +13,7 @@
 //     image circle (outside stays black) → gamma (8-bit table) → scale about
 //     the centre and mirror (jitter.h) → labels transformed the same way.
 //   Per sample the work is one fused pass: the placed background (one
-//   cv::warpAffine of the cached canvas) goes through a per-channel table
+//   cv::warpAffine of the cached canvas on the image circle's bounding box) goes through a per-channel table
 //   (gain·tint, then gamma) inside the image circle's row spans only (outside
 //   is black), and only the foreground's row spans are recoloured and blended
 //   (α > 0 there); then the jitter warp.

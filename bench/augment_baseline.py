@@ -6,7 +6,8 @@ Same operations on the same inputs as bench_augment's BM_AugmentFiles:
 per frame  decode PNG, resize to 640x512 (INTER_AREA), image circle, colour
            difference key normalised by a key plate (normalised convolution at
            1/8 resolution, two widths), morphology + small-component clean-up,
-           guided filter (guide: normalised difference) in the edge band, unmix + despill,
+           edge band (6 px), foreground unmixing in the band (a second plate from the
+           eroded mask), guided filter (guide: normalised difference) in the band, unmix + despill,
            Retinex shading (self-guided filter of log-luminance), k-means in Lab;
 per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
            recolour of non-skin garments, composite inside the circle, gamma
@@ -48,6 +49,19 @@ def image_circle(img):
     return cx, cy, r - 1.0
 
 
+def estimate_plate(f, conf, fallback):
+    """Normalised convolution of the pixels in `conf` at 1/8 resolution, two widths."""
+    im = np.dstack([f * conf[..., None], conf])
+    low = cv2.resize(im, ((W + 7) // 8, (H + 7) // 8), interpolation=cv2.INTER_AREA)
+    wide = cv2.GaussianBlur(low, (0, 0), 24.0 / 8)
+    narrow = cv2.GaussianBlur(low, (0, 0), 10.0 / 8)
+    mean = (f * conf[..., None]).reshape(-1, 3).sum(0) / conf.sum() if conf.sum() > 0 else np.float32(fallback)
+    wp = np.where(wide[..., 3:] > 1e-3, wide[..., :3] / np.maximum(wide[..., 3:], 1e-9), mean)
+    npl = np.where(narrow[..., 3:] > 1e-4, narrow[..., :3] / np.maximum(narrow[..., 3:], 1e-9), wp)
+    s = np.clip(narrow[..., 3:] / 0.2, 0, 1)
+    return cv2.resize((s * npl + (1 - s) * wp).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+
+
 def key_frame(img):
     cx, cy, r = image_circle(img)
     circle = np.zeros((H, W), np.uint8)
@@ -58,15 +72,7 @@ def key_frame(img):
     key = np.array([40, 170, 40], np.float32)
     ratio_min = 0.6 * (key[1] - max(key[0], key[2])) / key[1]
     conf = ((circle > 0) & (g >= 16) & (d >= ratio_min * g)).astype(np.float32)
-    im = np.dstack([f * conf[..., None], conf])
-    low = cv2.resize(im, ((W + 7) // 8, (H + 7) // 8), interpolation=cv2.INTER_AREA)
-    wide = cv2.GaussianBlur(low, (0, 0), 24.0 / 8)
-    narrow = cv2.GaussianBlur(low, (0, 0), 10.0 / 8)
-    mean = (f * conf[..., None]).reshape(-1, 3).sum(0) / max(conf.sum(), 1)
-    wp = np.where(wide[..., 3:] > 1e-3, wide[..., :3] / np.maximum(wide[..., 3:], 1e-9), mean)
-    npl = np.where(narrow[..., 3:] > 1e-4, narrow[..., :3] / np.maximum(narrow[..., 3:], 1e-9), wp)
-    s = np.clip(narrow[..., 3:] / 0.2, 0, 1)
-    plate = cv2.resize((s * npl + (1 - s) * wp).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+    plate = estimate_plate(f, conf, key)
     dp = np.maximum(10.0, plate[..., 1] - np.maximum(plate[..., 0], plate[..., 2]))
     alpha = np.clip((0.85 - d / dp) / 0.7, 0, 1) * (circle > 0)
     hard = (alpha >= 0.5).astype(np.uint8) * 255
@@ -78,9 +84,17 @@ def key_frame(img):
         small = small[small > 0]
         if len(small):
             hard[np.isin(labels, small)] = 255 if hole else 0
-    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    # edge band: 6 px either side of the hard mask's edge (KeyOptions::edge_band_px)
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (13, 13))
     band = cv2.subtract(cv2.dilate(hard, se), cv2.erode(hard, se)) > 0
-    soft = guided_gray((d / dp).astype(np.float32), alpha.astype(np.float32), 2, 0.01)
+    # foreground unmixing in the band (KeyOptions::unmix_foreground): the local
+    # foreground colour from the hard mask eroded past the band (8 px)
+    inner = cv2.erode(hard, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (17, 17))) > 0
+    fgp = estimate_plate(f, inner.astype(np.float32), (128, 128, 128))
+    df = np.minimum(fgp[..., 1] - np.maximum(fgp[..., 0], fgp[..., 2]), dp - 10.0)
+    unmixed = np.clip((0.85 - (d - df) / (dp - df)) / 0.7, 0, 1)
+    alpha = np.where(band & (circle > 0), unmixed, alpha).astype(np.float32)
+    soft = guided_gray((d / dp).astype(np.float32), alpha, 2, 0.01)
     alpha = np.where(band, np.clip(soft, 0, 1), (hard > 0).astype(np.float32)) * (circle > 0)
     alpha = alpha.astype(np.float32)
     fg = np.clip(f - (1 - alpha[..., None]) * plate, 0, 255 * alpha[..., None])

@@ -138,9 +138,18 @@ TEST(Render, FusedPassEqualsThePlainPipeline) {
     render_sample(pf, p, canvas, settings, buf, out, k);
 
     // the plain pipeline, written out
-    cv::Mat bg;
-    cv::warpAffine(canvas, bg, background_transform(canvas.cols, p.placement, {640, 512}), {640, 512},
-                   cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    // the background warped on the image circle's bounding box (outside it the
+    // sample is black), as render_sample does: the same fixed-point
+    // coordinates as a full-frame warp up to rounding of the shifted
+    // translation (checked against it below within 3 levels)
+    const cv::Rect box = cv::boundingRect(pf.matte.circle_mask);
+    cv::Matx23d M = background_transform(canvas.cols, p.placement, {640, 512});
+    cv::Mat bg(512, 640, CV_8UC3, cv::Scalar::all(0)), full;
+    cv::warpAffine(canvas, full, M, {640, 512}, cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    M(0, 2) -= box.x, M(1, 2) -= box.y;
+    cv::Mat bg_box = bg(box);
+    cv::warpAffine(canvas, bg_box, M, box.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    EXPECT_LE(cv::norm(bg(box), full(box), cv::NORM_INF), 3.0);
     for (int y = 0; y < 512; ++y)
       for (int x = 0; x < 640; ++x)
         for (int c = 0; c < 3; ++c) {
