@@ -26,6 +26,13 @@
 // Measured on synth sessions (6 frames, truth rig poses, no mocap noise; truth
 // girth from synth's subject_body): seed 3 (truth build 1.07) fits 1.108,
 // visibility agreement 96.3 % → 97.7 %; seed 2 (0.99) fits 0.998, 98.6 %.
+// Session 4 (checkerboard sessions, seeds 1/2/3, true mean build 1.089 / 0.990
+// / 1.069): fitted to the keyed mattes 1.091 / 0.995 / 1.108, to synth's true
+// alpha (truth/<seq>/alpha_*) 1.092 / 0.989 / 1.054. So the fit itself is
+// within 1.5 % of the build; seed 3's +3.6 % comes from the keyed matte, which
+// is wider than the body (a soft band of tens of pixels around its edge).
+// Seed 3 at the true build agrees on 99.1 % of the 6-frame labels, at 1.108 on
+// 97.7 % (all five differences: ours occluded, truth visible).
 // Matching areas instead of overlap was tried and fits 1.24–1.35: the keyed
 // matte holds more than the body (hair, backdrop near the head) and areas
 // have no way to tell.

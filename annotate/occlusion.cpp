@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "core/error.h"
 
@@ -63,9 +64,21 @@ int joint_label(int joint) {
 
 OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels,
                              double girth_scale)
+    : OcclusionBody(model, labels, uniform_girth(girth_scale)) {}
+
+JointGirths uniform_girth(double girth_scale) {
+  JointGirths g;
+  g.fill(girth_scale);
+  return g;
+}
+
+OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels,
+                             const JointGirths& girths)
     : labels_(labels) {
-  if (!(girth_scale > 0.0) || !std::isfinite(girth_scale))
-    throw_input_error("occlusion body", "girth scale must be a positive number, got {}", girth_scale);
+  for (int j = 0; j < kNumJoints; ++j)
+    if (!(girths[j] > 0.0) || !std::isfinite(girths[j]))
+      throw_input_error("occlusion body", "girth scale of joint '{}' must be a positive number, got {}",
+                        kJointNames[j], girths[j]);
   const tracker::PosedBody rest = model.forward(Rigid3::identity(), tracker::Pose{});
   std::array<Vec3, kNumLabels> rest_labels = rest.labels_in_world;
   std::array<Vec3, kNumJoints> rest_joint;
@@ -90,7 +103,10 @@ OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<V
   std::array<double, kNumJoints> stretch;
   for (int j = 0; j < kNumJoints; ++j) {
     seg_rot[j] = r_torso;
-    rest_dir[j] = Vec3::Zero();
+    // Torso joints (neck, spine, pelvis): their long axis is the body's z, which
+    // stretches with the torso's length, not with the girth (as in the model:
+    // tracker/body_model.cpp scales z by the bone and x, y by the girth).
+    rest_dir[j] = Vec3::UnitZ();
     stretch[j] = scale;
     const int end = segment_end_label(j);
     if (end < 0) continue;
@@ -102,10 +118,44 @@ OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<V
     rest_dir[j] = d_rest.normalized();
     stretch[j] = d_now.norm() / d_rest.norm();
   }
+  // The chest (spine_upper) carries the shoulders: its frame and position come from
+  // them, not from the torso as a whole. Its y axis is the shoulder line, its
+  // rotation about that line the turn of the mid-shoulder -> neck direction, its
+  // place the rest offset from the mid-shoulder point scaled by the shoulder
+  // width. (The neck's own frame differs from the chest's only by the chest's
+  // flex, small in gait; a few millimetres of chest height decide whether the
+  // neck label is hidden behind the chest from a head-mounted camera.)
+  {
+    const Vec3 sh_now = labels[li(L::kLeftShoulder)] - labels[li(L::kRightShoulder)];
+    const Vec3 sh_rest = rest_labels[li(L::kLeftShoulder)] - rest_labels[li(L::kRightShoulder)];
+    const Vec3 mid_sh = 0.5 * (labels[li(L::kLeftShoulder)] + labels[li(L::kRightShoulder)]);
+    const Vec3 mid_sh_rest = 0.5 * (rest_labels[li(L::kLeftShoulder)] + rest_labels[li(L::kRightShoulder)]);
+    const auto frame = [](const Vec3& y_dir, const Vec3& up) -> std::optional<Mat3> {
+      if (y_dir.norm() < 1e-9) return std::nullopt;
+      const Vec3 y = y_dir.normalized();
+      Vec3 z = up - up.dot(y) * y;
+      if (z.norm() < 1e-9) return std::nullopt;
+      z.normalize();
+      Mat3 r;
+      r.col(0) = y.cross(z);
+      r.col(1) = y;
+      r.col(2) = z;
+      return r;
+    };
+    const auto f_now = frame(sh_now, labels[li(L::kNeck)] - mid_sh);
+    const auto f_rest = frame(sh_rest, rest_labels[li(L::kNeck)] - mid_sh_rest);
+    if (f_now && f_rest && sh_rest.norm() > 1e-9) {
+      const int c = ji(Joint::kSpineUpper);
+      const Mat3 r_chest = *f_now * f_rest->transpose();
+      joint_pos[c] = mid_sh + (sh_now.norm() / sh_rest.norm()) * (r_chest * (rest_joint[c] - mid_sh_rest));
+      seg_rot[c] = r_chest;
+    }
+  }
   // Rest joint frames are parallel to the head (= world at identity), so a Gaussian's
   // centre in its joint frame is also its rest offset in world axes.
   for (const auto& g : model.gaussians()) {
     const int j = ji(g.joint);
+    const double girth_scale = girths[j];
     Vec3 mu = g.centre_in_joint_m;
     if (rest_dir[j].squaredNorm() > 0) {
       const double along = mu.dot(rest_dir[j]);

@@ -5,19 +5,35 @@
 // The body is the tracker's Gaussian body model (tracker/body_model.h, 91
 // isotropic Gaussians attached to the 17 joints) FITTED TO THE MOCAP SKELETON:
 //   - joint positions: the 18 mocap label points give head, neck, shoulders,
-//     elbows, wrists, hips, knees, ankles directly; spine_upper, spine_lower and
-//     pelvis are placed rigidly with the torso (their rest positions relative to
-//     the neck, scaled to the mocap's neck-to-hip length);
+//     elbows, wrists, hips, knees, ankles directly; spine_lower and pelvis are
+//     placed rigidly with the torso (their rest positions relative to the neck,
+//     scaled to the mocap's neck-to-hip length); spine_upper (the chest, which
+//     carries the shoulders) at its rest offset from the mid-shoulder point in
+//     the chest frame, scaled by the shoulder width;
 //   - joint frames: torso frame from the labels (z = mid-hip -> neck, y =
 //     right -> left shoulder orthogonalised, x = y × z, the body frame's axes);
-//     each limb segment (upper arm, forearm, hand, thigh, shin, foot, head) is
-//     the torso frame swung by the minimal rotation that turns the segment's
-//     rest direction into its mocap direction (limb Gaussians are nearly
-//     axisymmetric about the bone, so the unobserved twist hardly matters);
+//     the chest frame likewise from the shoulder line and the mid-shoulder ->
+//     neck direction (turned as at rest); each limb segment (upper arm,
+//     forearm, hand, thigh, shin, foot, head) is the torso frame swung by the
+//     minimal rotation that turns the segment's rest direction into its mocap
+//     direction (limb Gaussians are nearly axisymmetric about the bone, so the
+//     unobserved twist hardly matters);
 //   - along-bone coordinates of each Gaussian stretch with the mocap bone
-//     length; σ and girth scale with the subject's size (mocap neck-to-hip
-//     length over the model's) times `girth_scale`, the subject's build, which
-//     a skeleton cannot show (fitted to the fisheye silhouettes: girth_fit.h).
+//     length (torso joints: their z, with the torso length); σ and the offsets
+//     across the bone scale with the subject's size (mocap neck-to-hip length
+//     over the model's) times the girth, the subject's build, which a skeleton
+//     cannot show (fitted to the fisheye silhouettes: girth_fit.h) — one
+//     `girth_scale` or one per joint. As in the model (tracker/body_model.h
+//     BodyShape), girth never moves a Gaussian along its bone.
+//   Why the chest matters: from the head-mounted lenses the neck label sits
+//   just above the chest's silhouette edge (the true T hovers at 0.43-0.51 on
+//   synth's subjects), so a few millimetres of chest height or a few percent
+//   of chest girth decide whether it is hidden. Measured with synth's
+//   subjects (seeds 1-6, 60 walk frames, truth labels, the true mean build):
+//   placing the chest from the torso and scaling its height with the girth
+//   gave 94.2 % agreement on seed 2 (120 neck labels wrong), this fit 97.5 %
+//   (50); what remains there is the chest's own girth and bone length (±3-4 %
+//   per segment in synth), which the 18 labels do not show.
 // Test: the ray from the camera centre to the label point. The label is a joint
 // centre, inside its own limb, so integrating through every Gaussian would call
 // every label occluded by its own flesh. The Gaussians of the label's own
@@ -57,6 +73,11 @@ struct OcclusionGaussian {
   int joint;  ///< core Joint it is attached to
 };
 
+/// Girth scale per joint (core Joint order): multiplies σ and the offsets across
+/// the bone of the Gaussians attached to that joint (the segment below it).
+using JointGirths = std::array<double, kNumJoints>;
+JointGirths uniform_girth(double girth_scale);
+
 /// The posed occlusion body of one frame.
 class OcclusionBody {
  public:
@@ -65,6 +86,9 @@ class OcclusionBody {
   /// (1 = the model's proportions); InputError unless > 0.
   OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world,
                 double girth_scale = 1.0);
+  /// The same with one girth scale per joint; InputError unless every one is > 0.
+  OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world,
+                const JointGirths& girths);
   /// A body from given Gaussians (e.g. the tracker's own PosedBody).
   OcclusionBody(std::vector<OcclusionGaussian> gaussians, const std::array<Vec3, kNumLabels>& labels_in_world);
 
