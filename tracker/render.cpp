@@ -10,6 +10,13 @@
 
 #include "core/error.h"
 
+// The 8-lane helpers of render_integrate.inc are internal and always inlined:
+// their ABI (the baseline target passes 32-byte vectors in memory) never
+// crosses a call. GCC reports it at the end of the file, hence file scope.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+
 namespace egocap::tracker {
 namespace {
 
@@ -115,202 +122,55 @@ inline void consider(const CamGaussian& g, const Vec3& o, const Vec3& n, int slo
   out.push_back(r);
 }
 
-// ---- 4-lane float arithmetic for the per-node loop (GCC/Clang vector
-// extensions: SSE on x86-64, NEON on ARM, scalar code elsewhere). Every lane
-// does the same operations in the same order, so results do not depend on
-// thread count or on which pixel a ray belongs to.
-using v4f = float __attribute__((vector_size(16)));
-using v4i = std::int32_t __attribute__((vector_size(16)));
+// The march (render_integrate.inc) in three builds of the same source: the
+// baseline target, AVX2 and AVX-512 (x86-64 GCC only), chosen once at run
+// time. Same bits from all (see the .inc; checked against the former
+// 4-lane SSE renderer byte for byte on fisheye and pinhole body views).
+namespace baseline {
+#include "tracker/render_integrate.inc"
+}  // namespace baseline
+#if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__))
+#define EGOCAP_RENDER_AVX2 1
+#pragma GCC push_options
+#pragma GCC target("avx2")
+namespace avx2 {
+#include "tracker/render_integrate.inc"
+}  // namespace avx2
+#pragma GCC pop_options
+#pragma GCC push_options
+#pragma GCC target("avx2,avx512f,avx512dq")
+// AVX-512F brings FMA with it: keep products and sums separately rounded,
+// as in the other two builds (GCC contracts a*b + c otherwise).
+#pragma GCC optimize("fp-contract=off")
+#define EGOCAP_INTEGRATE_PAIRS 1
+namespace avx512 {
+#include "tracker/render_integrate.inc"
+}  // namespace avx512
+#undef EGOCAP_INTEGRATE_PAIRS
+#pragma GCC pop_options
+#endif
 
-inline v4f splat(float x) { return v4f{x, x, x, x}; }
-inline v4f select(v4i mask, v4f a, v4f b) {
-  v4i ia, ib;
-  std::memcpy(&ia, &a, sizeof ia);
-  std::memcpy(&ib, &b, sizeof ib);
-  const v4i r = (mask & ia) | (~mask & ib);
-  v4f out;
-  std::memcpy(&out, &r, sizeof out);
-  return out;
+int detect_march_isa() {
+#ifdef EGOCAP_RENDER_AVX2
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq")) return 2;
+  if (__builtin_cpu_supports("avx2")) return 1;
+#endif
+  return 0;
 }
-inline float hsum(v4f x) { return (x[0] + x[1]) + (x[2] + x[3]); }
-
-/// exp(x) for x ≤ 0 (clamped below at −87, where it is < 1.7e-38): Cephes
-/// expf, range reduction x = n ln 2 + r, |r| ≤ ln2/2, degree-5 polynomial;
-/// relative error ≈ 1e-7 (float rounding dominates).
-inline v4f exp_nonpositive(v4f x) {
-  x = select(x < splat(-87.0f), splat(-87.0f), x);
-  const v4f fx = x * splat(1.44269504088896341f);
-  // Round to nearest by the 1.5·2^23 trick (no -ffast-math here, so it is kept).
-  const v4f fn = (fx + splat(12582912.0f)) - splat(12582912.0f);
-  const v4f r = (x - fn * splat(0.693359375f)) - fn * splat(-2.12194440e-4f);
-  v4f p = splat(1.9875691500e-4f);
-  p = p * r + splat(1.3981999507e-3f);
-  p = p * r + splat(8.3334519073e-3f);
-  p = p * r + splat(4.1665795894e-2f);
-  p = p * r + splat(1.6666665459e-1f);
-  p = p * r + splat(5.0000001201e-1f);
-  const v4f y = p * (r * r) + r + splat(1.0f);
-  const v4i n = __builtin_convertvector(fn, v4i);
-  const v4i bits = (n + 127) << 23;
-  v4f scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return y * scale;
-}
-
-/// erf(u) by Abramowitz–Stegun 7.1.26 (|error| ≤ 1.5e-7) from e = exp(−u²).
-inline v4f erf_from_exp4(v4f u, v4f e) {
-  v4i ui;
-  std::memcpy(&ui, &u, sizeof ui);
-  const v4i sign = ui & static_cast<std::int32_t>(0x80000000u);
-  const v4i abs_bits = ui & 0x7fffffff;
-  v4f au;
-  std::memcpy(&au, &abs_bits, sizeof au);
-  const v4f t = splat(1.0f) / (splat(1.0f) + splat(0.3275911f) * au);
-  const v4f poly =
-      t * (splat(0.254829592f) +
-           t * (splat(-0.284496736f) + t * (splat(1.421413741f) + t * (splat(-1.453152027f) + t * splat(1.061405429f)))));
-  const v4f y = splat(1.0f) - poly * e;
-  v4i yi;
-  std::memcpy(&yi, &y, sizeof yi);
-  yi ^= sign;
-  v4f out;
-  std::memcpy(&out, &yi, sizeof out);
-  return out;
+std::atomic<int>& selected_isa() {
+  static std::atomic<int> isa{detect_march_isa()};
+  return isa;
 }
 
 /// Integrates one ray: fills vis[i] (aligned with `gs`) and returns alpha.
 /// `gs` is sorted here by support start.
 double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_sigmas, int nodes, double min_t) {
-  const GlRule& rule = kGl[static_cast<std::size_t>(nodes - 2)];
-  const std::size_t m = gs.size();
-  vis.assign(m, 0.0);
-  if (m == 0) return 0.0;
-  // Insertion sort by support start (a ray keeps a handful of Gaussians).
-  for (std::size_t i = 1; i < m; ++i) {
-    const RayG x = gs[i];
-    std::size_t j = i;
-    while (j > 0 && gs[j - 1].lo > x.lo) {
-      gs[j] = gs[j - 1];
-      --j;
-    }
-    gs[j] = x;
-  }
-  double tau_inf = 0.0;
-  for (const RayG& g : gs) tau_inf += g.a * (1.0 + g.e0);
-  const double alpha = -std::expm1(-tau_inf);
-
-  // The march: panels [s, s + h] with h = panel_sigmas × the smallest σ of
-  // the Gaussians whose support ±4σ overlaps the panel; gaps with no support
-  // are skipped. At every node x one pass over the ray's Gaussians gives the
-  // optical depth in closed form (erf) and, from the same exp(−u²), g_i(x) of
-  // every Gaussian — so a Gaussian hidden behind another is integrated over
-  // its visible front tail too. What lies beyond ±4σ of a lone Gaussian
-  // (6.3e-5 of its mass) is lost. The nodes of a panel are evaluated 4 at a
-  // time in float, relative to the panel start (|x − s| ≤ a few cm, so float
-  // keeps u = (x − μ̄)/(√2σ) to ~1e-6).
-  double hi_max = 0.0;
-  for (const RayG& g : gs) hi_max = std::max(hi_max, g.hi);
-  thread_local std::vector<std::size_t> act;
-  thread_local std::vector<v4f> gval;  // per active Gaussian: 2 vectors (8 nodes)
-  act.resize(m);
-  gval.resize(2 * m);
-  // Node offsets (in units of h) and weights (in units of h), padded to 8
-  // lanes with zero weight at the panel centre.
-  float xs[8], ws[8];
-  for (int q = 0; q < 8; ++q) {
-    xs[q] = q < rule.n ? static_cast<float>(0.5 * (1.0 + rule.x[static_cast<std::size_t>(q)])) : 0.5f;
-    ws[q] = q < rule.n ? static_cast<float>(0.5 * rule.w[static_cast<std::size_t>(q)]) : 0.0f;
-  }
-  const v4f xs0{xs[0], xs[1], xs[2], xs[3]}, xs1{xs[4], xs[5], xs[6], xs[7]};
-  const v4f ws0{ws[0], ws[1], ws[2], ws[3]}, ws1{ws[4], ws[5], ws[6], ws[7]};
-  const int last_lane = rule.n - 1;
-  std::size_t first_open = 0;  // Gaussians before it have hi <= s
-  double s = gs[0].lo;
-  while (s < hi_max) {
-    while (first_open < m && gs[first_open].hi <= s) ++first_open;
-    double h = 1e300;
-    bool covered = false;
-    double next_lo = 1e300;
-    for (std::size_t i = first_open; i < m; ++i) {
-      const RayG& g = gs[i];
-      if (g.lo > s) {
-        next_lo = std::min(next_lo, g.lo);
-        continue;
-      }
-      if (g.hi > s) {
-        covered = true;
-        h = std::min(h, panel_sigmas * g.sigma);
-      }
-    }
-    if (!covered) {
-      if (next_lo >= 1e300) break;
-      s = next_lo;
-      continue;
-    }
-    // Supports starting inside the panel may shrink it (sorted by lo).
-    for (std::size_t i = first_open; i < m && gs[i].lo < s + h; ++i)
-      if (gs[i].lo > s) h = std::min(h, std::max(panel_sigmas * gs[i].sigma, gs[i].lo - s));
-    // Gaussians saturated over the whole panel add a constant to τ; only the
-    // others are visited at the nodes.
-    double tau_const = 0.0;
-    std::size_t n_act = 0;
-    for (std::size_t i = 0; i < m; ++i) {
-      const RayG& g = gs[i];
-      if ((s - g.b) * g.k > kErfSaturation) {
-        tau_const += g.a * (1.0 + g.e0);
-      } else if ((s + h - g.b) * g.k < -kErfSaturation) {
-        tau_const += g.a * (g.e0 - 1.0);
-      } else {
-        act[n_act++] = i;
-      }
-    }
-    // A lone unsaturated Gaussian: while every other one stays saturated,
-    // dτ/dx = g(x) exactly, so ∫ T g dx = T(s) − T(E) in closed form up to
-    // E = b + 4.95σ, where it saturates (halo rays grazing one Gaussian, the
-    // front and back tails of a surface).
-    if (n_act == 1) {
-      const RayG& g = gs[act[0]];
-      const double end = g.b + kErfSaturation / g.k;
-      bool alone = true;
-      for (std::size_t i = 0; i < m && alone; ++i)
-        if (i != act[0] && !((s - gs[i].b) * gs[i].k > kErfSaturation) && !((end - gs[i].b) * gs[i].k < -kErfSaturation))
-          alone = false;
-      if (alone) {
-        const double u_s = (s - g.b) * g.k;
-        const double erf_s = u_s < -kErfSaturation ? -1.0 : std::erf(u_s);
-        const double tau_s = tau_const + g.a * (erf_s + g.e0);
-        const double d_tau = g.a * (1.0 - erf_s);
-        const double t_s = std::exp(-tau_s);
-        vis[act[0]] += -t_s * std::expm1(-d_tau);
-        s = end;
-        if (t_s * std::exp(-d_tau) < min_t) break;
-        continue;
-      }
-    }
-    const float hf = static_cast<float>(h);
-    const v4f x0 = xs0 * splat(hf), x1 = xs1 * splat(hf);  // node offsets from s, metres
-    v4f tau0 = splat(static_cast<float>(tau_const)), tau1 = tau0;
-    for (std::size_t a = 0; a < n_act; ++a) {
-      const RayG& g = gs[act[a]];
-      const v4f db = splat(static_cast<float>(g.b - s)), k = splat(static_cast<float>(g.k));
-      const v4f ga = splat(static_cast<float>(g.a)), ge0 = splat(static_cast<float>(g.e0));
-      const v4f pk = splat(static_cast<float>(g.pk));
-      const v4f u0 = (x0 - db) * k, u1 = (x1 - db) * k;
-      const v4f e0 = exp_nonpositive(-(u0 * u0)), e1 = exp_nonpositive(-(u1 * u1));
-      tau0 += ga * (erf_from_exp4(u0, e0) + ge0);
-      tau1 += ga * (erf_from_exp4(u1, e1) + ge0);
-      gval[2 * a] = pk * e0;
-      gval[2 * a + 1] = pk * e1;
-    }
-    const v4f t0 = exp_nonpositive(-tau0), t1 = exp_nonpositive(-tau1);
-    const v4f wt0 = t0 * ws0 * splat(hf), wt1 = t1 * ws1 * splat(hf);
-    for (std::size_t a = 0; a < n_act; ++a)
-      vis[act[a]] += static_cast<double>(hsum(wt0 * gval[2 * a] + wt1 * gval[2 * a + 1]));
-    const double t_last = last_lane < 4 ? t0[last_lane] : t1[last_lane - 4];
-    s += h;
-    if (t_last < min_t) break;
-  }
-  return alpha;
+#ifdef EGOCAP_RENDER_AVX2
+  const int isa = selected_isa().load(std::memory_order_relaxed);
+  if (isa == 2) return avx512::integrate(gs, vis, panel_sigmas, nodes, min_t);
+  if (isa == 1) return avx2::integrate(gs, vis, panel_sigmas, nodes, min_t);
+#endif
+  return baseline::integrate(gs, vis, panel_sigmas, nodes, min_t);
 }
 
 void validate(const RenderOptions& o) {
@@ -376,6 +236,12 @@ std::vector<double> camera_key(const CameraModel& camera, int supersample) {
 }
 
 }  // namespace
+
+MarchIsa best_march_isa() { return static_cast<MarchIsa>(detect_march_isa()); }
+void set_march_isa(MarchIsa isa) {
+  selected_isa().store(std::min(static_cast<int>(isa), detect_march_isa()));
+}
+MarchIsa march_isa() { return static_cast<MarchIsa>(selected_isa().load()); }
 
 // ---------------------------------------------------------------- RayTable --
 
@@ -574,10 +440,21 @@ void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays,
         list.push_back(q);
       }
     if (list.empty()) {
-      // No Gaussian can reach a ray of this tile: background, no body.
+      // No Gaussian can reach a ray of this tile: background, no body. The
+      // same bytes as write_pixel(row, u, n_valid, false, 0, 0, 0, 0), by rows
+      // (most of a static view's tiles).
+      const std::size_t n = static_cast<std::size_t>(u1 - u0);
       for (int v = v0; v < v1; ++v) {
         const Row row = row_of(v);
-        for (int u = u0; u < u1; ++u) write_pixel(row, u, valid_samples(u, v), false, Vec3::Zero(), 0.0, 0, 0);
+        std::memset(row.al + u0, 0, n * sizeof(float));
+        std::memset(row.gi + u0, 0, n * sizeof(std::uint16_t));
+        std::memset(row.ga + u0, 0, n);
+        if (row.pm) std::memset(static_cast<void*>(row.pm + u0), 0, n * sizeof(cv::Vec3f));
+        if (ss == 1 && !row.col) {
+          for (int u = u0; u < u1; ++u) row.va[u] = rays.valid(u, v) ? 255 : 0;
+        } else {
+          for (int u = u0; u < u1; ++u) write_pixel(row, u, valid_samples(u, v), false, Vec3::Zero(), 0.0, 0, 0);
+        }
       }
       return;
     }

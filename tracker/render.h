@@ -22,7 +22,11 @@
 // min_transmittance (what lies behind changes the colour by less than that:
 // 1e-3 = 0.26 of an 8-bit level). erf in the march is Abramowitz–Stegun
 // 7.1.26 (|error| 1.5e-7) sharing the exp with g_i; the nodes are evaluated
-// in float (4-lane vectors, a Cephes-style exp), relative to the panel start.
+// in float (8-lane vectors, a Cephes-style exp), relative to the panel start.
+// The march is compiled for the baseline target, AVX2 and AVX-512 (two
+// Gaussians per 16-lane vector) and picked at run time; all three do the
+// same separately rounded float operations per lane (no FMA), so the image
+// is the same bit for bit on any x86-64 CPU (tracker/render_integrate.inc).
 // Σ_q V_q equals alpha up to the quadrature error (tests/tracker bound both).
 //   colour = Σ_q V_q a_q + T(∞) · background
 //   dominant Gaussian = argmax_q V_q, garment = argmax_g Σ_{q in g} V_q
@@ -41,7 +45,8 @@
 // the result does not depend on the thread count (tested, byte for byte).
 // Cost (bench/synth.cpp, process CPU, loaded 2-core machine): a synth
 // fisheye view ≈ 0.6 s CPU (was 1.8 s with 6 double nodes per 3σ panel), a
-// static view ≈ 0.1 s CPU (was 0.36 s).
+// static view ≈ 0.1 s CPU (was 0.36 s) with the 4-lane SSE march; the
+// AVX-512 march renders the body ≈ 1.35x faster again (same bits).
 //
 // Output images (all width × height of the camera):
 //   colour_bgr8   CV_8UC3  BGR, colour composited over `background_rgb`,
@@ -177,6 +182,16 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
 /// release those first.
 void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays, const Rigid3& cam_from_world,
                  const RenderOptions& options, RenderResult& out);
+
+/// The builds of the visibility march (see the file comment): baseline
+/// target, AVX2, AVX-512. They give the same bits; tests check that.
+enum class MarchIsa { kBaseline = 0, kAvx2 = 1, kAvx512 = 2 };
+/// The fastest build this CPU (and compiler) supports.
+MarchIsa best_march_isa();
+/// The build render()/integrate_ray() use from now on, process-wide
+/// (clamped to best_march_isa()); for tests and benchmarks. Default: best.
+void set_march_isa(MarchIsa isa);
+MarchIsa march_isa();
 
 /// One ray, for tests and the tracker's energy: visibility V_q of every
 /// Gaussian (same order as the input), alpha = 1 − T(∞), and the

@@ -1,6 +1,7 @@
 #include "tracker/render.h"
 
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include <Eigen/Dense>
@@ -333,6 +334,54 @@ TEST(RenderImage, PremultipliedCompositingAndThreadsAgree) {
     }
   EXPECT_LE(worst, 0.5 + 1e-3);
   EXPECT_GT(a.rays_integrated, 10000);
+}
+
+// The march is compiled three times (baseline target, AVX2, AVX-512 with two
+// Gaussians per vector) and picked by CPU; each build must give the same
+// bits (no FMA contraction, same operation order per lane), so a session
+// renders identically on any x86-64 machine. Every build this CPU can run is
+// compared byte for byte on a fisheye body view and on the test rays.
+TEST(RenderImage, MarchBuildsAgreeBitForBit) {
+  const CameraModel cam(equidistant_fisheye());
+  const BodyModel model;
+  const Rigid3 world_from_head(Eigen::Quaterniond::Identity(), Vec3(0, 0, 1.62));
+  Pose pose;
+  pose[pose_index("right_elbow_flex")] = 1.2;
+  pose[pose_index("left_shoulder_abduct")] = 0.5;
+  const PosedBody body = model.forward(world_from_head, pose);
+  const Rigid3 cam_from_world = (world_from_head * default_head_from_rig() * default_rig_from_camera(true)).inverse();
+  RenderOptions o;
+  o.want_premultiplied = true;
+  o.background_rgb = Vec3(0.2, 0.6, 0.3);
+  const MarchIsa best = best_march_isa();
+  std::vector<RenderResult> images;
+  std::vector<std::vector<RayIntegral>> rays;
+  for (int isa = 0; isa <= static_cast<int>(best); ++isa) {
+    set_march_isa(static_cast<MarchIsa>(isa));
+    ASSERT_EQ(static_cast<int>(march_isa()), isa);
+    images.push_back(render(body, cam, cam_from_world, o));
+    rays.emplace_back();
+    for (const RayCase& c : ray_cases()) rays.back().push_back(integrate_ray(c.gs, c.origin, c.dir, exact_options()));
+  }
+  set_march_isa(best);
+  ASSERT_EQ(march_isa(), best);
+  const auto same_bytes = [](const cv::Mat& a, const cv::Mat& b) {
+    if (a.size() != b.size() || a.type() != b.type()) return false;
+    for (int v = 0; v < a.rows; ++v)
+      if (std::memcmp(a.ptr(v), b.ptr(v), static_cast<std::size_t>(a.cols) * a.elemSize()) != 0) return false;
+    return true;
+  };
+  EXPECT_GT(images[0].rays_integrated, 100000);
+  for (std::size_t k = 1; k < images.size(); ++k) {
+    EXPECT_TRUE(same_bytes(images[0].alpha, images[k].alpha)) << "isa " << k;
+    EXPECT_TRUE(same_bytes(images[0].premultiplied_bgr, images[k].premultiplied_bgr)) << "isa " << k;
+    EXPECT_TRUE(same_bytes(images[0].colour_bgr8, images[k].colour_bgr8)) << "isa " << k;
+    EXPECT_TRUE(same_bytes(images[0].gaussian_id, images[k].gaussian_id)) << "isa " << k;
+    EXPECT_TRUE(same_bytes(images[0].garment_id, images[k].garment_id)) << "isa " << k;
+    for (std::size_t r = 0; r < rays[0].size(); ++r)
+      for (std::size_t q = 0; q < rays[0][r].visibility.size(); ++q)
+        EXPECT_EQ(rays[0][r].visibility[q], rays[k][r].visibility[q]) << "isa " << k << " ray " << r << " q " << q;
+  }
 }
 
 // Supersampling averages sub-pixel rays: the total coverage (Σ alpha, the
