@@ -477,7 +477,12 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
                                seq->name, name);
     pb.fisheyes.push_back({name, load_camera_file(fc->calibration).model});
     readers.emplace_back(src);
-    detectors.emplace_back(pb.calibration_board, o.track.detector);
+    // Fisheye images: the curved-edge refinement, not the homography model
+    // fit (capture/fisheye_images.cpp's settings).
+    DetectorOptions fisheye_detector = o.track.detector;
+    fisheye_detector.refine_tag_edges = true;
+    fisheye_detector.refine_tag_model = false;
+    detectors.emplace_back(pb.calibration_board, fisheye_detector);
   }
   Progress progress("calibrate-rig " + seq->name, seq->num_frames, "frames", o.quiet);
   for (int i = 0; i < seq->num_frames; ++i) {

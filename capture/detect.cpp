@@ -1,6 +1,7 @@
 #include "capture/detect.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <optional>
 
@@ -182,6 +183,190 @@ void refine_tag_corners(const cv::Mat& grey, std::array<Vec2, 4>& p, double max_
   }
 }
 
+/// A tag's printed pattern: cell (i, j) of the family's total_width² image
+/// (column i ↔ +x, row j ↔ +y, as apriltag_to_image draws it) is black when
+/// black[j·width + i]. Cell i spans bit coordinates [i - border_start,
+/// i - border_start + 1]; the black square is [0, width_at_border]².
+struct TagPattern {
+  int width = 0, border_start = 0, width_at_border = 0;
+  std::vector<uint8_t> black;
+};
+
+/// Standard normal CDF and density.
+inline double norm_cdf(double t) { return 0.5 * std::erfc(-t * M_SQRT1_2); }
+inline double norm_pdf(double t) { return 0.3989422804014327 * std::exp(-0.5 * t * t); }
+
+/// Model-based sub-pixel refinement of one tag (the way high-precision
+/// fiducial pipelines locate small tags): the image patch around the tag is
+/// fitted with its known printed pattern seen through a homography, blurred by
+/// an isotropic Gaussian (σ in bit units: locally affine, the tags are small)
+/// with a gain and an offset:
+///   I(x) ≈ offset + gain · A_σ(G(x)),  A_σ = 1 − Σ_black cells (Φ-box in u) · (Φ-box in v),
+/// G = image → bit coordinates (8 parameters), by Levenberg–Marquardt with
+/// analytic derivatives and Huber weights, over the pixels whose bit
+/// coordinates lie in the black square plus `quiet_bits` of its white quiet
+/// zone. Every pixel of every bit edge votes, so the estimate is unbiased where
+/// edge detectors are not (few pixels per bit, blur wider than a bit's
+/// interior). The corners are G⁻¹ of the black square's corners. Returns false
+/// (p unchanged) when the patch leaves the image, the fit does not converge,
+/// the residual is large (occlusion: an arm over the tag) or a corner moves by
+/// more than max_shift_px.
+bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 4>& p, double quiet_bits,
+                   double max_shift_px) {
+  const double wb = pat.width_at_border;
+  // Initial homography bit coordinates → image from the four corners
+  // (board.h order: k = 0 (0, wb), 1 (wb, wb), 2 (wb, 0), 3 (0, 0)).
+  const Vec2 centre = 0.25 * (p[0] + p[1] + p[2] + p[3]);
+  double perim = 0;
+  for (int k = 0; k < 4; ++k) perim += (p[static_cast<size_t>((k + 1) % 4)] - p[static_cast<size_t>(k)]).norm();
+  const double sc = perim / (4 * wb);  // px per bit
+  if (!(sc > 1.0)) return false;
+  const std::array<Vec2, 4> bits = {Vec2(0, wb), Vec2(wb, wb), Vec2(wb, 0), Vec2(0, 0)};
+  std::vector<cv::Point2f> src, dst;
+  for (int k = 0; k < 4; ++k) {
+    src.emplace_back(static_cast<float>(bits[static_cast<size_t>(k)].x()), static_cast<float>(bits[static_cast<size_t>(k)].y()));
+    const Vec2 q = (p[static_cast<size_t>(k)] - centre) / sc;  // normalised image coordinates
+    dst.emplace_back(static_cast<float>(q.x()), static_cast<float>(q.y()));
+  }
+  const cv::Mat h_cv = cv::getPerspectiveTransform(dst, src);  // normalised image → bits
+  Eigen::Matrix3d G;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) G(r, c) = h_cv.at<double>(r, c);
+  if (!G.allFinite() || std::abs(G(2, 2)) < 1e-12) return false;
+  G /= G(2, 2);
+  // Pixels of the patch (fixed set, from the initial homography).
+  const Eigen::Matrix3d Ginv0 = G.inverse();
+  double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+  for (const Vec2& b : {Vec2(-quiet_bits, -quiet_bits), Vec2(wb + quiet_bits, -quiet_bits),
+                        Vec2(wb + quiet_bits, wb + quiet_bits), Vec2(-quiet_bits, wb + quiet_bits)}) {
+    const Eigen::Vector3d q = Ginv0 * Eigen::Vector3d(b.x(), b.y(), 1.0);
+    if (!(q.z() > 0)) return false;
+    const Vec2 x = centre + sc * Vec2(q.x() / q.z(), q.y() / q.z());
+    x0 = std::min(x0, x.x()), y0 = std::min(y0, x.y()), x1 = std::max(x1, x.x()), y1 = std::max(y1, x.y());
+  }
+  if (x0 < 0 || y0 < 0 || x1 > grey.cols - 1 || y1 > grey.rows - 1) return false;
+  if ((x1 - x0) * (y1 - y0) > 250000) return false;  // implausibly large
+  struct Px {
+    double qx, qy, value;
+  };
+  std::vector<Px> px;
+  double lo_v = 255, hi_v = 0;
+  for (int y = static_cast<int>(std::ceil(y0)); y <= static_cast<int>(y1); ++y)
+    for (int x = static_cast<int>(std::ceil(x0)); x <= static_cast<int>(x1); ++x) {
+      const double qx = (x - centre.x()) / sc, qy = (y - centre.y()) / sc;
+      const double w = G(2, 0) * qx + G(2, 1) * qy + 1.0;
+      const double u = (G(0, 0) * qx + G(0, 1) * qy + G(0, 2)) / w, v = (G(1, 0) * qx + G(1, 1) * qy + G(1, 2)) / w;
+      if (u < -quiet_bits || v < -quiet_bits || u > wb + quiet_bits || v > wb + quiet_bits) continue;
+      const double val = grey.ptr<uint8_t>(y)[x];
+      px.push_back({qx, qy, val});
+      lo_v = std::min(lo_v, val), hi_v = std::max(hi_v, val);
+    }
+  if (px.size() < 100 || hi_v - lo_v < 20) return false;
+  // Parameters: g (8: G row-major without G22), gain, offset, sigma (bits).
+  using Vec11 = Eigen::Matrix<double, 11, 1>;
+  using Mat11 = Eigen::Matrix<double, 11, 11>;
+  Vec11 th;
+  th << G(0, 0), G(0, 1), G(0, 2), G(1, 0), G(1, 1), G(1, 2), G(2, 0), G(2, 1), hi_v - lo_v, lo_v, 0.6 / sc;
+  const int W = pat.width;
+  const double bs = pat.border_start;
+  std::vector<double> fu(static_cast<size_t>(W + 1)), pu(fu.size()), tu(fu.size()), fv(fu.size()), pv(fu.size()),
+      tv(fu.size());
+  std::vector<double> X(static_cast<size_t>(W)), Xd(X.size()), Xs(X.size()), Y(X.size()), Yd(X.size()), Ys(X.size());
+  std::vector<double> BY(X.size()), BYd(X.size()), BYs(X.size());
+  const auto evaluate = [&](const Vec11& t, double huber, Mat11* JtJ, Vec11* Jtr, double* rms) {
+    double cost = 0, sum_r2 = 0;
+    if (JtJ) JtJ->setZero(), Jtr->setZero();
+    const double s = t(10);
+    for (const Px& q : px) {
+      const double w = t(6) * q.qx + t(7) * q.qy + 1.0;
+      const double u = (t(0) * q.qx + t(1) * q.qy + t(2)) / w, v = (t(3) * q.qx + t(4) * q.qy + t(5)) / w;
+      for (int k = 0; k <= W; ++k) {
+        const size_t kk = static_cast<size_t>(k);
+        tu[kk] = (u - (k - bs)) / s, tv[kk] = (v - (k - bs)) / s;
+        fu[kk] = norm_cdf(tu[kk]), fv[kk] = norm_cdf(tv[kk]);
+        pu[kk] = norm_pdf(tu[kk]), pv[kk] = norm_pdf(tv[kk]);
+      }
+      for (int i = 0; i < W; ++i) {
+        const size_t a = static_cast<size_t>(i), b = a + 1;
+        X[a] = fu[a] - fu[b], Xd[a] = (pu[a] - pu[b]) / s, Xs[a] = (-pu[a] * tu[a] + pu[b] * tu[b]) / s;
+        Y[a] = fv[a] - fv[b], Yd[a] = (pv[a] - pv[b]) / s, Ys[a] = (-pv[a] * tv[a] + pv[b] * tv[b]) / s;
+      }
+      double A = 1, Au = 0, Av = 0, As = 0;
+      for (int i = 0; i < W; ++i) {
+        double by = 0, byd = 0, bys = 0;
+        for (int j = 0; j < W; ++j)
+          if (pat.black[static_cast<size_t>(j * W + i)]) {
+            const size_t jj = static_cast<size_t>(j);
+            by += Y[jj], byd += Yd[jj], bys += Ys[jj];
+          }
+        const size_t a = static_cast<size_t>(i);
+        A -= X[a] * by, Au -= Xd[a] * by, Av -= X[a] * byd, As -= Xs[a] * by + X[a] * bys;
+      }
+      const double r = q.value - (t(9) + t(8) * A);
+      sum_r2 += r * r;
+      const double ar = std::abs(r);
+      const double wt = ar <= huber ? 1.0 : huber / ar;
+      cost += ar <= huber ? 0.5 * r * r : huber * (ar - 0.5 * huber);
+      if (!JtJ) continue;
+      // d(model)/dθ (the residual's derivative is its negative).
+      Vec11 J;
+      const double gu = t(8) * Au / w, gv = t(8) * Av / w;
+      J << gu * q.qx, gu * q.qy, gu, gv * q.qx, gv * q.qy, gv, -(gu * u + gv * v) * q.qx, -(gu * u + gv * v) * q.qy, A,
+          1.0, t(8) * As;
+      JtJ->selfadjointView<Eigen::Lower>().rankUpdate(J, wt);
+      *Jtr += wt * r * J;
+    }
+    if (JtJ) *JtJ = JtJ->selfadjointView<Eigen::Lower>();
+    if (rms) *rms = std::sqrt(sum_r2 / static_cast<double>(px.size()));
+    return cost;
+  };
+  double huber = 0.08 * (hi_v - lo_v);
+  Mat11 JtJ;
+  Vec11 Jtr;
+  double cost = evaluate(th, huber, &JtJ, &Jtr, nullptr);
+  double lambda = 1e-3;
+  bool converged = false;
+  for (int it = 0; it < 30; ++it) {
+    Mat11 M = JtJ;
+    for (int k = 0; k < 11; ++k) M(k, k) += lambda * std::max(JtJ(k, k), 1e-12);
+    const Vec11 step = M.ldlt().solve(Jtr);
+    if (!step.allFinite()) return false;
+    Vec11 cand = th + step;
+    cand(10) = std::clamp(cand(10), 0.02, 2.0);
+    Mat11 JtJ2;
+    Vec11 Jtr2;
+    const double c2 = evaluate(cand, huber, &JtJ2, &Jtr2, nullptr);
+    if (c2 < cost) {
+      const double rel = (cost - c2) / std::max(cost, 1e-12);
+      th = cand, cost = c2, JtJ = JtJ2, Jtr = Jtr2;
+      lambda = std::max(lambda * 0.3, 1e-7);
+      if (rel < 1e-7) { converged = true; break; }
+    } else {
+      lambda *= 10;
+      if (lambda > 1e6) { converged = true; break; }  // no further decrease: at the minimum
+    }
+  }
+  if (!converged) return false;
+  double rms = 0;
+  evaluate(th, huber, nullptr, nullptr, &rms);
+  // A tag partly hidden or a wrong model leaves a large residual; the
+  // renderer's 2-level noise + model error on a clean tag is ~3-5 % of the contrast.
+  if (!(th(8) > 10) || rms > 0.12 * th(8)) return false;
+  Eigen::Matrix3d Gf;
+  Gf << th(0), th(1), th(2), th(3), th(4), th(5), th(6), th(7), 1.0;
+  const Eigen::Matrix3d Gi = Gf.inverse();
+  std::array<Vec2, 4> out;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d q = Gi * Eigen::Vector3d(bits[static_cast<size_t>(k)].x(), bits[static_cast<size_t>(k)].y(), 1.0);
+    if (!(q.z() > 0)) return false;
+    out[static_cast<size_t>(k)] = centre + sc * Vec2(q.x() / q.z(), q.y() / q.z());
+    if (!out[static_cast<size_t>(k)].allFinite() || (out[static_cast<size_t>(k)] - p[static_cast<size_t>(k)]).norm() > max_shift_px)
+      return false;
+  }
+  p = out;
+  return true;
+}
+
 }  // namespace
 
 struct BoardDetector::Impl {
@@ -203,6 +388,12 @@ struct BoardDetector::Impl {
     detector->quad_decimate = options.quad_decimate;
     detector->nthreads = std::max(1, options.nthreads);
     detector->refine_edges = options.refine_edges;
+    // The model fit's patch: the tag's black square plus the white around it
+    // up to half the gap to the next tag or the board's edge (at most the
+    // family's one-bit quiet zone).
+    const double bit_m = board.spec().tag_size_m / family->width_at_border;
+    const double margin_m = board.spec().margin_m < 0 ? board.spec().tag_size_m : board.spec().margin_m;
+    quiet_bits = std::clamp(std::min(0.5 * board.spec().tag_spacing_m, margin_m) / bit_m, 0.3, 1.0);
   }
   ~Impl() {
     if (detector) apriltag_detector_destroy(detector);  // does not free the family
@@ -210,6 +401,29 @@ struct BoardDetector::Impl {
   }
   Impl(const Impl&) = delete;
   Impl& operator=(const Impl&) = delete;
+
+  std::map<int, TagPattern> patterns;  // per tag id, made on first use
+  double quiet_bits = 1.0;             // white around each tag's black square the model fit may use, bits
+
+  const TagPattern& pattern(int id) {
+    auto it = patterns.find(id);
+    if (it != patterns.end()) return it->second;
+    // As apriltag_to_image draws it (not reversed-border families): white
+    // outside the black square, the data bits set in the code white inside it.
+    TagPattern t;
+    t.width = family->total_width;
+    t.width_at_border = family->width_at_border;
+    t.border_start = (family->total_width - family->width_at_border) / 2;
+    t.black.assign(static_cast<size_t>(t.width * t.width), 0);
+    for (int j = t.border_start; j < t.border_start + t.width_at_border; ++j)
+      for (int i = t.border_start; i < t.border_start + t.width_at_border; ++i) t.black[static_cast<size_t>(j * t.width + i)] = 1;
+    const uint64_t code = family->codes[id];
+    for (uint32_t b = 0; b < family->nbits; ++b)
+      if (code & (uint64_t{1} << (family->nbits - b - 1)))
+        t.black[static_cast<size_t>((static_cast<int>(family->bit_y[b]) + t.border_start) * t.width +
+                                    static_cast<int>(family->bit_x[b]) + t.border_start)] = 0;
+    return patterns.emplace(id, std::move(t)).first->second;
+  }
 
   BoardDetection detect_tags(const cv::Mat& grey) {
     image_u8_t im{grey.cols, grey.rows, static_cast<int32_t>(grey.step[0]), const_cast<uint8_t*>(grey.ptr<uint8_t>())};
@@ -225,6 +439,7 @@ struct BoardDetector::Impl {
       std::array<Vec2, 4> p;
       for (int k = 0; k < 4; ++k) p[k] = Vec2(d->p[k][0] - 0.5, d->p[k][1] - 0.5);  // AprilTag's +0.5 convention
       if (options.refine_tag_edges) refine_tag_corners(grey, p, options.max_edge_refine_shift_px);
+      if (options.refine_tag_model) fit_tag_model(grey, pattern(d->id), p, quiet_bits, options.max_edge_refine_shift_px);
       tags.emplace_back(d->id, p);
     }
     apriltag_detections_destroy(dets);

@@ -60,11 +60,18 @@ struct DetectorOptions {
   /// corners come from straight-line fits on the decimated segmentation and
   /// are 0.2-0.9 px off on small slanted tags, more on curved fisheye edges.
   /// Measured against synth's truth: fisheye calibration images median 0.268 →
-  /// 0.042 px, p95 1.02 → 0.18 px; the rig board's ~20 px tags in the studio
-  /// views 0.306 → 0.293 px median only, and SynthE2E's AprilGrid rig pose got
-  /// worse on seed 2 (1.88 mm): on by default in fisheye calibration
-  /// (capture/fisheye_images.cpp), off here until it helps small tags.
-  bool refine_tag_edges = false;
+  /// 0.042 px, p95 1.02 → 0.18 px. It needs bits of >= 4 px: on the old rig
+  /// board's ~20 px tags (2.5 px bits) it gave 0.306 → 0.293 px only; synth's
+  /// rig board now has 140 mm tags (~4-5 px bits in the studio views), see
+  /// tests/capture/detect_test.cpp for the figures. On by default.
+  bool refine_tag_edges = true;
+  /// Then fit each tag's known printed pattern (its id gives its bits) through a
+  /// homography, with blur, gain and offset, to the image patch
+  /// (capture/detect.cpp fit_tag_model): every pixel of every bit edge votes.
+  /// For pinhole views (the homography is exact for a plane); fisheye
+  /// calibration turns it off (curved edges). Tags where the fit fails or
+  /// leaves a large residual (partly hidden) keep the edge-refined corners.
+  bool refine_tag_model = true;
   /// A refined corner further than this from AprilTag's is discarded (kept as AprilTag's).
   double max_edge_refine_shift_px = 3.0;
   /// Refine AprilTag corners with cv::cornerSubPix (window half-size below).

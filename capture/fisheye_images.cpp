@@ -78,6 +78,7 @@ BoardObservation detect_calibration_board(const CalibrationFrame& frame, const B
     // thread-safe and calibration runs one call per image.
     DetectorOptions opt;
     opt.refine_tag_edges = true;  // curved edges: AprilTag's straight-line corners are 0.27 px off (median)
+    opt.refine_tag_model = false;  // a homography does not fit a tag under fisheye distortion
     BoardDetector detector(board, opt);
     for (const CornerObservation& c : detector.detect(frame.gray).corners) {
       const auto point = board.corner_point(c.corner_id);

@@ -115,11 +115,18 @@ std::string subject_id(int i) { return fmt::format("s{:02d}", i + 1); }
 BoardSpec rig_board_spec(const std::string& type) {
   BoardSpec s;
   if (type == "aprilgrid") {
+    // Few large tags, as a lab would print for a board that the studio ring
+    // sees from 2-3 m: 2 × 3 tag36h11 of 140 mm (17.5 mm bits, ~4-5 px per bit
+    // in the static 1280×1024 views, where the old 3 × 4 grid of 80 mm tags
+    // gave ~2.5 px bits that AprilTag 3 decoded in 2 of 8 views and located
+    // 0.3-0.5 px off). 35 mm spacing: two bits, every tag keeps its own
+    // one-bit white quiet zone. 0.55 × 0.375 m with the margin: about the
+    // checkerboard rig board's 0.48 × 0.41 m.
     s.type = BoardType::aprilgrid;
-    s.rows = 3;
-    s.cols = 4;
-    s.tag_size_m = 0.08;
-    s.tag_spacing_m = 0.024;
+    s.rows = 2;
+    s.cols = 3;
+    s.tag_size_m = 0.14;
+    s.tag_spacing_m = 0.035;
     s.margin_m = 0.03;
   } else if (type == "checkerboard") {
     s.type = BoardType::checkerboard;

@@ -135,20 +135,23 @@ TEST(Detect, OpenCvDocPhotos) {
   EXPECT_GE(found, 12);
 }
 
-// AprilTag corners on synth's studio views (the rig board's 80 mm tags, ~20 px
+// AprilTag corners on synth's studio views (the rig board's 140 mm tags, ~35 px
 // and slanted in the static cameras) against truth/walk/board_corners.json, as
-// tracking detects them (inside a window around the board), with and without
-// the edge refinement. Same session as SynthE2E (cached).
+// tracking detects them (inside a window around the board): AprilTag 3 alone,
+// with the edge refinement, and with the model fit on top (the default).
+// Same session as SynthE2E (cached).
 TEST(Detect, AprilGridCornersOnSynthStudioViews) {
   const fs::path root = test::synth_session("aprilgrid", 1, test::kE2eFrames, 0, test::kE2eResolution);
   ASSERT_TRUE(fs::exists(root / "session.json"));
   const Board board = Board::load(root / "boards/rig_board.json");
   DetectorOptions raw_opt;
   raw_opt.refine_tag_edges = false;
-  DetectorOptions ref_opt;
-  ref_opt.refine_tag_edges = true;
-  BoardDetector raw(board, raw_opt), refined(board, ref_opt);
-  std::vector<double> e_raw, e_ref;
+  raw_opt.refine_tag_model = false;
+  DetectorOptions edge_opt = raw_opt;
+  edge_opt.refine_tag_edges = true;
+  const DetectorOptions model_opt;  // defaults: edges, then the model fit
+  BoardDetector raw(board, raw_opt), edges(board, edge_opt), model(board, model_opt);
+  std::vector<double> e_raw, e_edge, e_model;
   for (int c = 0; c < 8; ++c) {
     const std::string cam = fmt::format("cam{:02d}", c);
     const auto truth = test::truth_board_corners(root, "walk", "static_views", cam);
@@ -160,25 +163,27 @@ TEST(Detect, AprilGridCornersOnSynthStudioViews) {
         x0 = std::min(x0, uv.x()), y0 = std::min(y0, uv.y()), x1 = std::max(x1, uv.x()), y1 = std::max(y1, uv.y());
       const cv::Rect roi(static_cast<int>(x0) - 40, static_cast<int>(y0) - 40, static_cast<int>(x1 - x0) + 80,
                          static_cast<int>(y1 - y0) + 80);
-      for (auto* pair : {&e_raw, &e_ref}) {
-        BoardDetector& det = pair == &e_raw ? raw : refined;
+      for (auto* errs : {&e_raw, &e_edge, &e_model}) {
+        BoardDetector& det = errs == &e_raw ? raw : errs == &e_edge ? edges : model;
         for (const CornerObservation& o : det.detect(img, roi).corners) {
           const auto it = truth[f].find(o.corner_id);
           ASSERT_NE(it, truth[f].end()) << cam << " frame " << f << " corner " << o.corner_id;
-          pair->push_back((o.uv_px - it->second).norm());
+          errs->push_back((o.uv_px - it->second).norm());
         }
       }
     }
   }
-  const auto before = test::percentiles(e_raw), after = test::percentiles(e_ref);
+  const auto a = test::percentiles(e_raw), b = test::percentiles(e_edge), m = test::percentiles(e_model);
   std::printf("rig board in the studio views: AprilTag median %.3f p95 %.3f max %.3f px (%zu corners); edge-refined "
-              "median %.3f p95 %.3f max %.3f px (%zu)\n",
-              before.median, before.p95, before.max, before.count, after.median, after.p95, after.max, after.count);
-  EXPECT_EQ(after.count, before.count);
-  EXPECT_GT(after.count, 100u);
-  // Measured (seed 1, 288 corners): AprilTag median 0.306 p95 0.882 px, edge-refined
-  // median 0.293 p95 0.852 px: on ~20 px tags (2.5 px bits) the refinement barely
-  // helps yet (issue 4 wants ~0.1 px); it must at least not make them worse.
-  EXPECT_LT(after.median, before.median);
-  EXPECT_LT(after.p95, before.p95);
+              "median %.3f p95 %.3f max %.3f px (%zu); model fit median %.3f p95 %.3f max %.3f px (%zu)\n",
+              a.median, a.p95, a.max, a.count, b.median, b.p95, b.max, b.count, m.median, m.p95, m.max, m.count);
+  EXPECT_EQ(b.count, a.count);  // refinement never drops a corner
+  EXPECT_EQ(m.count, a.count);
+  EXPECT_GT(m.count, 100u);
+  // Measured (seed 1, 244 corners): AprilTag median 0.181 p95 0.713 px,
+  // edge-refined 0.179 / 0.573 px, model fit 0.081 / 0.220 px (max 0.327).
+  // Bounds ~1.5x the model fit's figures; the edge refinement alone fails them.
+  EXPECT_LT(m.median, 0.12);
+  EXPECT_LT(m.p95, 0.35);
+  EXPECT_LT(m.median, b.median);
 }

@@ -53,8 +53,10 @@ TEST(FisheyeSynthImages, DetectedCornersMatchTheTrueProjections) {
   ASSERT_EQ(frames.size(), truth.size());
   DetectorOptions raw_opt;
   raw_opt.refine_tag_edges = false;
+  raw_opt.refine_tag_model = false;
   DetectorOptions ref_opt;
   ref_opt.refine_tag_edges = true;
+  ref_opt.refine_tag_model = false;  // fisheye: curved edges (capture/fisheye_images.cpp's settings)
   BoardDetector raw(board, raw_opt), refined(board, ref_opt);
   int unmatched_raw = 0, unmatched = 0;
   const auto before = test::percentiles(corner_errors(frames, truth, raw, &unmatched_raw));

@@ -90,14 +90,17 @@ Accuracy track_against_truth(const fs::path& root, const std::string& label, con
                   o.corners.size(), mean.x() / n, mean.y() / n, std::sqrt(s2 / n), used ? "" : " (rejected)");
       acc.det_rms.push_back(std::sqrt(s2 / n));
       // Corner accuracy of the views the pose used. Checkerboard (SB + cornerSubPix):
-      // measured 0.07-0.17 px; AprilTag 3 edge refinement on ~20 px slanted tags: 0.24-0.9 px.
+      // measured 0.07-0.17 px; AprilGrid (140 mm tags, AprilTag 3 + edge
+      // refinement + the tag model fit): 0.05-0.22 px on the walk frames, up
+      // to 0.49 px in hand_eye views (0.6 px bound; the old 80 mm tags with
+      // AprilTag's corners gave 0.24-0.9 px).
       // Views with corners behind the body are excluded: a corner at the arm's
       // edge can still be found (SB fits the whole grid), its truth position is
       // where it would be — 0.36 px off measured (checkerboard, hand_eye frame 6).
       int hidden = 0;
       for (const auto& c : corners["frames"][static_cast<size_t>(i)]["static_views"][cam]) hidden += c[3].get<int>() == 1;
       if (used && hidden == 0) {
-        EXPECT_LT(std::sqrt(s2 / n), tracker.board().type() == BoardType::checkerboard ? 0.3 : 1.0) << label << " " << cam;
+        EXPECT_LT(std::sqrt(s2 / n), tracker.board().type() == BoardType::checkerboard ? 0.3 : 0.6) << label << " " << cam;
       }
     }
     std::string line = fmt::format("{} frame {:2d}: {:<11} views {} corners {:3d} rms {:.3f} px  hidden-by-body views {}",
@@ -136,18 +139,14 @@ void check_accuracy(const std::string& board, uint64_t seed) {
   std::printf("%s: %d ok, %d single-view, %d missing, %d views partly hidden by the body, %d of %d whole-board "
               "views used; rig error median %.3f mm %.4f deg, p95 %.3f mm %.4f deg\n",
               label.c_str(), a.ok, a.single, a.missing, a.occluded_views, a.used_views, a.full_views, tm, rm, t95, r95);
-  if (board == "checkerboard") {
-    // The targets (median over multi-view frames); measured 0.15-0.22 mm, 0.034-0.040 deg.
-    EXPECT_LE(tm, 1.0) << label;
-    EXPECT_LE(rm, 0.05) << label;
-  } else {
-    // AprilTag 3's corners on the rig's ~20 px, slanted tags are 0.25-0.45 px off
-    // (printed above), which leaves the rig at 0.9-1.1 mm / 0.17-0.19 deg median:
-    // the 1 mm / 0.05 deg target is NOT met for the AprilGrid yet. These
-    // bounds guard the measured state (about 1.5x the worst median seen).
-    EXPECT_LE(tm, 1.7) << label;
-    EXPECT_LE(rm, 0.3) << label;
-  }
+  // The targets (median over multi-view frames), both boards.
+  // Measured: checkerboard 0.15-0.22 mm, 0.034-0.040 deg (session 3);
+  // AprilGrid (2 x 3 tags of 140 mm, model-fitted corners) seed 1 0.169 mm
+  // 0.0198 deg (p95 0.183 mm 0.0238 deg), seed 2 0.203 mm 0.0257 deg (p95
+  // 0.252 mm 0.0286 deg). The old 3 x 4 grid of 80 mm tags with AprilTag's
+  // own corners gave 1.33-1.68 mm, 0.17-0.19 deg and fails these bounds.
+  EXPECT_LE(tm, 1.0) << label;
+  EXPECT_LE(rm, 0.05) << label;
 }
 
 
@@ -196,15 +195,15 @@ void check_arm_occlusion(const std::string& board, uint64_t seed) {
               "%.3f mm %.4f deg; %d frames solved from fewer corners than their views' boards hold\n",
               label.c_str(), occluded.size(), tm, rm, *std::max_element(t_occ.begin(), t_occ.end()),
               *std::max_element(r_occ.begin(), r_occ.end()), fewer);
-  // Bounds: the unoccluded figures of SynthE2E (checkerboard <= 1 mm / 0.05°
-  // median; AprilGrid 1.7 mm / 0.3°, its tag-corner accuracy) with the worst
-  // occluded frame allowed twice that.
+  // Bounds: the unoccluded targets (<= 1 mm / 0.05° median) with the
+  // worst occluded frame allowed twice that, both boards. Measured AprilGrid
+  // seed 1: median 0.070 mm 0.0082°, max 0.436 mm 0.0876° (6 frames, all ok).
   const bool cb = board == "checkerboard";
-  EXPECT_LE(tm, cb ? 1.0 : 1.7) << label;
-  EXPECT_LE(rm, cb ? 0.05 : 0.3) << label;
-  EXPECT_LE(*std::max_element(t_occ.begin(), t_occ.end()), cb ? 2.0 : 3.4) << label;
-  EXPECT_LE(*std::max_element(r_occ.begin(), r_occ.end()), cb ? 0.1 : 0.6) << label;
-  EXPECT_LE(hidden_used, 3) << label;  // measured 1 (checkerboard and AprilGrid seed 1): a corner at the arm's edge
+  EXPECT_LE(tm, 1.0) << label;
+  EXPECT_LE(rm, 0.05) << label;
+  EXPECT_LE(*std::max_element(t_occ.begin(), t_occ.end()), 2.0) << label;
+  EXPECT_LE(*std::max_element(r_occ.begin(), r_occ.end()), 0.1) << label;
+  EXPECT_LE(hidden_used, 3) << label;  // measured 1 (checkerboard) and 2 (AprilGrid seed 1): corners at the arm's edge
   if (!cb) {
     EXPECT_GE(fewer, 1) << label;  // AprilGrid: hidden tags dropped, the rest used
   }
