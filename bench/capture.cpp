@@ -30,7 +30,8 @@ struct Frame {
 Frame make_frame(BoardType type) {
   BoardSpec s;
   if (type == BoardType::aprilgrid) {
-    s.rows = 4, s.cols = 6, s.tag_size_m = 0.06, s.tag_spacing_m = 0.018;
+    // synth's rig board (synth/session_synth.cpp rig_board_spec)
+    s.rows = 2, s.cols = 3, s.tag_size_m = 0.14, s.tag_spacing_m = 0.035, s.margin_m = 0.03;
   } else {
     s.type = BoardType::checkerboard, s.inner_cols = 9, s.inner_rows = 6, s.square_size_m = 0.05;
   }
@@ -49,11 +50,13 @@ Frame make_frame(BoardType type) {
   return f;
 }
 
-// range(0): 0 aprilgrid / 1 checkerboard; range(1): 0 full, 1 roi, 2 roi + quad_decimate 3.
+// range(0): 0 aprilgrid / 1 checkerboard; range(1): 0 full, 1 roi, 2 roi + quad_decimate 3,
+// 3 roi without the tag model fit (AprilTag + edge refinement only).
 void BM_Detect8Views(benchmark::State& state) {
   const Frame f = make_frame(state.range(0) == 0 ? BoardType::aprilgrid : BoardType::checkerboard);
   DetectorOptions opt;
   if (state.range(1) == 2) opt.quad_decimate = opt.roi_quad_decimate = 3.0f;
+  if (state.range(1) == 3) opt.refine_tag_model = false;
   std::vector<BoardDetector> det;
   for (int i = 0; i < 8; ++i) det.emplace_back(f.board, opt);
   // Previous frame's pose: 2 cm and 1 degree away from this frame's.
@@ -70,8 +73,11 @@ void BM_Detect8Views(benchmark::State& state) {
     benchmark::DoNotOptimize(obs);
   }
   state.counters["views_with_board"] = views_seeing;
-  state.SetLabel(fmt::format("{} {}", state.range(0) == 0 ? "aprilgrid 4x6" : "checkerboard 9x6",
-                             state.range(1) == 0 ? "full" : state.range(1) == 1 ? "roi" : "roi_dec3"));
+  state.SetLabel(fmt::format("{} {}", state.range(0) == 0 ? "aprilgrid 2x3" : "checkerboard 9x6",
+                             state.range(1) == 0   ? "full"
+                             : state.range(1) == 1 ? "roi"
+                             : state.range(1) == 2 ? "roi_dec3"
+                                                   : "roi_no_model_fit"));
 }
 
 void BM_Solve(benchmark::State& state) {
@@ -88,13 +94,13 @@ void BM_Solve(benchmark::State& state) {
   }
   state.counters["corners"] = corners;
   state.counters["views"] = static_cast<double>(obs.size());
-  state.SetLabel(state.range(0) == 0 ? "aprilgrid 4x6" : "checkerboard 9x6");
+  state.SetLabel(state.range(0) == 0 ? "aprilgrid 2x3" : "checkerboard 9x6");
 }
 
 }  // namespace
 
 BENCHMARK(BM_Detect8Views)
-    ->Args({0, 0})->Args({0, 1})->Args({0, 2})->Args({1, 0})->Args({1, 1})
+    ->Args({0, 0})->Args({0, 1})->Args({0, 2})->Args({0, 3})->Args({1, 0})->Args({1, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Solve)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -244,7 +244,7 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
     const Vec2 x = centre + sc * Vec2(q.x() / q.z(), q.y() / q.z());
     x0 = std::min(x0, x.x()), y0 = std::min(y0, x.y()), x1 = std::max(x1, x.x()), y1 = std::max(y1, x.y());
   }
-  if (x0 < 0 || y0 < 0 || x1 > grey.cols - 1 || y1 > grey.rows - 1) return false;
+  if (!(x0 >= 0 && y0 >= 0 && x1 <= grey.cols - 1 && y1 <= grey.rows - 1)) return false;  // NaN-safe
   if ((x1 - x0) * (y1 - y0) > 250000) return false;  // implausibly large
   struct Px {
     double qx, qy, value;
@@ -283,8 +283,12 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
       for (int k = 0; k <= W; ++k) {
         const size_t kk = static_cast<size_t>(k);
         tu[kk] = (u - (k - bs)) / s, tv[kk] = (v - (k - bs)) / s;
-        fu[kk] = norm_cdf(tu[kk]), fv[kk] = norm_cdf(tv[kk]);
-        pu[kk] = norm_pdf(tu[kk]), pv[kk] = norm_pdf(tv[kk]);
+        // Beyond 6 sigma Φ is 0 or 1 to 1e-9: no erfc/exp for the far cell edges.
+        const bool near_u = std::abs(tu[kk]) < 6, near_v = std::abs(tv[kk]) < 6;
+        fu[kk] = near_u ? norm_cdf(tu[kk]) : tu[kk] > 0 ? 1.0 : 0.0;
+        fv[kk] = near_v ? norm_cdf(tv[kk]) : tv[kk] > 0 ? 1.0 : 0.0;
+        pu[kk] = near_u ? norm_pdf(tu[kk]) : 0.0;
+        pv[kk] = near_v ? norm_pdf(tv[kk]) : 0.0;
       }
       for (int i = 0; i < W; ++i) {
         const size_t a = static_cast<size_t>(i), b = a + 1;
@@ -326,7 +330,7 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
   double cost = evaluate(th, huber, &JtJ, &Jtr, nullptr);
   double lambda = 1e-3;
   bool converged = false;
-  for (int it = 0; it < 30; ++it) {
+  for (int it = 0; it < 15; ++it) {
     Mat11 M = JtJ;
     for (int k = 0; k < 11; ++k) M(k, k) += lambda * std::max(JtJ(k, k), 1e-12);
     const Vec11 step = M.ldlt().solve(Jtr);
@@ -340,7 +344,10 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
       const double rel = (cost - c2) / std::max(cost, 1e-12);
       th = cand, cost = c2, JtJ = JtJ2, Jtr = Jtr2;
       lambda = std::max(lambda * 0.3, 1e-7);
-      if (rel < 1e-7) { converged = true; break; }
+      // The step moves the patch (normalised coordinates within ~±6 bits) by
+      // at most ~6·|Δg| bits: stop below 0.002 px.
+      const double shift_px = sc * 6.0 * step.head<8>().cwiseAbs().maxCoeff();
+      if (rel < 1e-7 || shift_px < 2e-3) { converged = true; break; }
     } else {
       lambda *= 10;
       if (lambda > 1e6) { converged = true; break; }  // no further decrease: at the minimum
