@@ -215,16 +215,11 @@ TEST(AnnotateSynthE2E, CheckerboardSeeds1And2) {
   EXPECT_GE(p.clean.agreement(), 0.98);
 }
 
-// AprilGrid rig poses from capture are 0.17-0.19 deg off (issue 4; the rig
-// board is being changed in synth), which is 1.1-1.6 px mean here: visibility
-// meets the Must show (99.1 % per seed), the label error does not yet
-// (measured mean 1.24-1.35 px, p99 2.37-2.71 px, with the committed capture
-// code and with its rig-board work in progress). The bounds below are that state with
-// a margin, so that a regression still fails; they become 0.5 / 1.5 px once
-// capture's AprilGrid poses reach the checkerboard's 0.04 deg.
+// AprilGrid: with capture's 2x3-tag rig board (723865b) measured mean
+// 0.137 px, p99 0.231 px, visibility 99.1 % per seed (before it: 1.24-1.35 px).
 TEST(AnnotateSynthE2E, AprilGridSeeds1And2) {
   const Pooled p = run_board("aprilgrid", {1, 2});
-  EXPECT_LE(p.clean.mean(), 2.0);
-  EXPECT_LE(p.clean.p99(), 3.5);
+  EXPECT_LE(p.clean.mean(), 0.5);
+  EXPECT_LE(p.clean.p99(), 1.5);
   EXPECT_GE(p.clean.agreement(), 0.98);
 }
