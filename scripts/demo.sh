@@ -48,6 +48,7 @@ step "7/7 export coco: keypoints JSON split by subject, the augmented samples to
 "$egocap" export coco --db "$db" --out "$out/coco" --augmented
 
 step "accuracy against the studio's truth"
+/usr/bin/python3 "$here/scripts/compare_rig.py" "$db" "$session" walk
 /usr/bin/python3 "$here/scripts/compare_labels.py" "$out" walk
 
 step "the store"
