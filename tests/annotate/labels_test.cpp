@@ -11,33 +11,15 @@
 #include "annotate/occlusion.h"
 #include "core/error.h"
 #include "tracker/body_model.h"
+#include "test_lens.h"
 
 using namespace egocap;
 using namespace egocap::annotate;
 
 namespace {
 
-// Equidistant fisheye ρ = f·α in OCam form: invpol(θ) = f (θ + π/2), identity affine.
-OCamCamera equidistant_lens(double f = 320) {
-  OCamCamera c;
-  c.width = 1280;
-  c.height = 1024;
-  c.xc = 511.5;  // row
-  c.yc = 639.5;  // column
-  c.invpol = {f * kPi / 2, f};
-  // pol: z(ρ) = -ρ / tan(ρ / f), least squares in a0 + a2 ρ² + a3 ρ³ + a4 ρ⁴ (a1 = 0).
-  Eigen::MatrixXd A(200, 4);
-  Eigen::VectorXd b(200);
-  for (int i = 0; i < 200; ++i) {
-    const double rho = 1 + i * 2.5;
-    A.row(i) << 1, rho * rho, rho * rho * rho, rho * rho * rho * rho;
-    b[i] = -rho / std::tan(rho / f);
-  }
-  Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
-  c.pol = {x[0], 0, x[1], x[2], x[3]};
-  c.max_angle_rad = deg_to_rad(95);
-  return c;
-}
+// Equidistant fisheye rho = f * alpha, centred, identity affine.
+OCamCamera equidistant_lens(double f = 320) { return test::equidistant_ocam_lens(f, 511.5, 639.5, 2.5); }
 
 // The same projection written out independently (FIELD-NOTES mapping, OpenCV frame).
 Vec2 equidistant_pixel(const Vec3& p, double f = 320) {

@@ -12,18 +12,21 @@
 
 namespace egocap::test {
 
-inline OCamCamera annotate_test_lens(double centre_dx = 0) {
+/// An equidistant fisheye rho = f * alpha in OCam form: invpol(theta) = f (theta + pi/2),
+/// identity affine, distortion centre (xc row, yc column); pol z(rho) = -rho / tan(rho / f)
+/// fitted by least squares in a0 + a2 rho^2 + a3 rho^3 + a4 rho^4 (a1 = 0) on 200 radii
+/// 1, 1 + rho_step, ...; valid to 95 degrees off axis.
+inline OCamCamera equidistant_ocam_lens(double f, double xc, double yc, double rho_step) {
   OCamCamera c;
   c.width = 1280;
   c.height = 1024;
-  c.xc = 511.5 + 3.2;
-  c.yc = 639.5 + centre_dx;
-  const double f = 500 / (kPi / 2);
+  c.xc = xc;
+  c.yc = yc;
   c.invpol = {f * kPi / 2, f};
   Eigen::MatrixXd A(200, 4);
   Eigen::VectorXd b(200);
   for (int i = 0; i < 200; ++i) {
-    const double rho = 1 + i * 2.6;
+    const double rho = 1 + i * rho_step;
     A.row(i) << 1, rho * rho, rho * rho * rho, rho * rho * rho * rho;
     b[i] = -rho / std::tan(rho / f);
   }
@@ -31,6 +34,10 @@ inline OCamCamera annotate_test_lens(double centre_dx = 0) {
   c.pol = {x[0], 0, x[1], x[2], x[3]};
   c.max_angle_rad = deg_to_rad(95);
   return c;
+}
+
+inline OCamCamera annotate_test_lens(double centre_dx = 0) {
+  return equidistant_ocam_lens(500 / (kPi / 2), 511.5 + 3.2, 639.5 + centre_dx, 2.6);
 }
 
 }  // namespace egocap::test
