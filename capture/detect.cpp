@@ -327,7 +327,8 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
   double huber = 0.08 * (hi_v - lo_v);
   Mat11 JtJ;
   Vec11 Jtr;
-  double cost = evaluate(th, huber, &JtJ, &Jtr, nullptr);
+  double rms = 0;  // of the accepted parameters
+  double cost = evaluate(th, huber, &JtJ, &Jtr, &rms);
   double lambda = 1e-3;
   bool converged = false;
   for (int it = 0; it < 15; ++it) {
@@ -339,10 +340,11 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
     cand(10) = std::clamp(cand(10), 0.02, 2.0);
     Mat11 JtJ2;
     Vec11 Jtr2;
-    const double c2 = evaluate(cand, huber, &JtJ2, &Jtr2, nullptr);
+    double rms2 = 0;
+    const double c2 = evaluate(cand, huber, &JtJ2, &Jtr2, &rms2);
     if (c2 < cost) {
       const double rel = (cost - c2) / std::max(cost, 1e-12);
-      th = cand, cost = c2, JtJ = JtJ2, Jtr = Jtr2;
+      th = cand, cost = c2, JtJ = JtJ2, Jtr = Jtr2, rms = rms2;
       lambda = std::max(lambda * 0.3, 1e-7);
       // The step moves the patch (normalised coordinates within ~±6 bits) by
       // at most ~6·|Δg| bits: stop below 0.002 px.
@@ -354,8 +356,6 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
     }
   }
   if (!converged) return false;
-  double rms = 0;
-  evaluate(th, huber, nullptr, nullptr, &rms);
   // A tag partly hidden or a wrong model leaves a large residual; the
   // renderer's 2-level noise + model error on a clean tag is ~3-5 % of the contrast.
   if (!(th(8) > 10) || rms > 0.12 * th(8)) return false;
