@@ -11,5 +11,5 @@ target_include_directories(egocap_augment PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
 # Debug (the sanitizer build keeps its own flags). Same results either way: no
 # fast-math, so no reassociation of floating-point sums. Only the pixel-loop
 # files: GCC 12 at -O3 warns falsely (-Wrestrict) inside std::string in others.
-set_source_files_properties(jitter.cpp matte.cpp recolour.cpp render.cpp PROPERTIES COMPILE_OPTIONS
+set_source_files_properties(filters.cpp jitter.cpp matte.cpp recolour.cpp render.cpp PROPERTIES COMPILE_OPTIONS
                             "$<$<AND:$<CXX_COMPILER_ID:GNU,Clang>,$<NOT:$<CONFIG:Debug>>>:-O3>")

@@ -1,6 +1,7 @@
 #include "augment/recolour.h"
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
@@ -38,7 +39,151 @@ cv::Vec3f hsv_unit_bgr(double h, double s) {
   return out(0, 0);
 }
 
+// Squared distance of a 3-vector from a centre, in float, summed left to right
+// (((t0² + t1²) + t2²), each step rounded: what cv::hal::normL2Sqr_ gives for
+// three floats).
+inline float dist3(float x0, float x1, float x2, const float* c) {
+  const float t0 = x0 - c[0], t1 = x1 - c[1], t2 = x2 - c[2];
+  return t0 * t0 + t1 * t1 + t2 * t2;
+}
+
+// Lloyd's k-means of 3-vectors with k-means++ seeding, the same computation as
+// cv::kmeans(data, K, labels, TermCriteria(EPS + COUNT, max_iter, eps),
+// attempts, KMEANS_PP_CENTERS, centres) with `rng` as OpenCV's RNG: the same
+// random draws (first seed (unsigned)rng % N; each further seed the best of 3
+// candidates drawn with probability ∝ the squared distance to the nearest
+// seed, candidate sum of squared distances lowest wins), the same float
+// arithmetic (centre sums in float in sample order, squared distances as
+// dist3, nearest centre = first of the smallest), the same stopping rule
+// (after `max_iter` assignment rounds or when no centre moved more than eps),
+// the same empty-cluster repair (the farthest member of the largest cluster
+// moves), and the attempt with the lowest compactness (cv::sum of the squared
+// distances) wins. So the centres are cv::kmeans's, without its per-sample
+// function calls and AoS loops (~5× less, FIELD-NOTES). Writes K × 3 centres.
+void kmeans3(const std::vector<cv::Vec3f>& pts, int K, int max_iter, double eps, int attempts, cv::RNG& rng,
+             float* best_centres) {
+  const int N = static_cast<int>(pts.size());
+  CV_Assert(K >= 1 && K <= kMaxGarments && N >= K);
+  std::vector<float> x0(N), x1(N), x2(N), dist(N), tdist(N), tdist2(N);
+  for (int i = 0; i < N; ++i) x0[i] = pts[i][0], x1[i] = pts[i][1], x2[i] = pts[i][2];
+  std::vector<int> labels(N);
+  std::vector<double> d2(N);
+  max_iter = std::min(std::max(max_iter, 2), 100);
+  const double eps2 = std::max(eps, 0.0) * std::max(eps, 0.0);
+  if (K == 1) attempts = 1, max_iter = 2;
+  double best = DBL_MAX;
+  float c[3 * kMaxGarments], old[3 * kMaxGarments];
+  int count[kMaxGarments];
+  auto assign = [&] {
+    for (int i = 0; i < N; ++i) {
+      float bd = dist3(x0[i], x1[i], x2[i], c);
+      int bk = 0;
+      for (int k = 1; k < K; ++k) {
+        const float d = dist3(x0[i], x1[i], x2[i], c + 3 * k);
+        if (d < bd) bd = d, bk = k;
+      }
+      labels[i] = bk;
+    }
+  };
+  for (int a = 0; a < std::max(attempts, 1); ++a) {
+    // k-means++ seeding
+    {
+      int seed[kMaxGarments];
+      seed[0] = static_cast<int>(static_cast<unsigned>(rng) % static_cast<unsigned>(N));
+      double sum0 = 0;
+      for (int i = 0; i < N; ++i) {
+        const float p[3] = {x0[seed[0]], x1[seed[0]], x2[seed[0]]};
+        dist[i] = dist3(x0[i], x1[i], x2[i], p);
+        sum0 += dist[i];
+      }
+      float* cur = dist.data();
+      float* best_t = tdist.data();
+      float* cand = tdist2.data();
+      for (int k = 1; k < K; ++k) {
+        double best_sum = DBL_MAX;
+        int best_i = -1;
+        for (int trial = 0; trial < 3; ++trial) {
+          double p = double(rng) * sum0;
+          int ci = 0;
+          for (; ci < N - 1; ++ci)
+            if ((p -= cur[ci]) <= 0) break;
+          const float q[3] = {x0[ci], x1[ci], x2[ci]};
+          double s = 0;
+          for (int i = 0; i < N; ++i) cand[i] = std::min(dist3(x0[i], x1[i], x2[i], q), cur[i]);
+          for (int i = 0; i < N; ++i) s += cand[i];
+          if (s < best_sum) best_sum = s, best_i = ci, std::swap(best_t, cand);
+        }
+        seed[k] = best_i;
+        sum0 = best_sum;
+        std::swap(cur, best_t);
+      }
+      for (int k = 0; k < K; ++k) c[3 * k] = x0[seed[k]], c[3 * k + 1] = x1[seed[k]], c[3 * k + 2] = x2[seed[k]];
+    }
+    for (int iter = 1;; ++iter) {
+      if (iter > 1) {
+        // new centres: member means (float sums in sample order)
+        std::copy(c, c + 3 * K, old);
+        std::fill(c, c + 3 * K, 0.f);
+        std::fill(count, count + K, 0);
+        for (int i = 0; i < N; ++i) {
+          float* ce = c + 3 * labels[i];
+          ce[0] += x0[i], ce[1] += x1[i], ce[2] += x2[i];
+          ++count[labels[i]];
+        }
+        for (int k = 0; k < K; ++k) {
+          if (count[k]) continue;
+          // empty: the farthest member of the largest cluster moves here
+          int big = 0;
+          for (int k1 = 1; k1 < K; ++k1)
+            if (count[big] < count[k1]) big = k1;
+          const float inv = 1.f / float(count[big]);
+          const float m[3] = {c[3 * big] * inv, c[3 * big + 1] * inv, c[3 * big + 2] * inv};
+          double far_d = 0;
+          int far_i = -1;
+          for (int i = 0; i < N; ++i) {
+            if (labels[i] != big) continue;
+            const double d = dist3(x0[i], x1[i], x2[i], m);
+            if (far_d <= d) far_d = d, far_i = i;
+          }
+          --count[big], ++count[k];
+          labels[far_i] = k;
+          const float v[3] = {x0[far_i], x1[far_i], x2[far_i]};
+          for (int j = 0; j < 3; ++j) c[3 * big + j] -= v[j], c[3 * k + j] += v[j];
+        }
+      }
+      double shift = iter == 1 ? DBL_MAX : 0.0;
+      if (iter > 1)
+        for (int k = 0; k < K; ++k) {
+          const float inv = 1.f / float(count[k]);
+          double d = 0;
+          for (int j = 0; j < 3; ++j) {
+            c[3 * k + j] *= inv;
+            const double t = c[3 * k + j] - old[3 * k + j];
+            d += t * t;
+          }
+          shift = std::max(shift, d);
+        }
+      if (iter == max_iter || shift <= eps2) break;
+      assign();
+    }
+    for (int i = 0; i < N; ++i) d2[i] = dist3(x0[i], x1[i], x2[i], c + 3 * labels[i]);
+    const double compactness = cv::sum(cv::Mat(1, N, CV_64F, d2.data()))[0];
+    if (compactness < best) {
+      best = compactness;
+      std::copy(c, c + 3 * K, best_centres);
+    }
+  }
+}
+
 }  // namespace
+
+cv::Mat kmeans_pp_centres(const std::vector<cv::Vec3f>& samples, int k, int max_iter, double eps, int attempts,
+                          uint64_t seed) {
+  cv::Mat centres(k, 3, CV_32F);
+  cv::RNG rng(seed);
+  kmeans3(samples, k, max_iter, eps, attempts, rng, centres.ptr<float>());
+  return centres;
+}
 
 void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const RecolourOptions& o,
                           IntrinsicFrame& f, const cv::Mat& garment_mask, const std::vector<int>& skin_ids) {
@@ -48,28 +193,38 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
                       fg.rows, garment_mask.type(), garment_mask.cols, garment_mask.rows);
   const int W = fg.cols, H = fg.rows;
   const float amin = float(o.min_alpha);
-  f.luma.create(fg.size(), CV_32F);
+  // The foreground (α ≥ min_alpha): its bounding box first (a scan of α only).
   int x_lo = W, x_hi = -1, y_lo = H, y_hi = -1;
   for (int y = 0; y < H; ++y) {
-    const float* p = fg.ptr<float>(y);
     const float* a = alpha.ptr<float>(y);
-    float* l = f.luma.ptr<float>(y);
-    for (int x = 0; x < W; ++x, p += 3) {
-      if (a[x] >= amin) {
-        l[x] = std::max(1.f, luma(p[0], p[1], p[2]) / a[x]);
-        x_lo = std::min(x_lo, x), x_hi = std::max(x_hi, x), y_lo = std::min(y_lo, y), y_hi = y;
-      } else {
-        l[x] = 0;
-      }
-    }
+    int x0 = 0, x1 = W;
+    while (x0 < W && !(a[x0] >= amin)) ++x0;
+    if (x0 == W) continue;
+    while (!(a[x1 - 1] >= amin)) --x1;
+    x_lo = std::min(x_lo, x0), x_hi = std::max(x_hi, x1 - 1), y_lo = std::min(y_lo, y), y_hi = y;
   }
   // Everything below works on the foreground's bounding box, padded by the
-  // guided filter's reach (2r): outside it there is no foreground.
+  // guided filter's reach (2r): outside it there is no foreground. Scratch
+  // images (luma, log_luma) are valid on the box only.
   cv::Rect roi(0, 0, std::min(W, 1), std::min(H, 1));
   if (x_hi >= 0) {
     const int pad = 2 * o.shading_radius_px + 2;
     roi = cv::Rect(x_lo - pad, y_lo - pad, x_hi - x_lo + 1 + 2 * pad, y_hi - y_lo + 1 + 2 * pad) &
           cv::Rect(0, 0, W, H);
+  }
+  const int x0 = roi.x, x1 = roi.x + roi.width, y0 = roi.y, y1 = roi.y + roi.height;
+  // Y of the unpremultiplied foreground (≥ 1) on its pixels, 0 elsewhere.
+  f.luma.create(fg.size(), CV_32F);
+  int64_t n_fg = 0;
+  for (int y = y0; y < y1; ++y) {
+    const float* p = fg.ptr<float>(y);
+    const float* a = alpha.ptr<float>(y);
+    float* l = f.luma.ptr<float>(y);
+    for (int x = x0; x < x1; ++x) {
+      const bool in = a[x] >= amin;
+      l[x] = in ? std::max(1.f, luma(p[3 * x], p[3 * x + 1], p[3 * x + 2]) / a[x]) : 0.f;
+      n_fg += in;
+    }
   }
   // log Y (vectorised cv::log) on the box; outside the foreground the mean log Y
   // (a neutral value for the guided filter).
@@ -79,19 +234,17 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     cv::max(lum, 1.f, lg);  // ≥ 1 so that the log is finite; off-foreground values are replaced just below
     cv::log(lg, lg);
     double sum_log = 0;
-    int64_t n_fg = 0;
     for (int y = 0; y < roi.height; ++y) {
       const float* l = lum.ptr<float>(y);
       const float* g = lg.ptr<float>(y);
       for (int x = 0; x < roi.width; ++x)
-        if (l[x] > 0) sum_log += g[x], ++n_fg;
+        if (l[x] > 0) sum_log += g[x];
     }
-    const float mean_log = n_fg ? float(sum_log / n_fg) : 0.f;
+    const float mean_log = n_fg ? float(sum_log / double(n_fg)) : 0.f;
     for (int y = 0; y < roi.height; ++y) {
       const float* l = lum.ptr<float>(y);
       float* g = lg.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x)
-        if (!(l[x] > 0)) g[x] = mean_log;
+      for (int x = 0; x < roi.width; ++x) g[x] = l[x] > 0 ? g[x] : mean_log;
     }
   }
   // Shading S = exp(G(log Y)); f.work holds G(log Y) on the box.
@@ -104,8 +257,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     for (int y = 0; y < roi.height; ++y) {
       const float* l = f.luma.ptr<float>(y + roi.y) + roi.x;
       float* s = sh.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x)
-        if (!(l[x] > 0)) s[x] = 0.f;
+      for (int x = 0; x < roi.width; ++x) s[x] = l[x] > 0 ? s[x] : 0.f;
     }
   }
 
@@ -119,69 +271,49 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   // 256-entry table, the cube root through a 4096-segment linear table
   // (error < 1e-3 in L, far below the cluster and skin-prior scales). ~10×
   // cheaper than cv::cvtColor's 8-bit Lab on the foreground's box.
-  f.lab.create(fg.size(), CV_32FC3);  // valid where the foreground is
-  {
-    static const auto tables = [] {
-      struct T {
-        std::array<float, 256> linear;
-        std::array<float, 4098> cbrt;  // f(t) at t = i / 4096, one spare entry
-      } t{};
-      for (int v = 0; v < 256; ++v) {
-        const double c = v / 255.0;
-        t.linear[v] = float(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
-      }
-      for (int i = 0; i < 4098; ++i) {
-        const double x = i / 4096.0;
-        t.cbrt[i] = float(x > 0.008856 ? std::cbrt(x) : 7.787 * x + 16.0 / 116.0);
-      }
-      return t;
-    }();
-    auto lab_f = [](float t) {
-      const float u = std::clamp(t, 0.f, 1.f) * 4096.f;
-      const int i = static_cast<int>(u);
-      return tables.cbrt[i] + (u - float(i)) * (tables.cbrt[i + 1] - tables.cbrt[i]);
-    };
-    for (int y = roi.y; y < roi.y + roi.height; ++y) {
-      const float* p = fg.ptr<float>(y);
-      const float* a = alpha.ptr<float>(y);
-      const float* l = f.luma.ptr<float>(y);
-      float* q = f.lab.ptr<float>(y);
-      for (int x = roi.x; x < roi.x + roi.width; ++x) {
-        if (!(l[x] > 0)) continue;
-        const float inv = 1.f / a[x];
-        float c[3];
-        for (int ch = 0; ch < 3; ++ch)
-          c[ch] = tables.linear[cv::saturate_cast<uchar>(std::min(255.f, p[3 * x + ch] * inv))];
-        const float B = c[0], G = c[1], R = c[2];
-        const float X = (0.412453f * R + 0.357580f * G + 0.180423f * B) * (1.f / 0.950456f);
-        const float Y = 0.212671f * R + 0.715160f * G + 0.072169f * B;
-        const float Z = (0.019334f * R + 0.119193f * G + 0.950227f * B) * (1.f / 1.088754f);
-        const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
-        q[3 * x] = 116.f * fy - 16.f;
-        q[3 * x + 1] = 500.f * (fx - fy);
-        q[3 * x + 2] = 200.f * (fy - fz);
-      }
+  static const auto tables = [] {
+    struct T {
+      std::array<float, 256> linear;
+      std::array<float, 4098> cbrt;  // f(t) at t = i / 4096, one spare entry
+    } t{};
+    for (int v = 0; v < 256; ++v) {
+      const double c = v / 255.0;
+      t.linear[v] = float(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
     }
-  }
+    for (int i = 0; i < 4098; ++i) {
+      const double x = i / 4096.0;
+      t.cbrt[i] = float(x > 0.008856 ? std::cbrt(x) : 7.787 * x + 16.0 / 116.0);
+    }
+    return t;
+  }();
+  auto lab_f = [](float t) {
+    const float u = std::clamp(t, 0.f, 1.f) * 4096.f;
+    const int i = static_cast<int>(u);
+    return tables.cbrt[i] + (u - float(i)) * (tables.cbrt[i + 1] - tables.cbrt[i]);
+  };
+  auto lab_of = [&](const float* p, float a) {
+    const float inv = 1.f / a;
+    float c[3];
+    for (int ch = 0; ch < 3; ++ch) c[ch] = tables.linear[cv::saturate_cast<uchar>(std::min(255.f, p[ch] * inv))];
+    const float B = c[0], G = c[1], R = c[2];
+    const float X = (0.412453f * R + 0.357580f * G + 0.180423f * B) * (1.f / 0.950456f);
+    const float Y = 0.212671f * R + 0.715160f * G + 0.072169f * B;
+    const float Z = (0.019334f * R + 0.119193f * G + 0.950227f * B) * (1.f / 1.088754f);
+    const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
+    return cv::Vec3f(116.f * fy - 16.f, 500.f * (fx - fy), 200.f * (fy - fz));
+  };
   const float wl = float(o.lightness_weight);
-  const int x0 = roi.x, x1 = roi.x + roi.width, y0 = roi.y, y1 = roi.y + roi.height;
 
-  if (!garment_mask.empty()) {
-    for (int y = y0; y < y1; ++y) {
-      const uchar* m = garment_mask.ptr<uchar>(y);
-      const float* l = f.luma.ptr<float>(y);
-      uchar* g = f.garment.ptr<uchar>(y);
-      for (int x = x0; x < x1; ++x)
-        if (l[x] > 0 && m[x] > 0 && m[x] < kMaxGarments) g[x] = m[x];
-    }
+  // Without a mask: k-means on a fixed-stride subsample of the foreground
+  // pixels (in raster order), seeded deterministically so that the clusters
+  // depend on the image only (reproducible re-rendering).
+  const bool use_mask = !garment_mask.empty();
+  int k = 0;
+  std::array<float, 3 * kMaxGarments> centres{};
+  if (use_mask) {
     for (int id : skin_ids)
       if (id > 0 && id < kMaxGarments) f.garments[id].skin = true;
   } else if (x_hi >= 0) {
-    int64_t n_fg = 0;
-    for (int y = y0; y < y1; ++y) {
-      const float* l = f.luma.ptr<float>(y);
-      for (int x = x0; x < x1; ++x) n_fg += l[x] > 0;
-    }
     const int64_t stride = std::max<int64_t>(1, n_fg / o.max_cluster_samples);
     std::vector<cv::Vec3f>& samples = f.samples;
     samples.clear();
@@ -189,55 +321,53 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     int64_t i = 0;
     for (int y = y0; y < y1; ++y) {
       const float* l = f.luma.ptr<float>(y);
-      const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
+      const float* p = fg.ptr<float>(y);
+      const float* a = alpha.ptr<float>(y);
       for (int x = x0; x < x1; ++x)
-        if (l[x] > 0 && (i++ % stride) == 0) samples.emplace_back(wl * lab[x][0], lab[x][1], lab[x][2]);
-    }
-    const int k = std::min<int>(o.clusters, static_cast<int>(samples.size()));
-    cv::Mat data(static_cast<int>(samples.size()), 3, CV_32F, samples.data());
-    cv::Mat labels, centres;
-    // k-means++ draws from OpenCV's thread-local RNG: seed it so that the
-    // clusters depend on the image only (reproducible re-rendering).
-    cv::RNG saved = cv::theRNG();
-    cv::theRNG() = cv::RNG(0x9e3779b97f4a7c15ull);
-    cv::kmeans(data, k, labels, cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.05),
-               2, cv::KMEANS_PP_CENTERS, centres);
-    cv::theRNG() = saved;
-    for (int y = y0; y < y1; ++y) {
-      const float* l = f.luma.ptr<float>(y);
-      const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
-      uchar* g = f.garment.ptr<uchar>(y);
-      for (int x = x0; x < x1; ++x) {
-        if (l[x] <= 0) continue;
-        const cv::Vec3f v(wl * lab[x][0], lab[x][1], lab[x][2]);
-        int best = 0;
-        float bd = 1e30f;
-        for (int c = 0; c < k; ++c) {
-          const float* ce = centres.ptr<float>(c);
-          const float d = (v[0] - ce[0]) * (v[0] - ce[0]) + (v[1] - ce[1]) * (v[1] - ce[1]) +
-                          (v[2] - ce[2]) * (v[2] - ce[2]);
-          if (d < bd) bd = d, best = c;
+        if (l[x] > 0 && (i++ % stride) == 0) {
+          const cv::Vec3f lab = lab_of(p + 3 * x, a[x]);
+          samples.emplace_back(wl * lab[0], lab[1], lab[2]);
         }
-        g[x] = static_cast<uchar>(best + 1);
-      }
     }
+    k = std::min<int>(o.clusters, static_cast<int>(samples.size()));
+    cv::RNG rng(0x9e3779b97f4a7c15ull);
+    kmeans3(samples, k, 30, 0.05, 2, rng, centres.data());
   }
 
-  // Per-garment statistics: Lab centre, mean reflectance luminance, p98 of Y.
+  // One pass over the foreground: Lab, garment slot (mask id or nearest
+  // centre, the first of the nearest), per-garment statistics (Lab centre,
+  // mean reflectance luminance, histogram of Y for the p98).
   std::array<double, kMaxGarments> sum_l{}, sum_a{}, sum_b{}, sum_r{};
   std::vector<std::array<int, 256>> hist(kMaxGarments);
   for (auto& h : hist) h.fill(0);
-  for (int y = y0; y < y1; ++y) {
-    const uchar* g = f.garment.ptr<uchar>(y);
+  for (int y = y0; y < y1 && x_hi >= 0; ++y) {
     const float* l = f.luma.ptr<float>(y);
+    const float* p = fg.ptr<float>(y);
+    const float* a = alpha.ptr<float>(y);
     const float* s = f.shading.ptr<float>(y);
-    const cv::Vec3f* lab = f.lab.ptr<cv::Vec3f>(y);
+    const uchar* m = use_mask ? garment_mask.ptr<uchar>(y) : nullptr;
+    uchar* g = f.garment.ptr<uchar>(y);
     for (int x = x0; x < x1; ++x) {
-      const int id = g[x];
-      if (!id) continue;
+      if (!(l[x] > 0)) continue;
+      int id = 0;
+      if (use_mask) {
+        if (m[x] > 0 && m[x] < kMaxGarments) id = m[x];
+        if (!id) continue;
+      }
+      const cv::Vec3f lab = lab_of(p + 3 * x, a[x]);
+      if (!use_mask) {
+        const float v0 = wl * lab[0];
+        float bd = dist3(v0, lab[1], lab[2], centres.data());
+        for (int c = 1; c < k; ++c) {
+          const float d = dist3(v0, lab[1], lab[2], centres.data() + 3 * c);
+          if (d < bd) bd = d, id = c;
+        }
+        ++id;
+      }
+      g[x] = static_cast<uchar>(id);
       GarmentInfo& gi = f.garments[id];
       ++gi.pixels;
-      sum_l[id] += lab[x][0], sum_a[id] += lab[x][1], sum_b[id] += lab[x][2];
+      sum_l[id] += lab[0], sum_a[id] += lab[1], sum_b[id] += lab[2];
       sum_r[id] += l[x] / s[x];
       ++hist[id][std::min(255, static_cast<int>(l[x]))];
     }
@@ -248,7 +378,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     if (!gi.pixels) continue;
     gi.lab_centre = cv::Vec3f(float(sum_l[id] / gi.pixels), float(sum_a[id] / gi.pixels),
                               float(sum_b[id] / gi.pixels));
-    if (garment_mask.empty()) gi.skin = skin_prior(o, gi.lab_centre);
+    if (!use_mask) gi.skin = skin_prior(o, gi.lab_centre);
     gi.mean_reflectance_luma = float(sum_r[id] / gi.pixels);
     log_mean[id] = std::log(gi.mean_reflectance_luma);
     int acc = 0;

@@ -26,6 +26,7 @@
 // which would flatten the shading).
 
 #include <array>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -106,6 +107,15 @@ bool recolour_targets(const IntrinsicFrame& frame, const RecolourPlan& plan, Rec
 /// with α < min_alpha are copied unchanged.
 void recolour_foreground(const cv::Mat& premultiplied, const cv::Mat& alpha, const IntrinsicFrame& frame,
                          const RecolourPlan& plan, const RecolourOptions& options, cv::Mat& out);
+
+/// The k-means centres (k × 3, CV_32F) of 3-vectors that
+/// cv::kmeans(samples, k, labels, TermCriteria(EPS + COUNT, max_iter, eps),
+/// attempts, KMEANS_PP_CENTERS, centres) gives with cv::theRNG() = cv::RNG(seed)
+/// — the same draws and float arithmetic, bit for bit — at ~5× less cost
+/// (inlined squared distances over structure-of-arrays samples). 1 ≤ k ≤
+/// kMaxGarments ≤ samples.size(). decompose_foreground clusters with it.
+cv::Mat kmeans_pp_centres(const std::vector<cv::Vec3f>& samples, int k, int max_iter, double eps, int attempts,
+                          uint64_t seed);
 
 /// Luminance (Rec. 601, BGR order) of a BGR triple.
 inline float luma(float b, float g, float r) { return 0.114f * b + 0.587f * g + 0.299f * r; }

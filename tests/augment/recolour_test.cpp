@@ -135,6 +135,56 @@ TEST(Recolour, ShadingLayerFollowsTheTruthShading) {
   EXPECT_GE(pearson(s, t), 0.97);
 }
 
+// decompose_foreground clusters with kmeans_pp_centres instead of cv::kmeans
+// (same computation, ~5x cheaper): the centres must be cv::kmeans's bit for
+// bit — on the Lab samples of a keyed frame (what the decomposition feeds it)
+// and on random blobs with more clusters than blobs (empty clusters repaired).
+TEST(Recolour, KMeansCentresAreOpenCVsBitForBit) {
+  auto reference = [](const std::vector<cv::Vec3f>& pts, int k, int iters, double eps, int attempts, uint64_t seed) {
+    cv::Mat data(static_cast<int>(pts.size()), 3, CV_32F, const_cast<cv::Vec3f*>(pts.data())), labels, centres;
+    const cv::RNG saved = cv::theRNG();
+    cv::theRNG() = cv::RNG(seed);
+    cv::kmeans(data, k, labels, cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, iters, eps),
+               attempts, cv::KMEANS_PP_CENTERS, centres);
+    cv::theRNG() = saved;
+    return centres;
+  };
+  // Lab-like samples of a keyed frame's foreground (L weighted 0.5)
+  const Keyed kf = key_frame(3);
+  cv::Mat lab;
+  cv::Mat unpremult(kf.fg.size(), CV_32FC3, cv::Scalar::all(0));
+  std::vector<cv::Vec3f> pts;
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 640; ++x) {
+      const float a = kf.m.alpha.at<float>(y, x);
+      if (a >= 0.5f) unpremult.at<cv::Vec3f>(y, x) = kf.fg.at<cv::Vec3f>(y, x) / (255.f * a);
+    }
+  cv::cvtColor(unpremult, lab, cv::COLOR_BGR2Lab);
+  for (int y = 0; y < 512; y += 2)
+    for (int x = 0; x < 640; x += 2)
+      if (kf.m.alpha.at<float>(y, x) >= 0.5f) {
+        const cv::Vec3f v = lab.at<cv::Vec3f>(y, x);
+        pts.emplace_back(0.5f * v[0], v[1], v[2]);
+      }
+  ASSERT_GT(pts.size(), 5000u);
+  for (int k : {2, 5, 8}) {
+    const cv::Mat ours = kmeans_pp_centres(pts, k, 30, 0.05, 2, 0x9e3779b97f4a7c15ull);
+    EXPECT_EQ(cv::norm(ours, reference(pts, k, 30, 0.05, 2, 0x9e3779b97f4a7c15ull), cv::NORM_INF), 0.0) << k;
+  }
+  // 3 tight blobs plus duplicates, 6 clusters: forces empty clusters
+  cv::RNG rng(11);
+  std::vector<cv::Vec3f> blobs;
+  for (int i = 0; i < 600; ++i) {
+    const int b = i % 3;
+    blobs.emplace_back(float(20 * b) + rng.gaussian(0.5), float(-10 * b) + rng.gaussian(0.5), rng.gaussian(0.5));
+    if (i % 50 == 0) blobs.push_back(blobs.back());
+  }
+  for (uint64_t seed : {1ull, 2ull, 77ull}) {
+    const cv::Mat ours = kmeans_pp_centres(blobs, 6, 30, 0.0, 3, seed);
+    EXPECT_EQ(cv::norm(ours, reference(blobs, 6, 30, 0.0, 3, seed), cv::NORM_INF), 0.0) << seed;
+  }
+}
+
 TEST(Recolour, DisabledPlanIsTheIdentity) {
   const Keyed k = key_frame(2);
   IntrinsicFrame fr;
