@@ -2,17 +2,21 @@
 // Fast lossless PNG input and output for augmentation, on libdeflate.
 //
 // Output: an ordinary 8-bit RGB PNG, every row with the "Sub" filter, the
-// filtered rows compressed in one call to libdeflate at level 1. These are the
-// row-filter and speed settings of cv::imwrite's PNG defaults in OpenCV 4.6
-// (Sub filter, zlib level 1, Z_RLE; bench/augment_baseline.py uses exactly
-// those defaults); libdeflate's level 1 compresses the same rows ~2–3× faster
-// than zlib's and to files of about the same size (bench/augment.sh prints
-// both). Any reader (OpenCV, OIIO, PIL) decodes exactly the same pixels.
+// filtered rows compressed the way zlib's Z_RLE strategy does (literals and
+// runs of the previous byte, 3–258 long, i.e. matches at distance 1 only;
+// dynamic Huffman blocks of ≤ 16383 symbols, zlib's block size at memLevel 8).
+// These are exactly the settings of cv::imwrite's PNG defaults in OpenCV 4.6
+// (Sub filter, zlib level 1, Z_RLE; bench/augment_baseline.py uses those
+// defaults): the files are the same size within ~0.2 % (bench/augment.sh
+// prints both), written ~3× faster than zlib does by a coder that does only what Z_RLE needs
+// (no hash chains; run starts found 16 bytes at a time). Any reader (zlib,
+// libdeflate, OpenCV, OIIO, PIL) decodes exactly the same pixels.
 //
 // Input: read_png_fast decodes 8-bit, non-interlaced grey / grey+alpha / RGB /
-// RGBA PNGs (all five row filters) with libdeflate's inflate (~2–3× zlib's)
-// and checks every chunk's CRC; anything else (16-bit, palette, interlaced,
-// other formats) goes through core's read_image. The pixels are exactly
+// RGBA PNGs (all five row filters; RGB rows unfiltered straight into BGR) with
+// libdeflate's inflate (~2–3× zlib's) and checks every chunk's CRC; anything
+// else (16-bit, palette, interlaced, other formats) goes through core's
+// read_image. The pixels are exactly
 // those of cv::imread (tests/augment/png_codec_test.cpp).
 
 #include <cstdint>
@@ -23,7 +27,7 @@
 
 namespace egocap::augment {
 
-/// Encodes a BGR 8-bit image as PNG (RGB, filter Sub, deflate level 1).
+/// Encodes a BGR 8-bit image as PNG (RGB, filter Sub, RLE deflate as above).
 /// Deterministic: the same pixels give the same bytes.
 void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes);
 

@@ -8,8 +8,9 @@
 //
 // BM_AugmentFiles: the whole job on files with 1 or 2 worker threads — decode,
 //   key, decompose, K × (background, recolour, composite, gamma, scale/mirror),
-//   encode + write as the batch does (augment/png_writer.h: decode and encode
-//   through libdeflate, Sub filter, level 1; or JPEG quality 95 through OpenCV).
+//   encode + write as the batch does (augment/png_writer.h: decode through
+//   libdeflate's inflate; encode with the Sub filter and an RLE deflate coder,
+//   zlib's level 1 Z_RLE as cv::imwrite; or JPEG quality 95 through core's writer).
 //   Counters: samples/s, process CPU ms per sample, and per stage the worker
 //   threads' CPU ms per sample (decode, prepare, render, encode+write) and the
 //   shares of decode and encode+write in the workers' CPU time. One untimed
@@ -224,7 +225,7 @@ void BM_RenderSample(benchmark::State& state) {
 BENCHMARK(BM_RenderSample)->Unit(benchmark::kMillisecond);
 
 // Codec costs, one thread: arg 0 = OpenCV (libpng + zlib, what the python
-// baseline uses), 1 = augment/png_writer.h (libdeflate). Decode: one source
+// baseline uses), 1 = augment/png_writer.h (libdeflate inflate; RLE deflate coder). Decode: one source
 // frame; encode: one rendered 640×512 sample (file size as a counter).
 void BM_DecodeFrame(benchmark::State& state) {
   cv::setNumThreads(1);

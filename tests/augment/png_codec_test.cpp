@@ -85,6 +85,53 @@ TEST(PngCodec, EncodesWhatLibpngReadsExactly) {
       InputError);
 }
 
+// The RLE deflate coder (zlib's Z_RLE: literals and distance-1 runs, dynamic
+// Huffman blocks of ≤ 16383 symbols) on the shapes that stress it: a single
+// pixel, one-pixel columns, all-constant images (runs only, runs across block
+// boundaries and of every length), noise (literals only, many blocks, codes near
+// the 15-bit limit), and mixes. Read back by zlib (OpenCV's libpng, strict
+// about incomplete codes) and by libdeflate, pixel for pixel.
+TEST(PngCodec, RleDeflateRoundTripsEveryShape) {
+  std::vector<cv::Mat> images;
+  images.push_back(cv::Mat(1, 1, CV_8UC3, cv::Scalar(1, 2, 3)));
+  images.push_back(cv::Mat(300, 1, CV_8UC3, cv::Scalar(0, 0, 0)));
+  images.push_back(cv::Mat(512, 640, CV_8UC3, cv::Scalar(0, 0, 0)));
+  images.push_back(cv::Mat(512, 640, CV_8UC3, cv::Scalar(7, 7, 7)));
+  cv::Mat noise(300, 257, CV_8UC3);
+  cv::randu(noise, 0, 256);
+  images.push_back(noise);
+  cv::Mat mix = noise.clone();  // runs of every length 1..300 between noise
+  cv::RNG rng(3);
+  for (int y = 0; y < mix.rows; ++y) {
+    const int len = 1 + y % 257, x0 = rng.uniform(0, mix.cols - len + 1);
+    mix.row(y).colRange(x0, x0 + len).setTo(cv::Scalar(y % 3 ? 0 : 200, 5, 5));
+  }
+  images.push_back(mix);
+  cv::Mat skewed(400, 400, CV_8UC3);  // a very skewed byte histogram: long Huffman codes
+  for (int y = 0; y < skewed.rows; ++y)
+    for (int x = 0; x < skewed.cols; ++x)
+      for (int c = 0; c < 3; ++c) {
+        const int k = (x * 7 + y * 13 + c) % 4096;
+        skewed.ptr<uchar>(y)[3 * x + c] = static_cast<uchar>(k < 4000 ? (x * 3) & 1 : k % 256);
+      }
+  images.push_back(skewed);
+  for (size_t i = 0; i < images.size(); ++i) {
+    std::vector<uint8_t> bytes;
+    encode_png_fast(images[i], bytes);
+    const cv::Mat back = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(back.empty()) << "image " << i;
+    EXPECT_EQ(cv::norm(back, images[i], cv::NORM_INF), 0.0) << "image " << i;
+    cv::Mat fast;
+    ASSERT_TRUE(decode_png_fast(bytes.data(), bytes.size(), fast, "t.png")) << "image " << i;
+    EXPECT_EQ(cv::norm(fast, images[i], cv::NORM_INF), 0.0) << "image " << i;
+  }
+  // compression as zlib's Z_RLE at level 1 (cv::imencode's defaults): within 3 % on the mixed image
+  std::vector<uint8_t> ours, cv_bytes;
+  encode_png_fast(mix, ours);
+  cv::imencode(".png", mix, cv_bytes);
+  EXPECT_NEAR(double(ours.size()), double(cv_bytes.size()), 0.03 * double(cv_bytes.size()));
+}
+
 TEST(PngCodec, OtherKindsFallBackAndFilesReadTheSame) {
   const fs::path dir = fs::path(EGOCAP_TEST_TMP) / ("png_codec_" + std::to_string(::getpid()));
   fs::create_directories(dir);
