@@ -176,17 +176,29 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
   const float ratio_min = float(o.plate_ratio_fraction) * key_d / float(o.key_bgr[k]);
   m.diff.create(bgr.size(), CV_32F);
   m.hard.create(bgr.size(), CV_8U);  // used as "confident" first
-  for (int y = 0; y < H; ++y) {
-    const uchar* p = bgr.ptr<uchar>(y);
-    const uchar* c = m.circle_mask.ptr<uchar>(y);
-    float* d = m.diff.ptr<float>(y);
-    uchar* conf = m.hard.ptr<uchar>(y);
-    for (int x = 0; x < W; ++x, p += 3) {
-      const float v = float(p[k]) - float(std::max(p[ka], p[kb]));
-      d[x] = v;
-      conf[x] = (c[x] && p[k] >= 16 && v >= ratio_min * p[k]) ? 255 : 0;
+  // The pixel loops are instantiated per key channel (constant offsets: the
+  // compiler vectorises the interleaved BGR reads).
+  auto per_key = [k](auto&& body) {
+    if (k == 0) body(std::integral_constant<int, 0>{});
+    else if (k == 1) body(std::integral_constant<int, 1>{});
+    else body(std::integral_constant<int, 2>{});
+  };
+  per_key([&](auto kc) {
+    constexpr int K = decltype(kc)::value, A = (K + 1) % 3, B = (K + 2) % 3;
+    for (int y = 0; y < H; ++y) {
+      const uchar* p = bgr.ptr<uchar>(y);
+      const uchar* c = m.circle_mask.ptr<uchar>(y);
+      float* d = m.diff.ptr<float>(y);
+      uchar* conf = m.hard.ptr<uchar>(y);
+      for (int x = 0; x < W; ++x) {
+        const int pk = p[3 * x + K], other = std::max(p[3 * x + A], p[3 * x + B]);
+        const float v = float(pk) - float(other);
+        d[x] = v;
+        // branch-free (vectorised): bitwise & of the three tests
+        conf[x] = static_cast<uchar>(255 * ((c[x] != 0) & (pk >= 16) & (v >= ratio_min * float(pk))));
+      }
     }
-  }
+  });
   estimate_plate_low(bgr, m.hard, cv::Rect(0, 0, W, H), o, m, m.plate_low,
                      cv::Vec3f(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]));
   cv::resize(m.plate_low, m.plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
@@ -195,19 +207,36 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
   m.alpha.create(bgr.size(), CV_32F);
   const float tb = float(o.t_background), span = float(o.t_background - o.t_foreground);
   const float dmin = float(o.min_plate_difference);
+  // (only on the image circle's run of each row: α = 0 outside it)
+  m.circle_rows.resize(static_cast<size_t>(H));
   for (int y = 0; y < H; ++y) {
-    const float* d = m.diff.ptr<float>(y);
-    const float* pl = m.plate.ptr<float>(y);
     const uchar* c = m.circle_mask.ptr<uchar>(y);
-    float* a = m.alpha.ptr<float>(y);
-    uchar* h = m.hard.ptr<uchar>(y);
-    for (int x = 0; x < W; ++x, pl += 3) {
-      const float dp = std::max(dmin, colour_difference(pl, k));
-      const float v = c[x] ? std::clamp((tb - d[x] / dp) / span, 0.f, 1.f) : 0.f;
-      a[x] = v;
-      h[x] = v >= 0.5f ? 255 : 0;
-    }
+    int x0 = 0, x1 = W;
+    while (x0 < W && !c[x0]) ++x0;
+    while (x1 > x0 && !c[x1 - 1]) --x1;
+    m.circle_rows[static_cast<size_t>(y)] = cv::Vec2i(x0, x1);
   }
+  per_key([&](auto kc) {
+    constexpr int K = decltype(kc)::value, A = (K + 1) % 3, B = (K + 2) % 3;
+    for (int y = 0; y < H; ++y) {
+      const float* d = m.diff.ptr<float>(y);
+      const float* pl = m.plate.ptr<float>(y);
+      const uchar* c = m.circle_mask.ptr<uchar>(y);
+      float* a = m.alpha.ptr<float>(y);
+      uchar* h = m.hard.ptr<uchar>(y);
+      const int x0 = m.circle_rows[static_cast<size_t>(y)][0], x1 = m.circle_rows[static_cast<size_t>(y)][1];
+      std::fill(a, a + x0, 0.f), std::fill(a + x1, a + W, 0.f);
+      std::fill(h, h + x0, uchar(0)), std::fill(h + x1, h + W, uchar(0));
+      for (int x = x0; x < x1; ++x) {
+        const float dp = std::max(dmin, pl[3 * x + K] - std::max(pl[3 * x + A], pl[3 * x + B]));
+        // min(max(·, 0), 1) is std::clamp's value (NaN and −0 included), without its branches
+        const float t = std::min(std::max((tb - d[x] / dp) / span, 0.f), 1.f);
+        const float v = c[x] ? t : 0.f;
+        a[x] = v;
+        h[x] = static_cast<uchar>(255 * (v >= 0.5f));
+      }
+    }
+  });
 
   // Clean-up of the hard mask.
   if (o.morph_radius_px > 0) {
@@ -350,16 +379,42 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     }
     guided_filter_gray(m.guide, m.alpha(roi), o.guided_radius_px, o.guided_eps, m.work1, m.scratch);
   }
+  // Final α: soft in the band, the hard mask elsewhere, 0 outside the
+  // circle. Neither the mask nor the band reaches beyond hard_box: α = 0 there.
+  m.fg_box = hard_box;
+  const cv::Rect hb = hard_box;
   for (int y = 0; y < H; ++y) {
-    const bool in_rows = filtered && y >= roi.y && y < roi.y + roi.height;
-    const float* s = in_rows ? m.work1.ptr<float>(y - roi.y) - roi.x : m.alpha.ptr<float>(y);
+    float* a = m.alpha.ptr<float>(y);
+    if (y < hb.y || y >= hb.y + hb.height) {
+      std::fill(a, a + W, 0.f);
+      continue;
+    }
+    std::fill(a, a + hb.x, 0.f), std::fill(a + hb.x + hb.width, a + W, 0.f);
     const uchar* h = m.hard.ptr<uchar>(y);
     const uchar* b = m.band.ptr<uchar>(y);
     const uchar* c = m.circle_mask.ptr<uchar>(y);
-    float* a = m.alpha.ptr<float>(y);
-    for (int x = 0; x < W; ++x) {
-      float v = b[x] ? std::clamp(s[x], 0.f, 1.f) : (h[x] ? 1.f : 0.f);
-      a[x] = c[x] ? v : 0.f;
+    // columns [s0, s1) read the filtered α (inside the filter's ROI); the band
+    // lies inside it, so elsewhere α is the hard mask's
+    int s0 = hb.x, s1 = hb.x;
+    if (!filtered) {
+      s0 = hb.x, s1 = hb.x + hb.width;
+    } else if (y >= roi.y && y < roi.y + roi.height) {
+      s0 = std::max(hb.x, roi.x), s1 = std::max(s0, std::min(hb.x + hb.width, roi.x + roi.width));
+    }
+    for (int x = hb.x; x < s0; ++x) a[x] = float((c[x] != 0) & (h[x] != 0));
+    for (int x = s1; x < hb.x + hb.width; ++x) a[x] = float((c[x] != 0) & (h[x] != 0));
+    if (!filtered) {
+      for (int x = s0; x < s1; ++x) {  // in place: the band keeps its unfiltered soft α
+        const float v = b[x] ? std::clamp(a[x], 0.f, 1.f) : (h[x] ? 1.f : 0.f);
+        a[x] = c[x] ? v : 0.f;
+      }
+    } else if (s1 > s0) {
+      const float* f = m.work1.ptr<float>(y - roi.y) - roi.x;
+      for (int x = s0; x < s1; ++x) {
+        const float soft = std::min(std::max(f[x], 0.f), 1.f), hard = float(h[x] != 0);
+        const float v = b[x] ? soft : hard;
+        a[x] = c[x] ? v : 0.f;
+      }
     }
   }
 }
@@ -369,12 +424,20 @@ void extract_foreground(const cv::Mat& bgr, const Matte& m, const KeyOptions& o,
   const int k = key_channel(o.key_bgr);
   const int ka = (k + 1) % 3, kb = (k + 2) % 3;
   fg.create(bgr.size(), CV_32FC3);
+  // α = 0 outside fg_box (compute_matte): zeros there
+  const cv::Rect box = m.fg_box & cv::Rect(0, 0, bgr.cols, bgr.rows);
   for (int y = 0; y < bgr.rows; ++y) {
-    const uchar* p = bgr.ptr<uchar>(y);
-    const float* a = m.alpha.ptr<float>(y);
-    const float* pl = m.plate.ptr<float>(y);
     float* q = fg.ptr<float>(y);
-    for (int x = 0; x < bgr.cols; ++x, p += 3, pl += 3, q += 3) {
+    if (y < box.y || y >= box.y + box.height) {
+      std::fill(q, q + 3 * bgr.cols, 0.f);
+      continue;
+    }
+    std::fill(q, q + 3 * box.x, 0.f), std::fill(q + 3 * (box.x + box.width), q + 3 * bgr.cols, 0.f);
+    const uchar* p = bgr.ptr<uchar>(y) + 3 * box.x;
+    const float* a = m.alpha.ptr<float>(y) + box.x;
+    const float* pl = m.plate.ptr<float>(y) + 3 * box.x;
+    q += 3 * box.x;
+    for (int x = 0; x < box.width; ++x, p += 3, pl += 3, q += 3) {
       const float al = a[x];
       if (al <= 0.f) {
         q[0] = q[1] = q[2] = 0.f;

@@ -34,6 +34,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -88,9 +89,11 @@ struct Matte {
   cv::Mat plate;        ///< CV_32FC3, the estimated clean screen behind each pixel (0..255)
   ImageCircle circle;
   cv::Mat circle_mask;  ///< CV_8U, 255 inside the image circle
+  cv::Rect fg_box;      ///< α = 0 outside this box (the hard mask's box padded past the edge band)
   // scratch
   cv::Mat fg_plate;     ///< CV_32FC3 at 1/plate_downscale: local foreground colour (meaningful near the edge only)
   cv::Mat diff, hard, band, work1, work2, low1, low2, guide, plate_low, cc_labels, cc_stats, cc_centroids;
+  std::vector<cv::Vec2i> circle_rows;  ///< per row, the circle's columns [x0, x1)
   GuidedScratch scratch;
 };
 
