@@ -1,6 +1,8 @@
 #include "augment/jitter.h"
 
+#include <algorithm>
 #include <cstring>
+#include <utility>
 #include <vector>
 
 #include <cmath>
@@ -75,7 +77,7 @@ void taps_1d(int n, double c, double inv, bool mirror, Taps& t) {
 
 }  // namespace
 
-void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst) {
+void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, const std::vector<RowSpan>& nonzero_rows) {
   CV_Assert(src.data != dst.data || src.empty());
   if (j.scale == 1.0) {
     if (j.mirror)
@@ -103,6 +105,7 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst) {
   const int* const xw0 = tx.w0.data();
   const int* const xw1 = tx.w1.data();
   uint16_t* const r = row.data();
+  const bool spans = static_cast<int>(nonzero_rows.size()) == H;
   for (int y = 0; y < H; ++y) {
     uchar* q = dst.ptr<uchar>(y);
     const int wa = ty.w0[y], wb = ty.w1[y];
@@ -112,8 +115,23 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst) {
     }
     const uchar* a = src.ptr<uchar>(ty.i0[y]);
     const uchar* b = src.ptr<uchar>(ty.i1[y]);
+    int d0 = 0, d1 = W;  // output columns to compute; outside, every tap with weight > 0 reads a 0
+    if (spans) {
+      RowSpan s{W, 0};
+      for (const auto& [row, w] : {std::pair{ty.i0[y], wa}, std::pair{ty.i1[y], wb}})
+        if (w > 0 && nonzero_rows[row].x0 < nonzero_rows[row].x1)
+          s.x0 = std::min(s.x0, nonzero_rows[row].x0), s.x1 = std::max(s.x1, nonzero_rows[row].x1);
+      auto touches = [&](int d) {
+        return (xw0[d] > 0 && xi0[d] >= s.x0 && xi0[d] < s.x1) || (xw1[d] > 0 && xi1[d] >= s.x0 && xi1[d] < s.x1);
+      };
+      while (d0 < W && !touches(d0)) ++d0;
+      while (d1 > d0 && !touches(d1 - 1)) --d1;
+      std::memset(q, 0, 3 * static_cast<size_t>(d0));
+      std::memset(q + 3 * d1, 0, 3 * static_cast<size_t>(W - d1));
+      if (d0 >= d1) continue;
+    }
     for (int i = 0; i < 3 * W; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
-    for (int x = 0; x < W; ++x) {
+    for (int x = d0; x < d1; ++x) {
       const uint16_t* p0 = r + 3 * xi0[x];
       const uint16_t* p1 = r + 3 * xi1[x];
       const uint32_t w0 = static_cast<uint32_t>(xw0[x]), w1 = static_cast<uint32_t>(xw1[x]);

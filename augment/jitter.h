@@ -12,6 +12,7 @@
 // Gamma: every 8-bit value v becomes 255·(v/255)^γ (γ < 1 brightens).
 
 #include <array>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -41,10 +42,20 @@ cv::Matx23d compose(const cv::Matx23d& b, const cv::Matx23d& a);
 /// `mirrored`; labels that end outside become visibility 0.
 Keypoints transform_keypoints(const Keypoints& in, const cv::Matx23d& transform, bool mirrored, cv::Size size);
 
+/// Half-open column range [x0, x1) of one image row (empty when x0 >= x1).
+struct RowSpan {
+  int x0 = 0, x1 = 0;
+};
+
 /// Applies the jitter to an 8-bit image (bilinear, black outside) into `dst`
 /// (dst must not alias src). Pure mirrors and the identity are exact; a scale is
 /// separable bilinear with 1/256 px weights.
-void apply_jitter(const cv::Mat& src, const GeometricJitter& jitter, cv::Mat& dst);
+/// `nonzero_rows` (optional, one span per source row, or empty): the source
+/// is 0 outside those spans (e.g. outside the fisheye image circle); output
+/// pixels whose taps all fall there are written as 0 without being computed.
+/// Same bytes as without it.
+void apply_jitter(const cv::Mat& src, const GeometricJitter& jitter, cv::Mat& dst,
+                  const std::vector<RowSpan>& nonzero_rows = {});
 
 /// 256-entry gamma table.
 std::array<uchar, 256> gamma_table(double gamma);

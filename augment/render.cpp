@@ -401,7 +401,13 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
       }
     }
   }
-  apply_jitter(b.composite, p.geometry, out);
+  // black outside the image circle and the foreground's spans (gamma keeps 0 at 0)
+  b.nonzero_rows.resize(H);
+  for (int y = 0; y < H; ++y) {
+    const RowSpan c = f.circle_rows[y], g = f.foreground_rows[y];
+    b.nonzero_rows[y] = c.x0 >= c.x1 ? g : (g.x0 >= g.x1 ? c : RowSpan{std::min(c.x0, g.x0), std::max(c.x1, g.x1)});
+  }
+  apply_jitter(b.composite, p.geometry, out, gamma[0] == 0 ? b.nonzero_rows : std::vector<RowSpan>{});
   labels = transform_keypoints(f.labels, jitter_transform(size, p.geometry), p.geometry.mirror, size);
 }
 

@@ -100,11 +100,6 @@ struct SampleDocument {
 SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key, const DrawOptions& draw,
                                 const BackgroundLibrary& library, cv::Size output);
 
-/// Half-open column range [x0, x1) of one image row (empty when x0 >= x1).
-struct RowSpan {
-  int x0 = 0, x1 = 0;
-};
-
 /// The per-frame products shared by the samples of one source image.
 struct PreparedFrame {
   cv::Mat resized;       ///< BGR 8-bit at the output size
@@ -133,6 +128,7 @@ void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, P
 /// per sample cost ~10×, FIELD-NOTES).
 struct RenderBuffers {
   cv::Mat background, composite;
+  std::vector<RowSpan> nonzero_rows;  ///< per row of `composite`: the span outside which it is black
 };
 
 /// Renders one sample: `out` BGR 8-bit at the output size, labels in `out`.

@@ -91,6 +91,38 @@ TEST(Jitter, MirrorSwapsLeftAndRightAndTwiceIsIdentity) {
   EXPECT_EQ(cv::norm(img, b, cv::NORM_INF), 0.0);
 }
 
+// The spans of non-zero source pixels only skip work: the same bytes as the
+// full warp, for a noisy image that is black outside a circle (a fisheye
+// sample), every scale/mirror kind, a span list with empty rows and one that
+// is too wide (still exact).
+TEST(Jitter, NonzeroSpansGiveTheSameBytes) {
+  const cv::Size size(640, 512);
+  cv::Mat img(size, CV_8UC3);
+  cv::randu(img, 0, 256);
+  cv::Mat circle(size, CV_8U, cv::Scalar(0));
+  cv::circle(circle, {330, 250}, 230, cv::Scalar(255), cv::FILLED);
+  img.setTo(cv::Scalar(0, 0, 0), circle == 0);
+  std::vector<RowSpan> spans(size.height), wide(size.height);
+  for (int y = 0; y < size.height; ++y) {
+    const uchar* c = circle.ptr<uchar>(y);
+    int x0 = 0, x1 = size.width;
+    while (x0 < size.width && !c[x0]) ++x0;
+    while (x1 > x0 && !c[x1 - 1]) --x1;
+    spans[y] = {x0, x1};
+    wide[y] = x0 < x1 ? RowSpan{std::max(0, x0 - 9), std::min(size.width, x1 + 9)} : RowSpan{};
+  }
+  for (const GeometricJitter j : {GeometricJitter{0.85, false}, GeometricJitter{1.15, true}, GeometricJitter{1.0, true},
+                                  GeometricJitter{0.93, true}, GeometricJitter{1.07, false}}) {
+    cv::Mat full, fast, fast_wide;
+    apply_jitter(img, j, full);
+    apply_jitter(img, j, fast, spans);
+    apply_jitter(img, j, fast_wide, wide);
+    EXPECT_EQ(cv::norm(full, fast, cv::NORM_INF), 0.0) << j.scale << " " << j.mirror;
+    EXPECT_EQ(cv::norm(full, fast_wide, cv::NORM_INF), 0.0) << j.scale << " " << j.mirror;
+    EXPECT_GT(cv::countNonZero(full.reshape(1)), 100000);
+  }
+}
+
 TEST(Jitter, LabelsLeavingTheImageBecomeNotLabelled) {
   const cv::Size size(640, 512);
   Keypoints k{};
