@@ -1,5 +1,6 @@
 #include "annotate/girth_fit.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "annotate/occlusion.h"
@@ -51,16 +52,24 @@ struct Sums {
   double model_area = 0, image_area = 0, inter = 0, uni = 0;
 };
 
+/// The silhouette cut of an alpha (GirthFitOptions::silhouette_threshold; 0: none).
+struct Cut {
+  double threshold = 0, width = 0.1;
+  double operator()(double a) const {
+    return threshold > 0 ? std::clamp((a - threshold) / width + 0.5, 0.0, 1.0) : a;
+  }
+};
+
 Sums sums(const tracker::BodyModel& model, std::span<const SilhouetteView> views, const std::vector<ViewRays>& rays,
-          double girth) {
+          const JointGirths& girths, const Cut& cut = {}) {
   Sums out;
   for (size_t k = 0; k < views.size(); ++k) {
-    const OcclusionBody body(model, views[k].labels_in_world, girth);
+    const OcclusionBody body(model, views[k].labels_in_world, girths, views[k].torso_in_world);
     const ViewRays& r = rays[k];
     for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
       const double tau = body_depth(body, r.origin_in_world, r.dirs_in_world[i]);
-      const double a_model = -std::expm1(-tau);
-      const double a_image = r.alpha_image[i];
+      const double a_model = cut(-std::expm1(-tau));
+      const double a_image = cut(r.alpha_image[i]);
       out.model_area += a_model;
       out.image_area += a_image;
       out.inter += std::min(a_model, a_image);
@@ -77,19 +86,22 @@ double soft_iou(const Sums& s) { return s.uni > 0 ? s.inter / s.uni : 0.0; }
 double silhouette_soft_iou(const tracker::BodyModel& model, std::span<const SilhouetteView> views, double girth_scale,
                            int stride_px) {
   if (stride_px < 1) throw_input_error("girth fit", "stride_px must be >= 1, got {}", stride_px);
-  return soft_iou(sums(model, views, grid_rays(views, stride_px), girth_scale));
+  return soft_iou(sums(model, views, grid_rays(views, stride_px), uniform_girth(girth_scale)));
 }
 
 GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
                          const GirthFitOptions& o) {
   if (views.empty()) throw_input_error("girth fit", "no fisheye view to fit the subject's girth to");
-  if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1))
-    throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1)");
+  if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1 &&
+        o.silhouette_threshold >= 0 && o.silhouette_threshold < 1 && o.ramp_width > 0 &&
+        o.chest_refine_range >= 0 && o.chest_refine_range < 1))
+    throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1, "
+                      "0 <= silhouette threshold < 1, ramp width > 0)");
   std::vector<ViewRays> rays = grid_rays(views, o.stride_px);
   // Rays that miss the body even at the widest girth and see screen add ≤ 1e-3
   // each to the areas: dropped (most of the image). Rays near the head too.
   for (size_t k = 0; k < views.size(); ++k) {
-    const OcclusionBody widest(model, views[k].labels_in_world, o.max_scale);
+    const OcclusionBody widest(model, views[k].labels_in_world, o.max_scale, views[k].torso_in_world);
     const Vec3 head = views[k].labels_in_world[static_cast<int>(Label::kHead)];
     ViewRays& r = rays[k];
     size_t kept = 0;
@@ -109,24 +121,81 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
   GirthFit fit;
   fit.views = static_cast<int>(views.size());
   for (const auto& r : rays) fit.pixels += static_cast<int64_t>(r.dirs_in_world.size());
-  const auto iou = [&](double g) { return soft_iou(sums(model, views, rays, g)); };
-  double lo = o.min_scale, hi = o.max_scale;
-  constexpr double kInvPhi = 0.61803398874989484820;
-  double c = hi - kInvPhi * (hi - lo), d = lo + kInvPhi * (hi - lo);
-  double fc = iou(c), fd = iou(d);
-  while (hi - lo > o.tolerance) {
-    if (fc > fd) {
-      hi = d, d = c, fd = fc;
-      c = hi - kInvPhi * (hi - lo);
-      fc = iou(c);
-    } else {
-      lo = c, c = d, fc = fd;
-      d = lo + kInvPhi * (hi - lo);
-      fd = iou(d);
+  const Cut cut{o.silhouette_threshold, o.ramp_width};
+  // Golden-section search for the maximum of a unimodal f on [lo, hi].
+  const auto maximise = [&](const auto& f, double lo, double hi) {
+    constexpr double kInvPhi = 0.61803398874989484820;
+    double c = hi - kInvPhi * (hi - lo), d = lo + kInvPhi * (hi - lo);
+    double fc = f(c), fd = f(d);
+    while (hi - lo > o.tolerance) {
+      if (fc > fd) {
+        hi = d, d = c, fd = fc;
+        c = hi - kInvPhi * (hi - lo);
+        fc = f(c);
+      } else {
+        lo = c, c = d, fc = fd;
+        d = lo + kInvPhi * (hi - lo);
+        fd = f(d);
+      }
     }
+    return 0.5 * (lo + hi);
+  };
+  fit.girth_scale = maximise(
+      [&](double g) { return soft_iou(sums(model, views, rays, uniform_girth(g), cut)); }, o.min_scale, o.max_scale);
+  fit.joint_girths = uniform_girth(fit.girth_scale);
+  if (o.chest_refine_range > 0) {
+    // Coordinate ascent, chest then the rest then the chest again: the one-scale
+    // fit is pulled toward the chest's own girth, so the rest is refitted once
+    // with the chest held. The chest searches only re-integrate the chest's
+    // Gaussians (the rest's depth per ray is fixed during them).
+    const int chest = static_cast<int>(Joint::kSpineUpper);
+    const auto fit_chest = [&](double rest, double centre) {
+      std::vector<std::vector<double>> tau_rest(views.size());
+      std::vector<std::vector<OcclusionGaussian>> chest_gaussians(views.size());
+      for (size_t k = 0; k < views.size(); ++k) {
+        const OcclusionBody body(model, views[k].labels_in_world, rest, views[k].torso_in_world);
+        for (const auto& d : rays[k].dirs_in_world)
+          tau_rest[k].push_back(body.optical_depth(rays[k].origin_in_world, rays[k].origin_in_world + kRayLength_m * d,
+                                                   4.0, kHeadJoint, chest));
+      }
+      const auto score = [&](double c) {
+        JointGirths g = uniform_girth(rest);
+        g[chest] = c;
+        Sums total;
+        for (size_t k = 0; k < views.size(); ++k) {
+          const OcclusionBody body(model, views[k].labels_in_world, g, views[k].torso_in_world);
+          std::vector<OcclusionGaussian> only;
+          for (const auto& q : body.gaussians())
+            if (q.joint == chest) only.push_back(q);
+          const OcclusionBody chest_body(std::move(only), views[k].labels_in_world);
+          const ViewRays& r = rays[k];
+          for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
+            const double tau =
+                tau_rest[k][i] + chest_body.optical_depth(r.origin_in_world, r.origin_in_world + kRayLength_m * r.dirs_in_world[i]);
+            const double a_model = cut(-std::expm1(-tau)), a_image = cut(r.alpha_image[i]);
+            total.inter += std::min(a_model, a_image);
+            total.uni += std::max(a_model, a_image);
+          }
+        }
+        return soft_iou(total);
+      };
+      return maximise(score, centre * (1 - o.chest_refine_range), centre * (1 + o.chest_refine_range));
+    };
+    double c = fit_chest(fit.girth_scale, fit.girth_scale);
+    const double rest = maximise(
+        [&](double g) {
+          JointGirths gs = uniform_girth(g);
+          gs[chest] = c;
+          return soft_iou(sums(model, views, rays, gs, cut));
+        },
+        std::max(o.min_scale, fit.girth_scale * (1 - o.chest_refine_range)),
+        std::min(o.max_scale, fit.girth_scale * (1 + o.chest_refine_range)));
+    c = fit_chest(rest, c);
+    fit.girth_scale = rest;
+    fit.joint_girths = uniform_girth(rest);
+    fit.joint_girths[chest] = c;
   }
-  fit.girth_scale = 0.5 * (lo + hi);
-  const Sums at = sums(model, views, rays, fit.girth_scale);
+  const Sums at = sums(model, views, rays, fit.joint_girths, cut);
   fit.soft_iou = soft_iou(at);
   fit.area_ratio = at.image_area > 0 ? at.model_area / at.image_area : 0.0;
   return fit;

@@ -36,6 +36,22 @@
 // Matching areas instead of overlap was tried and fits 1.24–1.35: the keyed
 // matte holds more than the body (hair, backdrop near the head) and areas
 // have no way to tell.
+// The chest of its own (session 5): the neck label sits on the chest's
+// silhouette, and synth's subjects vary each segment by ±4 % about their
+// build, so after the one-scale fit the chest (spine_upper) girth is fitted
+// alone (within ± chest_refine_range), the rest refitted with it held, and the
+// chest once more. With the mocap's spine joints (occlusion.h TorsoJoints) and
+// truth poses, 4 frames x 2 cameras of AprilGrid seeds 1-6 (true chest 1.040 /
+// 0.996 / 1.065 / 1.005 / 1.097 / 1.094): one pass on synth's true alpha gives
+// 1.053 / 0.998 / 1.056 / 1.007 / 1.097 / 1.094, on the keyed matte 1.066 /
+// 0.999 / 1.126 / 1.008 / 1.114 / 1.098.
+// The keyed matte (augment's keyer) is the limit: on seed 3's blue shirt it is
+// wider than the body at every alpha level (one-scale fit 1.104 against 1.055
+// on the true alpha). Cutting both silhouettes at an alpha level
+// (silhouette_threshold) does not cure it: at 0.5 / 0.3 / 0.2 / 0.1 the keyed
+// fits are 1.136 / 1.085 / 1.048 / 0.975 on seed 3 but 1.024 / 0.964 / 0.929 /
+// 0.873 on seed 4 (true alpha: 1.055 and 1.014 at every level), so no one cut
+// fits both; the soft IoU (threshold 0) stays the default.
 
 #include <array>
 #include <span>
@@ -43,6 +59,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "annotate/occlusion.h"
 #include "core/camera.h"
 #include "core/geometry.h"
 #include "core/skeleton.h"
@@ -55,6 +72,7 @@ struct SilhouetteView {
   CameraModel camera;                          ///< the fisheye camera's model (pixels)
   Rigid3 cam_from_world;                       ///< camera pose at this frame (world: studio frame, metres)
   std::array<Vec3, kNumLabels> labels_in_world;  ///< mocap label points at this frame (world, metres)
+  TorsoJoints torso_in_world;                  ///< the mocap's torso joints, where it gives them
   cv::Mat alpha;                               ///< CV_32F matte in [0, 1], the camera's image size
 };
 
@@ -64,10 +82,19 @@ struct GirthFitOptions {
   double tolerance = 0.002;  ///< golden-section search stops at this bracket width
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
+  /// 0: soft IoU of the alphas themselves. In (0, 1): IoU of the silhouettes
+  /// cut at this alpha, both model and matte passed through the same ramp
+  /// clamp((α − t) / ramp_width + 1/2, 0, 1) (continuous in the girth).
+  double silhouette_threshold = 0.0;
+  double ramp_width = 0.1;
+  /// > 0: after the one-scale fit, the chest's (spine_upper) girth alone is
+  /// fitted within ± this fraction of it, the rest held (GirthFit::joint_girths).
+  double chest_refine_range = 0.12;
 };
 
 struct GirthFit {
-  double girth_scale = 1.0;
+  double girth_scale = 1.0;  ///< every joint but the chest (all joints when chest_refine_range = 0)
+  JointGirths joint_girths = uniform_girth(1.0);  ///< per joint (= girth_scale unless refined)
   double soft_iou = 0;    ///< overlap at the fitted scale, in [0, 1]
   double area_ratio = 0;  ///< model / image silhouette area over the scored pixels at the fitted scale
   int views = 0;

@@ -57,10 +57,24 @@ Rigid3 world_from_mocap_axes(const std::string& spec_in, const std::string& wher
   return Rigid3(r, Vec3::Zero());
 }
 
+TorsoJoints torso_joints(const std::array<std::optional<Vec3>, kMappingBodyJoints.size()>& points) {
+  TorsoJoints t;
+  for (size_t k = 0; k < kMappingBodyJoints.size(); ++k) {
+    switch (kMappingBodyJoints[k]) {
+      case Joint::kSpineUpper: t.spine_upper = points[k]; break;
+      case Joint::kSpineLower: t.spine_lower = points[k]; break;
+      case Joint::kPelvis: t.pelvis = points[k]; break;
+      default: break;
+    }
+  }
+  return t;
+}
+
 std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const ResolvedMapping& mapping,
                                                  const std::vector<double>& video_times_s, const SyncOptions& options,
-                                                 const std::string& where) {
+                                                 const std::string& where, std::vector<TorsoJoints>* torso) {
   std::vector<std::optional<Labels3d>> out(video_times_s.size());
+  if (torso) torso->assign(video_times_s.size(), TorsoJoints{});
   const double eps = 1e-9;
   int first_bad = -1, last_bad = -1, bad = 0;
   for (size_t i = 0; i < video_times_s.size(); ++i) {
@@ -75,6 +89,12 @@ std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const Re
     Labels3d p = label_points(mapping, pose);
     for (auto& x : p) x = options.world_from_mocap * x;
     out[i] = p;
+    if (torso) {
+      auto joints = body_joint_points(mapping, pose);
+      for (auto& x : joints)
+        if (x) x = options.world_from_mocap * *x;
+      (*torso)[i] = torso_joints(joints);
+    }
   }
   if (bad > 0 && !options.allow_partial)
     throw_input_error(where,

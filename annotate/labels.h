@@ -81,9 +81,13 @@ struct SyncOptions {
 /// The label points (studio frame) of each video timestamp, interpolated from the
 /// clip (BVH: slerped joint rotations then FK; CSV: linear positions). InputError
 /// naming `where`, the clip and the uncovered frames when the clip does not cover
-/// them and !allow_partial.
+/// them and !allow_partial. `torso`, when given, receives per video frame the
+/// body joints the mapping gives (studio frame; all unset where there is no mocap).
 std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const ResolvedMapping& mapping,
                                                  const std::vector<double>& video_times_s, const SyncOptions& options,
-                                                 const std::string& where);
+                                                 const std::string& where, std::vector<TorsoJoints>* torso = nullptr);
+
+/// The torso joints of kMappingBodyJoints-ordered points (mapping.h body_joint_points).
+TorsoJoints torso_joints(const std::array<std::optional<Vec3>, kMappingBodyJoints.size()>& points);
 
 }  // namespace egocap::annotate

@@ -2,10 +2,62 @@
 
 #include <algorithm>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 #include "core/json_io.h"
 
 namespace egocap::annotate {
+
+namespace {
+
+LabelSource source_from_json(const nlohmann::json& e) {
+  LabelSource s;
+  if (e.contains("from")) {
+    s.kind = LabelSource::Kind::kBetween;
+    s.a = e.at("from").get<std::string>();
+    s.b = e.at("toward").get<std::string>();
+    s.fraction = e.at("fraction").get<double>();
+  } else {
+    s.a = e.at("point").get<std::string>();
+    if (e.contains("offset_m")) {
+      s.kind = LabelSource::Kind::kOffset;
+      for (int i = 0; i < 3; ++i) s.offset_m[i] = e.at("offset_m").at(i).get<double>();
+    }
+  }
+  return s;
+}
+
+nlohmann::json source_to_json(const LabelSource& s) {
+  nlohmann::json e;
+  if (s.kind == LabelSource::Kind::kBetween) {
+    e = {{"from", s.a}, {"toward", s.b}, {"fraction", s.fraction}};
+  } else {
+    e = {{"point", s.a}};
+    if (s.kind == LabelSource::Kind::kOffset) e["offset_m"] = {s.offset_m.x(), s.offset_m.y(), s.offset_m.z()};
+  }
+  return e;
+}
+
+int body_joint_index(const std::string& name) {
+  for (size_t k = 0; k < kMappingBodyJoints.size(); ++k)
+    if (joint_name(kMappingBodyJoints[k]) == name) return static_cast<int>(k);
+  return -1;
+}
+
+Vec3 source_point(const ResolvedMapping::Entry& e, const std::vector<Rigid3>& world_from_point) {
+  switch (e.kind) {
+    case LabelSource::Kind::kBetween:
+      return (1 - e.fraction) * world_from_point[e.a].translation + e.fraction * world_from_point[e.b].translation;
+    case LabelSource::Kind::kOffset:
+      return world_from_point[e.a] * e.offset_m;
+    case LabelSource::Kind::kPoint:
+      break;
+  }
+  return world_from_point[e.a].translation;
+}
+
+}  // namespace
 
 MocapMapping mapping_from_json(const nlohmann::json& j, const std::string& where) {
   validate_json(j, "mocap-mapping", where);
@@ -20,39 +72,29 @@ MocapMapping mapping_from_json(const nlohmann::json& j, const std::string& where
   for (int l = 0; l < kNumLabels; ++l) {
     const std::string key(kLabelNames[l]);
     if (!labels.contains(key)) throw_input_error(where, "field /labels: label '{}' is missing (all 18 are required)", key);
-    const auto& e = labels.at(key);
-    LabelSource s;
-    if (e.contains("from")) {
-      s.kind = LabelSource::Kind::kBetween;
-      s.a = e.at("from").get<std::string>();
-      s.b = e.at("toward").get<std::string>();
-      s.fraction = e.at("fraction").get<double>();
-    } else {
-      s.a = e.at("point").get<std::string>();
-      if (e.contains("offset_m")) {
-        s.kind = LabelSource::Kind::kOffset;
-        for (int i = 0; i < 3; ++i) s.offset_m[i] = e.at("offset_m").at(i).get<double>();
-      }
+    m.labels[l] = source_from_json(labels.at(key));
+  }
+  if (j.contains("body_joints")) {
+    const auto& joints = j.at("body_joints");
+    for (auto it = joints.begin(); it != joints.end(); ++it)
+      if (body_joint_index(it.key()) < 0)
+        throw_input_error(where, "field /body_joints/{}: not a body joint a mapping may give (expected spine_upper, "
+                          "spine_lower or pelvis)", it.key());
+    for (size_t k = 0; k < kMappingBodyJoints.size(); ++k) {
+      const std::string key(joint_name(kMappingBodyJoints[k]));
+      if (joints.contains(key)) m.body_joints[k] = source_from_json(joints.at(key));
     }
-    m.labels[l] = s;
   }
   return m;
 }
 
 nlohmann::json mapping_to_json(const MocapMapping& m) {
   nlohmann::json labels = nlohmann::json::object();
-  for (int l = 0; l < kNumLabels; ++l) {
-    const LabelSource& s = m.labels[l];
-    nlohmann::json e;
-    if (s.kind == LabelSource::Kind::kBetween) {
-      e = {{"from", s.a}, {"toward", s.b}, {"fraction", s.fraction}};
-    } else {
-      e = {{"point", s.a}};
-      if (s.kind == LabelSource::Kind::kOffset) e["offset_m"] = {s.offset_m.x(), s.offset_m.y(), s.offset_m.z()};
-    }
-    labels[std::string(kLabelNames[l])] = e;
-  }
-  return {{"format", "egocap-mocap-mapping"}, {"version", 1}, {"name", m.name}, {"labels", labels}};
+  for (int l = 0; l < kNumLabels; ++l) labels[std::string(kLabelNames[l])] = source_to_json(m.labels[l]);
+  nlohmann::json out = {{"format", "egocap-mocap-mapping"}, {"version", 1}, {"name", m.name}, {"labels", labels}};
+  for (size_t k = 0; k < kMappingBodyJoints.size(); ++k)
+    if (m.body_joints[k]) out["body_joints"][std::string(joint_name(kMappingBodyJoints[k]))] = source_to_json(*m.body_joints[k]);
+  return out;
 }
 
 std::vector<std::string> builtin_mapping_names() {
@@ -81,53 +123,65 @@ MocapMapping load_mapping(const std::string& name_or_path) {
 
 ResolvedMapping resolve_mapping(const MocapMapping& m, const MocapClip& clip) {
   ResolvedMapping r;
-  auto need = [&](const std::string& name, int label) {
+  // `what`: "label 'neck'" or "body joint 'spine_upper'", for the errors.
+  auto need = [&](const std::string& name, const std::string& what) {
     const int i = clip.find(name);
     if (i < 0) {
       std::string hint;
       const auto& names = clip.point_names();
       for (size_t k = 0; k < names.size() && k < 60; ++k) hint += (k ? ", " : "") + names[k];
-      throw_input_error(m.source, "label '{}' uses '{}', which {} does not have (its points: {})", kLabelNames[label],
-                        name, clip.source(), hint);
+      throw_input_error(m.source, "{} uses '{}', which {} does not have (its points: {})", what, name, clip.source(),
+                        hint);
     }
     return i;
   };
-  for (int l = 0; l < kNumLabels; ++l) {
-    const LabelSource& s = m.labels[l];
+  auto resolve = [&](const LabelSource& s, const std::string& what) {
     ResolvedMapping::Entry e;
     e.kind = s.kind;
-    e.a = need(s.a, l);
+    e.a = need(s.a, what);
     if (s.kind == LabelSource::Kind::kBetween) {
-      e.b = need(s.b, l);
+      e.b = need(s.b, what);
       e.fraction = s.fraction;
     }
     if (s.kind == LabelSource::Kind::kOffset) {
       if (!clip.has_orientations())
-        throw_input_error(m.source, "label '{}' is an offset in '{}''s frame, but {} has positions only (no joint frames)",
-                          kLabelNames[l], s.a, clip.source());
+        throw_input_error(m.source, "{} is an offset in '{}''s frame, but {} has positions only (no joint frames)", what,
+                          s.a, clip.source());
       e.offset_m = s.offset_m;
     }
-    r.labels[l] = e;
+    return e;
+  };
+  for (int l = 0; l < kNumLabels; ++l) r.labels[l] = resolve(m.labels[l], fmt::format("label '{}'", kLabelNames[l]));
+  // Body joints are extras: a clip without one (a CSV of the 18 labels read
+  // through a built-in mapping) falls back to placing that joint from the labels.
+  for (size_t k = 0; k < kMappingBodyJoints.size(); ++k) {
+    if (!m.body_joints[k]) continue;
+    const LabelSource& s = *m.body_joints[k];
+    const std::string what = fmt::format("body joint '{}'", joint_name(kMappingBodyJoints[k]));
+    if (clip.find(s.a) < 0 || (s.kind == LabelSource::Kind::kBetween && clip.find(s.b) < 0) ||
+        (s.kind == LabelSource::Kind::kOffset && !clip.has_orientations())) {
+      r.skipped_body_joints.push_back(fmt::format("{} ('{}'{})", what, s.a,
+                                                  s.kind == LabelSource::Kind::kOffset && clip.find(s.a) >= 0
+                                                      ? ": an offset, and the clip has no joint frames"
+                                                      : ": not in the clip"));
+      continue;
+    }
+    r.body_joints[k] = resolve(s, what);
   }
   return r;
 }
 
 std::array<Vec3, kNumLabels> label_points(const ResolvedMapping& m, const std::vector<Rigid3>& world_from_point) {
   std::array<Vec3, kNumLabels> out;
-  for (int l = 0; l < kNumLabels; ++l) {
-    const auto& e = m.labels[l];
-    switch (e.kind) {
-      case LabelSource::Kind::kPoint:
-        out[l] = world_from_point[e.a].translation;
-        break;
-      case LabelSource::Kind::kBetween:
-        out[l] = (1 - e.fraction) * world_from_point[e.a].translation + e.fraction * world_from_point[e.b].translation;
-        break;
-      case LabelSource::Kind::kOffset:
-        out[l] = world_from_point[e.a] * e.offset_m;
-        break;
-    }
-  }
+  for (int l = 0; l < kNumLabels; ++l) out[l] = source_point(m.labels[l], world_from_point);
+  return out;
+}
+
+std::array<std::optional<Vec3>, kMappingBodyJoints.size()> body_joint_points(const ResolvedMapping& m,
+                                                                             const std::vector<Rigid3>& world_from_point) {
+  std::array<std::optional<Vec3>, kMappingBodyJoints.size()> out;
+  for (size_t k = 0; k < kMappingBodyJoints.size(); ++k)
+    if (m.body_joints[k]) out[k] = source_point(*m.body_joints[k], world_from_point);
   return out;
 }
 

@@ -12,6 +12,13 @@
 //                                            a fixed offset (metres) in the
 //                                            joint's own frame (BVH only: a CSV
 //                                            of positions has no joint frames)
+// Optionally, "body_joints" gives torso joints the 18 labels lack, in the same
+// three forms, for the occlusion body (annotate/occlusion.h TorsoJoints):
+//   "body_joints": {"spine_upper": {"point": "Spine2"},   the chest joint
+//                   "spine_lower": {"point": "Spine1"},   the waist joint
+//                   "pelvis":      {"point": "Hips"}}     any subset of these
+// (core/skeleton.h kJointNames). A mapping without it places the torso from
+// the labels, as before.
 // Built-in mappings live in schemas/mappings/<name>.json: "captury" (Captury /
 // Mixamo-like: Hips, Spine, LeftArm, LeftForeArm, LeftHand, LeftUpLeg, ...),
 // "cmu" (CMU cgspeed BVH: LHipJoint, LeftUpLeg, ..., LeftFingerBase), "vicon"
@@ -20,6 +27,7 @@
 
 #include <array>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,10 +48,15 @@ struct LabelSource {
   Vec3 offset_m = Vec3::Zero();  ///< kOffset: in a's frame
 };
 
+/// The torso joints a mapping's "body_joints" may name, in this order.
+inline constexpr std::array<Joint, 3> kMappingBodyJoints = {Joint::kSpineUpper, Joint::kSpineLower, Joint::kPelvis};
+
 struct MocapMapping {
   std::string name;
   std::string source;  ///< file it came from (for errors)
   std::array<LabelSource, kNumLabels> labels;
+  /// kMappingBodyJoints order; unset = the mapping does not give that joint.
+  std::array<std::optional<LabelSource>, kMappingBodyJoints.size()> body_joints;
 };
 
 /// Parses and validates a mapping (schema + every label present once).
@@ -63,14 +76,22 @@ struct ResolvedMapping {
     Vec3 offset_m = Vec3::Zero();
   };
   std::array<Entry, kNumLabels> labels;
+  std::array<std::optional<Entry>, kMappingBodyJoints.size()> body_joints;
+  /// Body joints of the mapping the clip cannot give (left unset), one line each.
+  std::vector<std::string> skipped_body_joints;
 };
 
 /// Binds `m` to `clip`. InputError naming the mapping, the label and the missing
-/// name (with the clip's file) when the clip lacks a point the mapping uses, or when
-/// an offset needs joint orientations the clip does not have.
+/// name (with the clip's file) when the clip lacks a point a label uses, or when
+/// an offset needs joint orientations the clip does not have. Body joints are
+/// optional extras: one the clip cannot give is left unset (the occlusion body
+/// then places it from the labels) and listed in skipped_body_joints.
 ResolvedMapping resolve_mapping(const MocapMapping& m, const MocapClip& clip);
 
 /// The 18 label points (same frame and units as `world_from_point`).
 std::array<Vec3, kNumLabels> label_points(const ResolvedMapping& m, const std::vector<Rigid3>& world_from_point);
+/// The body joints the mapping gives (kMappingBodyJoints order; unset where it gives none).
+std::array<std::optional<Vec3>, kMappingBodyJoints.size()> body_joint_points(const ResolvedMapping& m,
+                                                                             const std::vector<Rigid3>& world_from_point);
 
 }  // namespace egocap::annotate

@@ -63,8 +63,8 @@ int joint_label(int joint) {
 }  // namespace
 
 OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels,
-                             double girth_scale)
-    : OcclusionBody(model, labels, uniform_girth(girth_scale)) {}
+                             double girth_scale, const TorsoJoints& torso)
+    : OcclusionBody(model, labels, uniform_girth(girth_scale), torso) {}
 
 JointGirths uniform_girth(double girth_scale) {
   JointGirths g;
@@ -73,8 +73,10 @@ JointGirths uniform_girth(double girth_scale) {
 }
 
 OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels,
-                             const JointGirths& girths)
+                             const JointGirths& girths, const TorsoJoints& torso)
     : labels_(labels) {
+  for (const auto* p : {&torso.spine_upper, &torso.spine_lower, &torso.pelvis})
+    if (*p && !(*p)->allFinite()) throw_input_error("occlusion body", "a torso joint from the mocap is not finite");
   for (int j = 0; j < kNumJoints; ++j)
     if (!(girths[j] > 0.0) || !std::isfinite(girths[j]))
       throw_input_error("occlusion body", "girth scale of joint '{}' must be a positive number, got {}",
@@ -142,15 +144,34 @@ OcclusionBody::OcclusionBody(const tracker::BodyModel& model, const std::array<V
       r.col(2) = z;
       return r;
     };
-    const auto f_now = frame(sh_now, labels[li(L::kNeck)] - mid_sh);
-    const auto f_rest = frame(sh_rest, rest_labels[li(L::kNeck)] - mid_sh_rest);
-    if (f_now && f_rest && sh_rest.norm() > 1e-9) {
-      const int c = ji(Joint::kSpineUpper);
-      const Mat3 r_chest = *f_now * f_rest->transpose();
-      joint_pos[c] = mid_sh + (sh_now.norm() / sh_rest.norm()) * (r_chest * (rest_joint[c] - mid_sh_rest));
-      seg_rot[c] = r_chest;
+    const int c = ji(Joint::kSpineUpper), w = ji(Joint::kSpineLower);
+    if (torso.spine_upper && torso.spine_lower) {
+      // The mocap's chest: its place, the spine's direction below it, its length.
+      const Vec3 up_now = *torso.spine_upper - *torso.spine_lower;
+      const Vec3 up_rest = rest_joint[c] - rest_joint[w];
+      const auto f_now = frame(sh_now, up_now);
+      const auto f_rest = frame(sh_rest, up_rest);
+      if (f_now && f_rest) {
+        seg_rot[c] = *f_now * f_rest->transpose();
+        // As in the model, the chest's z (its long axis) stretches with the bone
+        // below it (tracker/body_model.cpp: segment scale = first child's bone).
+        rest_dir[c] = Vec3::UnitZ();
+        stretch[c] = up_now.norm() / up_rest.norm();
+      }
+      joint_pos[c] = *torso.spine_upper;
+    } else {
+      const auto f_now = frame(sh_now, labels[li(L::kNeck)] - mid_sh);
+      const auto f_rest = frame(sh_rest, rest_labels[li(L::kNeck)] - mid_sh_rest);
+      if (f_now && f_rest && sh_rest.norm() > 1e-9) {
+        const Mat3 r_chest = *f_now * f_rest->transpose();
+        joint_pos[c] = mid_sh + (sh_now.norm() / sh_rest.norm()) * (r_chest * (rest_joint[c] - mid_sh_rest));
+        seg_rot[c] = r_chest;
+      }
+      if (torso.spine_upper) joint_pos[c] = *torso.spine_upper;
     }
   }
+  if (torso.spine_lower) joint_pos[ji(Joint::kSpineLower)] = *torso.spine_lower;
+  if (torso.pelvis) joint_pos[ji(Joint::kPelvis)] = *torso.pelvis;
   // Rest joint frames are parallel to the head (= world at identity), so a Gaussian's
   // centre in its joint frame is also its rest offset in world axes.
   for (const auto& g : model.gaussians()) {

@@ -24,7 +24,16 @@
 //     over the model's) times the girth, the subject's build, which a skeleton
 //     cannot show (fitted to the fisheye silhouettes: girth_fit.h) — one
 //     `girth_scale` or one per joint. As in the model (tracker/body_model.h
-//     BodyShape), girth never moves a Gaussian along its bone.
+//     BodyShape), girth never moves a Gaussian along its bone;
+//   - torso joints the mocap gives beyond the labels (TorsoJoints, from the
+//     mapping's optional "body_joints": annotate/mapping.h) replace the guesses
+//     above: a given spine_upper is the chest's place, and with spine_lower too
+//     the chest's z axis turns as the spine lower -> upper direction (the model's
+//     chest carries the spine_lower joint rigidly, tracker/body_model.h) and its
+//     Gaussians stretch along it with that bone; a given spine_lower / pelvis
+//     places the abdomen / pelvis Gaussians (their frames stay the torso's: a
+//     7-11 cm bone under centimetres of mocap noise would turn them more wrongly
+//     than the torso frame does). Unset joints fall back to the rules above.
 //   Why the chest matters: from the head-mounted lenses the neck label sits
 //   just above the chest's silhouette edge (the true T hovers at 0.43-0.51 on
 //   synth's subjects), so a few millimetres of chest height or a few percent
@@ -34,6 +43,13 @@
 //   gave 94.2 % agreement on seed 2 (120 neck labels wrong), this fit 97.5 %
 //   (50); what remains there is the chest's own girth and bone length (±3-4 %
 //   per segment in synth), which the 18 labels do not show.
+//   With synth's spine joints (Spine1 = spine_lower, Spine2 = spine_upper in its
+//   BVH, synth/mocap.h) the chest no longer hangs on the shoulder width: 60
+//   walk frames, truth labels and joints, the true mean build, seeds 1-6 agree
+//   on 99.5 / 99.7 / 99.2 / 96.1 / 99.7 / 99.6 % (labels only: 99.5 / 97.5 /
+//   99.2 / 96.0 / 99.6 / 99.7; seed 2's 50 neck misses go). Seed 4's 72 neck
+//   misses are its chest, 3 % thinner than its build (99.7 % with the true
+//   per-joint girths): the girth fit gives the chest its own (girth_fit.h).
 // Test: the ray from the camera centre to the label point. The label is a joint
 // centre, inside its own limb, so integrating through every Gaussian would call
 // every label occluded by its own flesh. The Gaussians of the label's own
@@ -53,6 +69,7 @@
 // pass).
 
 #include <array>
+#include <optional>
 #include <vector>
 
 #include "core/geometry.h"
@@ -73,6 +90,15 @@ struct OcclusionGaussian {
   int joint;  ///< core Joint it is attached to
 };
 
+/// Torso joints beyond the 18 labels, when the mocap has them (world frame,
+/// metres); unset ones are placed from the labels (see top).
+struct TorsoJoints {
+  std::optional<Vec3> spine_upper;  ///< the chest joint (core Joint::kSpineUpper)
+  std::optional<Vec3> spine_lower;  ///< the waist joint (Joint::kSpineLower)
+  std::optional<Vec3> pelvis;       ///< Joint::kPelvis
+  bool any() const { return spine_upper || spine_lower || pelvis; }
+};
+
 /// Girth scale per joint (core Joint order): multiplies σ and the offsets across
 /// the bone of the Gaussians attached to that joint (the segment below it).
 using JointGirths = std::array<double, kNumJoints>;
@@ -83,12 +109,13 @@ class OcclusionBody {
  public:
   /// Fits `model`'s Gaussians to the 18 mocap label points (world frame, metres).
   /// `girth_scale` multiplies every Gaussian's σ and its offset across the bone
-  /// (1 = the model's proportions); InputError unless > 0.
+  /// (1 = the model's proportions); InputError unless > 0. `torso`: the torso
+  /// joints the mocap gives (none: placed from the labels).
   OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world,
-                double girth_scale = 1.0);
+                double girth_scale = 1.0, const TorsoJoints& torso = {});
   /// The same with one girth scale per joint; InputError unless every one is > 0.
   OcclusionBody(const tracker::BodyModel& model, const std::array<Vec3, kNumLabels>& labels_in_world,
-                const JointGirths& girths);
+                const JointGirths& girths, const TorsoJoints& torso = {});
   /// A body from given Gaussians (e.g. the tracker's own PosedBody).
   OcclusionBody(std::vector<OcclusionGaussian> gaussians, const std::array<Vec3, kNumLabels>& labels_in_world);
 

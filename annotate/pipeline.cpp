@@ -59,6 +59,7 @@ struct SeqWork {
 std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const std::filesystem::path& root,
                                              const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
                                              const std::vector<std::optional<Labels3d>>& labels3d,
+                                             const std::vector<TorsoJoints>& torso,
                                              const std::map<int64_t, storage::RigPoseRow>& poses,
                                              const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
                                              const AnnotateOptions& options) {
@@ -89,6 +90,7 @@ std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const 
         v.camera = cam.model;
         v.cam_from_world = (world_from_rig * cam.rig_from_camera).inverse();
         v.labels_in_world = *labels3d[i];
+        v.torso_in_world = torso[i];
         v.alpha = options.silhouette_alpha(bgr);
         if (v.alpha.size() != bgr.size() || v.alpha.type() != CV_32F) continue;
         views.push_back(std::move(v));
@@ -198,26 +200,34 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       so.mocap_offset_s = options.mocap_offset_s;
       so.allow_partial = options.allow_partial_mocap;
       so.world_from_mocap = world_from_mocap;
-      const auto labels3d = sync_labels(clip, resolved, times, so, where);
+      for (const auto& skipped : resolved.skipped_body_joints)
+        spdlog::info("annotate: {}: mapping {}: {}; the occlusion body places it from the labels", where, mapping.name,
+                     skipped);
+      std::vector<TorsoJoints> torso;
+      const auto labels3d = sync_labels(clip, resolved, times, so, where, &torso);
       // Rig poses by frame id.
       std::map<int64_t, storage::RigPoseRow> poses;
       for (auto& p : store.rig_poses(w.seq.id)) poses.emplace(p.frame.value, p);
       const std::string source = "mocap:" + w.mocap_file.filename().string();
       // The subject's build for the occlusion body.
-      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, "default"};
+      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, uniform_girth(1.0), "default"};
       if (options.girth_scale) {
         girth.scale = *options.girth_scale;
+        girth.joints = uniform_girth(girth.scale);
         girth.how = "given";
       } else if (options.occlusion && options.fit_girth && options.silhouette_alpha) {
-        const auto views = silhouette_views(store, store.get_session(w.session).root_path, frames, labels3d, poses, cams, options);
+        const auto views = silhouette_views(store, store.get_session(w.session).root_path, frames, labels3d, torso, poses,
+                                           cams, options);
         if (views.empty()) {
           spdlog::warn("annotate: {}: no fisheye image to fit the subject's girth to; the model's proportions are used",
                        girth.sequence);
         } else {
           const GirthFit fit = fit_girth_scale(body_model, views);
           girth.scale = fit.girth_scale;
-          girth.how = fmt::format("fitted to {} fisheye silhouettes: area ratio {:.3f}, soft IoU {:.3f}", fit.views,
-                                  fit.area_ratio, fit.soft_iou);
+          girth.joints = fit.joint_girths;
+          girth.how = fmt::format("fitted to {} fisheye silhouettes: chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}",
+                                  fit.views, fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], fit.area_ratio,
+                                  fit.soft_iou);
         }
       }
       if (options.occlusion) spdlog::info("annotate: {}: girth scale {:.3f} ({})", girth.sequence, girth.scale, girth.how);
@@ -248,7 +258,7 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
           if (labels3d[i]) {
             for (int l = 0; l < kNumLabels; ++l)
               joints.push_back({fid, static_cast<Label>(l), (*labels3d[i])[l], source});
-            if (options.occlusion && pose) body.emplace(body_model, *labels3d[i], girth.scale);
+            if (options.occlusion && pose) body.emplace(body_model, *labels3d[i], girth.joints, torso[i]);
           }
           std::vector<Labels2d> per_cam(cams.size());
           for (size_t c = 0; c < cams.size(); ++c) {

@@ -44,7 +44,8 @@ struct AnnotateOptions {
   bool occlusion = true;            ///< the body occlusion test (else visible = in image)
   OcclusionOptions occlusion_options;
   /// The subject's build for the occlusion body (OcclusionBody girth_scale).
-  /// Given: used as is. Unset: fitted per sequence to the fisheye silhouettes
+  /// Given: used as is for every joint. Unset: fitted per sequence (one scale,
+  /// then the chest's own: GirthFitOptions::chest_refine_range) to the fisheye silhouettes
   /// (girth_fit.h) when `silhouette_alpha` is set and fit_girth is on, from
   /// `girth_fit_frames` frames spread over the sequence (rig pose ok, mocap
   /// inside), every fisheye camera; else 1 (the model's proportions).
@@ -81,6 +82,7 @@ struct AnnotateSummary {
   struct Girth {
     std::string sequence;
     double scale = 1.0;
+    JointGirths joints = uniform_girth(1.0);  ///< per joint, as the occlusion body used them
     std::string how;
   };
   std::vector<Girth> girths;

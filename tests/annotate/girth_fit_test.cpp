@@ -16,7 +16,7 @@ namespace {
 // One view of the default body in a walking-like pose from the rig's left
 // camera; its matte is the alpha of the occlusion body at `true_girth`,
 // rendered by the tracker's renderer (every Gaussian, the head included).
-SilhouetteView view_at(double true_girth, double arm_swing_rad) {
+SilhouetteView view_at(const JointGirths& true_girths, double arm_swing_rad) {
   const tracker::BodyModel model;
   tracker::Pose pose{};
   pose[tracker::pose_index("right_shoulder_flex")] = arm_swing_rad;
@@ -32,7 +32,7 @@ SilhouetteView view_at(double true_girth, double arm_swing_rad) {
   v.cam_from_world =
       (world_from_head * tracker::default_head_from_rig() * tracker::default_rig_from_camera(true)).inverse();
   v.labels_in_world = posed.labels_in_world;
-  const OcclusionBody truth(model, v.labels_in_world, true_girth);
+  const OcclusionBody truth(model, v.labels_in_world, true_girths);
   std::vector<tracker::PosedGaussian> gs;
   for (const auto& g : truth.gaussians()) {
     tracker::PosedGaussian p;
@@ -48,6 +48,10 @@ SilhouetteView view_at(double true_girth, double arm_swing_rad) {
   return v;
 }
 
+SilhouetteView view_at(double true_girth, double arm_swing_rad) {
+  return view_at(uniform_girth(true_girth), arm_swing_rad);
+}
+
 TEST(GirthFit, RecoversTheBuildOfASilhouette) {
   const tracker::BodyModel model;
   for (const double truth : {0.92, 1.0, 1.12}) {
@@ -61,6 +65,27 @@ TEST(GirthFit, RecoversTheBuildOfASilhouette) {
     EXPECT_EQ(fit.views, 2);
     EXPECT_GT(fit.pixels, 1000);
   }
+}
+
+// The chest decides whether the neck label is hidden (occlusion.h), and a
+// subject's chest need not follow the rest of the build (synth varies each
+// segment by ±4 %): after the one-scale fit the chest's own girth is fitted.
+TEST(GirthFit, FitsTheChestOfItsOwn) {
+  const tracker::BodyModel model;
+  JointGirths truth = uniform_girth(1.06);
+  truth[static_cast<int>(Joint::kSpineUpper)] = 1.00;
+  const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
+  const GirthFit fit = fit_girth_scale(model, views);
+  // Same pixel-grid and tolerance limits as above; the chest is ~15 % of the
+  // scored silhouette, so the one-scale fit lands between 1.00 and 1.06 (nearer 1.06).
+  EXPECT_NEAR(fit.girth_scale, 1.06, 0.02);
+  EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], 1.00, 0.01);
+  EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kRightElbow)], fit.girth_scale, 1e-12);
+  GirthFitOptions one;
+  one.chest_refine_range = 0;
+  const GirthFit single = fit_girth_scale(model, views, one);
+  EXPECT_EQ(single.joint_girths[static_cast<int>(Joint::kSpineUpper)], single.girth_scale);
+  EXPECT_GT(single.girth_scale, 1.01);
 }
 
 TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {

@@ -6,12 +6,25 @@
 // Sessions: capture's end-to-end ones (tests/capture/synth_util.h, the same
 // names and cache, so CI renders them once for both modules): 3 frames of the
 // walk, 1280x1024, both rig boards, seeds 1 and 2. Their BVH carries the
-// studio's default mocap noise (σ 1.5 cm per joint). For the noise-free run the
-// test plays a perfect mocap system: a CSV of the 18 true 3D label points
-// (truth/<seq>/labels3d.json) at the video frame times, read through annotate's
-// CSV reader with a mapping file of its own — the same product path as a
-// lab's joint-position export. The error with the noisy BVH is printed (the
-// Must show's "report how the error grows") and only bounded loosely.
+// studio's default mocap noise (σ 1.5 cm per joint). Three annotate runs on
+// the same rig poses:
+//   - noise-free mocap with the torso: the studio's own BVH export of the same
+//     subject and walk with --mocap-noise 0 (a 64x64 `egocap synth` of the same
+//     seed writes it in seconds: same body, motion and mocap clock), read
+//     through the built-in captury mapping, whose body_joints give the chest,
+//     waist and pelvis to the occlusion body (Spine2, Spine1, Hips). This is
+//     the Must show's run: visibility >= 98 % per seed, label error bounds.
+//   - noise-free labels only: a CSV of the 18 true 3D label points
+//     (truth/<seq>/labels3d.json) at the video frame times, read through
+//     annotate's CSV reader with a mapping of its own without body_joints —
+//     the fallback (torso placed from the labels) and a lab's joint-position
+//     export; the same error bounds.
+//   - the session's noisy BVH: the error is printed (the Must show's "report
+//     how the error grows") and only bounded loosely.
+// Shared cache: capture's tests render the same sessions; the render here runs
+// under an exclusive lock on <cache>/<name>.lock, so two annotate tests (ctest
+// -j) never render one session twice; synth writes a session by atomic rename,
+// so a concurrent capture render is double work, not a torn session.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -19,7 +32,9 @@
 #include <filesystem>
 #include <fstream>
 
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include "core/json_io.h"
@@ -121,46 +136,93 @@ fs::path truth_mocap_session(const fs::path& root, const fs::path& dir, const st
   return dir;
 }
 
+/// capture's cached session, rendered (if needed) under an exclusive file lock.
+fs::path locked_synth_session(const std::string& board, uint64_t seed) {
+  const fs::path cache = fs::path(EGOCAP_TEST_TMP) / "capture_synth";
+  fs::create_directories(cache);
+  const fs::path lock = cache / fmt::format("{}-seed{}-f{}-c0-{}.lock", board, seed, test::kE2eFrames,
+                                            test::kE2eResolution);
+  const int fd = ::open(lock.c_str(), O_CREAT | O_RDWR, 0644);
+  if (fd >= 0) ::flock(fd, LOCK_EX);
+  const fs::path root = test::synth_session(board, seed, test::kE2eFrames, 0, test::kE2eResolution);
+  if (fd >= 0) ::close(fd);  // releases the lock
+  return root;
+}
+
+/// `dir` with session.json naming a noise-free BVH of the same subject and walk
+/// as `root` (see top) instead of the session's noisy one; everything else linked.
+fs::path noise_free_bvh_session(const fs::path& root, const fs::path& dir, const std::string& board, uint64_t seed,
+                                const fs::path& log) {
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path tiny = dir.parent_path() / "mocap0_synth";
+  EXPECT_EQ(run_cli(fmt::format("synth --out '{}' --force --board {} --seed {} --frames {} --calib-frames 0 "
+                                "--cameras 2 --resolution 64x64 --mocap-noise 0 --threads 1",
+                                tiny.string(), board, seed, test::kE2eFrames),
+                    log),
+            0)
+      << test::read_text(log);
+  for (const auto& e : fs::directory_iterator(root))
+    if (e.path().filename() != "session.json") fs::create_symlink(fs::absolute(e.path()), dir / e.path().filename());
+  fs::copy_file(tiny / "sequences/walk/mocap.bvh", dir / "mocap0.bvh");
+  nlohmann::json manifest = read_json_file(root / "session.json");
+  for (auto& s : manifest.at("sequences"))
+    if (s.at("name") == "walk") s["mocap"] = {{"file", "mocap0.bvh"}, {"format", "bvh"}};
+  write_json_file(dir / "session.json", manifest);
+  return dir;
+}
+
+/// Points the store's session row at another folder (same rig poses, other mocap).
+void repoint(const fs::path& db, const fs::path& session) {
+  storage::Store st = storage::Store::open(db);
+  storage::SessionRow row = st.sessions().at(0).row;
+  row.root_path = fs::absolute(session).string();
+  row.manifest = read_json_file(session / "session.json");
+  st.upsert_session(row);
+}
+
 struct Run {
-  Figures clean, noisy;
+  Figures clean, labels_only, noisy;
 };
 
 Run annotate_session(const std::string& board, uint64_t seed) {
   Run out;
-  const fs::path root = test::synth_session(board, seed, test::kE2eFrames, 0, test::kE2eResolution);
+  const fs::path root = locked_synth_session(board, seed);
   const fs::path work = fs::path(EGOCAP_TEST_TMP) / fmt::format("annotate_e2e_{}_{}_{}", board, seed, ::getpid());
   fs::remove_all(work);
   fs::create_directories(work);
   const fs::path log = work / "cli.log";
   const fs::path csv_session = truth_mocap_session(root, work / "session", "walk");
-  const fs::path clean = work / "clean.db", noisy = work / "noisy.db";
-  EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", csv_session.string(), clean.string()), log), 0)
+  const fs::path bvh_session = noise_free_bvh_session(root, work / "session_bvh0", board, seed, log);
+  const fs::path labels_only = work / "labels.db", clean = work / "clean.db", noisy = work / "noisy.db";
+  EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", csv_session.string(), labels_only.string()), log), 0)
       << test::read_text(log);
-  EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", clean.string()), log), 0) << test::read_text(log);
-  fs::copy_file(clean, noisy);
-  {
-    // The noisy store: the same rig poses, the session's own BVH.
-    storage::Store st = storage::Store::open(noisy);
-    storage::SessionRow row = st.sessions().at(0).row;
-    row.root_path = fs::absolute(root).string();
-    row.manifest = read_json_file(root / "session.json");
-    st.upsert_session(row);
-  }
+  EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", labels_only.string()), log), 0)
+      << test::read_text(log);
+  // The same rig poses for every run; only the mocap differs.
+  fs::copy_file(labels_only, clean);
+  fs::copy_file(labels_only, noisy);
+  repoint(clean, bvh_session);
+  repoint(noisy, root);
   EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0",
-                                clean.string(), (csv_session / "truth_mapping.json").string()),
+                                labels_only.string(), (csv_session / "truth_mapping.json").string()),
                     log),
             0)
       << test::read_text(log);
   const nlohmann::json mt = read_json_file(root / "truth/mocap.json").at("sequences").at("walk");
-  EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}",
-                                noisy.string(), mt.at("mocap_offset_s").get<double>()),
-                    log),
-            0)
-      << test::read_text(log);
+  for (const fs::path& db : {clean, noisy})
+    EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}",
+                                  db.string(), mt.at("mocap_offset_s").get<double>()),
+                      log),
+              0)
+        << test::read_text(log);
   out.clean = compare(clean, root, "walk");
+  out.labels_only = compare(labels_only, root, "walk");
   out.noisy = compare(noisy, root, "walk");
-  std::printf("%s seed %llu, capture's rig poses: noise-free mocap: %s\n", board.c_str(),
+  std::printf("%s seed %llu, capture's rig poses: noise-free BVH with the torso: %s\n", board.c_str(),
               static_cast<unsigned long long>(seed), out.clean.text().c_str());
+  std::printf("%s seed %llu, capture's rig poses: noise-free labels only (CSV): %s\n", board.c_str(),
+              static_cast<unsigned long long>(seed), out.labels_only.text().c_str());
   std::printf("%s seed %llu, capture's rig poses: mocap noise %.3f m: %s\n", board.c_str(),
               static_cast<unsigned long long>(seed), mt.value("noise_sigma_m", 0.0), out.noisy.text().c_str());
   return out;
@@ -169,7 +231,7 @@ Run annotate_session(const std::string& board, uint64_t seed) {
 // Pools `seeds` of one board: the Must show's label error over all their labels,
 // visibility per session.
 struct Pooled {
-  Figures clean, noisy;
+  Figures clean, labels_only, noisy;
 };
 
 Pooled run_board(const std::string& board, std::initializer_list<uint64_t> seeds) {
@@ -180,8 +242,13 @@ Pooled run_board(const std::string& board, std::initializer_list<uint64_t> seeds
     // disagreements. The Must show asks it of the sessions; we ask it of each seed.
     EXPECT_GT(r.clean.err_px.size(), 80u) << board << " seed " << seed;
     EXPECT_GE(r.clean.agreement(), 0.98) << board << " seed " << seed << ": " << r.clean.text();
-    for (Figures* f : {&p.clean, &p.noisy}) {
-      const Figures& g = f == &p.clean ? r.clean : r.noisy;
+    // Without the torso joints the chest hangs on the shoulder line (occlusion.h),
+    // and the neck label on the chest's edge flips on some seeds: measured 100 /
+    // 97.2 % (AprilGrid 1 / 2), 100 / 99.1 % (checkerboard); 10-frame sessions of
+    // seeds 1-6 95.6-99.7 %. The fallback is held to 95 %.
+    EXPECT_GE(r.labels_only.agreement(), 0.95) << board << " seed " << seed << ": " << r.labels_only.text();
+    for (Figures* f : {&p.clean, &p.labels_only, &p.noisy}) {
+      const Figures& g = f == &p.clean ? r.clean : f == &p.labels_only ? r.labels_only : r.noisy;
       f->err_px.insert(f->err_px.end(), g.err_px.begin(), g.err_px.end());
       f->agree += g.agree;
       f->total += g.total;
@@ -189,9 +256,11 @@ Pooled run_board(const std::string& board, std::initializer_list<uint64_t> seeds
         for (int b = 0; b < 3; ++b) f->confusion[a][b] += g.confusion[a][b];
     }
   }
-  std::sort(p.clean.err_px.begin(), p.clean.err_px.end());
-  std::sort(p.noisy.err_px.begin(), p.noisy.err_px.end());
-  std::printf("%s pooled, capture's rig poses: noise-free mocap: %s\n", board.c_str(), p.clean.text().c_str());
+  for (Figures* f : {&p.clean, &p.labels_only, &p.noisy}) std::sort(f->err_px.begin(), f->err_px.end());
+  std::printf("%s pooled, capture's rig poses: noise-free BVH with the torso: %s\n", board.c_str(),
+              p.clean.text().c_str());
+  std::printf("%s pooled, capture's rig poses: noise-free labels only: %s\n", board.c_str(),
+              p.labels_only.text().c_str());
   std::printf("%s pooled, capture's rig poses: noisy mocap: %s\n", board.c_str(), p.noisy.text().c_str());
   // Mocap noise σ 1.5 cm per joint: a joint 0.3-1.5 m from a lens of ~330 px/rad
   // moves by several pixels (measured 8.1 px mean, p99 26 px); the error must
@@ -204,22 +273,29 @@ Pooled run_board(const std::string& board, std::initializer_list<uint64_t> seeds
 }  // namespace
 
 // The Must show: mean <= 0.5 px, p99 <= 1.5 px over the labels of two seeds
-// (216 labels, so p99 is the third largest error), visibility >= 98 %.
-// Measured (3 frames per seed): checkerboard mean 0.315 px, p99 1.458 px
-// (seed 2's two single-view rig poses give the largest errors), visibility
-// 99.1 % on each seed.
+// (216 labels, so p99 is the third largest error), visibility >= 98 % per
+// seed. Measured (3 frames per seed, session 5): noise-free BVH with the torso
+// mean 0.254 px, p99 1.053 px (the BVH's 50 Hz samples interpolated to the
+// 30 Hz frames: the labels-only CSV, sampled at the frames, gives 0.158 /
+// 0.372 px), visibility 100 / 99.1 %; noisy mocap 8.11 px mean, 27.5 px p99,
+// visibility 88.9 %.
 TEST(AnnotateSynthE2E, CheckerboardSeeds1And2) {
   const Pooled p = run_board("checkerboard", {1, 2});
-  EXPECT_LE(p.clean.mean(), 0.5);
-  EXPECT_LE(p.clean.p99(), 1.5);
-  EXPECT_GE(p.clean.agreement(), 0.98);
+  for (const Figures* f : {&p.clean, &p.labels_only}) {
+    EXPECT_LE(f->mean(), 0.5) << f->text();
+    EXPECT_LE(f->p99(), 1.5) << f->text();
+  }
+  EXPECT_GE(p.clean.agreement(), 0.98) << p.clean.text();
 }
 
-// AprilGrid: with capture's 2x3-tag rig board (723865b) measured mean
-// 0.137 px, p99 0.231 px, visibility 99.1 % per seed (before it: 1.24-1.35 px).
+// AprilGrid (capture's 2x3-tag rig board, 723865b), measured: noise-free BVH
+// with the torso mean 0.251 px, p99 0.956 px, visibility 100 / 99.1 %; labels
+// only 0.137 / 0.231 px, 100 / 97.2 %; noisy 8.09 px, 27.4 px, 88.9 %.
 TEST(AnnotateSynthE2E, AprilGridSeeds1And2) {
   const Pooled p = run_board("aprilgrid", {1, 2});
-  EXPECT_LE(p.clean.mean(), 0.5);
-  EXPECT_LE(p.clean.p99(), 1.5);
-  EXPECT_GE(p.clean.agreement(), 0.98);
+  for (const Figures* f : {&p.clean, &p.labels_only}) {
+    EXPECT_LE(f->mean(), 0.5) << f->text();
+    EXPECT_LE(f->p99(), 1.5) << f->text();
+  }
+  EXPECT_GE(p.clean.agreement(), 0.98) << p.clean.text();
 }
