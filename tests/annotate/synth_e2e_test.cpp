@@ -164,6 +164,10 @@ fs::path noise_free_bvh_session(const fs::path& root, const fs::path& dir, const
       << test::read_text(log);
   for (const auto& e : fs::directory_iterator(root))
     if (e.path().filename() != "session.json") fs::create_symlink(fs::absolute(e.path()), dir / e.path().filename());
+  if (!fs::exists(tiny / "sequences/walk/mocap.bvh")) {
+    ADD_FAILURE() << "egocap synth wrote no noise-free BVH under " << tiny;
+    return dir;
+  }
   fs::copy_file(tiny / "sequences/walk/mocap.bvh", dir / "mocap0.bvh");
   nlohmann::json manifest = read_json_file(root / "session.json");
   for (auto& s : manifest.at("sequences"))
