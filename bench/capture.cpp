@@ -8,6 +8,8 @@
 //             pose moved by 2 cm and 1 degree, as between two 30 Hz frames);
 //             views that see the board's back are skipped;
 //   roi_dec3  roi with AprilTag quad_decimate = 3.
+// BM_TrackCheckerboardFrame: the checkerboard frame step (ROI detection +
+// solve) without and with the prediction-guided corners, side by side.
 //   build-*/bench/bench_capture --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 #include <fmt/format.h>
@@ -97,8 +99,53 @@ void BM_Solve(benchmark::State& state) {
   state.SetLabel(state.range(0) == 0 ? "aprilgrid 2x3" : "checkerboard 9x6");
 }
 
+// The checkerboard tracking step per frame with synth's 5 x 4 rig board (70 mm
+// squares): ROI detection (SB) in 8 views + solve, then (range(0) = 1) the
+// prediction-guided corners in the views SB missed and the second solve
+// (solve_with_guided_corners, what RigTracker::track runs); range(0) = 0 is
+// the old behaviour (TrackOptions::guided_corners off). The board is turned
+// so that several views see it at 40-70 degrees, where SB misses it.
+void BM_TrackCheckerboardFrame(benchmark::State& state) {
+  BoardSpec s;
+  s.type = BoardType::checkerboard, s.inner_cols = 5, s.inner_rows = 4, s.square_size_m = 0.07, s.margin_m = 0.03;
+  Frame f{Board::from_spec(s), {}, {}, {}};
+  f.world_from_board = test::board_pose_facing(f.board, Vec3(0.05, 0.0, 1.7), Vec3(0.6, 0.2, 0.3), 0.2);
+  for (int i = 0; i < 8; ++i) {
+    const double az = 2 * kPi * i / 8;
+    PinholeCamera c;
+    c.width = 1280, c.height = 1024, c.fx = c.fy = 1035, c.cx = 639.5, c.cy = 511.5;
+    const Vec3 eye(4.0 * std::cos(az), 4.0 * std::sin(az), 2.4);
+    f.views.push_back({fmt::format("cam{:02d}", i), c, look_at(eye, Vec3(0, 0, 1.5), Vec3::UnitZ())});
+    f.images.push_back(test::render_board(f.board, c, f.views.back().cam_from_world * f.world_from_board, 2, 2.0, i));
+  }
+  std::vector<BoardDetector> det;
+  for (int i = 0; i < 8; ++i) det.emplace_back(f.board);
+  const Rigid3 previous = Rigid3::from_rotation_vector(Vec3(0, 0, deg_to_rad(1.0)), Vec3(0.02, 0.0, 0.0)) *
+                          f.world_from_board;
+  std::vector<cv::Rect> rois;
+  for (const auto& v : f.views) rois.push_back(predict_board_roi(f.board, v, previous, 0.5, 24));
+  TrackOptions opt;
+  opt.guided_corners = state.range(0) == 1;
+  int views = 0, sb_views = 0;
+  for (auto _ : state) {
+    auto obs = detect_parallel(det, f.images, 2, &rois);
+    std::erase_if(obs, [](const ViewObservations& o) { return o.corners.empty(); });
+    FramePose p = solve_board_pose(f.board, f.views, obs, Rigid3::identity());
+    sb_views = p.num_views;
+    if (opt.guided_corners && p.status != RigPoseStatus::missing)
+      p = solve_with_guided_corners(f.board, f.views, f.images, obs, p, p.world_from_board, Rigid3::identity(), opt,
+                                    nullptr, nullptr);
+    views = p.num_views;
+    benchmark::DoNotOptimize(p);
+  }
+  state.counters["views_sb"] = sb_views;
+  state.counters["views_used"] = views;
+  state.SetLabel(opt.guided_corners ? "checkerboard 5x4, guided corners" : "checkerboard 5x4, SB only (old)");
+}
+
 }  // namespace
 
+BENCHMARK(BM_TrackCheckerboardFrame)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Detect8Views)
     ->Args({0, 0})->Args({0, 1})->Args({0, 2})->Args({0, 3})->Args({1, 0})->Args({1, 1})
     ->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -9,7 +9,8 @@
 //                 corner k of that tag. Tags not on the board, decoded with
 //                 more than `max_hamming` corrected bits or below
 //                 `min_decision_margin`, or seen twice, are dropped.
-//   checkerboard  cv::findChessboardCornersSB (whole board only). Its corner
+//   checkerboard  cv::findChessboardCornersSB (whole board only; partial
+//                 boards through refine_predicted_corners below). Its corner
 //                 order may start at any end of the grid (opencv#22083); the
 //                 origin is found from the layout: of the orderings that keep
 //                 the board's handedness (the front is seen), the one whose
@@ -119,5 +120,76 @@ class BoardDetector {
 
 /// 8-bit single-channel view/copy of an image (BGR/BGRA → grey, 16-bit scaled).
 cv::Mat to_grey8(const cv::Mat& image);
+
+// ---------------------------------------------------------------------------
+// Prediction-guided checkerboard corners.
+//
+// findChessboardCornersSB reports a board only when it finds the whole grid;
+// it misses boards that are partly outside the image or under an arm, and
+// (measured on synth's studio, seed 2) also whole, clean boards seen at
+// 40-60 degrees with 10-20 px squares. When the board's pose is known from
+// other views (or the previous frames), each corner's image position is
+// predicted; a predicted corner is refined as a saddle point and kept only
+// when the image around it looks like that corner of this board.
+
+/// One checkerboard inner corner predicted in an image.
+struct PredictedCorner {
+  int corner_id = -1;
+  Vec2 uv_px = Vec2::Zero();        ///< predicted position, OpenCV pixel convention
+  /// Image displacement of one square along the board's +x (columns) and +y
+  /// (rows) at the corner (the local affine map of the board plane, px per square).
+  Vec2 step_x_px = Vec2::Zero();
+  Vec2 step_y_px = Vec2::Zero();
+};
+
+struct GuidedCornerOptions {
+  /// Corners whose predicted grid-line spacing (the smaller height of the
+  /// parallelogram spanned by step_x and step_y: a sheared square brings the
+  /// next parallel edge closer than its side) is below this are not refined:
+  /// at grazing views the saddle spans a few pixels (synth's edge-on views
+  /// have 0.2-3 px; its 40-60 degree views 4-8 px, which refine well).
+  double min_spacing_px = 4.0;
+  /// Half-size of the saddle refinement's window, in squares of the local
+  /// grid (a parallelogram |a|, |b| <= this around the corner, never reaching
+  /// the neighbouring edges at 1 square, whatever the shear).
+  double window_squares = 0.4;
+  /// A refined corner further than this from its prediction is rejected (it
+  /// slid to another feature). In units of that spacing, capped in px.
+  double max_shift_frac = 0.3;
+  double max_shift_px = 3.0;
+  /// Mean grey difference between the two expected-white and the two
+  /// expected-black quadrants around the corner (8-bit levels); and each
+  /// white quadrant must be brighter than each black one by at least
+  /// min_quadrant_separation x that contrast (an occluder over one quadrant fails it).
+  double min_contrast = 20.0;
+  double min_quadrant_separation = 0.5;
+  /// Normalised correlation of the neighbourhood (|a|, |b| <= 0.6 squares,
+  /// off the blurred edges) with the ideal saddle of this corner's colours:
+  /// an occluder over the corner, even one symmetric about it, fails it.
+  double min_correlation = 0.9;
+  /// Point symmetry of the window around the refined corner: a checkerboard
+  /// saddle looks the same turned by half a turn. Mean |I(p+d) - I(p-d)| over
+  /// the window, divided by the contrast; an arm, the board's edge or an
+  /// occluding contour through the window breaks it.
+  double max_asymmetry = 0.2;
+};
+
+/// Why predicted corners were dropped (counts), for diagnostics and tests.
+struct GuidedCornerStats {
+  int predicted = 0, too_small = 0, outside = 0, shifted = 0, low_contrast = 0, asymmetric = 0, accepted = 0;
+};
+
+/// Refines predicted inner corners of a checkerboard in an 8-bit grey image
+/// (a saddle point from the prediction: cv::cornerSubPix's estimate over a
+/// window shaped by the predicted grid, capture/detect.cpp refine_saddle) and
+/// keeps those that pass the checks of GuidedCornerOptions: window and
+/// quadrant samples inside the image, shift, quadrant contrast and colours as
+/// the board prints them (Board::albedo), point symmetry. Returns the kept corners sorted by id.
+/// InputError for an AprilGrid board (its corners are not saddles) or a
+/// non-8-bit-grey image. Never throws for image content.
+std::vector<CornerObservation> refine_predicted_corners(const cv::Mat& grey, const Board& board,
+                                                        const std::vector<PredictedCorner>& predicted,
+                                                        const GuidedCornerOptions& options = {},
+                                                        GuidedCornerStats* stats = nullptr);
 
 }  // namespace egocap

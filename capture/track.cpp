@@ -146,9 +146,175 @@ std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detect
   return obs;
 }
 
+Rigid3 RigTracker::extrapolated_pose(int frame) const {
+  const int gap = last_pose_frame_ - prev_pose_frame_;
+  if (prev_pose_frame_ < 0 || gap < 1 || gap > options_.roi_max_age_frames) return last_world_from_board_;
+  // Constant velocity of the board centre and constant angular velocity.
+  const double k = static_cast<double>(frame - last_pose_frame_) / gap;
+  const Vec3 centre = board_.centre_m();
+  const Vec3 c_last = last_world_from_board_ * centre, c_prev = prev_world_from_board_ * centre;
+  const Eigen::AngleAxisd w(last_world_from_board_.rotation * prev_world_from_board_.rotation.inverse());
+  const Eigen::Quaterniond r(Eigen::AngleAxisd(k * w.angle(), w.axis()) * last_world_from_board_.rotation);
+  const Vec3 c = c_last + k * (c_last - c_prev);
+  return Rigid3(r, c - r.normalized() * centre);
+}
+
 std::vector<ViewObservations> RigTracker::detect_views(const std::vector<cv::Mat>& images,
                                                        const std::vector<cv::Rect>* rois) {
   return detect_parallel(detectors_, images, 2, rois);
+}
+
+std::vector<PredictedCorner> predict_board_corners(const Board& board, const StaticView& view,
+                                                   const Rigid3& world_from_board) {
+  std::vector<PredictedCorner> out;
+  if (board.type() != BoardType::checkerboard) return out;
+  const Rigid3 cam_from_board = view.cam_from_world * world_from_board;
+  if (cam_from_board.inverse().translation.z() >= 0) return out;  // the back of the board (z points into it)
+  const double h = 0.5 * board.spec().square_size_m;
+  const auto project = [&](const Vec3& p_board) -> std::optional<Vec2> {
+    const Vec3 p = cam_from_board * p_board;
+    if (!(p.z() > 0)) return std::nullopt;
+    return view.camera.project(p);
+  };
+  const auto& ids = board.corner_ids();
+  const auto& pts = board.corner_points();
+  for (size_t k = 0; k < ids.size(); ++k) {
+    const auto c = project(pts[k]);
+    const auto xp = project(pts[k] + Vec3(h, 0, 0)), xm = project(pts[k] - Vec3(h, 0, 0));
+    const auto yp = project(pts[k] + Vec3(0, h, 0)), ym = project(pts[k] - Vec3(0, h, 0));
+    if (!c || !xp || !xm || !yp || !ym) continue;
+    out.push_back({ids[k], *c, *xp - *xm, *yp - *ym});
+  }
+  return out;
+}
+
+std::vector<ViewObservations> guided_view_corners(const Board& board, const std::vector<StaticView>& views,
+                                                  const std::vector<cv::Mat>& images, const Rigid3& world_from_board,
+                                                  const std::vector<int>& targets, const GuidedCornerOptions& options,
+                                                  int min_corners, GuidedCornerStats* stats) {
+  std::vector<ViewObservations> out;
+  GuidedCornerStats total;
+  for (int v : targets) {
+    if (v < 0 || v >= static_cast<int>(views.size()) || v >= static_cast<int>(images.size()) ||
+        images[static_cast<size_t>(v)].empty())
+      continue;
+    const cv::Mat& image = images[static_cast<size_t>(v)];
+    std::vector<PredictedCorner> pred = predict_board_corners(board, views[static_cast<size_t>(v)], world_from_board);
+    if (pred.empty()) continue;
+    // Convert only the predicted board's box (with room for the refinement's samples).
+    double u0 = 1e18, v0 = 1e18, u1 = -1e18, v1 = -1e18, step = 0;
+    for (const auto& p : pred) {
+      u0 = std::min(u0, p.uv_px.x()), v0 = std::min(v0, p.uv_px.y());
+      u1 = std::max(u1, p.uv_px.x()), v1 = std::max(v1, p.uv_px.y());
+      step = std::max({step, p.step_x_px.norm(), p.step_y_px.norm()});
+    }
+    const double m = 2 * step + 12;
+    const cv::Rect2d box(u0 - m, v0 - m, u1 - u0 + 2 * m, v1 - v0 + 2 * m);
+    if (!(box.width < 4.0 * (image.cols + image.rows))) continue;  // a prediction far off the image (or NaN)
+    const cv::Rect roi = cv::Rect(static_cast<int>(std::floor(box.x)), static_cast<int>(std::floor(box.y)),
+                                  static_cast<int>(std::ceil(box.width)), static_cast<int>(std::ceil(box.height))) &
+                         cv::Rect(0, 0, image.cols, image.rows);
+    if (roi.width < 8 || roi.height < 8) continue;
+    const cv::Mat grey = to_grey8(image(roi));
+    const Vec2 offset(roi.x, roi.y);
+    for (auto& p : pred) p.uv_px -= offset;
+    GuidedCornerStats st;
+    ViewObservations o;
+    o.view = v;
+    o.corners = refine_predicted_corners(grey, board, pred, options, &st);
+    for (auto& c : o.corners) c.uv_px += offset;
+    total.predicted += st.predicted, total.too_small += st.too_small, total.outside += st.outside;
+    total.shifted += st.shifted, total.low_contrast += st.low_contrast, total.asymmetric += st.asymmetric;
+    total.accepted += st.accepted;
+    if (static_cast<int>(o.corners.size()) >= std::max(1, min_corners)) out.push_back(std::move(o));
+  }
+  if (stats) *stats = total;
+  return out;
+}
+
+namespace {
+
+bool solved(const FramePose& p) { return p.status == RigPoseStatus::ok || p.status == RigPoseStatus::single_view; }
+
+bool contains(const std::vector<std::string>& v, const std::string& s) {
+  return std::find(v.begin(), v.end(), s) != v.end();
+}
+
+}  // namespace
+
+FramePose solve_with_guided_corners(const Board& board, const std::vector<StaticView>& views,
+                                    const std::vector<cv::Mat>& images, const std::vector<ViewObservations>& detected,
+                                    const FramePose& detected_pose, const Rigid3& prediction,
+                                    const Rigid3& board_from_rig, const TrackOptions& options,
+                                    std::vector<ViewObservations>* used_observations,
+                                    std::vector<std::string>* guided_views) {
+  FramePose best = detected_pose;
+  std::vector<ViewObservations> best_obs = detected;
+  std::vector<std::string> best_guided;
+  Rigid3 pred = prediction;
+  const auto name = [&](int v) -> const std::string& { return views[static_cast<size_t>(v)].name; };
+  for (int round = 0; round < 2; ++round) {
+    // Views whose own detection the solve uses keep it; every other view is predicted.
+    std::vector<ViewObservations> obs;
+    std::vector<int> targets;
+    for (int v = 0; v < static_cast<int>(views.size()); ++v) {
+      const auto it = std::find_if(detected.begin(), detected.end(),
+                                   [&](const ViewObservations& o) { return o.view == v && !o.corners.empty(); });
+      if (it != detected.end() && solved(detected_pose) && contains(detected_pose.views_used, name(v))) obs.push_back(*it);
+      else targets.push_back(v);
+    }
+    std::vector<ViewObservations> guided =
+        guided_view_corners(board, views, images, pred, targets, options.guided, options.guided_min_corners);
+    if (guided.empty()) break;
+    // A rejected detection stays a candidate where the prediction found nothing.
+    for (int v : targets) {
+      const bool has_guided = std::any_of(guided.begin(), guided.end(), [&](const ViewObservations& o) { return o.view == v; });
+      const auto it = std::find_if(detected.begin(), detected.end(),
+                                   [&](const ViewObservations& o) { return o.view == v && !o.corners.empty(); });
+      if (!has_guided && it != detected.end()) obs.push_back(*it);
+    }
+    const size_t first_guided = obs.size();
+    for (auto& g : guided) obs.push_back(std::move(g));
+    // Solve; drop guided corners the joint solve does not explain; again while any were dropped.
+    FramePose pose;
+    for (int it = 0; it < 4; ++it) {
+      pose = solve_board_pose(board, views, obs, board_from_rig, options.pose);
+      if (!solved(pose)) break;
+      bool dropped = false;
+      const double max2 = options.guided_max_residual_px * options.guided_max_residual_px;
+      for (size_t k = first_guided; k < obs.size();) {
+        ViewObservations& o = obs[k];
+        const StaticView& view = views[static_cast<size_t>(o.view)];
+        const Rigid3 cam_from_board = view.cam_from_world * pose.world_from_board;
+        const size_t before = o.corners.size();
+        std::erase_if(o.corners, [&](const CornerObservation& c) {
+          const Vec3 p = cam_from_board * *board.corner_point(c.corner_id);
+          const auto uv = p.z() > 0 ? view.camera.project(p) : std::nullopt;
+          return !uv || (*uv - c.uv_px).squaredNorm() > max2;
+        });
+        dropped = dropped || o.corners.size() != before;
+        if (static_cast<int>(o.corners.size()) < std::max(1, options.guided_min_corners)) {
+          obs.erase(obs.begin() + static_cast<std::ptrdiff_t>(k));
+          dropped = true;
+        } else {
+          ++k;
+        }
+      }
+      if (!dropped) break;
+    }
+    if (!solved(pose) || (solved(best) && pose.num_views <= best.num_views)) break;
+    std::vector<std::string> gv;
+    for (size_t k = first_guided; k < obs.size(); ++k)
+      if (contains(pose.views_used, name(obs[k].view))) gv.push_back(name(obs[k].view));
+    if (gv.empty()) break;  // the guided views were all rejected: nothing gained
+    best = pose;
+    best_obs = std::move(obs);
+    best_guided = std::move(gv);
+    pred = best.world_from_board;  // round 2: predict again from the better pose
+  }
+  if (used_observations) *used_observations = std::move(best_obs);
+  if (guided_views) *guided_views = std::move(best_guided);
+  return best;
 }
 
 TrackedFrame RigTracker::track(int frame) {
@@ -168,6 +334,22 @@ TrackedFrame RigTracker::track(int frame) {
     out.pose = solve_board_pose(board_, views_, obs, board_from_rig_, options_.pose);
     out.observations = std::move(obs);
   };
+  const bool guided = options_.guided_corners && board_.type() == BoardType::checkerboard;
+  const auto add_guided = [&](const Rigid3& prediction, bool from_previous) {
+    std::vector<ViewObservations> used;
+    std::vector<std::string> gviews;
+    FramePose p = solve_with_guided_corners(board_, views_, images, out.observations, out.pose, prediction,
+                                            board_from_rig_, options_, &used, &gviews);
+    if (gviews.empty()) return;                       // nothing gained
+    if (from_previous && p.num_views < 2) return;  // an extrapolated prediction needs two views to agree
+    out.pose = std::move(p);
+    out.observations = std::move(used);
+    out.guided_views = std::move(gviews);
+    out.guided_from_previous = from_previous;
+    for (const auto& o : out.observations)
+      if (contains(out.guided_views, views_[static_cast<size_t>(o.view)].name))
+        out.corners_seen[views_[static_cast<size_t>(o.view)].name] = static_cast<int>(o.corners.size());
+  };
   const int age = frame - last_pose_frame_;
   const bool predict = options_.predict_roi && last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
   if (predict) {
@@ -176,10 +358,16 @@ TrackedFrame RigTracker::track(int frame) {
       rois.push_back(predict_board_roi(board_, v, last_world_from_board_, options_.roi_margin_frac,
                                        options_.roi_margin_px));
     detect_and_solve(&rois);
-    out.roi_search = out.pose.status != RigPoseStatus::missing;
+    if (guided && !solved(out.pose)) add_guided(extrapolated_pose(frame), true);
+    out.roi_search = solved(out.pose);
   }
   if (!out.roi_search) detect_and_solve(nullptr);  // no prediction, or lost: full images
-  if (out.pose.status == RigPoseStatus::ok || out.pose.status == RigPoseStatus::single_view) {
+  if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);
+  if (solved(out.pose)) {
+    if (last_pose_frame_ >= 0 && last_pose_frame_ < frame) {
+      prev_world_from_board_ = last_world_from_board_;
+      prev_pose_frame_ = last_pose_frame_;
+    }
     last_world_from_board_ = out.pose.world_from_board;
     last_pose_frame_ = frame;
   }

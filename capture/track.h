@@ -58,6 +58,26 @@ struct TrackOptions {
   double roi_margin_frac = 0.5;
   int roi_margin_px = 24;
   int roi_max_age_frames = 3;
+  /// Checkerboard: prediction-guided corners (capture/detect.h
+  /// refine_predicted_corners). findChessboardCornersSB needs the whole grid
+  /// and misses many views a pose could use. Once the frame has a pose from
+  /// the views that did find the board (one is enough), or, when none did,
+  /// from the previous frames (constant-velocity extrapolation of the last
+  /// two poses, at most roi_max_age_frames back), the board's corners are
+  /// projected into every view that found nothing or whose corners the
+  /// solve rejected, refined there, and the frame is solved again from all
+  /// views (solve_board_pose: Huber loss, outlier views rejected). Guided
+  /// corners further than guided_max_residual_px from that solve's
+  /// reprojection are dropped and the frame re-solved; a view keeps its
+  /// guided corners only with at least guided_min_corners of them. The
+  /// guided solve is kept when it uses more views than the detections alone
+  /// (from the previous frames: at least two). A second round re-predicts
+  /// from the guided solve (a better pose than a single view's) for the
+  /// views still without corners. Off: the old behaviour (whole boards only).
+  bool guided_corners = true;
+  GuidedCornerOptions guided;
+  int guided_min_corners = 6;
+  double guided_max_residual_px = 1.0;
 };
 
 struct TrackedFrame {
@@ -67,7 +87,39 @@ struct TrackedFrame {
   std::map<std::string, int> corners_seen;             ///< per static camera
   bool roi_search = false;  ///< the pose came from the predicted-ROI search (false: full images)
   std::vector<ViewObservations> observations;  ///< the detections the pose was solved from (views with corners)
+  std::vector<std::string> guided_views;  ///< views whose corners in `observations` are prediction-guided
+  bool guided_from_previous = false;      ///< the guided prediction came from the previous frames' poses
 };
+
+/// Every inner corner of a checkerboard at world_from_board as `view` would
+/// see it (in front of the camera; not clipped to the image), with the local
+/// square steps (projections of the corner ± half a square along x and y).
+/// Empty when the view would see the board's back.
+std::vector<PredictedCorner> predict_board_corners(const Board& board, const StaticView& view,
+                                                   const Rigid3& world_from_board);
+
+/// Prediction-guided corners (refine_predicted_corners) of the board at
+/// world_from_board in views[v] for each v in `targets`; images in view
+/// order, BGR or grey (only the predicted board's box is converted). Views
+/// with fewer than `min_corners` kept corners are left out. `stats`, when
+/// given, receives the summed counts.
+std::vector<ViewObservations> guided_view_corners(const Board& board, const std::vector<StaticView>& views,
+                                                  const std::vector<cv::Mat>& images, const Rigid3& world_from_board,
+                                                  const std::vector<int>& targets, const GuidedCornerOptions& options,
+                                                  int min_corners, GuidedCornerStats* stats = nullptr);
+
+/// The frame's pose from `detected` (the views' own detections) plus guided
+/// corners in the other views, as TrackOptions::guided_corners describes;
+/// `prediction` is the pose the corners are predicted from (the detections'
+/// solve, or an extrapolation). Returns the better of the two solves and
+/// the observations it used; `guided_views` receives the views whose corners
+/// are guided. Exposed for the benchmark and tests; RigTracker::track calls it.
+FramePose solve_with_guided_corners(const Board& board, const std::vector<StaticView>& views,
+                                    const std::vector<cv::Mat>& images, const std::vector<ViewObservations>& detected,
+                                    const FramePose& detected_pose, const Rigid3& prediction,
+                                    const Rigid3& board_from_rig, const TrackOptions& options,
+                                    std::vector<ViewObservations>* used_observations,
+                                    std::vector<std::string>* guided_views);
 
 /// Where the board at world_from_board would appear in a view: the bounding
 /// box of its outline, grown by margin_frac of its size + margin_px, clipped
@@ -94,8 +146,12 @@ class RigTracker {
   /// in view order; with `rois`, view v is searched in rois[v] only (empty: skipped).
   std::vector<ViewObservations> detect_views(const std::vector<cv::Mat>& images,
                                              const std::vector<cv::Rect>* rois = nullptr);
-  /// Forgets the last pose (the next frame is searched in full images).
-  void reset_prediction() { last_pose_frame_ = -1; }
+  /// Forgets the last poses (the next frame is searched in full images).
+  void reset_prediction() { last_pose_frame_ = prev_pose_frame_ = -1; }
+  /// The board's pose predicted for `frame` from the last two solved poses
+  /// (constant velocity; the last pose alone when there is no earlier one
+  /// within roi_max_age_frames). Meaningful after a solved frame.
+  Rigid3 extrapolated_pose(int frame) const;
 
  private:
   Board board_;
@@ -107,6 +163,8 @@ class RigTracker {
   int num_frames_ = 0;
   Rigid3 last_world_from_board_;
   int last_pose_frame_ = -1;
+  Rigid3 prev_world_from_board_;  // the solved pose before last_world_from_board_
+  int prev_pose_frame_ = -1;
 };
 
 /// Detects the board in view v's image with detectors[v] (one detector per
