@@ -29,6 +29,22 @@ struct Frame {
   Rigid3 world_from_board;
 };
 
+// Eight 1280x1024 pinhole cameras on a ring of `radius_m` at 2.4 m height,
+// looking at (0, 0, 1.5), around a board at (0.05, 0, 1.7) facing `facing`.
+Frame ring_frame(Board board, const Vec3& facing, double radius_m, double focal_px) {
+  Frame f{std::move(board), {}, {}, {}};
+  f.world_from_board = test::board_pose_facing(f.board, Vec3(0.05, 0.0, 1.7), facing, 0.2);
+  for (int i = 0; i < 8; ++i) {
+    const double az = 2 * kPi * i / 8;
+    PinholeCamera c;
+    c.width = 1280, c.height = 1024, c.fx = c.fy = focal_px, c.cx = 639.5, c.cy = 511.5;
+    const Vec3 eye(radius_m * std::cos(az), radius_m * std::sin(az), 2.4);
+    f.views.push_back({fmt::format("cam{:02d}", i), c, look_at(eye, Vec3(0, 0, 1.5), Vec3::UnitZ())});
+    f.images.push_back(test::render_board(f.board, c, f.views.back().cam_from_world * f.world_from_board, 2, 2.0, i));
+  }
+  return f;
+}
+
 Frame make_frame(BoardType type) {
   BoardSpec s;
   if (type == BoardType::aprilgrid) {
@@ -37,19 +53,7 @@ Frame make_frame(BoardType type) {
   } else {
     s.type = BoardType::checkerboard, s.inner_cols = 9, s.inner_rows = 6, s.square_size_m = 0.05;
   }
-  Frame f{Board::from_spec(s), {}, {}, {}};
-  const Rigid3 world_from_board =
-      test::board_pose_facing(f.board, Vec3(0.05, 0.0, 1.7), Vec3(0.6, 0.2, 0.8), 0.2);
-  f.world_from_board = world_from_board;
-  for (int i = 0; i < 8; ++i) {
-    const double az = 2 * kPi * i / 8;
-    PinholeCamera c;
-    c.width = 1280, c.height = 1024, c.fx = c.fy = 1400, c.cx = 639.5, c.cy = 511.5;
-    const Vec3 eye(3.0 * std::cos(az), 3.0 * std::sin(az), 2.4);
-    f.views.push_back({fmt::format("cam{:02d}", i), c, look_at(eye, Vec3(0, 0, 1.5), Vec3::UnitZ())});
-    f.images.push_back(test::render_board(f.board, c, f.views.back().cam_from_world * world_from_board, 2, 2.0, i));
-  }
-  return f;
+  return ring_frame(Board::from_spec(s), Vec3(0.6, 0.2, 0.8), 3.0, 1400);
 }
 
 // range(0): 0 aprilgrid / 1 checkerboard; range(1): 0 full, 1 roi, 2 roi + quad_decimate 3,
@@ -108,16 +112,7 @@ void BM_Solve(benchmark::State& state) {
 void BM_TrackCheckerboardFrame(benchmark::State& state) {
   BoardSpec s;
   s.type = BoardType::checkerboard, s.inner_cols = 5, s.inner_rows = 4, s.square_size_m = 0.07, s.margin_m = 0.03;
-  Frame f{Board::from_spec(s), {}, {}, {}};
-  f.world_from_board = test::board_pose_facing(f.board, Vec3(0.05, 0.0, 1.7), Vec3(0.6, 0.2, 0.3), 0.2);
-  for (int i = 0; i < 8; ++i) {
-    const double az = 2 * kPi * i / 8;
-    PinholeCamera c;
-    c.width = 1280, c.height = 1024, c.fx = c.fy = 1035, c.cx = 639.5, c.cy = 511.5;
-    const Vec3 eye(4.0 * std::cos(az), 4.0 * std::sin(az), 2.4);
-    f.views.push_back({fmt::format("cam{:02d}", i), c, look_at(eye, Vec3(0, 0, 1.5), Vec3::UnitZ())});
-    f.images.push_back(test::render_board(f.board, c, f.views.back().cam_from_world * f.world_from_board, 2, 2.0, i));
-  }
+  const Frame f = ring_frame(Board::from_spec(s), Vec3(0.6, 0.2, 0.3), 4.0, 1035);
   std::vector<BoardDetector> det;
   for (int i = 0; i < 8; ++i) det.emplace_back(f.board);
   const Rigid3 previous = Rigid3::from_rotation_vector(Vec3(0, 0, deg_to_rad(1.0)), Vec3(0.02, 0.0, 0.0)) *
