@@ -407,7 +407,8 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
     const RowSpan c = f.circle_rows[y], g = f.foreground_rows[y];
     b.nonzero_rows[y] = c.x0 >= c.x1 ? g : (g.x0 >= g.x1 ? c : RowSpan{std::min(c.x0, g.x0), std::max(c.x1, g.x1)});
   }
-  apply_jitter(b.composite, p.geometry, out, gamma[0] == 0 ? b.nonzero_rows : std::vector<RowSpan>{});
+  static const std::vector<RowSpan> kNoSpans;  // a gamma that lifts black: every pixel computed
+  apply_jitter(b.composite, p.geometry, out, gamma[0] == 0 ? b.nonzero_rows : kNoSpans);  // no copy per sample
   labels = transform_keypoints(f.labels, jitter_transform(size, p.geometry), p.geometry.mirror, size);
 }
 
