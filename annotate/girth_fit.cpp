@@ -52,24 +52,16 @@ struct Sums {
   double model_area = 0, image_area = 0, inter = 0, uni = 0;
 };
 
-/// The silhouette cut of an alpha (GirthFitOptions::silhouette_threshold; 0: none).
-struct Cut {
-  double threshold = 0, width = 0.1;
-  double operator()(double a) const {
-    return threshold > 0 ? std::clamp((a - threshold) / width + 0.5, 0.0, 1.0) : a;
-  }
-};
-
 Sums sums(const tracker::BodyModel& model, std::span<const SilhouetteView> views, const std::vector<ViewRays>& rays,
-          const JointGirths& girths, const Cut& cut = {}) {
+          const JointGirths& girths) {
   Sums out;
   for (size_t k = 0; k < views.size(); ++k) {
     const OcclusionBody body(model, views[k].labels_in_world, girths, views[k].torso_in_world);
     const ViewRays& r = rays[k];
     for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
       const double tau = body_depth(body, r.origin_in_world, r.dirs_in_world[i]);
-      const double a_model = cut(-std::expm1(-tau));
-      const double a_image = cut(r.alpha_image[i]);
+      const double a_model = -std::expm1(-tau);
+      const double a_image = r.alpha_image[i];
       out.model_area += a_model;
       out.image_area += a_image;
       out.inter += std::min(a_model, a_image);
@@ -93,10 +85,9 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
                          const GirthFitOptions& o) {
   if (views.empty()) throw_input_error("girth fit", "no fisheye view to fit the subject's girth to");
   if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1 &&
-        o.silhouette_threshold >= 0 && o.silhouette_threshold < 1 && o.ramp_width > 0 &&
         o.chest_refine_range >= 0 && o.chest_refine_range < 1))
     throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1, "
-                      "0 <= silhouette threshold < 1, ramp width > 0)");
+                      "0 <= chest refine range < 1)");
   std::vector<ViewRays> rays = grid_rays(views, o.stride_px);
   // Rays that miss the body even at the widest girth and see screen add ≤ 1e-3
   // each to the areas: dropped (most of the image). Rays near the head too.
@@ -121,7 +112,6 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
   GirthFit fit;
   fit.views = static_cast<int>(views.size());
   for (const auto& r : rays) fit.pixels += static_cast<int64_t>(r.dirs_in_world.size());
-  const Cut cut{o.silhouette_threshold, o.ramp_width};
   // Golden-section search for the maximum of a unimodal f on [lo, hi].
   const auto maximise = [&](const auto& f, double lo, double hi) {
     constexpr double kInvPhi = 0.61803398874989484820;
@@ -141,7 +131,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
     return 0.5 * (lo + hi);
   };
   fit.girth_scale = maximise(
-      [&](double g) { return soft_iou(sums(model, views, rays, uniform_girth(g), cut)); }, o.min_scale, o.max_scale);
+      [&](double g) { return soft_iou(sums(model, views, rays, uniform_girth(g))); }, o.min_scale, o.max_scale);
   fit.joint_girths = uniform_girth(fit.girth_scale);
   if (o.chest_refine_range > 0) {
     // Coordinate ascent, chest then the rest then the chest again: the one-scale
@@ -172,7 +162,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
           for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
             const double tau =
                 tau_rest[k][i] + chest_body.optical_depth(r.origin_in_world, r.origin_in_world + kRayLength_m * r.dirs_in_world[i]);
-            const double a_model = cut(-std::expm1(-tau)), a_image = cut(r.alpha_image[i]);
+            const double a_model = -std::expm1(-tau), a_image = r.alpha_image[i];
             total.inter += std::min(a_model, a_image);
             total.uni += std::max(a_model, a_image);
           }
@@ -186,7 +176,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
         [&](double g) {
           JointGirths gs = uniform_girth(g);
           gs[chest] = c;
-          return soft_iou(sums(model, views, rays, gs, cut));
+          return soft_iou(sums(model, views, rays, gs));
         },
         std::max(o.min_scale, fit.girth_scale * (1 - o.chest_refine_range)),
         std::min(o.max_scale, fit.girth_scale * (1 + o.chest_refine_range)));
@@ -195,7 +185,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
     fit.joint_girths = uniform_girth(rest);
     fit.joint_girths[chest] = c;
   }
-  const Sums at = sums(model, views, rays, fit.joint_girths, cut);
+  const Sums at = sums(model, views, rays, fit.joint_girths);
   fit.soft_iou = soft_iou(at);
   fit.area_ratio = at.image_area > 0 ? at.model_area / at.image_area : 0.0;
   return fit;

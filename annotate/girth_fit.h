@@ -47,11 +47,11 @@
 // 0.999 / 1.126 / 1.008 / 1.114 / 1.098.
 // The keyed matte (augment's keyer) is the limit: on seed 3's blue shirt it is
 // wider than the body at every alpha level (one-scale fit 1.104 against 1.055
-// on the true alpha). Cutting both silhouettes at an alpha level
-// (silhouette_threshold) does not cure it: at 0.5 / 0.3 / 0.2 / 0.1 the keyed
-// fits are 1.136 / 1.085 / 1.048 / 0.975 on seed 3 but 1.024 / 0.964 / 0.929 /
-// 0.873 on seed 4 (true alpha: 1.055 and 1.014 at every level), so no one cut
-// fits both; the soft IoU (threshold 0) stays the default.
+// on the true alpha). Cutting both silhouettes at an alpha level (tried,
+// not kept) does not cure it: at 0.5 / 0.3 / 0.2 / 0.1 the keyed fits are
+// 1.136 / 1.085 / 1.048 / 0.975 on seed 3 but 1.024 / 0.964 / 0.929 / 0.873 on
+// seed 4 (true alpha: 1.055 and 1.014 at every level), so no one cut fits
+// both; the score is the soft IoU of the alphas themselves.
 
 #include <array>
 #include <span>
@@ -82,11 +82,6 @@ struct GirthFitOptions {
   double tolerance = 0.002;  ///< golden-section search stops at this bracket width
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
-  /// 0: soft IoU of the alphas themselves. In (0, 1): IoU of the silhouettes
-  /// cut at this alpha, both model and matte passed through the same ramp
-  /// clamp((α − t) / ramp_width + 1/2, 0, 1) (continuous in the girth).
-  double silhouette_threshold = 0.0;
-  double ramp_width = 0.1;
   /// > 0: after the one-scale fit, the chest's (spine_upper) girth alone is
   /// fitted within ± this fraction of it, the rest held (GirthFit::joint_girths).
   double chest_refine_range = 0.12;
