@@ -32,9 +32,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include <fcntl.h>
 #include <fmt/format.h>
-#include <sys/file.h>
 #include <unistd.h>
 
 #include "core/json_io.h"
@@ -136,19 +134,6 @@ fs::path truth_mocap_session(const fs::path& root, const fs::path& dir, const st
   return dir;
 }
 
-/// capture's cached session, rendered (if needed) under an exclusive file lock.
-fs::path locked_synth_session(const std::string& board, uint64_t seed) {
-  const fs::path cache = fs::path(EGOCAP_TEST_TMP) / "capture_synth";
-  fs::create_directories(cache);
-  const fs::path lock = cache / fmt::format("{}-seed{}-f{}-c0-{}.lock", board, seed, test::kE2eFrames,
-                                            test::kE2eResolution);
-  const int fd = ::open(lock.c_str(), O_CREAT | O_RDWR, 0644);
-  if (fd >= 0) ::flock(fd, LOCK_EX);
-  const fs::path root = test::synth_session(board, seed, test::kE2eFrames, 0, test::kE2eResolution);
-  if (fd >= 0) ::close(fd);  // releases the lock
-  return root;
-}
-
 /// `dir` with session.json naming a noise-free BVH of the same subject and walk
 /// as `root` (see top) instead of the session's noisy one; everything else linked.
 fs::path noise_free_bvh_session(const fs::path& root, const fs::path& dir, const std::string& board, uint64_t seed,
@@ -191,7 +176,8 @@ struct Run {
 
 Run annotate_session(const std::string& board, uint64_t seed) {
   Run out;
-  const fs::path root = locked_synth_session(board, seed);
+  // capture's cached session (rendered if needed, under its file lock)
+  const fs::path root = test::synth_session(board, seed, test::kE2eFrames, 0, test::kE2eResolution);
   const fs::path work = fs::path(EGOCAP_TEST_TMP) / fmt::format("annotate_e2e_{}_{}_{}", board, seed, ::getpid());
   fs::remove_all(work);
   fs::create_directories(work);

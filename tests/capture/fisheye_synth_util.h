@@ -5,9 +5,8 @@
 // of each calibration sequence with 2 static cameras (the static views only
 // feed the hand_eye sequence, which these tests do not read; 2 instead of 8
 // keeps the render short) into EGOCAP_TEST_TMP/capture_synth/fisheye-seed<S>-c<N>-<res>,
-// cached with a stamp of the arguments and the renderer sources
-// (tests/capture/synth_util.h renderer_sources_key). EGOCAP_CAPTURE_SYNTH_DIR,
-// when set, is searched first for a folder of that name.
+// cached like the capture sessions (tests/capture/synth_util.h
+// cached_synth_session: stamp, lock, EGOCAP_CAPTURE_SYNTH_DIR first).
 //
 // truth_board_corners() reads truth/<seq>/board_corners.json: the corners
 // projected through the true model (visibility 2 = in the valid field of view
@@ -31,27 +30,11 @@
 namespace egocap::test {
 
 inline std::filesystem::path fisheye_synth_session(uint64_t seed, int calib_frames, const std::string& resolution) {
-  namespace fs = std::filesystem;
-  const std::string name = fmt::format("fisheye-seed{}-c{}-{}", seed, calib_frames, resolution);
-  if (const char* dir = std::getenv("EGOCAP_CAPTURE_SYNTH_DIR"))
-    if (fs::exists(fs::path(dir) / name / "session.json")) return fs::path(dir) / name;
-  const fs::path root = fs::path(EGOCAP_TEST_TMP) / "capture_synth" / name;
-  const std::string args = fmt::format("synth --out '{}' --force --board aprilgrid --seed {} --frames 1 --calib-frames {} "
-                                       "--cameras 2 --resolution {} --threads 2",
-                                       root.string(), seed, calib_frames, resolution);
-  const std::string stamp = fmt::format("{} {}\n", renderer_sources_key(), args);
-  const fs::path stamp_file = fs::path(EGOCAP_TEST_TMP) / "capture_synth" / (name + ".stamp");
-  if (fs::exists(root / "session.json") && read_text(stamp_file) == stamp) return root;
-  fs::create_directories(root.parent_path());
-  const fs::path log = root.parent_path() / (name + ".log");
-  const std::string cmd = fmt::format("'{}' -q {} > '{}' 2>&1", EGOCAP_CLI, args, log.string());
-  const int rc = std::system(cmd.c_str());
-  if (rc != 0) {
-    ADD_FAILURE() << "egocap synth failed (" << rc << "): " << cmd << "\n" << read_text(log);
-    return root;
-  }
-  std::ofstream(stamp_file) << stamp;
-  return root;
+  return cached_synth_session(fmt::format("fisheye-seed{}-c{}-{}", seed, calib_frames, resolution),
+                              fmt::format("--board aprilgrid --seed {} --frames 1 --calib-frames {} --cameras 2 "
+                                          "--resolution {} --threads 2",
+                                          seed, calib_frames, resolution),
+                              /*quiet=*/true);
 }
 
 /// One view's true corners: board corner id → pixel (OpenCV convention), visibility 2 only.

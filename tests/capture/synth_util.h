@@ -6,8 +6,10 @@
 // EGOCAP_TEST_TMP/capture_synth/<board>-seed<seed>-f<frames>-c<calib>-<res>
 // unless that folder holds a stamp naming the same arguments and the same
 // renderer sources (size and mtime of synth/, tracker/, core/ and
-// capture/board.* under EGOCAP_SOURCE_DIR: what the images depend on). EGOCAP_CAPTURE_SYNTH_DIR, when set, is searched first for a
-// folder of that name (sessions rendered by hand with the same options).
+// capture/board.* under EGOCAP_SOURCE_DIR: what the images depend on), under a
+// file lock (cached_synth_session). EGOCAP_CAPTURE_SYNTH_DIR, when set, is
+// searched first for a folder of that name (sessions rendered by hand with the
+// same options).
 
 #include <algorithm>
 #include <cstdlib>
@@ -16,6 +18,10 @@
 #include <functional>
 #include <string>
 #include <vector>
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -53,22 +59,35 @@ inline std::string read_text(const std::filesystem::path& p) {
   return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
 }
 
-inline std::filesystem::path synth_session(const std::string& board, uint64_t seed, int frames, int calib_frames,
-                                           const std::string& resolution) {
+/// The folder of `egocap synth --out <folder> --force <options>`: first
+/// EGOCAP_CAPTURE_SYNTH_DIR/<name> when it holds a session, else
+/// EGOCAP_TEST_TMP/capture_synth/<name>, rendered unless its stamp names the
+/// same options and renderer sources. The check and the render hold an
+/// exclusive lock on capture_synth/<name>.lock: ctest runs test executables
+/// in parallel (capture's and annotate's read the same sessions), and a second
+/// render of a folder another process is reading would corrupt both.
+inline std::filesystem::path cached_synth_session(const std::string& name, const std::string& options,
+                                                  bool quiet = false) {
   namespace fs = std::filesystem;
-  const std::string name = fmt::format("{}-seed{}-f{}-c{}-{}", board, seed, frames, calib_frames, resolution);
   if (const char* dir = std::getenv("EGOCAP_CAPTURE_SYNTH_DIR"))
     if (fs::exists(fs::path(dir) / name / "session.json")) return fs::path(dir) / name;
-  const fs::path root = fs::path(EGOCAP_TEST_TMP) / "capture_synth" / name;
-  const std::string args = fmt::format("synth --out '{}' --force --board {} --seed {} --frames {} --calib-frames {} "
-                                       "--resolution {} --threads 2",
-                                       root.string(), board, seed, frames, calib_frames, resolution);
+  const fs::path cache = fs::path(EGOCAP_TEST_TMP) / "capture_synth";
+  const fs::path root = cache / name;
+  fs::create_directories(cache);
+  const int lock_fd = ::open((cache / (name + ".lock")).c_str(), O_CREAT | O_RDWR, 0644);
+  if (lock_fd >= 0) ::flock(lock_fd, LOCK_EX);
+  struct Unlock {
+    int fd;
+    ~Unlock() {
+      if (fd >= 0) ::close(fd);  // releases the lock
+    }
+  } unlock{lock_fd};
+  const std::string args = fmt::format("synth --out '{}' --force {}", root.string(), options);
   const std::string stamp = fmt::format("{} {}\n", renderer_sources_key(), args);
-  const fs::path stamp_file = fs::path(EGOCAP_TEST_TMP) / "capture_synth" / (name + ".stamp");
+  const fs::path stamp_file = cache / (name + ".stamp");
   if (fs::exists(root / "session.json") && read_text(stamp_file) == stamp) return root;
-  fs::create_directories(root.parent_path());
-  const fs::path log = root.parent_path() / (name + ".log");
-  const std::string cmd = fmt::format("'{}' {} > '{}' 2>&1", EGOCAP_CLI, args, log.string());
+  const fs::path log = cache / (name + ".log");
+  const std::string cmd = fmt::format("'{}' {}{} > '{}' 2>&1", EGOCAP_CLI, quiet ? "-q " : "", args, log.string());
   const int rc = std::system(cmd.c_str());
   if (rc != 0) {
     ADD_FAILURE() << "egocap synth failed (" << rc << "): " << cmd << "\n" << read_text(log);
@@ -76,6 +95,15 @@ inline std::filesystem::path synth_session(const std::string& board, uint64_t se
   }
   std::ofstream(stamp_file) << stamp;
   return root;
+}
+
+/// A capture session: <board>-seed<seed>-f<frames>-c<calib>-<res>, 8 static cameras.
+inline std::filesystem::path synth_session(const std::string& board, uint64_t seed, int frames, int calib_frames,
+                                           const std::string& resolution) {
+  return cached_synth_session(
+      fmt::format("{}-seed{}-f{}-c{}-{}", board, seed, frames, calib_frames, resolution),
+      fmt::format("--board {} --seed {} --frames {} --calib-frames {} --resolution {} --threads 2", board, seed, frames,
+                  calib_frames, resolution));
 }
 
 }  // namespace egocap::test
