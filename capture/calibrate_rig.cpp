@@ -172,28 +172,6 @@ struct FisheyeCornerResidual {
   Vec2 uv_;
 };
 
-// A rig-board corner in a static view at frame i; parameters W_i (aa, board centre).
-struct StaticCornerResidual {
-  const PinholeCamera* cam;
-  Mat3 r_cw;
-  Vec3 t_cw;
-  Vec3 x_rel;  // board point minus board centre
-  Vec2 uv;
-  template <typename T>
-  bool operator()(const T* aa, const T* c, T* res) const {
-    const T xb[3] = {T(x_rel.x()), T(x_rel.y()), T(x_rel.z())};
-    T pw[3];
-    apply(aa, c, xb, pw);
-    T pc[3];
-    for (int i = 0; i < 3; ++i) pc[i] = r_cw(i, 0) * pw[0] + r_cw(i, 1) * pw[1] + r_cw(i, 2) * pw[2] + t_cw[i];
-    T p[2];
-    if (!project_pinhole(*cam, pc, p)) return false;
-    res[0] = p[0] - uv.x();
-    res[1] = p[1] - uv.y();
-    return true;
-  }
-};
-
 Rigid3 average(const std::vector<Rigid3>& v) {
   Eigen::Matrix4d q = Eigen::Matrix4d::Zero();
   Vec3 t = Vec3::Zero();
@@ -348,7 +326,7 @@ RigCalibrationResult solve_rig_calibration(const HandEyeProblem& pb, const RigCa
         for (const auto& ob : vo.corners) {
           const auto p = pb.rig_board.corner_point(ob.corner_id);
           if (!p) continue;
-          auto* cost = new ceres::AutoDiffCostFunction<StaticCornerResidual, 2, 3, 3>(new StaticCornerResidual{
+          auto* cost = new ceres::AutoDiffCostFunction<StaticBoardCornerResidual, 2, 3, 3>(new StaticBoardCornerResidual{
               &v.camera, v.cam_from_world.rotation_matrix(), v.cam_from_world.translation, *p - centre, ob.uv_px});
           problem.AddResidualBlock(cost, new ceres::HuberLoss(o.huber_px), w[i].aa, w[i].c);
         }

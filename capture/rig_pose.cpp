@@ -33,31 +33,6 @@ StaticView load_static_view(const std::string& name, const std::filesystem::path
 
 namespace {
 
-// Residual of one corner in one view; parameters: rotation vector of
-// world_from_board (3) and the board centre in the world (3).
-struct CornerResidual {
-  const PinholeCamera* cam;
-  Eigen::Matrix3d R_cw;
-  Vec3 t_cw;
-  Vec3 x_rel;  // board point minus board centre, board frame
-  Vec2 uv;
-
-  template <typename T>
-  bool operator()(const T* aa, const T* centre, T* res) const {
-    const T xb[3] = {T(x_rel.x()), T(x_rel.y()), T(x_rel.z())};
-    T pw[3];
-    ceres::AngleAxisRotatePoint(aa, xb, pw);
-    for (int i = 0; i < 3; ++i) pw[i] += centre[i];
-    T pc[3];
-    for (int i = 0; i < 3; ++i) pc[i] = R_cw(i, 0) * pw[0] + R_cw(i, 1) * pw[1] + R_cw(i, 2) * pw[2] + t_cw[i];
-    T p[2];
-    if (!project_pinhole(*cam, pc, p)) return false;
-    res[0] = p[0] - uv.x();
-    res[1] = p[1] - uv.y();
-    return true;
-  }
-};
-
 cv::Mat camera_matrix(const PinholeCamera& c) {
   return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
 }
@@ -153,8 +128,8 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
       for (const auto& o : active[a]->corners) {
         const auto p = board.corner_point(o.corner_id);
         if (!p) continue;
-        auto* cost = new ceres::AutoDiffCostFunction<CornerResidual, 2, 3, 3>(
-            new CornerResidual{&v.camera, v.cam_from_world.rotation_matrix(), v.cam_from_world.translation,
+        auto* cost = new ceres::AutoDiffCostFunction<StaticBoardCornerResidual, 2, 3, 3>(
+            new StaticBoardCornerResidual{&v.camera, v.cam_from_world.rotation_matrix(), v.cam_from_world.translation,
                                *p - centre, o.uv_px});
         problem.AddResidualBlock(cost, new ceres::HuberLoss(options.huber_px), aa.data(), c_w.data());
         ++n_res;

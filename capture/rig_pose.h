@@ -24,6 +24,8 @@
 #include <string>
 #include <vector>
 
+#include <ceres/rotation.h>
+
 #include "capture/board.h"
 #include "capture/detect.h"
 #include "core/camera.h"
@@ -105,5 +107,33 @@ bool project_pinhole(const PinholeCamera& c, const T p_in_cam[3], T uv[2]) {
   uv[1] = c.fy * yd + c.cy;
   return true;
 }
+
+/// Ceres autodiff residual (px) of one rig-board corner seen by a static
+/// camera; parameter blocks: the rotation vector of world_from_board (3) and
+/// the board centre in the world (3, metres). The corner enters relative to
+/// the board centre (board frame), so rotation and centre decouple well.
+/// Used by the per-frame pose solve and by the rig calibration.
+struct StaticBoardCornerResidual {
+  const PinholeCamera* cam;
+  Mat3 r_cw;   ///< cam_from_world rotation
+  Vec3 t_cw;   ///< cam_from_world translation, metres
+  Vec3 x_rel;  ///< board point minus board centre, board frame, metres
+  Vec2 uv;     ///< observed corner, pixels (OpenCV convention)
+
+  template <typename T>
+  bool operator()(const T* aa, const T* centre, T* res) const {
+    const T xb[3] = {T(x_rel.x()), T(x_rel.y()), T(x_rel.z())};
+    T pw[3];
+    ceres::AngleAxisRotatePoint(aa, xb, pw);
+    for (int i = 0; i < 3; ++i) pw[i] += centre[i];
+    T pc[3];
+    for (int i = 0; i < 3; ++i) pc[i] = r_cw(i, 0) * pw[0] + r_cw(i, 1) * pw[1] + r_cw(i, 2) * pw[2] + t_cw[i];
+    T p[2];
+    if (!project_pinhole(*cam, pc, p)) return false;
+    res[0] = p[0] - uv.x();
+    res[1] = p[1] - uv.y();
+    return true;
+  }
+};
 
 }  // namespace egocap
