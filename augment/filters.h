@@ -13,9 +13,12 @@
 // a, b and q in float in the order above. So the result is cv::boxFilter's up
 // to the summation order of those double sums (≈ 1e-16 relative, nearly
 // always the same float). The four first-level sums run in one fused pass
-// (vertical running sums, then horizontal running sums, then a and b on the
-// spot), the two second-level ones in a second pass that writes q: ~3–4× less
-// than six cv::boxFilter calls plus the products (FIELD-NOTES).
+// (vertical running sums, then horizontal running sums, then a and b per
+// row), the two second-level ones in a second pass that writes q: ~3–4× less
+// than six cv::boxFilter calls plus the products (FIELD-NOTES). The horizontal
+// running sums (one dependent chain of double adds per row and quantity) run
+// for 4 rows side by side; every sum is still the same sequence of
+// additions, so the result does not depend on that blocking.
 // `p` may be the same Mat as `I` (self-guided): then f(I·p) = f(I²) and
 // f(p) = f(I) are summed once.
 
@@ -27,7 +30,9 @@ namespace egocap::augment {
 
 struct GuidedScratch {
   cv::Mat a, b;                ///< CV_32F: a and b of the filter
-  std::vector<double> col;     ///< vertical running sums (4 quantities × padded width)
+  std::vector<double> col;     ///< vertical running sums (4 rows × up to 4 quantities × width)
+  std::vector<double> sums;    ///< window sums of those rows (same layout)
+  std::vector<float> in, out;  ///< one source row entering / leaving the window
   std::vector<int> row_idx, col_idx;
 };
 
