@@ -4,6 +4,7 @@
 #include <cfloat>
 #include <cmath>
 
+#include <opencv2/core/hal/hal.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "augment/filters.h"
@@ -74,15 +75,21 @@ void kmeans3(const std::vector<cv::Vec3f>& pts, int K, int max_iter, double eps,
   double best = DBL_MAX;
   float c[3 * kMaxGarments], old[3 * kMaxGarments];
   int count[kMaxGarments];
+  // nearest centre, the first of the nearest: centre by centre over all
+  // samples (the same comparisons in the same order per sample; vectorised)
+  std::vector<float> nearest(N);
   auto assign = [&] {
-    for (int i = 0; i < N; ++i) {
-      float bd = dist3(x0[i], x1[i], x2[i], c);
-      int bk = 0;
-      for (int k = 1; k < K; ++k) {
-        const float d = dist3(x0[i], x1[i], x2[i], c + 3 * k);
-        if (d < bd) bd = d, bk = k;
+    float* bd = nearest.data();
+    int* lb = labels.data();
+    for (int i = 0; i < N; ++i) bd[i] = dist3(x0[i], x1[i], x2[i], c), lb[i] = 0;
+    for (int k = 1; k < K; ++k) {
+      const float ck[3] = {c[3 * k], c[3 * k + 1], c[3 * k + 2]};
+      for (int i = 0; i < N; ++i) {
+        const float d = dist3(x0[i], x1[i], x2[i], ck);
+        const bool closer = d < bd[i];
+        bd[i] = closer ? d : bd[i];
+        lb[i] = closer ? k : lb[i];
       }
-      labels[i] = bk;
     }
   };
   for (int a = 0; a < std::max(attempts, 1); ++a) {
@@ -91,11 +98,9 @@ void kmeans3(const std::vector<cv::Vec3f>& pts, int K, int max_iter, double eps,
       int seed[kMaxGarments];
       seed[0] = static_cast<int>(static_cast<unsigned>(rng) % static_cast<unsigned>(N));
       double sum0 = 0;
-      for (int i = 0; i < N; ++i) {
-        const float p[3] = {x0[seed[0]], x1[seed[0]], x2[seed[0]]};
-        dist[i] = dist3(x0[i], x1[i], x2[i], p);
-        sum0 += dist[i];
-      }
+      const float p0[3] = {x0[seed[0]], x1[seed[0]], x2[seed[0]]};
+      for (int i = 0; i < N; ++i) dist[i] = dist3(x0[i], x1[i], x2[i], p0);
+      for (int i = 0; i < N; ++i) sum0 += dist[i];
       float* cur = dist.data();
       float* best_t = tdist.data();
       float* cand = tdist2.data();
@@ -185,97 +190,17 @@ cv::Mat kmeans_pp_centres(const std::vector<cv::Vec3f>& samples, int k, int max_
   return centres;
 }
 
-void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const RecolourOptions& o,
-                          IntrinsicFrame& f, const cv::Mat& garment_mask, const std::vector<int>& skin_ids) {
-  CV_Assert(fg.type() == CV_32FC3 && alpha.type() == CV_32F && fg.size() == alpha.size());
-  if (!garment_mask.empty() && (garment_mask.type() != CV_8U || garment_mask.size() != fg.size()))
-    throw_input_error("garment mask", "expected an 8-bit id image of {}x{}, got type {} {}x{}", fg.cols,
-                      fg.rows, garment_mask.type(), garment_mask.cols, garment_mask.rows);
-  const int W = fg.cols, H = fg.rows;
-  const float amin = float(o.min_alpha);
-  // The foreground (α ≥ min_alpha): its bounding box first (a scan of α only).
-  int x_lo = W, x_hi = -1, y_lo = H, y_hi = -1;
-  for (int y = 0; y < H; ++y) {
-    const float* a = alpha.ptr<float>(y);
-    int x0 = 0, x1 = W;
-    while (x0 < W && !(a[x0] >= amin)) ++x0;
-    if (x0 == W) continue;
-    while (!(a[x1 - 1] >= amin)) --x1;
-    x_lo = std::min(x_lo, x0), x_hi = std::max(x_hi, x1 - 1), y_lo = std::min(y_lo, y), y_hi = y;
-  }
-  // Everything below works on the foreground's bounding box, padded by the
-  // guided filter's reach (2r): outside it there is no foreground. Scratch
-  // images (luma, log_luma) are valid on the box only.
-  cv::Rect roi(0, 0, std::min(W, 1), std::min(H, 1));
-  if (x_hi >= 0) {
-    const int pad = 2 * o.shading_radius_px + 2;
-    roi = cv::Rect(x_lo - pad, y_lo - pad, x_hi - x_lo + 1 + 2 * pad, y_hi - y_lo + 1 + 2 * pad) &
-          cv::Rect(0, 0, W, H);
-  }
-  const int x0 = roi.x, x1 = roi.x + roi.width, y0 = roi.y, y1 = roi.y + roi.height;
-  // Y of the unpremultiplied foreground (≥ 1) on its pixels, 0 elsewhere.
-  f.luma.create(fg.size(), CV_32F);
-  int64_t n_fg = 0;
-  for (int y = y0; y < y1; ++y) {
-    const float* p = fg.ptr<float>(y);
-    const float* a = alpha.ptr<float>(y);
-    float* l = f.luma.ptr<float>(y);
-    for (int x = x0; x < x1; ++x) {
-      const bool in = a[x] >= amin;
-      l[x] = in ? std::max(1.f, luma(p[3 * x], p[3 * x + 1], p[3 * x + 2]) / a[x]) : 0.f;
-      n_fg += in;
-    }
-  }
-  // log Y (vectorised cv::log) on the box; outside the foreground the mean log Y
-  // (a neutral value for the guided filter).
-  f.log_luma.create(fg.size(), CV_32F);
-  {
-    cv::Mat lum = f.luma(roi), lg = f.log_luma(roi);
-    cv::max(lum, 1.f, lg);  // ≥ 1 so that the log is finite; off-foreground values are replaced just below
-    cv::log(lg, lg);
-    double sum_log = 0;
-    for (int y = 0; y < roi.height; ++y) {
-      const float* l = lum.ptr<float>(y);
-      const float* g = lg.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x)
-        if (l[x] > 0) sum_log += g[x];
-    }
-    const float mean_log = n_fg ? float(sum_log / double(n_fg)) : 0.f;
-    for (int y = 0; y < roi.height; ++y) {
-      const float* l = lum.ptr<float>(y);
-      float* g = lg.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x) g[x] = l[x] > 0 ? g[x] : mean_log;
-    }
-  }
-  // Shading S = exp(G(log Y)); f.work holds G(log Y) on the box.
-  guided_filter_gray(f.log_luma(roi), f.log_luma(roi), o.shading_radius_px, o.shading_eps, f.work, f.scratch);
-  f.shading.create(fg.size(), CV_32F);
-  f.shading.setTo(0);
-  {
-    cv::Mat sh = f.shading(roi);
-    cv::exp(f.work, sh);
-    for (int y = 0; y < roi.height; ++y) {
-      const float* l = f.luma.ptr<float>(y + roi.y) + roi.x;
-      float* s = sh.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x) s[x] = l[x] > 0 ? s[x] : 0.f;
-    }
-  }
+namespace {
 
-  // Garment map.
-  f.garment.create(fg.size(), CV_8U);
-  f.garment.setTo(0);
-  f.garments = {};
-  // CIE Lab (D65, sRGB primaries and transfer: cv::COLOR_BGR2Lab's
-  // definition, L in 0..100, a and b unscaled) of the unpremultiplied
-  // foreground rounded to 8 bits, on its pixels only: the transfer through a
-  // 256-entry table, the cube root through a 4096-segment linear table
-  // (error < 1e-3 in L, far below the cluster and skin-prior scales). ~10×
-  // cheaper than cv::cvtColor's 8-bit Lab on the foreground's box.
-  static const auto tables = [] {
-    struct T {
-      std::array<float, 256> linear;
-      std::array<float, 4098> cbrt;  // f(t) at t = i / 4096, one spare entry
-    } t{};
+// CIE Lab tables (see decompose_foreground): the sRGB transfer per 8-bit
+// value, the cube root on a 4096-segment grid (one spare entry).
+struct LabTables {
+  std::array<float, 256> linear;
+  std::array<float, 4098> cbrt;  // f(t) at t = i / 4096
+};
+const LabTables& lab_tables() {
+  static const LabTables t = [] {
+    LabTables t{};
     for (int v = 0; v < 256; ++v) {
       const double c = v / 255.0;
       t.linear[v] = float(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
@@ -286,24 +211,208 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     }
     return t;
   }();
-  auto lab_f = [](float t) {
-    const float u = std::clamp(t, 0.f, 1.f) * 4096.f;
-    const int i = static_cast<int>(u);
-    return tables.cbrt[i] + (u - float(i)) * (tables.cbrt[i + 1] - tables.cbrt[i]);
-  };
-  auto lab_of = [&](const float* p, float a) {
-    const float inv = 1.f / a;
-    float c[3];
-    for (int ch = 0; ch < 3; ++ch) c[ch] = tables.linear[cv::saturate_cast<uchar>(std::min(255.f, p[ch] * inv))];
-    const float B = c[0], G = c[1], R = c[2];
-    const float X = (0.412453f * R + 0.357580f * G + 0.180423f * B) * (1.f / 0.950456f);
-    const float Y = 0.212671f * R + 0.715160f * G + 0.072169f * B;
-    const float Z = (0.019334f * R + 0.119193f * G + 0.950227f * B) * (1.f / 1.088754f);
-    const float fx = lab_f(X), fy = lab_f(Y), fz = lab_f(Z);
-    return cv::Vec3f(116.f * fy - 16.f, 500.f * (fx - fy), 200.f * (fy - fz));
-  };
-  const float wl = float(o.lightness_weight);
+  return t;
+}
 
+// First x in [0, n) with a[x] >= t, n if none; 16 at a time (vectorised test).
+int first_at_least(const float* a, int n, float t) {
+  int x = 0;
+  for (; x + 16 <= n; x += 16) {
+    int any = 0;
+    for (int j = 0; j < 16; ++j) any |= a[x + j] >= t;
+    if (any) break;
+  }
+  while (x < n && !(a[x] >= t)) ++x;
+  return x;
+}
+// One past the last x in [0, n) with a[x] >= t, 0 if none.
+int end_at_least(const float* a, int n, float t) {
+  int x = n;
+  for (; x >= 16; x -= 16) {
+    int any = 0;
+    for (int j = 1; j <= 16; ++j) any |= a[x - j] >= t;
+    if (any) break;
+  }
+  while (x > 0 && !(a[x - 1] >= t)) --x;
+  return x;
+}
+
+// Lab of n foreground pixels (xs: their x in the row), appended to L, A, B.
+// The same float operations as one pixel at a time (8-bit rounding of the
+// unpremultiplied colour, the transfer table, the XYZ matrix, the cube root
+// by linear interpolation), split into passes over the row so that the
+// table-free ones vectorise.
+void lab_row(const float* p, const float* a, const int* xs, int n, float* L, float* A, float* B, float* t0, float* t1,
+             float* t2) {
+  const LabTables& tb = lab_tables();
+  for (int j = 0; j < n; ++j) {
+    const int x = xs[j];
+    const float inv = 1.f / a[x];
+    t0[j] = tb.linear[cv::saturate_cast<uchar>(std::min(255.f, p[3 * x] * inv))];
+    t1[j] = tb.linear[cv::saturate_cast<uchar>(std::min(255.f, p[3 * x + 1] * inv))];
+    t2[j] = tb.linear[cv::saturate_cast<uchar>(std::min(255.f, p[3 * x + 2] * inv))];
+  }
+  // XYZ (normalised by the white point), then the cube-root grid position
+  for (int j = 0; j < n; ++j) {
+    const float Bc = t0[j], G = t1[j], R = t2[j];
+    const float X = (0.412453f * R + 0.357580f * G + 0.180423f * Bc) * (1.f / 0.950456f);
+    const float Y = 0.212671f * R + 0.715160f * G + 0.072169f * Bc;
+    const float Z = (0.019334f * R + 0.119193f * G + 0.950227f * Bc) * (1.f / 1.088754f);
+    t0[j] = std::clamp(X, 0.f, 1.f) * 4096.f;
+    t1[j] = std::clamp(Y, 0.f, 1.f) * 4096.f;
+    t2[j] = std::clamp(Z, 0.f, 1.f) * 4096.f;
+  }
+  auto lab_f = [&tb](float u) {
+    const int i = static_cast<int>(u);
+    return tb.cbrt[i] + (u - float(i)) * (tb.cbrt[i + 1] - tb.cbrt[i]);
+  };
+  for (int j = 0; j < n; ++j) t0[j] = lab_f(t0[j]), t1[j] = lab_f(t1[j]), t2[j] = lab_f(t2[j]);
+  for (int j = 0; j < n; ++j) {
+    const float fx = t0[j], fy = t1[j], fz = t2[j];
+    L[j] = 116.f * fy - 16.f;
+    A[j] = 500.f * (fx - fy);
+    B[j] = 200.f * (fy - fz);
+  }
+}
+
+}  // namespace
+
+void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const RecolourOptions& o,
+                          IntrinsicFrame& f, const cv::Mat& garment_mask, const std::vector<int>& skin_ids) {
+  CV_Assert(fg.type() == CV_32FC3 && alpha.type() == CV_32F && fg.size() == alpha.size());
+  if (!garment_mask.empty() && (garment_mask.type() != CV_8U || garment_mask.size() != fg.size()))
+    throw_input_error("garment mask", "expected an 8-bit id image of {}x{}, got type {} {}x{}", fg.cols,
+                      fg.rows, garment_mask.type(), garment_mask.cols, garment_mask.rows);
+  const int W = fg.cols, H = fg.rows;
+  const float amin = float(o.min_alpha);
+  // The foreground (α ≥ min_alpha): per row its span, and its bounding box.
+  f.span0.assign(H, 0);
+  f.span1.assign(H, 0);
+  int x_lo = W, x_hi = -1, y_lo = H, y_hi = -1;
+  for (int y = 0; y < H; ++y) {
+    const float* a = alpha.ptr<float>(y);
+    const int x0 = first_at_least(a, W, amin);
+    if (x0 == W) continue;
+    const int x1 = x0 + end_at_least(a + x0, W - x0, amin);
+    f.span0[y] = x0, f.span1[y] = x1;
+    x_lo = std::min(x_lo, x0), x_hi = std::max(x_hi, x1 - 1), y_lo = std::min(y_lo, y), y_hi = y;
+  }
+  // Everything below works on the foreground's bounding box, padded by the
+  // guided filter's reach (2r): outside it there is no foreground. Scratch
+  // images (luma, log_luma) are valid on the box only; per-pixel work (Y, Lab,
+  // log, exp) is done on the rows' foreground spans only.
+  cv::Rect roi(0, 0, std::min(W, 1), std::min(H, 1));
+  if (x_hi >= 0) {
+    const int pad = 2 * o.shading_radius_px + 2;
+    roi = cv::Rect(x_lo - pad, y_lo - pad, x_hi - x_lo + 1 + 2 * pad, y_hi - y_lo + 1 + 2 * pad) &
+          cv::Rect(0, 0, W, H);
+  }
+  const int x0 = roi.x, x1 = roi.x + roi.width, y0 = roi.y, y1 = roi.y + roi.height;
+  // The span log and exp run on: the foreground span, widened to ≥ 16 pixels
+  // inside the box where it is shorter (cv::hal's vector path then takes every
+  // element; its scalar tail gives the same floats anyway, checked
+  // exhaustively on [1, 1024) for log and 1e-9 ≤ |x| < 16 for exp).
+  f.ext0.assign(H, 0);
+  f.ext1.assign(H, 0);
+  for (int y = y0; y < y1; ++y) {
+    int e0 = f.span0[y], e1 = f.span1[y];
+    if (e0 >= e1) continue;
+    if (e1 - e0 < 16) {
+      e0 = std::max(x0, std::min(e0, e1 - 16));
+      e1 = std::min(x1, e0 + 16);
+    }
+    f.ext0[y] = e0, f.ext1[y] = e1;
+  }
+  for (auto& t : f.tmp) t.resize(static_cast<size_t>(std::max(W, 1)));
+  float* t0 = f.tmp[0].data();
+  float* t1 = f.tmp[1].data();
+  float* t2 = f.tmp[2].data();
+  f.row_x.resize(static_cast<size_t>(std::max(W, 1)));
+  int* xs = f.row_x.data();
+
+  // Per row: Y of the unpremultiplied foreground (≥ 1) on its pixels, 0
+  // elsewhere; log Y; the foreground pixels' x, Y and Lab (CIE Lab, D65, sRGB
+  // primaries and transfer: cv::COLOR_BGR2Lab's definition, L in 0..100, a and
+  // b unscaled, of the unpremultiplied foreground rounded to 8 bits; the
+  // transfer through a 256-entry table, the cube root through a 4096-segment
+  // linear table: error < 1e-3 in L, far below the cluster and skin-prior
+  // scales; ~10× cheaper than cv::cvtColor's 8-bit Lab on the box).
+  f.luma.create(fg.size(), CV_32F);
+  f.log_luma.create(fg.size(), CV_32F);
+  f.fg_x.clear(), f.fg_y.clear(), f.fg_l.clear(), f.fg_a.clear(), f.fg_b.clear();
+  f.row_begin.assign(static_cast<size_t>(roi.height) + 1, 0);
+  double sum_log = 0;  // Σ log Y over the foreground in raster order
+  for (int y = y0; y < y1; ++y) {
+    const float* p = fg.ptr<float>(y);
+    const float* a = alpha.ptr<float>(y);
+    float* l = f.luma.ptr<float>(y);
+    float* lg = f.log_luma.ptr<float>(y);
+    const int s0 = f.span0[y], s1 = f.span1[y];
+    const size_t start = f.fg_x.size();
+    f.row_begin[y - y0] = static_cast<int>(start);
+    if (s0 >= s1) {
+      std::fill(l + x0, l + x1, 0.f);
+      continue;
+    }
+    std::fill(l + x0, l + s0, 0.f);
+    std::fill(l + s1, l + x1, 0.f);
+    for (int x = s0; x < s1; ++x) {
+      const bool in = a[x] >= amin;
+      const float v = std::max(1.f, luma(p[3 * x], p[3 * x + 1], p[3 * x + 2]) / (in ? a[x] : 1.f));
+      l[x] = in ? v : 0.f;
+    }
+    int n = 0;
+    for (int x = s0; x < s1; ++x) {
+      xs[n] = x;
+      n += l[x] > 0.f;
+    }
+    // log max(Y, 1) on the widened span (the max only matters off the
+    // foreground, where the value is replaced below)
+    const int e0 = f.ext0[y], e1 = f.ext1[y];
+    for (int x = e0; x < e1; ++x) t0[x - e0] = std::max(l[x], 1.f);
+    cv::hal::log32f(t0, lg + e0, e1 - e0);
+    for (int j = 0; j < n; ++j) sum_log += lg[xs[j]];
+    f.fg_x.insert(f.fg_x.end(), xs, xs + n);
+    const size_t m = start + static_cast<size_t>(n);
+    f.fg_y.resize(m), f.fg_l.resize(m), f.fg_a.resize(m), f.fg_b.resize(m);
+    for (int j = 0; j < n; ++j) f.fg_y[start + j] = l[xs[j]];
+    lab_row(p, a, xs, n, f.fg_l.data() + start, f.fg_a.data() + start, f.fg_b.data() + start, t0, t1, t2);
+  }
+  f.row_begin[roi.height] = static_cast<int>(f.fg_x.size());
+  const int64_t n_fg = static_cast<int64_t>(f.fg_x.size());
+  // Off the foreground log Y is the mean log Y (a neutral value for the guided filter).
+  const float mean_log = n_fg ? float(sum_log / double(n_fg)) : 0.f;
+  for (int y = y0; y < y1; ++y) {
+    const float* l = f.luma.ptr<float>(y);
+    float* lg = f.log_luma.ptr<float>(y);
+    const int e0 = f.ext0[y], e1 = f.ext1[y];
+    std::fill(lg + x0, lg + std::max(x0, e0), mean_log);
+    for (int x = e0; x < e1; ++x) lg[x] = l[x] > 0 ? lg[x] : mean_log;
+    std::fill(lg + std::max(x0, e1), lg + x1, mean_log);
+  }
+  // Shading S = exp(G(log Y)) on the foreground, 0 elsewhere; f.work holds
+  // G(log Y) on the box.
+  guided_filter_gray(f.log_luma(roi), f.log_luma(roi), o.shading_radius_px, o.shading_eps, f.work, f.scratch);
+  f.shading.create(fg.size(), CV_32F);
+  for (int y = 0; y < H; ++y) {
+    float* s = f.shading.ptr<float>(y);
+    const int e0 = f.ext0[y], e1 = f.ext1[y];
+    if (e0 >= e1) {
+      std::fill(s, s + W, 0.f);
+      continue;
+    }
+    const float* l = f.luma.ptr<float>(y);
+    std::fill(s, s + e0, 0.f);
+    std::fill(s + e1, s + W, 0.f);
+    cv::hal::exp32f(f.work.ptr<float>(y - y0) + (e0 - x0), s + e0, e1 - e0);
+    for (int x = e0; x < e1; ++x) s[x] = l[x] > 0 ? s[x] : 0.f;
+  }
+
+  // Garment map.
+  f.garment.create(fg.size(), CV_8U);
+  f.garment.setTo(0);
+  f.garments = {};
+  const float wl = float(o.lightness_weight);
   // Without a mask: k-means on a fixed-stride subsample of the foreground
   // pixels (in raster order), seeded deterministically so that the clusters
   // depend on the image only (reproducible re-rendering).
@@ -318,58 +427,61 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     std::vector<cv::Vec3f>& samples = f.samples;
     samples.clear();
     samples.reserve(n_fg / stride + 1);
-    int64_t i = 0;
-    for (int y = y0; y < y1; ++y) {
-      const float* l = f.luma.ptr<float>(y);
-      const float* p = fg.ptr<float>(y);
-      const float* a = alpha.ptr<float>(y);
-      for (int x = x0; x < x1; ++x)
-        if (l[x] > 0 && (i++ % stride) == 0) {
-          const cv::Vec3f lab = lab_of(p + 3 * x, a[x]);
-          samples.emplace_back(wl * lab[0], lab[1], lab[2]);
-        }
-    }
+    for (int64_t i = 0; i < n_fg; i += stride) samples.emplace_back(wl * f.fg_l[i], f.fg_a[i], f.fg_b[i]);
     k = std::min<int>(o.clusters, static_cast<int>(samples.size()));
     cv::RNG rng(0x9e3779b97f4a7c15ull);
     kmeans3(samples, k, 30, 0.05, 2, rng, centres.data());
   }
 
-  // One pass over the foreground: Lab, garment slot (mask id or nearest
-  // centre, the first of the nearest), per-garment statistics (Lab centre,
-  // mean reflectance luminance, histogram of Y for the p98).
+  // Garment slot per foreground pixel: the mask id (0: none) or the nearest
+  // centre (the first of the nearest), + 1.
+  f.fg_id.resize(static_cast<size_t>(n_fg));
+  f.fg_d.resize(static_cast<size_t>(n_fg));
+  uint8_t* ids = f.fg_id.data();
+  if (use_mask) {
+    for (int y = y0; y < y1; ++y) {
+      const uchar* m = garment_mask.ptr<uchar>(y);
+      for (int j = f.row_begin[y - y0]; j < f.row_begin[y - y0 + 1]; ++j) {
+        const uchar v = m[f.fg_x[j]];
+        ids[j] = v < kMaxGarments ? v : 0;
+      }
+    }
+  } else {
+    const float *L = f.fg_l.data(), *A = f.fg_a.data(), *B = f.fg_b.data();
+    float* bd = f.fg_d.data();
+    for (int64_t j = 0; j < n_fg; ++j) bd[j] = dist3(wl * L[j], A[j], B[j], centres.data()), ids[j] = 1;
+    for (int c = 1; c < k; ++c) {
+      const float* ce = centres.data() + 3 * c;
+      const uint8_t id = static_cast<uint8_t>(c + 1);
+      for (int64_t j = 0; j < n_fg; ++j) {
+        const float d = dist3(wl * L[j], A[j], B[j], ce);
+        const bool closer = d < bd[j];
+        bd[j] = closer ? d : bd[j];
+        ids[j] = closer ? id : ids[j];
+      }
+    }
+  }
+  // Per-garment statistics in raster order (Lab centre, mean reflectance
+  // luminance Y/S, histogram of Y for the p98).
   std::array<double, kMaxGarments> sum_l{}, sum_a{}, sum_b{}, sum_r{};
   std::vector<std::array<int, 256>> hist(kMaxGarments);
   for (auto& h : hist) h.fill(0);
   for (int y = y0; y < y1 && x_hi >= 0; ++y) {
-    const float* l = f.luma.ptr<float>(y);
-    const float* p = fg.ptr<float>(y);
-    const float* a = alpha.ptr<float>(y);
     const float* s = f.shading.ptr<float>(y);
-    const uchar* m = use_mask ? garment_mask.ptr<uchar>(y) : nullptr;
     uchar* g = f.garment.ptr<uchar>(y);
-    for (int x = x0; x < x1; ++x) {
-      if (!(l[x] > 0)) continue;
-      int id = 0;
-      if (use_mask) {
-        if (m[x] > 0 && m[x] < kMaxGarments) id = m[x];
-        if (!id) continue;
-      }
-      const cv::Vec3f lab = lab_of(p + 3 * x, a[x]);
-      if (!use_mask) {
-        const float v0 = wl * lab[0];
-        float bd = dist3(v0, lab[1], lab[2], centres.data());
-        for (int c = 1; c < k; ++c) {
-          const float d = dist3(v0, lab[1], lab[2], centres.data() + 3 * c);
-          if (d < bd) bd = d, id = c;
-        }
-        ++id;
-      }
-      g[x] = static_cast<uchar>(id);
+    const int j0 = f.row_begin[y - y0], j1 = f.row_begin[y - y0 + 1];
+    float* r = f.fg_d.data();  // Y / S (the distances are no longer needed)
+    for (int j = j0; j < j1; ++j) r[j] = f.fg_y[j] / s[f.fg_x[j]];
+    for (int j = j0; j < j1; ++j) {
+      const int id = ids[j];
+      if (!id) continue;
+      const float l = f.fg_y[j];
+      g[f.fg_x[j]] = static_cast<uchar>(id);
       GarmentInfo& gi = f.garments[id];
       ++gi.pixels;
-      sum_l[id] += lab[0], sum_a[id] += lab[1], sum_b[id] += lab[2];
-      sum_r[id] += l[x] / s[x];
-      ++hist[id][std::min(255, static_cast<int>(l[x]))];
+      sum_l[id] += f.fg_l[j], sum_a[id] += f.fg_a[j], sum_b[id] += f.fg_b[j];
+      sum_r[id] += r[j];
+      ++hist[id][std::min(255, static_cast<int>(l))];
     }
   }
   std::array<float, kMaxGarments> log_mean{};
@@ -392,13 +504,14 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   // log(ℓ(R)/ℓ(m_g)) = log Y − G(log Y) − log ℓ(m_g)   (log S = G(log Y))
   f.log_rel.create(fg.size(), CV_32F);
   f.log_rel.setTo(0);
-  for (int y = y0; y < y1; ++y) {
-    const uchar* g = f.garment.ptr<uchar>(y);
+  for (int y = y0; y < y1 && x_hi >= 0; ++y) {
     const float* lg = f.log_luma.ptr<float>(y);
     const float* gs = f.work.ptr<float>(y - y0) - x0;
     float* r = f.log_rel.ptr<float>(y);
-    for (int x = x0; x < x1; ++x)
-      if (g[x]) r[x] = lg[x] - gs[x] - log_mean[g[x]];
+    for (int j = f.row_begin[y - y0]; j < f.row_begin[y - y0 + 1]; ++j) {
+      const int id = ids[j], x = f.fg_x[j];
+      r[x] = id ? lg[x] - gs[x] - log_mean[id] : 0.f;
+    }
   }
 }
 

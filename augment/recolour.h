@@ -67,9 +67,18 @@ struct IntrinsicFrame {
   cv::Mat garment;       ///< CV_8U, garment slot per pixel (0 = none)
   std::array<GarmentInfo, kMaxGarments> garments{};
   // scratch
-  cv::Mat luma, log_luma, lab, work, mask;
+  cv::Mat luma, log_luma, work;
   std::vector<cv::Vec3f> samples;
   GuidedScratch scratch;
+  /// Per row: the span from the first to one past the last pixel with α ≥
+  /// min_alpha (x0 == x1 when none), and the span log/exp are evaluated on.
+  std::vector<int> span0, span1, ext0, ext1;
+  /// The foreground pixels (α ≥ min_alpha) in raster order: x, Y, Lab and the
+  /// garment slot; row y's are [row_begin[y − box top], row_begin[y − box top + 1]).
+  std::vector<int> fg_x, row_begin, row_x;
+  std::vector<float> fg_y, fg_l, fg_a, fg_b, fg_d;
+  std::vector<uint8_t> fg_id;
+  std::vector<float> tmp[3];  ///< row buffers
 };
 
 /// One garment's new look (drawn per sample; stored in its parameters).
@@ -86,6 +95,10 @@ using RecolourPlan = std::array<GarmentRecolour, kMaxGarments>;
 /// `garment_mask`: optional CV_8U id image (same size), ids < kMaxGarments;
 /// `skin_ids`: the ids in it that are skin. Without a mask, k-means is used
 /// (seeded deterministically: the result depends on the image only).
+/// Cost: the per-pixel work (Y, log, exp, Lab, nearest centre, statistics)
+/// runs on the foreground pixels only, gathered once in raster order (Lab is
+/// computed once per pixel and the k-means samples are taken from it); only
+/// the guided filter and the fills cover the padded bounding box.
 void decompose_foreground(const cv::Mat& premultiplied, const cv::Mat& alpha,
                           const RecolourOptions& options, IntrinsicFrame& frame,
                           const cv::Mat& garment_mask = {}, const std::vector<int>& skin_ids = {});
