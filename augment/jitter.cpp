@@ -57,10 +57,11 @@ namespace {
 // 0 (the black border of cv::BORDER_CONSTANT) and a valid index.
 struct Taps {
   std::vector<int> i0, i1;
+  std::vector<int> first;  ///< floor of the source position (before the outside taps become index 0): monotone
   std::vector<int> w0, w1;
 };
 void taps_1d(int n, double c, double inv, bool mirror, Taps& t) {
-  t.i0.resize(n), t.i1.resize(n), t.w0.resize(n), t.w1.resize(n);
+  t.i0.resize(n), t.i1.resize(n), t.w0.resize(n), t.w1.resize(n), t.first.resize(n);
   for (int d = 0; d < n; ++d) {
     const double xd = mirror ? (n - 1) - d : d;  // the mirror maps d to the unmirrored position
     const double x = c + (xd - c) * inv;
@@ -71,7 +72,7 @@ void taps_1d(int n, double c, double inv, bool mirror, Taps& t) {
     int i0 = i, i1 = i + 1;
     if (i0 < 0 || i0 >= n) w0 = 0, i0 = 0;
     if (i1 < 0 || i1 >= n) w1 = 0, i1 = 0;
-    t.i0[d] = i0, t.i1[d] = i1, t.w0[d] = w0, t.w1[d] = w1;
+    t.i0[d] = i0, t.i1[d] = i1, t.w0[d] = w0, t.w1[d] = w1, t.first[d] = i;
   }
 }
 
@@ -130,7 +131,13 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
       std::memset(q + 3 * d1, 0, 3 * static_cast<size_t>(W - d1));
       if (d0 >= d1) continue;
     }
-    for (int i = 0; i < 3 * W; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
+    // the row blend only on the source columns that taps of [d0, d1) read:
+    // floor(source x) is monotone in x, so its values at both ends bound them
+    // (a tap outside the image has index 0 and weight 0: r[0..2] is read, and
+    // only ever multiplied by 0)
+    const int f0 = std::min(tx.first[d0], tx.first[d1 - 1]), f1 = std::max(tx.first[d0], tx.first[d1 - 1]);
+    const int lo = std::clamp(f0, 0, W - 1), hi = std::clamp(f1 + 2, lo, W);
+    for (int i = 3 * lo; i < 3 * hi; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
     for (int x = d0; x < d1; ++x) {
       const uint16_t* p0 = r + 3 * xi0[x];
       const uint16_t* p1 = r + 3 * xi1[x];

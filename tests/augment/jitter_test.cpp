@@ -123,6 +123,49 @@ TEST(Jitter, NonzeroSpansGiveTheSameBytes) {
   }
 }
 
+// apply_jitter against its definition written out per pixel (jitter.h):
+// source position c + (x − c)/s per axis (the mirror reflects the output
+// column first), 8-bit weights lround(frac·256), taps outside the image black,
+// out = (Σ v·wy·wx + 2^15) >> 16. Odd sizes, both scale directions, mirrored
+// or not, with and without the nonzero spans.
+TEST(Jitter, ScaleEqualsItsPerPixelDefinition) {
+  for (const cv::Size size : {cv::Size(97, 64), cv::Size(64, 81)}) {
+    cv::Mat img(size, CV_8UC3);
+    cv::randu(img, 0, 256);
+    std::vector<RowSpan> spans(size.height);  // the whole image: non-zero anywhere
+    for (RowSpan& r : spans) r = {0, size.width};
+    for (const GeometricJitter j : {GeometricJitter{0.85, false}, GeometricJitter{1.15, true},
+                                    GeometricJitter{0.9, true}, GeometricJitter{1.13, false}}) {
+      auto taps = [&](int n, int d, bool mirror, int i[2], int w[2]) {
+        const double c = (n - 1) * 0.5, x = c + ((mirror ? n - 1 - d : d) - c) / j.scale;
+        const double fl = std::floor(x);
+        const int wf = static_cast<int>(std::lround((x - fl) * 256.0));
+        i[0] = static_cast<int>(fl), i[1] = i[0] + 1, w[0] = 256 - wf, w[1] = wf;
+      };
+      cv::Mat want(size, CV_8UC3);
+      for (int y = 0; y < size.height; ++y)
+        for (int x = 0; x < size.width; ++x) {
+          int iy[2], wy[2], ix[2], wx[2];
+          taps(size.height, y, false, iy, wy);
+          taps(size.width, x, j.mirror, ix, wx);
+          for (int c = 0; c < 3; ++c) {
+            uint32_t sum = 0;
+            for (int a = 0; a < 2; ++a)
+              for (int b = 0; b < 2; ++b)
+                if (iy[a] >= 0 && iy[a] < size.height && ix[b] >= 0 && ix[b] < size.width)
+                  sum += uint32_t(img.at<cv::Vec3b>(iy[a], ix[b])[c]) * uint32_t(wy[a] * wx[b]);
+            want.at<cv::Vec3b>(y, x)[c] = static_cast<uchar>((sum + 32768u) >> 16);
+          }
+        }
+      cv::Mat got, got_spans;
+      apply_jitter(img, j, got);
+      apply_jitter(img, j, got_spans, spans);
+      EXPECT_EQ(cv::norm(got, want, cv::NORM_INF), 0.0) << size << " " << j.scale << " " << j.mirror;
+      EXPECT_EQ(cv::norm(got_spans, want, cv::NORM_INF), 0.0) << size << " " << j.scale << " " << j.mirror;
+    }
+  }
+}
+
 TEST(Jitter, LabelsLeavingTheImageBecomeNotLabelled) {
   const cv::Size size(640, 512);
   Keypoints k{};
