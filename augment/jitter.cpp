@@ -7,6 +7,7 @@
 
 #include <cmath>
 
+#include <emmintrin.h>
 #include <opencv2/imgproc.hpp>
 
 namespace egocap::augment {
@@ -98,7 +99,7 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
   thread_local std::vector<uint16_t> row;
   taps_1d(W, (W - 1) * 0.5, 1.0 / j.scale, j.mirror, tx);
   taps_1d(H, (H - 1) * 0.5, 1.0 / j.scale, false, ty);
-  row.resize(3 * static_cast<size_t>(W));
+  row.resize(3 * static_cast<size_t>(W) + 1);  // + 1: the 4-lane loads of the last pixel
   // locals: the uchar stores below may alias anything, so the tables are read
   // through plain pointers held in registers
   const int* const xi0 = tx.i0.data();
@@ -138,7 +139,33 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
     const int f0 = std::min(tx.first[d0], tx.first[d1 - 1]), f1 = std::max(tx.first[d0], tx.first[d1 - 1]);
     const int lo = std::clamp(f0, 0, W - 1), hi = std::clamp(f1 + 2, lo, W);
     for (int i = 3 * lo; i < 3 * hi; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
-    for (int x = d0; x < d1; ++x) {
+    int x = d0;
+    // two output pixels per step, 16-bit lanes (B, G, R, next B) per tap,
+    // 32-bit products from the low and high halves of the 16×16 multiply: the
+    // same integers as the scalar loop below. Each pixel is stored as 4 bytes,
+    // the 4th overwritten by the next pixel: pairs stop 2 pixels before d1.
+    const __m128i round = _mm_set1_epi32(32768);
+    auto load4 = [](const uint16_t* v) { return _mm_loadl_epi64(reinterpret_cast<const __m128i*>(v)); };
+    for (; x + 2 < d1; x += 2) {
+      const __m128i A = _mm_unpacklo_epi64(load4(r + 3 * xi0[x]), load4(r + 3 * xi0[x + 1]));
+      const __m128i B = _mm_unpacklo_epi64(load4(r + 3 * xi1[x]), load4(r + 3 * xi1[x + 1]));
+      const __m128i WA = _mm_unpacklo_epi64(_mm_set1_epi16(static_cast<short>(xw0[x])),
+                                            _mm_set1_epi16(static_cast<short>(xw0[x + 1])));
+      const __m128i WB = _mm_unpacklo_epi64(_mm_set1_epi16(static_cast<short>(xw1[x])),
+                                            _mm_set1_epi16(static_cast<short>(xw1[x + 1])));
+      const __m128i alo = _mm_mullo_epi16(A, WA), ahi = _mm_mulhi_epu16(A, WA);
+      const __m128i blo = _mm_mullo_epi16(B, WB), bhi = _mm_mulhi_epu16(B, WB);
+      __m128i s0 = _mm_add_epi32(_mm_unpacklo_epi16(alo, ahi), _mm_unpacklo_epi16(blo, bhi));
+      __m128i s1 = _mm_add_epi32(_mm_unpackhi_epi16(alo, ahi), _mm_unpackhi_epi16(blo, bhi));
+      s0 = _mm_srli_epi32(_mm_add_epi32(s0, round), 16);
+      s1 = _mm_srli_epi32(_mm_add_epi32(s1, round), 16);
+      const __m128i v = _mm_packus_epi16(_mm_packs_epi32(s0, s1), _mm_setzero_si128());  // each <= 255
+      const uint64_t px = static_cast<uint64_t>(_mm_cvtsi128_si64(v));
+      const uint32_t first = static_cast<uint32_t>(px), second = static_cast<uint32_t>(px >> 32);
+      std::memcpy(q + 3 * x, &first, 4);
+      std::memcpy(q + 3 * x + 3, &second, 4);
+    }
+    for (; x < d1; ++x) {
       const uint16_t* p0 = r + 3 * xi0[x];
       const uint16_t* p1 = r + 3 * xi1[x];
       const uint32_t w0 = static_cast<uint32_t>(xw0[x]), w1 = static_cast<uint32_t>(xw1[x]);
