@@ -38,6 +38,10 @@ void KeyOptions::validate(const std::string& where) const {
       guided_radius_px < 0 || guided_radius_px > 20)
     throw_input_error(where, "morph_radius_px, guided_radius_px must be in [0, 20], edge_band_px in [1, 20]");
   if (!(guided_eps > 0)) throw_input_error(where, "guided_eps must be > 0, got {}", guided_eps);
+  if (!(unmix_snap >= 0 && unmix_snap < 0.5))
+    throw_input_error(where, "unmix_snap must be in [0, 0.5), got {}", unmix_snap);
+  if (!(unmix_min_sin2 >= 0 && unmix_min_sin2 <= 1))
+    throw_input_error(where, "unmix_min_sin2 must be in [0, 1], got {}", unmix_min_sin2);
   if (!(min_component_area_px >= 0))
     throw_input_error(where, "min_component_area_px must be >= 0, got {}", min_component_area_px);
   if (circle && !(circle->radius_px > 0))
@@ -312,12 +316,13 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
   }
   // Foreground unmixing in the band: with the local foreground colour F (a
   // plate of the confident foreground, the hard mask eroded past the band),
-  // I = αF + (1 − α)P gives D(I) = α·D(F) + (1 − α)·D(P), so
+  // I = αF + (1 − α)P. The plane fit I = u·F + v·P gives α = 1 − v (matte.h);
+  // where F ∥ P it is ill-posed and D(I) = α·D(F) + (1 − α)·D(P) gives
   //     d' = (D(I) − D(F)) / (D(P) − D(F))  estimates 1 − α
-  // without the bias of d = D(I)/D(P) for strongly coloured foregrounds
-  // (skin, saturated cloth: D(F) ≪ 0 pushes soft edges outward). F is only
-  // needed in the band: it is interpolated there from the low-resolution
-  // plate (the taps of cv::resize INTER_LINEAR), never at full size.
+  // instead (exact only while the max channel of D does not switch between
+  // F and P). F is only needed in the band: it is interpolated there from
+  // the low-resolution plate (the taps of cv::resize INTER_LINEAR), never at
+  // full size.
   const cv::Rect band_box = hard_box.area() > 0 ? padded_box(m.band, 0) : cv::Rect();
   if (o.unmix_foreground && band_box.area() > 0) {
     const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r_inner + 1, 2 * r_inner + 1));
@@ -332,7 +337,9 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     linear_taps(fl.cols, W, band_box.x, band_box.x + band_box.width, xi, xw);
     linear_taps(fl.rows, H, band_box.y, band_box.y + band_box.height, yi, yw);
     const int last_x = fl.cols - 1, last_y = fl.rows - 1;
+    const double snap = o.unmix_snap, plane_min_sin2 = o.unmix_min_sin2;
     for (int y = band_box.y; y < band_box.y + band_box.height; ++y) {
+      const uchar* p = bgr.ptr<uchar>(y);
       const uchar* b = m.band.ptr<uchar>(y);
       const float* d = m.diff.ptr<float>(y);
       const float* pl = m.plate.ptr<float>(y);
@@ -353,6 +360,23 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
           const float bot = r1[x0 + ch] + tx * (r1[x1 + ch] - r1[x0 + ch]);
           fp[ch] = top + ty * (bot - top);
         }
+        // I = u·F + v·P in least squares (the plane of F and P through black:
+        // the foreground's brightness u/α is free, so shading does not read as
+        // coverage); α = 1 − v, snapped near 0 and 1 against noise
+        const uchar* px = p + 3 * x;
+        double ff = 0, pp = 0, fpd = 0, fi = 0, pi = 0;
+        for (int ch = 0; ch < 3; ++ch) {
+          const double fc = fp[ch], pc = pl[3 * x + ch], ic = px[ch];
+          ff += fc * fc, pp += pc * pc, fpd += fc * pc, fi += fc * ic, pi += pc * ic;
+        }
+        const double det = ff * pp - fpd * fpd;
+        if (det > plane_min_sin2 * ff * pp && det > 0) {
+          const double v = (ff * pi - fpd * fi) / det;
+          a[x] = static_cast<float>(std::clamp((1.0 - snap - v) / (1.0 - 2.0 * snap), 0.0, 1.0));
+          continue;
+        }
+        // F and P nearly parallel (a screen-coloured foreground): the colour
+        // difference's unmixing
         const float dp = std::max(dmin, colour_difference(pl + 3 * x, k));
         const float df = std::min(colour_difference(fp, k), dp - dmin);
         a[x] = std::clamp((tb - (d[x] - df) / (dp - df)) / span, 0.f, 1.f);

@@ -21,6 +21,21 @@
 // soft α is smoothed by a guided filter (He et al.) whose guide is the
 // normalised difference d, on the band's bounding box only.
 //
+// Edge band (unmix_foreground): d's α is biased for strongly coloured
+// foregrounds (D(F) ≪ 0, and D is not linear in the mix where the max
+// channel switches). With F the local opaque foreground colour (a plate of
+// the hard mask eroded past the band, like P's), each band pixel is fitted in
+// least squares as I = u·F + v·P (3 equations, 2 unknowns: the plane of F
+// and P through black, so a shaded foreground, I ∝ F, still reads as
+// opaque) and α = clamp((1 − s − v)/(1 − 2s), 0, 1) with s = unmix_snap.
+// Where F and P are nearly parallel (sin² of their angle ≤ unmix_min_sin2)
+// it falls back to the colour difference unmixed against F:
+//     α from d' = (D(I) − D(F)) / (D(P) − D(F))   (same thresholds as d).
+// Measured (tests/augment/matte_test.cpp, synth_matte_test.cpp): soft-edge
+// |α error| 0.060 → 0.040 on the synthetic frames, 0.117 → 0.104 on synth's
+// Gaussian-body frames, whose falloff (~35 px) is wider than the band:
+// beyond it α is the hard mask's 0 or 1.
+//
 // The fisheye image circle: outside it the sensor is black (D = 0 would read
 // as foreground), so α = 0 there. It is given or detected (largest bright
 // region, minimum enclosing circle).
@@ -73,9 +88,18 @@ struct KeyOptions {
   int guided_radius_px = 2;         ///< guided filter radius in the band; 0 = no filtering
   double guided_eps = 0.01;         ///< guided filter regulariser, in units of d²
   bool suppress_spill = true;
-  /// Estimate α in the edge band against the local foreground colour too (see
-  /// compute_matte); false: the plain d = D(I)/D(P) of the header.
+  /// Estimate α in the edge band against the local foreground colour F too
+  /// (see "Edge band" above); false: the plain d = D(I)/D(P) of the header.
   bool unmix_foreground = true;
+  /// Band α from the plane fit I = u·F + v·P: α = clamp((1 − s − v)/(1 − 2s)),
+  /// s = this snap (noise of ~0.03 in v reads as exactly 0 or 1 near the ends;
+  /// 0.06 measured best of 0 / 0.03 / 0.06 / 0.1 on the matte tests' frames).
+  double unmix_snap = 0.06;
+  /// The plane fit is used where sin² of the angle between F and P exceeds
+  /// this (else the colour-difference unmixing: F nearly the screen's hue).
+  /// 1: never (sin² ≤ 1), i.e. the band's α as before the plane fit existed
+  /// (session 5: settings documents without this field mean that).
+  double unmix_min_sin2 = 0.1;
   std::optional<ImageCircle> circle;///< empty: detect_image_circle()
   double circle_margin_px = 1.0;    ///< shrink of a detected circle
 

@@ -99,6 +99,17 @@ def key_frame(img):
     df = np.minimum(fgp[..., 1] - np.maximum(fgp[..., 0], fgp[..., 2]), dp - 10.0)
     unmixed = np.clip((0.85 - (d - df) / (dp - df)) / 0.7, 0, 1)
     alpha = np.where(band & (circle > 0), unmixed, alpha).astype(np.float32)
+    # on the band's pixels: the plane fit I = u*F + v*P in least squares,
+    # alpha = 1 - v snapped by 0.06 (KeyOptions::unmix_snap), where
+    # sin^2(F, P) > 0.1 (unmix_min_sin2)
+    sel = band & (circle > 0)
+    fs, ps, xs = fgp[sel], plate[sel], f[sel]
+    ff, pp, fpd = (fs * fs).sum(-1), (ps * ps).sum(-1), (fs * ps).sum(-1)
+    fi, pi = (fs * xs).sum(-1), (ps * xs).sum(-1)
+    det = ff * pp - fpd * fpd
+    plane_ok = (det > 0.1 * ff * pp) & (det > 0)
+    v = (ff * pi - fpd * fi) / np.where(plane_ok, det, 1.0)
+    alpha[sel] = np.where(plane_ok, np.clip((1 - 0.06 - v) / (1 - 2 * 0.06), 0, 1), alpha[sel])
     soft = guided_gray((d / dp).astype(np.float32), alpha, 2, 0.01)
     alpha = np.where(band, np.clip(soft, 0, 1), (hard > 0).astype(np.float32)) * (circle > 0)
     alpha = alpha.astype(np.float32)

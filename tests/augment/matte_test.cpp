@@ -15,11 +15,18 @@ namespace {
 
 struct MatteScore {
   double iou = 0, mae = 0, mae_edge = 0;
+  double mae_soft = 0, bias_soft = 0;  ///< soft-edge pixels only (the hair's blurred edge)
 };
 
+// Edge pixels: truth 0.02 < α < 0.98; "soft" among them where the truth's
+// gradient (Sobel / 8) is below 0.25 per px, i.e. a falloff wider than ~4 px
+// (the hair, σ 1.5 px); the anti-aliased ellipse outlines are steeper.
 MatteScore score(const cv::Mat& alpha, const testing::SyntheticFrame& f) {
-  int64_t inter = 0, uni = 0, n = 0, n_edge = 0;
-  double err = 0, err_edge = 0;
+  cv::Mat gx, gy;
+  cv::Sobel(f.alpha, gx, CV_32F, 1, 0, 3, 1.0 / 8);
+  cv::Sobel(f.alpha, gy, CV_32F, 0, 1, 3, 1.0 / 8);
+  int64_t inter = 0, uni = 0, n = 0, n_edge = 0, n_soft = 0;
+  double err = 0, err_edge = 0, err_soft = 0, sum_soft = 0;
   for (int y = 0; y < alpha.rows; ++y)
     for (int x = 0; x < alpha.cols; ++x) {
       if (!f.circle.contains(x, y)) continue;
@@ -29,9 +36,15 @@ MatteScore score(const cv::Mat& alpha, const testing::SyntheticFrame& f) {
       uni += pa || pt;
       err += std::abs(a - t);
       ++n;
-      if (t > 0.02f && t < 0.98f) err_edge += std::abs(a - t), ++n_edge;
+      if (t > 0.02f && t < 0.98f) {
+        err_edge += std::abs(a - t), ++n_edge;
+        if (std::hypot(gx.at<float>(y, x), gy.at<float>(y, x)) < 0.25f)
+          err_soft += std::abs(a - t), sum_soft += a - t, ++n_soft;
+      }
     }
-  return {double(inter) / uni, err / n, n_edge ? err_edge / n_edge : 0.0};
+  MatteScore s{double(inter) / double(uni), err / double(n), n_edge ? err_edge / double(n_edge) : 0.0};
+  if (n_soft) s.mae_soft = err_soft / double(n_soft), s.bias_soft = sum_soft / double(n_soft);
+  return s;
 }
 
 TEST(Matte, MatchesTruthAlphaOnSyntheticFrames) {
@@ -41,14 +54,21 @@ TEST(Matte, MatchesTruthAlphaOnSyntheticFrames) {
     Matte m;
     compute_matte(f.image, o, m);
     const MatteScore s = score(m.alpha, f);
-    std::printf("matte seed %u: IoU %.4f  mean |alpha error| %.4f (inside circle)  %.4f (soft-edge pixels)\n",
-                seed, s.iou, s.mae, s.mae_edge);
-    // The must-show bar of the issue.
+    std::printf("matte seed %u: IoU %.4f  mean |alpha error| %.4f (inside circle)  %.4f (edge pixels)  "
+                "%.4f, bias %+.4f (soft-edge pixels)\n",
+                seed, s.iou, s.mae, s.mae_edge, s.mae_soft, s.bias_soft);
+    // The must-show bar of the issue (measured 0.9982–0.9984).
     EXPECT_GE(s.iou, 0.98);
     // Noise σ = 2.5 on a screen of D ≈ 100 gives α noise ≈ 0.03 only in the
-    // 2-px edge band; everywhere else α is exactly 0 or 1: 1 % is generous.
-    EXPECT_LT(s.mae, 0.01);
-    EXPECT_LT(s.mae_edge, 0.15);
+    // edge band; everywhere else α is exactly 0 or 1 (measured 0.0011).
+    EXPECT_LT(s.mae, 0.002);
+    // The band's plane fit against the local foreground colour (matte.h):
+    // measured 0.0336–0.0343 on all edge pixels and 0.040–0.041 (bias
+    // −0.027) on the soft ones; the colour-difference unmixing it replaced
+    // gave 0.0425–0.0436 and ~0.060 (bias −0.037), so these bounds catch a
+    // return of that bias with ~15 % margin over the deterministic frames.
+    EXPECT_LT(s.mae_edge, 0.039);
+    EXPECT_LT(s.mae_soft, 0.048);
     // The detected circle is the rendered one to about a pixel.
     EXPECT_NEAR(m.circle.cx_px, f.circle.cx_px, 1.5);
     EXPECT_NEAR(m.circle.cy_px, f.circle.cy_px, 1.5);

@@ -58,8 +58,8 @@ TEST(SynthMatte, MatchesTheStudioTruthAlpha) {
           off0.at<uchar>(y, x) = truth8.at<uchar>(y, x) < 128 && !key_coloured(img.at<cv::Vec3b>(y, x)) ? 255 : 0;
       cv::Mat off;
       cv::dilate(off0, off, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
-      int64_t inter = 0, uni = 0, n = 0, n_off = 0;
-      double err = 0;
+      int64_t inter = 0, uni = 0, n = 0, n_off = 0, n_edge = 0;
+      double err = 0, err_edge = 0, sum_edge = 0;
       for (int y = 0; y < img.rows; ++y)
         for (int x = 0; x < img.cols; ++x) {
           if (!m.circle_mask.at<uchar>(y, x)) continue;
@@ -73,22 +73,33 @@ TEST(SynthMatte, MatchesTheStudioTruthAlpha) {
           uni += a >= 0.5f || t >= 0.5f;
           err += std::abs(a - t);
           ++n;
+          if (t > 0.02f && t < 0.98f) err_edge += std::abs(a - t), sum_edge += a - t, ++n_edge;
         }
       const double iou = double(inter) / double(uni), mae = err / double(n);
-      std::printf("synth %s frame %d: matte IoU %.4f, mean |alpha error| %.4f over %lld on-screen pixels (%lld off-screen)\n",
-                  cam, frame, iou, mae, static_cast<long long>(n), static_cast<long long>(n_off));
+      const double mae_edge = err_edge / double(std::max<int64_t>(n_edge, 1));
+      std::printf("synth %s frame %d: matte IoU %.4f, mean |alpha error| %.4f over %lld on-screen pixels (%lld off-screen), "
+                  "%.4f (bias %+.4f) over %lld soft-edge pixels\n",
+                  cam, frame, iou, mae, static_cast<long long>(n), static_cast<long long>(n_off), mae_edge,
+                  sum_edge / double(std::max<int64_t>(n_edge, 1)), static_cast<long long>(n_edge));
       worst_iou = std::min(worst_iou, iou);
       worst_mae = std::max(worst_mae, mae);
-      // The bar. Measured 0.9944–0.9959 here (seed 3; synth output is
+      // The bar. Measured 0.9951–0.9959 here (0.9944–0.9959 before the
+      // band's plane fit; seed 3; synth output is
       // deterministic; rig of commit 0e7ea43, head 6 % of the circle). With the
       // earlier boom (head 12 %, very close and blurry) it was 0.9807–0.9850:
       // the body is a sum of Gaussians whose coverage falls off over ~20 px
       // there, and a sub-pixel shift of the 0.5 contour costs ~1 % IoU.
       EXPECT_GE(iou, 0.98) << cam << " " << frame;
       // α is soft only within 6 px of the contour (edge_band_px); the truth's
-      // falloff is wider, so the error concentrates there: measured ≤ 0.0149
-      // (≤ 0.0242 with the earlier, closer rig).
-      EXPECT_LT(mae, 0.035) << cam << " " << frame;
+      // falloff is wider (~35 px from α 0.04 to 0.98), so the error
+      // concentrates on the soft edge: measured 0.0130–0.0136 overall and
+      // 0.1109–0.1118 on the soft edge with the band's plane fit (matte.h);
+      // the colour-difference unmixing before it gave 0.0142–0.0149 and
+      // 0.1226–0.1236 (same frames; synth is deterministic), so these bounds
+      // fail on a return to it. Most of the rest is the band's truncation:
+      // 6 px inside the contour the truth is still ~0.8 where α is 1.
+      EXPECT_LT(mae, 0.0142) << cam << " " << frame;
+      EXPECT_LT(mae_edge, 0.117) << cam << " " << frame;
 
       // No key-coloured pixel left where the composite shows foreground.
       cv::Mat premult;
