@@ -479,12 +479,17 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
     std::fill(q, q + 3 * c0, gamma[0]);
     std::fill(q + 3 * c1, q + 3 * W, gamma[0]);
     if (spans_warped && c0 < c1) b.warp.warp(y - by0, c0 - bx0, c1 - bx0, bg + 3 * bx0);
-    for (int x = c0; x < c1; ++x) {
+    auto background_only = [&](int x) {
       q[3 * x] = lut[0][bg[3 * x]];
       q[3 * x + 1] = lut[1][bg[3 * x + 1]];
       q[3 * x + 2] = lut[2][bg[3 * x + 2]];
-    }
+    };
+    // the table alone on the circle's span outside the foreground's span; in
+    // it, on the pixels with α = 0 (the blend below writes the others)
     const RowSpan fs = f.foreground_rows[y];
+    const int f0 = fs.x0 < fs.x1 ? std::clamp(fs.x0, c0, c1) : c1, f1 = fs.x0 < fs.x1 ? std::clamp(fs.x1, f0, c1) : c1;
+    for (int x = c0; x < f0; ++x) background_only(x);
+    for (int x = f1; x < c1; ++x) background_only(x);
     if (fs.x0 >= fs.x1) continue;
     const float* fg = f.foreground.ptr<float>(y);
     const float* a = f.matte.alpha.ptr<float>(y);
@@ -493,7 +498,10 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
     const float* lr = f.intrinsic.log_rel.ptr<float>(y);
     for (int x = fs.x0; x < fs.x1; ++x) {
       const float al = a[x];
-      if (!(al > 0.f)) continue;  // (α is 0 outside the circle)
+      if (!(al > 0.f)) {  // (α is 0 outside the circle)
+        if (x >= f0 && x < f1) background_only(x);
+        continue;
+      }
       float F[3] = {fg[3 * x], fg[3 * x + 1], fg[3 * x + 2]};
       const RecolourTarget& tg = targets[g[x]];
       if (tg.on && al >= amin) {
