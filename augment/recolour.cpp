@@ -327,8 +327,6 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   float* t0 = f.tmp[0].data();
   float* t1 = f.tmp[1].data();
   float* t2 = f.tmp[2].data();
-  f.row_x.resize(static_cast<size_t>(std::max(W, 1)));
-  int* xs = f.row_x.data();
 
   // Per row: Y of the unpremultiplied foreground (≥ 1) on its pixels, 0
   // elsewhere; log Y; the foreground pixels' x, Y and Lab (CIE Lab, D65, sRGB
@@ -339,7 +337,12 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
   // scales; ~10× cheaper than cv::cvtColor's 8-bit Lab on the box).
   f.luma.create(fg.size(), CV_32F);
   f.log_luma.create(fg.size(), CV_32F);
-  f.fg_x.clear(), f.fg_y.clear(), f.fg_l.clear(), f.fg_a.clear(), f.fg_b.clear();
+  // (the per-pixel arrays only grow: sized to the spans' total, filled to cnt)
+  size_t span_total = 0, cnt = 0;
+  for (int y = y0; y < y1; ++y) span_total += static_cast<size_t>(f.span1[y] - f.span0[y]);
+  for (auto* v : {&f.fg_y, &f.fg_l, &f.fg_a, &f.fg_b})
+    if (v->size() < span_total) v->resize(span_total);
+  if (f.fg_x.size() < span_total) f.fg_x.resize(span_total);
   f.row_begin.assign(static_cast<size_t>(roi.height) + 1, 0);
   double sum_log = 0;  // Σ log Y over the foreground in raster order
   for (int y = y0; y < y1; ++y) {
@@ -348,7 +351,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     float* l = f.luma.ptr<float>(y);
     float* lg = f.log_luma.ptr<float>(y);
     const int s0 = f.span0[y], s1 = f.span1[y];
-    const size_t start = f.fg_x.size();
+    const size_t start = cnt;
     f.row_begin[y - y0] = static_cast<int>(start);
     if (s0 >= s1) {
       std::fill(l + x0, l + x1, 0.f);
@@ -361,6 +364,7 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
       const float v = std::max(1.f, luma(p[3 * x], p[3 * x + 1], p[3 * x + 2]) / (in ? a[x] : 1.f));
       l[x] = in ? v : 0.f;
     }
+    int* xs = f.fg_x.data() + start;
     int n = 0;
     for (int x = s0; x < s1; ++x) {
       xs[n] = x;
@@ -372,14 +376,12 @@ void decompose_foreground(const cv::Mat& fg, const cv::Mat& alpha, const Recolou
     for (int x = e0; x < e1; ++x) t0[x - e0] = std::max(l[x], 1.f);
     cv::hal::log32f(t0, lg + e0, e1 - e0);
     for (int j = 0; j < n; ++j) sum_log += lg[xs[j]];
-    f.fg_x.insert(f.fg_x.end(), xs, xs + n);
-    const size_t m = start + static_cast<size_t>(n);
-    f.fg_y.resize(m), f.fg_l.resize(m), f.fg_a.resize(m), f.fg_b.resize(m);
+    cnt += static_cast<size_t>(n);
     for (int j = 0; j < n; ++j) f.fg_y[start + j] = l[xs[j]];
     lab_row(p, a, xs, n, f.fg_l.data() + start, f.fg_a.data() + start, f.fg_b.data() + start, t0, t1, t2);
   }
-  f.row_begin[roi.height] = static_cast<int>(f.fg_x.size());
-  const int64_t n_fg = static_cast<int64_t>(f.fg_x.size());
+  f.row_begin[roi.height] = static_cast<int>(cnt);
+  const int64_t n_fg = static_cast<int64_t>(cnt);
   // Off the foreground log Y is the mean log Y (a neutral value for the guided filter).
   const float mean_log = n_fg ? float(sum_log / double(n_fg)) : 0.f;
   for (int y = y0; y < y1; ++y) {

@@ -74,8 +74,9 @@ struct IntrinsicFrame {
   /// min_alpha (x0 == x1 when none), and the span log/exp are evaluated on.
   std::vector<int> span0, span1, ext0, ext1;
   /// The foreground pixels (α ≥ min_alpha) in raster order: x, Y, Lab and the
-  /// garment slot; row y's are [row_begin[y − box top], row_begin[y − box top + 1]).
-  std::vector<int> fg_x, row_begin, row_x;
+  /// garment slot; row y's are [row_begin[y − box top], row_begin[y − box top + 1])
+  /// (the arrays may be longer: they only grow).
+  std::vector<int> fg_x, row_begin;
   std::vector<float> fg_y, fg_l, fg_a, fg_b, fg_d;
   std::vector<uint8_t> fg_id;
   std::vector<float> tmp[3];  ///< row buffers
