@@ -126,7 +126,15 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
       auto touches = [&](int d) {
         return (xw0[d] > 0 && xi0[d] >= s.x0 && xi0[d] < s.x1) || (xw1[d] > 0 && xi1[d] >= s.x0 && xi1[d] < s.x1);
       };
-      while (d0 < W && !touches(d0)) ++d0;
+      // floor(source x) is monotone in x (decreasing when mirrored): the
+      // columns whose taps both lie left of s.x0 or right of s.x1 − 1 form
+      // the two ends, found by bisection; the scans then start from there
+      const int* const fb = tx.first.data();
+      auto point = [&](auto pred) { return static_cast<int>(std::partition_point(fb, fb + W, pred) - fb); };
+      const int lo_end = j.mirror ? point([&](int v) { return v >= s.x1; }) : point([&](int v) { return v < s.x0 - 1; });
+      const int hi_end = j.mirror ? point([&](int v) { return v >= s.x0 - 1; }) : point([&](int v) { return v < s.x1; });
+      d1 = hi_end, d0 = std::min(lo_end, d1);
+      while (d0 < d1 && !touches(d0)) ++d0;
       while (d1 > d0 && !touches(d1 - 1)) --d1;
       std::memset(q, 0, 3 * static_cast<size_t>(d0));
       std::memset(q + 3 * d1, 0, 3 * static_cast<size_t>(W - d1));
