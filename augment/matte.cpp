@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
@@ -54,7 +55,19 @@ ImageCircle detect_image_circle(const cv::Mat& bgr, int black_level, double marg
   for (int y = 0; y < bgr.rows; ++y) {
     const uchar* p = bgr.ptr<uchar>(y);
     uchar* q = lit.ptr<uchar>(y);
-    for (int x = 0; x < bgr.cols; ++x, p += 3)
+    int x = 0;
+#if CV_SIMD128
+    // 16 pixels at a time (OpenCV's universal intrinsics), same bytes
+    if (black_level >= 0 && black_level < 255) {
+      const cv::v_uint8x16 level = cv::v_setall_u8(static_cast<uchar>(black_level));
+      for (; x + 16 <= bgr.cols; x += 16, p += 48) {
+        cv::v_uint8x16 b, g, r;
+        cv::v_load_deinterleave(p, b, g, r);
+        cv::v_store(q + x, cv::v_max(cv::v_max(b, g), r) > level);
+      }
+    }
+#endif
+    for (; x < bgr.cols; ++x, p += 3)
       q[x] = std::max({p[0], p[1], p[2]}) > black_level ? 255 : 0;
   }
   std::vector<std::vector<cv::Point>> contours;
@@ -94,14 +107,24 @@ void estimate_plate_low(const cv::Mat& bgr, const cv::Mat& confident, cv::Rect b
   m.low1.create(low, CV_32FC4);
   m.low1.setTo(0);
   box &= cv::Rect(0, 0, W, H);
+  // Each block's row segment is summed in integers, then added to the block's
+  // float sums: every partial sum is an integer below 64·64·255 < 2^24, so the
+  // floats are exact and equal to adding pixel by pixel.
   for (int y = box.y; y < box.y + box.height; ++y) {
     const uchar* p = bgr.ptr<uchar>(y);
     const uchar* c = confident.ptr<uchar>(y);
     float* q = m.low1.ptr<float>(y / f);
-    for (int x = box.x; x < box.x + box.width; ++x) {
-      if (!c[x]) continue;
-      float* b = q + 4 * (x / f);
-      b[0] += p[3 * x], b[1] += p[3 * x + 1], b[2] += p[3 * x + 2], b[3] += 1.f;
+    const int x_end = box.x + box.width;
+    for (int x = box.x; x < x_end;) {
+      const int block = x / f, seg_end = std::min(x_end, (block + 1) * f);
+      int s0 = 0, s1 = 0, s2 = 0, n = 0;
+      for (; x < seg_end; ++x) {
+        const int on = c[x] != 0;
+        s0 += on * p[3 * x], s1 += on * p[3 * x + 1], s2 += on * p[3 * x + 2], n += on;
+      }
+      if (n == 0) continue;
+      float* b = q + 4 * block;
+      b[0] += float(s0), b[1] += float(s1), b[2] += float(s2), b[3] += float(n);
     }
   }
   double sum[4] = {0, 0, 0, 0};
@@ -194,7 +217,38 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       const uchar* c = m.circle_mask.ptr<uchar>(y);
       float* d = m.diff.ptr<float>(y);
       uchar* conf = m.hard.ptr<uchar>(y);
-      for (int x = 0; x < W; ++x) {
+      int x = 0;
+#if CV_SIMD128
+      // 16 pixels at a time: the same integer-valued floats and the same
+      // float product and comparison as the scalar loop below
+      const cv::v_float32x4 vratio = cv::v_setall_f32(ratio_min);
+      const cv::v_uint8x16 v16 = cv::v_setall_u8(16), z8 = cv::v_setzero_u8();
+      for (; x + 16 <= W; x += 16) {
+        cv::v_uint8x16 ch[3];
+        cv::v_load_deinterleave(p + 3 * x, ch[0], ch[1], ch[2]);
+        const cv::v_uint8x16 pk = ch[K], other = cv::v_max(ch[A], ch[B]);
+        const cv::v_uint8x16 m8 = (cv::v_load(c + x) != z8) & (pk >= v16);
+        cv::v_uint16x8 k16[2], o16[2];
+        cv::v_expand(pk, k16[0], k16[1]);
+        cv::v_expand(other, o16[0], o16[1]);
+        cv::v_int32x4 mk[4];
+        for (int h = 0; h < 2; ++h) {
+          cv::v_uint32x4 k32[2], o32[2];
+          cv::v_expand(k16[h], k32[0], k32[1]);
+          cv::v_expand(o16[h], o32[0], o32[1]);
+          for (int q = 0; q < 2; ++q) {
+            const cv::v_float32x4 kf = cv::v_cvt_f32(cv::v_reinterpret_as_s32(k32[q]));
+            const cv::v_float32x4 v = kf - cv::v_cvt_f32(cv::v_reinterpret_as_s32(o32[q]));
+            cv::v_store(d + x + 8 * h + 4 * q, v);
+            mk[2 * h + q] = cv::v_reinterpret_as_s32(v >= vratio * kf);
+          }
+        }
+        const cv::v_uint8x16 mv =
+            cv::v_reinterpret_as_u8(cv::v_pack(cv::v_pack(mk[0], mk[1]), cv::v_pack(mk[2], mk[3])));
+        cv::v_store(conf + x, mv & m8);
+      }
+#endif
+      for (; x < W; ++x) {
         const int pk = p[3 * x + K], other = std::max(p[3 * x + A], p[3 * x + B]);
         const float v = float(pk) - float(other);
         d[x] = v;
@@ -231,7 +285,27 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       const int x0 = m.circle_rows[static_cast<size_t>(y)][0], x1 = m.circle_rows[static_cast<size_t>(y)][1];
       std::fill(a, a + x0, 0.f), std::fill(a + x1, a + W, 0.f);
       std::fill(h, h + x0, uchar(0)), std::fill(h + x1, h + W, uchar(0));
-      for (int x = x0; x < x1; ++x) {
+      int x = x0;
+#if CV_SIMD128
+      // 4 pixels at a time, the same IEEE operations in the same order as
+      // below (v_max/v_min differ from std::max/min only for NaN and the sign
+      // of zero, neither of which occurs: dp >= dmin > 0, tb - d/dp is never -0)
+      const cv::v_float32x4 vdmin = cv::v_setall_f32(dmin), vtb = cv::v_setall_f32(tb),
+                            vspan = cv::v_setall_f32(span), zero = cv::v_setzero_f32(),
+                            one = cv::v_setall_f32(1.f);
+      const cv::v_uint32x4 z32 = cv::v_setzero_u32();
+      for (; x + 4 <= x1; x += 4) {
+        cv::v_float32x4 q[3];
+        cv::v_load_deinterleave(pl + 3 * x, q[0], q[1], q[2]);
+        const cv::v_float32x4 dp = cv::v_max(vdmin, q[K] - cv::v_max(q[A], q[B]));
+        const cv::v_float32x4 t = cv::v_min(cv::v_max((vtb - cv::v_load(d + x) / dp) / vspan, zero), one);
+        const cv::v_float32x4 inside = cv::v_reinterpret_as_f32(cv::v_load_expand_q(c + x) != z32);
+        const cv::v_float32x4 v = cv::v_select(inside, t, zero);
+        cv::v_store(a + x, v);
+      }
+      for (int i = x0; i < x; ++i) h[i] = static_cast<uchar>(255 * (a[i] >= 0.5f));
+#endif
+      for (; x < x1; ++x) {
         const float dp = std::max(dmin, pl[3 * x + K] - std::max(pl[3 * x + A], pl[3 * x + B]));
         // min(max(·, 0), 1) is std::clamp's value (NaN and −0 included), without its branches
         const float t = std::min(std::max((tb - d[x] / dp) / span, 0.f), 1.f);
@@ -398,7 +472,17 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       const float* d = m.diff.ptr<float>(y + roi.y) + roi.x;
       const float* pl = m.plate.ptr<float>(y + roi.y) + 3 * roi.x;
       float* g = m.guide.ptr<float>(y);
-      for (int x = 0; x < roi.width; ++x, pl += 3)
+      int x = 0;
+#if CV_SIMD128
+      // 4 at a time: v_max(a, b) is colour_difference's a > b ? a : b
+      const cv::v_float32x4 vdmin = cv::v_setall_f32(dmin);
+      for (; x + 4 <= roi.width; x += 4, pl += 12) {
+        cv::v_float32x4 q[3];
+        cv::v_load_deinterleave(pl, q[0], q[1], q[2]);
+        cv::v_store(g + x, cv::v_load(d + x) / cv::v_max(vdmin, q[k] - cv::v_max(q[ka], q[kb])));
+      }
+#endif
+      for (; x < roi.width; ++x, pl += 3)
         g[x] = d[x] / std::max(dmin, colour_difference(pl, k));
     }
     guided_filter_gray(m.guide, m.alpha(roi), o.guided_radius_px, o.guided_eps, m.work1, m.scratch);
@@ -461,7 +545,39 @@ void extract_foreground(const cv::Mat& bgr, const Matte& m, const KeyOptions& o,
     const float* a = m.alpha.ptr<float>(y) + box.x;
     const float* pl = m.plate.ptr<float>(y) + 3 * box.x;
     q += 3 * box.x;
-    for (int x = 0; x < box.width; ++x, p += 3, pl += 3, q += 3) {
+    int x = 0;
+#if CV_SIMD128
+    // 16 pixels at a time, the same IEEE operations as below; the clamp as
+    // min(max(v, 0), 255α) and the despill as v_min/v_max give the same
+    // floats (v is never −0 or NaN: I − (1 − α)P with I ≥ +0, (1 − α)P ≥ +0)
+    const cv::v_float32x4 zero = cv::v_setzero_f32(), one = cv::v_setall_f32(1.f), v255 = cv::v_setall_f32(255.f);
+    for (; x + 16 <= box.width; x += 16, p += 48, pl += 48, q += 48) {
+      cv::v_uint8x16 c8[3];
+      cv::v_load_deinterleave(p, c8[0], c8[1], c8[2]);
+      cv::v_float32x4 cf[3][4];
+      for (int c = 0; c < 3; ++c) {
+        cv::v_uint16x8 h16[2];
+        cv::v_expand(c8[c], h16[0], h16[1]);
+        for (int h = 0; h < 2; ++h) {
+          cv::v_uint32x4 w32[2];
+          cv::v_expand(h16[h], w32[0], w32[1]);
+          cf[c][2 * h] = cv::v_cvt_f32(cv::v_reinterpret_as_s32(w32[0]));
+          cf[c][2 * h + 1] = cv::v_cvt_f32(cv::v_reinterpret_as_s32(w32[1]));
+        }
+      }
+      for (int g = 0; g < 4; ++g) {
+        const cv::v_float32x4 al = cv::v_load(a + x + 4 * g);
+        const cv::v_float32x4 positive = al > zero, hi = v255 * al, bgw = one - al;
+        cv::v_float32x4 pc[3], r[3];
+        cv::v_load_deinterleave(pl + 12 * g, pc[0], pc[1], pc[2]);
+        for (int c = 0; c < 3; ++c) r[c] = cv::v_min(cv::v_max(cf[c][g] - bgw * pc[c], zero), hi);
+        if (o.suppress_spill) r[k] = cv::v_min(r[k], cv::v_max(r[ka], r[kb]));
+        for (int c = 0; c < 3; ++c) r[c] = cv::v_select(positive, r[c], zero);
+        cv::v_store_interleave(q + 12 * g, r[0], r[1], r[2]);
+      }
+    }
+#endif
+    for (; x < box.width; ++x, p += 3, pl += 3, q += 3) {
       const float al = a[x];
       if (al <= 0.f) {
         q[0] = q[1] = q[2] = 0.f;
