@@ -107,24 +107,14 @@ void estimate_plate_low(const cv::Mat& bgr, const cv::Mat& confident, cv::Rect b
   m.low1.create(low, CV_32FC4);
   m.low1.setTo(0);
   box &= cv::Rect(0, 0, W, H);
-  // Each block's row segment is summed in integers, then added to the block's
-  // float sums: every partial sum is an integer below 64·64·255 < 2^24, so the
-  // floats are exact and equal to adding pixel by pixel.
   for (int y = box.y; y < box.y + box.height; ++y) {
     const uchar* p = bgr.ptr<uchar>(y);
     const uchar* c = confident.ptr<uchar>(y);
     float* q = m.low1.ptr<float>(y / f);
-    const int x_end = box.x + box.width;
-    for (int x = box.x; x < x_end;) {
-      const int block = x / f, seg_end = std::min(x_end, (block + 1) * f);
-      int s0 = 0, s1 = 0, s2 = 0, n = 0;
-      for (; x < seg_end; ++x) {
-        const int on = c[x] != 0;
-        s0 += on * p[3 * x], s1 += on * p[3 * x + 1], s2 += on * p[3 * x + 2], n += on;
-      }
-      if (n == 0) continue;
-      float* b = q + 4 * block;
-      b[0] += float(s0), b[1] += float(s1), b[2] += float(s2), b[3] += float(n);
+    for (int x = box.x; x < box.x + box.width; ++x) {
+      if (!c[x]) continue;
+      float* b = q + 4 * (x / f);
+      b[0] += p[3 * x], b[1] += p[3 * x + 1], b[2] += p[3 * x + 2], b[3] += 1.f;
     }
   }
   double sum[4] = {0, 0, 0, 0};
