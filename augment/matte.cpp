@@ -289,7 +289,9 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
         cv::v_load_deinterleave(pl + 3 * x, q[0], q[1], q[2]);
         const cv::v_float32x4 dp = cv::v_max(vdmin, q[K] - cv::v_max(q[A], q[B]));
         const cv::v_float32x4 t = cv::v_min(cv::v_max((vtb - cv::v_load(d + x) / dp) / vspan, zero), one);
-        const cv::v_float32x4 inside = cv::v_reinterpret_as_f32(cv::v_load_expand_q(c + x) != z32);
+        // (not v_load_expand_q: OpenCV's SSE version reads the 4 bytes as a misaligned int)
+        const unsigned ci[4] = {c[x], c[x + 1], c[x + 2], c[x + 3]};
+        const cv::v_float32x4 inside = cv::v_reinterpret_as_f32(cv::v_load(ci) != z32);
         const cv::v_float32x4 v = cv::v_select(inside, t, zero);
         cv::v_store(a + x, v);
       }
