@@ -3,9 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include <cstring>
-
-#include <emmintrin.h>
 #include <opencv2/imgproc.hpp>
 
 #include "augment/sample_rng.h"
@@ -331,95 +328,6 @@ void prepare_frame(const SourceFrame& src, const AugmentSettings& s, PreparedFra
   }
 }
 
-// --- span-wise warp ------------------------------------------------------------------
-// cv::warpAffine (OpenCV 4.6 imgwarp.cpp, WarpAffineInvoker + remapBilinear)
-// with INTER_LINEAR: AB_BITS = 10, INTER_BITS = 5, round_delta = 16; a pixel
-// whose taps are all inside (0 <= sx < cols − 1, 0 <= sy < rows − 1) is
-// castOp(Σ S·w) with w from the 32×32 table of (1 − fy/32, fy/32) ⊗ (1 − fx/32, fx/32)
-// · 2^15 (exact in float, sums to 2^15) and castOp(t) = (t + 2^14) >> 15,
-// i.e. (Σ S·w' + 512) >> 10 with w' = 2^-5 w.
-
-namespace {
-constexpr int kAbBits = 10, kAbScale = 1 << kAbBits, kInterBits = 5, kRoundDelta = kAbScale / (1 << kInterBits) / 2;
-}  // namespace
-
-void SpanWarp::reset(const cv::Mat& src, const cv::Matx23d& A, int width) {
-  CV_Assert(src.type() == CV_8UC3 && width >= 0);
-  src_ = src;
-  double* M = inv_;
-  for (int i = 0; i < 6; ++i) M[i] = A(i / 3, i % 3);
-  // the inverse, as cv::warpAffine computes it without WARP_INVERSE_MAP
-  double D = M[0] * M[4] - M[1] * M[3];
-  D = D != 0 ? 1. / D : 0;
-  const double A11 = M[4] * D, A22 = M[0] * D;
-  M[0] = A11, M[1] *= -D;
-  M[3] *= -D, M[4] = A22;
-  const double b1 = -M[0] * M[2] - M[1] * M[5];
-  const double b2 = -M[3] * M[2] - M[4] * M[5];
-  M[2] = b1, M[5] = b2;
-  adelta_.resize(width), bdelta_.resize(width);
-  for (int x = 0; x < width; ++x) {
-    adelta_[x] = cv::saturate_cast<int>(M[0] * x * kAbScale);
-    bdelta_[x] = cv::saturate_cast<int>(M[3] * x * kAbScale);
-  }
-}
-
-void SpanWarp::row_origin(int y, int64_t& X0, int64_t& Y0) const {
-  X0 = int64_t{cv::saturate_cast<int>((inv_[1] * y + inv_[2]) * kAbScale)} + kRoundDelta;
-  Y0 = int64_t{cv::saturate_cast<int>((inv_[4] * y + inv_[5]) * kAbScale)} + kRoundDelta;
-}
-
-bool SpanWarp::tap(int64_t X0, int64_t Y0, int x) const {
-  const int64_t X = X0 + adelta_[x], Y = Y0 + bdelta_[x];  // OpenCV sums in int: stay where that cannot wrap
-  if (X < 0 || Y < 0 || X > INT32_MAX || Y > INT32_MAX) return false;
-  const int64_t sx = X >> (kAbBits - kInterBits) >> kInterBits, sy = Y >> (kAbBits - kInterBits) >> kInterBits;
-  // sx + 2 < cols: `warp` reads 4 bytes at the right tap (one byte of the next pixel)
-  return sx < src_.cols - 2 && sy < src_.rows - 1;
-}
-
-bool SpanWarp::covers(int y, int x0, int x1) const {
-  if (x0 >= x1) return true;
-  CV_Assert(x0 >= 0 && x1 <= static_cast<int>(adelta_.size()));
-  int64_t X0, Y0;
-  row_origin(y, X0, Y0);
-  // the source position is monotone along a row (x·M00 and x·M10 rounded, then
-  // shifted), so the two ends bound every pixel between them
-  return tap(X0, Y0, x0) && tap(X0, Y0, x1 - 1);
-}
-
-void SpanWarp::warp(int y, int x0, int x1, uchar* dst) const {
-  int64_t X0l, Y0l;
-  row_origin(y, X0l, Y0l);
-  const int X0 = static_cast<int>(X0l), Y0 = static_cast<int>(Y0l);  // in range: covers()
-  const int* const ad = adelta_.data();
-  const int* const bd = bdelta_.data();
-  const uchar* const base = src_.data;
-  const size_t step = src_.step[0];
-  const __m128i zero = _mm_setzero_si128(), half = _mm_set1_epi32(512);
-  auto load4 = [](const uchar* v) {
-    int32_t w;
-    std::memcpy(&w, v, 4);
-    return _mm_cvtsi32_si128(w);
-  };
-  for (int x = x0; x < x1; ++x) {
-    const int X = (X0 + ad[x]) >> (kAbBits - kInterBits), Y = (Y0 + bd[x]) >> (kAbBits - kInterBits);
-    const uchar* p = base + static_cast<size_t>(Y >> kInterBits) * step + 3 * static_cast<size_t>(X >> kInterBits);
-    const uchar* q = p + step;
-    const int fx = X & 31, fy = Y & 31;
-    const int w00 = (32 - fx) * (32 - fy), w01 = fx * (32 - fy), w10 = (32 - fx) * fy, w11 = fx * fy;
-    // 16-bit lanes (v0, v1) per channel, times (w·0, w·1) summed pairwise: B, G, R, (unused)
-    const __m128i top = _mm_unpacklo_epi8(_mm_unpacklo_epi8(load4(p), load4(p + 3)), zero);
-    const __m128i bot = _mm_unpacklo_epi8(_mm_unpacklo_epi8(load4(q), load4(q + 3)), zero);
-    const __m128i wt = _mm_set1_epi32(w00 | (w01 << 16)), wb = _mm_set1_epi32(w10 | (w11 << 16));
-    __m128i v = _mm_add_epi32(_mm_add_epi32(_mm_madd_epi16(top, wt), _mm_madd_epi16(bot, wb)), half);
-    v = _mm_srai_epi32(v, 10);
-    v = _mm_packus_epi16(_mm_packs_epi32(v, v), zero);
-    const uint32_t bgr = static_cast<uint32_t>(_mm_cvtsi128_si32(v));
-    uchar* o = dst + 3 * x;
-    o[0] = static_cast<uchar>(bgr), o[1] = static_cast<uchar>(bgr >> 8), o[2] = static_cast<uchar>(bgr >> 16);
-  }
-}
-
 void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat& canvas, const AugmentSettings& s,
                    RenderBuffers& b, cv::Mat& out, Keypoints& labels) {
   const cv::Size size = f.resized.size();
@@ -435,26 +343,13 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
     if (cs.x0 >= cs.x1) continue;
     bx0 = std::min(bx0, cs.x0), bx1 = std::max(bx1, cs.x1), by0 = std::min(by0, y), by1 = y + 1;
   }
-  // The box's pixels are computed on the circle's row spans only, row by row
-  // just before the table reads them (SpanWarp: cv::warpAffine's bytes), unless
-  // some tap needs the border rule: then cv::warpAffine on the whole box.
   b.background.create(size, CV_8UC3);
-  bool spans_warped = false;
   if (bx0 < bx1) {
     bx0 = std::max(bx0, 0), bx1 = std::min(bx1, W);
     cv::Matx23d M = background_transform(canvas.cols, p.placement, size);
     M(0, 2) -= bx0, M(1, 2) -= by0;
-    b.warp.reset(canvas, M, bx1 - bx0);
-    spans_warped = true;
-    for (int y = by0; y < by1 && spans_warped; ++y) {
-      const RowSpan cs = f.circle_rows[y];
-      const int c0 = std::clamp(cs.x0, bx0, bx1), c1 = std::clamp(cs.x1, c0, bx1);
-      spans_warped = b.warp.covers(y - by0, c0 - bx0, c1 - bx0);
-    }
-    if (!spans_warped) {
-      cv::Mat roi = b.background(cv::Rect(bx0, by0, bx1 - bx0, by1 - by0));
-      cv::warpAffine(canvas, roi, M, roi.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
-    }
+    cv::Mat roi = b.background(cv::Rect(bx0, by0, bx1 - bx0, by1 - by0));
+    cv::warpAffine(canvas, roi, M, roi.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
   }
   const std::array<uchar, 256> gamma = gamma_table(p.gamma);
   uchar tint[3][256], lut[3][256];  // lut = gamma ∘ tint, per channel
@@ -472,13 +367,12 @@ void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat&
   const float amin = float(s.recolour.min_alpha);
   for (int y = 0; y < H; ++y) {
     uchar* q = b.composite.ptr<uchar>(y);
-    uchar* bg = b.background.ptr<uchar>(y);
+    const uchar* bg = b.background.ptr<uchar>(y);
     // outside the circle: black (through the gamma table); inside: the tinted background
     const RowSpan cs = f.circle_rows[y];
     const int c0 = std::clamp(cs.x0, 0, W), c1 = std::clamp(cs.x1, c0, W);
     std::fill(q, q + 3 * c0, gamma[0]);
     std::fill(q + 3 * c1, q + 3 * W, gamma[0]);
-    if (spans_warped && c0 < c1) b.warp.warp(y - by0, c0 - bx0, c1 - bx0, bg + 3 * bx0);
     auto background_only = [&](int x) {
       q[3 * x] = lut[0][bg[3 * x]];
       q[3 * x + 1] = lut[1][bg[3 * x + 1]];

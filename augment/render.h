@@ -12,9 +12,8 @@
 //     recolour garments → composite over the placed background inside the
 //     image circle (outside stays black) → gamma (8-bit table) → scale about
 //     the centre and mirror (jitter.h) → labels transformed the same way.
-//   Per sample the work is one fused pass, row by row: the placed background
-//   (cv::warpAffine of the cached canvas on the image circle's bounding box,
-//   evaluated only on the circle's row spans: SpanWarp) goes through a per-channel table
+//   Per sample the work is one fused pass: the placed background (one
+//   cv::warpAffine of the cached canvas on the image circle's bounding box) goes through a per-channel table
 //   (gain·tint, then gamma) inside the image circle's row spans only (outside
 //   is black), and only the foreground's row spans are recoloured and blended
 //   (α > 0 there); then the jitter warp.
@@ -125,42 +124,11 @@ struct SourceFrame {
 void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, PreparedFrame& frame,
                    const std::string& where = "frame");
 
-/// cv::warpAffine(src, dst, dst_from_src, dsize, cv::INTER_LINEAR, cv::BORDER_REFLECT)
-/// of an 8-bit BGR `src`, evaluated only on the destination row spans asked
-/// for, with OpenCV's arithmetic step by step (so the same bytes): the inverse
-/// of `dst_from_src` as cv::warpAffine computes it; source coordinates in
-/// 1/1024 px, rounded once per column (x·M00, x·M10) and once per row, summed,
-/// then 1/32 px; bilinear weights (32 − fx)(32 − fy), fx(32 − fy), … and
-/// (Σ w·v + 512) >> 10 — what cv::remap's fixed-point INTER_LINEAR does with
-/// its 2^15-scaled table, every entry here being exact in float. Pixels that
-/// need the border rule (a tap outside src) are not handled: `covers` says
-/// whether a span has none. Tested against cv::warpAffine bit for bit
-/// (render_test.cpp, random rotations, scales, mirrors and spans).
-class SpanWarp {
- public:
-  /// `dst_width`: columns of the destination the spans may reach. Reuses its buffers.
-  void reset(const cv::Mat& src, const cv::Matx23d& dst_from_src, int dst_width);
-  /// Whether every tap of destination pixels [x0, x1) of row y lies inside src
-  /// (0 <= x0 < x1 <= dst_width); then `warp` gives cv::warpAffine's bytes there.
-  bool covers(int y, int x0, int x1) const;
-  /// Writes destination pixels [x0, x1) of row y into dst_row (3 bytes per
-  /// pixel from dst_row[0] = column 0). Requires covers(y, x0, x1).
-  void warp(int y, int x0, int x1, uchar* dst_row) const;
-
- private:
-  bool tap(int64_t X0, int64_t Y0, int x) const;
-  void row_origin(int y, int64_t& X0, int64_t& Y0) const;
-  cv::Mat src_;
-  double inv_[6] = {};
-  std::vector<int> adelta_, bdelta_;
-};
-
 /// Reusable per-thread buffers of render_sample (fresh full-size allocations
 /// per sample cost ~10×, FIELD-NOTES).
 struct RenderBuffers {
   cv::Mat background, composite;
   std::vector<RowSpan> nonzero_rows;  ///< per row of `composite`: the span outside which it is black
-  SpanWarp warp;                      ///< the placed background, on the image circle's row spans
 };
 
 /// Renders one sample: `out` BGR 8-bit at the output size, labels in `out`.

@@ -4,7 +4,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstring>
 #include <set>
 
 #include <opencv2/imgproc.hpp>
@@ -130,8 +129,8 @@ TEST(Render, FusedPassEqualsThePlainPipeline) {
   const BackgroundLibrary lib = BackgroundLibrary::procedural(1, 11, canvas_side_for(640, 512));
   RenderBuffers buf;
   int recoloured_samples = 0;
-  // sample 4: a canvas smaller than the output's diagonal, so that the warp
-  // needs the border rule and render_sample takes cv::warpAffine's path
+  // sample 4: a canvas smaller than the output's diagonal, so that the
+  // background warp needs its border rule (BORDER_REFLECT) too
   cv::Mat small;
   cv::resize(lib.canvas(0), small, {501, 501}, 0, 0, cv::INTER_AREA);
   for (int i = 0; i < 5; ++i) {
@@ -185,55 +184,6 @@ TEST(Render, FusedPassEqualsThePlainPipeline) {
     EXPECT_EQ(cv::norm(out, want, cv::NORM_INF), 0.0) << "sample " << i;
   }
   EXPECT_GT(recoloured_samples, 0);  // the comparison covered recoloured garments
-}
-
-// SpanWarp (render.h) is cv::warpAffine(INTER_LINEAR, BORDER_REFLECT) bit for
-// bit wherever it says it covers a span: random rotations, scales 0.4–2.5
-// (zoom in and out), mirrors, translations with fractional parts, random row
-// spans (empty, one pixel, whole rows) on a noise canvas; the warp also reaches
-// past the canvas so that some spans need the border (covers() false: the
-// caller falls back to cv::warpAffine), and both ends are exercised.
-TEST(Render, SpanWarpEqualsWarpAffineBitForBit) {
-  cv::RNG rng(20261214);
-  cv::Mat canvas(301, 333, CV_8UC3);
-  cv::randu(canvas, 0, 256);
-  const cv::Size box(257, 203);
-  SpanWarp warp;
-  int covered = 0, refused = 0;
-  for (int trial = 0; trial < 60; ++trial) {
-    const double angle = rng.uniform(0.0, 2 * CV_PI), scale = std::exp(rng.uniform(std::log(0.4), std::log(2.5)));
-    const double m = trial % 2 ? -1.0 : 1.0;
-    const double cs = std::cos(angle) * scale, sn = std::sin(angle) * scale;
-    const double cx = rng.uniform(-60.0, 60.0) + 0.5 * box.width, cy = rng.uniform(-60.0, 60.0) + 0.5 * box.height;
-    // out = R·S·diag(m, 1)·(canvas − centre) + (cx, cy), as background_transform builds it
-    const cv::Matx23d M(cs * m, -sn, cx - (cs * m * 166 - sn * 150), sn * m, cs, cy - (sn * m * 166 + cs * 150));
-    cv::Mat want;
-    cv::warpAffine(canvas, want, M, box, cv::INTER_LINEAR, cv::BORDER_REFLECT);
-    cv::Mat got(box, CV_8UC3, cv::Scalar::all(7));
-    warp.reset(canvas, M, box.width);
-    for (int y = 0; y < box.height; ++y) {
-      int x0 = rng.uniform(0, box.width), x1 = rng.uniform(0, box.width + 1);
-      if (y % 7 == 0) x0 = 0, x1 = box.width;
-      if (y % 11 == 0) x1 = std::min(x0 + 1, box.width);
-      if (x0 > x1) std::swap(x0, x1);
-      if (!warp.covers(y, x0, x1)) {
-        ++refused;
-        continue;
-      }
-      covered += x1 - x0;
-      warp.warp(y, x0, x1, got.ptr<uchar>(y));
-      ASSERT_EQ(std::memcmp(got.ptr<uchar>(y) + 3 * x0, want.ptr<uchar>(y) + 3 * x0, 3 * size_t(x1 - x0)), 0)
-          << "trial " << trial << " row " << y << " [" << x0 << ", " << x1 << ")";
-      // nothing outside the span is written
-      for (int x = 0; x < box.width; ++x)
-        if (x < x0 || x >= x1) {
-          ASSERT_EQ(got.at<cv::Vec3b>(y, x), cv::Vec3b::all(7));
-        }
-      got.row(y).setTo(cv::Scalar::all(7));
-    }
-  }
-  EXPECT_GT(covered, 600000);  // most spans are compared ...
-  EXPECT_GT(refused, 200);     // ... and the border case is met
 }
 
 TEST(Render, StoredDocumentErrorsNameTheField) {
