@@ -49,6 +49,8 @@ json AugmentSettings::to_json() const {
             {"guided_eps", key.guided_eps},
             {"suppress_spill", key.suppress_spill},
             {"unmix_foreground", key.unmix_foreground},
+            {"unmix_snap", key.unmix_snap},
+            {"unmix_min_sin2", key.unmix_min_sin2},
             {"circle_margin_px", key.circle_margin_px}};
   if (key.circle) k["circle"] = {key.circle->cx_px, key.circle->cy_px, key.circle->radius_px};
   json r = {{"clusters", recolour.clusters},
@@ -84,6 +86,10 @@ AugmentSettings AugmentSettings::from_json(const json& j, const std::string& whe
   s.key.suppress_spill = flag(k, "suppress_spill", w);
   // absent in documents written before foreground unmixing existed
   s.key.unmix_foreground = k.contains("unmix_foreground") ? flag(k, "unmix_foreground", w) : false;
+  // absent in documents written before the band's plane fit (session 6): those
+  // samples were keyed with the colour-difference unmixing alone (sin² ≤ 1 always)
+  s.key.unmix_min_sin2 = k.contains("unmix_min_sin2") ? num(k, "unmix_min_sin2", w) : 1.0;
+  if (k.contains("unmix_snap")) s.key.unmix_snap = num(k, "unmix_snap", w);
   s.key.circle_margin_px = num(k, "circle_margin_px", w);
   if (k.contains("circle"))
     s.key.circle = ImageCircle{k["circle"].at(0).get<double>(), k["circle"].at(1).get<double>(),

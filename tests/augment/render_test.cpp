@@ -54,6 +54,15 @@ TEST(Render, SameParametersSameBytes) {
     doc.source.image = "frame.png";
     const SampleDocument back = SampleDocument::from_json(nlohmann::json::parse(doc.to_json().dump()), "row");
     EXPECT_EQ(back.to_json(), doc.to_json());
+    EXPECT_EQ(back.settings.key.unmix_min_sin2, settings.key.unmix_min_sin2);
+    EXPECT_EQ(back.settings.key.unmix_snap, settings.key.unmix_snap);
+    // A document from before the band's plane fit (session 6) has neither
+    // field; its sample was keyed by the colour-difference unmixing alone,
+    // which unmix_min_sin2 = 1 selects (matte.h), so it re-renders as stored.
+    nlohmann::json before_plane_fit = doc.to_json();
+    before_plane_fit["settings"]["key"].erase("unmix_snap");
+    before_plane_fit["settings"]["key"].erase("unmix_min_sin2");
+    EXPECT_EQ(SampleDocument::from_json(before_plane_fit, "row").settings.key.unmix_min_sin2, 1.0);
     const cv::Mat canvas = load_background(back.params.background, side);
     EXPECT_EQ(cv::norm(canvas, bg, cv::NORM_INF), 0.0) << "procedural background not reproduced";
     PreparedFrame c;
