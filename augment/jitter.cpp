@@ -7,7 +7,9 @@
 
 #include <cmath>
 
+#if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
 #include <opencv2/imgproc.hpp>
 
 namespace egocap::augment {
@@ -148,6 +150,7 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
     const int lo = std::clamp(f0, 0, W - 1), hi = std::clamp(f1 + 2, lo, W);
     for (int i = 3 * lo; i < 3 * hi; ++i) r[i] = static_cast<uint16_t>(a[i] * wa + b[i] * wb);
     int x = d0;
+#if defined(__SSE2__)
     // two output pixels per step, 16-bit lanes (B, G, R, next B) per tap,
     // 32-bit products from the low and high halves of the 16×16 multiply: the
     // same integers as the scalar loop below. Each pixel is stored as 4 bytes,
@@ -173,6 +176,7 @@ void apply_jitter(const cv::Mat& src, const GeometricJitter& j, cv::Mat& dst, co
       std::memcpy(q + 3 * x, &first, 4);
       std::memcpy(q + 3 * x + 3, &second, 4);
     }
+#endif
     for (; x < d1; ++x) {
       const uint16_t* p0 = r + 3 * xi0[x];
       const uint16_t* p1 = r + 3 * xi1[x];
