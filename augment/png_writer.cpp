@@ -20,6 +20,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/json_io.h"
 
 namespace egocap::augment {
 
@@ -543,23 +544,7 @@ cv::Mat read_image_fast(const std::filesystem::path& path) {
 void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr) {
   thread_local std::vector<uint8_t> bytes;
   encode_png_fast(bgr, bytes);
-  const std::filesystem::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f) throw_input_error(path.string(), "cannot open '{}' for writing", tmp.string());
-    const size_t put = std::fwrite(bytes.data(), 1, bytes.size(), f);
-    if (std::fclose(f) != 0 || put != bytes.size()) {
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      throw_input_error(path.string(), "writing failed (disk full?)");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw_input_error(path.string(), "cannot move the written file into place");
-  }
+  write_file_atomic(path, bytes.data(), bytes.size());
 }
 
 void write_sample_image(const std::filesystem::path& path, const cv::Mat& bgr) {

@@ -31,8 +31,9 @@ namespace egocap::augment {
 /// Deterministic: the same pixels give the same bytes.
 void encode_png_fast(const cv::Mat& bgr, std::vector<uint8_t>& bytes);
 
-/// Writes `bgr` as PNG to `path` atomically (temporary file in the same folder,
-/// then rename). InputError naming the file when it cannot be written.
+/// Writes `bgr` as PNG to `path` atomically (core's write_file_atomic:
+/// temporary file in the same folder, then rename). JobError naming the file
+/// when it cannot be written (a full disk); no partial file is left.
 void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr);
 
 /// Writes a sample image: ".png" through write_png_fast, anything else through

@@ -346,10 +346,11 @@ CameraCalibration load_opencv_file(const fs::path& path) {
 void save_opencv_file(const CameraCalibration& cal, const fs::path& path) {
   const auto* m = std::get_if<PinholeCamera>(&cal.model);
   if (!m) throw_input_error(path.string(), "OpenCV YAML/XML can only hold pinhole cameras; use .txt or .json");
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  const fs::path tmp = path.parent_path() / ("." + path.stem().string() + ".tmp" + path.extension().string());
+  // Built in memory (the name only picks YAML or XML) and written by
+  // write_file_atomic: cv::FileStorage does not report a failed file write.
+  std::string text;
   {
-    cv::FileStorage out(tmp.string(), cv::FileStorage::WRITE);
+    cv::FileStorage out(path.filename().string(), cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
     if (!out.isOpened()) throw_input_error(path.string(), "cannot write calibration file");
     out << "camera_name" << cal.name;
     out << "image_width" << m->width << "image_height" << m->height;
@@ -364,8 +365,9 @@ void save_opencv_file(const CameraCalibration& cal, const fs::path& path) {
       out << "rvec" << (cv::Mat_<double>(3, 1) << r.x(), r.y(), r.z());
       out << "tvec" << (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
     }
+    text = out.releaseAndGetString();
   }
-  fs::rename(tmp, path);
+  write_text_file_atomic(path, text);
 }
 
 }  // namespace

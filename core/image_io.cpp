@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/error.h"
+#include "core/json_io.h"
 
 namespace egocap {
 namespace {
@@ -65,22 +66,28 @@ void write_image(const std::filesystem::path& path, const cv::Mat& image, const 
   if (image.depth() != CV_8U && image.depth() != CV_16U)
     throw_input_error(path.string(), "only 8- and 16-bit images can be written (got depth {})", image.depth());
   if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
+  if (is_png_or_jpeg(path)) {
+    // Encoded in memory and written by write_file_atomic: cv::imwrite does not
+    // check the close of its file, so a full disk could leave a truncated
+    // image that it reports as written.
+    std::string ext = path.extension().string();
+    for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, options.png_compression,
+                                     cv::IMWRITE_JPEG_QUALITY, options.jpeg_quality};
+    std::vector<uchar> bytes;
+    bool ok = false;
+    try {
+      ok = cv::imencode(ext, image, bytes, params);
+    } catch (const cv::Exception& e) {
+      throw_input_error(path.string(), "cannot encode image: {}", e.msg);
+    }
+    if (!ok) throw_input_error(path.string(), "cannot encode a {}x{} image of type {}", image.cols, image.rows, image.type());
+    write_file_atomic(path, bytes.data(), bytes.size());
+    return;
+  }
   // Same extension on the temporary file: OIIO picks the format from it.
   const std::filesystem::path tmp =
       path.parent_path() / ("." + path.stem().string() + ".tmp" + path.extension().string());
-  if (is_png_or_jpeg(path)) {
-    const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, options.png_compression,
-                                     cv::IMWRITE_JPEG_QUALITY, options.jpeg_quality};
-    bool ok = false;
-    try {
-      ok = cv::imwrite(tmp.string(), image, params);
-    } catch (const cv::Exception& e) {
-      throw_input_error(path.string(), "cannot write image: {}", e.msg);
-    }
-    if (!ok) throw_input_error(path.string(), "cannot write image (disk full or unwritable folder?)");
-    std::filesystem::rename(tmp, path);
-    return;
-  }
   auto out = OIIO::ImageOutput::create(tmp.string());
   if (!out) throw_input_error(path.string(), "no image writer for this extension: {}", OIIO::geterror());
   const cv::Mat rgb = swap_red_blue(image.isContinuous() ? image : image.clone());
@@ -92,12 +99,17 @@ void write_image(const std::filesystem::path& path, const cv::Mat& image, const 
   spec.attribute("CompressionQuality", options.jpeg_quality);
   // Reproducible bytes: no timestamps or software tags that change between runs.
   spec.erase_attribute("DateTime");
+  std::error_code ec;
   if (!out->open(tmp.string(), spec) || !out->write_image(spec.format, pixels.data) || !out->close()) {
-    std::error_code ec;
     std::filesystem::remove(tmp, ec);
-    throw_input_error(path.string(), "cannot write image: {}", out->geterror());
+    throw JobError(fmt::format("{}: cannot write image: {} (disk full?)", path.string(), out->geterror()));
   }
-  std::filesystem::rename(tmp, path);
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw JobError(fmt::format("{}: cannot move '{}' into place: {}", path.string(), tmp.string(), ec.message()));
+  }
 }
 
 }  // namespace egocap

@@ -21,6 +21,8 @@ struct ImageWriteOptions {
 /// Grey images come back 1-channel, colour BGR(A).
 cv::Mat read_image(const std::filesystem::path& path);
 /// Writes atomically (temporary file, then rename); format from the extension.
+/// InputError for an image that cannot be encoded; JobError naming the file
+/// when it cannot be written (a full disk), leaving no partial file.
 void write_image(const std::filesystem::path& path, const cv::Mat& image,
                  const ImageWriteOptions& options = {});
 

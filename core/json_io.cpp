@@ -1,6 +1,9 @@
 #include "core/json_io.h"
 
+#include <cerrno>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -25,16 +28,27 @@ nlohmann::json read_json_file(const std::filesystem::path& path) {
   }
 }
 
-void write_text_file_atomic(const std::filesystem::path& path, const std::string& text) {
+void write_file_atomic(const std::filesystem::path& path, const void* data, size_t size) {
   if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
-  const std::filesystem::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw_input_error(path.string(), "cannot write file");
-    out << text;
-    if (!out.flush()) throw_input_error(path.string(), "write failed (disk full?)");
+  const std::filesystem::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw JobError(fmt::format("{}: cannot write '{}': {}", path.string(), tmp.string(), std::strerror(errno)));
+  int err = 0;
+  if (size > 0 && std::fwrite(data, 1, size, f) != size) err = errno;
+  if (std::fflush(f) != 0 && !err) err = errno;
+  if (std::fclose(f) != 0 && !err) err = errno;
+  std::error_code ec;
+  if (!err) std::filesystem::rename(tmp, path, ec);
+  if (err || ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    if (err) throw JobError(fmt::format("{}: writing failed: {} (disk full?)", path.string(), std::strerror(err)));
+    throw JobError(fmt::format("{}: cannot move '{}' into place: {}", path.string(), tmp.string(), ec.message()));
   }
-  std::filesystem::rename(tmp, path);
+}
+
+void write_text_file_atomic(const std::filesystem::path& path, const std::string& text) {
+  write_file_atomic(path, text.data(), text.size());
 }
 
 void write_json_file(const std::filesystem::path& path, const nlohmann::json& j) {

@@ -14,8 +14,15 @@ namespace egocap {
 nlohmann::json read_json_file(const std::filesystem::path& path);
 /// Writes pretty-printed JSON via a temporary file and rename.
 void write_json_file(const std::filesystem::path& path, const nlohmann::json& j);
-/// Writes a text file atomically (temporary + rename).
+/// Writes a text file atomically (temporary + rename), as write_file_atomic.
 void write_text_file_atomic(const std::filesystem::path& path, const std::string& text);
+/// Writes `size` bytes to `path` atomically: into ".<name>.tmp" in the same
+/// folder (created if missing), flushed and closed with every error checked,
+/// then renamed over `path`. A failed write (a full disk, an unwritable folder)
+/// removes the temporary, leaves `path` as it was and throws JobError naming
+/// the file and the system's reason. Not fsync'ed: a crash can lose the data,
+/// never leave a partial file under `path`'s name.
+void write_file_atomic(const std::filesystem::path& path, const void* data, size_t size);
 
 /// Directory holding the schemas (compiled in; EGOCAP_SCHEMA_DIR overrides at run time).
 std::filesystem::path schema_dir();
