@@ -246,6 +246,7 @@ Store::Store(Store&& o) noexcept
     : db_(std::exchange(o.db_, nullptr)),
       path_(std::move(o.path_)),
       supported_version_(o.supported_version_),
+      schema_version_(o.schema_version_),
       tx_depth_(std::exchange(o.tx_depth_, 0)),
       impl_(std::move(o.impl_)) {}
 
@@ -256,6 +257,7 @@ Store& Store::operator=(Store&& o) noexcept {
     db_ = std::exchange(o.db_, nullptr);
     path_ = std::move(o.path_);
     supported_version_ = o.supported_version_;
+    schema_version_ = o.schema_version_;
     tx_depth_ = std::exchange(o.tx_depth_, 0);
     impl_ = std::move(o.impl_);
   }
@@ -346,6 +348,7 @@ Store Store::open(const fs::path& path, const OpenOptions& options) {
                         "run `egocap db migrate --db {}`", version, supported, name);
     apply_migrations(db, name, migrations, supported);
   }
+  store.schema_version_ = user_version(db, name);
   return store;
 }
 
@@ -354,7 +357,9 @@ int Store::schema_version() const { return user_version(db_, impl_->db_name); }
 int Store::migrate() {
   if (tx_depth_ > 0) throw std::logic_error("Store::migrate inside a transaction");
   const auto migrations = list_migrations(impl_->migrations_dir);
-  return apply_migrations(db_, impl_->db_name, migrations, supported_version_);
+  const int applied = apply_migrations(db_, impl_->db_name, migrations, supported_version_);
+  schema_version_ = user_version(db_, impl_->db_name);
+  return applied;
 }
 
 StoreInfo Store::info() const {

@@ -162,11 +162,30 @@ struct FrameRow {
 };
 
 /// The image of one camera at one frame. Key: (frame, camera).
+///
+/// Ingest records what exists (a file, not whether it decodes). The first
+/// stage that decodes the file records what it found (record_image_checks,
+/// schema 3+): its size, or status kUnreadable / kMissing with the reason;
+/// every later stage honours that status without reading the file again.
 struct FrameImageRow {
   FrameId frame;
   CameraId camera;
   std::string image_path;            ///< relative to the session root; may be empty if kMissing
   ImageStatus status = ImageStatus::kOk;
+};
+
+/// What a stage found when it decoded (or failed to decode) a frame image
+/// (schema 3+; Store::record_image_checks, Store::image_check): kOk with the
+/// decoded size, or kUnreadable (the file exists but does not decode) /
+/// kMissing (no such file) with a message naming the stage, the file and the
+/// reason.
+struct ImageCheckRow {
+  FrameId frame;
+  CameraId camera;
+  ImageStatus status = ImageStatus::kOk;
+  int width_px = 0;                  ///< decoded size; 0 = not decoded yet (only in what image_check reads)
+  int height_px = 0;
+  std::string message;               ///< empty when status is kOk
 };
 
 /// The rig's pose at a frame (capture's output). Key: frame.
@@ -291,8 +310,11 @@ struct Label2dRecord {
   CameraId camera;
   std::string camera_name;
   std::string image_camera_name;     ///< camera whose image holds the pixels (= camera_name unless mirrored)
+  CameraId image_camera;             ///< id of that camera (= camera unless mirrored)
   std::string image_path;            ///< that camera's image at this frame; empty if none recorded
   ImageStatus image_status = ImageStatus::kMissing;  ///< kMissing if no frame_images row
+  int image_width_px = 0;            ///< the image's decoded size (FrameImageRow); 0 = not decoded yet
+  int image_height_px = 0;
   Label label = Label::kHead;
   Vec2 uv_px = Vec2::Zero();
   Visibility visibility = Visibility::kVisible;
@@ -429,8 +451,20 @@ class Store {
   /// Frames of a sequence ordered by index.
   std::vector<Stored<FrameId, FrameRow>> frames(SequenceId sequence) const;
 
+  /// Writes the rows as given; a replaced row loses what checks recorded.
   void upsert_frame_images(std::span<const FrameImageRow> rows);
   std::vector<FrameImageRow> frame_images(FrameId frame) const;
+  /// The status of one frame image with what checks recorded (size, message;
+  /// on a schema older than 3 the size is 0, the message empty); empty if the
+  /// image has no row.
+  std::optional<ImageCheckRow> image_check(FrameId frame, CameraId camera) const;
+  /// Records what stages found by decoding frame images, in one transaction
+  /// (joins an open one). Only rows still 'ok' change, so the first finding
+  /// stands: a kOk check sets the size of a row not yet decoded; a failed
+  /// check turns an 'ok' row into kUnreadable / kMissing with its message.
+  /// Checks of images without a frame_images row are ignored. Returns how many
+  /// rows changed. Schema 3+ (on an older file: JobError asking to migrate).
+  int64_t record_image_checks(std::span<const ImageCheckRow> checks);
 
   // --- stage outputs (batched: one transaction, one prepared statement) -----
   void upsert_rig_poses(std::span<const RigPoseRow> rows);
@@ -491,6 +525,7 @@ class Store {
   sqlite3* db_ = nullptr;
   std::filesystem::path path_;
   int supported_version_ = 0;
+  int schema_version_ = 0;           ///< user_version when opened / last migrated (decides which columns exist)
   int tx_depth_ = 0;
   std::unique_ptr<Impl> impl_;
 };

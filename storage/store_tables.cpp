@@ -384,6 +384,56 @@ std::vector<FrameImageRow> Store::frame_images(FrameId frame) const {
   return out;
 }
 
+std::optional<ImageCheckRow> Store::image_check(FrameId frame, CameraId camera) const {
+  auto s = impl_->stmt(db_,
+                       schema_version_ >= 3  // the size and message columns (0003_frame_image_checks.sql)
+                           ? "SELECT status, ifnull(width_px, 0), ifnull(height_px, 0), message FROM frame_images "
+                             "WHERE frame_id = ?1 AND camera_id = ?2"
+                           : "SELECT status, 0, 0, '' FROM frame_images WHERE frame_id = ?1 AND camera_id = ?2",
+                       "reading an image check");
+  s.bind(1, frame.value);
+  s.bind(2, camera.value);
+  if (!s.step()) return std::nullopt;
+  return ImageCheckRow{frame, camera, image_status_from_string(s.col_text(0), impl_->db_name + ": frame_images.status"),
+                       s.col_int(1), s.col_int(2), s.col_text(3)};
+}
+
+int64_t Store::record_image_checks(std::span<const ImageCheckRow> checks) {
+  if (checks.empty()) return 0;
+  if (schema_version_ < 3)
+    throw JobError(fmt::format("{}: schema version {} cannot record image checks (needs 3); run `egocap db migrate "
+                               "--db {}`",
+                               impl_->db_name, schema_version_, impl_->db_name));
+  int64_t changed = 0;
+  run_in_transaction(*this, [&] {
+    auto s = impl_->stmt(db_,
+                         "UPDATE frame_images SET status = ?3, width_px = ?4, height_px = ?5, message = ?6 "
+                         "WHERE frame_id = ?1 AND camera_id = ?2 AND status = 'ok' "
+                         "AND (?3 <> 'ok' OR width_px IS NULL)",
+                         "recording image checks");
+    for (const ImageCheckRow& c : checks) {
+      const bool ok = c.status == ImageStatus::kOk;
+      if (ok && (c.width_px <= 0 || c.height_px <= 0))
+        throw_input_error(impl_->db_name, "image check of frame {}, camera {}: a readable image needs its size, got {}x{}",
+                          c.frame.value, c.camera.value, c.width_px, c.height_px);
+      s.bind(1, c.frame.value);
+      s.bind(2, c.camera.value);
+      s.bind(3, to_string(c.status));
+      if (ok) {
+        s.bind(4, c.width_px);
+        s.bind(5, c.height_px);
+      } else {
+        s.bind_null(4);
+        s.bind_null(5);
+      }
+      s.bind(6, ok ? std::string() : c.message);
+      s.run();
+      changed += sqlite3_changes(db_);
+    }
+  });
+  return changed;
+}
+
 // ---------------------------------------------------------------------------
 // rig poses
 
@@ -677,7 +727,7 @@ Label2dReader Store::read_labels_2d(const Label2dQuery& q) const {
   static const char* kSql =
       "SELECT se.name, ifnull(su.name, ''), ifnull(su.split, 'train'), sq.name, f.id, f.frame_index, "
       "f.timestamp_s, l.camera_id, c.name, ic.name, ifnull(fi.image_path, ''), ifnull(fi.status, 'missing'), "
-      "l.label, l.u_px, l.v_px, l.visibility, l.flags "
+      "l.label, l.u_px, l.v_px, l.visibility, l.flags, l.image_camera_id, @SIZE@ "
       "FROM sessions se "
       "CROSS JOIN sequences sq ON sq.session_id = se.id "
       "CROSS JOIN frames f ON f.sequence_id = sq.id "
@@ -690,8 +740,12 @@ Label2dReader Store::read_labels_2d(const Label2dQuery& q) const {
       "AND (?3 IS NULL OR c.name = ?3) AND (?4 IS NULL OR sq.name = ?4) "
       "AND (?5 OR l.image_camera_id = l.camera_id) "
       "ORDER BY se.name, sq.name, f.frame_index, l.camera_id, l.image_camera_id, l.label";
+  // The decoded image size exists from schema 3 (0003_frame_image_checks.sql).
+  std::string sql = kSql;
+  sql.replace(sql.find("@SIZE@"), 6,
+              schema_version_ >= 3 ? "ifnull(fi.width_px, 0), ifnull(fi.height_px, 0)" : "0, 0");
   sqlite3_stmt* raw = nullptr;
-  const int rc = sqlite3_prepare_v2(db_, kSql, -1, &raw, nullptr);
+  const int rc = sqlite3_prepare_v2(db_, sql.c_str(), -1, &raw, nullptr);
   if (rc != SQLITE_OK) detail::throw_sqlite(db_, rc, impl_->db_name + ": preparing the label reader");
   Label2dReader reader(this, raw);  // owns raw from here on
   auto bind_opt = [&](int i, const std::optional<std::string>& v) {
@@ -767,6 +821,9 @@ bool Label2dReader::next(Label2dRecord& out) {
   out.uv_px = Vec2(real(13), real(14));
   out.visibility = static_cast<Visibility>(sqlite3_column_int(st, 15));
   out.flags = static_cast<uint32_t>(sqlite3_column_int64(st, 16));
+  out.image_camera = CameraId{sqlite3_column_int64(st, 17)};
+  out.image_width_px = sqlite3_column_int(st, 18);
+  out.image_height_px = sqlite3_column_int(st, 19);
   return true;
 }
 

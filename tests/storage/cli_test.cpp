@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -54,12 +55,13 @@ TEST(DbCli, MigrateThenInfo) {
 
   Result mig = run_cli("db migrate --db " + path.string());
   ASSERT_EQ(mig.exit_code, 0) << mig.output;
-  EXPECT_THAT(mig.output, HasSubstr("1 -> 2"));
+  const int latest = static_cast<int>(list_migrations(std::filesystem::path(EGOCAP_SCHEMA_DIR) / "sql").size());
+  EXPECT_THAT(mig.output, HasSubstr(fmt::format("1 -> {}", latest)));
 
   Result js = run_cli("db info --json --db " + path.string());
   ASSERT_EQ(js.exit_code, 0) << js.output;
   const auto j = nlohmann::json::parse(js.output);
-  EXPECT_EQ(j["schema_version"], 2);
+  EXPECT_EQ(j["schema_version"], latest);
   EXPECT_EQ(j["journal_mode"], "wal");
   EXPECT_EQ(j["row_counts"]["frames"], 8);
   EXPECT_EQ(j["row_counts"]["frame_images"], 24);
