@@ -113,12 +113,13 @@ void BM_ExportCoco(benchmark::State& state) {
   }
   storage::OpenOptions ro;
   ro.read_only = true;
-  const auto st = storage::Store::open(dir / "labels.db", ro);
+  auto st = storage::Store::open(dir / "labels.db", ro);
   for (auto _ : state) {
     CocoExportOptions o;
     o.out_dir = dir / "coco";
     o.images = CocoImageMode::kNone;
     o.validate = false;
+    o.check_images = false;  // the benchmark's images are paths only (the JSON writing is measured)
     o.quiet = true;
     const auto s = export_coco(st, o);
     state.counters["images"] = static_cast<double>(s.images);

@@ -72,9 +72,11 @@ void register_export(CLI::App& root) {
     o.include_mirrored = !no_mirrored;
     if (!session.empty()) o.session = session;
     o.quiet = egocap::cli::quiet();
+    // Not read-only: the export records which images it found not to decode
+    // (and the sizes of those it decoded first), for every later stage.
     egocap::storage::OpenOptions so;
-    so.read_only = true;
-    const auto store = egocap::storage::Store::open(db_path, so);
+    so.create_if_missing = false;
+    auto store = egocap::storage::Store::open(db_path, so);
     const auto summary = egocap::storage::export_coco(store, o);
     std::cout << summary.brief() << "\n";
     for (const auto& f : summary.files) std::cout << f.string() << "\n";

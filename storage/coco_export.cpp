@@ -1,7 +1,9 @@
 #include "storage/coco_export.h"
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <set>
@@ -14,6 +16,7 @@
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "core/skeleton.h"
+#include "core/log.h"
 
 namespace egocap::storage {
 
@@ -27,8 +30,12 @@ const std::array<double, 18>& oks_sigmas() {
 }
 
 std::string CocoExportSummary::brief() const {
-  return fmt::format("export coco: {} images, {} annotations ({} images skipped: not ok; {} image files written)",
-                     images, annotations, skipped_images, images_written);
+  return fmt::format(
+      "export coco: {} images, {} annotations ({} images skipped: not ok{}; {} image files written)", images,
+      annotations, skipped_images,
+      unreadable_found ? fmt::format(", {} of them found not to decode now and recorded in the store", unreadable_found)
+                       : "",
+      images_written);
 }
 
 namespace {
@@ -47,31 +54,54 @@ struct Context {
   int width = 0, height = 0;
 };
 
+/// A file written under a temporary name (<path>.tmp) and renamed into place by
+/// close(): a failed write (a full disk) leaves the previous file, or none, and
+/// no temporary behind.
 class Writer {
  public:
   Writer(const std::filesystem::path& path) : path_(path), tmp_(path.string() + ".tmp") {
     f_ = std::fopen(tmp_.c_str(), "wb");
-    if (!f_) throw JobError(fmt::format("{}: cannot write", tmp_.string()));
+    if (!f_) throw JobError(fmt::format("{}: cannot write: {}", tmp_.string(), std::strerror(errno)));
   }
+  Writer(const Writer&) = delete;
+  Writer& operator=(const Writer&) = delete;
   ~Writer() {
-    if (f_) {
-      std::fclose(f_);
-      std::filesystem::remove(tmp_);
-    }
+    if (f_) std::fclose(f_);
+    std::error_code ec;
+    if (!closed_) std::filesystem::remove(tmp_, ec);
   }
   void put(const std::string& s) {
-    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) throw JobError(fmt::format("{}: write failed", tmp_.string()));
+    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) fail();
   }
   void close() {
-    if (std::fclose(f_) != 0) throw JobError(fmt::format("{}: write failed", tmp_.string()));
+    const bool flushed = std::fflush(f_) == 0;
+    const bool closed = std::fclose(f_) == 0;
     f_ = nullptr;
-    std::filesystem::rename(tmp_, path_);
+    if (!flushed || !closed) fail();
+    std::error_code ec;
+    std::filesystem::rename(tmp_, path_, ec);
+    if (ec) throw JobError(fmt::format("{}: cannot move {} into place: {}", path_.string(), tmp_.string(), ec.message()));
+    closed_ = true;
   }
 
  private:
+  [[noreturn]] void fail() {
+    throw JobError(fmt::format("{}: writing failed: {} (disk full?)", path_.string(), std::strerror(errno)));
+  }
   std::filesystem::path path_, tmp_;
   FILE* f_ = nullptr;
+  bool closed_ = false;
 };
+
+/// Copies `from` to `to` through core's write_file_atomic, so that a failed
+/// copy leaves no partial file and names the system's reason
+/// (std::filesystem::copy_file reports a full disk as an I/O error).
+void copy_file_atomic(const std::filesystem::path& from, const std::filesystem::path& to) {
+  std::ifstream in(from, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!in.good() && !in.eof()) throw JobError(fmt::format("{}: cannot read it to copy it", from.string()));
+  write_file_atomic(to, bytes.data(), bytes.size());
+}
 
 std::string relative_or_absolute(const std::filesystem::path& p, const std::filesystem::path& base) {
   std::error_code ec;
@@ -158,86 +188,168 @@ std::filesystem::path write_coco_file(const std::filesystem::path& path, const s
 
 }  // namespace
 
-CocoExportSummary export_coco(const storage::Store& store, const CocoExportOptions& options) {
+namespace {
+
+/// Whether each listed frame image decodes, decided once per image: the size a
+/// stage recorded (FrameImageRow), or else the image decoded now. What is
+/// found now is kept in `found` and recorded in the store by the export, so
+/// the next stage and the next export do not decode it again.
+class ImageChecks {
+ public:
+  ImageChecks(const CocoExportOptions& options, const std::map<int64_t, std::pair<int, int>>& model_sizes)
+      : options_(options), model_sizes_(model_sizes) {}
+
+  /// The check of record `r`'s image `file`; with `pixels`, the decoded image
+  /// too (for mirroring). A status other than kOk means: leave the image out.
+  ImageCheckRow check(const Label2dRecord& r, const std::filesystem::path& file, cv::Mat* pixels) {
+    const std::pair<int64_t, int64_t> key{r.frame.value, r.image_camera.value};
+    const auto it = found_.find(key);
+    if (it != found_.end() && (it->second.status != ImageStatus::kOk || !pixels)) return it->second;
+    if (r.image_width_px > 0 && !pixels)
+      return {r.frame, r.image_camera, ImageStatus::kOk, r.image_width_px, r.image_height_px, {}};
+    if (!options_.check_images && !pixels) {
+      const auto m = model_sizes_.find(r.image_camera.value);
+      return {r.frame, r.image_camera, ImageStatus::kOk, m == model_sizes_.end() ? 0 : m->second.first,
+              m == model_sizes_.end() ? 0 : m->second.second, {}};
+    }
+    ImageCheckRow c{r.frame, r.image_camera, ImageStatus::kOk, 0, 0, {}};
+    try {
+      cv::Mat im = read_image(file);
+      c.width_px = im.cols;
+      c.height_px = im.rows;
+      if (pixels) *pixels = std::move(im);
+    } catch (const InputError& e) {
+      std::error_code ec;
+      c.status = std::filesystem::is_regular_file(file, ec) ? ImageStatus::kUnreadable : ImageStatus::kMissing;
+      c.message = fmt::format("export coco: {}", e.what());
+      spdlog::warn("{}; left out of the export and recorded as {} in the store", c.message, to_string(c.status));
+    }
+    if (c.status != ImageStatus::kOk || r.image_width_px == 0) found_[key] = c;
+    return c;
+  }
+
+  /// The findings to record (images decoded for the first time, images that do not decode).
+  std::vector<ImageCheckRow> found() const {
+    std::vector<ImageCheckRow> out;
+    for (const auto& [key, c] : found_) out.push_back(c);
+    return out;
+  }
+  int64_t failures() const {
+    int64_t n = 0;
+    for (const auto& [key, c] : found_) n += c.status != ImageStatus::kOk;
+    return n;
+  }
+
+ private:
+  const CocoExportOptions& options_;
+  const std::map<int64_t, std::pair<int, int>>& model_sizes_;
+  std::map<std::pair<int64_t, int64_t>, ImageCheckRow> found_;
+};
+
+}  // namespace
+
+CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& options) {
   CocoExportSummary summary;
   std::filesystem::create_directories(options.out_dir);
-  // Session roots and camera sizes (small tables).
+  // Session roots and the sizes the camera models state (small tables).
   std::map<std::string, std::filesystem::path> roots;
-  std::map<int64_t, std::pair<int, int>> sizes;
+  std::map<int64_t, std::pair<int, int>> model_sizes;
   for (const auto& s : store.sessions()) {
     roots[s.row.name] = s.row.root_path;
     for (const auto& c : store.cameras(s.id)) {
       const auto& m = c.row.model;
-      sizes[c.id.value] = {m.value("width", 0), m.value("height", 0)};
+      model_sizes[c.id.value] = {m.value("width", 0), m.value("height", 0)};
     }
   }
-  for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
-    const std::string split_name = storage::to_string(split);
-    const auto path = options.out_dir / (split_name + ".json");
-    storage::Label2dQuery q;
-    q.split = split;
-    q.session = options.session;
-    q.include_mirrored = options.include_mirrored;
-    summary.files.push_back(write_coco_file(
-        path, "EgoCap Workbench automatic annotation (mocap projected into fisheye)", split_name, options,
-        [&](int pass, const auto& emit) {
-          storage::Label2dReader reader = store.read_labels_2d(q);
-          storage::LabeledImage img;
-          int64_t id = 0;
-          while (reader.next_image(img)) {
-            const auto& r = img.first;
-            if (r.image_status != storage::ImageStatus::kOk) {
-              if (pass == 0) ++summary.skipped_images;
-              continue;
-            }
-            ++id;
-            const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
-            const auto size = sizes[r.camera.value];
-            nlohmann::json j;
-            if (pass == 0) {
+  ImageChecks checks(options, model_sizes);
+  // What this export found is recorded even when a write fails part way.
+  const auto record_findings = [&] {
+    const std::vector<ImageCheckRow> found = checks.found();
+    if (!found.empty()) store.record_image_checks(found);
+    summary.unreadable_found = checks.failures();
+  };
+  try {
+    for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
+      const std::string split_name = storage::to_string(split);
+      const auto path = options.out_dir / (split_name + ".json");
+      storage::Label2dQuery q;
+      q.split = split;
+      q.session = options.session;
+      q.include_mirrored = options.include_mirrored;
+      summary.files.push_back(write_coco_file(
+          path, "EgoCap Workbench automatic annotation (mocap projected into fisheye)", split_name, options,
+          [&](int pass, const auto& emit) {
+            storage::Label2dReader reader = store.read_labels_2d(q);
+            storage::LabeledImage img;
+            int64_t id = 0;
+            while (reader.next_image(img)) {
+              const auto& r = img.first;
+              const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
               const std::filesystem::path src = roots[r.session] / r.image_path;
-              std::string file_name;
-              const std::string ext = std::filesystem::path(r.image_path).extension().string();
-              const std::filesystem::path rel_out =
-                  std::filesystem::path("images") / r.session / r.sequence /
-                  (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
-                  fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
-              if (options.images == CocoImageMode::kNone) {
-                file_name = mirrored ? "" : r.image_path;
-                if (mirrored) file_name = rel_out.generic_string();
-              } else if (mirrored) {
-                const cv::Mat im = read_image(src);
-                cv::Mat flipped;
-                cv::flip(im, flipped, 1);
-                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-                write_image(options.out_dir / rel_out, flipped);
-                ++summary.images_written;
-                file_name = rel_out.generic_string();
-              } else if (options.images == CocoImageMode::kCopy) {
-                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-                std::filesystem::copy_file(src, options.out_dir / rel_out, std::filesystem::copy_options::overwrite_existing);
-                ++summary.images_written;
-                file_name = rel_out.generic_string();
-              } else {
-                file_name = relative_or_absolute(src, options.out_dir);
+              // A mirrored image is written flipped (not with `none`): decode it for that.
+              const bool flip_now = pass == 0 && mirrored && options.images != CocoImageMode::kNone;
+              cv::Mat pixels;
+              const ImageCheckRow check = r.image_status == storage::ImageStatus::kOk
+                                              ? checks.check(r, src, flip_now ? &pixels : nullptr)
+                                              : ImageCheckRow{r.frame, r.image_camera, r.image_status, 0, 0, {}};
+              if (check.status != storage::ImageStatus::kOk) {
+                if (pass == 0) ++summary.skipped_images;
+                continue;
               }
-              j = {{"id", id},
-                   {"file_name", file_name},
-                   {"width", size.first},
-                   {"height", size.second},
-                   {"egocap", image_provenance_json(r, r.image_camera_name, mirrored)}};
-              ++summary.images;
-            } else {
-              uint32_t flags = 0;
-              for (const auto& l : img.labels) flags |= l.flags;
-              j = annotation_json(id, img.labels);
-              j["egocap_flags"] = flags;
-              ++summary.annotations;
+              ++id;
+              nlohmann::json j;
+              if (pass == 0) {
+                std::string file_name;
+                const std::string ext = std::filesystem::path(r.image_path).extension().string();
+                const std::filesystem::path rel_out =
+                    std::filesystem::path("images") / r.session / r.sequence /
+                    (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
+                    fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
+                if (options.images == CocoImageMode::kNone) {
+                  file_name = mirrored ? rel_out.generic_string() : r.image_path;
+                } else if (mirrored) {
+                  cv::Mat flipped;
+                  cv::flip(pixels, flipped, 1);
+                  std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                  write_image(options.out_dir / rel_out, flipped);
+                  ++summary.images_written;
+                  file_name = rel_out.generic_string();
+                } else if (options.images == CocoImageMode::kCopy) {
+                  std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                  copy_file_atomic(src, options.out_dir / rel_out);
+                  ++summary.images_written;
+                  file_name = rel_out.generic_string();
+                } else {
+                  file_name = relative_or_absolute(src, options.out_dir);
+                }
+                // The size of the image file the entry names (the source's: a flip keeps it),
+                // which is the image camera's, not the camera the labels are for.
+                j = {{"id", id},
+                     {"file_name", file_name},
+                     {"width", check.width_px},
+                     {"height", check.height_px},
+                     {"egocap", image_provenance_json(r, r.image_camera_name, mirrored)}};
+                ++summary.images;
+              } else {
+                uint32_t flags = 0;
+                for (const auto& l : img.labels) flags |= l.flags;
+                j = annotation_json(id, img.labels);
+                j["egocap_flags"] = flags;
+                ++summary.annotations;
+              }
+              emit(j);
             }
-            emit(j);
-          }
-        }));
+          }));
+    }
+  } catch (...) {
+    try {
+      record_findings();
+    } catch (const std::exception& e) {
+      spdlog::warn("export coco: could not record the image checks: {}", e.what());
+    }
+    throw;
   }
+  record_findings();
   return summary;
 }
 

@@ -30,6 +30,18 @@
 // path relative to the session root. Mirrored records need a flipped image: it is
 // always written (cv::flip of the source) into out_dir/images/... except with
 // `none`. Images whose status is not ok are skipped and counted.
+//
+// Every listed image decodes: an image that no stage has decoded yet (no size in
+// its frame_images row) is decoded by the export, and one that does not decode is
+// left out, warned about and recorded in the store as unreadable (missing when
+// the file is gone), so that every later stage skips it too; the ones that do
+// decode get their size recorded. An image entry's width and height are those
+// of its file (the image camera's image for a mirrored entry, which may differ
+// from the camera the labels are for).
+//
+// Files: each JSON file and image is written under a temporary name and renamed
+// into place, so a failed write (a full disk: JobError naming the file) leaves
+// no partial file; run the export again to complete it.
 
 #include <cstdint>
 #include <filesystem>
@@ -49,13 +61,18 @@ struct CocoExportOptions {
   std::optional<std::string> session;
   bool validate = true;  ///< validate each written file against the schema (reads it back)
   uint64_t validate_max_bytes = 256ull << 20;  ///< larger files are not read back
+  /// Decode the images no stage has decoded yet (see above). false: trust the
+  /// store's status and take unknown sizes from the image camera's model (for
+  /// benchmarks of the JSON writing without image files).
+  bool check_images = true;
   bool quiet = false;
 };
 
 struct CocoExportSummary {
   int64_t images = 0;
   int64_t annotations = 0;
-  int64_t skipped_images = 0;  ///< image status not ok
+  int64_t skipped_images = 0;  ///< image status not ok (recorded before, or found now)
+  int64_t unreadable_found = 0;  ///< images this export found not to decode (recorded in the store)
   int64_t images_written = 0;  ///< files copied or flipped
   std::vector<std::filesystem::path> files;  ///< the JSON files written
   std::string brief() const;
@@ -66,7 +83,8 @@ struct CocoExportSummary {
 /// ankles .089), hands as wrists, feet as ankles, head and neck as shoulders.
 const std::array<double, 18>& oks_sigmas();
 
-CocoExportSummary export_coco(const Store& store, const CocoExportOptions& options);
+/// Writes the files; records its image checks in `store` (the only writes).
+CocoExportSummary export_coco(Store& store, const CocoExportOptions& options);
 
 /// COCO export of the augmented samples (augment's `samples` rows). One file per split,
 /// `<split>_augmented.json` in `out_dir`, same layout and schema as above, one
