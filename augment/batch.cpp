@@ -61,17 +61,23 @@ struct ImageTask {
   int64_t frame_index = 0;
   storage::FrameId frame;
   storage::CameraId camera_id;
+  storage::CameraId image_camera_id;  ///< the camera whose image this is (the source of a mirrored view)
   fs::path image;
   storage::ImageStatus status = storage::ImageStatus::kOk;
+  bool decoded_before = false;        ///< a stage already recorded that the image decodes (its size)
   bool flip = false;
   fs::path garment_mask;
   Keypoints labels{};
 };
 
 struct TaskResult {
-  std::vector<storage::SampleRow> rows;
-  bool skipped = false;
+  std::vector<storage::SampleRow> rows;  ///< the samples written (all of them unless `failure`)
+  bool skipped = false;                  ///< bad input: no samples, counted and warned about
   std::string message;
+  /// What decoding the source image found, to record in the store (empty when
+  /// the image was not decoded, or decoded and already recorded).
+  std::optional<storage::ImageCheckRow> image_check;
+  std::exception_ptr failure;            ///< the job failed on this image (a write error: a full disk)
 };
 
 struct Timers {
@@ -92,6 +98,8 @@ std::vector<ImageTask> list_tasks(const storage::Store& store, const BatchOption
     ImageTask t;
     t.session = r.session, t.sequence = r.sequence, t.camera = r.camera_name, t.image_camera = r.image_camera_name;
     t.frame_index = r.frame_index, t.frame = r.frame, t.camera_id = r.camera, t.status = r.image_status;
+    t.image_camera_id = r.image_camera;
+    t.decoded_before = r.image_width_px > 0;
     t.flip = r.image_camera_name != r.camera_name;
     auto it = roots.find(r.session);
     if (it == roots.end()) {
@@ -116,9 +124,10 @@ std::vector<ImageTask> list_tasks(const storage::Store& store, const BatchOption
   return tasks;
 }
 
-SourceFrame load_source(const SampleSource& s, const std::string& where) {
+/// The source of a sample from its decoded image: 8-bit BGR, with its garment mask.
+SourceFrame source_from_image(cv::Mat image, const SampleSource& s, const std::string& where) {
   SourceFrame f;
-  f.image = read_image_fast(s.image);
+  f.image = std::move(image);
   if (f.image.depth() != CV_8U) throw_input_error(s.image, "expected an 8-bit image for augmentation");
   if (f.image.channels() == 1) cv::cvtColor(f.image, f.image, cv::COLOR_GRAY2BGR);
   if (f.image.channels() == 4) cv::cvtColor(f.image, f.image, cv::COLOR_BGRA2BGR);
@@ -131,6 +140,10 @@ SourceFrame load_source(const SampleSource& s, const std::string& where) {
     f.skin_ids = s.skin_ids;
   }
   return f;
+}
+
+SourceFrame load_source(const SampleSource& s, const std::string& where) {
+  return source_from_image(read_image_fast(s.image), s, where);
 }
 
 std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
@@ -234,8 +247,6 @@ BatchSummary run_batch(const BatchOptions& o) {
     const int64_t chunk_end = std::min(end, chunk_begin + o.chunk_images);
     std::vector<TaskResult> results(chunk_end - chunk_begin);
     std::atomic<int64_t> next{chunk_begin};
-    std::exception_ptr failure;
-    std::mutex failure_mutex;
     auto worker = [&]() {
       PreparedFrame frame;
       RenderBuffers buffers;
@@ -259,7 +270,22 @@ BatchSummary run_batch(const BatchOptions& o) {
                             {"frame_index", task.frame_index}, {"camera", task.camera},
                             {"image_camera", task.image_camera}};
           auto t0 = std::chrono::steady_clock::now();
-          SourceFrame src = load_source(source, task.image.string());
+          cv::Mat decoded;
+          try {
+            decoded = read_image_fast(task.image);
+            if (!task.decoded_before)
+              res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
+                                                       decoded.cols, decoded.rows, {}};
+          } catch (const InputError& e) {
+            // The first stage to find that the file does not decode records it (once, for every stage).
+            std::error_code ec;
+            res.image_check = storage::ImageCheckRow{
+                task.frame, task.image_camera_id,
+                fs::is_regular_file(task.image, ec) ? storage::ImageStatus::kUnreadable : storage::ImageStatus::kMissing,
+                0, 0, fmt::format("augment: {}", e.what())};
+            throw;
+          }
+          SourceFrame src = source_from_image(std::move(decoded), source, task.image.string());
           src.labels = task.labels;
           t.decode += seconds_since(t0);
           t0 = std::chrono::steady_clock::now();
@@ -304,8 +330,9 @@ BatchSummary run_batch(const BatchOptions& o) {
           res.skipped = true;
           res.message = e.what();
         } catch (...) {
-          std::lock_guard lock(failure_mutex);
-          if (!failure) failure = std::current_exception();
+          // A write error (a full disk) or a bug: the job fails here. No new
+          // image is started; the ones in flight finish.
+          res.failure = std::current_exception();
           next.store(chunk_end);
         }
         progress.advance();
@@ -317,13 +344,23 @@ BatchSummary run_batch(const BatchOptions& o) {
     for (int w = 1; w < n_threads; ++w) pool.emplace_back(worker);
     worker();
     for (auto& th : pool) th.join();
-    if (failure) {
-      store.finish_job(job.id, storage::JobStatus::kFailed, "augment: a worker failed; rerun to resume");
-      std::rethrow_exception(failure);
-    }
+    // Images are handed out in order, so on a failure every image before the
+    // first failed one is complete: those commit, and the job resumes at the
+    // failed one. The sample files of the failed image and of any later one
+    // that finished meanwhile have no rows: they are removed (the rerun
+    // writes them again, the same bytes).
+    int64_t done_end = chunk_end;
+    for (int64_t i = chunk_begin; i < chunk_end; ++i)
+      if (results[i - chunk_begin].failure) {
+        done_end = i;
+        break;
+      }
     const auto t_db = std::chrono::steady_clock::now();
     std::vector<storage::SampleRow> rows;
-    for (TaskResult& r : results) {
+    std::vector<storage::ImageCheckRow> checks;
+    for (int64_t i = chunk_begin; i < done_end; ++i) {
+      TaskResult& r = results[i - chunk_begin];
+      if (r.image_check) checks.push_back(*r.image_check);
       if (r.skipped) {
         spdlog::warn("augment: skipped: {}", r.message);
         ++summary.images_skipped;
@@ -334,10 +371,35 @@ BatchSummary run_batch(const BatchOptions& o) {
     }
     storage::Transaction tx = store.transaction();
     store.upsert_samples(rows);
-    store.advance_job_cursor(job.id, chunk_end);
+    store.record_image_checks(checks);
+    store.advance_job_cursor(job.id, done_end);
     tx.commit();
     summary.samples_written += static_cast<int64_t>(rows.size());
     summary.db_s += seconds_since(t_db);
+    if (done_end < chunk_end) {
+      std::string what;
+      try {
+        std::rethrow_exception(results[done_end - chunk_begin].failure);
+      } catch (const std::exception& e) {
+        what = e.what();
+      } catch (...) {
+        what = "unknown error";
+      }
+      int64_t removed = 0;
+      for (int64_t i = done_end; i < chunk_end; ++i)
+        for (const auto& row : results[i - chunk_begin].rows) {
+          std::error_code ec;
+          removed += fs::remove(out_abs / row.image_path, ec) ? 1 : 0;
+        }
+      const std::string message = fmt::format(
+          "augment: {}; {} of {} images done{}; the job stays resumable: run the same command again to continue "
+          "from image {}",
+          what, done_end, summary.images_total,
+          removed ? fmt::format(" ({} sample files of unfinished images removed)", removed) : "", done_end + 1);
+      store.finish_job(job.id, storage::JobStatus::kFailed, message);
+      progress.finish();
+      throw JobError(message);
+    }
   }
   progress.finish();
   if (end == summary.images_total) {

@@ -14,7 +14,15 @@
 //     the reader's fixed order). An interrupted job resumes at the cursor;
 //     images of an unfinished chunk are rendered again (same bytes).
 //   - A bad image (missing, unreadable) is skipped with a warning and counted,
-//     never a crash.
+//     never a crash. Whether a source image decodes is recorded in the store
+//     with the chunk (Store::record_image_checks): an image found unreadable
+//     is skipped by every later stage (export coco too) without reading it.
+//   - A failed write (a full disk) fails the job: each sample file is written
+//     under a temporary name and renamed into place; the images before the
+//     failed one commit with the cursor, the sample files of unfinished images
+//     are removed, the job is marked failed (with the reason) and run_batch
+//     throws JobError. Running the same job again resumes at the failed image
+//     and writes what an uninterrupted run writes.
 // Sample identity: key "<session>/<sequence>/<frame>/<camera>/<image camera>/<k>",
 // sample_index = k + per_frame · m (m = 0 for the camera's own image, 1 for a
 // mirrored view); every random choice comes from (seed, key).

@@ -1,9 +1,11 @@
 // End to end through the store: labelled fisheye images in, sample images and
 // rows out; resume after interruption; bit-identical re-rendering from a row.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <set>
 
@@ -14,6 +16,7 @@
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "core/progress.h"
+#include "storage/coco_export.h"
 #include "synthetic_frame.h"
 
 namespace egocap::augment {
@@ -219,6 +222,122 @@ TEST(Batch, MissingImagesAreSkippedNotFatal) {
   EXPECT_EQ(s.images_skipped, 1);
   EXPECT_EQ(s.samples_written, 2);
   EXPECT_TRUE(s.finished);
+}
+
+/// Every file under `dir` (relative path -> bytes).
+std::map<std::string, std::string> files_under(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    std::ifstream f(e.path(), std::ios::binary);
+    out[e.path().lexically_relative(dir).generic_string()] =
+        std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  }
+  return out;
+}
+
+// Issue 15 item 3: a truncated fisheye PNG. Augment skips it and records it in
+// the store; the COCO export then leaves it out (before: augment only warned,
+// and the export listed it, "0 images skipped").
+TEST(Batch, AnUnreadableSourceIsRecordedForEveryLaterStage) {
+  Progress::set_enabled(false);
+  const Fixture fx = make_store("unreadable", 2);  // 2 frames × (left own + right mirrored onto left)
+  const fs::path bad = fx.root / "walk/fisheye_right/000000.png";
+  fs::resize_file(bad, fs::file_size(bad) / 2);
+  BatchOptions o = options_for(fx);
+  const BatchSummary s = run_batch(o);
+  EXPECT_EQ(s.images_total, 4);
+  EXPECT_EQ(s.images_skipped, 1);
+  EXPECT_EQ(s.samples_written, 3 * o.per_frame);
+  EXPECT_TRUE(s.finished);
+  {
+    storage::Store store = storage::Store::open(fx.db);
+    for (int i = 0; i < 2; ++i)
+      for (const CameraId cam : {fx.left, fx.right}) {
+        const auto r = store.image_check(fx.frames[i], cam);
+        ASSERT_TRUE(r);
+        if (i == 0 && cam == fx.right) {
+          EXPECT_EQ(r->status, storage::ImageStatus::kUnreadable);
+          EXPECT_EQ(r->message.rfind("augment: " + bad.string(), 0), 0u) << r->message;
+          EXPECT_EQ(r->width_px, 0);
+        } else if (cam == fx.right) {
+          EXPECT_EQ(r->status, storage::ImageStatus::kOk);
+          EXPECT_EQ(r->width_px, 640);  // decoded (the mirrored view's source): the size is recorded too
+          EXPECT_EQ(r->height_px, 512);
+        } else {
+          EXPECT_EQ(r->status, storage::ImageStatus::kOk);
+          EXPECT_EQ(r->width_px, 640);
+        }
+      }
+    // The export honours it: neither decoded again nor listed.
+    storage::CocoExportOptions co;
+    co.out_dir = fx.dir / "coco";
+    co.quiet = true;
+    const storage::CocoExportSummary ex = storage::export_coco(store, co);
+    EXPECT_EQ(ex.images, 3);
+    EXPECT_EQ(ex.skipped_images, 1);
+    EXPECT_EQ(ex.unreadable_found, 0);  // augment had found it
+    const nlohmann::json train = read_json_file(co.out_dir / "train.json");
+    ASSERT_EQ(train["images"].size(), 3u);
+    for (const auto& im : train["images"])
+      EXPECT_FALSE(im["egocap"]["frame_index"] == 0 && im["egocap"]["image_camera"] == "fisheye_right") << im.dump();
+  }
+  // A later job skips it by its status, without reading the file.
+  o.seed = 78;
+  const BatchSummary again = run_batch(o);
+  EXPECT_EQ(again.images_skipped, 1);
+  EXPECT_EQ(again.samples_written, 3 * o.per_frame);
+}
+
+// Issue 15 item 14 without a small disk: a sample file that cannot be put in
+// place (a folder stands at its name) is a job failure, not a skipped image.
+// Before the fix the job skipped the image, exited 0 and was marked done, and
+// the rerun wrote nothing.
+TEST(Batch, AWriteErrorFailsTheJobAndTheRerunCompletesIt) {
+  Progress::set_enabled(false);
+  const Fixture fx = make_store("write_error", 3);  // 6 images in reader order: frame 0 own, frame 0 mirrored, ...
+  BatchOptions ref = options_for(fx);
+  ref.out_dir = fx.dir / "out_uninterrupted";
+  ASSERT_TRUE(run_batch(ref).finished);
+
+  BatchOptions o = options_for(fx);
+  o.chunk_images = 4;                                             // the failing image is inside a chunk
+  const fs::path blocker = o.out_dir / "synthA/walk/fisheye_left/000001_own_1.png";  // image 3, sample 1
+  fs::create_directories(blocker);
+  try {
+    run_batch(o);
+    FAIL() << "expected a JobError";
+  } catch (const JobError& e) {
+    EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr(blocker.string()));
+    EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr("2 of 6 images done"));
+    EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr("run the same command again"));
+  }
+  {
+    storage::Store store = storage::Store::open(fx.db);
+    const auto job = store.find_job(fmt::format("augment seed=77 out={}", fs::absolute(o.out_dir).string()));
+    ASSERT_TRUE(job);
+    const storage::JobRow row = store.get_job(*job);
+    EXPECT_EQ(row.status, storage::JobStatus::kFailed);
+    EXPECT_EQ(row.cursor, 2);  // resumes at the image that failed
+    EXPECT_THAT(row.message, ::testing::HasSubstr(blocker.string()));
+    // Nothing half-written: the files are exactly those of the committed rows.
+    std::set<std::string> rows;
+    for (const auto& smp : store.samples(*job)) rows.insert(smp.row.image_path);
+    EXPECT_EQ(rows.size(), 4u);  // 2 images × 2 samples
+    std::set<std::string> files;
+    for (const auto& [rel, bytes] : files_under(o.out_dir)) files.insert(rel);
+    EXPECT_EQ(files, rows);
+  }
+  fs::remove(blocker);
+  const BatchSummary second = run_batch(o);
+  EXPECT_TRUE(second.resumed);
+  EXPECT_EQ(second.images_before, 2);
+  EXPECT_EQ(second.images_rendered, 4);
+  EXPECT_TRUE(second.finished);
+  // The files of an uninterrupted run, byte for byte.
+  const auto want = files_under(ref.out_dir), got = files_under(o.out_dir);
+  EXPECT_EQ(got.size(), 12u);
+  EXPECT_TRUE(want == got);
 }
 
 TEST(Batch, BadOptionsAreInputErrors) {
