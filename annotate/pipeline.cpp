@@ -55,14 +55,17 @@ struct SeqWork {
 };
 
 /// Fisheye views for the girth fit: up to `n` frames spread over the sequence
-/// with an ok rig pose and mocap, every camera whose image reads.
+/// with an ok rig pose and mocap, every camera whose image reads. What reading
+/// each image found is appended to `checks` (for the store: a file that does
+/// not decode is then skipped by every stage).
 std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const std::filesystem::path& root,
                                              const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
                                              const std::vector<std::optional<Labels3d>>& labels3d,
                                              const std::vector<TorsoJoints>& torso,
                                              const std::map<int64_t, storage::RigPoseRow>& poses,
                                              const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
-                                             const AnnotateOptions& options) {
+                                             const AnnotateOptions& options,
+                                             std::vector<storage::ImageCheckRow>& checks) {
   std::vector<size_t> usable;
   for (size_t i = 0; i < frames.size(); ++i) {
     const auto p = poses.find(frames[i].id.value);
@@ -82,8 +85,14 @@ std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const 
         cv::Mat bgr;
         try {
           bgr = read_image(path);
+          checks.push_back({im.frame, im.camera, storage::ImageStatus::kOk, bgr.cols, bgr.rows, {}});
         } catch (const Error& e) {
           spdlog::warn("annotate: girth fit skips {}: {}", path.string(), e.what());
+          std::error_code ec;
+          checks.push_back({im.frame, im.camera,
+                            std::filesystem::is_regular_file(path, ec) ? storage::ImageStatus::kUnreadable
+                                                                       : storage::ImageStatus::kMissing,
+                            0, 0, fmt::format("annotate: {}", e.what())});
           continue;
         }
         SilhouetteView v;
@@ -216,8 +225,10 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
         girth.joints = uniform_girth(girth.scale);
         girth.how = "given";
       } else if (options.occlusion && options.fit_girth && options.silhouette_alpha) {
+        std::vector<storage::ImageCheckRow> checks;
         const auto views = silhouette_views(store, store.get_session(w.session).root_path, frames, labels3d, torso, poses,
-                                           cams, options);
+                                           cams, options, checks);
+        store.record_image_checks(checks);
         if (views.empty()) {
           spdlog::warn("annotate: {}: no fisheye image to fit the subject's girth to; the model's proportions are used",
                        girth.sequence);
