@@ -44,9 +44,26 @@ class ViewSink {
         if (!writer_.isOpened()) throw JobError("synth: cannot open a video writer for " + rel_dir_ + ".mp4");
       }
       writer_.write(bgr8);
+      ++video_frames_;
     } else {
       write_image(root_ / rel_dir_ / fmt::format("{:06d}.png", frame), bgr8);
     }
+  }
+  /// Closes the view and returns where its frames are. A video is read back:
+  /// cv::VideoWriter reports no write errors, so a full disk shows only as a
+  /// file that does not open or holds fewer frames (JobError naming it).
+  ViewSource finish() {
+    if (video_ && writer_.isOpened()) {
+      writer_.release();
+      const fs::path file = root_ / (rel_dir_ + ".mp4");
+      cv::VideoCapture check(file.string());
+      const int frames = check.isOpened() ? static_cast<int>(check.get(cv::CAP_PROP_FRAME_COUNT)) : -1;
+      if (frames < video_frames_)
+        throw JobError(fmt::format("{}: the written video {} ({} of {} frames); disk full?", file.string(),
+                                   frames < 0 ? "does not open" : "is incomplete", std::max(frames, 0),
+                                   video_frames_));
+    }
+    return source();
   }
   json manifest_entry() const {
     return video_ ? json{{"video", rel_dir_ + ".mp4"}} : json{{"images", rel_dir_ + "/%06d.png"}};
@@ -66,6 +83,7 @@ class ViewSink {
   bool video_;
   double fps_;
   cv::VideoWriter writer_;
+  int video_frames_ = 0;  ///< frames handed to writer_
 };
 
 struct Studio {
@@ -426,8 +444,8 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         }
         progress.advance();
       }
-      for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].source();
-      for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].source();
+      for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].finish();
+      for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].finish();
       // Mocap for the whole clip.
       const MocapExport mx = export_mocap_bvh(body, motion, (o.frames - 1) / o.frame_rate_hz, o.mocap,
                                               stream_seed(o.seed, "mocap", static_cast<uint64_t>(s)));
@@ -519,7 +537,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
           corners["frames"].push_back({{"frame", i}, {"fisheye_views", fviews}});
           progress.advance();
         }
-        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = sinks[c].source();
+        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = sinks[c].finish();
         write_json_file(tdir / "rig_poses.json", rig_poses);
         write_json_file(tdir / "board_corners.json", corners);
         session.sequences.push_back(ss);
@@ -578,8 +596,8 @@ SynthSummary synthesize_session(const SynthOptions& o) {
           corners["frames"].push_back({{"frame", i}, {"static_views", sviews}, {"fisheye_views", fviews}});
           progress.advance();
         }
-        for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].source();
-        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].source();
+        for (size_t c = 0; c < st.statics.size(); ++c) ss.static_views[st.statics[c].name] = static_sinks[c].finish();
+        for (int c = 0; c < n_fish; ++c) ss.fisheye_views[st.rig.fisheyes[c].name] = fish_sinks[c].finish();
         write_json_file(tdir / "rig_poses.json", rig_poses);
         write_json_file(tdir / "board_corners.json", corners);
         session.sequences.push_back(ss);
