@@ -170,6 +170,19 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
     return out;
   }
   if (job.resumed) spdlog::info("track-rig: resuming {} at frame {}", q.name, job.cursor);
+  // The tracker predicts each frame from the poses before it: give it the
+  // stored poses of the frames before the cursor, as it held them when the
+  // interrupted run stopped (no interpolated rows exist before the job is done).
+  if (job.cursor > 0) {
+    std::map<int64_t, int> index_of_frame;
+    for (const auto& f : store.frames(*qid)) index_of_frame[f.id.value] = static_cast<int>(f.row.index);
+    for (const auto& r : store.rig_poses(*qid)) {  // in frame order
+      const auto it = index_of_frame.find(r.frame.value);
+      if (it == index_of_frame.end() || it->second >= job.cursor || !r.world_from_rig) continue;
+      if (r.status == st::RigPoseStatus::kOk || r.status == st::RigPoseStatus::kSingleView)
+        tracker.remember_solved_pose(it->second, *r.world_from_rig);
+    }
+  }
   Progress progress("track-rig " + q.name, q.num_frames, "frames", quiet);
   progress.advance(job.cursor);
   const int batch = 10;

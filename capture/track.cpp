@@ -99,6 +99,7 @@ RigTracker::RigTracker(const Session& session, const std::string& sequence, Trac
   }
   if (views_.empty()) throw_input_error(session.root.string(), "sequence '{}' has no static views", sequence);
   board_from_rig_ = session_board_from_rig(session);
+  rig_from_board_ = board_from_rig_.inverse();
 }
 
 cv::Rect predict_board_roi(const Board& board, const StaticView& view, const Rigid3& world_from_board,
@@ -363,16 +364,23 @@ TrackedFrame RigTracker::track(int frame) {
   }
   if (!out.roi_search) detect_and_solve(nullptr);  // no prediction, or lost: full images
   if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);
-  if (solved(out.pose)) {
-    if (last_pose_frame_ >= 0 && last_pose_frame_ < frame) {
-      prev_world_from_board_ = last_world_from_board_;
-      prev_pose_frame_ = last_pose_frame_;
-    }
-    last_world_from_board_ = out.pose.world_from_board;
-    last_pose_frame_ = frame;
-  }
+  // The prediction keeps the pose as the store gives it back, not the
+  // solver's world_from_board: the store's reader builds world_from_rig anew
+  // from the stored quaternion (the Rigid3 constructor normalises it again),
+  // and a resumed job predicts from that; both runs then start from the same bits.
+  if (solved(out.pose))
+    remember_solved_pose(frame, Rigid3(out.pose.world_from_rig.rotation, out.pose.world_from_rig.translation));
   out.pose.frame = frame;
   return out;
+}
+
+void RigTracker::remember_solved_pose(int frame, const Rigid3& world_from_rig) {
+  if (last_pose_frame_ >= 0 && last_pose_frame_ < frame) {
+    prev_world_from_board_ = last_world_from_board_;
+    prev_pose_frame_ = last_pose_frame_;
+  }
+  last_world_from_board_ = world_from_rig * rig_from_board_;
+  last_pose_frame_ = frame;
 }
 
 }  // namespace egocap

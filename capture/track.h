@@ -148,6 +148,14 @@ class RigTracker {
                                              const std::vector<cv::Rect>* rois = nullptr);
   /// Forgets the last poses (the next frame is searched in full images).
   void reset_prediction() { last_pose_frame_ = prev_pose_frame_ = -1; }
+  /// Hands a solved frame's pose (ok or single-view; world_from_rig as the
+  /// store gives it back) to the prediction, as track() does for every frame
+  /// it solves. The prediction (search regions, guided corners, the
+  /// extrapolation) is the only state track() carries from frame to frame: a
+  /// resumed job rebuilds it by calling this for the frames solved before its
+  /// cursor, in frame order, and then tracks bit for bit what an uninterrupted
+  /// run tracks.
+  void remember_solved_pose(int frame, const Rigid3& world_from_rig);
   /// The board's pose predicted for `frame` from the last two solved poses
   /// (constant velocity; the last pose alone when there is no earlier one
   /// within roi_max_age_frames). Meaningful after a solved frame.
@@ -160,6 +168,7 @@ class RigTracker {
   std::vector<FrameReader> readers_;  // parallel to views_
   std::vector<BoardDetector> detectors_;  // one per view (parallel detection)
   Rigid3 board_from_rig_;
+  Rigid3 rig_from_board_;
   int num_frames_ = 0;
   Rigid3 last_world_from_board_;
   int last_pose_frame_ = -1;
