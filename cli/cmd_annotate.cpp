@@ -4,6 +4,7 @@
 
 #include "annotate/pipeline.h"
 #include "augment/matte.h"
+#include "cli/checks.h"
 #include "cli/registry.h"
 #include "core/error.h"
 #include "storage/store.h"
@@ -34,11 +35,11 @@ void register_annotate(CLI::App& root) {
   a->add_option("--girth", girth,
                 "the subject's build for the occlusion body (1 = the body model's proportions); default: fitted to "
                 "the fisheye silhouettes")
-      ->check(CLI::PositiveNumber);
+      ->check(egocap::cli::positive_number());
   a->add_flag("--no-girth-fit", no_girth_fit, "use the model's proportions instead of fitting the girth");
   a->add_option("--girth-fit-frames", opt.girth_fit_frames, "frames per sequence the girth is fitted on")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(egocap::cli::positive_integer());
   a->add_flag("--no-mirror", no_mirror, "do not store mirrored right->left records");
   a->add_option("--mirror-from", opt.mirror_from, "camera whose labels are mirrored (default: name with 'right')");
   a->add_option("--mirror-to", opt.mirror_to, "camera they are mirrored onto (default: name with 'left')");
@@ -46,7 +47,7 @@ void register_annotate(CLI::App& root) {
   a->add_option("--session", session, "only this session");
   a->add_option("--sequence", sequence, "only this sequence");
   a->add_option("--batch-frames", opt.batch_frames, "frames per transaction")->capture_default_str()->check(
-      CLI::PositiveNumber);
+      egocap::cli::positive_integer());
   a->callback([] {
     opt.occlusion = !no_occlusion;
     opt.mirror = !no_mirror;

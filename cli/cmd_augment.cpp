@@ -9,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "augment/batch.h"
+#include "cli/checks.h"
 #include "cli/registry.h"
 #include "core/error.h"
 
@@ -29,11 +30,11 @@ void register_augment(CLI::App& root) {
   static Args a;  // CLI11 binds options to storage that outlives parse()
   cmd->add_option("--db", a.db, "the label store (SQLite)")->required();
   cmd->add_option("--out", a.out, "output folder (batch) or image file (--rerender)")->required();
-  cmd->add_option("--per-frame", a.per_frame, "samples per labelled image")->check(CLI::Range(1, 10000));
+  cmd->add_option("--per-frame", a.per_frame, "samples per labelled image")->check(egocap::cli::integer_in(1, 10000));
   cmd->add_option("--backgrounds", a.backgrounds, "folder of floor images (default: the procedural set)");
   cmd->add_option("--seed", a.seed, "job seed; every random choice comes from (seed, sample)");
   cmd->add_option("--format", a.format, "png (Sub filter, libdeflate level 1) or jpg (quality 95)")->check(CLI::IsMember({"png", "jpg"}));
-  cmd->add_option("--threads", a.threads, "worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  cmd->add_option("--threads", a.threads, "worker threads (0 = all cores)")->check(egocap::cli::integer_in(0, 1024));
   cmd->add_option("--camera", a.camera, "only labels for this camera");
   cmd->add_option("--sequence", a.sequence, "only this sequence");
   cmd->add_option("--session", a.session, "only this session");

@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "capture/fisheye_images.h"
+#include "cli/checks.h"
 #include "cli/registry.h"
 #include "core/camera_io.h"
 #include "core/json_io.h"
@@ -31,9 +32,11 @@ void register_fisheye(CLI::App& root) {
   cmd->add_option("--json", args.json, "Also write the model as workbench JSON (camera-model schema)");
   cmd->add_option("--report", args.report, "Write the calibration report (per-image RMS, rejections) as JSON");
   cmd->add_option("--pol-degree", args.pol_degree, "Degree N of the direct polynomial (toolbox default 4)")
-      ->check(CLI::Range(2, 8));
-  cmd->add_option("--threads", args.threads, "Threads for detection and the solver")->check(CLI::Range(1, 64));
-  cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")->check(CLI::Range(1, 100000));
+      ->check(egocap::cli::integer_in(2, 8));
+  cmd->add_option("--threads", args.threads, "Threads for detection and the solver")
+      ->check(egocap::cli::integer_in(1, 64));
+  cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")
+      ->check(egocap::cli::integer_in(1, 100000));
   cmd->callback([] {
     const egocap::Board board = egocap::Board::load(args.board);
     const auto frames = egocap::read_calibration_frames(args.images, args.video_stride);

@@ -1,7 +1,11 @@
 // Bad input: every failure is one line naming the file and what is wrong,
 // from the library (InputError) and from the CLI (exit code 2).
 
+#include <algorithm>
+#include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -120,6 +124,85 @@ TEST(Cli, CameraProjectUnprojectAndErrors) {
   r = test::run_command(cli + " --version", dir);
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_THAT(r.out, HasSubstr("egocap "));
+}
+
+// A numeric option out of range names the option, says what it expects in
+// words and repeats the value given. CLI11's own checks printed
+// "Value -1 not in range 0.000000 to 1797693..." (DBL_MAX, 309 digits).
+TEST(Cli, OutOfRangeOptionsNameTheOptionAndTheValue) {
+  const auto dir = test::scratch_dir();
+  const std::string cli = EGOCAP_CLI;
+  const std::string db = (dir / "none.db").string();
+  struct Case {
+    std::string args, expected;
+  };
+  const std::vector<Case> cases = {
+      {"annotate --db " + db + " --girth -1", "--girth: expected a number > 0, got '-1'"},
+      {"annotate --db " + db + " --girth 0", "--girth: expected a number > 0, got '0'"},
+      {"annotate --db " + db + " --girth-fit-frames 0", "--girth-fit-frames: expected a whole number >= 1, got '0'"},
+      {"annotate --db " + db + " --batch-frames 2.5", "--batch-frames: expected a whole number >= 1, got '2.5'"},
+      {"augment --db " + db + " --out " + (dir / "o").string() + " --per-frame 0",
+       "--per-frame: expected a whole number from 1 to 10000, got '0'"},
+      {"augment --db " + db + " --out " + (dir / "o").string() + " --threads -3",
+       "--threads: expected a whole number from 0 to 1024, got '-3'"},
+      {"calibrate fisheye --images x --board y --out z --pol-degree 9",
+       "--pol-degree: expected a whole number from 2 to 8, got '9'"},
+  };
+  for (const Case& c : cases) {
+    const auto r = test::run_command(cli + " " + c.args, dir);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.err;
+    EXPECT_THAT(r.err, HasSubstr(c.expected)) << c.args;
+    EXPECT_THAT(r.err, ::testing::Not(HasSubstr("179769"))) << c.args;
+    EXPECT_LT(r.err.size(), 200u) << c.args << "\n" << r.err;
+  }
+}
+
+// `egocap frobnicate` named no command ("A subcommand is required").
+TEST(Cli, UnknownCommandIsNamed) {
+  const auto dir = test::scratch_dir();
+  const std::string cli = EGOCAP_CLI;
+  auto r = test::run_command(cli + " frobnicate", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, AllOf(HasSubstr("unknown command 'egocap frobnicate'"), HasSubstr("annotate"),
+                           HasSubstr("see 'egocap --help'")));
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("subcommand is required")));
+  r = test::run_command(cli + " -q frobnicate --db x", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("unknown command 'egocap frobnicate'"));
+  r = test::run_command(cli + " calibrate frobnicate", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, AllOf(HasSubstr("unknown command 'egocap calibrate frobnicate'"), HasSubstr("fisheye"),
+                           HasSubstr("see 'egocap calibrate --help'")));
+  // No command at all is still "a subcommand is required"; a missing option is still named.
+  r = test::run_command(cli, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("unknown command")));
+  r = test::run_command(cli + " annotate", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--db is required"));
+}
+
+// -q silences [info] lines as well as progress; warnings still print, and an
+// explicit --log-level wins.
+TEST(Cli, QuietSilencesInfoButNotWarnings) {
+  const auto dir = test::scratch_dir();
+  const std::string cli = EGOCAP_CLI;
+  const std::string db = (dir / "new.db").string();
+  auto r = test::run_command(cli + " -q db migrate --db " + db, dir);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  std::filesystem::remove(db);
+  r = test::run_command(cli + " db migrate --db " + db, dir);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("[info]"));  // the same command without -q does log
+  r = test::run_command(cli + " -q --log-level info db migrate --db " + db, dir);
+  EXPECT_THAT(r.err, HasSubstr("[info]"));
+  write(dir / "points.txt", "0 0 1\n0 0 -1\n");
+  r = test::run_command(cli + " -q camera project --model " + test::data_path("ocam_752x480.txt").string() + " < " +
+                            (dir / "points.txt").string(),
+                        dir);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.err, AllOf(HasSubstr("[warning]"), HasSubstr("1 of 2")));
 }
 
 TEST(Schemas, WrittenCameraFilesValidateWithPythonJsonschema) {
