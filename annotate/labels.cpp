@@ -1,5 +1,8 @@
 #include "annotate/labels.h"
 
+#include <algorithm>
+#include <string>
+
 #include "core/error.h"
 
 namespace egocap::annotate {
@@ -96,14 +99,24 @@ std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const Re
       (*torso)[i] = torso_joints(joints);
     }
   }
-  if (bad > 0 && !options.allow_partial)
+  if (bad > 0 && !options.allow_partial) {
+    // Either no offset fits the video into the mocap, or some offset would.
+    const auto [first_video, last_video] = std::minmax_element(video_times_s.begin(), video_times_s.end());
+    const std::string cause =
+        *last_video - *first_video > clip.end_s() - clip.start_s() + eps
+            ? fmt::format("the mocap ({:.4f} s) is shorter than the video ({:.4f} s)", clip.end_s() - clip.start_s(),
+                          *last_video - *first_video)
+            : fmt::format("the offset is out of range (this mocap covers every video frame for offsets from {:.4f} "
+                          "to {:.4f} s)",
+                          clip.start_s() - *first_video, clip.end_s() - *last_video);
     throw_input_error(where,
                       "mocap {} covers mocap time [{:.4f}, {:.4f}] s but {} of {} video frames fall outside it "
-                      "(frames {}..{}, at mocap time {:.4f}..{:.4f} s with offset {:.4f} s): the mocap is shorter than "
-                      "the video; fix the offset or allow partial mocap (those frames then get visibility 0)",
+                      "(frames {}..{}, at mocap time {:.4f}..{:.4f} s with offset {:.4f} s): {}; fix the offset or "
+                      "allow partial mocap (those frames then get visibility 0)",
                       clip.source(), clip.start_s(), clip.end_s(), bad, video_times_s.size(), first_bad, last_bad,
                       video_times_s[first_bad] + options.mocap_offset_s, video_times_s[last_bad] + options.mocap_offset_s,
-                      options.mocap_offset_s);
+                      options.mocap_offset_s, cause);
+  }
   return out;
 }
 

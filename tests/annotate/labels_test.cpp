@@ -3,7 +3,10 @@
 // and on the tracker's body model.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
+#include <regex>
+#include <utility>
 
 #include "annotate/bvh.h"
 #include "annotate/labels.h"
@@ -173,15 +176,54 @@ TEST(Sync, InterpolatesBvhAtVideoTimesAndRejectsShortMocap) {
     const double a = deg_to_rad(90 * tm);
     EXPECT_NEAR(((*out[i])[5] - Vec3(tm + 0.5 * std::cos(a), 1.5 + 0.5 * std::sin(a), 0)).norm(), 0, 1e-9);
   }
-  // 61 video frames need mocap up to 2.1 s; the clip ends at 2.0 s.
+  // 61 video frames need mocap up to 2.1 s; the clip ends at 2.0 s. The clip
+  // is as long as the video (2 s), so it is the offset that is wrong: only 0 fits.
   t.clear();
   for (int i = 0; i < 61; ++i) t.push_back(i / 30.0);
+  const auto offset_range = [](const std::string& message) -> std::pair<double, double> {
+    std::smatch m;
+    const std::regex range(R"(for offsets from (-?[0-9.]+) to (-?[0-9.]+) s)");
+    if (!std::regex_search(message, m, range)) return {NAN, NAN};
+    return {std::stod(m[1]), std::stod(m[2])};
+  };
   try {
     sync_labels(clip, r, t, o, "seq walk");
     FAIL() << "expected an InputError";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("the mocap is shorter than the video"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("frames 58..60"), std::string::npos) << e.what();
+    const std::string what = e.what();
+    EXPECT_NE(what.find("the offset is out of range"), std::string::npos) << what;
+    EXPECT_EQ(what.find("shorter"), std::string::npos) << what;
+    EXPECT_NE(what.find("frames 58..60"), std::string::npos) << what;
+    EXPECT_NEAR(offset_range(what).first, 0.0, 1e-4) << what;  // the message prints 4 decimals
+    EXPECT_NEAR(offset_range(what).second, 0.0, 1e-4) << what;
+  }
+  // 31 frames (1 s) before the mocap starts: offsets from 0 to 1 s would fit.
+  {
+    std::vector<double> second(t.begin(), t.begin() + 31);
+    SyncOptions early = o;
+    early.mocap_offset_s = -100;
+    try {
+      sync_labels(clip, r, second, early, "seq walk");
+      FAIL() << "expected an InputError";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("the offset is out of range"), std::string::npos) << what;
+      EXPECT_NEAR(offset_range(what).first, 0.0, 1e-4) << what;
+      EXPECT_NEAR(offset_range(what).second, 1.0, 1e-4) << what;
+    }
+  }
+  // 91 frames (3 s) against 2 s of mocap: no offset fits.
+  {
+    std::vector<double> longer;
+    for (int i = 0; i < 91; ++i) longer.push_back(i / 30.0);
+    try {
+      sync_labels(clip, r, longer, SyncOptions{}, "seq walk");
+      FAIL() << "expected an InputError";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("is shorter than the video"), std::string::npos) << what;
+      EXPECT_EQ(what.find("offset is out of range"), std::string::npos) << what;
+    }
   }
   o.allow_partial = true;
   out = sync_labels(clip, r, t, o, "seq");

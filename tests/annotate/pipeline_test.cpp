@@ -387,14 +387,14 @@ TEST(Pipeline, BadInputs) {
     EXPECT_NE(std::string(e.what()).find("which"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("walk.bvh does not have"), std::string::npos) << e.what();
   }
-  // Mocap shorter than the video: an offset that runs past the clip's end.
+  // An offset that runs past the clip's end (the clip is long enough: the offset is at fault).
   o = options_for(s);
   o.mocap_offset_s += 5.0;
   try {
     run_annotate(s.store, o);
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("the mocap is shorter than the video"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("the offset is out of range"), std::string::npos) << e.what();
   }
   // The failed job is marked failed; a corrected run (same params) succeeds.
   o.allow_partial_mocap = true;
