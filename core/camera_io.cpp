@@ -261,11 +261,36 @@ Rigid3 rigid_from_json(const nlohmann::json& j, const std::string& where) {
 
 namespace {
 
-cv::Mat read_matrix(const cv::FileStorage& fs, const char* key) {
+// One line from an OpenCV exception (its `msg` ends in a newline). OpenCV 4.6's
+// YAML parser swaps the fields: `err` holds the function, `func` the file, line
+// and problem; both are kept.
+std::string opencv_reason(const cv::Exception& e) { return e.func.empty() ? e.err : e.err + " (" + e.func + ")"; }
+
+// Checks the !!opencv-matrix map (rows, cols, dt, data) before OpenCV reads it:
+// OpenCV asserts on a data count that is not rows·cols·channels, and its
+// assertion text names neither the file nor the field.
+cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::string& file) {
   cv::Mat m;
   const cv::FileNode node = fs[key];
   if (node.empty()) return m;
-  node >> m;
+  if (!node.isMap() || node["rows"].empty() || node["cols"].empty() || node["dt"].empty() || node["data"].empty())
+    throw_input_error(file, "field {}: expected an !!opencv-matrix with rows, cols, dt and data", key);
+  if (!node["rows"].isInt() || !node["cols"].isInt() || static_cast<int>(node["rows"]) < 1 ||
+      static_cast<int>(node["cols"]) < 1)
+    throw_input_error(file, "field {}: rows and cols must be positive integers", key);
+  const int rows = static_cast<int>(node["rows"]), cols = static_cast<int>(node["cols"]);
+  const std::string dt = static_cast<std::string>(node["dt"]);
+  // dt is OpenCV's element code: an optional channel count, then the type letter ("d", "3f").
+  const int channels = !dt.empty() && dt[0] >= '1' && dt[0] <= '9' ? dt[0] - '0' : 1;
+  const size_t values = node["data"].isSeq() ? node["data"].size() : 1;
+  if (values != static_cast<size_t>(rows) * cols * channels)
+    throw_input_error(file, "field {}: rows: {} and cols: {} need {} values, data has {}", key, rows, cols,
+                      static_cast<size_t>(rows) * cols * channels, values);
+  try {
+    node >> m;
+  } catch (const cv::Exception& e) {
+    throw_input_error(file, "field {}: not a matrix OpenCV can read: {}", key, opencv_reason(e));
+  }
   if (!m.empty()) m.convertTo(m, CV_64F);
   return m;
 }
@@ -276,15 +301,15 @@ CameraCalibration load_opencv_file(const fs::path& path) {
   try {
     if (!store.open(file, cv::FileStorage::READ)) throw_input_error(file, "cannot open OpenCV calibration file");
   } catch (const cv::Exception& e) {
-    throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", e.msg);
+    throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", opencv_reason(e));
   }
   try {
     CameraCalibration cal;
     cal.name = path.stem().string();
     if (!store["camera_name"].empty()) cal.name = static_cast<std::string>(store["camera_name"]);
     PinholeCamera m;
-    cv::Mat k = read_matrix(store, "camera_matrix");
-    if (k.empty()) k = read_matrix(store, "cameraMatrix");
+    cv::Mat k = read_matrix(store, "camera_matrix", file);
+    if (k.empty()) k = read_matrix(store, "cameraMatrix", file);
     if (k.empty()) throw_input_error(file, "field camera_matrix: missing (expected a 3x3 matrix)");
     if (k.rows != 3 || k.cols != 3)
       throw_input_error(file, "field camera_matrix: expected a 3x3 matrix, got {}x{}", k.rows, k.cols);
@@ -295,8 +320,8 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     if (!(m.fx > 0 && m.fy > 0)) throw_input_error(file, "field camera_matrix: focal lengths must be positive");
     if (std::abs(k.at<double>(0, 1)) > 1e-12)
       throw_input_error(file, "field camera_matrix: skew is not supported (K[0][1] = {})", k.at<double>(0, 1));
-    cv::Mat d = read_matrix(store, "distortion_coefficients");
-    if (d.empty()) d = read_matrix(store, "distCoeffs");
+    cv::Mat d = read_matrix(store, "distortion_coefficients", file);
+    if (d.empty()) d = read_matrix(store, "distCoeffs", file);
     if (!d.empty()) {
       if (d.rows != 1 && d.cols != 1)
         throw_input_error(file, "field distortion_coefficients: expected a vector, got {}x{}", d.rows, d.cols);
@@ -319,8 +344,8 @@ CameraCalibration load_opencv_file(const fs::path& path) {
       throw_input_error(file, "fields image_width/image_height: missing or not positive");
     cal.model = m;
 
-    cv::Mat rvec = read_matrix(store, "rvec"), tvec = read_matrix(store, "tvec");
-    cv::Mat rmat = read_matrix(store, "R"), tmat = read_matrix(store, "T");
+    cv::Mat rvec = read_matrix(store, "rvec", file), tvec = read_matrix(store, "tvec", file);
+    cv::Mat rmat = read_matrix(store, "R", file), tmat = read_matrix(store, "T", file);
     if (!rvec.empty() || !tvec.empty()) {
       if (rvec.total() != 3 || tvec.total() != 3)
         throw_input_error(file, "fields rvec/tvec: expected 3 values each (cam_from_world)");
@@ -339,7 +364,7 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     }
     return cal;
   } catch (const cv::Exception& e) {
-    throw_input_error(file, "malformed OpenCV calibration file: {}", e.msg);
+    throw_input_error(file, "malformed OpenCV calibration file: {}", opencv_reason(e));
   }
 }
 

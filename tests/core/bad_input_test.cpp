@@ -72,6 +72,43 @@ TEST(BadInput, YamlWithWrongMatrixSize) {
               AllOf(HasSubstr("cam.yml"), HasSubstr("camera_matrix"), HasSubstr("3x3"), HasSubstr("3x2")));
 }
 
+// rows × cols that do not match the data: OpenCV's reader asserts, and its
+// assertion text named neither the file nor the field.
+TEST(BadInput, YamlMatrixWhoseDataDoesNotFitRowsAndCols) {
+  const auto dir = test::scratch_dir();
+  write(dir / "cam.yml",
+        "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+        "   rows: 3\n   cols: 2\n   dt: d\n   data: [ 500., 0., 320., 0., 500., 240., 0., 0., 1. ]\n");
+  std::string message = load_error(dir / "cam.yml");
+  EXPECT_THAT(message, AllOf(HasSubstr("cam.yml"), HasSubstr("field camera_matrix"), HasSubstr("rows: 3 and cols: 2"),
+                             HasSubstr("need 6 values, data has 9")));
+  EXPECT_THAT(message, ::testing::Not(::testing::AnyOf(HasSubstr("OpenCV("), HasSubstr("Assertion"))));
+  write(dir / "dist.yml",
+        "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+        "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 500., 0., 320., 0., 500., 240., 0., 0., 1. ]\n"
+        "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ 0.1, 0.01 ]\n");
+  message = load_error(dir / "dist.yml");
+  EXPECT_THAT(message, AllOf(HasSubstr("dist.yml"), HasSubstr("field distortion_coefficients"),
+                             HasSubstr("need 5 values, data has 2")));
+  EXPECT_THAT(message, ::testing::Not(HasSubstr("OpenCV(")));
+  // A plain list where a matrix belongs.
+  write(dir / "list.yml", "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: [ 1, 2, 3 ]\n");
+  EXPECT_THAT(load_error(dir / "list.yml"), AllOf(HasSubstr("list.yml"), HasSubstr("field camera_matrix"),
+                                                   HasSubstr("!!opencv-matrix with rows, cols, dt and data")));
+  // OpenCV's own parse errors come through on one line (its text ends in a newline).
+  write(dir / "broken.yml", "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n  rows: 3\n  data: [1, 2\n");
+  message = load_error(dir / "broken.yml");
+  EXPECT_THAT(message, HasSubstr("broken.yml"));
+  EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  // Through the CLI: exit 2, one line.
+  const auto r = test::run_command(std::string(EGOCAP_CLI) + " camera project --model " + (dir / "cam.yml").string() +
+                                       " < /dev/null",
+                                   dir);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_THAT(r.err, AllOf(HasSubstr("cam.yml"), HasSubstr("need 6 values, data has 9")));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
 TEST(BadInput, JsonMissingField) {
   const auto dir = test::scratch_dir();
   write(dir / "cam.json", R"({"model": "pinhole", "width": 640, "height": 480, "fx": 500, "cx": 320, "cy": 240})");
