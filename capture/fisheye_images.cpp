@@ -13,6 +13,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "core/error.h"
+#include "core/image_io.h"
 
 namespace egocap {
 namespace fs = std::filesystem;
@@ -44,9 +45,7 @@ std::vector<CalibrationFrame> read_calibration_frames(const fs::path& source, in
       if (entry.is_regular_file() && is_image_file(entry.path())) files.push_back(entry.path());
     std::sort(files.begin(), files.end());
     for (const auto& f : files) {
-      cv::Mat img = cv::imread(f.string(), cv::IMREAD_GRAYSCALE);
-      if (img.empty()) throw_input_error(f.string(), "cannot decode image");
-      frames.push_back({f.filename().string(), img});
+      frames.push_back({f.filename().string(), read_image_opencv(f, cv::IMREAD_GRAYSCALE)});
     }
     if (frames.empty())
       throw_input_error(source.string(), "folder holds no images (.png .jpg .jpeg .bmp .tif .tiff)");

@@ -1,6 +1,13 @@
 #include "core/image_io.h"
 
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
 #include <OpenImageIO/imageio.h>
+#include <zlib.h>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -25,26 +32,89 @@ cv::Mat swap_red_blue(const cv::Mat& image) {
 // OIIO's PNG path decodes a 1280x1024 frame in ~116 ms against ~57 ms for
 // cv::imread, and the RGB<->BGR copy comes on top. Every other format (TIFF,
 // EXR, DPX, ...) goes through OpenImageIO.
-bool is_png_or_jpeg(const std::filesystem::path& path) {
+std::string lower_extension(const std::filesystem::path& path) {
   std::string ext = path.extension().string();
   for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext;
+}
+
+bool is_png_or_jpeg(const std::filesystem::path& path) {
+  const std::string ext = lower_extension(path);
   return ext == ".png" || ext == ".jpg" || ext == ".jpeg";
+}
+
+bool is_png(const std::filesystem::path& path) { return lower_extension(path) == ".png"; }
+
+uint32_t big_endian_u32(const uint8_t* p) {
+  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | uint32_t{p[3]};
+}
+
+// OpenCV's PNG decoder gives libpng no error handler, so on a damaged file
+// libpng prints its own line on stderr ("libpng error: Read Error") before
+// imread returns nothing. The chunk structure is therefore checked first —
+// signature, every chunk whole with the right CRC, IHDR first, IEND reached —
+// and a damaged file refused with the workbench's message before libpng sees
+// it. (Chunks that are whole and intact but carry bad compressed data would
+// still reach libpng; only a faulty encoder writes those.)
+void check_png_chunks(const std::vector<uint8_t>& bytes, const std::string& where) {
+  static const uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+  if (bytes.size() < 8 || std::memcmp(bytes.data(), kSignature, 8) != 0)
+    throw_input_error(where, "not a PNG file (no PNG signature in its first 8 bytes)");
+  size_t at = 8;
+  for (bool first = true;; first = false) {
+    if (bytes.size() - at < 12)
+      throw_input_error(where, "truncated PNG: the file ends after {} bytes, before its IEND chunk", bytes.size());
+    const uint32_t length = big_endian_u32(bytes.data() + at);
+    const char* type = reinterpret_cast<const char*>(bytes.data() + at + 4);
+    const std::string name(type, 4);
+    if (length > bytes.size() - at - 12)
+      throw_input_error(where, "truncated PNG: its '{}' chunk at byte {} needs {} bytes, the file ends after {}",
+                        name, at, uint64_t{length} + 12, bytes.size());
+    const uLong crc = crc32(crc32(0L, Z_NULL, 0), bytes.data() + at + 4, length + 4);
+    if (crc != big_endian_u32(bytes.data() + at + 8 + length))
+      throw_input_error(where, "corrupt PNG: the CRC of its '{}' chunk at byte {} does not match", name, at);
+    if (first && name != "IHDR") throw_input_error(where, "corrupt PNG: the first chunk is '{}', not IHDR", name);
+    if (name == "IEND") return;
+    at += 12 + length;
+  }
+}
+
+// One read of the whole file (an istreambuf_iterator copy costs ~15 ms for a
+// 3 MB frame; this ~0.2 ms, the CRCs ~0.5 ms, the decode ~60 ms).
+std::vector<uint8_t> read_file_bytes(const std::filesystem::path& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  std::FILE* f = ec ? nullptr : std::fopen(path.c_str(), "rb");
+  if (!f) throw_input_error(path.string(), "cannot read image: cannot open the file");
+  std::vector<uint8_t> bytes(size);
+  const size_t got = size ? std::fread(bytes.data(), 1, size, f) : 0;
+  std::fclose(f);
+  if (got != size) throw_input_error(path.string(), "cannot read image: read {} of its {} bytes", got, size);
+  return bytes;
 }
 
 }  // namespace
 
-cv::Mat read_image(const std::filesystem::path& path) {
-  if (is_png_or_jpeg(path)) {
-    if (!std::filesystem::is_regular_file(path)) throw_input_error(path.string(), "cannot read image: no such file");
-    cv::Mat image;
-    try {
-      image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
-    } catch (const cv::Exception& e) {
-      throw_input_error(path.string(), "corrupt or truncated image: {}", e.msg);
+cv::Mat read_image_opencv(const std::filesystem::path& path, int imread_flags) {
+  if (!std::filesystem::is_regular_file(path)) throw_input_error(path.string(), "cannot read image: no such file");
+  cv::Mat image;
+  try {
+    if (is_png(path)) {
+      const std::vector<uint8_t> bytes = read_file_bytes(path);
+      check_png_chunks(bytes, path.string());
+      image = cv::imdecode(bytes, imread_flags);
+    } else {
+      image = cv::imread(path.string(), imread_flags);
     }
-    if (image.empty()) throw_input_error(path.string(), "corrupt, truncated or unsupported image");
-    return image;
+  } catch (const cv::Exception& e) {
+    throw_input_error(path.string(), "corrupt or truncated image: {}", e.msg);
   }
+  if (image.empty()) throw_input_error(path.string(), "corrupt, truncated or unsupported image");
+  return image;
+}
+
+cv::Mat read_image(const std::filesystem::path& path) {
+  if (is_png_or_jpeg(path)) return read_image_opencv(path, cv::IMREAD_UNCHANGED);
   auto in = OIIO::ImageInput::open(path.string());
   if (!in) throw_input_error(path.string(), "cannot read image: {}", OIIO::geterror());
   const OIIO::ImageSpec& spec = in->spec();

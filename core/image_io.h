@@ -20,6 +20,11 @@ struct ImageWriteOptions {
 /// Reads an image; throws InputError naming the file when it cannot.
 /// Grey images come back 1-channel, colour BGR(A).
 cv::Mat read_image(const std::filesystem::path& path);
+/// Reads an image through OpenCV's codecs as cv::imread(path, imread_flags)
+/// does (e.g. cv::IMREAD_GRAYSCALE), for any format OpenCV reads. A PNG's chunk
+/// structure is checked before the codec sees it, so that a truncated or
+/// corrupt file gives one InputError naming it, not libpng's own stderr line.
+cv::Mat read_image_opencv(const std::filesystem::path& path, int imread_flags);
 /// Writes atomically (temporary file, then rename); format from the extension.
 void write_image(const std::filesystem::path& path, const cv::Mat& image,
                  const ImageWriteOptions& options = {});

@@ -12,6 +12,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/json_io.h"
 #include "test_support.h"
 
@@ -240,6 +241,31 @@ TEST(Cli, QuietSilencesInfoButNotWarnings) {
                         dir);
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.err, AllOf(HasSubstr("[warning]"), HasSubstr("1 of 2")));
+}
+
+// A truncated calibration image: one line from egocap, none from libpng
+// (which printed "libpng error: Read Error" before egocap's own error).
+TEST(Cli, TruncatedPngIsOneLineNamingIt) {
+  const auto dir = test::scratch_dir();
+  std::filesystem::create_directories(dir / "images");
+  cv::Mat img(64, 80, CV_8UC1);
+  cv::randu(img, 0, 255);
+  write_image(dir / "images" / "a.png", img);
+  const std::string bytes = slurp(dir / "images" / "a.png");
+  {
+    std::ofstream out(dir / "images" / "b.png", std::ios::binary);
+    out << bytes.substr(0, bytes.size() / 2);
+  }
+  write(dir / "board.json", R"({"type": "checkerboard", "inner_cols": 7, "inner_rows": 6, "square_size_m": 0.03})");
+  const auto r = test::run_command(std::string(EGOCAP_CLI) + " calibrate fisheye --images " +
+                                       (dir / "images").string() + " --board " + (dir / "board.json").string() +
+                                       " --out " + (dir / "calib_results.txt").string(),
+                                   dir);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_THAT(r.err, AllOf(::testing::StartsWith("egocap: error: "), HasSubstr("b.png: truncated PNG")));
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("libpng")));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "calib_results.txt"));
 }
 
 TEST(Schemas, WrittenCameraFilesValidateWithPythonJsonschema) {

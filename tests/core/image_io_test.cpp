@@ -1,4 +1,8 @@
 #include <fstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -60,16 +64,63 @@ TEST(ImageIo, CorruptAndMissingFilesAreInputErrors) {
   }
   for (const char* name : {"cut.png", "text.jpg", "missing.png", "missing.tif"}) {
     try {
-      const cv::Mat m = read_image(dir / name);
-      // libpng may decode a truncated file partially without an error; then
-      // it must at least not pretend to be the full image.
-      if (std::string(name) == "cut.png" && !m.empty()) continue;
+      read_image(dir / name);
       ADD_FAILURE() << "no error for " << name;
     } catch (const InputError& e) {
       EXPECT_THAT(std::string(e.what()), ::testing::HasSubstr(name));
     }
   }
   EXPECT_THROW(write_image(dir / "x.png", cv::Mat()), InputError);
+}
+
+// A damaged PNG gives the workbench's one message and nothing on stderr: libpng,
+// under OpenCV's decoder, printed its own "libpng error: Read Error" (or
+// "IDAT: CRC error") line first.
+TEST(ImageIo, DamagedPngIsOneInputErrorAndLibpngStaysQuiet) {
+  const auto dir = test::scratch_dir();
+  write_image(dir / "good.png", gradient(CV_8UC3));
+  std::string bytes;
+  {
+    std::ifstream in(dir / "good.png", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const size_t idat = bytes.find("IDAT");
+  ASSERT_NE(idat, std::string::npos);
+  struct Case {
+    std::string name, bytes, expected;
+  };
+  std::string flipped = bytes;
+  flipped[idat + 10] = static_cast<char>(flipped[idat + 10] ^ 0x40);
+  const std::vector<Case> cases = {
+      {"third.png", bytes.substr(0, bytes.size() / 3), "truncated PNG"},
+      {"in_idat.png", bytes.substr(0, idat + 20), "truncated PNG: its 'IDAT' chunk"},
+      {"no_iend.png", bytes.substr(0, bytes.size() - 12), "before its IEND chunk"},
+      {"flipped.png", flipped, "corrupt PNG: the CRC of its 'IDAT' chunk"},
+      {"header.png", bytes.substr(0, 8), "truncated PNG"},
+  };
+  for (const Case& c : cases) {
+    std::ofstream(dir / c.name, std::ios::binary) << c.bytes;
+    for (const int flags : {int(cv::IMREAD_UNCHANGED), int(cv::IMREAD_GRAYSCALE)}) {
+      ::testing::internal::CaptureStderr();
+      std::string message;
+      try {
+        if (flags == cv::IMREAD_UNCHANGED)
+          read_image(dir / c.name);
+        else
+          read_image_opencv(dir / c.name, flags);
+      } catch (const InputError& e) {
+        message = e.what();
+      }
+      const std::string err = ::testing::internal::GetCapturedStderr();
+      EXPECT_THAT(message, ::testing::AllOf(::testing::HasSubstr(c.name), ::testing::HasSubstr(c.expected))) << c.name;
+      EXPECT_EQ(err, "") << c.name;
+    }
+  }
+  // The intact file still reads, through both entry points, as cv::imread does.
+  const cv::Mat good = read_image(dir / "good.png");
+  EXPECT_EQ(cv::norm(good, cv::imread((dir / "good.png").string(), cv::IMREAD_UNCHANGED), cv::NORM_INF), 0.0);
+  const cv::Mat grey = read_image_opencv(dir / "good.png", cv::IMREAD_GRAYSCALE);
+  EXPECT_EQ(cv::norm(grey, cv::imread((dir / "good.png").string(), cv::IMREAD_GRAYSCALE), cv::NORM_INF), 0.0);
 }
 
 }  // namespace
