@@ -1,6 +1,7 @@
 #pragma once
 // A studio recording session on disk: a folder with `session.json`
-// (schemas/session-manifest.schema.json). See ../helpers CONTRACTS "Session on disk".
+// (schemas/session-manifest.schema.json, which holds the fields and their
+// meaning; what the schema cannot say is below).
 //
 // Paths: in the file they are relative to the session folder. read_session()
 // returns them ABSOLUTE (root / relative) and checks that every referenced

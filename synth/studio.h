@@ -2,7 +2,7 @@
 // The studio's fixed hardware: the ring of static pinhole cameras and the
 // head rig (two fisheye cameras + the board on the rig).
 //
-// Frames (see also CONTRACTS.md):
+// Frames (the README's conventions: metres, OpenCV camera axes, a_from_b):
 //   world  studio frame, z up, metres, origin on the floor at the centre of
 //          the capture volume.
 //   rig    the head rig's frame (tracker/body_model.h): origin midway between

@@ -2,6 +2,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 
 #include <gtest/gtest.h>
 
@@ -108,6 +109,30 @@ TEST(Board, CheckerboardGeometryAndAlbedo) {
   EXPECT_EQ(b.albedo({-0.04, 0.0}), 1.0);     // margin
   EXPECT_EQ(b.albedo({-0.06, 0.0}), kOffBoard);
   EXPECT_NEAR(b.size_m().x(), 0.025 * 12, 1e-12);
+}
+
+// The schema says which colour the top-left square is (a printed board must
+// match: detection reads the origin corner from the colours); it must say
+// what Board::albedo, which synth renders and detection correlates, does.
+TEST(Board, SchemaStatesTheCheckerboardSquareColours) {
+  const json schema = read_json_file(fs::path(EGOCAP_SCHEMA_DIR) / "board.schema.json");
+  std::string text;
+  for (const auto& branch : schema.at("oneOf"))
+    if (branch.at("properties").at("type").value("const", "") == "checkerboard") text = branch.value("description", "");
+  std::smatch top_left, rule;
+  ASSERT_TRUE(std::regex_search(text, top_left, std::regex(R"(top-left outer square[^;]*\) is (black|white))")))
+      << "the checkerboard branch of board.schema.json does not state the top-left square's colour: '" << text << "'";
+  ASSERT_TRUE(std::regex_search(text, rule, std::regex(R"(is (black|white) when sx \+ sy is (even|odd))"))) << text;
+  const Board b = Board::from_json(json::parse(R"({"type": "checkerboard", "inner_cols": 7, "inner_rows": 4,
+      "square_size_m": 0.03})"),
+                                   "test");
+  const double s = 0.03;
+  EXPECT_EQ(top_left[1].str(), b.albedo({-s / 2, -s / 2}) == 0.0 ? "black" : "white");
+  for (int sy = -1; sy <= 3; ++sy)
+    for (int sx = -1; sx <= 6; ++sx) {
+      const bool stated = (rule[1].str() == "black") == ((((sx + sy) % 2 + 2) % 2 == 0) == (rule[2].str() == "even"));
+      EXPECT_EQ(b.albedo({(sx + 0.5) * s, (sy + 0.5) * s}) == 0.0, stated) << "square " << sx << ", " << sy;
+    }
 }
 
 TEST(Board, RefusesImpossibleGeometry) {
