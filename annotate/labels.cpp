@@ -1,6 +1,7 @@
 #include "annotate/labels.h"
 
 #include <algorithm>
+#include <string>
 
 #include "core/error.h"
 
@@ -108,14 +109,23 @@ std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const Re
     const double t_last = video_times_s[last_bad] + options.mocap_offset_s;
     const double beyond_s = std::max({clip.start_s() - t_first, t_last - clip.end_s(), 0.0});
     const double interval_s = clip.sample_interval_s();
+    // Either no offset fits the video into the mocap, or some offset would.
+    const auto [first_video, last_video] = std::minmax_element(video_times_s.begin(), video_times_s.end());
+    const std::string cause =
+        *last_video - *first_video > clip.end_s() - clip.start_s() + eps
+            ? fmt::format("the mocap ({:.6f} s) is shorter than the video ({:.6f} s)", clip.end_s() - clip.start_s(),
+                          *last_video - *first_video)
+            : fmt::format("the offset is out of range (this mocap covers every video frame for offsets from {:.6f} "
+                          "to {:.6f} s)",
+                          clip.start_s() - *first_video, clip.end_s() - *last_video);
     throw_input_error(where,
                       "mocap {} covers mocap time [{:.9f}, {:.9f}] s but {} of {} video frames fall outside it "
                       "(frames {}..{}, at mocap time {:.9f}..{:.9f} s with offset {:.6f} s; up to {:.3g} s = {:.3g} "
-                      "mocap frames outside, {:.3g} s tolerated): the mocap is shorter than the video; fix the offset "
-                      "or allow partial mocap (those frames then get visibility 0)",
+                      "mocap frames outside, {:.3g} s tolerated): {}; fix the offset or allow partial mocap (those "
+                      "frames then get visibility 0)",
                       clip.source(), clip.start_s(), clip.end_s(), bad, video_times_s.size(), first_bad, last_bad,
                       t_first, t_last, options.mocap_offset_s, beyond_s, interval_s > 0 ? beyond_s / interval_s : 0.0,
-                      eps);
+                      eps, cause);
   }
   return out;
 }
