@@ -159,16 +159,59 @@ void parse_joint(Tokenizer& tz, const std::string& src, Bvh& bvh, int parent, st
   if (!have_offset) throw_input_error(src, "joint '{}' has no OFFSET", bvh.joints[index].name);
 }
 
-// Height of the rest pose (extent along the axis of largest extent), file units.
-double rest_height(const Bvh& bvh) {
-  std::vector<Vec3> p(bvh.joints.size());
-  Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
-  for (size_t j = 0; j < bvh.joints.size(); ++j) {
-    p[j] = bvh.joints[j].offset_m + (bvh.joints[j].parent >= 0 ? p[bvh.joints[j].parent] : Vec3::Zero());
-    lo = lo.cwiseMin(p[j]);
-    hi = hi.cwiseMax(p[j]);
+// The body's nodes: below the chain of single-child nodes that starts at a root.
+// Exporters put a ground or reference node above the hips (Bandai-Namco's
+// `joint_Root`, MotionBuilder's `Reference`), sometimes metres away from the
+// body; the body begins at the first node with two or more children (the hips:
+// legs and spine). With several roots, the one whose body has the most nodes.
+// Returns the index of that first branching node (the whole chain's last node
+// when nothing branches).
+int body_top(const Bvh& bvh) {
+  std::vector<std::vector<int>> children(bvh.joints.size());
+  for (size_t j = 0; j < bvh.joints.size(); ++j)
+    if (bvh.joints[j].parent >= 0) children[bvh.joints[j].parent].push_back(static_cast<int>(j));
+  std::vector<int> subtree(bvh.joints.size(), 1);  // parents come before children
+  for (size_t j = bvh.joints.size(); j-- > 0;)
+    if (bvh.joints[j].parent >= 0) subtree[bvh.joints[j].parent] += subtree[j];
+  int best = -1;
+  for (size_t r = 0; r < bvh.joints.size(); ++r) {
+    if (bvh.joints[r].parent >= 0) continue;
+    int top = static_cast<int>(r);
+    while (children[top].size() == 1) top = children[top][0];
+    if (best < 0 || subtree[top] > subtree[best]) best = top;
   }
-  return (hi - lo).maxCoeff();
+  return best;
+}
+
+// Largest distance between two of the body's nodes (file units): a standing
+// body's head-to-toe, a T-pose's fingertip-to-opposite-toe (1.0-1.2 times the
+// height). Taken in the rest pose (OFFSETs) and in the first motion frame (FK),
+// the larger of the two: files with position channels on every joint may leave
+// the OFFSETs meaningless (a splayed or collapsed rest pose), and a first frame
+// may be crouched. A distance is unchanged by the pose of the ground node.
+double body_height(const Bvh& bvh) {
+  const int top = body_top(bvh);
+  std::vector<bool> in_body(bvh.joints.size(), false);
+  for (size_t j = 0; j < bvh.joints.size(); ++j)
+    in_body[j] = static_cast<int>(j) == top || (bvh.joints[j].parent >= 0 && in_body[bvh.joints[j].parent]);
+  const auto diameter = [&](const std::vector<Vec3>& p) {
+    double d2 = 0;
+    for (size_t a = 0; a < p.size(); ++a)
+      if (in_body[a])
+        for (size_t b = a + 1; b < p.size(); ++b)
+          if (in_body[b]) d2 = std::max(d2, (p[a] - p[b]).squaredNorm());
+    return std::sqrt(d2);
+  };
+  std::vector<Vec3> rest(bvh.joints.size());
+  for (size_t j = 0; j < bvh.joints.size(); ++j)
+    rest[j] = bvh.joints[j].offset_m + (bvh.joints[j].parent >= 0 ? rest[bvh.joints[j].parent] : Vec3::Zero());
+  double h = diameter(rest);
+  if (bvh.num_frames > 0) {
+    std::vector<Vec3> first;
+    for (const Rigid3& x : bvh_forward_kinematics_row(bvh, bvh.motion.data())) first.push_back(x.translation);
+    h = std::max(h, diameter(first));
+  }
+  return h;
 }
 
 std::string fmt_num(double v, int precision) {
@@ -393,9 +436,9 @@ Bvh parse_bvh(const std::string& text, const std::string& source, const BvhReadO
   // Units: scale offsets and position channels to metres.
   double scale = 1;
   if (lower(options.units) == "auto") {
-    const double h = rest_height(bvh);
-    // Plausible human heights (rest-pose extent, roughly 1.0-2.5 m): accept the unit
-    // whose interpretation lands there; the ranges do not overlap.
+    const double h = body_height(bvh);
+    // Plausible human sizes (roughly 1.0-2.5 m): accept the unit whose
+    // interpretation lands there; the ranges do not overlap.
     if (h >= 0.8 && h <= 2.6)
       scale = 1.0;
     else if (h >= 80 && h <= 260)
@@ -404,9 +447,9 @@ Bvh parse_bvh(const std::string& text, const std::string& source, const BvhReadO
       scale = 0.001;
     else
       throw_input_error(source,
-                        "cannot guess the units: rest pose is {:.4g} units tall (not a human size in m, cm or mm); "
-                        "give the units (m, cm, mm, in, cmu or metres per unit)",
-                        h);
+                        "cannot guess the units: the body ('{}' and below) is {:.4g} units tall (not a human size "
+                        "in m, cm or mm); give the units (m, cm, mm, in, cmu or metres per unit)",
+                        bvh.joints[body_top(bvh)].name, h);
   } else {
     scale = metres_per_unit_from_string(options.units, source);
   }

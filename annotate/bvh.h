@@ -30,8 +30,12 @@
 //       their parent's frame.
 // Units: BVH does not state them. BvhReadOptions::units says how many metres
 // one file unit is (`m`, `cm`, `mm`, `in`, `cmu` = 0.056444 for CMU's ASF
-// units, or a number); `auto` guesses from the rest-pose height and refuses
-// when the height is not a plausible human size in any unit. Everything a
+// units, or a number); `auto` guesses from the body's size — the largest
+// distance between two of its nodes, in the rest pose or the first frame,
+// whichever is larger; the body starts at the first node that branches, so a
+// ground node above the hips (Bandai-Namco's `joint_Root`, metres away) does
+// not count — and refuses when that is not a plausible human size (0.8-2.6 m)
+// in m, cm or mm. Everything a
 // Bvh holds after reading is in METRES (offsets, position channels); rotation
 // channels stay in degrees as in the file.
 //

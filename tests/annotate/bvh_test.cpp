@@ -6,6 +6,8 @@
 #include <fstream>
 #include <random>
 
+#include <fmt/format.h>
+
 #include "annotate/bvh.h"
 #include "annotate/mocap.h"
 #include "core/error.h"
@@ -194,6 +196,103 @@ Frame Time: .0083333
   // Bone lengths survive FK (rotations are rigid).
   auto w = bvh_forward_kinematics(b, 0);
   EXPECT_NEAR((w[4].translation - w[3].translation).norm(), Vec3(2.49236, -6.84770, 0).norm() * 0.056444, 1e-9);
+}
+
+// Issue 15 item 6: `--units auto` and a ground node. Bandai-Namco's research
+// motion dataset 2 writes its BVH this way (shape only, numbers of our own
+// where they are not the ones the issue names): a `joint_Root` at the origin
+// above the hips, the Hips OFFSET 4.3 m away from it (91.5 units up, 427 units
+// along z), 6 channels on every joint, bones laid along their local x in the
+// rest pose. Every node's rest-pose extent was 432 units — no human size in
+// m, cm or mm — and the file was refused; the body (Hips and below) is 1.8 m
+// in centimetres, in the rest pose and in the first frame.
+TEST(Bvh, AutoUnitsIgnoreAGroundNodeAboveTheHips) {
+  std::string text = R"(HIERARCHY
+ROOT joint_Root
+{
+	OFFSET 0.0 0.0 0.0
+	CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+	JOINT Hips
+	{
+		OFFSET 4.5925 91.4895 -427.239
+		CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+		JOINT Spine
+		{
+			OFFSET 25.0 0.0 0.0
+			CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+			JOINT Head
+			{
+				OFFSET 30.0 0.0 0.0
+				CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+				End Site
+				{
+					OFFSET 12.0 0.0 0.0
+				}
+			}
+		}
+		JOINT UpperLeg_L
+		{
+			OFFSET -2.0 -6.5 0.0
+			CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+			JOINT LowerLeg_L
+			{
+				OFFSET 39.0 0.0 0.0
+				CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+				End Site
+				{
+					OFFSET 45.0 0.0 0.0
+				}
+			}
+		}
+		JOINT UpperLeg_R
+		{
+			OFFSET -2.0 6.5 0.0
+			CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+			JOINT LowerLeg_R
+			{
+				OFFSET -39.0 0.0 0.0
+				CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+				End Site
+				{
+					OFFSET -45.0 0.0 0.0
+				}
+			}
+		}
+	}
+}
+MOTION
+Frames:	2
+Frame Time:	0.0333333
+)";
+  // The first frame stands: hips 86 units up near the root, the spine turned up
+  // (Z +90: local x -> up), each leg turned down (Z +180 in the spine-up hips:
+  // local x -> down); the second frame is the same pose 0.5 units further on.
+  for (int f = 0; f < 2; ++f)
+    text += fmt::format(
+        "0 0 0 0 0 0  {} 86 0 90 0 0  25 0 0 0 0 0  30 0 0 0 0 0  -2 -6.5 0 180 0 0  39 0 0 0 0 0  "
+        "-2 6.5 0 0 0 0  -39 0 0 0 0 0\n",
+        0.5 * f);
+  const Bvh b = parse_bvh(text, "dataset-2_like.bvh");
+  EXPECT_DOUBLE_EQ(b.metres_per_unit, 0.01);
+  // First frame in metres: the head's End Site 0.86 + 0.25 + 0.30 + 0.12 m up,
+  // the left leg's 0.86 - 0.02 - 0.39 - 0.45 m.
+  const auto w = bvh_forward_kinematics(b, 0);
+  EXPECT_NEAR(w[b.find("Head.end")].translation.y(), 1.53, 1e-9);
+  EXPECT_NEAR(w[b.find("LowerLeg_L.end")].translation.y(), 0.0, 1e-9);
+  // Units that make no human of the body are still refused, naming where the body starts.
+  std::string tiny = text;
+  for (const char* from : {"OFFSET 25.0", "OFFSET 30.0", "OFFSET 12.0", "OFFSET 39.0", "OFFSET 45.0", "OFFSET -39.0",
+                           "OFFSET -45.0"}) {
+    const size_t at = tiny.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    tiny.replace(at, std::string(from).size(), std::string(from).substr(0, std::string(from).size() - 2) + "e-3");
+  }
+  try {
+    parse_bvh(tiny.substr(0, tiny.find("MOTION")) + "MOTION\nFrames: 0\nFrame Time: 0.0333333\n", "tiny.bvh");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("the body ('Hips' and below)"), std::string::npos) << e.what();
+  }
 }
 
 // Vicon-like: tab indentation, CRLF line ends, XYZ order, multiple roots are rare,
