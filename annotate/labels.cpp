@@ -1,5 +1,7 @@
 #include "annotate/labels.h"
 
+#include <algorithm>
+
 #include "core/error.h"
 
 namespace egocap::annotate {
@@ -70,12 +72,16 @@ TorsoJoints torso_joints(const std::array<std::optional<Vec3>, kMappingBodyJoint
   return t;
 }
 
+double mocap_end_tolerance_s(const MocapClip& clip) {
+  return std::max(1e-9, kMocapEndToleranceFrames * clip.sample_interval_s());
+}
+
 std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const ResolvedMapping& mapping,
                                                  const std::vector<double>& video_times_s, const SyncOptions& options,
                                                  const std::string& where, std::vector<TorsoJoints>* torso) {
   std::vector<std::optional<Labels3d>> out(video_times_s.size());
   if (torso) torso->assign(video_times_s.size(), TorsoJoints{});
-  const double eps = 1e-9;
+  const double eps = mocap_end_tolerance_s(clip);
   int first_bad = -1, last_bad = -1, bad = 0;
   for (size_t i = 0; i < video_times_s.size(); ++i) {
     const double t = video_times_s[i] + options.mocap_offset_s;
@@ -96,14 +102,21 @@ std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const Re
       (*torso)[i] = torso_joints(joints);
     }
   }
-  if (bad > 0 && !options.allow_partial)
+  if (bad > 0 && !options.allow_partial) {
+    // How far the worst frame lies outside, so that times which print alike do not look equal.
+    const double t_first = video_times_s[first_bad] + options.mocap_offset_s;
+    const double t_last = video_times_s[last_bad] + options.mocap_offset_s;
+    const double beyond_s = std::max({clip.start_s() - t_first, t_last - clip.end_s(), 0.0});
+    const double interval_s = clip.sample_interval_s();
     throw_input_error(where,
-                      "mocap {} covers mocap time [{:.4f}, {:.4f}] s but {} of {} video frames fall outside it "
-                      "(frames {}..{}, at mocap time {:.4f}..{:.4f} s with offset {:.4f} s): the mocap is shorter than "
-                      "the video; fix the offset or allow partial mocap (those frames then get visibility 0)",
+                      "mocap {} covers mocap time [{:.9f}, {:.9f}] s but {} of {} video frames fall outside it "
+                      "(frames {}..{}, at mocap time {:.9f}..{:.9f} s with offset {:.6f} s; up to {:.3g} s = {:.3g} "
+                      "mocap frames outside, {:.3g} s tolerated): the mocap is shorter than the video; fix the offset "
+                      "or allow partial mocap (those frames then get visibility 0)",
                       clip.source(), clip.start_s(), clip.end_s(), bad, video_times_s.size(), first_bad, last_bad,
-                      video_times_s[first_bad] + options.mocap_offset_s, video_times_s[last_bad] + options.mocap_offset_s,
-                      options.mocap_offset_s);
+                      t_first, t_last, options.mocap_offset_s, beyond_s, interval_s > 0 ? beyond_s / interval_s : 0.0,
+                      eps);
+  }
   return out;
 }
 

@@ -78,10 +78,22 @@ struct SyncOptions {
   Rigid3 world_from_mocap;  ///< mocap frame -> studio frame
 };
 
+/// How far (in mocap sample intervals) a video frame may lie outside the clip and
+/// still take the first or last sample. A file's Frame Time is rounded
+/// ("0.03333333" for 30 Hz, CMU's ".0083333" for 120 Hz), so a clip exactly as
+/// long as the video ends a little before its last frame (16 samples at
+/// 0.03333333 s end at 0.49999995 s, the 16th video frame is at 0.5 s); a tenth
+/// of a frame holds the end sample for at most 3.3 ms at 30 Hz.
+inline constexpr double kMocapEndToleranceFrames = 0.1;
+/// kMocapEndToleranceFrames · the clip's sample interval, seconds (at least 1e-9).
+double mocap_end_tolerance_s(const MocapClip& clip);
+
 /// The label points (studio frame) of each video timestamp, interpolated from the
-/// clip (BVH: slerped joint rotations then FK; CSV: linear positions). InputError
-/// naming `where`, the clip and the uncovered frames when the clip does not cover
-/// them and !allow_partial. `torso`, when given, receives per video frame the
+/// clip (BVH: slerped joint rotations then FK; CSV: linear positions); a frame
+/// within mocap_end_tolerance_s of the clip's ends takes its first or last sample.
+/// InputError naming `where`, the clip and the uncovered frames (times to the
+/// nanosecond, and how far outside) when the clip does not cover them and
+/// !allow_partial. `torso`, when given, receives per video frame the
 /// body joints the mapping gives (studio frame; all unset where there is no mocap).
 std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const ResolvedMapping& mapping,
                                                  const std::vector<double>& video_times_s, const SyncOptions& options,

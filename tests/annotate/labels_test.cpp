@@ -3,7 +3,10 @@
 // and on the tracker's body model.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <random>
+
+#include <fmt/format.h>
 
 #include "annotate/bvh.h"
 #include "annotate/labels.h"
@@ -225,4 +228,41 @@ TEST(Labels, MocapAxes) {
   EXPECT_NEAR((world_from_mocap_axes("y_up", "t") * Vec3(0, 1, 0) - Vec3(0, 0, 1)).norm(), 0, 1e-12);
   EXPECT_THROW(world_from_mocap_axes("xxy", "t"), InputError);
   EXPECT_THROW(world_from_mocap_axes("yxz", "t"), InputError);  // a reflection
+}
+
+// Issue 15 item 9: a BVH exactly as long as the video. 16 samples written with
+// Frame Time 0.03333333 end at 15 x 0.03333333 = 0.49999995 s; the 16th frame
+// of a 30 Hz video is at 0.5 s, 5e-8 s (1.5e-6 frames) later. It used to be
+// refused (tolerance 1e-9 s) with "[0.0000, 0.5000] s ... 0.5000..0.5000 s".
+TEST(Sync, ClipExactlyAsLongAsTheVideoIsAccepted) {
+  std::string text =
+      "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+      " End Site\n {\n  OFFSET 0 0.5 0\n }\n}\nMOTION\nFrames: 16\nFrame Time: 0.03333333\n";
+  for (int k = 0; k < 16; ++k) text += fmt::format("{} 1 0 0 0 0\n", 0.1 * k);
+  MocapClip clip(parse_bvh(text, "exact.bvh", {.units = "m"}));
+  MocapMapping m;
+  m.source = "test-mapping";
+  for (auto& s : m.labels) s.a = "Hips";
+  const ResolvedMapping r = resolve_mapping(m, clip);
+  std::vector<double> t;
+  for (int i = 0; i < 16; ++i) t.push_back(i / 30.0);
+  const auto out = sync_labels(clip, r, t, SyncOptions{}, "seq");
+  for (int i = 0; i < 16; ++i) {
+    ASSERT_TRUE(out[i]) << "frame " << i;
+    // The root moves 0.1 m per sample: frame i is at sample i (to 3e-6 m: the
+    // 1.5e-6-frame gap between 30 Hz and 1/0.03333333 Hz over 15 frames).
+    EXPECT_NEAR((*out[i])[0].x(), 0.1 * i, 1e-5) << "frame " << i;
+  }
+  // One video frame more is a tenth of a second past the end: still refused, and
+  // the message tells the times apart and says by how much.
+  t.push_back(16 / 30.0);
+  try {
+    sync_labels(clip, r, t, SyncOptions{}, "seq");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("[0.000000000, 0.499999950] s"), std::string::npos) << w;
+    EXPECT_NE(w.find("frames 16..16, at mocap time 0.533333333..0.533333333 s"), std::string::npos) << w;
+    EXPECT_NE(w.find("= 1 mocap frames outside"), std::string::npos) << w;
+  }
 }
