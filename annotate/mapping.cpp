@@ -171,6 +171,25 @@ ResolvedMapping resolve_mapping(const MocapMapping& m, const MocapClip& clip) {
   return r;
 }
 
+std::vector<CoincidentLabels> coincident_labels(const ResolvedMapping& m, const MocapClip& clip, double within_m,
+                                                int max_frames) {
+  const int n = clip.num_samples();
+  const int k = std::min(n, std::max(1, max_frames));
+  std::array<std::array<double, kNumLabels>, kNumLabels> max_d{};
+  for (int s = 0; s < k; ++s) {
+    const int i = k > 1 ? static_cast<int>((static_cast<int64_t>(s) * (n - 1)) / (k - 1)) : 0;
+    const auto p = label_points(m, clip.sample_index(i));
+    for (int a = 0; a < kNumLabels; ++a)
+      for (int b = a + 1; b < kNumLabels; ++b) max_d[a][b] = std::max(max_d[a][b], (p[a] - p[b]).norm());
+  }
+  std::vector<CoincidentLabels> out;
+  if (n == 0) return out;
+  for (int a = 0; a < kNumLabels; ++a)
+    for (int b = a + 1; b < kNumLabels; ++b)
+      if (max_d[a][b] <= within_m) out.push_back({static_cast<Label>(a), static_cast<Label>(b), max_d[a][b], k});
+  return out;
+}
+
 std::array<Vec3, kNumLabels> label_points(const ResolvedMapping& m, const std::vector<Rigid3>& world_from_point) {
   std::array<Vec3, kNumLabels> out;
   for (int l = 0; l < kNumLabels; ++l) out[l] = source_point(m.labels[l], world_from_point);

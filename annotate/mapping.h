@@ -21,7 +21,7 @@
 // the labels, as before.
 // Built-in mappings live in schemas/mappings/<name>.json: "captury" (Captury /
 // Mixamo-like: Hips, Spine, LeftArm, LeftForeArm, LeftHand, LeftUpLeg, ...),
-// "cmu" (CMU cgspeed BVH: LHipJoint, LeftUpLeg, ..., LeftFingerBase), "vicon"
+// "cmu" (CMU cgspeed BVH: LHipJoint, LeftUpLeg, ..., LeftHandIndex1), "vicon"
 // (Plug-in Gait segment names: LFemur, LTibia, LFoot, LToes, LHumerus, ...), and
 // "egocap" (the workbench's own joint names, as the software studio writes them).
 
@@ -87,6 +87,19 @@ struct ResolvedMapping {
 /// optional extras: one the clip cannot give is left unset (the occlusion body
 /// then places it from the labels) and listed in skipped_body_joints.
 ResolvedMapping resolve_mapping(const MocapMapping& m, const MocapClip& clip);
+
+/// Two labels the mapping puts on one point: a mapping error (a joint with
+/// OFFSET 0 0 0 named for a hand gives the wrist twice).
+struct CoincidentLabels {
+  Label a, b;                 ///< a < b in label order
+  double max_distance_m = 0;  ///< the largest distance between them over the frames checked
+  int frames = 0;             ///< frames checked
+};
+/// The label pairs that lie within `within_m` of each other in every one of up to
+/// `max_frames` stored samples spread over the clip (all samples when it has
+/// fewer). Distances are the mocap's own (metres), unchanged by the axes.
+std::vector<CoincidentLabels> coincident_labels(const ResolvedMapping& m, const MocapClip& clip, double within_m = 1e-3,
+                                                int max_frames = 200);
 
 /// The 18 label points (same frame and units as `world_from_point`).
 std::array<Vec3, kNumLabels> label_points(const ResolvedMapping& m, const std::vector<Rigid3>& world_from_point);

@@ -193,6 +193,14 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       mo.units = options.units;
       const MocapClip clip = load_mocap(w.mocap_file, mo);
       const ResolvedMapping resolved = resolve_mapping(mapping, clip);
+      for (const auto& c : coincident_labels(resolved, clip)) {
+        const LabelSource& a = mapping.labels[static_cast<int>(c.a)];
+        const LabelSource& b = mapping.labels[static_cast<int>(c.b)];
+        spdlog::warn("annotate: {}: mapping '{}' puts labels '{}' ('{}') and '{}' ('{}') on one point ({:.2g} mm apart "
+                     "at most over {} frames of {}): one of them names the wrong point (a joint with OFFSET 0 0 0?)",
+                     where, mapping.name, label_name(c.a), a.a, label_name(c.b), b.a, 1e3 * c.max_distance_m,
+                     c.frames, clip.source());
+      }
       const auto frames = store.frames(w.seq.id);
       std::vector<double> times;
       for (const auto& f : frames) times.push_back(f.row.timestamp_s);

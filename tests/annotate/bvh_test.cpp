@@ -295,6 +295,26 @@ Frame Time:	0.0333333
   }
 }
 
+// The real cgspeed hierarchy (tests/annotate/data/README.md): 31 joints and 7
+// End Sites, 96 channels, CMU units; RightFingerBase sits on RightHand.
+TEST(Bvh, RealCmuCgspeedFile) {
+  const std::filesystem::path file =
+      std::filesystem::path(EGOCAP_SOURCE_DIR) / "tests/annotate/data/cmu_01_01_first4.bvh";
+  const Bvh b = read_bvh(file, {.units = "cmu"});
+  EXPECT_EQ(b.joints.size(), 31u + 7u);
+  EXPECT_EQ(b.num_channels, 96);
+  EXPECT_EQ(b.num_frames, 4);
+  EXPECT_NEAR(b.frame_time_s, 0.0083333, 1e-12);
+  for (int f = 0; f < b.num_frames; ++f) {
+    const auto w = bvh_forward_kinematics(b, f);
+    EXPECT_LT((w[b.find("RightFingerBase")].translation - w[b.find("RightHand")].translation).norm(), 1e-12);
+    // Hips to the head's End Site: 0.53 m in the rest pose (9.36 CMU units x 0.056444).
+    EXPECT_GT((w[b.find("Head.end")].translation - w[b.find("Hips")].translation).norm(), 0.45);
+  }
+  // Auto units cannot read CMU's (the body is ~30 units: no human in m, cm or mm).
+  EXPECT_THROW(read_bvh(file), InputError);
+}
+
 // Vicon-like: tab indentation, CRLF line ends, XYZ order, multiple roots are rare,
 // End Sites everywhere.
 TEST(Bvh, ViconLikeCrlfAndCentimetres) {

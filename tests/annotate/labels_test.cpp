@@ -266,3 +266,39 @@ TEST(Sync, ClipExactlyAsLongAsTheVideoIsAccepted) {
     EXPECT_NE(w.find("= 1 mocap frames outside"), std::string::npos) << w;
   }
 }
+
+// Issue 15 item 4, on a real CMU cgspeed file (tests/annotate/data/README.md):
+// there LeftFingerBase / RightFingerBase have OFFSET 0 0 0 and sat on the
+// wrists, so the `cmu` mapping's hand labels were the wrist labels in every
+// frame (0 m apart). The hands are now LeftHandIndex1 / RightHandIndex1, the end
+// of CMU's hand bone: as far from the wrist as that bone's OFFSET, in every
+// frame (FK is rigid).
+TEST(Mapping, CmuHandsAreNotTheWrists) {
+  const std::filesystem::path file =
+      std::filesystem::path(EGOCAP_SOURCE_DIR) / "tests/annotate/data/cmu_01_01_first4.bvh";
+  const MocapClip clip(read_bvh(file, {.units = "cmu"}));
+  ASSERT_EQ(clip.num_samples(), 4);
+  const MocapMapping cmu = load_mapping("cmu");
+  const ResolvedMapping r = resolve_mapping(cmu, clip);
+  for (int f = 0; f < clip.num_samples(); ++f) {
+    const auto p = label_points(r, clip.sample_index(f));
+    const auto dist = [&](Label a, Label b) { return (p[static_cast<int>(a)] - p[static_cast<int>(b)]).norm(); };
+    // OFFSETs of RightHandIndex1 (-0.62253 0 0) and LeftHandIndex1 (0.71526 0 0), CMU units.
+    EXPECT_NEAR(dist(Label::kRightHand, Label::kRightWrist), 0.62253 * 0.056444, 1e-9) << "frame " << f;
+    EXPECT_NEAR(dist(Label::kLeftHand, Label::kLeftWrist), 0.71526 * 0.056444, 1e-9) << "frame " << f;
+  }
+  // The check that warns about such a mapping: nothing in the built-in one, and
+  // exactly the two hand/wrist pairs in the old one (FingerBase for the hands).
+  EXPECT_TRUE(coincident_labels(r, clip).empty());
+  MocapMapping old = cmu;
+  old.labels[static_cast<int>(Label::kRightHand)].a = "RightFingerBase";
+  old.labels[static_cast<int>(Label::kLeftHand)].a = "LeftFingerBase";
+  const auto pairs = coincident_labels(resolve_mapping(old, clip), clip);
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[0].a, Label::kRightWrist);
+  EXPECT_EQ(pairs[0].b, Label::kRightHand);
+  EXPECT_EQ(pairs[1].a, Label::kLeftWrist);
+  EXPECT_EQ(pairs[1].b, Label::kLeftHand);
+  EXPECT_LT(pairs[0].max_distance_m, 1e-9);
+  EXPECT_EQ(pairs[0].frames, 4);
+}
