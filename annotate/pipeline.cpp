@@ -1,5 +1,6 @@
 #include "annotate/pipeline.h"
 
+#include <algorithm>
 #include <map>
 
 #include <fmt/format.h>
@@ -98,6 +99,91 @@ std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const 
     }
   }
   return views;
+}
+
+/// The 24 rotations an axes spec can name, as specs ("xyz", "x-zy", ...).
+std::vector<std::string> all_axes_specs() {
+  std::vector<std::string> out;
+  const std::string axes = "xyz";
+  std::string perm = axes;
+  do {
+    for (int signs = 0; signs < 8; ++signs) {
+      std::string spec;
+      for (int k = 0; k < 3; ++k) spec += std::string(signs & (1 << k) ? "-" : "") + perm[k];
+      Mat3 r = Mat3::Zero();
+      for (int k = 0; k < 3; ++k) r(k, perm[k] - 'x') = signs & (1 << k) ? -1 : 1;
+      if (r.determinant() > 0) out.push_back(spec);
+    }
+  } while (std::next_permutation(perm.begin(), perm.end()));
+  return out;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+/// The mocap's head must stay near the rig's fisheye cameras (the rig is worn
+/// on the head) in every frame with a rig pose: otherwise the mocap is not in
+/// the studio's frame, and every label would be off while still "visible".
+/// InputError naming the worst frame, the distances, and the options that
+/// place the mocap (with the axes spec that would fit best, when one does).
+void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
+                          const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
+                          const std::map<int64_t, storage::RigPoseRow>& poses,
+                          const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
+                          const Rigid3& world_from_mocap, const AnnotateOptions& options, const std::string& where) {
+  if (!(options.max_head_to_rig_m > 0)) return;
+  Vec3 rig_from_centre = Vec3::Zero();  // the cameras' mean centre, rig frame
+  for (const auto& c : cams) rig_from_centre += c.second.rig_from_camera.translation / static_cast<double>(cams.size());
+  struct Sample {
+    size_t frame;
+    Vec3 head_in_mocap, centre_in_world;
+  };
+  std::vector<Sample> samples;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const auto p = poses.find(frames[i].id.value);
+    if (!labels3d[i] || p == poses.end() || !p->second.world_from_rig ||
+        p->second.status == storage::RigPoseStatus::kMissing)
+      continue;
+    samples.push_back({i, world_from_mocap.inverse() * (*labels3d[i])[static_cast<int>(Label::kHead)],
+                       *p->second.world_from_rig * rig_from_centre});
+  }
+  if (samples.empty()) return;
+  const auto distances = [&](const Rigid3& w_from_m) {
+    std::vector<double> d;
+    for (const auto& s : samples) d.push_back((w_from_m * s.head_in_mocap - s.centre_in_world).norm());
+    return d;
+  };
+  const std::vector<double> d = distances(world_from_mocap);
+  size_t worst = 0;
+  int beyond = 0;
+  for (size_t k = 0; k < d.size(); ++k) {
+    if (d[k] > d[worst]) worst = k;
+    beyond += d[k] > options.max_head_to_rig_m;
+  }
+  if (beyond == 0) return;
+  // Which axes specs would keep the head near the rig in every frame (a hint,
+  // not a fix: a subject who stays near the studio's origin fits several that
+  // differ by a turn about the vertical), best median first.
+  std::vector<std::pair<double, std::string>> fits;
+  for (const auto& spec : all_axes_specs()) {
+    const std::vector<double> e = distances(world_from_mocap_axes(spec, "axes"));
+    if (*std::max_element(e.begin(), e.end()) <= options.max_head_to_rig_m) fits.push_back({median(e), spec});
+  }
+  std::sort(fits.begin(), fits.end());
+  std::string hint;
+  for (size_t k = 0; k < fits.size() && k < 4; ++k)
+    hint += fmt::format("{}{} (median {:.2f} m)", k ? ", " : "; within the limit in every frame with ",
+                        fits[k].second, fits[k].first);
+  throw_input_error(where,
+                    "the mocap's head is {:.2f} m from the tracked rig's fisheye cameras at frame {} ({} of {} frames "
+                    "with a rig pose beyond {:.2f} m, median {:.2f} m): the mocap is not in the studio's frame; check "
+                    "--axes (now '{}'; y_up reads a Y-up mocap into the Z-up studio, z_up a mocap whose world is "
+                    "already the studio's{}), --units (now '{}') and --mocap-offset (now {} s)",
+                    d[worst], frames[samples[worst].frame].row.index, beyond, samples.size(), options.max_head_to_rig_m,
+                    median(d), options.axes, hint, options.units, options.mocap_offset_s);
 }
 
 }  // namespace
@@ -217,6 +303,7 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       std::map<int64_t, storage::RigPoseRow> poses;
       for (auto& p : store.rig_poses(w.seq.id)) poses.emplace(p.frame.value, p);
       const std::string source = "mocap:" + w.mocap_file.filename().string();
+      check_mocap_near_rig(labels3d, frames, poses, cams, world_from_mocap, options, where);
       // The subject's build for the occlusion body.
       AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, uniform_girth(1.0), "default"};
       if (options.girth_scale) {

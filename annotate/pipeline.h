@@ -16,6 +16,10 @@
 // of the options>", params = the options); every batch of frames commits together with the job cursor, so
 // a killed run resumes at the first uncommitted batch and a finished sequence
 // is skipped. Progress: one Progress over all frames.
+// Checks before any row is written (InputError, nothing written): the mocap's
+// head near the rig in every frame (AnnotateOptions::max_head_to_rig_m).
+// Warnings: two labels the mapping puts on one point (mapping.h
+// coincident_labels).
 // Mirroring: the labels of camera `mirror_from` are stored again as derived rows
 // for camera `mirror_to` (mirrored_from = mirror_from, kMirrored flag), through
 // mirror_labels() with the source image's width. Defaults: the fisheye camera
@@ -41,6 +45,15 @@ struct AnnotateOptions {
   std::string axes = "y_up";        ///< world_from_mocap axes spec (annotate/labels.h)
   double mocap_offset_s = 0;        ///< t_mocap = t_video + offset
   bool allow_partial_mocap = false; ///< frames outside the mocap get visibility 0 instead of an error
+  /// The rig is worn on the head: in every frame with a rig pose, the mocap's
+  /// head label must lie within this distance (metres) of the mean centre of
+  /// the fisheye cameras, else the run is refused (InputError naming axes,
+  /// units and offset: the mocap is not in the studio's frame). A head-mounted
+  /// rig's cameras sit 0.1-0.35 m from the head's centre (the tracker's default
+  /// mount: 0.15 m; the software studio's boom: about 0.3 m); the rest allows
+  /// for mocap noise and a small sync error.
+  /// 0 turns the check off. Not part of the job's options (it changes no label).
+  double max_head_to_rig_m = 0.6;
   bool occlusion = true;            ///< the body occlusion test (else visible = in image)
   OcclusionOptions occlusion_options;
   /// The subject's build for the occlusion body (OcclusionBody girth_scale).

@@ -25,9 +25,15 @@ void register_annotate(CLI::App& root) {
       ->capture_default_str();
   a->add_option("--units", opt.units, "mocap units: auto, m, cm, mm, in, cmu or metres per unit")->capture_default_str();
   a->add_option("--axes", opt.axes,
-                "studio axes as signed mocap axes: y_up (= x-zy), z_up (= xyz), zxy, ...")
+                "studio axes as signed mocap axes: y_up (= x-zy: a Y-up mocap into the Z-up studio), z_up (= xyz: the "
+                "mocap's world is already the studio's), zxy, ...")
       ->capture_default_str();
   a->add_option("--mocap-offset", opt.mocap_offset_s, "seconds: mocap time = video time + offset")->capture_default_str();
+  a->add_option("--max-head-to-rig", opt.max_head_to_rig_m,
+                "metres: refuse when the mocap's head is farther than this from the rig's fisheye cameras in any "
+                "frame (0 = no check)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   a->add_flag("--allow-partial-mocap", opt.allow_partial_mocap,
               "frames outside the mocap get visibility 0 instead of an error");
   a->add_flag("--no-occlusion", no_occlusion, "skip the body occlusion test (visibility 2 inside the image)");

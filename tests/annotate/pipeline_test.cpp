@@ -16,6 +16,9 @@
 #include <functional>
 #include <random>
 
+#include <sys/wait.h>
+
+#include <fmt/format.h>
 #include <opencv2/core.hpp>
 
 #include "storage/coco_export.h"
@@ -400,4 +403,58 @@ TEST(Pipeline, BadInputs) {
   o.allow_partial_mocap = true;
   const auto sum = run_annotate(s.store, o);
   EXPECT_EQ(sum.visible + sum.occluded, 0);
+}
+
+// Issue 15 item 12: mocap in the wrong frame. The scene's mocap is Y-up with its
+// axes permuted ("zxy"); read as Z-up (z_up) or with its up axis laid flat
+// ("yzx") its head lands 2 m from the rig, every label off by hundreds of
+// pixels yet "visible". The head must stay near the rig in every frame: refused,
+// naming the options and the axes that fit, and nothing written. (The default
+// y_up also reads mocap y as up: it only turns this subject, who stays within
+// 0.4 m of the studio's origin, about the vertical — the head stays near the
+// rig; the silhouettes are what would tell.)
+TEST(Pipeline, MocapInTheWrongFrameIsRefused) {
+  Scene s = make_scene("axes", 0.0, 6);
+  for (const char* axes : {"z_up", "yzx"}) {
+    AnnotateOptions o = options_for(s);
+    o.axes = axes;
+    try {
+      run_annotate(s.store, o);
+      FAIL() << "--axes " << axes << ": expected an InputError";
+    } catch (const InputError& e) {
+      const std::string w = e.what();
+      EXPECT_NE(w.find("the mocap's head is"), std::string::npos) << w;
+      EXPECT_NE(w.find(fmt::format("--axes (now '{}'", axes)), std::string::npos) << w;
+      // The scene's own axes keep the head 0.15 m from the cameras' centre (the rig's mount).
+      EXPECT_NE(w.find("within the limit in every frame with "), std::string::npos) << w;
+      EXPECT_NE(w.find("zxy (median 0.1"), std::string::npos) << w;
+      EXPECT_NE(w.find("--units (now 'mm')"), std::string::npos) << w;
+      EXPECT_NE(w.find("--mocap-offset"), std::string::npos) << w;
+    }
+  }
+  const auto sess = s.store.sessions()[0].id;
+  const auto frames = s.store.frames(*s.store.find_sequence(sess, "walk"));
+  for (const auto& c : s.store.cameras(sess)) EXPECT_TRUE(s.store.labels_2d(frames[0].id, c.id).empty());
+  // The right axes pass; so does the wrong one with the check off (the old behaviour).
+  EXPECT_EQ(run_annotate(s.store, options_for(s)).sequences, 1);
+  AnnotateOptions off = options_for(s);
+  off.axes = "z_up";
+  off.max_head_to_rig_m = 0;
+  EXPECT_EQ(run_annotate(s.store, off).sequences, 1);
+}
+
+// The same through the command, where the message is what a user reads (exit 2).
+TEST(Pipeline, MocapInTheWrongFrameCli) {
+  if (!fs::exists(EGOCAP_CLI)) GTEST_SKIP() << "egocap not built";
+  Scene s = make_scene("axes_cli", 0.0, 4);
+  const fs::path log = s.dir / "cli.log";
+  const std::string cmd = fmt::format("'{}' annotate --db '{}' --mapping egocap --units mm --axes z_up --mocap-offset {} "
+                                      "> '{}' 2>&1",
+                                      EGOCAP_CLI, (s.dir / "labels.db").string(), -s.mocap_start_s, log.string());
+  const int rc = std::system(cmd.c_str());
+  std::ifstream f(log);
+  const std::string out((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 2) << out;
+  EXPECT_NE(out.find("the mocap is not in the studio's frame"), std::string::npos) << out;
+  EXPECT_NE(out.find("zxy (median 0.1"), std::string::npos) << out;
 }
