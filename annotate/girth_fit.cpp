@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <fmt/format.h>
+
 #include "annotate/occlusion.h"
 #include "core/error.h"
 
@@ -85,9 +87,10 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
                          const GirthFitOptions& o) {
   if (views.empty()) throw_input_error("girth fit", "no fisheye view to fit the subject's girth to");
   if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1 &&
-        o.chest_refine_range >= 0 && o.chest_refine_range < 1))
+        o.chest_refine_range >= 0 && o.chest_refine_range < 1 && o.mismatch_soft_iou >= 0 &&
+        o.min_soft_iou >= o.mismatch_soft_iou && o.min_soft_iou <= 1))
     throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1, "
-                      "0 <= chest refine range < 1)");
+                      "0 <= chest refine range < 1, 0 <= mismatch soft IoU <= min soft IoU <= 1)");
   std::vector<ViewRays> rays = grid_rays(views, o.stride_px);
   // Rays that miss the body even at the widest girth and see screen add ≤ 1e-3
   // each to the areas: dropped (most of the image). Rays near the head too.
@@ -130,8 +133,17 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
     }
     return 0.5 * (lo + hi);
   };
+  // Each factor's range, and where its search ended: a maximum within the
+  // tolerance of a bound may lie beyond it (the fit is then not evidence).
+  std::vector<std::string> at_bound;
+  const auto note_bound = [&](const char* what, double x, double lo, double hi) {
+    if (x - lo <= o.tolerance || hi - x <= o.tolerance)
+      at_bound.push_back(fmt::format("{} {:.3f} at the {} of its range [{:.3f}, {:.3f}]", what, x,
+                                     x - lo <= o.tolerance ? "bottom" : "top", lo, hi));
+  };
   fit.girth_scale = maximise(
       [&](double g) { return soft_iou(sums(model, views, rays, uniform_girth(g))); }, o.min_scale, o.max_scale);
+  note_bound("girth", fit.girth_scale, o.min_scale, o.max_scale);
   fit.joint_girths = uniform_girth(fit.girth_scale);
   if (o.chest_refine_range > 0) {
     // Coordinate ascent, chest then the rest then the chest again: the one-scale
@@ -139,7 +151,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
     // with the chest held. The chest searches only re-integrate the chest's
     // Gaussians (the rest's depth per ray is fixed during them).
     const int chest = static_cast<int>(Joint::kSpineUpper);
-    const auto fit_chest = [&](double rest, double centre) {
+    const auto fit_chest = [&](double rest, double lo, double hi) {
       std::vector<std::vector<double>> tau_rest(views.size());
       std::vector<std::vector<OcclusionGaussian>> chest_gaussians(views.size());
       for (size_t k = 0; k < views.size(); ++k) {
@@ -169,18 +181,26 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
         }
         return soft_iou(total);
       };
-      return maximise(score, centre * (1 - o.chest_refine_range), centre * (1 + o.chest_refine_range));
+      return maximise(score, lo, hi);
     };
-    double c = fit_chest(fit.girth_scale, fit.girth_scale);
+    // One range for the chest and the rest: ± chest_refine_range about the
+    // one-scale fit, inside [min_scale, max_scale]. (Centring the second chest
+    // search on the first one's result let the chest walk out of both.)
+    const double lo = std::max(o.min_scale, fit.girth_scale * (1 - o.chest_refine_range));
+    const double hi = std::min(o.max_scale, fit.girth_scale * (1 + o.chest_refine_range));
+    double c = fit_chest(fit.girth_scale, lo, hi);
     const double rest = maximise(
         [&](double g) {
           JointGirths gs = uniform_girth(g);
           gs[chest] = c;
           return soft_iou(sums(model, views, rays, gs));
         },
-        std::max(o.min_scale, fit.girth_scale * (1 - o.chest_refine_range)),
-        std::min(o.max_scale, fit.girth_scale * (1 + o.chest_refine_range)));
-    c = fit_chest(rest, c);
+        lo, hi);
+    c = fit_chest(rest, lo, hi);
+    if (at_bound.empty()) {  // else the one-scale fit's bound is the news
+      note_bound("rest of the body", rest, lo, hi);
+      note_bound("chest", c, lo, hi);
+    }
     fit.girth_scale = rest;
     fit.joint_girths = uniform_girth(rest);
     fit.joint_girths[chest] = c;
@@ -188,6 +208,20 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
   const Sums at = sums(model, views, rays, fit.joint_girths);
   fit.soft_iou = soft_iou(at);
   fit.area_ratio = at.image_area > 0 ? at.model_area / at.image_area : 0.0;
+  // The verdict (header: GirthFitVerdict).
+  std::string why;
+  for (const auto& b : at_bound) why += (why.empty() ? "" : "; ") + b;
+  if (fit.soft_iou < o.min_soft_iou)
+    why += fmt::format("{}soft IoU {:.3f} < {:.3g}", why.empty() ? "" : "; ", fit.soft_iou, o.min_soft_iou);
+  if (fit.soft_iou < o.mismatch_soft_iou) {
+    fit.verdict = GirthFitVerdict::kMismatch;
+    fit.reason = fmt::format("soft IoU {:.3f} < {:.3g} at the best girth (area ratio model / image {:.3g}): the body "
+                             "the mocap places and the keyed silhouettes barely overlap",
+                             fit.soft_iou, o.mismatch_soft_iou, fit.area_ratio);
+  } else if (!why.empty()) {
+    fit.verdict = GirthFitVerdict::kNotEvidence;
+    fit.reason = why;
+  }
   return fit;
 }
 

@@ -55,6 +55,7 @@
 
 #include <array>
 #include <span>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -76,6 +77,22 @@ struct SilhouetteView {
   cv::Mat alpha;                               ///< CV_32F matte in [0, 1], the camera's image size
 };
 
+// What a fit is worth (GirthFit::verdict). A silhouette that does not constrain
+// the girth drives the search to an end of its range: frames that show no
+// wearer (a uniform grey keys to a uniform partial alpha, so the widest body
+// overlaps most of it) or a matte much wider than the body. Such a fit is not
+// evidence of the subject's build (kNotEvidence): at a bound of any factor's
+// range, or with soft IoU below min_soft_iou. Below mismatch_soft_iou the body
+// the mocap places and the keyed silhouettes barely overlap at any girth: the
+// mocap is not where the images show the subject (wrong axes, units or time
+// offset; or no subject on green screen in the frames) — kMismatch.
+// Measured soft IoU: 0.9999 against the model's own silhouette (girth_fit_test);
+// 0.837-0.879 on the keyed mattes of synth sessions (annotate e2e, checkerboard
+// and AprilGrid seeds 1 and 2, noise-free and 1.5 cm-noisy mocap: girths 0.998-
+// 1.150, none at a bound); 0.34-0.41 on uniform grey mattes (the fit at the top
+// of its range); 0.000 on empty ones. min_soft_iou 0.5 lies between.
+enum class GirthFitVerdict { kAccepted, kNotEvidence, kMismatch };
+
 struct GirthFitOptions {
   double min_scale = 0.75;  ///< search range of the girth scale
   double max_scale = 1.35;
@@ -83,8 +100,15 @@ struct GirthFitOptions {
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
   /// > 0: after the one-scale fit, the chest's (spine_upper) girth alone is
-  /// fitted within ± this fraction of it, the rest held (GirthFit::joint_girths).
+  /// fitted within ± this fraction of it, the rest held (GirthFit::joint_girths);
+  /// the rest is then refitted within the same ± range of the one-scale fit, and
+  /// the chest once more in its first range. Every range is also cut to
+  /// [min_scale, max_scale]: no factor leaves it.
   double chest_refine_range = 0.12;
+  /// A fit with a lower soft IoU is not evidence (kNotEvidence).
+  double min_soft_iou = 0.5;
+  /// Below this the mocap and the images do not match (kMismatch).
+  double mismatch_soft_iou = 0.1;
 };
 
 struct GirthFit {
@@ -94,10 +118,15 @@ struct GirthFit {
   double area_ratio = 0;  ///< model / image silhouette area over the scored pixels at the fitted scale
   int views = 0;
   int64_t pixels = 0;   ///< grid pixels scored over all views
+  GirthFitVerdict verdict = GirthFitVerdict::kAccepted;
+  /// Why the verdict is not kAccepted ("girth 1.349 at the top of its range
+  /// [0.750, 1.350]; soft IoU 0.449 < 0.5"); empty when accepted.
+  std::string reason;
 };
 
-/// Fits the girth scale. InputError when there is no view, a matte's size
-/// differs from its camera's image, or options are out of range.
+/// Fits the girth scale and judges the fit (verdict, reason). InputError when
+/// there is no view, a matte's size differs from its camera's image, or options
+/// are out of range; a poor fit is not an error here (the caller decides).
 GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
                          const GirthFitOptions& options = {});
 

@@ -186,6 +186,35 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
                     median(d), options.axes, hint, options.units, options.mocap_offset_s);
 }
 
+/// How many of the labels of frames with a rig pose change visibility between
+/// two girths (the cost of a girth decision), and of how many.
+std::pair<int64_t, int64_t> visibility_changes(const tracker::BodyModel& body_model,
+                                               const std::vector<std::optional<Labels3d>>& labels3d,
+                                               const std::vector<TorsoJoints>& torso,
+                                               const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
+                                               const std::map<int64_t, storage::RigPoseRow>& poses,
+                                               const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
+                                               const JointGirths& a, const JointGirths& b,
+                                               const OcclusionOptions& occlusion) {
+  int64_t changed = 0, total = 0;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const auto p = poses.find(frames[i].id.value);
+    if (!labels3d[i] || p == poses.end() || !p->second.world_from_rig ||
+        p->second.status == storage::RigPoseStatus::kMissing)
+      continue;
+    const OcclusionBody body_a(body_model, *labels3d[i], a, torso[i]), body_b(body_model, *labels3d[i], b, torso[i]);
+    for (const auto& c : cams) {
+      const Labels2d la = project_labels(*labels3d[i], *p->second.world_from_rig, c.second, &body_a, occlusion);
+      const Labels2d lb = project_labels(*labels3d[i], *p->second.world_from_rig, c.second, &body_b, occlusion);
+      for (int l = 0; l < kNumLabels; ++l) {
+        changed += la[l].visibility != lb[l].visibility;
+        ++total;
+      }
+    }
+  }
+  return {changed, total};
+}
+
 }  // namespace
 
 AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& options) {
@@ -261,6 +290,12 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
                                         *rig_from_camera}});
       }
       if (cams.empty()) throw_input_error(where, "the session has no fisheye cameras");
+      for (size_t a = 0; a < cams.size(); ++a)
+        for (size_t b = a + 1; b < cams.size(); ++b)
+          if (camera_model_to_json(cams[a].second.model) == camera_model_to_json(cams[b].second.model))
+            spdlog::warn("annotate: {}: fisheye cameras '{}' and '{}' have the same lens model (one calibration file "
+                         "for both?); two lenses are never calibrated identically",
+                         where, cams[a].second.name, cams[b].second.name);
       int from = -1, to = -1;
       if (options.mirror) {
         for (size_t i = 0; i < cams.size(); ++i) {
@@ -305,7 +340,7 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       const std::string source = "mocap:" + w.mocap_file.filename().string();
       check_mocap_near_rig(labels3d, frames, poses, cams, world_from_mocap, options, where);
       // The subject's build for the occlusion body.
-      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, uniform_girth(1.0), "default"};
+      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, uniform_girth(1.0), "default", std::nullopt};
       if (options.girth_scale) {
         girth.scale = *options.girth_scale;
         girth.joints = uniform_girth(girth.scale);
@@ -318,11 +353,33 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
                        girth.sequence);
         } else {
           const GirthFit fit = fit_girth_scale(body_model, views);
-          girth.scale = fit.girth_scale;
-          girth.joints = fit.joint_girths;
-          girth.how = fmt::format("fitted to {} fisheye silhouettes: chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}",
-                                  fit.views, fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], fit.area_ratio,
-                                  fit.soft_iou);
+          girth.soft_iou = fit.soft_iou;
+          const std::string figures =
+              fmt::format("{} fisheye silhouettes: girth {:.3f}, chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}",
+                          fit.views, fit.girth_scale, fit.joint_girths[static_cast<int>(Joint::kSpineUpper)],
+                          fit.area_ratio, fit.soft_iou);
+          if (fit.verdict == GirthFitVerdict::kMismatch)
+            throw_input_error(where,
+                              "girth fit to {}: {}; the mocap does not match the fisheye images: check --axes (now "
+                              "'{}'), --units (now '{}') and --mocap-offset (now {} s), and that the frames show the "
+                              "subject on green screen (--no-girth-fit skips the fit)",
+                              figures, fit.reason, options.axes, options.units, options.mocap_offset_s);
+          if (fit.verdict == GirthFitVerdict::kNotEvidence) {
+            const auto [changed, total] = visibility_changes(body_model, labels3d, torso, frames, poses, cams,
+                                                             girth.joints, fit.joint_girths, options.occlusion_options);
+            girth.how = fmt::format("default: the fit to {} was rejected ({}); it would have changed the visibility "
+                                    "of {} of {} labels",
+                                    figures, fit.reason, changed, total);
+            spdlog::warn("annotate: {}: girth fit rejected, not evidence of the subject's build ({}); the model's "
+                         "proportions (girth 1) are used instead of the fitted {:.3f} (chest {:.3f}), which would have "
+                         "changed the visibility of {} of {} labels; give --girth to set the build",
+                         girth.sequence, fit.reason, fit.girth_scale,
+                         fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], changed, total);
+          } else {
+            girth.scale = fit.girth_scale;
+            girth.joints = fit.joint_girths;
+            girth.how = "fitted to " + figures;
+          }
         }
       }
       if (options.occlusion) spdlog::info("annotate: {}: girth scale {:.3f} ({})", girth.sequence, girth.scale, girth.how);

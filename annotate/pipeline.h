@@ -17,9 +17,12 @@
 // a killed run resumes at the first uncommitted batch and a finished sequence
 // is skipped. Progress: one Progress over all frames.
 // Checks before any row is written (InputError, nothing written): the mocap's
-// head near the rig in every frame (AnnotateOptions::max_head_to_rig_m).
+// head near the rig in every frame (AnnotateOptions::max_head_to_rig_m), and a
+// girth fit whose silhouettes match the mocap at all (girth_fit.h kMismatch).
 // Warnings: two labels the mapping puts on one point (mapping.h
-// coincident_labels).
+// coincident_labels), two fisheye cameras with the same lens model, a girth
+// fit rejected as not evidence (the default girth is used; the warning says how
+// many labels the fit would have changed).
 // Mirroring: the labels of camera `mirror_from` are stored again as derived rows
 // for camera `mirror_to` (mirrored_from = mirror_from, kMirrored flag), through
 // mirror_labels() with the source image's width. Defaults: the fisheye camera
@@ -91,12 +94,18 @@ struct AnnotateSummary {
   int64_t visible = 0, occluded = 0, not_labelled = 0;  ///< original labels by visibility
   int64_t frames_without_rig_pose = 0;
   /// Girth scale used per annotated sequence ("<session>/<sequence>", scale, how: "given",
-  /// "fitted (soft IoU x over n views)" or "default").
+  /// "fitted to n fisheye silhouettes: ..., soft IoU x", "default: the fit ... was
+  /// rejected (why); it would have changed the visibility of k of n labels" (a fit
+  /// at a bound of its range or with a poor soft IoU, girth_fit.h), or "default").
+  /// A fit whose silhouettes do not match the mocap at all is an InputError.
   struct Girth {
     std::string sequence;
     double scale = 1.0;
     JointGirths joints = uniform_girth(1.0);  ///< per joint, as the occlusion body used them
     std::string how;
+    /// How well the silhouettes matched the fitted body (girth_fit.h), when a fit
+    /// ran, accepted or not.
+    std::optional<double> soft_iou;
   };
   std::vector<Girth> girths;
   std::string brief() const;

@@ -1,6 +1,9 @@
 // The girth fit (annotate/girth_fit.h) against silhouettes of known build.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
+#include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
 #include "annotate/girth_fit.h"
@@ -123,6 +126,63 @@ TEST(GirthFit, BadInputsAreInputErrors) {
   v.alpha = cv::Mat(10, 10, CV_32F, cv::Scalar(0));
   EXPECT_THROW(fit_girth_scale(model, std::vector<SilhouetteView>{v}), InputError);
   EXPECT_THROW(OcclusionBody(model, v.labels_in_world, 0.0), InputError);
+}
+
+}  // namespace
+}  // namespace egocap::annotate
+
+namespace egocap::annotate {
+namespace {
+
+// Frames that show no wearer: a plain grey frame keys to a uniform partial
+// alpha, which the widest body overlaps best, so the search runs to the top of
+// its range. The chest's search (± 12 % about the one-scale fit) then ran a
+// second time centred on its own first result and ended at 1.35 x 1.12² = 1.69,
+// outside every stated range (issue 15 item 15).
+std::vector<SilhouetteView> grey_views(float alpha) {
+  std::vector<SilhouetteView> views = {view_at(1.0, 0.4), view_at(1.0, -0.5)};
+  for (auto& v : views) v.alpha.setTo(cv::Scalar(alpha));
+  return views;
+}
+
+TEST(GirthFit, EveryFactorStaysInItsRange) {
+  const tracker::BodyModel model;
+  const GirthFitOptions o;
+  const GirthFit fit = fit_girth_scale(model, grey_views(0.45f), o);
+  for (int j = 0; j < kNumJoints; ++j) {
+    EXPECT_GE(fit.joint_girths[j], o.min_scale) << joint_name(static_cast<Joint>(j));
+    EXPECT_LE(fit.joint_girths[j], o.max_scale) << joint_name(static_cast<Joint>(j));
+  }
+}
+
+TEST(GirthFit, AFitAtABoundOrThatMissesTheBodyIsNotEvidence) {
+  const tracker::BodyModel model;
+  // Grey frames: the girth ends at the top of its range (within the 0.002 tolerance).
+  const GirthFit grey = fit_girth_scale(model, grey_views(0.45f));
+  EXPECT_GT(grey.girth_scale, 1.35 - 0.002);
+  EXPECT_EQ(grey.verdict, GirthFitVerdict::kNotEvidence);
+  EXPECT_NE(grey.reason.find("girth 1.349 at the top of its range [0.750, 1.350]"), std::string::npos) << grey.reason;
+  // An empty matte (nothing keyed where the mocap puts the body): no overlap at all.
+  const GirthFit empty = fit_girth_scale(model, grey_views(0.0f));
+  EXPECT_EQ(empty.verdict, GirthFitVerdict::kMismatch);
+  EXPECT_EQ(empty.soft_iou, 0.0);
+  EXPECT_NE(empty.reason.find("barely overlap"), std::string::npos) << empty.reason;
+  // The body's own silhouette: accepted (soft IoU 0.97+, RecoversTheBuildOfASilhouette).
+  const std::vector<SilhouetteView> good = {view_at(1.04, 0.4), view_at(1.04, -0.5)};
+  const GirthFit fit = fit_girth_scale(model, good);
+  EXPECT_EQ(fit.verdict, GirthFitVerdict::kAccepted) << fit.reason;
+  EXPECT_TRUE(fit.reason.empty());
+  std::printf("soft IoU: grey %.3f (girth %.3f), empty %.3f, own silhouette %.4f (girth %.3f)\n", grey.soft_iou,
+              grey.girth_scale, empty.soft_iou, fit.soft_iou, fit.girth_scale);
+  // A poor overlap without a bound is not evidence either: the same fit against
+  // a threshold above its soft IoU.
+  GirthFitOptions strict;
+  strict.min_soft_iou = 0.5 * (1 + fit.soft_iou);
+  const GirthFit picky = fit_girth_scale(model, good, strict);
+  EXPECT_EQ(picky.verdict, GirthFitVerdict::kNotEvidence);
+  EXPECT_NE(picky.reason.find(fmt::format("soft IoU {:.3f} < {:.3g}", picky.soft_iou, strict.min_soft_iou)),
+            std::string::npos)
+      << picky.reason;
 }
 
 }  // namespace

@@ -138,8 +138,10 @@ struct Scene {
 
 Rigid3 world_from_rig_at(const Scene& s, double t) { return s.motion(t).first * tracker::default_head_from_rig(); }
 
-// Builds the session folder + store. `noise_m` is the mocap noise.
-Scene make_scene(const std::string& name, double noise_m, int frames = 12) {
+// Builds the session folder + store. `noise_m` is the mocap noise. The frames'
+// images are small black PNGs, or black at the lenses' size (1280x1024) when
+// `full_size_images` (what the girth fit needs: mattes of the camera's size).
+Scene make_scene(const std::string& name, double noise_m, int frames = 12, bool full_size_images = false) {
   const fs::path dir = fs::path(EGOCAP_TEST_TMP) / ("annotate_pipeline_" + name);
   fs::remove_all(dir);
   fs::create_directories(dir / "mocap");
@@ -173,7 +175,9 @@ Scene make_scene(const std::string& name, double noise_m, int frames = 12) {
   const auto fids = st.upsert_frames(fr);
   std::vector<storage::RigPoseRow> poses;
   std::vector<storage::FrameImageRow> imgs;
-  const cv::Mat black(64, 80, CV_8UC3, cv::Scalar(0, 0, 0));
+  const cv::Mat black = full_size_images ? cv::Mat(image_height(s.lenses[0]), image_width(s.lenses[0]), CV_8UC3,
+                                                   cv::Scalar(0, 0, 0))
+                                         : cv::Mat(64, 80, CV_8UC3, cv::Scalar(0, 0, 0));
   for (int i = 0; i < frames; ++i) {
     storage::RigPoseRow p;
     p.frame = fids[i];
@@ -457,4 +461,45 @@ TEST(Pipeline, MocapInTheWrongFrameCli) {
   EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 2) << out;
   EXPECT_NE(out.find("the mocap is not in the studio's frame"), std::string::npos) << out;
   EXPECT_NE(out.find("zxy (median 0.1"), std::string::npos) << out;
+}
+
+// Issue 15 items 5 and 15: the girth fit judged. Mattes are stubbed (annotate
+// does not key images; the CLI wires augment's keyer): an empty one is what a
+// mocap in the wrong place or frames without the subject give — nothing keyed
+// where the body is (soft IoU 0) — and is refused; a uniform grey one (frames
+// that show no wearer) drove the fit to the top of its range, 1.349 with the
+// chest at 1.69, and those girths were used. Now the default girth is used, the
+// summary says why and what the fit would have changed.
+TEST(Pipeline, GirthFitThatSeesNoBodyIsNotUsed) {
+  Scene s = make_scene("girth", 0.0, 6, /*full_size_images=*/true);
+  AnnotateOptions o = options_for(s);
+  o.girth_fit_frames = 2;
+  o.silhouette_alpha = [](const cv::Mat& bgr) { return cv::Mat(bgr.size(), CV_32F, cv::Scalar(0.0f)); };
+  try {
+    run_annotate(s.store, o);
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("soft IoU 0.000"), std::string::npos) << w;
+    EXPECT_NE(w.find("the mocap does not match the fisheye images"), std::string::npos) << w;
+    for (const char* option : {"--axes (now 'zxy')", "--units (now 'mm')", "--mocap-offset (now 0.137 s)"})
+      EXPECT_NE(w.find(option), std::string::npos) << option << " in " << w;
+  }
+  o.silhouette_alpha = [](const cv::Mat& bgr) { return cv::Mat(bgr.size(), CV_32F, cv::Scalar(0.45f)); };
+  const AnnotateSummary grey = run_annotate(s.store, o);
+  ASSERT_EQ(grey.girths.size(), 1u);
+  const auto& g = grey.girths[0];
+  EXPECT_EQ(g.scale, 1.0);
+  for (double x : g.joints) EXPECT_EQ(x, 1.0);
+  ASSERT_TRUE(g.soft_iou.has_value());
+  EXPECT_NE(g.how.find("rejected (girth 1.349 at the top of its range [0.750, 1.350]"), std::string::npos) << g.how;
+  EXPECT_NE(g.how.find("it would have changed the visibility of"), std::string::npos) << g.how;
+  EXPECT_NE(grey.brief().find(fmt::format("soft IoU {:.3f}", *g.soft_iou)), std::string::npos) << grey.brief();
+  // The labels are those of the default girth given outright.
+  AnnotateOptions given = options_for(s);
+  given.girth_scale = 1.0;
+  const AnnotateSummary one = run_annotate(s.store, given);
+  EXPECT_EQ(one.visible, grey.visible);
+  EXPECT_EQ(one.occluded, grey.occluded);
+  EXPECT_EQ(one.not_labelled, grey.not_labelled);
 }
