@@ -210,6 +210,22 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
   return s;
 }
 
+std::vector<std::string> session_warnings(const Session& s) {
+  std::vector<std::string> out;
+  for (size_t a = 0; a < s.fisheye_cameras.size(); ++a)
+    for (size_t b = a + 1; b < s.fisheye_cameras.size(); ++b) {
+      const auto& ca = s.fisheye_cameras[a];
+      const auto& cb = s.fisheye_cameras[b];
+      std::error_code ec;
+      if (ca.calibration.lexically_normal() == cb.calibration.lexically_normal() ||
+          fs::equivalent(ca.calibration, cb.calibration, ec))
+        out.push_back(fmt::format("fisheye cameras '{}' and '{}' name the same calibration file {} (each lens needs "
+                                  "its own calibration)",
+                                  ca.name, cb.name, ca.calibration.string()));
+    }
+  return out;
+}
+
 Session read_session(const fs::path& path) {
   fs::path file = path;
   if (fs::is_directory(path)) file = path / "session.json";

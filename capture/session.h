@@ -102,6 +102,11 @@ struct Session {
 /// Returned paths are absolute.
 Session read_session(const std::filesystem::path& path);
 
+/// What a valid manifest may still get wrong, one line each, for ingest to warn
+/// about: two fisheye cameras naming the same calibration file (each lens has
+/// its own; a copied manifest line gives both cameras one lens).
+std::vector<std::string> session_warnings(const Session& s);
+
 /// Parses an already-loaded manifest; `root` is the session folder, `where`
 /// names the source in messages. Same checks as read_session.
 Session session_from_json(const nlohmann::json& j, const std::filesystem::path& root,

@@ -28,6 +28,7 @@ namespace fs = std::filesystem;
 
 void run_ingest(const std::string& session_dir, const std::string& db_path) {
   const egocap::Session s = egocap::read_session(session_dir);
+  for (const auto& w : egocap::session_warnings(s)) spdlog::warn("ingest: {}: {}", session_dir, w);
   auto store = st::Store::open(db_path);
   const egocap::IngestSummary r = egocap::ingest_session(s, store);
   spdlog::info("ingested session '{}': {} subjects, {} cameras, {} sequences, {} frames ({} frame images missing)",
