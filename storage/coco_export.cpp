@@ -71,13 +71,13 @@ class Writer {
     if (!closed_) std::filesystem::remove(tmp_, ec);
   }
   void put(const std::string& s) {
-    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) fail();
+    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) fail(errno);
   }
   void close() {
-    const bool flushed = std::fflush(f_) == 0;
-    const bool closed = std::fclose(f_) == 0;
+    int err = std::fflush(f_) == 0 ? 0 : errno;
+    if (std::fclose(f_) != 0 && !err) err = errno;
     f_ = nullptr;
-    if (!flushed || !closed) fail();
+    if (err) fail(err);
     std::error_code ec;
     std::filesystem::rename(tmp_, path_, ec);
     if (ec) throw JobError(fmt::format("{}: cannot move {} into place: {}", path_.string(), tmp_.string(), ec.message()));
@@ -85,8 +85,8 @@ class Writer {
   }
 
  private:
-  [[noreturn]] void fail() {
-    throw JobError(fmt::format("{}: writing failed: {} (disk full?)", path_.string(), std::strerror(errno)));
+  [[noreturn]] void fail(int err) {
+    throw JobError(fmt::format("{}: writing failed: {} (disk full?)", path_.string(), std::strerror(err)));
   }
   std::filesystem::path path_, tmp_;
   FILE* f_ = nullptr;
