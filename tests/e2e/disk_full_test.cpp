@@ -13,7 +13,7 @@
 //     does not depend on the annotate stage), ~7 MiB of samples;
 //   - synth itself (it publishes its session folder by rename);
 //   - calibrate fisheye --out/--json and calibrate studio --out on Debian's
-//     opencv-doc photos (skipped where opencv-doc is not installed).
+//     opencv-doc photos left01..07 (skipped where opencv-doc is not installed).
 // Where mounting fails the test skips, except under CI=true, where it fails.
 
 #include <sys/statvfs.h>
@@ -376,7 +376,7 @@ TEST(DiskFullCalibrate, CalibrateFailsCleanlyAndTheRerunWritesTheSameFiles) {
   if (!fs::exists(photos / "left01.jpg")) GTEST_SKIP() << "opencv-doc not installed";
   const fs::path dir = work_dir() / "calibrate";
   fs::create_directories(dir / "images");
-  for (int i = 1; i <= 14; ++i) {
+  for (int i = 1; i <= 7; ++i) {  // 7 of the 13 photos: enough for both calibrations, half the time
     const fs::path p = photos / fmt::format("left{:02d}.jpg", i);
     if (fs::exists(p)) fs::copy_file(p, dir / "images" / p.filename(), fs::copy_options::overwrite_existing);
   }
