@@ -10,17 +10,20 @@
 // track-rig carries state from frame to frame: its search regions, its
 // prediction-guided corners and the constant-velocity extrapolation all start
 // from the previous frames' poses, so a resume that forgets them tracks the
-// first frames after it differently.
+// first frames after it differently. A few frames are spoilt in a linked
+// copy of the session (spoilt_session): a lost board just before a kill
+// point, an unreadable and a missing image, so the resumes also cross a gap
+// that is bridged at the job's end and the image statuses track-rig records.
 //
 // Each stage starts from the store the uninterrupted pipeline had before it
 // (a copy), so a fault in one stage does not show up as a fault of the next.
-// Kills: the child runs in slices of kSliceMs and is stopped (SIGSTOP) in
-// between; while it is stopped the test reads the job's cursor from the store,
-// and once the cursor has reached the kill point the child is killed where it
-// stands, somewhere inside the next batch (or between the last batch and the
-// job's end). Every kill point is reached whatever the machine's speed; the
-// child is never killed before it, and at most a slice after it. After every
-// kill: PRAGMA integrity_check = ok and the job not done.
+// Kills: the child runs in slices (4 ms; 0.2 ms for annotate, whose batches
+// of 5 frames take ~2 ms) and is stopped (SIGSTOP) in between; while it is
+// stopped the test reads the job's cursor from the store, and once the cursor
+// has reached the kill point the child is killed where it stands, somewhere
+// inside the next batch. Every kill point is reached whatever the machine's
+// speed; the child is never killed before it, and at most a slice after it.
+// After every kill: PRAGMA integrity_check = ok and the job not done.
 //
 // The store dump leaves out only the columns that hold wall-clock times:
 // schema_migrations.applied_at, sessions.created_at, jobs.started_at and
@@ -48,6 +51,7 @@
 #include <unistd.h>
 
 #include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/json_io.h"
 #include "tests/capture/synth_util.h"
@@ -59,9 +63,9 @@ namespace {
 namespace fs = std::filesystem;
 namespace test = egocap::test;
 using egocap::read_json_file;
+using egocap::write_json_file;
 
 constexpr int kFrames = 40;
-constexpr int kSliceMs = 4;
 
 // --- running the CLI ---------------------------------------------------------
 
@@ -113,12 +117,10 @@ struct JobState {
   int64_t cursor = 0;
   std::string status;
 };
-std::optional<JobState> job_state(const fs::path& db, const std::string& prefix) {
-  if (!fs::exists(db)) return std::nullopt;
-  Db d(db, SQLITE_OPEN_READONLY);
-  if (!d.h) return std::nullopt;
+std::optional<JobState> job_state(sqlite3* h, const std::string& prefix) {
   sqlite3_stmt* s = nullptr;
-  if (sqlite3_prepare_v2(d.h, "SELECT cursor, status FROM jobs WHERE substr(name, 1, length(?1)) = ?1", -1, &s,
+  if (!h) return std::nullopt;
+  if (sqlite3_prepare_v2(h, "SELECT cursor, status FROM jobs WHERE substr(name, 1, length(?1)) = ?1", -1, &s,
                          nullptr) != SQLITE_OK)
     return std::nullopt;
   sqlite3_bind_text(s, 1, prefix.c_str(), -1, SQLITE_TRANSIENT);
@@ -127,6 +129,11 @@ std::optional<JobState> job_state(const fs::path& db, const std::string& prefix)
     out = JobState{sqlite3_column_int64(s, 0), reinterpret_cast<const char*>(sqlite3_column_text(s, 1))};
   sqlite3_finalize(s);
   return out;
+}
+std::optional<JobState> job_state(const fs::path& db, const std::string& prefix) {
+  if (!fs::exists(db)) return std::nullopt;
+  Db d(db, SQLITE_OPEN_READONLY);
+  return job_state(d.h, prefix);
 }
 
 std::string integrity_check(const fs::path& db) {
@@ -266,6 +273,44 @@ std::string rig_pose_changes(const std::vector<std::string>& a, const std::vecto
   return fmt::format("{} rig poses differ, up to {:.3f} mm and {:.4f} deg;{}", frames, max_mm, max_deg, changes);
 }
 
+/// `root` with a few frames spoilt, so that track-rig also resumes across a
+/// lost board, an unreadable and a missing image (everything but the static
+/// views linked; session.json points the static views at linked copies):
+///   - frame 19, every static view plain grey: the board is lost; frame 20,
+///     the first of the batch after a kill at cursor 20, is predicted from
+///     frame 18, and frame 19 is bridged (interpolated) at the job's end;
+///   - frame 22, cam03: a file that does not decode (recorded unreadable);
+///   - frame 25, cam05: no file (recorded missing at ingest).
+fs::path spoilt_session(const fs::path& root, const fs::path& dir) {
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  for (const auto& e : fs::directory_iterator(root))
+    if (e.path().filename() != "session.json") fs::create_symlink(fs::absolute(e.path()), dir / e.path().filename());
+  nlohmann::json manifest = read_json_file(root / "session.json");
+  for (auto& q : manifest.at("sequences")) {
+    if (q.at("name") != "walk") continue;
+    for (auto& [cam, view] : q.at("static_views").items()) {
+      const std::string pattern = view.at("images").get<std::string>();  // sequences/walk/static/<cam>/%06d.png
+      const fs::path from = root / fs::path(pattern).parent_path(), to = dir / "static_spoilt" / cam;
+      fs::create_directories(to);
+      for (int i = 0; i < kFrames; ++i) {
+        const std::string name = fmt::format("{:06d}.png", i);
+        if (i == 19) {
+          const cv::Mat image = cv::imread((from / name).string(), cv::IMREAD_UNCHANGED);
+          cv::imwrite((to / name).string(), cv::Mat(image.size(), image.type(), cv::Scalar::all(128)));
+        } else if (i == 22 && cam == "cam03") {
+          std::ofstream(to / name) << "not a PNG";
+        } else if (!(i == 25 && cam == "cam05")) {
+          fs::create_symlink(from / name, to / name);
+        }
+      }
+      view["images"] = fmt::format("static_spoilt/{}/%06d.png", cam);
+    }
+  }
+  write_json_file(dir / "session.json", manifest);
+  return dir;
+}
+
 // --- the kill/resume loop -----------------------------------------------------
 
 struct KillRecord {
@@ -276,10 +321,12 @@ struct KillRecord {
 
 /// Runs `args` on `db` (its job's name starts with `job_prefix`), killing it
 /// with SIGKILL once the job's cursor has reached each of `kill_at` in turn,
-/// then runs it to its end. Returns the kills; checks the store after each.
+/// then runs it to its end. The child runs in slices of `slice_us` between
+/// stops: shorter than one of its batches. Returns the kills; checks the store
+/// after each.
 std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, const fs::path& db,
                                         const std::string& job_prefix, const std::vector<int64_t>& kill_at,
-                                        int64_t job_end, const fs::path& log) {
+                                        int64_t job_end, int slice_us, const fs::path& log) {
   std::vector<KillRecord> kills;
   for (const int64_t target : kill_at) {
     SCOPED_TRACE(fmt::format("kill at cursor {}", target));
@@ -291,14 +338,15 @@ std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, co
     KillRecord k{target, -1, -1};
     int status = 0;
     bool ended = false;
+    Db reader(db, SQLITE_OPEN_READONLY);  // each query reads the last commit the WAL index shows
     for (;;) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(kSliceMs));
+      std::this_thread::sleep_for(std::chrono::microseconds(slice_us));
       if (kill(pid, SIGSTOP) != 0) break;
       if (waitpid(pid, &status, WUNTRACED) != pid || !WIFSTOPPED(status)) {
         ended = true;  // it exited during the slice
         break;
       }
-      const auto st = job_state(db, job_prefix);
+      const auto st = job_state(reader.h, job_prefix);
       if (st && st->cursor >= target) {
         kill(pid, SIGKILL);
         waitpid(pid, &status, 0);
@@ -307,6 +355,8 @@ std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, co
       }
       kill(pid, SIGCONT);
     }
+    sqlite3_close(reader.h);
+    reader.h = nullptr;
     if (ended || k.seen < 0) {
       ADD_FAILURE() << "the job ended before its cursor reached " << target << "\n" << test::read_text(log);
       return kills;
@@ -350,11 +400,12 @@ std::string kills_text(const std::vector<KillRecord>& kills) {
 
 TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   const auto t0 = std::chrono::steady_clock::now();
-  const fs::path session = test::synth_session("checkerboard", 1, kFrames, 0, "640x512");
-  ASSERT_TRUE(fs::exists(session / "session.json"));
+  const fs::path rendered = test::synth_session("checkerboard", 1, kFrames, 0, "640x512");
+  ASSERT_TRUE(fs::exists(rendered / "session.json"));
   const fs::path work = fs::path(EGOCAP_TEST_TMP) / fmt::format("kill_resume_{}", ::getpid());
   fs::remove_all(work);
   fs::create_directories(work);
+  const fs::path session = spoilt_session(rendered, work / "session");
   const fs::path log = work / "cli.log";
   // Every run uses these paths (the store keeps the session's and augment's
   // output folder's absolute paths); the references are copies.
@@ -380,6 +431,15 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   const double track_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
   const auto ref_track = dump_store(db);
   copy_store(db, work / "tracked.db");
+  {  // what the spoilt frames must give (else the resume across them is not tested)
+    Db d(db, SQLITE_OPEN_READONLY);
+    const auto status = query(d.h, "SELECT f.frame_index, p.status FROM rig_poses p JOIN frames f ON f.id = p.frame_id "
+                                   "WHERE f.frame_index BETWEEN 18 AND 20 ORDER BY 1");
+    ASSERT_EQ(status.size(), 3u);
+    EXPECT_EQ(status[1].at(1), "'interpolated'");
+    EXPECT_NE(status[2].at(1), "'missing'");
+    EXPECT_EQ(query(d.h, "SELECT status FROM frame_images WHERE status <> 'ok' ORDER BY status").size(), 2u);
+  }
   t = std::chrono::steady_clock::now();
   ASSERT_EQ(run_cli(annotate, log), 0) << test::read_text(log);
   const double annotate_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -397,7 +457,7 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   {  // track-rig: batches of 10 frames, cursor = next frame.
     SCOPED_TRACE("track-rig");
     copy_store(work / "ingested.db", db);
-    const auto kills = kill_and_resume(track, db, "track-rig:", {10, 20, 30}, kFrames, log);
+    const auto kills = kill_and_resume(track, db, "track-rig:", {10, 20, 30}, kFrames, 4000, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_track) << "track-rig killed at" << kills_text(kills) << ": " << diff_lines(ref_track, got);
     std::printf("track-rig killed at cursor%s: store %s (%s)\n", kills_text(kills).c_str(),
@@ -406,7 +466,7 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   {  // annotate: batches of 5 frames, cursor = next frame.
     SCOPED_TRACE("annotate");
     copy_store(work / "tracked.db", db);
-    const auto kills = kill_and_resume(annotate, db, "annotate:", {5, 20, 35}, kFrames, log);
+    const auto kills = kill_and_resume(annotate, db, "annotate:", {5, 20, 35}, kFrames, 200, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_annotate) << "annotate killed at" << kills_text(kills) << ": "
                                      << diff_lines(ref_annotate, got);
@@ -417,7 +477,7 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
     SCOPED_TRACE("augment");
     copy_store(work / "annotated.db", db);
     fs::remove_all(out);
-    const auto kills = kill_and_resume(augment, db, "augment", {0, 32, 96}, 3 * kFrames, log);
+    const auto kills = kill_and_resume(augment, db, "augment", {0, 32, 96}, 3 * kFrames, 4000, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_augment) << "augment killed at" << kills_text(kills) << ": " << diff_lines(ref_augment, got);
     const auto files = read_tree(out);
