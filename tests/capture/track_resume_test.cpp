@@ -73,7 +73,10 @@ TEST(TrackResume, PredictionRebuiltFromStoredPosesTracksTheSameBits) {
   EXPECT_EQ(frame_bits(again), frame_bits(tracked.back()));
 
   // What a resume that forgets the prediction tracks (the old track-rig):
-  // full images, no extrapolation. Measured on this frame: ...
+  // full images, no extrapolation. Measured on this frame: the same status,
+  // views and corners (ok, 3, 60) from the full-image search, 1.8e-4 mm from
+  // the uninterrupted pose (the ROI search's corners differ in their last
+  // digits); on the 40-frame session of tests/e2e up to 0.48 mm.
   RigTracker forgetful(s, "walk");
   const TrackedFrame cold = forgetful.track(cursor);
   std::printf("frame %d uninterrupted: %s, %d views, %d corners, roi %d; rebuilt: %s; without the prediction: %s, %d "
