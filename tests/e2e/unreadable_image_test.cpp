@@ -84,11 +84,12 @@ TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
     store.upsert_rig_poses(poses);
   }
 
-  // annotate reads the fisheye images for its girth fit. Its exit code is not
-  // what is tested here (a fit on three 320x256 silhouettes is poor, and a
-  // stricter annotate may refuse it after reading them): the record is.
-  r = run_cli(fmt::format("annotate --db '{}' --mocap-offset 0.137", db.string()));
-  std::printf("annotate exit %d:\n%s\n", r.exit_code, r.output.c_str());
+  // annotate reads the fisheye images for its girth fit (synth writes Captury-like
+  // mocap: millimetres, axes zxy). On three 320x256 silhouettes the fit is poor
+  // and annotate falls back to the model's girth with a warning; it still runs.
+  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset 0.137",
+                          db.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
   {
     storage::Store store = storage::Store::open(db);
     const auto check = store.image_check(frame1, right);
@@ -100,7 +101,6 @@ TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
     EXPECT_EQ(good->width_px, 320);  // what decodes is recorded with its size
     EXPECT_EQ(good->height_px, 256);
   }
-  if (r.exit_code != 0) GTEST_SKIP() << "annotate refused the session after recording the image; export not reached";
 
   // export coco honours the record: the right image of frame 1 and its mirrored
   // view are left out, and nothing new is found.
