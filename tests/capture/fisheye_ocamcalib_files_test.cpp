@@ -2,9 +2,11 @@
 // and project exactly as OCamCalib's C reference (ocam_functions.c: world2cam,
 // cam2world), re-implemented here in OCamCalib's native frame.
 //
-// Files (public GitHub repositories, numbers copied unchanged):
-//   renmengqisheng/calib_fisheye  calib_results.txt  (1920×1208, strong affine d/e)
-//   vivekmudgal/fisheye-localization  calib_results.txt  (640×480, 11-term invpol)
+// Files (tests/core/data, copied unchanged from public GitHub repositories;
+// sources and licences in tests/core/data/README.md):
+//   ocam_renmengqisheng_1920x1208.txt  (renmengqisheng/calib_fisheye: strong affine d/e)
+//   ocam_vivekmudgal_640x480.txt       (vivekmudgal/fisheye-localization: 11-term invpol)
+// tests/core/camera_test.cpp checks every file there against the reference too.
 
 #include <cmath>
 #include <filesystem>
@@ -18,50 +20,6 @@
 namespace egocap {
 namespace {
 namespace fs = std::filesystem;
-
-constexpr const char* kRenmengqisheng = R"(#polynomial coefficients for the DIRECT mapping function (ocam_model.ss in MATLAB). These are used by cam2world
-
-5 -7.463674e+02 0.000000e+00 8.872435e-04 -1.024379e-06 9.406640e-10 
-
-#polynomial coefficients for the inverse mapping function (ocam_model.invpol in MATLAB). These are used by world2cam
-
-13 976.011496 423.799439 -71.005688 109.822387 14.864652 -10.577479 -103.634310 -135.380427 365.628459 832.263016 646.459114 228.199663 31.134605 
-
-#center: "row" and "column", starting from 0 (C convention)
-
-630.102940 958.314910
-
-#affine parameters "c", "d", "e"
-
-0.996974 -0.014257 0.013102
-
-#image size: "height" and "width"
-
-1208 1920
-
-)";
-
-constexpr const char* kVivekmudgal = R"(#polynomial coefficients for the DIRECT mapping function (ocam_model.ss in MATLAB). These are used by cam2world
-
-5 -3.258881e+02 0.000000e+00 8.612196e-04 -3.553896e-08 6.737619e-09 
-
-#polynomial coefficients for the inverse mapping function (ocam_model.invpol in MATLAB). These are used by world2cam
-
-11 407.216320 159.672870 -53.191585 -211.811262 -963.324864 -2189.874282 -3125.470126 -2753.680698 -1427.890554 -398.461428 -46.187761 
-
-#center: "row" and "column", starting from 0 (C convention)
-
-261.744395 326.939156
-
-#affine parameters "c", "d", "e"
-
-1.001968 0.001400 0.000113
-
-#image size: "height" and "width"
-
-480 640
-
-)";
 
 /// OCamCalib's C reference, native frame (x along rows, y along columns).
 struct Reference {
@@ -96,12 +54,9 @@ struct Reference {
   }
 };
 
-OCamCamera load_text(const std::string& name, const char* text) {
-  const auto dir = fs::path(EGOCAP_TEST_TMP) / "fisheye_calibration" / "ocamcalib_files";
-  fs::create_directories(dir);
-  const auto path = dir / name;
-  std::ofstream(path) << text;
-  return load_ocam_txt(path);
+/// A real file of tests/core/data (sources: tests/core/data/README.md).
+OCamCamera load_data_file(const std::string& name) {
+  return load_ocam_txt(fs::path(EGOCAP_SOURCE_DIR) / "tests/core/data" / name);
 }
 
 void check_against_reference(const OCamCamera& cam) {
@@ -136,7 +91,7 @@ void check_against_reference(const OCamCamera& cam) {
 }
 
 TEST(OCamCalibFiles, Renmengqisheng1920x1208LoadsAndProjectsAsOcamFunctions) {
-  const OCamCamera cam = load_text("renmengqisheng_calib_results.txt", kRenmengqisheng);
+  const OCamCamera cam = load_data_file("ocam_renmengqisheng_1920x1208.txt");
   EXPECT_EQ(cam.width, 1920);
   EXPECT_EQ(cam.height, 1208);
   EXPECT_EQ(cam.pol.size(), 5u);
@@ -147,7 +102,7 @@ TEST(OCamCalibFiles, Renmengqisheng1920x1208LoadsAndProjectsAsOcamFunctions) {
 }
 
 TEST(OCamCalibFiles, Vivekmudgal640x480LoadsAndProjectsAsOcamFunctions) {
-  const OCamCamera cam = load_text("vivekmudgal_calib_results.txt", kVivekmudgal);
+  const OCamCamera cam = load_data_file("ocam_vivekmudgal_640x480.txt");
   EXPECT_EQ(cam.width, 640);
   EXPECT_EQ(cam.height, 480);
   EXPECT_EQ(cam.invpol.size(), 11u);
@@ -158,7 +113,7 @@ TEST(OCamCalibFiles, Vivekmudgal640x480LoadsAndProjectsAsOcamFunctions) {
 // Our own inverse-polynomial fit reproduces a toolbox file's direct mapping:
 // refitting invpol on the same range stays within 0.01 px of the exact projection.
 TEST(OCamCalibFiles, RefittedInversePolynomialMatchesDirectMapping) {
-  OCamCamera cam = load_text("renmengqisheng_refit.txt", kRenmengqisheng);
+  OCamCamera cam = load_data_file("ocam_renmengqisheng_1920x1208.txt");
   const double range = cam.max_angle_rad;
   const double err = fit_inverse_polynomial(cam, range, 0.01);
   EXPECT_LE(err, 0.01);
