@@ -25,8 +25,10 @@ void register_camera(CLI::App& root) {
                                  : egocap::unproject_pixel_stream(cal.model, std::cin, std::cout);
       std::cout.flush();
       if (stats.invalid > 0)
-        spdlog::warn("{} of {} {} outside the model's valid field of view (printed as nan)", stats.invalid,
-                     stats.points, forward ? "points are not visible:" : "pixels are");
+        spdlog::warn("{} of {} {} (printed as nan)", stats.invalid, stats.points,
+                     forward ? "points are not projectable: behind the lens, beyond its valid field of view, or the "
+                               "camera centre (0, 0, 0)"
+                             : "pixels are outside the model's valid field of view");
     });
   };
   add("project", "Read 'X Y Z' lines (metres, camera frame: x right, y down, z forward), print 'u v' pixels",

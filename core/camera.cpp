@@ -1,6 +1,9 @@
 #include "core/camera.h"
 
 #include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
 
 namespace egocap {
 namespace {
@@ -28,6 +31,16 @@ bool in_image(const CameraModel& cam, const Vec2& uv) {
   return uv.x() >= -0.5 && uv.y() >= -0.5 && uv.x() < w - 0.5 && uv.y() < h - 0.5;
 }
 
+bool in_image_circle(const CameraModel& cam, const Vec2& uv) {
+  const auto* ocam = std::get_if<OCamCamera>(&cam);
+  return !ocam || !ocam->image_circle || ocam->image_circle->contains(uv);
+}
+
+namespace {
+/// A point with a direction: finite and not the camera centre.
+bool has_direction(const Vec3& p) { return p.allFinite() && p.cwiseAbs().maxCoeff() > 0.0; }
+}  // namespace
+
 // ---------------------------------------------------------------- pinhole --
 
 Vec2 PinholeCamera::distort(const Vec2& xy, Eigen::Matrix2d* jacobian) const {
@@ -52,7 +65,7 @@ Vec2 PinholeCamera::distort(const Vec2& xy, Eigen::Matrix2d* jacobian) const {
 }
 
 std::optional<Vec2> PinholeCamera::project(const Vec3& p, Mat23* jacobian) const {
-  if (!(p.z() > 0.0)) return std::nullopt;
+  if (!(p.z() > 0.0) || !has_direction(p)) return std::nullopt;
   const double inv_z = 1.0 / p.z();
   const Vec2 xy(p.x() * inv_z, p.y() * inv_z);
   Eigen::Matrix2d jd;
@@ -86,6 +99,9 @@ std::optional<Vec3> PinholeCamera::unproject(const Vec2& uv) const {
 // ---------------------------------------------------------------- OCamCalib --
 
 std::optional<Vec2> OCamCamera::project(const Vec3& p_in_cam, Mat23* jacobian) const {
+  // (0, 0, 0) would pass the angle test (atan2(0, 0) = 0: 90° off the axis,
+  // inside a wide lens's range) and land on the centre below.
+  if (!has_direction(p_in_cam)) return std::nullopt;
   const Vec3 q = native_from_opencv(p_in_cam);
   const double n = std::hypot(q.x(), q.y());
   const double theta = std::atan2(q.z(), n);  // = atan(z/n) for n > 0; -pi/2 on the forward axis
@@ -146,24 +162,75 @@ std::optional<Vec3> OCamCamera::unproject(const Vec2& uv) const {
 
 double OCamCamera::max_rho_px() const { return horner(invpol, max_angle_rad - kPi / 2.0); }
 
-void OCamCamera::derive_valid_fov(double tolerance_px) {
+ValidFovDerivation OCamCamera::derive_valid_fov(double tolerance_px, const std::vector<double>& invpol_rounding) {
   // The toolbox (findinvpoly.m) fits invpol on θ ∈ [-π/2, 1.2] wherever the
   // direct polynomial has one root ρ in (0, half-diagonal). Walk ρ outwards
   // and stop where any of those conditions, or agreement with invpol, fails.
   constexpr double kToolboxMaxTheta = 1.2;
-  const double radius = std::hypot(width / 2.0, height / 2.0);
+  ValidFovDerivation out;
+  out.half_diagonal_px = std::hypot(width / 2.0, height / 2.0);
+  out.tolerance_px = tolerance_px;
+  auto allowed_px = [&](double theta) { return tolerance_px + horner(invpol_rounding, std::abs(theta)); };
+  out.rounding_at_axis_px = allowed_px(-kPi / 2.0) - tolerance_px;
   const double step = 0.25;
   double theta_prev = -kPi / 2.0;
   double rho_inv_prev = horner(invpol, theta_prev);
-  for (double rho = step; rho <= radius; rho += step) {
+  out.stop_rho_px = out.half_diagonal_px;
+  out.stop_angle_rad = std::numeric_limits<double>::quiet_NaN();
+  out.stop_reason = "reached the image's half-diagonal";
+  for (double rho = step; rho <= out.half_diagonal_px; rho += step) {
     const double theta = std::atan2(horner(pol, rho), rho);
-    if (theta <= theta_prev || theta > kToolboxMaxTheta) break;
+    const double angle_deg = rad_to_deg(theta + kPi / 2.0);
+    auto stop = [&](std::string reason) {
+      out.stop_rho_px = rho;
+      out.stop_angle_rad = theta + kPi / 2.0;
+      out.stop_reason = std::move(reason);
+    };
+    if (theta <= theta_prev) {
+      stop(fmt::format("the direct polynomial stops being one-to-one (its angle falls back to {:.2f} deg)", angle_deg));
+      break;
+    }
+    if (theta > kToolboxMaxTheta) {
+      stop(fmt::format("left the toolbox's fitted range (elevation 1.2 rad, {:.2f} deg from the axis)",
+                       rad_to_deg(kToolboxMaxTheta + kPi / 2.0)));
+      break;
+    }
     const double rho_inv = horner(invpol, theta);
-    if (rho_inv <= rho_inv_prev || std::abs(rho_inv - rho) > tolerance_px) break;
+    if (rho_inv <= rho_inv_prev) {
+      stop(fmt::format("the inverse polynomial stops increasing (invpol = {:.4f} px after {:.4f} px)", rho_inv,
+                       rho_inv_prev));
+      break;
+    }
+    const double off = std::abs(rho_inv - rho), allowed = allowed_px(theta);
+    if (off > allowed) {
+      stop(fmt::format("the inverse polynomial gives {:.4f} px there, {:.4f} px off (allowed {:.4f} px)", rho_inv, off,
+                       allowed));
+      break;
+    }
+    if (off > out.max_disagreement_px) {
+      out.max_disagreement_px = off;
+      out.max_disagreement_angle_rad = theta + kPi / 2.0;
+    }
     theta_prev = theta;
     rho_inv_prev = rho_inv;
   }
   max_angle_rad = theta_prev + kPi / 2.0;
+  out.max_angle_rad = max_angle_rad;
+  return out;
+}
+
+std::string ValidFovDerivation::describe() const {
+  const std::string where = std::isnan(stop_angle_rad)
+                                ? fmt::format("rho = {:.2f} px", stop_rho_px)
+                                : fmt::format("rho = {:.2f} px ({:.2f} deg from the axis)", stop_rho_px,
+                                              rad_to_deg(stop_angle_rad));
+  return fmt::format(
+      "compared rho with invpol(theta(rho)), theta(rho) = atan2(pol(rho), rho), walking rho outwards from the centre "
+      "in 0.25 px steps up to the half-diagonal ({:.1f} px), allowing {:.3f} px plus the rounding of the printed "
+      "inverse coefficients ({:.3f} px on the axis); stopped at {}: {}; valid to {:.2f} deg from the axis (largest "
+      "disagreement inside: {:.4f} px at {:.2f} deg)",
+      half_diagonal_px, tolerance_px, rounding_at_axis_px, where, stop_reason, rad_to_deg(max_angle_rad),
+      max_disagreement_px, rad_to_deg(max_disagreement_angle_rad));
 }
 
 }  // namespace egocap

@@ -35,6 +35,17 @@
 //   projection reports "not visible" instead of extrapolating (which can put
 //   points behind the lens inside the image). derive_valid_fov() computes the
 //   bound from the polynomials when a file does not carry it.
+//   Image circle: the polynomials say nothing about where the lens stops
+//   gathering light (a calib_results.txt has no field of view, and the range
+//   derived from its polynomials is often wider than the lens). `image_circle`,
+//   when known (measured in the lens's frames: core/image_circle.h), is the
+//   disc of the sensor the lens lights; project()/unproject() do not use it —
+//   they are the model's maths — but whoever decides whether a point is seen
+//   does (in_image_circle below; annotate's visibility).
+//
+// Projectable points: finite, not the camera centre (0, 0, 0) — it has no
+// direction — and inside the model's domain (above). Anything else gives
+// nullopt, never a pixel.
 
 #include <array>
 #include <optional>
@@ -49,6 +60,15 @@
 namespace egocap {
 
 using Mat23 = Eigen::Matrix<double, 2, 3>;
+
+/// A fisheye lens's image circle: the disc of the sensor its light reaches
+/// (outside it a frame is black). OpenCV pixels; the rim is where lit pixels
+/// meet dark ones (between pixel centres).
+struct ImageCircle {
+  Vec2 centre_px = Vec2::Zero();  ///< (u, v)
+  double radius_px = 0;
+  bool contains(const Vec2& uv) const { return (uv - centre_px).squaredNorm() <= radius_px * radius_px; }
+};
 
 struct PinholeCamera {
   int width = 0;   ///< pixels
@@ -67,6 +87,22 @@ struct PinholeCamera {
   Vec2 distort(const Vec2& xy, Eigen::Matrix2d* jacobian = nullptr) const;
 };
 
+/// How OCamCamera::derive_valid_fov found the valid field of view: what it
+/// compared, and where and why it stopped.
+struct ValidFovDerivation {
+  double max_angle_rad = 0;          ///< the result (angle from the optical axis)
+  double half_diagonal_px = 0;       ///< ρ walked up to this
+  double tolerance_px = 0;           ///< the fixed part of the allowed disagreement
+  double rounding_at_axis_px = 0;    ///< the coefficient-rounding part on the axis (θ = −π/2)
+  double stop_rho_px = 0;            ///< first ρ that failed a condition (or the half-diagonal)
+  double stop_angle_rad = 0;         ///< its angle from the axis (NaN when the direct mapping has none)
+  std::string stop_reason;           ///< which condition failed there
+  double max_disagreement_px = 0;    ///< largest |invpol(θ(ρ)) − ρ| inside the valid range …
+  double max_disagreement_angle_rad = 0;  ///< … and its angle from the axis
+  /// One sentence: what was compared, over which range, and where it stopped.
+  std::string describe() const;
+};
+
 struct OCamCamera {
   int width = 0;   ///< pixels (columns)
   int height = 0;  ///< pixels (rows)
@@ -77,17 +113,28 @@ struct OCamCamera {
   double c = 1, d = 0, e = 0;  ///< affine parameters (sensor misalignment)
   /// Largest angle from the optical axis (radians) on which invpol is valid.
   double max_angle_rad = 0;
+  /// The lens's image circle when it has been measured (or stated); empty: unknown.
+  std::optional<ImageCircle> image_circle;
 
   std::optional<Vec2> project(const Vec3& p_in_cam, Mat23* jacobian = nullptr) const;
   std::optional<Vec3> unproject(const Vec2& uv) const;
 
   /// Radius ρ (pixels, before the affine map) of the valid field of view's edge.
   double max_rho_px() const;
-  /// Computes max_angle_rad from pol/invpol: the largest angle (capped at the
-  /// toolbox's fitted range θ ≤ 1.2 rad) on which the direct mapping is
-  /// one-to-one, ρ stays inside the image's half-diagonal, invpol increases and
-  /// agrees with the direct mapping to `tolerance_px`.
-  void derive_valid_fov(double tolerance_px = 0.05);
+  /// Computes max_angle_rad from pol/invpol and returns how it was found. The
+  /// range is the one the toolbox fitted invpol on (findinvpoly.m: elevations
+  /// θ ≤ 1.2 rad wherever pol has one root ρ inside the image's half-diagonal):
+  /// ρ is walked outwards from the centre in 0.25 px steps while the direct
+  /// mapping θ(ρ) = atan2(pol(ρ), ρ) increases, θ ≤ 1.2 rad, ρ ≤ half-diagonal,
+  /// invpol(θ(ρ)) increases and agrees with ρ to
+  ///     tolerance_px + Σ_i invpol_rounding[i] · |θ|^i,
+  /// the second term bounding what printing the coefficients with few decimals
+  /// does to invpol (invpol_rounding[i]: half the last printed digit of
+  /// coefficient i; empty: exact coefficients). That term matters near the
+  /// axis (|θ| ≈ π/2), where a long polynomial's rounding adds up: a real
+  /// 33-term file printed with 6 decimals is 0.62 px off there and within
+  /// 0.002 px from 15° to 132° off the axis.
+  ValidFovDerivation derive_valid_fov(double tolerance_px = 0.05, const std::vector<double>& invpol_rounding = {});
 };
 
 using CameraModel = std::variant<PinholeCamera, OCamCamera>;
@@ -107,6 +154,9 @@ inline int image_height(const CameraModel& cam) {
 }
 /// True when (u, v) lies on the sensor: -0.5 <= u < width - 0.5, same for v.
 bool in_image(const CameraModel& cam, const Vec2& uv);
+/// True when (u, v) lies inside the model's image circle, or the model has none
+/// (a pinhole camera, or a fisheye lens whose circle is not known).
+bool in_image_circle(const CameraModel& cam, const Vec2& uv);
 
 /// A calibrated camera as a studio delivers it: the model and, for static
 /// cameras, where it is (cam_from_world).

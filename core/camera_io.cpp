@@ -27,14 +27,36 @@ struct Token {
   int line;
 };
 
+/// Place value of the last digit of a decimal number as printed: 10^(exponent −
+/// digits after the point). The coefficients' printing precision bounds how far
+/// a file's polynomial is from the one the toolbox computed.
+double last_digit_value(const std::string& text) {
+  const auto e = text.find_first_of("eE");
+  const std::string mantissa = text.substr(0, e);
+  const auto point = mantissa.find('.');
+  const int decimals = point == std::string::npos ? 0 : static_cast<int>(mantissa.size() - point - 1);
+  int exponent = 0;
+  if (e != std::string::npos) {
+    try {
+      exponent = std::stoi(text.substr(e + 1));
+    } catch (const std::exception&) {
+      exponent = 0;  // the number itself was read by std::stod; keep the mantissa's digits
+    }
+  }
+  return std::pow(10.0, exponent - decimals);
+}
+
 class TokenReader {
  public:
   TokenReader(std::vector<Token> tokens, std::string file) : tokens_(std::move(tokens)), file_(std::move(file)) {}
 
-  double number(const char* block) {
+  /// The next token as a number; `quantum`, when given, receives the place
+  /// value of its last printed digit ("275.736226" -> 1e-6, "-2.06517e+02" -> 1e-3).
+  double number(const char* block, double* quantum = nullptr) {
     if (pos_ >= tokens_.size())
       throw_input_error(file_, "file ends inside the {} block (truncated?)", block);
     const Token& t = tokens_[pos_++];
+    if (quantum) *quantum = last_digit_value(t.text);
     try {
       size_t used = 0;
       const double v = std::stod(t.text, &used);
@@ -61,7 +83,10 @@ class TokenReader {
   size_t pos_ = 0;
 };
 
+/// Below this (radians from the axis) a lens file describes no usable field of view.
+constexpr double kMinUsableFovRad = 0.01;
 constexpr const char* kFovTag = "egocap:max_angle_rad";
+constexpr const char* kCircleTag = "egocap:image_circle_px";
 
 }  // namespace
 
@@ -70,18 +95,28 @@ OCamCamera load_ocam_txt(const fs::path& path) {
   if (!in) throw_input_error(path.string(), "cannot open OCamCalib file");
   std::vector<Token> tokens;
   std::optional<double> stored_fov;
+  std::optional<ImageCircle> stored_circle;
   std::string line;
   for (int line_no = 1; std::getline(in, line); ++line_no) {
     const auto first = line.find_first_not_of(" \t\r");
     if (first == std::string::npos) continue;
     if (line[first] == '#') {
-      // Our own annotation of the valid field of view, invisible to other readers.
+      // Our own annotations (valid field of view, observed image circle), comments to other readers.
       if (const auto at = line.find(kFovTag); at != std::string::npos) {
         try {
           stored_fov = std::stod(line.substr(at + std::string(kFovTag).size()));
         } catch (const std::exception&) {
           throw_input_error(path.string(), "line {}: unreadable {} comment", line_no, kFovTag);
         }
+      }
+      if (const auto at = line.find(kCircleTag); at != std::string::npos) {
+        std::istringstream values(line.substr(at + std::string(kCircleTag).size()));
+        ImageCircle c;
+        if (!(values >> c.centre_px.x() >> c.centre_px.y() >> c.radius_px) || !c.centre_px.allFinite() ||
+            !(c.radius_px > 0) || !std::isfinite(c.radius_px))
+          throw_input_error(path.string(), "line {}: unreadable {} comment (expected: centre u, centre v, radius, pixels)",
+                            line_no, kCircleTag);
+        stored_circle = c;
       }
       continue;
     }
@@ -95,7 +130,12 @@ OCamCamera load_ocam_txt(const fs::path& path) {
   const int n_pol = reader.count("direct polynomial", 64);
   for (int i = 0; i < n_pol; ++i) cam.pol.push_back(reader.number("direct polynomial"));
   const int n_inv = reader.count("inverse polynomial", 64);
-  for (int i = 0; i < n_inv; ++i) cam.invpol.push_back(reader.number("inverse polynomial"));
+  std::vector<double> invpol_rounding;  // half the last printed digit of each coefficient
+  for (int i = 0; i < n_inv; ++i) {
+    double quantum = 0;
+    cam.invpol.push_back(reader.number("inverse polynomial", &quantum));
+    invpol_rounding.push_back(0.5 * quantum);
+  }
   cam.xc = reader.number("centre (row column)");
   cam.yc = reader.number("centre (row column)");
   cam.c = reader.number("affine (c d e)");
@@ -115,14 +155,19 @@ OCamCamera load_ocam_txt(const fs::path& path) {
                       cam.pol[0]);
   if (std::abs(cam.c - cam.d * cam.e) < 1e-12)
     throw_input_error(path.string(), "affine parameters are singular (c - d*e = 0)");
+  cam.image_circle = stored_circle;
   if (stored_fov) {
+    if (!(*stored_fov > kMinUsableFovRad) || !(*stored_fov <= kPi))
+      throw_input_error(path.string(), "{} comment: {} rad is not a field of view (expected (0.01, pi] from the axis)",
+                        kFovTag, *stored_fov);
     cam.max_angle_rad = *stored_fov;
   } else {
-    cam.derive_valid_fov();
+    const ValidFovDerivation fov = cam.derive_valid_fov(0.05, invpol_rounding);
+    if (cam.max_angle_rad <= kMinUsableFovRad)
+      throw_input_error(path.string(), "the polynomials describe no usable field of view (the direct polynomial, {} "
+                                       "terms, against the inverse one, {} terms): {}",
+                        cam.pol.size(), cam.invpol.size(), fov.describe());
   }
-  if (cam.max_angle_rad <= 0.01)
-    throw_input_error(path.string(), "the polynomials describe no usable field of view (inverse polynomial "
-                                     "disagrees with the direct one everywhere)");
   return cam;
 }
 
@@ -147,6 +192,11 @@ void save_ocam_txt(const OCamCamera& cam, const fs::path& path) {
   text += fmt::format("{} {}\n\n", cam.height, cam.width);
   text += fmt::format("# {} {:.17g}  (valid field of view: max angle from the optical axis, written by egocap)\n",
                       kFovTag, cam.max_angle_rad);
+  if (cam.image_circle)
+    text += fmt::format("# {} {:.17g} {:.17g} {:.17g}  (the lens's image circle: centre column, row, radius; "
+                        "written by egocap)\n",
+                        kCircleTag, cam.image_circle->centre_px.x(), cam.image_circle->centre_px.y(),
+                        cam.image_circle->radius_px);
   write_text_file_atomic(path, text);
 }
 
@@ -190,10 +240,14 @@ nlohmann::json camera_model_to_json(const CameraModel& model) {
           return {{"model", "pinhole"}, {"width", m.width}, {"height", m.height}, {"fx", m.fx},
                   {"fy", m.fy},         {"cx", m.cx},       {"cy", m.cy},         {"distortion", m.distortion}};
         } else {
-          return {{"model", "ocamcalib"}, {"width", m.width},   {"height", m.height},
-                  {"pol", m.pol},         {"invpol", m.invpol}, {"center_row", m.xc},
-                  {"center_col", m.yc},   {"affine", {{"c", m.c}, {"d", m.d}, {"e", m.e}}},
-                  {"max_angle_rad", m.max_angle_rad}};
+          nlohmann::json j = {{"model", "ocamcalib"}, {"width", m.width},   {"height", m.height},
+                              {"pol", m.pol},         {"invpol", m.invpol}, {"center_row", m.xc},
+                              {"center_col", m.yc},   {"affine", {{"c", m.c}, {"d", m.d}, {"e", m.e}}},
+                              {"max_angle_rad", m.max_angle_rad}};
+          if (m.image_circle)
+            j["image_circle"] = {{"centre_px", {m.image_circle->centre_px.x(), m.image_circle->centre_px.y()}},
+                                 {"radius_px", m.image_circle->radius_px}};
+          return j;
         }
       },
       model);
@@ -235,7 +289,17 @@ CameraModel camera_model_from_json(const nlohmann::json& j, const std::string& w
     if (j.contains("max_angle_rad")) {
       m.max_angle_rad = json_number(j, "max_angle_rad", where);
     } else {
-      m.derive_valid_fov();
+      const ValidFovDerivation fov = m.derive_valid_fov();
+      if (m.max_angle_rad <= kMinUsableFovRad)
+        throw_input_error(where, "fields /pol, /invpol: the polynomials describe no usable field of view: {}",
+                          fov.describe());
+    }
+    if (j.contains("image_circle")) {
+      const auto& jc = j.at("image_circle");
+      const auto centre = json_numbers(jc, "centre_px", where + " /image_circle", 2, 2);
+      ImageCircle c{Vec2(centre[0], centre[1]), json_number(jc, "radius_px", where + " /image_circle")};
+      if (!(c.radius_px > 0)) throw_input_error(where, "field /image_circle/radius_px: must be positive");
+      m.image_circle = c;
     }
     return m;
   }

@@ -5,7 +5,13 @@
 //                     comment lines start with '#'; then the blocks
 //                     "N a0 .. aN-1", "M p0 .. pM-1", "xc yc" (row, col, 0-based),
 //                     "c d e", "height width" (height first). The valid field of
-//                     view is derived on load (OCamCamera::derive_valid_fov).
+//                     view is derived on load (OCamCamera::derive_valid_fov,
+//                     allowing for the printed precision of the inverse
+//                     coefficients). Files written here end with comment lines,
+//                     after the last block (where OCamCalib's own reader stops):
+//                     "# egocap:max_angle_rad A" (the valid field of view) and,
+//                     when known, "# egocap:image_circle_px U V R" (the lens's
+//                     image circle, core/camera.h); both are read back.
 //   *.json            the workbench's JSON form of either model
 //                     (schemas/camera-model.schema.json), optional cam_from_world.
 //   *.yml/.yaml/.xml  OpenCV FileStorage, as cv::calibrateCamera users save it:

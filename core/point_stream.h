@@ -1,8 +1,9 @@
 #pragma once
 // Text streams of points for shell use (`egocap camera project/unproject`).
 //   project:   lines "X Y Z" (metres, camera frame) -> "u v" (pixels), or
-//              "nan nan" when the point is not visible (behind the camera,
-//              outside the model's valid field of view).
+//              "nan nan" when the model refuses the point (behind the camera,
+//              outside the model's valid field of view, the camera centre
+//              (0, 0, 0) itself, a non-finite coordinate).
 //   unproject: lines "u v" (pixels) -> unit rays "X Y Z", or "nan nan nan"
 //              outside the valid field of view.
 // Blank lines and lines starting with '#' are copied through unchanged.

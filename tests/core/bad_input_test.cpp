@@ -2,6 +2,7 @@
 // from the library (InputError) and from the CLI (exit code 2).
 
 #include <fstream>
+#include <sstream>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -120,6 +121,28 @@ TEST(Cli, CameraProjectUnprojectAndErrors) {
   r = test::run_command(cli + " --version", dir);
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_THAT(r.out, HasSubstr("egocap "));
+}
+
+TEST(Cli, CameraProjectRefusesTheCameraCentre) {
+  // (0, 0, 0) has no direction: "nan nan", counted with the other refused
+  // points (it printed the principal point before: issue 15, item 8).
+  const auto dir = test::scratch_dir();
+  const std::string cli = EGOCAP_CLI;
+  write(dir / "points.txt", "0 0 0\n0 0 1\n0 0 0\n");
+  for (const std::string& model : {test::data_path("ocam_752x480.txt").string(), (dir / "pin.json").string()}) {
+    if (model.ends_with(".json"))
+      write(dir / "pin.json", R"({"model": "pinhole", "width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240})");
+    const auto r = test::run_command(cli + " camera project --model " + model + " < " + (dir / "points.txt").string(), dir);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    std::istringstream lines(r.out);
+    std::vector<std::string> out;
+    for (std::string l; std::getline(lines, l);) out.push_back(l);
+    ASSERT_EQ(out.size(), 3u) << r.out;
+    EXPECT_EQ(out[0], "nan nan") << model;
+    EXPECT_NE(out[1], "nan nan") << model;
+    EXPECT_EQ(out[2], "nan nan") << model;
+    EXPECT_THAT(r.err, HasSubstr("2 of 3")) << model;
+  }
 }
 
 TEST(Schemas, WrittenCameraFilesValidateWithPythonJsonschema) {

@@ -5,13 +5,18 @@
 //    on real calib_results.txt files from public repositories.
 
 #include <cmath>
+#include <fstream>
+#include <limits>
 #include <random>
+#include <sstream>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 
 #include "core/camera.h"
 #include "core/camera_io.h"
+#include "core/error.h"
 #include "test_support.h"
 
 namespace egocap {
@@ -21,19 +26,41 @@ namespace {
 /// differences (h = 1e-6 m: exact to O(h^2) times the third derivative,
 /// about 1e-7 px/m at these scales, so 1e-4 relative leaves room only for a
 /// wrong derivative).
+/// `noise_px`: how far rounding can move a projected pixel (a long inverse
+/// polynomial evaluated in double, see invpol_evaluation_noise_px); central
+/// differences then take a step of 1e-3 m (truncation ~1e-7 relative at 1 m)
+/// and allow noise_px / h more.
 template <typename Camera>
-void expect_jacobian_matches_central_differences(const Camera& cam, const Vec3& p) {
+void expect_jacobian_matches_central_differences(const Camera& cam, const Vec3& p, double noise_px = 0) {
   Mat23 j;
   ASSERT_TRUE(cam.project(p, &j));
+  const double h = noise_px > 1e-12 ? 1e-3 : 1e-6;
   for (int k = 0; k < 3; ++k) {
-    const double h = 1e-6;
     Vec3 dp = Vec3::Zero();
     dp[k] = h;
     const Vec2 num = (*cam.project(p + dp) - *cam.project(p - dp)) / (2 * h);
-    EXPECT_NEAR(j(0, k), num.x(), 1e-4 * (1 + std::abs(num.x()))) << "point " << p.transpose() << " axis " << k;
-    EXPECT_NEAR(j(1, k), num.y(), 1e-4 * (1 + std::abs(num.y()))) << "point " << p.transpose() << " axis " << k;
+    const double slack = noise_px / h;
+    EXPECT_NEAR(j(0, k), num.x(), 1e-4 * (1 + std::abs(num.x())) + slack) << "point " << p.transpose() << " axis " << k;
+    EXPECT_NEAR(j(1, k), num.y(), 1e-4 * (1 + std::abs(num.y())) + slack) << "point " << p.transpose() << " axis " << k;
   }
 }
+
+/// Rounding error of evaluating an ascending polynomial at x in double
+/// (Horner or the power sum alike): of the order eps · Σ|a_i||x|^i; 8 × that
+/// bounds what these evaluations differ by (measured: the 33-term file's
+/// coefficients up to 2.5e7 make Σ up to 8e12, and its two evaluations differ
+/// by up to 4e-4 px; exact rational arithmetic puts either within 3e-4 px).
+double invpol_evaluation_noise_px(const std::vector<double>& coeffs, double x) {
+  double sum = 0, xi = 1;
+  for (double a : coeffs) {
+    sum += std::abs(a) * xi;
+    xi *= std::abs(x);
+  }
+  return 8 * std::numeric_limits<double>::epsilon() * sum;
+}
+
+/// Elevation θ (OCamCalib's, −π/2 on the axis) of a point in the OpenCV frame.
+double elevation_of(const Vec3& p) { return std::atan2(-p.z(), std::hypot(p.x(), p.y())); }
 
 PinholeCamera studio_pinhole() {
   PinholeCamera cam;
@@ -150,7 +177,10 @@ TEST_P(RealOCamFile, WorldToCamMatchesReferenceTo1e6Px) {
     const double native[3] = {p.y(), p.x(), -p.z()};
     double rc[2];
     ref_world2cam(rc, native, ref);
-    worst = std::max(worst, (*uv - Vec2(rc[1], rc[0])).norm());
+    // Same formula; the evaluations differ by rounding only: 1e-6 px, plus what
+    // a long polynomial's rounding allows (invpol_evaluation_noise_px).
+    const double off = (*uv - Vec2(rc[1], rc[0])).norm();
+    worst = std::max(worst, off - invpol_evaluation_noise_px(cam.invpol, elevation_of(p)));
   }
   EXPECT_LT(worst, 1e-6);
 }
@@ -173,9 +203,40 @@ TEST_P(RealOCamFile, CamToWorldMatchesReference) {
   EXPECT_GT(rho_max, 0.25 * std::min(cam.width, cam.height));
 }
 
-TEST_P(RealOCamFile, RoundTripWithin0p01PxOverValidFov) {
-  const OCamCamera cam = load_ocam_txt(test::data_path(GetParam()));
-  double worst = 0;
+/// The file's inverse coefficients as printed, and what rounding them to their
+/// last printed digit can do to ρ at elevation θ: Σ_i ½·10^(−decimals_i)·|θ|^i
+/// (the toolbox prints them with %f: 6 decimals). Read from the text here, not
+/// through the loader.
+double printed_invpol_rounding_px(const std::filesystem::path& file, double theta) {
+  std::ifstream in(file);
+  std::vector<std::string> tokens;
+  for (std::string line; std::getline(in, line);) {
+    if (line.find('#') != std::string::npos) continue;
+    std::istringstream words(line);
+    for (std::string w; words >> w;) tokens.push_back(w);
+  }
+  const size_t n_pol = std::stoul(tokens.at(0));
+  const size_t n_inv = std::stoul(tokens.at(1 + n_pol));
+  double bound = 0;
+  for (size_t i = 0; i < n_inv; ++i) {
+    const std::string& t = tokens.at(2 + n_pol + i);
+    const auto point = t.find('.');
+    const int decimals = point == std::string::npos ? 0 : static_cast<int>(t.size() - point - 1);
+    bound += 0.5 * std::pow(10.0, -decimals) * std::pow(std::abs(theta), static_cast<double>(i));
+  }
+  return bound;
+}
+
+TEST_P(RealOCamFile, RoundTripWithinTheAcceptedAgreementOverValidFov) {
+  // unproject (direct polynomial) then project (inverse polynomial): the toolbox
+  // fitted one to the other to 0.01 px (findinvpoly); the files print pol with 7
+  // digits and invpol with 6 decimals, and the loader accepts 0.05 px plus that
+  // rounding (core/camera.h derive_valid_fov). Measured: at most 0.015 px, except
+  // for the 33-term file at the edge of its range (0.044 px at 135.9°) and on
+  // its axis, where its rounding adds up (0.625 px; the bound there: 2.6 px).
+  const auto file = test::data_path(GetParam());
+  const OCamCamera cam = load_ocam_txt(file);
+  double worst_excess = -1, worst = 0;
   int tested = 0;
   for (int v = 0; v < cam.height; v += 8)
     for (int u = 0; u < cam.width; u += 8) {
@@ -183,11 +244,14 @@ TEST_P(RealOCamFile, RoundTripWithin0p01PxOverValidFov) {
       if (!ray) continue;
       const auto back = cam.project(*ray);
       ASSERT_TRUE(back) << u << "," << v;
-      worst = std::max(worst, (*back - Vec2(u, v)).norm());
+      const double err = (*back - Vec2(u, v)).norm();
+      const double elevation = std::acos(std::clamp(ray->z(), -1.0, 1.0)) - kPi / 2;
+      worst_excess = std::max(worst_excess, err - (0.05 + printed_invpol_rounding_px(file, elevation)));
+      worst = std::max(worst, err);
       ++tested;
     }
   EXPECT_GT(tested, 1000);
-  EXPECT_LT(worst, 0.01);
+  EXPECT_LT(worst_excess, 0.0) << "worst round trip " << worst << " px";
 }
 
 TEST_P(RealOCamFile, AxisBehindAndBeyondTheFovAreHandled) {
@@ -211,7 +275,7 @@ TEST_P(RealOCamFile, AxisBehindAndBeyondTheFovAreHandled) {
 TEST_P(RealOCamFile, JacobianMatchesCentralDifferences) {
   const OCamCamera cam = load_ocam_txt(test::data_path(GetParam()));
   for (const Vec3& p : {Vec3(0.3, -0.2, 1.0), Vec3(1.0, 0.5, 0.2), Vec3(-0.05, 0.02, 1.5)})
-    expect_jacobian_matches_central_differences(cam, p);
+    expect_jacobian_matches_central_differences(cam, p, invpol_evaluation_noise_px(cam.invpol, elevation_of(p)));
 }
 
 TEST_P(RealOCamFile, TextAndJsonFormsLoadBackExactly) {
@@ -238,8 +302,142 @@ TEST_P(RealOCamFile, TextAndJsonFormsLoadBackExactly) {
   EXPECT_EQ(json_back.max_angle_rad, cam.max_angle_rad);
 }
 
+// Every file of tests/core/data (sources and licences: tests/core/data/README.md).
 INSTANTIATE_TEST_SUITE_P(PublicFiles, RealOCamFile,
-                         ::testing::Values("ocam_kodak_1440.txt", "ocam_752x480.txt"));
+                         ::testing::Values("ocam_kodak_1440.txt", "ocam_752x480.txt", "ocam_homing_1024x768.txt",
+                                           "ocam_uvss_1936x1216.txt", "ocam_viso2_640x480.txt",
+                                           "ocam_imageconverter_2048x1536.txt", "ocam_renmengqisheng_1920x1208.txt",
+                                           "ocam_vivekmudgal_640x480.txt"),
+                         [](const auto& info) {
+                           std::string name = info.param.substr(5, info.param.size() - 9);  // ocam_<name>.txt
+                           for (auto& ch : name)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return name;
+                         });
+
+TEST_P(RealOCamFile, ValidFovIsTheRangeTheToolboxFittedInvpolOn) {
+  // findinvpoly.m fits invpol on elevations θ ∈ [−π/2, 1.2] where the direct
+  // polynomial has one root ρ below the image's half-diagonal: for every file
+  // here that ends at the half-diagonal. Computed here from pol alone (bisection
+  // on the elevation atan2(pol(ρ), ρ), which increases on these lenses).
+  const auto file = test::data_path(GetParam());
+  const OCamCamera cam = load_ocam_txt(file);
+  const RefModel ref = ref_from(cam);
+  auto elevation = [&](double rho) {
+    double z = 0;
+    for (size_t i = ref.pol.size(); i-- > 0;) z = z * rho + ref.pol[i];
+    return std::atan2(z, rho);
+  };
+  const double half_diagonal = std::hypot(cam.width / 2.0, cam.height / 2.0);
+  const double fitted_to_deg = rad_to_deg(std::min(1.2, elevation(half_diagonal)) + kPi / 2);
+  // The walk stops within a step of the half-diagonal; the 33-term file's
+  // inverse polynomial leaves 0.05 px of the direct one 1.25 px before it
+  // (0.04° short, measured).
+  EXPECT_NEAR(rad_to_deg(cam.max_angle_rad), fitted_to_deg, 0.1) << GetParam();
+}
+
+TEST(OCam, ThirtyThreeTermInversePolynomialOffCentreLoads) {
+  // The field report's file (issue 15, item 2): refused before with "inverse
+  // polynomial disagrees with the direct one everywhere" (the walk allowed
+  // 0.05 px and the printed coefficients put invpol 0.62 px off on the axis).
+  const OCamCamera cam = load_ocam_txt(test::data_path("ocam_homing_1024x768.txt"));
+  EXPECT_EQ(cam.invpol.size(), 33u);
+  EXPECT_EQ(cam.width, 1024);
+  EXPECT_EQ(cam.height, 768);
+  // Its toolbox range: 135.96° at the half-diagonal (640 px); measured 135.92°.
+  EXPECT_GT(rad_to_deg(cam.max_angle_rad), 135.5);
+  EXPECT_LT(rad_to_deg(cam.max_angle_rad), 136.0);
+  // world2cam of the point 60° off the axis towards +x (column), by hand:
+  // θ = −30°, ρ = invpol(θ), col = yc + ρ (native y = X), row = xc + d·ρ.
+  const double theta = deg_to_rad(-30.0);
+  double rho = 0;
+  for (size_t i = cam.invpol.size(); i-- > 0;) rho = rho * theta + cam.invpol[i];
+  const auto uv = cam.project(Vec3(std::sin(deg_to_rad(60.0)), 0, std::cos(deg_to_rad(60.0))));
+  ASSERT_TRUE(uv);
+  EXPECT_NEAR(uv->x(), 456.345673 + rho, 1e-9);
+  EXPECT_NEAR(uv->y(), 382.828814 + -0.000625 * rho, 1e-9);
+}
+
+TEST(OCam, UnusableFileSaysWhatWasCompared) {
+  // The 33-term lens's direct polynomial with another lens's inverse polynomial
+  // (the 640x480 viso2 file's): they disagree from the first step.
+  const auto dir = test::scratch_dir();
+  std::ifstream in(test::data_path("ocam_homing_1024x768.txt"));
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto inv_at = text.find("33 275.736226");
+  const auto inv_end = text.find('\n', inv_at);
+  text.replace(inv_at, inv_end - inv_at,
+               "8 429.030106 210.073626 -47.103376 -69.021889 -208.158118 -229.001725 -107.244699 -18.561481 ");
+  std::ofstream(dir / "mismatched.txt") << text;
+  try {
+    load_ocam_txt(dir / "mismatched.txt");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    const std::string msg = e.what();
+    EXPECT_THAT(msg, ::testing::HasSubstr("mismatched.txt"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("direct polynomial, 5 terms"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("inverse one, 8 terms"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("compared rho with invpol(theta(rho))"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("half-diagonal (640.0 px)"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("stopped at rho = 0.25 px"));
+    EXPECT_THAT(msg, ::testing::HasSubstr("px off (allowed"));
+  }
+}
+
+TEST(Camera, TheCameraCentreIsNotProjectable) {
+  // (0, 0, 0) has no direction: OCamCalib's world2cam returns the centre for it
+  // (norm 0), which is not a point the lens sees (issue 15, item 8).
+  const OCamCamera ocam = load_ocam_txt(test::data_path("ocam_752x480.txt"));
+  EXPECT_FALSE(ocam.project(Vec3::Zero()));
+  Mat23 j;
+  EXPECT_FALSE(ocam.project(Vec3::Zero(), &j));
+  EXPECT_FALSE(studio_pinhole().project(Vec3::Zero()));
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  for (const Vec3& p : {Vec3(nan, 0, 1), Vec3(0, 0, inf), Vec3(inf, 0, 1)}) {
+    EXPECT_FALSE(ocam.project(p)) << p.transpose();
+    EXPECT_FALSE(studio_pinhole().project(p)) << p.transpose();
+  }
+  // Points on the axis still project to the centre; tiny ones too.
+  ASSERT_TRUE(ocam.project(Vec3(0, 0, 1e-300)));
+  EXPECT_DOUBLE_EQ(ocam.project(Vec3(0, 0, 1e-300))->x(), ocam.yc);
+}
+
+TEST(Camera, ImageCircleBoundsOnlyTheCircleTest) {
+  OCamCamera cam = load_ocam_txt(test::data_path("ocam_752x480.txt"));
+  const Vec2 inside(cam.yc + 100, cam.xc), outside(cam.yc + 230, cam.xc);
+  EXPECT_TRUE(in_image_circle(cam, outside));  // no circle known: no bound
+  cam.image_circle = ImageCircle{Vec2(cam.yc, cam.xc), 200.0};
+  EXPECT_TRUE(in_image_circle(cam, inside));
+  EXPECT_FALSE(in_image_circle(cam, outside));
+  EXPECT_TRUE(in_image_circle(studio_pinhole(), outside));
+  // The maths of the model is unchanged by it (projection, unprojection).
+  EXPECT_TRUE(cam.unproject(outside));
+}
+
+TEST(CameraFiles, ImageCircleTravelsThroughTextAndJson) {
+  const auto dir = test::scratch_dir();
+  OCamCamera cam = load_ocam_txt(test::data_path("ocam_homing_1024x768.txt"));
+  cam.image_circle = ImageCircle{Vec2(455.75, 383.25), 371.125};
+  save_ocam_txt(cam, dir / "calib_results.txt");
+  const OCamCamera back = load_ocam_txt(dir / "calib_results.txt");
+  ASSERT_TRUE(back.image_circle);
+  EXPECT_EQ(back.image_circle->centre_px, cam.image_circle->centre_px);
+  EXPECT_EQ(back.image_circle->radius_px, cam.image_circle->radius_px);
+  EXPECT_EQ(back.invpol, cam.invpol);
+  save_camera_file({"fisheye", cam, std::nullopt}, dir / "fisheye.json");
+  const auto json_back = std::get<OCamCamera>(load_camera_file(dir / "fisheye.json").model);
+  ASSERT_TRUE(json_back.image_circle);
+  EXPECT_EQ(json_back.image_circle->radius_px, 371.125);
+  // A broken circle comment names the file and the line.
+  std::ofstream(dir / "calib_results.txt", std::ios::app) << "# egocap:image_circle_px 1 2\n";
+  try {
+    load_ocam_txt(dir / "calib_results.txt");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_THAT(std::string(e.what()), ::testing::AllOf(::testing::HasSubstr("calib_results.txt: line"),
+                                                        ::testing::HasSubstr("egocap:image_circle_px")));
+  }
+}
 
 TEST(OCam, ValidFovOfRealFilesIsPlausible) {
   // Kodak PixPro-like 1440x1440 lens (a ~235° lens, but invpol is only fitted up
