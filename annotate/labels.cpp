@@ -14,7 +14,7 @@ Labels2d project_labels(const Labels3d& labels_in_world, const Rigid3& world_fro
   Labels2d out;
   for (int l = 0; l < kNumLabels; ++l) {
     const auto uv = project(camera.model, cam_from_world * labels_in_world[l]);
-    if (!uv || !in_image(camera.model, *uv)) continue;
+    if (!uv || !in_image(camera.model, *uv) || !in_image_circle(camera.model, *uv)) continue;
     out[l].uv_px = *uv;
     out[l].visibility = body && body->occluded(centre, l, occlusion) ? Visibility::kOccluded : Visibility::kVisible;
   }

@@ -9,8 +9,10 @@
 // rig_from_camera from hand-eye calibration (storage CameraRow).
 // Visibility (COCO):
 //   0  no rig pose for the frame, no mocap for the frame, the point outside the
-//      camera's valid field of view (project() refuses it) or outside the image
-//      (core in_image); uv is NaN then;
+//      camera's valid field of view (project() refuses it), outside the image
+//      (core in_image) or outside the lens's image circle when the model has
+//      one (core in_image_circle: measured in the lens's frames, the black
+//      border beyond it sees nothing); uv is NaN then;
 //   1  inside the image but the ray from the camera centre to the label's
 //      surface is blocked by the body (annotate/occlusion.h);
 //   2  visible.

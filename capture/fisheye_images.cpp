@@ -156,7 +156,25 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
     ir.rejection = "board not found";
     ir.detail = "the detector found no complete board";
   }
+  // What the lens lights: the polynomials' valid range is the observed corners
+  // plus a margin, not where the lens ends; the calibration images show that.
+  ImageCircleMeter meter;
+  for (const auto& f : frames) meter.add(f.gray, f.name);
+  run.image_circle = meter.measure();
+  if (run.image_circle.circle) {
+    run.result.camera.image_circle = run.image_circle.circle;
+    run.image_circle_angles = image_circle_angles(run.result.camera, *run.image_circle.circle);
+  }
   return run;
+}
+
+nlohmann::json FisheyeCalibrationRun::image_circle_json() const {
+  nlohmann::json j = image_circle.to_json();
+  if (image_circle_angles) {
+    j["rim_angle_deg"] = {rad_to_deg(image_circle_angles->min_rad), rad_to_deg(image_circle_angles->max_rad)};
+    j["rim_points_beyond_valid_fov"] = image_circle_angles->beyond_valid_fov;
+  }
+  return j;
 }
 
 }  // namespace egocap

@@ -19,6 +19,7 @@
 
 #include "capture/board.h"
 #include "capture/ocam_calibration.h"
+#include "core/image_circle.h"
 
 namespace egocap {
 
@@ -47,10 +48,21 @@ struct FisheyeCalibrationRun {
   double detection_time_s = 0;
   int num_frames = 0;
   int num_detected = 0;
+  /// The lens's image circle as the calibration images show it (core/image_circle.h),
+  /// and the angles from the axis the calibrated model gives its rim (when one was seen).
+  ImageCircleMeasurement image_circle;
+  std::optional<ImageCircleAngles> image_circle_angles;
+
+  /// {"centre_px", "radius_px", "frames", "rim_points", ..., "rim_angle_deg": [min, max],
+  ///  "rim_points_beyond_valid_fov"} or {"frames", "why"} when no circle was seen.
+  nlohmann::json image_circle_json() const;
 };
 
 /// Detects the board in every frame and calibrates. Frames without a board are
-/// reported with rejection "board not found". InputError when no frame shows
+/// reported with rejection "board not found". The image circle is measured in
+/// all the frames (their lit union) and, when one is seen, recorded in the
+/// result's camera (OCamCamera::image_circle: saved as a comment in
+/// calib_results.txt and in the JSON form). InputError when no frame shows
 /// the board, when the board type cannot be detected, or as calibrate_ocam.
 FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
                                                const OCamCalibrationOptions& options = {},

@@ -160,6 +160,7 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
     c.calibration = require_file(root, jc.at("calibration"), where, f + "/calibration");
     if (jc.contains("board_from_camera"))
       c.board_from_camera = require_file(root, jc.at("board_from_camera"), where, f + "/board_from_camera");
+    if (jc.contains("field_of_view_deg")) c.field_of_view_deg = jc.at("field_of_view_deg").get<double>();
     if (!names.insert(c.name).second)
       throw_input_error(where, "field {}/name: duplicate camera name '{}'", f, c.name);
     s.fisheye_cameras.push_back(c);
@@ -237,6 +238,7 @@ json session_to_json(const Session& s, const fs::path& root_in) {
   for (const auto& c : s.fisheye_cameras) {
     json jc = {{"name", c.name}, {"calibration", relative_to(c.calibration, root)}};
     if (c.board_from_camera) jc["board_from_camera"] = relative_to(*c.board_from_camera, root);
+    if (c.field_of_view_deg) jc["field_of_view_deg"] = *c.field_of_view_deg;
     j["fisheye_cameras"].push_back(jc);
   }
   j["sequences"] = json::array();

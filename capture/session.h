@@ -39,6 +39,9 @@ struct SessionFisheyeCamera {
   /// Optional JSON file with the rigid transform board_from_camera
   /// (core rigid_to_json layout).
   std::optional<std::filesystem::path> board_from_camera;
+  /// Optional: the lens's full field of view, degrees (190 = 95° from the axis),
+  /// as its maker states it; ingest bounds the lens file's valid field of view by it.
+  std::optional<double> field_of_view_deg = std::nullopt;
 };
 
 /// Where one camera's frames of one sequence live: exactly one of images/video.

@@ -91,6 +91,79 @@ std::string rel(const fs::path& p, const fs::path& root) {
 }
 }  // namespace
 
+ImageCircleMeasurement measure_fisheye_image_circle(const Session& s, const std::string& camera, int max_frames) {
+  std::vector<std::pair<const ViewSource*, int>> views;  // (view, frames)
+  int64_t total = 0;
+  for (const auto& q : s.sequences) {
+    const auto v = q.fisheye_views.find(camera);
+    if (v == q.fisheye_views.end() || q.num_frames <= 0) continue;
+    views.emplace_back(&v->second, q.num_frames);
+    total += q.num_frames;
+  }
+  ImageCircleMeter meter;
+  const int64_t n = std::min<int64_t>(total, std::max(0, max_frames));
+  for (int64_t k = 0; k < n; ++k) {
+    int64_t at = (2 * k + 1) * total / (2 * n);  // centres of n equal parts of all the frames
+    for (const auto& [view, frames] : views) {
+      if (at >= frames) {
+        at -= frames;
+        continue;
+      }
+      FrameReader reader(*view);
+      FrameImageStatus status{};
+      std::string message;
+      const cv::Mat image = reader.read(static_cast<int>(at), &status, &message);
+      if (status == FrameImageStatus::ok) {
+        meter.add(image, reader.path_of(static_cast<int>(at)));
+      } else {
+        spdlog::info("{}: camera '{}': image circle: skipping a frame: {}", s.name, camera, message);
+      }
+      break;
+    }
+  }
+  return meter.measure();
+}
+
+namespace {
+
+/// The field of view and image circle a fisheye lens gets in the store (see ingest_session).
+void settle_lens_extent(const Session& s, const SessionFisheyeCamera& c, OCamCamera& lens) {
+  const std::string where = fmt::format("{}: fisheye camera '{}' ({})", s.name, c.name, c.calibration.string());
+  if (c.field_of_view_deg) {
+    const double stated_rad = deg_to_rad(*c.field_of_view_deg / 2.0);
+    if (stated_rad < lens.max_angle_rad) {
+      spdlog::info("{}: the manifest's {:.1f} deg lens bounds the field of view to {:.2f} deg from the axis (the "
+                   "file's polynomials are valid to {:.2f} deg)",
+                   where, *c.field_of_view_deg, rad_to_deg(stated_rad), rad_to_deg(lens.max_angle_rad));
+      lens.max_angle_rad = stated_rad;
+    } else if (stated_rad > lens.max_angle_rad + 1e-9) {
+      spdlog::warn("{}: the manifest states a {:.1f} deg lens, but the file's polynomials are valid only to {:.2f} deg "
+                   "from the axis; labels beyond that get visibility 0",
+                   where, *c.field_of_view_deg, rad_to_deg(lens.max_angle_rad));
+    }
+  }
+  if (lens.image_circle) return;  // recorded with the calibration (calibrate fisheye)
+  const ImageCircleMeasurement m = measure_fisheye_image_circle(s, c.name);
+  if (m.frames > 0 && (m.width != lens.width || m.height != lens.height)) {
+    spdlog::warn("{}: its frames are {}x{} but the lens file is for {}x{}: no image circle measured", where, m.width,
+                 m.height, lens.width, lens.height);
+    return;
+  }
+  if (!m.circle) {
+    spdlog::info("{}: {}; labels are bounded by the field of view only", where, m.brief());
+    return;
+  }
+  lens.image_circle = m.circle;
+  const ImageCircleAngles a = image_circle_angles(lens, *m.circle);
+  spdlog::info("{}: {}: its rim is {:.1f}..{:.1f} deg from the axis{}; labels outside it get visibility 0", where,
+               m.brief(), rad_to_deg(a.min_rad), rad_to_deg(a.max_rad),
+               a.beyond_valid_fov > 0 ? fmt::format(" ({} of 360 rim points beyond the valid field of view)",
+                                                    a.beyond_valid_fov)
+                                      : std::string());
+}
+
+}  // namespace
+
 IngestSummary ingest_session(const Session& s, st::Store& store) {
   IngestSummary out;
   st::Transaction tx(store);
@@ -108,7 +181,8 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
         store.upsert_camera({sid, c.name, st::CameraKind::kStatic, camera_model_to_json(v.camera), v.cam_from_world, std::nullopt});
   }
   for (const auto& c : s.fisheye_cameras) {
-    const CameraCalibration cal = load_camera_file(c.calibration);
+    CameraCalibration cal = load_camera_file(c.calibration);
+    if (auto* lens = std::get_if<OCamCamera>(&cal.model)) settle_lens_extent(s, c, *lens);
     std::optional<Rigid3> rig_from_camera;
     if (rig && rig->rig_from_camera.count(c.name)) {
       rig_from_camera = rig->rig_from_camera.at(c.name);

@@ -9,6 +9,7 @@
 #include "capture/rig_pose.h"
 #include "capture/session.h"
 #include "capture/track.h"
+#include "core/image_circle.h"
 #include "storage/store.h"
 
 namespace egocap {
@@ -27,6 +28,13 @@ storage::RigPoseRow rig_pose_row(storage::FrameId frame, const FramePose& pose);
 /// = world_from_rig · rig_from_board, sigmas); `frame_index` is the sequence index.
 FramePose frame_pose_from_row(const storage::RigPoseRow& row, int frame_index, const Rigid3& rig_from_board);
 
+/// The image circle of fisheye camera `camera` (core/image_circle.h), measured
+/// in up to `max_frames` of its frames spread evenly over every sequence with a
+/// view of it (unreadable frames are skipped). Frames showing no black border
+/// give no circle (`why` says so).
+ImageCircleMeasurement measure_fisheye_image_circle(const Session& session, const std::string& camera,
+                                                    int max_frames = 8);
+
 struct IngestSummary {
   int cameras = 0;
   int sequences = 0;
@@ -39,6 +47,11 @@ struct IngestSummary {
 /// transaction. Missing frames are recorded, and logged per camera, not fatal.
 /// Fisheye rig_from_camera: from the session's rig file, else
 /// rig_from_board · board_from_camera from the camera's board_from_camera file.
+/// A fisheye lens's field of view (what annotate bounds visibility by): its
+/// file's valid range, capped by the manifest's field_of_view_deg when it
+/// states a narrower lens; its image circle: the file's (calibrate fisheye
+/// records the one its images showed), else measured in the camera's frames
+/// (measure_fisheye_image_circle). Both are stored with the camera's model.
 IngestSummary ingest_session(const Session& session, storage::Store& store);
 
 struct TrackSummary {

@@ -1,7 +1,10 @@
 // egocap calibrate fisheye --images DIR|VIDEO --board BOARD.json --out calib_results.txt
 //                          [--json MODEL.json] [--report REPORT.json]
 // Detects the board in every image (or video frame), calibrates the OCamCalib
-// model (capture/fisheye_images.h) and writes OCamCalib's calib_results.txt.
+// model (capture/fisheye_images.h) and writes OCamCalib's calib_results.txt,
+// with the lens's image circle seen in the images as an egocap comment line
+// after the last block (where OCamCalib's C reader stops reading), also in
+// --json (image_circle) and --report (image_circle, with the rim's angles).
 
 #include <iostream>
 
@@ -57,11 +60,20 @@ void register_fisheye(CLI::App& root) {
     if (!args.report.empty()) {
       nlohmann::json j = rep.to_json();
       j["detection_time_s"] = run.detection_time_s;
+      j["image_circle"] = run.image_circle_json();
       j["images_source"] = args.images;
       j["board"] = args.board;
       egocap::write_json_file(args.report, j);
     }
-    if (!egocap::cli::quiet()) spdlog::info("{}", rep.brief());
+    if (!egocap::cli::quiet()) {
+      spdlog::info("{}", rep.brief());
+      if (run.image_circle_angles)
+        spdlog::info("calibration images: {}; its rim is {:.1f}..{:.1f} deg from the axis (recorded in {})",
+                     run.image_circle.brief(), egocap::rad_to_deg(run.image_circle_angles->min_rad),
+                     egocap::rad_to_deg(run.image_circle_angles->max_rad), args.out);
+      else
+        spdlog::info("calibration images: {}", run.image_circle.brief());
+    }
     std::cout << fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f} -> {}\n", rep.rms_px,
                              rep.num_used_images, rep.images.size(), egocap::rad_to_deg(rep.observed_max_angle_rad),
                              args.out);

@@ -69,6 +69,48 @@ TEST(Labels, ProjectionMatchesClosedFormAndMarksOutsideAsZero) {
   EXPECT_GT(outside, 100);
 }
 
+TEST(Labels, OutsideTheLensImageCircleIsNotLabelled) {
+  // A lens file whose polynomials are valid to 95° but whose lens lights only a
+  // 440 px circle (the ray at 78.8° with f = 320 px/rad, off the distortion
+  // centre by (4, -3) px, as a real lens's barrel is): labels between the circle
+  // and the valid field of view fall on the black border — visibility 0 there
+  // (issue 15, item 11), unchanged inside.
+  RigCamera cam{"fisheye_left", equidistant_lens(), Rigid3::identity()};
+  RigCamera with_circle = cam;
+  const ImageCircle circle{Vec2(639.5 + 4, 511.5 - 3), 440.0};
+  std::get<OCamCamera>(with_circle.model).image_circle = circle;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int visible_before = 0, changed = 0, kept = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    Labels3d pts;
+    for (auto& p : pts) p = Vec3(u(rng), u(rng), u(rng) + 0.2);
+    const Labels2d before = project_labels(pts, Rigid3::identity(), cam, nullptr);
+    const Labels2d after = project_labels(pts, Rigid3::identity(), with_circle, nullptr);
+    for (int l = 0; l < kNumLabels; ++l) {
+      if (before[l].visibility == Visibility::kNotLabelled) {
+        EXPECT_EQ(after[l].visibility, Visibility::kNotLabelled);
+        continue;
+      }
+      ++visible_before;
+      // The pixel written out independently of the model (equidistant lens).
+      const Vec2 px = equidistant_pixel(pts[l]);
+      if ((px - circle.centre_px).norm() > circle.radius_px) {
+        EXPECT_EQ(after[l].visibility, Visibility::kNotLabelled) << px.transpose();
+        EXPECT_TRUE(std::isnan(after[l].uv_px.x()));
+        ++changed;
+      } else {
+        EXPECT_EQ(after[l].visibility, before[l].visibility);
+        EXPECT_EQ(after[l].uv_px, before[l].uv_px);
+        ++kept;
+      }
+    }
+  }
+  EXPECT_GT(changed, 200);  // ~10 % of these labels lie between the circle and 95°
+  EXPECT_GT(kept, 1000);
+  EXPECT_EQ(changed + kept, visible_before);
+}
+
 TEST(Labels, MirrorTwiceIsIdentityAndSwapsSides) {
   for (int l = 0; l < kNumLabels; ++l) EXPECT_EQ(kLabelFlip[kLabelFlip[l]], l);
   Labels2d a;

@@ -237,6 +237,21 @@ TEST(Session, BadManifestsNameTheField) {
             std::string::npos);
   EXPECT_NE(input_error_message([&] { read_session(root / "missing"); }).find("no session manifest"),
             std::string::npos);
+  EXPECT_NE(msg([](json& j) { j["fisheye_cameras"][0]["field_of_view_deg"] = -190; })
+                .find("/fisheye_cameras/0/field_of_view_deg"),
+            std::string::npos);
+}
+
+TEST(Session, FisheyeFieldOfViewRoundTrips) {
+  // A lens file states no field of view; the manifest may (issue 15, item 11).
+  const fs::path root = tmp_dir("session_fov");
+  make_files(root);
+  Session s = example_session(root);
+  s.fisheye_cameras[0].field_of_view_deg = 190.0;
+  python_validate(write_session(s, root), "session-manifest");
+  const Session back = read_session(root);
+  ASSERT_TRUE(back.fisheye_cameras[0].field_of_view_deg);
+  EXPECT_EQ(*back.fisheye_cameras[0].field_of_view_deg, 190.0);
 }
 
 TEST(Rig, RoundTrip) {

@@ -101,9 +101,21 @@ TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
     // own error (outliers to 5 px at the rim) is in the data: 0.15 px bound.
     EXPECT_LT(diff, 0.15) << rep.brief();
     EXPECT_LT(diff60, 0.15) << rep.brief();
-    std::printf("%s: %d of %d detected; %s; model vs truth max %.3f px over %.1f deg, %.3f px to 60 deg\n",
+    // What the images show of the lens (issue 15, item 11): synth renders no ray
+    // beyond the true lens's valid field of view, so they are lit out to the
+    // circle of radius max_rho_px about its distortion centre (the affine terms,
+    // < 6e-4, make that rim an ellipse to within 0.4 px; the circle is clipped
+    // by the image's top and bottom). Recorded with the calibrated camera.
+    ASSERT_TRUE(run.image_circle.circle) << run.image_circle.why;
+    EXPECT_NEAR(run.image_circle.circle->radius_px, truth.max_rho_px(), 1.5);
+    EXPECT_NEAR(run.image_circle.circle->centre_px.x(), truth.yc, 1.5);
+    EXPECT_NEAR(run.image_circle.circle->centre_px.y(), truth.xc, 1.5);
+    ASSERT_TRUE(run.result.camera.image_circle);
+    EXPECT_EQ(run.result.camera.image_circle->radius_px, run.image_circle.circle->radius_px);
+    std::printf("%s: %d of %d detected; %s; model vs truth max %.3f px over %.1f deg, %.3f px to 60 deg; %s (true "
+                "rim %.2f px)\n",
                 cam.c_str(), run.num_detected, run.num_frames, rep.brief().c_str(), diff,
-                rad_to_deg(rep.observed_max_angle_rad), diff60);
+                rad_to_deg(rep.observed_max_angle_rad), diff60, run.image_circle.brief().c_str(), truth.max_rho_px());
   }
 }
 
