@@ -171,15 +171,17 @@ struct Figures {
   int other_changes = 0;
 };
 
-Figures annotate_variant(const fs::path& session, const fs::path& work, const std::string& name, const fs::path& log) {
+// `extra` goes on annotate's command line.
+Figures annotate_variant(const fs::path& session, const fs::path& work, const std::string& name, const fs::path& log,
+                         const std::string& extra = "") {
   Figures f;
   const fs::path db = work / (name + ".db"), db_before = work / (name + "_no_circle.db");
   EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << test::read_text(log);
   EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << test::read_text(log);
   without_circles(db, db_before);
   for (const fs::path& d : {db, db_before})
-    EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0 --no-occlusion",
-                                  d.string(), (session / "truth_mapping.json").string()),
+    EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0 --no-occlusion{}",
+                                  d.string(), (session / "truth_mapping.json").string(), extra),
                       log),
               0)
         << test::read_text(log);
@@ -273,7 +275,10 @@ TEST(ImageCircleE2e, NoVisibleLabelOnTheBlackBorderOfSynthLenses) {
     rim_points.push_back(pts);
   }
   const Figures rim = annotate_variant(variant_session(root, work / "rim", lenses, &rim_points), work,
-                                       "calibrated_lens_files_rim_points", log);
+                                       "calibrated_lens_files_rim_points", log,
+                                       // The rim points are no body: their "head" lies near the lens rim,
+                                       // 1.6 m from the rig, so annotate's head-to-rig check is off here.
+                                       " --max-head-to-rig 0");
   EXPECT_GT(rim.before.on_dark, 0);  // before: visible on the black border
   EXPECT_EQ(rim.after.on_dark, 0);
   EXPECT_EQ(rim.after.outside_circle, 0);
