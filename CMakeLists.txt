@@ -19,7 +19,13 @@ option(EGOCAP_BUILD_BENCH "Build the benchmarks in bench/" ON)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  # pch_defines,time_macros: ccache caches a file compiled with a precompiled
+  # header only with these (its manual, "Precompiled headers"); the
+  # include_file_* ones: the header is precompiled moments before its users
+  # compile, which ccache would otherwise take for a header still being written.
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env
+    CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
+    ${CCACHE_PROGRAM})
 endif()
 
 # OpenCV 4.6's headers mix enums in arithmetic, which C++20 deprecates.
@@ -66,6 +72,7 @@ include_directories(SYSTEM ${OpenCV_INCLUDE_DIRS})
 # Every source folder includes as "core/camera.h", "capture/board.h", ...
 set(EGOCAP_SOURCE_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 set(EGOCAP_SCHEMA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/schemas)
+include(cmake/EgocapPch.cmake)
 include(cmake/EgocapLibrary.cmake)
 
 add_subdirectory(core)

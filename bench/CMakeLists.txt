@@ -9,4 +9,5 @@ foreach(src ${_bench_srcs})
   target_link_libraries(bench_${name} PRIVATE egocap_core egocap_storage egocap_tracker
     egocap_capture egocap_synth egocap_annotate egocap_augment egocap_viewer
     ${OpenCV_LIBS} benchmark::benchmark egocap_test_paths)  # tests/test_paths.h
+  egocap_precompile_headers(bench_${name} LIBRARY)
 endforeach()

@@ -130,6 +130,7 @@ function(egocap_test_executable target module tier)
   if(NOT EGOCAP_SANITIZE)
     target_compile_options(${target} PRIVATE -O1)
   endif()
+  egocap_precompile_headers(${target} TEST <gtest/gtest.h> <gmock/gmock.h>)
   # Tests that drive the CLI need `egocap`: build it with any test target.
   add_dependencies(${target} egocap)
   set(_properties LABELS ${tier})
