@@ -4,7 +4,10 @@
 Tiers are ctest labels (tests/CMakeLists.txt); the JUnit report (ctest
 --output-junit) has each test's time, `ctest -N -L <tier>` its tier. The tests
 of one run overlap (ctest -j), so a tier's figure is the sum of its tests'
-times, not wall time; the slowest tests are listed too."""
+times, not wall time; the slowest tests are listed too. A ctest test of the
+unit and fuzz-smoke tiers is a whole GoogleTest suite (tests/gtest_suites.cmake):
+the "gtest" column counts the GoogleTest tests that ran, read from each test's
+output ("[==========] N tests from M test suites ran.")."""
 import os
 import re
 import subprocess
@@ -23,11 +26,15 @@ def tests_with_label(build, label):
 def main():
     junit = sys.argv[1]
     build = os.path.dirname(os.path.abspath(junit))
-    times = {}
+    times, gtests = {}, {}
     for case in ET.parse(junit).getroot().iter("testcase"):
         # Parametrised tests are named "Suite/Test.Case/param  # GetParam() = ..."
-        times[case.get("name").split()[0]] = float(case.get("time") or 0)
-    print(f"{'tier':<12} {'tests':>5} {'sum of test times':>18}   slowest")
+        name = case.get("name").split()[0]
+        times[name] = float(case.get("time") or 0)
+        out = case.findtext("system-out") or ""
+        ran = re.search(r"^\[==========\] (\d+) tests? from \d+ test suites? ran", out, re.M)
+        gtests[name] = int(ran.group(1)) if ran else 1
+    print(f"{'tier':<12} {'tests':>5} {'gtest':>5} {'sum of test times':>18}   slowest")
     for tier in TIERS:
         names = tests_with_label(build, tier) & set(times)
         if tier == "e2e":
@@ -36,7 +43,8 @@ def main():
             continue
         total = sum(times[n] for n in names)
         slow = sorted(names, key=lambda n: -times[n])[:3]
-        print(f"{tier:<12} {len(names):>5} {total:>16.0f} s   " +
+        ran = sum(gtests[n] for n in names)
+        print(f"{tier:<12} {len(names):>5} {ran:>5} {total:>16.0f} s   " +
               ", ".join(f"{n} {times[n]:.0f} s" for n in slow))
 
 

@@ -10,6 +10,8 @@
 # One executable per module folder and tier: test_<module> (unit) and
 # test_<module>_<tier>; each test is labelled with its tier, so `ctest -L unit`
 # or `ctest -L e2e` selects one (a module's: the executable, or `ctest -R Suite`).
+# A unit or fuzz-smoke ctest test is one GoogleTest suite, `Suite.*`, run in
+# one process (tests/gtest_suites.cmake); an e2e one is one GoogleTest test.
 #
 # The tests find the checkout, the schemas, the built CLI and their scratch
 # folder through tests/test_paths.h, defined in one generated file.
@@ -137,10 +139,31 @@ function(egocap_test_executable target module tier)
   if(target IN_LIST EGOCAP_FIXTURE_USERS)
     list(APPEND _properties FIXTURES_REQUIRED ${target})
   endif()
-  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties})
   if(tier STREQUAL "unit" OR tier STREQUAL "fuzz-smoke")
+    # Short tests: one ctest test per suite (tests/gtest_suites.cmake).
+    egocap_gtest_suites(${target} ${tier})
     add_dependencies(tests_sanitized ${target})
+  else()
+    # Long tests, each worth its own process and its own line in the report.
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties})
   endif()
+endfunction()
+
+# egocap_gtest_suites(<target> <label>): after each build of <target>, list
+# its suites and add one ctest test per suite (tests/gtest_suites.cmake),
+# read by ctest through the directory's TEST_INCLUDE_FILES as
+# gtest_discover_tests does.
+function(egocap_gtest_suites target label)
+  set(_suites ${CMAKE_CURRENT_BINARY_DIR}/${target}_suites.cmake)
+  add_custom_command(TARGET ${target} POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -DEXECUTABLE=$<TARGET_FILE:${target}> -DLABEL=${label}
+      -DOUT=${_suites} -P ${CMAKE_CURRENT_SOURCE_DIR}/gtest_suites.cmake
+    BYPRODUCTS ${_suites} VERBATIM)
+  set(_include ${CMAKE_CURRENT_BINARY_DIR}/${target}_suites_include.cmake)
+  file(WRITE ${_include}
+    "if(EXISTS \"${_suites}\")\n  include(\"${_suites}\")\n"
+    "else()\n  add_test(${target}_NOT_BUILT ${target}_NOT_BUILT)\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${_include})
 endfunction()
 
 file(GLOB _test_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)
