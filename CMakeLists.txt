@@ -19,13 +19,8 @@ option(EGOCAP_BUILD_BENCH "Build the benchmarks in bench/" ON)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  # pch_defines,time_macros: ccache caches a file compiled with a precompiled
-  # header only with these (its manual, "Precompiled headers"); the
-  # include_file_* ones: the header is precompiled moments before its users
-  # compile, which ccache would otherwise take for a header still being written.
-  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env
-    CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
-    ${CCACHE_PROGRAM})
+  # ccache, set up for the precompiled headers (cmake/EgocapPch.cmake).
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_CURRENT_SOURCE_DIR}/cmake/compiler_launcher.sh ${CCACHE_PROGRAM})
 endif()
 
 # OpenCV 4.6's headers mix enums in arithmetic, which C++20 deprecates.

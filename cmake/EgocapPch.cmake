@@ -5,8 +5,8 @@
 # editing one must not rebuild the precompiled header.
 #
 # ccache caches files compiled with a precompiled header only with the
-# sloppiness set in the top-level CMakeLists.txt (pch_defines, time_macros:
-# see ccache's manual, "Precompiled headers"). Turn it off with
+# settings of cmake/compiler_launcher.sh (ccache's manual, "Precompiled
+# headers"). Turn it off with
 # -DEGOCAP_PCH=OFF to check that every file includes what it uses.
 option(EGOCAP_PCH "Precompile the common third-party headers" ON)
 

@@ -145,7 +145,10 @@ function(egocap_test_executable target module tier)
     add_dependencies(tests_sanitized ${target})
   else()
     # Long tests, each worth its own process and its own line in the report.
-    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties})
+    # COST 100 (a unit suite's is its number of tests): with no timings from
+    # an earlier run, ctest starts these first, so that the last one to start
+    # is a short suite, not a 50 s e2e test.
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties} COST 100)
   endif()
 endfunction()
 
