@@ -145,10 +145,9 @@ function(egocap_test_executable target module tier)
     add_dependencies(tests_sanitized ${target})
   else()
     # Long tests, each worth its own process and its own line in the report.
-    # COST 100 (a unit suite's is its number of tests): with no timings from
-    # an earlier run, ctest starts these first, so that the last one to start
-    # is a short suite, not a 50 s e2e test.
-    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties} COST 100)
+    # They keep ctest's default order: started first (COST 100), the runs
+    # took 5-18 % longer, though not on an idle machine.
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES ${_properties})
   endif()
 endfunction()
 
