@@ -135,15 +135,19 @@ function(egocap_test_executable target module tier)
   egocap_precompile_headers(${target} TEST <gtest/gtest.h> <gmock/gmock.h>)
   # Tests that drive the CLI need `egocap`: build it with any test target.
   add_dependencies(${target} egocap)
-  set(_properties LABELS ${tier})
-  if(target IN_LIST EGOCAP_FIXTURE_USERS)
-    list(APPEND _properties FIXTURES_REQUIRED ${target})
-  endif()
   if(tier STREQUAL "unit" OR tier STREQUAL "fuzz-smoke")
-    # Short tests: one ctest test per suite (tests/gtest_suites.cmake).
+    # Short tests: one ctest test per suite (tests/gtest_suites.cmake). They
+    # read no fixture: a fixture user is an e2e executable.
+    if(target IN_LIST EGOCAP_FIXTURE_USERS)
+      message(FATAL_ERROR "${target}: a ${tier} executable cannot read synth fixtures; move its tests to an *_e2e_test.cpp")
+    endif()
     egocap_gtest_suites(${target} ${tier})
     add_dependencies(tests_sanitized ${target})
   else()
+    set(_properties LABELS ${tier})
+    if(target IN_LIST EGOCAP_FIXTURE_USERS)
+      list(APPEND _properties FIXTURES_REQUIRED ${target})
+    endif()
     # Long tests, each worth its own process and its own line in the report.
     # They keep ctest's default order: started first (COST 100), the runs
     # took 5-18 % longer, though not on an idle machine.
