@@ -127,18 +127,28 @@ Centred centre_points(const BoardObservation& o, double xc, double yc) {
 
 /// Solves the stacked cross-product equations for (b0, b2..bN, t3 per board);
 /// polynomial in the scaled radius ρ/s. Returns false when rank deficient.
+///
+/// The same least-squares problem as OCamCalib's one stacked system, solved
+/// by eliminating each board's t3 (it appears only in that board's rows): for
+/// fixed coefficients b the best t3_k = u_kᵀ(r_k − P_k b) / |u_k|², so b
+/// minimises Σ_k |Π_k (P_k b − r_k)|² with Π_k = I − u_k u_kᵀ / |u_k|², a QR of
+/// (rows × degree) instead of (rows × (degree + boards)). On 40 boards of 160
+/// corners that was a dense 13 000 × 44 QR, allocated and copied at each of
+/// the centre search's few hundred calls: most of a calibration's time.
 bool solve_polynomial(const std::vector<const Centred*>& pts, const std::vector<const LinearBoard*>& boards,
                       int degree, double s, std::vector<double>* pol, std::vector<double>* t3) {
   const int np = degree;  // a0, a2..aN
   const int nb = static_cast<int>(boards.size());
   int rows = 0;
   for (const auto* p : pts) rows += 2 * static_cast<int>(p->x.size());
-  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(rows, np + nb);
-  Eigen::VectorXd rhs(rows);
+  Eigen::MatrixXd P(rows, np);  // the coefficients' columns, board after board
+  Eigen::VectorXd u(rows), rhs(rows);  // each board's t3 column (its rows only) and the right-hand side
+  std::vector<int> first_row(static_cast<size_t>(nb) + 1, 0);
   int r = 0;
   for (int k = 0; k < nb; ++k) {
     const Centred& c = *pts[k];
     const LinearBoard& b = *boards[k];
+    first_row[static_cast<size_t>(k)] = r;
     for (size_t i = 0; i < c.x.size(); ++i) {
       const double A = b.r21 * c.X[i] + b.r22 * c.Y[i] + b.t2;
       const double B = b.r31 * c.X[i] + b.r32 * c.Y[i];
@@ -146,33 +156,52 @@ bool solve_polynomial(const std::vector<const Centred*>& pts, const std::vector<
       const double rs = c.rho[i] / s;
       // f(ρ) columns: 1, (ρ/s)², …, (ρ/s)^N
       double pw = rs * rs;
-      M(r, 0) = A;
-      M(r + 1, 0) = C;
+      P(r, 0) = A;
+      P(r + 1, 0) = C;
       for (int j = 1; j < np; ++j) {
-        M(r, j) = A * pw;
-        M(r + 1, j) = C * pw;
+        P(r, j) = A * pw;
+        P(r + 1, j) = C * pw;
         pw *= rs;
       }
-      M(r, np + k) = -c.y[i];
-      M(r + 1, np + k) = -c.x[i];
+      u(r) = -c.y[i];
+      u(r + 1) = -c.x[i];
       rhs(r) = c.y[i] * B;
       rhs(r + 1) = c.x[i] * B;
       r += 2;
     }
   }
-  Eigen::VectorXd scale = M.colwise().norm().transpose();
-  for (int j = 0; j < scale.size(); ++j) {
-    if (!(scale(j) > 0)) return false;
-    M.col(j) /= scale(j);
+  first_row[static_cast<size_t>(nb)] = r;
+  // Project each board's rows off its t3 column (the Schur complement of t3).
+  Eigen::MatrixXd Pt = P;
+  Eigen::VectorXd rt = rhs;
+  std::vector<double> uu(static_cast<size_t>(nb));
+  for (int k = 0; k < nb; ++k) {
+    const int r0 = first_row[static_cast<size_t>(k)], n = first_row[static_cast<size_t>(k) + 1] - r0;
+    const auto uk = u.segment(r0, n);
+    uu[static_cast<size_t>(k)] = uk.squaredNorm();
+    if (!(uu[static_cast<size_t>(k)] > 0)) return false;  // t3 undetermined: rank deficient
+    const Eigen::RowVectorXd uP = uk.transpose() * P.middleRows(r0, n);
+    Pt.middleRows(r0, n) -= uk * uP / uu[static_cast<size_t>(k)];
+    rt.segment(r0, n) -= uk * (uk.dot(rhs.segment(r0, n)) / uu[static_cast<size_t>(k)]);
   }
-  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(M);
+  Eigen::VectorXd scale = Pt.colwise().norm().transpose();
+  for (int j = 0; j < np; ++j) {
+    if (!(scale(j) > 0)) return false;
+    Pt.col(j) /= scale(j);
+  }
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Pt);
   qr.setThreshold(1e-10);
-  if (qr.rank() < M.cols()) return false;
-  Eigen::VectorXd sol = qr.solve(rhs);
-  sol = sol.cwiseQuotient(scale);
-  if (!sol.allFinite()) return false;
-  pol->assign(sol.data(), sol.data() + np);
-  t3->assign(sol.data() + np, sol.data() + np + nb);
+  if (qr.rank() < np) return false;
+  const Eigen::VectorXd coef = qr.solve(rt).cwiseQuotient(scale);
+  if (!coef.allFinite()) return false;
+  pol->assign(coef.data(), coef.data() + np);
+  t3->resize(static_cast<size_t>(nb));
+  for (int k = 0; k < nb; ++k) {
+    const int r0 = first_row[static_cast<size_t>(k)], n = first_row[static_cast<size_t>(k) + 1] - r0;
+    const auto uk = u.segment(r0, n);
+    (*t3)[static_cast<size_t>(k)] = uk.dot(rhs.segment(r0, n) - P.middleRows(r0, n) * coef) / uu[static_cast<size_t>(k)];
+    if (!std::isfinite((*t3)[static_cast<size_t>(k)])) return false;
+  }
   return true;
 }
 

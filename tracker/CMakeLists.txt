@@ -7,3 +7,4 @@ egocap_stage_library(tracker DEPS egocap_core)
 # so the note is noise in every build log.
 set_source_files_properties(render.cpp PROPERTIES COMPILE_OPTIONS
                             "$<$<CXX_COMPILER_ID:GNU>:-Wno-psabi>")
+egocap_optimise_under_sanitizer(render.cpp)
