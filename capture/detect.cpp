@@ -496,6 +496,39 @@ struct BoardDetector::Impl {
     }
   }
 
+  /// The board's region, upsampled 2x, searched again by aruco_candidates:
+  /// at a fisheye rim the tags are small and squeezed (bits of 2-3 px) and
+  /// the adaptive threshold merges them with the corner squares; at twice the
+  /// resolution their quads separate (measured on tests/capture/data/aprilgrid's
+  /// TUM VI frames: 2-6 more tags). The region is the bounding box of the
+  /// corners found so far, grown by one tag pitch (the largest tag's diagonal)
+  /// on each side. Candidates in full-image pixels (OpenCV convention: x =
+  /// (x_2x + 0.5) / 2 − 0.5 + x0). Only ids not in `seen` are returned.
+  void upsampled_candidates(const cv::Mat& grey, const std::vector<std::pair<int, std::array<Vec2, 4>>>& tags,
+                            const std::map<int, int>& seen, std::vector<std::pair<int, std::array<Vec2, 4>>>& raw) {
+    if (tags.empty()) return;
+    Vec2 lo(1e18, 1e18), hi(-1e18, -1e18);
+    double grow = 0;
+    for (const auto& [id, p] : tags) {
+      for (const Vec2& q : p) lo = lo.cwiseMin(q), hi = hi.cwiseMax(q);
+      grow = std::max({grow, (p[0] - p[2]).norm(), (p[1] - p[3]).norm()});
+    }
+    const int x0 = std::max(0, static_cast<int>(std::floor(lo.x() - grow)));
+    const int y0 = std::max(0, static_cast<int>(std::floor(lo.y() - grow)));
+    const int x1 = std::min(grey.cols, static_cast<int>(std::ceil(hi.x() + grow)) + 1);
+    const int y1 = std::min(grey.rows, static_cast<int>(std::ceil(hi.y() + grow)) + 1);
+    if (x1 - x0 < 16 || y1 - y0 < 16) return;
+    cv::Mat up;
+    cv::resize(grey(cv::Rect(x0, y0, x1 - x0, y1 - y0)), up, cv::Size(), 2.0, 2.0, cv::INTER_LINEAR);
+    std::vector<std::pair<int, std::array<Vec2, 4>>> found;
+    aruco_candidates(up, found);
+    for (auto& [id, p] : found) {
+      if (seen.count(id)) continue;
+      for (Vec2& q : p) q = Vec2((q.x() + 0.5) / 2.0 - 0.5 + x0, (q.y() + 0.5) / 2.0 - 0.5 + y0);
+      raw.emplace_back(id, p);
+    }
+  }
+
   /// Saddle refinement of the corners of a tag on a corner-squares board:
   /// each corner is where the tag's black border meets a corner square
   /// diagonally. cv::cornerSubPix with a square window of half-size
@@ -504,9 +537,23 @@ struct BoardDetector::Impl {
   /// the 2-bit border and the 3-bit square and clear of the data bits however
   /// slanted the tag is (a window sized from the mean bit, as first written,
   /// reached the data bits of synth's slanted studio views: 0.9-2.5 px RMS).
-  /// Returns which corners were refined and pass a point-symmetry check;
-  /// the others are not reported (a tag keeps the corners that pass).
-  std::array<bool, 4> refine_saddle_corners(const cv::Mat& grey, std::array<Vec2, 4>& p) const {
+  /// A corner passes when it moved at most min(max_edge_refine_shift_px, w)
+  /// and its window is point-symmetric (saddle_symmetric).
+  /// When that fails (the start is more than the small window can pull in:
+  /// aruco's corners and the layout's predictions at a fisheye rim, measured
+  /// 2-4 px off on tests/capture/data/aprilgrid's TUM VI frames, where the
+  /// window is 2 px), saddles are searched (saddle_candidates) within
+  /// `search_bits` bit heights of the start (at most 6 px; 1.5 for aruco's
+  /// tags, 2 for the layout's predictions, whose bits are read afterwards) —
+  /// the nearest other saddles are the neighbouring tag's corner across the
+  /// corner square (3 bits) and data-bit corners (2 bits along both edges) —
+  /// refined from there with the same window, and kept when they stay within
+  /// the search radius (+1 px), show this tag's polarity (corner_polarity)
+  /// and are point-symmetric to kMaxSearchedSaddleAsymmetry. Corners that
+  /// pass the first attempt are not touched by the search. Returns which
+  /// corners were refined and passed; the others are not reported (a tag
+  /// keeps the corners that pass).
+  std::array<bool, 4> refine_saddle_corners(const cv::Mat& grey, std::array<Vec2, 4>& p, double search_bits = 1.5) const {
     const double B = board.tag_black_bits();
     double h_min = 1e9;
     for (size_t k = 0; k < 4; ++k) {
@@ -515,39 +562,156 @@ struct BoardDetector::Impl {
       h_min = std::min(h_min, det / std::max({e1.norm(), e2.norm(), 1e-9}));
     }
     const int w = std::clamp(static_cast<int>(std::floor(1.2 * h_min)), 2, 10);
+    const double search_px = std::min(search_bits * h_min, 6.0);
     std::array<bool, 4> ok{false, false, false, false};
     for (size_t k = 0; k < 4; ++k) {
       const Vec2& q0 = p[k];
       if (!(q0.x() >= 2 * w + 2 && q0.y() >= 2 * w + 2 && q0.x() <= grey.cols - 2 * w - 3 &&
             q0.y() <= grey.rows - 2 * w - 3))
         continue;  // window (and the symmetry check's) off the image
-      std::vector<cv::Point2f> pt{cv::Point2f(static_cast<float>(q0.x()), static_cast<float>(q0.y()))};
-      cv::cornerSubPix(grey, pt, cv::Size(w, w), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 0.001));
-      const Vec2 q(pt[0].x, pt[0].y);
-      if (!((q - p[k]).norm() <= std::min<double>(options.max_edge_refine_shift_px, w))) continue;
-      // A saddle looks the same after a half turn about it: mean |I(q+d) − I(q−d)|
-      // over the window, against the window's spread. A corner that slid to
-      // another feature or sits on a smeared one fails (measured on synth's
-      // studio views: the corners 1-3 px off).
-      double asym = 0, sum = 0, sum2 = 0;
-      int n = 0;
-      for (int dy = -w; dy <= w; ++dy)
-        for (int dx = -w; dx <= w; ++dx) {
-          const auto a = bilinear(grey, q.x() + dx, q.y() + dy), b = bilinear(grey, q.x() - dx, q.y() - dy);
-          if (!a || !b) continue;
-          asym += std::abs(*a - *b), sum += *a, sum2 += *a * *a, ++n;
+      std::optional<Vec2> q = subpix_saddle(grey, q0, w, std::min<double>(options.max_edge_refine_shift_px, w));
+      if (!q) {
+        // This tag's bit vectors at corner k: along its two edges from the corner.
+        const Vec2 e1 = (p[(k + 1) % 4] - p[k]) / B, e2 = (p[(k + 3) % 4] - p[k]) / B;
+        for (const Vec2& start : saddle_candidates(grey, q0, search_px, h_min)) {
+          q = subpix_saddle(grey, start, w, w, kMaxSearchedSaddleAsymmetry);
+          if (q && (*q - q0).norm() <= search_px + 1.0 && corner_polarity(grey, *q, e1, e2)) break;
+          q.reset();
         }
-      if (n < 9) continue;
-      const double sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
-      if (!(sd > 5.0) || asym / n > kMaxSaddleAsymmetry * sd) continue;
-      p[k] = q;
+      }
+      if (!q) continue;
+      p[k] = *q;
       ok[k] = true;
     }
     return ok;
   }
+
+  /// cv::cornerSubPix from `start` (window half-size w); the result when it
+  /// moved at most `max_shift_px` and is point-symmetric, nullopt otherwise.
+  static std::optional<Vec2> subpix_saddle(const cv::Mat& grey, const Vec2& start, int w, double max_shift_px,
+                                           double max_asymmetry = kMaxSaddleAsymmetry) {
+    std::vector<cv::Point2f> pt{cv::Point2f(static_cast<float>(start.x()), static_cast<float>(start.y()))};
+    cv::cornerSubPix(grey, pt, cv::Size(w, w), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 0.001));
+    const Vec2 q(pt[0].x, pt[0].y);
+    if (!((q - start).norm() <= max_shift_px) || !saddle_symmetric(grey, q, w, max_asymmetry)) return std::nullopt;
+    return q;
+  }
+
+  /// A saddle looks the same after a half turn about it: mean |I(q+d) − I(q−d)|
+  /// over the (2w+1)² window, against the window's spread, at most
+  /// kMaxSaddleAsymmetry (and a spread above 5 grey levels). A corner that
+  /// slid to another feature or sits on a smeared one fails (measured on
+  /// synth's studio views: the corners 1-3 px off).
+  static bool saddle_symmetric(const cv::Mat& grey, const Vec2& q, int w, double max_asymmetry) {
+    double asym = 0, sum = 0, sum2 = 0;
+    int n = 0;
+    for (int dy = -w; dy <= w; ++dy)
+      for (int dx = -w; dx <= w; ++dx) {
+        const auto a = bilinear(grey, q.x() + dx, q.y() + dy), b = bilinear(grey, q.x() - dx, q.y() - dy);
+        if (!a || !b) continue;
+        asym += std::abs(*a - *b), sum += *a, sum2 += *a * *a, ++n;
+      }
+    if (n < 9) return false;
+    const double sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+    return sd > 5.0 && asym / n <= max_asymmetry * sd;
+  }
+
+  /// Saddle-like pixels within `radius_px` of `centre`, the most saddle-like
+  /// first (at most 3): local minima (inside the disc) of the Hessian determinant Ixx·Iyy − Ixy²
+  /// of the image smoothed by a Gaussian of σ = 0.35 bit heights (≥ 0.7 px),
+  /// where it is negative — at an X-junction the cross derivative dominates;
+  /// along an edge the determinant is near 0. Empty when the patch leaves the image.
+  static std::vector<Vec2> saddle_candidates(const cv::Mat& grey, const Vec2& centre, double radius_px, double bit_px) {
+    const double sigma = std::max(0.7, 0.35 * bit_px);
+    const int half = static_cast<int>(std::ceil(radius_px + 3 * sigma)) + 2;
+    const int cx = static_cast<int>(std::lround(centre.x())), cy = static_cast<int>(std::lround(centre.y()));
+    const cv::Rect roi(cx - half, cy - half, 2 * half + 1, 2 * half + 1);
+    if ((roi & cv::Rect(0, 0, grey.cols, grey.rows)) != roi) return {};
+    cv::Mat f, ixx, iyy, ixy;
+    grey(roi).convertTo(f, CV_32F);
+    cv::GaussianBlur(f, f, cv::Size(0, 0), sigma);
+    cv::Sobel(f, ixx, CV_32F, 2, 0, 3);
+    cv::Sobel(f, iyy, CV_32F, 0, 2, 3);
+    cv::Sobel(f, ixy, CV_32F, 1, 1, 3);
+    const cv::Mat det = ixx.mul(iyy) - ixy.mul(ixy);
+    std::vector<std::pair<float, Vec2>> minima;
+    for (int y = 1; y + 1 < roi.height; ++y)
+      for (int x = 1; x + 1 < roi.width; ++x) {
+        const float v = det.at<float>(y, x);
+        if (!(v < 0) || (Vec2(roi.x + x, roi.y + y) - centre).norm() > radius_px) continue;
+        bool minimum = true;  // among the neighbours inside the disc (its rim's lowest pixel counts)
+        for (int dy = -1; dy <= 1 && minimum; ++dy)
+          for (int dx = -1; dx <= 1; ++dx)
+            if ((dx || dy) && det.at<float>(y + dy, x + dx) < v &&
+                (Vec2(roi.x + x + dx, roi.y + y + dy) - centre).norm() <= radius_px) {
+              minimum = false;
+              break;
+            }
+        if (minimum) minima.emplace_back(v, Vec2(roi.x + x, roi.y + y));
+      }
+    std::sort(minima.begin(), minima.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<Vec2> out;
+    for (size_t i = 0; i < minima.size() && i < 3; ++i) out.push_back(minima[i].second);
+    return out;
+  }
+
+  /// Whether the saddle at q is this tag's corner and not the neighbouring
+  /// one across the corner square (3 bits away, where the X is mirrored):
+  /// 0.8 bit from q along the diagonal into the tag (e1 + e2: the two edge
+  /// directions, px per bit) and out of it (the corner square) are dark, the
+  /// other diagonal's two points (the white gaps beside the square) bright,
+  /// each dark one darker than each bright one and the mean difference at
+  /// least 20 grey levels.
+  static bool corner_polarity(const cv::Mat& grey, const Vec2& q, const Vec2& e1, const Vec2& e2) {
+    const Vec2 in = 0.8 * (e1 + e2), side = 0.8 * (e1 - e2);
+    const auto d1 = bilinear(grey, (q + in).x(), (q + in).y()), d2 = bilinear(grey, (q - in).x(), (q - in).y());
+    const auto w1 = bilinear(grey, (q + side).x(), (q + side).y()), w2 = bilinear(grey, (q - side).x(), (q - side).y());
+    if (!d1 || !d2 || !w1 || !w2) return false;
+    return std::max(*d1, *d2) < std::min(*w1, *w2) && 0.5 * (*w1 + *w2 - *d1 - *d2) >= 20.0;
+  }
+
   /// Point-symmetry bound of refine_saddle_corners (mean |I(q+d) − I(q−d)| / the window's standard deviation).
   static constexpr double kMaxSaddleAsymmetry = 0.35;
+  /// The same bound for a saddle found by the search, which has passed
+  /// corner_polarity too (and, on a recovered tag, the tag's bit check): at
+  /// a fisheye rim the 5 × 5 window of a squeezed, blurred corner is less
+  /// symmetric (measured 0.4-0.6 on the TUM VI frames' rim corners; with 0.6
+  /// their 6-frame OCam fit leaves every corner within 1.2 px, 0.15 px RMS:
+  /// tests/capture/aprilgrid_photos_test.cpp).
+  static constexpr double kMaxSearchedSaddleAsymmetry = 0.6;
+
+  /// A board corner's image position predicted from the measured corners
+  /// nearest to it on the board (the 8 nearest, all within 1.5 tag pitches):
+  /// a homography fitted to them and evaluated at `xy_m`. Around a missing
+  /// tag those are its neighbours' corners across the corner squares, 0.3 of
+  /// a tag away, so lens distortion bends the prediction far less than a
+  /// homography over the neighbouring tags extrapolated by a whole cell
+  /// (measured on the TUM VI rim tags: 2-3 px off, more than the saddle
+  /// window can pull in). nullopt when fewer than 6 are that near.
+  std::optional<Vec2> predict_corner(const std::vector<std::pair<Vec2, Vec2>>& known, const Vec2& xy_m) const {
+    const double pitch = board.spec().tag_size_m + board.spec().tag_spacing_m;
+    std::vector<std::pair<double, size_t>> near;
+    for (size_t i = 0; i < known.size(); ++i) {
+      const double d = (known[i].first - xy_m).norm();
+      if (d <= 1.5 * pitch) near.emplace_back(d, i);
+    }
+    if (near.size() < 6) return std::nullopt;
+    std::sort(near.begin(), near.end());
+    if (near.size() > 8) near.resize(8);
+    std::vector<cv::Point2f> src, dst;
+    for (const auto& [d, i] : near) {
+      src.emplace_back(static_cast<float>(known[i].first.x()), static_cast<float>(known[i].first.y()));
+      dst.emplace_back(static_cast<float>(known[i].second.x()), static_cast<float>(known[i].second.y()));
+    }
+    const cv::Mat H = cv::findHomography(src, dst, 0);
+    if (H.empty()) return std::nullopt;
+    const double w = H.at<double>(2, 0) * xy_m.x() + H.at<double>(2, 1) * xy_m.y() + H.at<double>(2, 2);
+    const Vec2 q((H.at<double>(0, 0) * xy_m.x() + H.at<double>(0, 1) * xy_m.y() + H.at<double>(0, 2)) / w,
+                 (H.at<double>(1, 0) * xy_m.x() + H.at<double>(1, 1) * xy_m.y() + H.at<double>(1, 2)) / w);
+    if (!q.allFinite()) return std::nullopt;
+    return q;
+  }
 
   /// Tags aruco missed on a 2-bit grid, recovered from the layout: for each
   /// board tag not found, a homography from the board frame to the image is
@@ -558,9 +722,12 @@ struct BoardDetector::Impl {
   /// bit centres reads its own printed pattern (border and code: at most
   /// kMaxBitErrors of the 100 cells differ, tag36h11 codes differ in >= 11
   /// bits, a misplaced prediction in dozens) with enough contrast; then its
-  /// corners are refined like the others. Two rounds (recovered tags help
-  /// their neighbours). Measured: tests/capture/aprilgrid_photos_test.cpp.
-  void recover_missing_tags(const cv::Mat& grey, std::vector<std::pair<int, std::array<Vec2, 4>>>& tags) {
+  /// corners are refined like the others. Rounds repeat while they add a tag
+  /// (recovered tags predict their neighbours: on a fisheye rim the found
+  /// tags can be 3 cells from the missing ones). Measured:
+  /// tests/capture/aprilgrid_photos_test.cpp.
+  void recover_missing_tags(const cv::Mat& grey, std::vector<std::pair<int, std::array<Vec2, 4>>>& tags,
+                            const std::map<int, std::array<bool, 4>>& valid) {
     constexpr int kMaxBitErrors = 4;
     const BoardSpec& sp = board.spec();
     const int B = board.tag_black_bits();
@@ -569,10 +736,21 @@ struct BoardDetector::Impl {
       const int r = sp.first_tag == FirstTag::top_left ? t / sp.cols : sp.rows - 1 - t / sp.cols;
       return std::pair<int, int>(r, t % sp.cols);
     };
-    for (int round = 0; round < 2; ++round) {
+    for (int round = 0; round < board.num_tags(); ++round) {  // each round but the last adds a tag
       std::map<int, std::array<Vec2, 4>> found;
       for (const auto& [id, p] : tags) found[id] = p;
       if (found.empty()) return;
+      // Every corner measured so far (board plane -> image), for the per-corner predictions.
+      std::vector<std::pair<Vec2, Vec2>> known;
+      const auto add_known = [&](int id, const std::array<Vec2, 4>& p, const std::array<bool, 4>& ok) {
+        const auto ids = *board.tag_corner_ids(id);
+        for (size_t k = 0; k < 4; ++k)
+          if (ok[k]) known.emplace_back(board.corner_point(ids[k])->head<2>(), p[k]);
+      };
+      for (const auto& [id, p] : found) {
+        const auto it = valid.find(id);
+        add_known(id, p, it != valid.end() ? it->second : std::array<bool, 4>{true, true, true, true});
+      }
       bool added = false;
       for (int t = 0; t < board.num_tags(); ++t) {
         const int id = sp.first_id + t;
@@ -606,20 +784,38 @@ struct BoardDetector::Impl {
                       (H.at<double>(1, 0) * x + H.at<double>(1, 1) * y + H.at<double>(1, 2)) / w);
         };
         const auto ids = *board.tag_corner_ids(id);
-        std::array<Vec2, 4> p;
-        bool ok = true;
+        std::array<Vec2, 4> p, p_local;
+        bool ok = true, any_local = false;
         for (int k = 0; k < 4; ++k) {
           const Vec3 P = *board.corner_point(ids[static_cast<size_t>(k)]);
           p[static_cast<size_t>(k)] = map(P.x(), P.y());
-          ok = ok && p[static_cast<size_t>(k)].allFinite();
+          const std::optional<Vec2> local = sp.corner_squares ? predict_corner(known, P.head<2>()) : std::nullopt;
+          any_local = any_local || local.has_value();
+          p_local[static_cast<size_t>(k)] = local ? *local : p[static_cast<size_t>(k)];
+          ok = ok && p[static_cast<size_t>(k)].allFinite() && p_local[static_cast<size_t>(k)].allFinite();
         }
         if (!ok) continue;
         // Refine the predicted corners, then read the bits through the tag's own
         // homography (its 4 refined corners): the layout's prediction can be a
         // pixel off where the lens bends the grid, more than a bit allows.
+        // Saddles: from the per-corner predictions and from the tag's, per
+        // corner the one that refines (the per-corner one first: nearer where
+        // the tag's neighbours surround it; the tag's where they lie on one
+        // side, which extrapolates a few corners badly); both refining to
+        // different points (> 1 px apart) is no corner.
         std::array<bool, 4> good{true, true, true, true};
-        if (sp.corner_squares) good = refine_saddle_corners(grey, p);
-        else if (options.refine_tag_edges) refine_tag_corners(grey, p, options.max_edge_refine_shift_px, B);
+        if (sp.corner_squares) {
+          good = refine_saddle_corners(grey, p, 2.0);
+          if (any_local) {
+            const std::array<bool, 4> good_local = refine_saddle_corners(grey, p_local, 2.0);
+            for (size_t k = 0; k < 4; ++k) {
+              if (good_local[k] && good[k] && (p_local[k] - p[k]).norm() > 1.0) good[k] = false;
+              else if (good_local[k]) p[k] = p_local[k], good[k] = true;
+            }
+          }
+        } else if (options.refine_tag_edges) {
+          refine_tag_corners(grey, p, options.max_edge_refine_shift_px, B);
+        }
         if (!(good[0] && good[1] && good[2] && good[3])) continue;  // a recovered tag needs all four
         {
           std::vector<cv::Point2f> s4, d4;
@@ -660,6 +856,7 @@ struct BoardDetector::Impl {
         if (errors > kMaxBitErrors) continue;
         tags.emplace_back(id, p);
         found[id] = p;
+        add_known(id, p, {true, true, true, true});
         added = true;
       }
       if (!added) return;
@@ -674,28 +871,41 @@ struct BoardDetector::Impl {
     std::vector<std::pair<int, std::array<Vec2, 4>>> tags;
     std::map<int, std::array<bool, 4>> valid;  // corner-squares boards: corners that passed the saddle check
     const bool saddles = board.spec().corner_squares;
-    for (auto& [id, p] : raw) {
-      if (!board.tag_corner_ids(id)) continue;
-      ++count[id];
-      if (saddles) {
-        valid[id] = refine_saddle_corners(grey, p);
-      } else {
-        if (options.refine_tag_edges) refine_tag_corners(grey, p, options.max_edge_refine_shift_px, board.tag_black_bits());
-        if (options.refine_tag_model) fit_tag_model(grey, pattern(id), p, quiet_bits, options.max_edge_refine_shift_px);
+    const auto add_candidates = [&](std::vector<std::pair<int, std::array<Vec2, 4>>>& candidates) {
+      for (auto& [id, p] : candidates) {
+        if (!board.tag_corner_ids(id)) continue;
+        ++count[id];
+        if (saddles) {
+          valid[id] = refine_saddle_corners(grey, p);
+        } else {
+          if (options.refine_tag_edges) refine_tag_corners(grey, p, options.max_edge_refine_shift_px, board.tag_black_bits());
+          if (options.refine_tag_model) fit_tag_model(grey, pattern(id), p, quiet_bits, options.max_edge_refine_shift_px);
+        }
+        tags.emplace_back(id, p);
       }
-      tags.emplace_back(id, p);
-    }
-    if (aruco_dict && options.recover_missing_tags) {
+    };
+    const auto recover = [&] {
       // Duplicates first (a tag seen twice is dropped below): recover only around unique tags.
       std::vector<std::pair<int, std::array<Vec2, 4>>> unique;
       for (const auto& t : tags)
         if (count[t.first] == 1) unique.push_back(t);
       const size_t before = unique.size();
-      recover_missing_tags(grey, unique);
+      recover_missing_tags(grey, unique, valid);
       for (size_t i = before; i < unique.size(); ++i) {
         ++count[unique[i].first];
         valid[unique[i].first] = {true, true, true, true};
         tags.push_back(unique[i]);
+      }
+    };
+    add_candidates(raw);
+    if (aruco_dict && options.recover_missing_tags) recover();
+    if (aruco_dict && options.upsampled_pass && static_cast<int>(count.size()) < board.num_tags()) {
+      // Not every tag yet: the board's region at twice the resolution, then the layout again.
+      std::vector<std::pair<int, std::array<Vec2, 4>>> more;
+      upsampled_candidates(grey, tags, count, more);
+      if (!more.empty()) {
+        add_candidates(more);
+        if (options.recover_missing_tags) recover();
       }
     }
     BoardDetection out;

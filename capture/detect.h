@@ -12,6 +12,10 @@
 //                 family's dictionary and markerBorderBits = 2, four passes
 //                 merged (capture/detect.cpp aruco_candidates); its corners,
 //                 clockwise from the tag's top-left, are reordered to board.h's.
+//                 Tags it missed are predicted from the layout and kept when
+//                 their bits read as printed (recover_missing_tags); while some
+//                 are still missing, aruco runs again on the board's region
+//                 upsampled 2x (upsampled_pass), and the layout once more.
 //                 Then the sub-pixel refinement: on a corner_squares board each
 //                 tag corner is a saddle (cv::cornerSubPix, ±1.5 bits);
 //                 otherwise the edge and model refinements of DetectorOptions.
@@ -92,6 +96,11 @@ struct DetectorOptions {
   /// tags' layout puts them, keeping those whose bits read their printed
   /// pattern (capture/detect.cpp recover_missing_tags).
   bool recover_missing_tags = true;
+  /// 2-bit grids (aruco), when some tag is still missing: aruco again on the
+  /// board's region upsampled 2x, then the layout recovery again
+  /// (capture/detect.cpp upsampled_candidates). Tags it adds are decoded by
+  /// aruco, like the first passes'.
+  bool upsampled_pass = true;
   /// Refine AprilTag corners with cv::cornerSubPix (window half-size below).
   /// Off by default: AprilTag's edge refinement is unbiased on the tag's
   /// L-shaped outer corners, cornerSubPix (built for saddle points) is not —

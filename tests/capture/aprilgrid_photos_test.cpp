@@ -31,21 +31,35 @@ struct Photo {
   const char* file;
   int tag_rows;       // a grid that holds every id the photo shows
   int stated;         // tags the source's test expects (0: none stated)
+  int min_tags;       // ours as measured (regression floor)
   bool one_6x6_grid;  // the whole photo shows one 6x6 grid (for the layout check)
   double layout_px;   // bound on the layout check's median residual (fisheye frames bend the homography)
 };
 
-// Stated counts: powei-lin/aprilgrid-rs tests/test_detector.rs, powei-lin/aprilgrid tests/test_detection.py.
-// Layout bounds: measured median residuals 0.13-0.30 px (phone photos, near-pinhole) and 1.7-6.6 px
-// (TUM VI / EuRoC: lens distortion); a wrong tag id or corner order moves corners by a tag, 20-90 px.
+// Stated counts: the data folder's README (the sources' own tests).
+// Our counts, measured: every photo's count or more than before the upsampled
+// pass and the saddle search (TUM VI right 23 -> 36, top 20 -> 32, top-right
+// 22 -> 35, EuRoC 35 -> 36). tumvi_top's 4 missing tags are its top row at the
+// image's edge, squeezed to 1.2-1.5 px per bit.
+// Layout bounds: measured median residuals 0.11-0.29 px (phone photos, near-pinhole) and 1.5-9.2 px
+// (TUM VI / EuRoC: lens distortion, largest with the rim tags of tumvi_top); a wrong tag numbering
+// or corner order moves most corners by a tag, 20-90 px. On the TUM VI frames the stronger
+// layout check is their OCam calibration below (every corner within 1.5 px of the fitted model).
 const Photo kPhotos[] = {
-    {"tumvi_1520525725372653511.jpg", 6, 0, true, 10.0}, {"tumvi_a.jpg", 6, 36, true, 10.0},
-    {"tumvi_r45.jpg", 6, 36, true, 10.0},                {"tumvi_right.jpg", 6, 36, true, 10.0},
-    {"tumvi_top.jpg", 6, 36, true, 10.0},                {"tumvi_top_right.jpg", 6, 0, true, 10.0},
-    {"euroc.jpg", 6, 36, true, 10.0},                    {"iphone_monitor.jpg", 11, 66, false, 0},
-    {"two_boards.jpg", 12, 72, false, 0},                {"phone_000.jpg", 6, 0, true, 1.0},
-    {"phone_001.jpg", 6, 0, true, 1.0},                  {"phone_002.jpg", 6, 0, true, 1.0},
-    {"phone_003.jpg", 6, 36, true, 1.0},                 {"phone_004.jpg", 6, 0, true, 1.0},
+    {"tumvi_1520525725372653511.jpg", 6, 0, 36, true, 12.0},
+    {"tumvi_a.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_r45.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_right.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_top.jpg", 6, 36, 32, true, 12.0},
+    {"tumvi_top_right.jpg", 6, 0, 35, true, 12.0},
+    {"euroc.jpg", 6, 36, 36, true, 12.0},
+    {"iphone_monitor.jpg", 11, 66, 66, false, 0},
+    {"two_boards.jpg", 12, 72, 72, false, 0},
+    {"phone_000.jpg", 6, 0, 36, true, 1.0},
+    {"phone_001.jpg", 6, 0, 36, true, 1.0},
+    {"phone_002.jpg", 6, 0, 36, true, 1.0},
+    {"phone_003.jpg", 6, 36, 36, true, 1.0},
+    {"phone_004.jpg", 6, 0, 21, true, 1.0},
 };
 
 Board kalibr_grid(int rows) {
@@ -121,11 +135,13 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
       h_med = r[r.size() / 2];
       EXPECT_LT(h_med, ph.layout_px) << ph.file << ": corners do not follow the board's layout";
     }
-    std::printf("%-31s %4dx%-4d aruco %2zu  ours %2d  stated %2d  AprilTag3 %2d  corners vs aruco median %.3f px "
-                "(%zu)  layout residual median %.2f px\n",
-                ph.file, grey.cols, grey.rows, ref.size(), d.tags_found, ph.stated, n_at3, med, err.size(), h_med);
+    std::printf("%-31s %4dx%-4d aruco %2zu  ours %2d (%+3d)  stated %2d  AprilTag3 %2d  corners vs aruco median %.3f "
+                "px (%zu)  layout residual median %.2f px\n",
+                ph.file, grey.cols, grey.rows, ref.size(), d.tags_found, d.tags_found - static_cast<int>(ref.size()),
+                ph.stated, n_at3, med, err.size(), h_med);
     total_ours += d.tags_found, total_ref += static_cast<int>(ref.size()), total_at3 += n_at3;
     EXPECT_GE(d.tags_found, static_cast<int>(ref.size()) - 1) << ph.file;
+    EXPECT_GE(d.tags_found, ph.min_tags) << ph.file;
     EXPECT_LE(d.tags_found, board.num_tags()) << ph.file;
     if (!err.empty()) {
       EXPECT_LE(med, 0.3) << ph.file;
@@ -141,8 +157,9 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
 
 // The six TUM VI frames (one fisheye camera, 1024 x 1024) calibrated with
 // `calibrate fisheye`'s entry point on their Kalibr grid: every frame used, a
-// sub-pixel fit, the centre near the image centre. (The dataset's published
-// intrinsics use another model, equidistant; not compared here.)
+// sub-pixel fit with no corner off the fitted model, the centre near the image
+// centre. (Against the dataset's published intrinsics, another model:
+// tests/capture/tumvi_published_intrinsics_test.cpp.)
 TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   std::vector<CalibrationFrame> frames;
   for (const char* f : {"tumvi_1520525725372653511.jpg", "tumvi_a.jpg", "tumvi_r45.jpg", "tumvi_right.jpg",
@@ -153,9 +170,16 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   std::printf("TUM VI frames: board in %d of %d, %d used, %d corners, RMS %.3f px, centre row %.1f col %.1f\n",
               run.num_detected, run.num_frames, r.num_used_images, r.num_points, r.rms_px, run.result.camera.xc,
               run.result.camera.yc);
+  for (const OCamImageReport& im : r.images)
+    std::printf("  %-30s %3d corners, RMS %.3f px, max %.3f px, to %.1f deg\n", im.image_name.c_str(), im.num_corners,
+                im.rms_px, im.max_error_px, im.max_angle_rad * 180 / M_PI);
   EXPECT_EQ(run.num_detected, 6);
   EXPECT_EQ(r.num_used_images, 6);
-  EXPECT_LT(r.rms_px, 0.15);  // measured 0.099 px over 663 corners (centre row 514.5, col 510.2)
+  // Measured 0.150 px over 842 corners (centre row 514.5, col 510.3); every image's largest
+  // residual 0.26-1.16 px, the largest at 88 deg from the axis (tumvi_top_right). A corner put on
+  // the wrong saddle (the neighbouring tag's, across a corner square) would be 5-10 px off.
+  EXPECT_LT(r.rms_px, 0.2);
+  for (const OCamImageReport& im : r.images) EXPECT_LT(im.max_error_px, 1.5) << im.image_name;
   EXPECT_NEAR(run.result.camera.xc, 511.5, 20.0);
   EXPECT_NEAR(run.result.camera.yc, 511.5, 20.0);
 }
