@@ -718,17 +718,29 @@ struct BoardDetector::Impl {
   /// fitted to the corners of the found tags nearest to it in the grid (up to
   /// 6 within 2.5 cells, or one neighbour within 1.5 cells; a local fit
   /// follows lens distortion), its corners and
-  /// its 10 × 10 bit cells are predicted, and it is kept when the image at the
-  /// bit centres reads its own printed pattern (border and code: at most
-  /// kMaxBitErrors of the 100 cells differ, tag36h11 codes differ in >= 11
-  /// bits, a misplaced prediction in dozens) with enough contrast; then its
-  /// corners are refined like the others. Rounds repeat while they add a tag
+  /// its corners are refined like the others' (saddles), and it is kept when at
+  /// least kMinRecoveredCorners of them refine and the image at its 10 × 10 bit
+  /// centres reads its own printed pattern (border and code: at most
+  /// kMaxBitErrors of the 100 cells read the other colour, tag36h11 codes
+  /// differ in >= 11 bits, a misplaced prediction in dozens) with enough
+  /// contrast. A cell within a quarter of the contrast of the threshold is
+  /// unclear, neither right nor wrong (a 1.2-1.5 px bit blurred into its
+  /// neighbours at a fisheye's rim), and at most kMaxUnclearBits may be. A corner
+  /// that did not refine (at the image's edge, where the saddle window leaves
+  /// the image) stays at its prediction for reading the bits and is not
+  /// reported: `valid` marks it false. Rounds repeat while they add a tag
   /// (recovered tags predict their neighbours: on a fisheye rim the found
   /// tags can be 3 cells from the missing ones). Measured:
   /// tests/capture/aprilgrid_photos_test.cpp.
   void recover_missing_tags(const cv::Mat& grey, std::vector<std::pair<int, std::array<Vec2, 4>>>& tags,
-                            const std::map<int, std::array<bool, 4>>& valid) {
+                            std::map<int, std::array<bool, 4>>& valid) {
     constexpr int kMaxBitErrors = 4;
+    // Two measured corners (an edge or a diagonal of the tag) and its bits read
+    // as printed: tumvi_top's top row, whose upper corners lie within a saddle
+    // window of the image's edge, is found only so (tests/capture/aprilgrid_photos_test.cpp).
+    constexpr int kMinRecoveredCorners = 2;
+    // tumvi_top's top row: up to 19 unclear cells (tags 30-33); a quarter of the tag.
+    constexpr int kMaxUnclearBits = 25;
     const BoardSpec& sp = board.spec();
     const int B = board.tag_black_bits();
     const auto cell_of = [&](int id) {
@@ -796,8 +808,10 @@ struct BoardDetector::Impl {
         }
         if (!ok) continue;
         // Refine the predicted corners, then read the bits through the tag's own
-        // homography (its 4 refined corners): the layout's prediction can be a
-        // pixel off where the lens bends the grid, more than a bit allows.
+        // homography (its refined corners; an unrefined one at the tag-wide
+        // prediction, moved as the refined ones moved from theirs): the layout's
+        // prediction alone can be a pixel off where the lens bends the grid,
+        // more than a bit allows.
         // Saddles: from the per-corner predictions and from the tag's, per
         // corner the one that refines (the per-corner one first: nearer where
         // the tag's neighbours surround it; the tag's where they lie on one
@@ -805,6 +819,7 @@ struct BoardDetector::Impl {
         // different points (> 1 px apart) is no corner.
         std::array<bool, 4> good{true, true, true, true};
         if (sp.corner_squares) {
+          const std::array<Vec2, 4> p_tag = p;
           good = refine_saddle_corners(grey, p, 2.0);
           if (any_local) {
             const std::array<bool, 4> good_local = refine_saddle_corners(grey, p_local, 2.0);
@@ -813,10 +828,18 @@ struct BoardDetector::Impl {
               else if (good_local[k]) p[k] = p_local[k], good[k] = true;
             }
           }
+          // An unrefined corner: the tag-wide prediction, moved as the refined corners moved from theirs.
+          Vec2 shift = Vec2::Zero();
+          int n_good = 0;
+          for (size_t k = 0; k < 4; ++k)
+            if (good[k]) shift += p[k] - p_tag[k], ++n_good;
+          if (n_good > 0) shift /= n_good;
+          for (size_t k = 0; k < 4; ++k)
+            if (!good[k]) p[k] = p_tag[k] + shift;
         } else if (options.refine_tag_edges) {
           refine_tag_corners(grey, p, options.max_edge_refine_shift_px, B);
         }
-        if (!(good[0] && good[1] && good[2] && good[3])) continue;  // a recovered tag needs all four
+        if (std::count(good.begin(), good.end(), true) < kMinRecoveredCorners) continue;
         {
           std::vector<cv::Point2f> s4, d4;
           for (int k = 0; k < 4; ++k) {
@@ -851,12 +874,17 @@ struct BoardDetector::Impl {
         const double black = sb / nb, white = sw / nw;
         if (!(white - black >= 20.0)) continue;
         const double thr = 0.5 * (black + white);
-        int errors = 0;
-        for (size_t n = 0; n < v.size(); ++n) errors += (v[n] > thr ? 1 : 0) != expect[n];
-        if (errors > kMaxBitErrors) continue;
+        int errors = 0, unclear = 0;
+        const double margin = 0.25 * (white - black);
+        for (size_t n = 0; n < v.size(); ++n) {
+          if (std::abs(v[n] - thr) < margin) ++unclear;
+          else errors += (v[n] > thr ? 1 : 0) != expect[n];
+        }
+        if (errors > kMaxBitErrors || unclear > kMaxUnclearBits) continue;
         tags.emplace_back(id, p);
         found[id] = p;
-        add_known(id, p, {true, true, true, true});
+        valid[id] = good;
+        add_known(id, p, good);
         added = true;
       }
       if (!added) return;
@@ -892,8 +920,7 @@ struct BoardDetector::Impl {
       const size_t before = unique.size();
       recover_missing_tags(grey, unique, valid);
       for (size_t i = before; i < unique.size(); ++i) {
-        ++count[unique[i].first];
-        valid[unique[i].first] = {true, true, true, true};
+        ++count[unique[i].first];  // its valid corners: set by recover_missing_tags
         tags.push_back(unique[i]);
       }
     };

@@ -38,9 +38,11 @@ struct Photo {
 
 // Stated counts: the data folder's README (the sources' own tests).
 // Our counts, measured: every photo's count or more than before the upsampled
-// pass and the saddle search (TUM VI right 23 -> 36, top 20 -> 32, top-right
-// 22 -> 35, EuRoC 35 -> 36). tumvi_top's 4 missing tags are its top row at the
-// image's edge, squeezed to 1.2-1.5 px per bit.
+// pass, the saddle search and the recovery of tags with two measured corners
+// and blurred bits (TUM VI right 23 -> 36, top 20 -> 36, top-right 22 -> 36,
+// EuRoC 35 -> 36). tumvi_top's top row lies at the image's edge, squeezed to
+// 1.2-1.5 px per bit: its upper corners are not reported (the saddle window
+// leaves the image).
 // Layout bounds: measured median residuals 0.11-0.29 px (phone photos, near-pinhole) and 1.5-9.2 px
 // (TUM VI / EuRoC: lens distortion, largest with the rim tags of tumvi_top); a wrong tag numbering
 // or corner order moves most corners by a tag, 20-90 px. On the TUM VI frames the stronger
@@ -50,8 +52,8 @@ const Photo kPhotos[] = {
     {"tumvi_a.jpg", 6, 36, 36, true, 12.0},
     {"tumvi_r45.jpg", 6, 36, 36, true, 12.0},
     {"tumvi_right.jpg", 6, 36, 36, true, 12.0},
-    {"tumvi_top.jpg", 6, 36, 32, true, 12.0},
-    {"tumvi_top_right.jpg", 6, 0, 35, true, 12.0},
+    {"tumvi_top.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_top_right.jpg", 6, 0, 36, true, 12.0},
     {"euroc.jpg", 6, 36, 36, true, 12.0},
     {"iphone_monitor.jpg", 11, 66, 66, false, 0},
     {"two_boards.jpg", 12, 72, 72, false, 0},
@@ -142,6 +144,9 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
     total_ours += d.tags_found, total_ref += static_cast<int>(ref.size()), total_at3 += n_at3;
     EXPECT_GE(d.tags_found, static_cast<int>(ref.size()) - 1) << ph.file;
     EXPECT_GE(d.tags_found, ph.min_tags) << ph.file;
+    if (ph.stated > 0) {
+      EXPECT_NEAR(d.tags_found, ph.stated, 1) << ph.file << ": the source's tests state " << ph.stated;
+    }
     EXPECT_LE(d.tags_found, board.num_tags()) << ph.file;
     if (!err.empty()) {
       EXPECT_LE(med, 0.3) << ph.file;
@@ -175,11 +180,77 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
                 im.rms_px, im.max_error_px, im.max_angle_rad * 180 / M_PI);
   EXPECT_EQ(run.num_detected, 6);
   EXPECT_EQ(r.num_used_images, 6);
-  // Measured 0.150 px over 842 corners (centre row 514.5, col 510.3); every image's largest
-  // residual 0.26-1.16 px, the largest at 88 deg from the axis (tumvi_top_right). A corner put on
-  // the wrong saddle (the neighbouring tag's, across a corner square) would be 5-10 px off.
-  EXPECT_LT(r.rms_px, 0.2);
-  for (const OCamImageReport& im : r.images) EXPECT_LT(im.max_error_px, 1.5) << im.image_name;
+  // Measured 0.178 px over 860 corners (centre row 514.5, col 510.2); every image's largest
+  // residual 0.28-1.63 px, the largest at 91 deg from the axis (tumvi_top_right), where the
+  // degree-4 polynomial bends least well (degree 5: RMS 0.111 px). A corner put on the wrong
+  // saddle (the neighbouring tag's, across a corner square) would be 5-10 px off.
+  EXPECT_LT(r.rms_px, 0.21);
+  for (const OCamImageReport& im : r.images) EXPECT_LT(im.max_error_px, 2.0) << im.image_name;
   EXPECT_NEAR(run.result.camera.xc, 511.5, 20.0);
   EXPECT_NEAR(run.result.camera.yc, 511.5, 20.0);
+}
+
+// The layout recovery adds only tags that read as printed where the layout
+// puts them. phone_003 (all 36 found; aruco alone finds 31) doctored: tag 14
+// painted over with the paper's white, tag 27 blurred past reading (Gaussian,
+// σ = 1.5 bits), tag 8's image warped onto tag 21's place (a wrong code where
+// 21 belongs). None of 14, 21, 27 may be reported, and no reported corner may
+// move from where the untouched photo has it (a tag at another tag's place).
+TEST(AprilGridPhotos, RecoveryKeepsOnlyTagsThatReadAsPrinted) {
+  const cv::Mat photo = cv::imread((kDir / "phone_003.jpg").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(photo.empty());
+  const Board board = kalibr_grid(6);
+  const BoardDetection before = BoardDetector(board).detect(photo);
+  ASSERT_EQ(before.tags_found, 36);
+  std::map<int, std::array<cv::Point2f, 4>> quad;  // tag index -> its 4 corners, board.h order
+  std::map<int, Vec2> where;                        // corner id -> px in the untouched photo
+  for (const CornerObservation& c : before.corners) {
+    quad[c.corner_id / 4][static_cast<size_t>(c.corner_id % 4)] =
+        cv::Point2f(static_cast<float>(c.uv_px.x()), static_cast<float>(c.uv_px.y()));
+    where[c.corner_id] = c.uv_px;
+  }
+  ASSERT_EQ(quad.size(), 36u);
+  cv::Mat doctored = photo.clone();
+  const auto mask_of = [&](int tag) {
+    cv::Mat m = cv::Mat::zeros(photo.size(), CV_8U);
+    std::vector<cv::Point> poly;
+    for (const cv::Point2f& p : quad[tag]) poly.emplace_back(cvRound(p.x), cvRound(p.y));
+    cv::fillConvexPoly(m, poly, 255);
+    cv::dilate(m, m, cv::Mat(), cv::Point(-1, -1), 1);  // the tag's outer edge too
+    return m;
+  };
+  // 14: white paper (the 95th percentile of the photo's grey levels).
+  std::vector<uint8_t> px(photo.datastart, photo.dataend);
+  std::nth_element(px.begin(), px.begin() + static_cast<long>(px.size() * 95 / 100), px.end());
+  doctored.setTo(px[px.size() * 95 / 100], mask_of(14));
+  // 27: blurred (σ 1.5 bits of its side).
+  const double side_px = cv::norm(quad[27][0] - quad[27][1]);
+  cv::Mat blurred;
+  cv::GaussianBlur(photo, blurred, cv::Size(), 1.5 * side_px / board.tag_black_bits());
+  blurred.copyTo(doctored, mask_of(27));
+  // 21: tag 8's image, warped onto 21's corners (same corner order: the same orientation).
+  const cv::Mat H = cv::getPerspectiveTransform(quad[8].data(), quad[21].data());
+  cv::Mat moved;
+  cv::warpPerspective(photo, moved, H, photo.size(), cv::INTER_LINEAR);
+  moved.copyTo(doctored, mask_of(21));
+
+  const BoardDetection after = BoardDetector(board).detect(doctored);
+  std::map<int, int> corners_of;
+  double worst_move = 0;
+  for (const CornerObservation& c : after.corners) {
+    ++corners_of[c.corner_id / 4];
+    const auto it = where.find(c.corner_id);
+    if (it != where.end()) worst_move = std::max(worst_move, (c.uv_px - it->second).norm());
+  }
+  const auto reported = [&](int tag) { return corners_of.count(tag) ? corners_of.at(tag) : 0; };
+  std::printf("phone_003 doctored: %d tags (14, 21, 27 changed), reported: 8 %d, 14 %d, 21 %d, 27 %d corners; "
+              "largest move of a reported corner %.3f px\n",
+              after.tags_found, reported(8), reported(14), reported(21), reported(27), worst_move);
+  EXPECT_EQ(reported(14), 0);
+  EXPECT_EQ(reported(21), 0);
+  EXPECT_EQ(reported(27), 0);
+  // A corner shared with a doctored tag's neighbourhood can shift by the
+  // blur's reach; a misplaced tag would move its corners a tag or more (> 40 px here).
+  EXPECT_LT(worst_move, 2.0);
+  EXPECT_GE(after.tags_found, 32);  // 36 less the three, less at most tag 8 (seen twice: dropped)
 }

@@ -140,11 +140,13 @@ TEST(TumViPublishedIntrinsics, OCamFitMatchesTheCamchain) {
   EXPECT_LT(g0.median_px, g1.median_px);
   EXPECT_LT(b0.median_px, b1.median_px);
   EXPECT_LT(g0.median_px, g0n.median_px);
-  // Measured against cam0: grid median 0.254, p90 0.636, max 1.842 px (the max at the grid's rim,
-  // 88 deg from the axis, where only tumvi_top_right's corners constrain the fit); board corners
-  // median 0.236, max 1.463 px. Bounds 1.5x those; cam1 is 6 px off.
+  // Measured against cam0: grid median 0.328, p90 0.676, max 2.182 px (the max at the grid's rim,
+  // 91 deg from the axis, where only tumvi_top_right's and tumvi_top's corners constrain the fit);
+  // board corners median 0.324, max 1.514 px. Bounds about 1.25x those; cam1 is 6 px off. (The
+  // degree-4 polynomial, OCamCalib's default, is what limits it at the rim: with pol_degree 5 the
+  // same corners fit to 0.111 px RMS, max 0.94 px from cam0, median 0.41 px.)
   EXPECT_LT(g0.median_px, 0.4);
   EXPECT_LT(g0.max_px, 2.8);
-  EXPECT_LT(b0.median_px, 0.35);
-  EXPECT_LT(b0.max_px, 2.2);
+  EXPECT_LT(b0.median_px, 0.4);
+  EXPECT_LT(b0.max_px, 2.0);
 }
