@@ -31,21 +31,37 @@ struct Photo {
   const char* file;
   int tag_rows;       // a grid that holds every id the photo shows
   int stated;         // tags the source's test expects (0: none stated)
+  int min_tags;       // ours as measured (regression floor)
   bool one_6x6_grid;  // the whole photo shows one 6x6 grid (for the layout check)
   double layout_px;   // bound on the layout check's median residual (fisheye frames bend the homography)
 };
 
-// Stated counts: powei-lin/aprilgrid-rs tests/test_detector.rs, powei-lin/aprilgrid tests/test_detection.py.
-// Layout bounds: measured median residuals 0.13-0.30 px (phone photos, near-pinhole) and 1.7-6.6 px
-// (TUM VI / EuRoC: lens distortion); a wrong tag id or corner order moves corners by a tag, 20-90 px.
+// Stated counts: the data folder's README (the sources' own tests).
+// Our counts, measured: every photo's count or more than before the upsampled
+// pass, the saddle search and the recovery of tags with two measured corners
+// and blurred bits (TUM VI right 23 -> 36, top 20 -> 36, top-right 22 -> 36,
+// EuRoC 35 -> 36). tumvi_top's top row lies at the image's edge, squeezed to
+// 1.2-1.5 px per bit: its upper corners are not reported (the saddle window
+// leaves the image).
+// Layout bounds: measured median residuals 0.11-0.29 px (phone photos, near-pinhole) and 1.5-9.2 px
+// (TUM VI / EuRoC: lens distortion, largest with the rim tags of tumvi_top); a wrong tag numbering
+// or corner order moves most corners by a tag, 20-90 px. On the TUM VI frames the stronger
+// layout check is their OCam calibration below (every corner within 1.5 px of the fitted model).
 const Photo kPhotos[] = {
-    {"tumvi_1520525725372653511.jpg", 6, 0, true, 10.0}, {"tumvi_a.jpg", 6, 36, true, 10.0},
-    {"tumvi_r45.jpg", 6, 36, true, 10.0},                {"tumvi_right.jpg", 6, 36, true, 10.0},
-    {"tumvi_top.jpg", 6, 36, true, 10.0},                {"tumvi_top_right.jpg", 6, 0, true, 10.0},
-    {"euroc.jpg", 6, 36, true, 10.0},                    {"iphone_monitor.jpg", 11, 66, false, 0},
-    {"two_boards.jpg", 12, 72, false, 0},                {"phone_000.jpg", 6, 0, true, 1.0},
-    {"phone_001.jpg", 6, 0, true, 1.0},                  {"phone_002.jpg", 6, 0, true, 1.0},
-    {"phone_003.jpg", 6, 36, true, 1.0},                 {"phone_004.jpg", 6, 0, true, 1.0},
+    {"tumvi_1520525725372653511.jpg", 6, 0, 36, true, 12.0},
+    {"tumvi_a.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_r45.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_right.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_top.jpg", 6, 36, 36, true, 12.0},
+    {"tumvi_top_right.jpg", 6, 0, 36, true, 12.0},
+    {"euroc.jpg", 6, 36, 36, true, 12.0},
+    {"iphone_monitor.jpg", 11, 66, 66, false, 0},
+    {"two_boards.jpg", 12, 72, 72, false, 0},
+    {"phone_000.jpg", 6, 0, 36, true, 1.0},
+    {"phone_001.jpg", 6, 0, 36, true, 1.0},
+    {"phone_002.jpg", 6, 0, 36, true, 1.0},
+    {"phone_003.jpg", 6, 36, 36, true, 1.0},
+    {"phone_004.jpg", 6, 0, 21, true, 1.0},
 };
 
 Board kalibr_grid(int rows) {
@@ -121,11 +137,16 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
       h_med = r[r.size() / 2];
       EXPECT_LT(h_med, ph.layout_px) << ph.file << ": corners do not follow the board's layout";
     }
-    std::printf("%-31s %4dx%-4d aruco %2zu  ours %2d  stated %2d  AprilTag3 %2d  corners vs aruco median %.3f px "
-                "(%zu)  layout residual median %.2f px\n",
-                ph.file, grey.cols, grey.rows, ref.size(), d.tags_found, ph.stated, n_at3, med, err.size(), h_med);
+    std::printf("%-31s %4dx%-4d aruco %2zu  ours %2d (%+3d)  stated %2d  AprilTag3 %2d  corners vs aruco median %.3f "
+                "px (%zu)  layout residual median %.2f px\n",
+                ph.file, grey.cols, grey.rows, ref.size(), d.tags_found, d.tags_found - static_cast<int>(ref.size()),
+                ph.stated, n_at3, med, err.size(), h_med);
     total_ours += d.tags_found, total_ref += static_cast<int>(ref.size()), total_at3 += n_at3;
     EXPECT_GE(d.tags_found, static_cast<int>(ref.size()) - 1) << ph.file;
+    EXPECT_GE(d.tags_found, ph.min_tags) << ph.file;
+    if (ph.stated > 0) {
+      EXPECT_NEAR(d.tags_found, ph.stated, 1) << ph.file << ": the source's tests state " << ph.stated;
+    }
     EXPECT_LE(d.tags_found, board.num_tags()) << ph.file;
     if (!err.empty()) {
       EXPECT_LE(med, 0.3) << ph.file;
@@ -141,8 +162,9 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
 
 // The six TUM VI frames (one fisheye camera, 1024 x 1024) calibrated with
 // `calibrate fisheye`'s entry point on their Kalibr grid: every frame used, a
-// sub-pixel fit, the centre near the image centre. (The dataset's published
-// intrinsics use another model, equidistant; not compared here.)
+// sub-pixel fit with no corner off the fitted model, the centre near the image
+// centre. (Against the dataset's published intrinsics, another model:
+// tests/capture/tumvi_published_intrinsics_test.cpp.)
 TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   std::vector<CalibrationFrame> frames;
   for (const char* f : {"tumvi_1520525725372653511.jpg", "tumvi_a.jpg", "tumvi_r45.jpg", "tumvi_right.jpg",
@@ -153,9 +175,82 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   std::printf("TUM VI frames: board in %d of %d, %d used, %d corners, RMS %.3f px, centre row %.1f col %.1f\n",
               run.num_detected, run.num_frames, r.num_used_images, r.num_points, r.rms_px, run.result.camera.xc,
               run.result.camera.yc);
+  for (const OCamImageReport& im : r.images)
+    std::printf("  %-30s %3d corners, RMS %.3f px, max %.3f px, to %.1f deg\n", im.image_name.c_str(), im.num_corners,
+                im.rms_px, im.max_error_px, im.max_angle_rad * 180 / M_PI);
   EXPECT_EQ(run.num_detected, 6);
   EXPECT_EQ(r.num_used_images, 6);
-  EXPECT_LT(r.rms_px, 0.15);  // measured 0.099 px over 663 corners (centre row 514.5, col 510.2)
+  // Measured 0.178 px over 860 corners (centre row 514.5, col 510.2); every image's largest
+  // residual 0.28-1.63 px, the largest at 91 deg from the axis (tumvi_top_right), where the
+  // degree-4 polynomial bends least well (degree 5: RMS 0.111 px). A corner put on the wrong
+  // saddle (the neighbouring tag's, across a corner square) would be 5-10 px off.
+  EXPECT_LT(r.rms_px, 0.21);
+  for (const OCamImageReport& im : r.images) EXPECT_LT(im.max_error_px, 2.0) << im.image_name;
   EXPECT_NEAR(run.result.camera.xc, 511.5, 20.0);
   EXPECT_NEAR(run.result.camera.yc, 511.5, 20.0);
+}
+
+// The layout recovery adds only tags that read as printed where the layout
+// puts them. phone_003 (all 36 found; aruco alone finds 31) doctored: tag 14
+// painted over with the paper's white, tag 27 blurred past reading (Gaussian,
+// σ = 1.5 bits), tag 8's image warped onto tag 21's place (a wrong code where
+// 21 belongs). None of 14, 21, 27 may be reported, and no reported corner may
+// move from where the untouched photo has it (a tag at another tag's place).
+TEST(AprilGridPhotos, RecoveryKeepsOnlyTagsThatReadAsPrinted) {
+  const cv::Mat photo = cv::imread((kDir / "phone_003.jpg").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(photo.empty());
+  const Board board = kalibr_grid(6);
+  const BoardDetection before = BoardDetector(board).detect(photo);
+  ASSERT_EQ(before.tags_found, 36);
+  std::map<int, std::array<cv::Point2f, 4>> quad;  // tag index -> its 4 corners, board.h order
+  std::map<int, Vec2> where;                        // corner id -> px in the untouched photo
+  for (const CornerObservation& c : before.corners) {
+    quad[c.corner_id / 4][static_cast<size_t>(c.corner_id % 4)] =
+        cv::Point2f(static_cast<float>(c.uv_px.x()), static_cast<float>(c.uv_px.y()));
+    where[c.corner_id] = c.uv_px;
+  }
+  ASSERT_EQ(quad.size(), 36u);
+  cv::Mat doctored = photo.clone();
+  const auto mask_of = [&](int tag) {
+    cv::Mat m = cv::Mat::zeros(photo.size(), CV_8U);
+    std::vector<cv::Point> poly;
+    for (const cv::Point2f& p : quad[tag]) poly.emplace_back(cvRound(p.x), cvRound(p.y));
+    cv::fillConvexPoly(m, poly, 255);
+    cv::dilate(m, m, cv::Mat(), cv::Point(-1, -1), 1);  // the tag's outer edge too
+    return m;
+  };
+  // 14: white paper (the 95th percentile of the photo's grey levels).
+  std::vector<uint8_t> px(photo.datastart, photo.dataend);
+  std::nth_element(px.begin(), px.begin() + static_cast<long>(px.size() * 95 / 100), px.end());
+  doctored.setTo(px[px.size() * 95 / 100], mask_of(14));
+  // 27: blurred (σ 1.5 bits of its side).
+  const double side_px = cv::norm(quad[27][0] - quad[27][1]);
+  cv::Mat blurred;
+  cv::GaussianBlur(photo, blurred, cv::Size(), 1.5 * side_px / board.tag_black_bits());
+  blurred.copyTo(doctored, mask_of(27));
+  // 21: tag 8's image, warped onto 21's corners (same corner order: the same orientation).
+  const cv::Mat H = cv::getPerspectiveTransform(quad[8].data(), quad[21].data());
+  cv::Mat moved;
+  cv::warpPerspective(photo, moved, H, photo.size(), cv::INTER_LINEAR);
+  moved.copyTo(doctored, mask_of(21));
+
+  const BoardDetection after = BoardDetector(board).detect(doctored);
+  std::map<int, int> corners_of;
+  double worst_move = 0;
+  for (const CornerObservation& c : after.corners) {
+    ++corners_of[c.corner_id / 4];
+    const auto it = where.find(c.corner_id);
+    if (it != where.end()) worst_move = std::max(worst_move, (c.uv_px - it->second).norm());
+  }
+  const auto reported = [&](int tag) { return corners_of.count(tag) ? corners_of.at(tag) : 0; };
+  std::printf("phone_003 doctored: %d tags (14, 21, 27 changed), reported: 8 %d, 14 %d, 21 %d, 27 %d corners; "
+              "largest move of a reported corner %.3f px\n",
+              after.tags_found, reported(8), reported(14), reported(21), reported(27), worst_move);
+  EXPECT_EQ(reported(14), 0);
+  EXPECT_EQ(reported(21), 0);
+  EXPECT_EQ(reported(27), 0);
+  // A corner shared with a doctored tag's neighbourhood can shift by the
+  // blur's reach; a misplaced tag would move its corners a tag or more (> 40 px here).
+  EXPECT_LT(worst_move, 2.0);
+  EXPECT_GE(after.tags_found, 32);  // 36 less the three, less at most tag 8 (seen twice: dropped)
 }
