@@ -33,6 +33,14 @@ cv::Mat to_grey8(const cv::Mat& image) {
 
 namespace {
 
+/// The image of board-plane point (x, y) under a 3×3 homography (CV_64F, as
+/// cv::findHomography returns it).
+Vec2 apply_homography(const cv::Mat& H, double x, double y) {
+  const double w = H.at<double>(2, 0) * x + H.at<double>(2, 1) * y + H.at<double>(2, 2);
+  return Vec2((H.at<double>(0, 0) * x + H.at<double>(0, 1) * y + H.at<double>(0, 2)) / w,
+              (H.at<double>(1, 0) * x + H.at<double>(1, 1) * y + H.at<double>(1, 2)) / w);
+}
+
 /// Bilinear grey value at (x, y) (OpenCV pixel centres); nullopt when the
 /// 2×2 neighbourhood leaves the image.
 std::optional<double> bilinear(const cv::Mat& grey, double x, double y) {
@@ -706,9 +714,7 @@ struct BoardDetector::Impl {
     }
     const cv::Mat H = cv::findHomography(src, dst, 0);
     if (H.empty()) return std::nullopt;
-    const double w = H.at<double>(2, 0) * xy_m.x() + H.at<double>(2, 1) * xy_m.y() + H.at<double>(2, 2);
-    const Vec2 q((H.at<double>(0, 0) * xy_m.x() + H.at<double>(0, 1) * xy_m.y() + H.at<double>(0, 2)) / w,
-                 (H.at<double>(1, 0) * xy_m.x() + H.at<double>(1, 1) * xy_m.y() + H.at<double>(1, 2)) / w);
+    const Vec2 q = apply_homography(H, xy_m.x(), xy_m.y());
     if (!q.allFinite()) return std::nullopt;
     return q;
   }
@@ -790,11 +796,7 @@ struct BoardDetector::Impl {
         }
         cv::Mat H = cv::findHomography(src, dst, 0);
         if (H.empty()) continue;
-        const auto map = [&](double x, double y) {
-          const double w = H.at<double>(2, 0) * x + H.at<double>(2, 1) * y + H.at<double>(2, 2);
-          return Vec2((H.at<double>(0, 0) * x + H.at<double>(0, 1) * y + H.at<double>(0, 2)) / w,
-                      (H.at<double>(1, 0) * x + H.at<double>(1, 1) * y + H.at<double>(1, 2)) / w);
-        };
+        const auto map = [&](double x, double y) { return apply_homography(H, x, y); };
         const auto ids = *board.tag_corner_ids(id);
         std::array<Vec2, 4> p, p_local;
         bool ok = true, any_local = false;
