@@ -312,7 +312,8 @@ std::vector<int> BodyModel::gaussian_mirror() const {
   return out;
 }
 
-std::array<Rigid3, kNumJoints> BodyModel::joint_poses(const Rigid3& world_from_head, const Pose& pose) const {
+std::array<Rigid3, kNumJoints> BodyModel::joint_poses(const Rigid3& world_from_head, const Pose& pose,
+                                                      std::array<Vec3, kNumPoseParams>* axes_in_world) const {
   std::array<Rigid3, kNumJoints> out;
   out[0] = world_from_head;
   const auto& dofs = pose_dofs();
@@ -320,11 +321,14 @@ std::array<Rigid3, kNumJoints> BodyModel::joint_poses(const Rigid3& world_from_h
   for (int j = 1; j < kNumJoints; ++j) {
     Eigen::Quaterniond r = Eigen::Quaterniond::Identity();
     const int first = ranges.first[static_cast<std::size_t>(j)];
+    const Rigid3& parent = out[static_cast<std::size_t>(kJointParent[static_cast<std::size_t>(j)])];
     for (int i = 0; i < ranges.count[static_cast<std::size_t>(j)]; ++i) {
       const int k = first + i;
-      r = r * Eigen::Quaterniond(Eigen::AngleAxisd(pose[k], dofs[static_cast<std::size_t>(k)].axis));
+      const Vec3& axis = dofs[static_cast<std::size_t>(k)].axis;
+      // The axis of θ_k is fixed in the frame the earlier rotations of j left.
+      if (axes_in_world) (*axes_in_world)[static_cast<std::size_t>(k)] = parent.rotation * (r * axis);
+      r = r * Eigen::Quaterniond(Eigen::AngleAxisd(pose[k], axis));
     }
-    const Rigid3& parent = out[static_cast<std::size_t>(kJointParent[static_cast<std::size_t>(j)])];
     out[static_cast<std::size_t>(j)] =
         Rigid3(parent.rotation * r, parent * rest_offset_[static_cast<std::size_t>(j)]);
   }

@@ -199,7 +199,13 @@ class BodyModel {
   void set_appearance(const Appearance& appearance) { appearance_ = appearance; }
 
   /// Joint frames only (cheap). The pose is used as given (not clamped).
-  std::array<Rigid3, kNumJoints> joint_poses(const Rigid3& world_from_head, const Pose& pose) const;
+  /// With `axes_in_world`, also every pose parameter's rotation axis in the
+  /// world frame (unit), for derivatives: a point p that moves with the
+  /// segment below joint(k) or any segment further down changes by
+  ///   ∂p/∂θ_k = axes_in_world[k] × (p − world_from_joint[joint(k)].translation),
+  /// and points on other segments do not move.
+  std::array<Rigid3, kNumJoints> joint_poses(const Rigid3& world_from_head, const Pose& pose,
+                                             std::array<Vec3, kNumPoseParams>* axes_in_world = nullptr) const;
   /// Full forward kinematics: joint frames, the 18 labels and the posed
   /// Gaussians. The pose is used as given: call clamp_to_limits() first to
   /// keep it anatomical (synth does).

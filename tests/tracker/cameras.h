@@ -14,16 +14,17 @@ namespace egocap::tracker {
 /// the toolbox makes one: ρ(α) = f α with the 90° circle at 500 px; pol
 /// (a0, 0, a2..a5) fitted by least squares to z(ρ) = −ρ / tan α(ρ) up to 95°,
 /// invpol (degree 12 in θ = α − π/2) fitted to the inverse of the fitted pol.
-inline OCamCamera equidistant_fisheye() {
+/// `scale` < 1: the same lens on a smaller sensor (every length times scale).
+inline OCamCamera equidistant_fisheye(double scale = 1.0) {
   OCamCamera cam;
-  cam.width = 1280;
-  cam.height = 1024;
-  cam.xc = 511.5 + 3.0;  // row
-  cam.yc = 639.5 - 4.0;  // column
+  cam.width = static_cast<int>(std::lround(1280 * scale));
+  cam.height = static_cast<int>(std::lround(1024 * scale));
+  cam.xc = (511.5 + 3.0 + 0.5) * scale - 0.5;  // row
+  cam.yc = (639.5 - 4.0 + 0.5) * scale - 0.5;  // column
   cam.c = 1.0;
   cam.d = 0.0;
   cam.e = 0.0;
-  const double f = 500.0 / (kPi / 2.0);
+  const double f = 500.0 * scale / (kPi / 2.0);
   const double alpha_max = deg_to_rad(95.0);
   const int n = 400;
   // pol: unknowns a0, a2, a3, a4, a5.
