@@ -65,6 +65,10 @@ void BM_Iteration(benchmark::State& state) {
   eo.resolution = static_cast<int>(state.range(0));
   eo.background_rgb = kGreen;
   eo.colour_term = state.range(1) ? ColourTerm::kComposite : ColourTerm::kDissimilarity;
+  if (std::getenv("EGOCAP_B_PANEL")) eo.panel_sigmas = std::atof(std::getenv("EGOCAP_B_PANEL"));
+  if (std::getenv("EGOCAP_B_MINT")) eo.min_transmittance = std::atof(std::getenv("EGOCAP_B_MINT"));
+  if (std::getenv("EGOCAP_B_CULL")) eo.cull_sigmas = std::atof(std::getenv("EGOCAP_B_CULL"));
+  if (std::getenv("EGOCAP_B_THREADS")) eo.num_threads = std::atoi(std::getenv("EGOCAP_B_THREADS"));
   const BodyModel body;
   PoseEnergy energy(body, views(), eo);
   const Pose p = start_pose();

@@ -63,12 +63,22 @@ namespace avx2 {
 #include "tracker/energy_march.inc"
 }  // namespace avx2
 #pragma GCC pop_options
+#pragma GCC push_options
+#pragma GCC target("avx2,fma,avx512f,avx512dq")
+#define EGOCAP_ENERGY_PAIRS 1
+namespace avx512 {
+#include "tracker/energy_march.inc"
+}  // namespace avx512
+#undef EGOCAP_ENERGY_PAIRS
+#pragma GCC pop_options
 #endif
 
 double march(std::vector<EnergyRayG>& gs, std::vector<double>& ga, std::vector<double>& gb, double panel_sigmas,
              double min_t, bool want_gradient, std::vector<double>* visibility = nullptr) {
 #ifdef EGOCAP_ENERGY_AVX2
+  static const bool has_avx512 = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
   static const bool has_avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  if (has_avx512) return avx512::march_energy(gs, ga, gb, panel_sigmas, min_t, want_gradient, visibility);
   if (has_avx2) return avx2::march_energy(gs, ga, gb, panel_sigmas, min_t, want_gradient, visibility);
 #endif
   return baseline::march_energy(gs, ga, gb, panel_sigmas, min_t, want_gradient, visibility);

@@ -107,7 +107,10 @@ struct EnergyOptions {
   double lambda_smooth = 0.1;    ///< paper
   double zeta = 0.25;            ///< paper: the smoothness term's damping
   double cull_sigmas = 4.0;      ///< as RenderOptions::cull_sigmas
-  double panel_sigmas = 4.0;     ///< as RenderOptions::panel_sigmas
+  /// As RenderOptions::panel_sigmas, coarser than the renderer's 4: the
+  /// iteration is 14 % cheaper, and the gradient stays within 0.2 % (of its
+  /// largest entry) of the exact integral's (at 8σ: 4.5 %; tests/tracker).
+  double panel_sigmas = 6.0;
   double min_transmittance = 1e-3;  ///< as RenderOptions::min_transmittance
   int num_threads = 0;           ///< 0: OpenCV's default (all cores)
   /// A known backdrop (a green screen), RGB in [0, 1]: adds the background

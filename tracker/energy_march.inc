@@ -1,5 +1,6 @@
 // The energy's march along one ray (tracker/energy.cpp), included there once
-// per ISA (baseline, AVX2+FMA), each inside its own namespace, like the
+// per ISA (baseline, AVX2+FMA, AVX-512 with two Gaussians per 16-lane
+// vector: EGOCAP_ENERGY_PAIRS), each inside its own namespace, like the
 // renderer's render_integrate.inc. It walks the same panels as the renderer
 // (support ±4σ, width panel_sigmas × the smallest σ overlapping, supports
 // starting inside a panel shrink it, 8 Gauss–Legendre nodes in float relative
@@ -17,6 +18,18 @@
 // Expects EnergyRayG, GlRule, kGl, kErfSaturation from the including file.
 
 #include "tracker/simd_float.inc"
+
+#ifdef EGOCAP_ENERGY_PAIRS
+using v16f = float __attribute__((vector_size(64)));
+using v16i = std::int32_t __attribute__((vector_size(64)));
+[[gnu::always_inline]] inline v16f concat(v8f a, v8f b) {
+  return __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+}
+[[gnu::always_inline]] inline v8f low_half(v16f a) { return __builtin_shufflevector(a, a, 0, 1, 2, 3, 4, 5, 6, 7); }
+[[gnu::always_inline]] inline v8f high_half(v16f a) {
+  return __builtin_shufflevector(a, a, 8, 9, 10, 11, 12, 13, 14, 15);
+}
+#endif
 
 /// Returns ∫ T D ds along the ray and adds A_j, B_j into a[i], b[i] (aligned
 /// with `gs` after sorting; only where gs[i].keep_gradient). `gs` is sorted
@@ -104,7 +117,26 @@ double march_energy(std::vector<EnergyRayG>& gs, std::vector<double>& grad_a, st
     const v8f x = xs8 * splat(hf);
     v8f tau = splat(static_cast<float>(tau_const));
     v8f dsum = splat(0.0f);
-    for (std::size_t a = 0; a < n_act; ++a) {
+    std::size_t a0 = 0;
+#ifdef EGOCAP_ENERGY_PAIRS
+    // Two Gaussians per 16-lane vector: lanes 0–7 the nodes of one, 8–15 of the next.
+    const v16f x16 = concat(x, x);
+    for (; a0 + 1 < n_act; a0 += 2) {
+      const EnergyRayG& g = gs[act[a0]];
+      const EnergyRayG& g2 = gs[act[a0 + 1]];
+      const auto pair = [](double v, double v2) { return concat(splat(static_cast<float>(v)), splat(static_cast<float>(v2))); };
+      const v16f u = (x16 - pair(g.b - s, g2.b - s)) * pair(g.k, g2.k);
+      const v16f e = exp_nonpositive<v16f, v16i>(-(u * u));
+      const v16f tj = pair(g.a, g2.a) * (erf_from_exp<v16f, v16i>(u, e) + pair(g.e0, g2.e0));
+      const v16f gj = pair(g.pk, g2.pk) * e;
+      const v16f dg = pair(g.d, g2.d) * gj;
+      tau += low_half(tj) + high_half(tj);
+      dsum += low_half(dg) + high_half(dg);
+      std::memcpy(&gval[8 * a0], &gj, sizeof gj);
+      std::memcpy(&tval[8 * a0], &tj, sizeof tj);
+    }
+#endif
+    for (std::size_t a = a0; a < n_act; ++a) {
       const EnergyRayG& g = gs[act[a]];
       const v8f db = splat(static_cast<float>(g.b - s));
       const v8f u = (x - db) * splat(static_cast<float>(g.k));
@@ -128,7 +160,34 @@ double march_energy(std::vector<EnergyRayG>& gs, std::vector<double>& grad_a, st
         (*visibility)[act[a]] += static_cast<double>(hsum(wt * gj));
       }
     if (want_gradient) {
-      for (std::size_t a = 0; a < n_act; ++a) {
+      std::size_t b0 = 0;
+#ifdef EGOCAP_ENERGY_PAIRS
+      const v16f wt16 = concat(wt, wt), wtd16 = concat(wtd, wtd), x16b = concat(x, x);
+      for (; b0 + 1 < n_act; b0 += 2) {
+        const std::size_t i = act[b0], i2 = act[b0 + 1];
+        const EnergyRayG& g = gs[i];
+        const EnergyRayG& g2 = gs[i2];
+        const auto pair = [](double v, double v2) { return concat(splat(static_cast<float>(v)), splat(static_cast<float>(v2))); };
+        v16f gj, tj;
+        std::memcpy(&gj, &gval[8 * b0], sizeof gj);
+        std::memcpy(&tj, &tval[8 * b0], sizeof tj);
+        const v16f d = pair(g.d, g2.d);
+        const v16f xb = x16b - pair(g.b - s, g2.b - s);
+        const v16f pe = pair(g.pk * g.e0b, g2.pk * g2.e0b);
+        const v16f dg = d * gj;
+        const v16f ia = wt16 * (dg * xb * pair(g.inv_s2, g2.inv_s2)) - wtd16 * (pe - gj);
+        const v16f ib = wtd16 * tj - wt16 * dg;
+        if (g.keep_gradient) {
+          grad_a[i] += static_cast<double>(hsum(low_half(ia)));
+          grad_b[i] += static_cast<double>(hsum(low_half(ib)));
+        }
+        if (g2.keep_gradient) {
+          grad_a[i2] += static_cast<double>(hsum(high_half(ia)));
+          grad_b[i2] += static_cast<double>(hsum(high_half(ib)));
+        }
+      }
+#endif
+      for (std::size_t a = b0; a < n_act; ++a) {
         const std::size_t i = act[a];
         const EnergyRayG& g = gs[i];
         if (!g.keep_gradient) continue;

@@ -116,15 +116,18 @@ Pose random_pose_near(const Pose& centre, double spread_rad, std::mt19937& rng) 
 EnergyOptions difference_check_options() {
   EnergyOptions eo;
   eo.resolution = 64;
+  eo.panel_sigmas = 4.0;
   eo.cull_sigmas = 6.0;
   eo.min_transmittance = 1e-6;
   return eo;
 }
 
 /// Analytic ∂E/∂θ against central differences, on poses whose limbs overlap.
-void expect_gradient_matches(const PoseEnergy& energy, const Pose& at, const std::string& what) {
+void expect_gradient_matches(const PoseEnergy& energy, const Pose& at, const std::string& what,
+                             const PoseEnergy* differenced = nullptr) {
   PoseGradient analytic{};
   energy.evaluate(at, &analytic);
+  if (differenced == nullptr) differenced = &energy;
   double scale = 0.0;
   for (double g : analytic) scale = std::max(scale, std::abs(g));
   ASSERT_GT(scale, 0.0) << what;
@@ -135,7 +138,7 @@ void expect_gradient_matches(const PoseEnergy& energy, const Pose& at, const std
     Pose plus = at, minus = at;
     plus[k] += h;
     minus[k] -= h;
-    const double fd = (energy.evaluate(plus).total() - energy.evaluate(minus).total()) / (2 * h);
+    const double fd = (differenced->evaluate(plus).total() - differenced->evaluate(minus).total()) / (2 * h);
     const double err = std::abs(fd - analytic[static_cast<std::size_t>(k)]);
     if (err > worst) {
       worst = err;
@@ -170,6 +173,18 @@ TEST(PoseEnergyGradient, MatchesCentralDifferencesWhereLimbsOverlap) {
   PoseEnergy composite(body, views, with_bg);
   expect_gradient_matches(composite, folded_arms_pose(), "folded arms, composite term");
   expect_gradient_matches(composite, random_pose_near(walking_pose(), 0.2, rng), "near the image's pose, composite term");
+  // The tracker's default panels (6σ, cheaper) against differences of a fine
+  // march (2σ): the gradient of the integral, not of its coarser quadrature
+  // (whose moving nodes add a term the analytic gradient leaves out, 4.5 %
+  // of the largest entry at 8σ). Measured: 0.18 % and 0.07 %.
+  EnergyOptions coarse = eo, fine = eo;
+  coarse.panel_sigmas = EnergyOptions().panel_sigmas;
+  fine.panel_sigmas = 2.0;
+  PoseEnergy default_panels(body, views, coarse), fine_panels(body, views, fine);
+  expect_gradient_matches(default_panels, folded_arms_pose(), "folded arms, default panels against fine differences",
+                          &fine_panels);
+  expect_gradient_matches(default_panels, random_pose_near(walking_pose(), 0.2, rng),
+                          "near the image's pose, default panels against fine differences", &fine_panels);
 }
 
 TEST(PoseEnergyGradient, CentreGradientMatchesCentralDifferences) {
@@ -287,8 +302,8 @@ double mean_joint_error_m(const std::array<Vec3, kNumLabels>& a, const std::arra
 ///   −0.8671): the energy's minimum is not the truth — thin, far limbs are
 ///   a pixel or two wide and mixed with the backdrop, and hiding them behind
 ///   the torso pays (energy.h);
-///   the composite term (colour_weight 100): 129 -> 76 mm (a local minimum,
-///   E 0.0423 against the truth's 0.0383) and 172 -> 13.7 mm.
+///   the composite term (colour_weight 100, 6σ panels): 129 -> 76 mm (a local minimum,
+///   E 0.0423 against the truth's 0.0383) and 172 -> 14.7 mm.
 /// So the issue's ≤ 2 cm from 10° is not met yet; the test holds what is.
 TEST(SolvePose, TracksBackFromTenDegreesPerJoint) {
   const BodyModel body;
@@ -312,7 +327,7 @@ TEST(SolvePose, TracksBackFromTenDegreesPerJoint) {
   std::printf("paper term: %.1f mm -> %.1f mm, E %.5f (truth %.5f)\n", 1e3 * start_error(starts[0]),
               1e3 * error_of(rp.labels_in_head), rp.energy.total(), paper_energy.evaluate(truth).total());
   EXPECT_LT(rp.energy.total(), paper_energy.evaluate(truth).total());  // the finding above
-  const std::array<double, 2> bound_m = {0.09, 0.02};  // measured 0.076 and 0.0137
+  const std::array<double, 2> bound_m = {0.09, 0.02};  // measured 0.0758 and 0.0147
   for (int trial = 0; trial < 2; ++trial) {
     const FrameResult r = solve_pose(composite_energy, starts[static_cast<std::size_t>(trial)], composite);
     const double after = error_of(r.labels_in_head);
