@@ -91,6 +91,11 @@ void register_synth(CLI::App& root) {
       ->capture_default_str();
   c->add_option("--subjects", opt.subjects, "number of subjects (one capture sequence each)")->capture_default_str();
   c->add_flag("--video", opt.video, "write mp4 videos (cv::VideoWriter) instead of PNG sequences");
+  c->add_option("--body", opt.body,
+                "body of the capture sequences' fisheye views, alpha/garment truth and label visibility: gaussians "
+                "(the tracker's own) or surface (solid capsules and ellipsoids, textured, not the tracker's)")
+      ->check(CLI::IsMember({"gaussians", "surface"}))
+      ->capture_default_str();
   c->add_option("--threads", opt.num_threads, "renderer threads (0: all cores)")->capture_default_str();
   static std::vector<std::string> sequences;
   c->add_option("--sequences", sequences,

@@ -221,6 +221,13 @@ BodyModel subject_body(uint64_t seed, int subject_index) {
   return BodyModel(shape, look);
 }
 
+SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const BodyModel& skeleton) {
+  Random rng = stream(seed, "surface-subject", static_cast<uint64_t>(subject_index));
+  const SurfaceShape shape = random_surface_shape(rng, skeleton.shape());
+  const SurfaceLook look = random_surface_look(rng, skeleton.appearance());
+  return SurfaceBody(skeleton, shape, look);
+}
+
 void validate(const SynthOptions& o) {
   if (o.out_dir.empty()) throw InputError("--out: an output folder is required");
   if (o.frames < 1 || o.frames > 100000) throw InputError(fmt::format("--frames: expected 1..100000, got {}", o.frames));
@@ -230,6 +237,8 @@ void validate(const SynthOptions& o) {
     throw InputError(fmt::format("--resolution: expected 64..8192 per side, got {}x{}", o.width, o.height));
   if (o.noise_sigma < 0 || o.noise_sigma > 50) throw InputError("--noise: expected 0..50 grey levels");
   if (o.subjects < 1 || o.subjects > 16) throw InputError("--subjects: expected 1..16");
+  if (o.body != "gaussians" && o.body != "surface")
+    throw InputError(fmt::format("--body: expected gaussians or surface, got '{}'", o.body));
   if (o.mocap.noise_sigma_m < 0 || o.mocap.noise_sigma_m > 0.2) throw InputError("--mocap-noise: expected 0..0.2 m");
   for (const std::string& kind : o.sequences)
     if (std::find(std::begin(kSequenceKinds), std::end(kSequenceKinds), kind) == std::end(kSequenceKinds))
@@ -342,6 +351,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
                          {"rig_frame", "origin between the fisheye centres, axes as the head (x forward, y left, z up)"},
                          {"head_from_rig", rigid_to_json(st.rig.head_from_rig)},
                          {"image_noise_sigma", o.noise_sigma},
+                         {"body", o.body},
                          {"static_cameras", json::array()},
                          {"fisheye_cameras", json::array()},
                          {"subjects", json::array()},
@@ -384,6 +394,12 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       for (const auto& c : st.rig.fisheyes) fish_sinks.emplace_back(tmp, sdir + "/fisheye/" + c.name, o.video, o.frame_rate_hz);
       std::vector<std::vector<bool>> own(kNumLabels);
       for (int l = 0; l < kNumLabels; ++l) own[l] = label_own_segments(body, static_cast<Label>(l));
+      const bool surface_views = o.body == "surface";
+      const std::optional<SurfaceBody> surface =
+          surface_views ? std::optional<SurfaceBody>(surface_subject_body(o.seed, s, body)) : std::nullopt;
+      // The class a label would have with every occluder 1 cm larger or
+      // smaller: which labels sit within 1 cm of a silhouette edge.
+      constexpr double kMarginM = 0.01;
 
       json rig_poses = {{"format", "egocap-truth-rig-poses"}, {"version", 1}, {"sequence", seq},
                         {"frame_rate_hz", o.frame_rate_hz}, {"frames", json::array()}};
@@ -399,7 +415,11 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         labels2d[c] = {{"format", "egocap-truth-labels2d"}, {"version", 1}, {"sequence", seq},
                        {"camera", st.rig.fisheyes[c].name}, {"width", o.width}, {"height", o.height},
                        {"labels", labels3d["labels"]},
-                       {"visibility", "COCO: 0 outside the valid field of view or the image, 1 occluded by the body, 2 visible"},
+                       {"visibility", surface_views
+                                          ? "COCO: 0 outside the valid field of view or the image, 1 occluded by the "
+                                            "surface body (the segment camera -> label crosses a primitive not of the "
+                                            "label's own segments), 2 visible"
+                                          : "COCO: 0 outside the valid field of view or the image, 1 occluded by the body, 2 visible"},
                        {"frames", json::array()}};
         fs::create_directories(tdir / ("alpha_" + st.rig.fisheyes[c].name));
         fs::create_directories(tdir / ("garment_" + st.rig.fisheyes[c].name));
@@ -414,6 +434,12 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         const double t = i / o.frame_rate_hz;
         const MotionSample ms = motion(t);
         const PosedBody posed = body.forward(ms.world_from_head, ms.pose);
+        PosedSurfaceBody surf, surf_grown, surf_shrunk;
+        if (surface) {
+          surf = surface->pose(posed.world_from_joint);
+          surf_grown = surface->pose(posed.world_from_joint, kMarginM);
+          surf_shrunk = surface->pose(posed.world_from_joint, -kMarginM);
+        }
         const Rigid3 world_from_rig = ms.world_from_head * st.rig.head_from_rig;
         const Rigid3 world_from_board = world_from_rig * st.rig.rig_from_board;
         rig_poses["frames"].push_back(rig_frame_json(i, t, world_from_rig, &ms.world_from_head));
@@ -437,8 +463,9 @@ SynthSummary synthesize_session(const SynthOptions& o) {
           const Rigid3 world_from_cam = world_from_rig * st.rig.rig_from_fisheye[c];
           const Rigid3 cam_from_world = world_from_cam.inverse();
           const CameraModel& model = st.rig.fisheyes[c].model;
-          const FisheyeFrame ff = render_fisheye_view(posed, model, cam_from_world, vo,
-                                                      stream_seed(o.seed, "fisheye-noise", static_cast<uint64_t>(s * 100000 + i), c));
+          const uint64_t noise_seed = stream_seed(o.seed, "fisheye-noise", static_cast<uint64_t>(s * 100000 + i), c);
+          const FisheyeFrame ff = surface ? render_surface_fisheye_view(surf, model, cam_from_world, vo, noise_seed)
+                                          : render_fisheye_view(posed, model, cam_from_world, vo, noise_seed);
           fish_sinks[c].write(i, ff.image_bgr8);
           cv::Mat alpha8;
           ff.alpha.convertTo(alpha8, CV_8U, 255.0);
@@ -446,26 +473,40 @@ SynthSummary synthesize_session(const SynthOptions& o) {
           write_image(tdir / ("alpha_" + name) / fmt::format("{:06d}.png", i), alpha8);
           write_image(tdir / ("garment_" + name) / fmt::format("{:06d}.png", i), ff.garment_id);
           summary.images_written += 3;
-          json kps = json::array();
+          json kps = json::array(), grown = json::array(), shrunk = json::array();
           for (int l = 0; l < kNumLabels; ++l) {
             const Vec3& pw = posed.labels_in_world[l];
             const auto uv = project(model, cam_from_world * pw);
-            int vis = 0;
+            int vis = 0, vis_grown = 0, vis_shrunk = 0;
             if (uv && in_image(model, *uv)) {
               const int u = std::clamp(static_cast<int>(std::lround(uv->x())), 0, o.width - 1);
               const int v = std::clamp(static_cast<int>(std::lround(uv->y())), 0, o.height - 1);
               if (ff.valid.at<uint8_t>(v, u) != 0) {
-                const Vec3 d = pw - world_from_cam.translation;
-                vis = transmittance(posed.gaussians, world_from_cam.translation, d.normalized(), d.norm(), own[l]) >= 0.5
-                          ? 2 : 1;
+                const Vec3& eye = world_from_cam.translation;
+                if (surface) {
+                  const auto label = static_cast<Label>(l);
+                  vis = surface_label_visibility(surf, eye, pw, label);
+                  vis_grown = surface_label_visibility(surf_grown, eye, pw, label);
+                  vis_shrunk = surface_label_visibility(surf_shrunk, eye, pw, label);
+                } else {
+                  const Vec3 d = pw - eye;
+                  vis = transmittance(posed.gaussians, eye, d.normalized(), d.norm(), own[l]) >= 0.5 ? 2 : 1;
+                }
               }
             }
             if (vis == 0)
               kps.push_back(json::array({0.0, 0.0, 0}));
             else
               kps.push_back(json::array({uv->x(), uv->y(), vis}));
+            grown.push_back(vis_grown);
+            shrunk.push_back(vis_shrunk);
           }
-          labels2d[c]["frames"].push_back({{"frame", i}, {"keypoints", kps}});
+          json frame_labels = {{"frame", i}, {"keypoints", kps}};
+          if (surface) {
+            frame_labels["visibility_occluders_grown_1cm"] = grown;
+            frame_labels["visibility_occluders_shrunk_1cm"] = shrunk;
+          }
+          labels2d[c]["frames"].push_back(frame_labels);
         }
         progress.advance();
       }

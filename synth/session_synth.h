@@ -17,7 +17,9 @@
 //   truth/<seq>/rig_poses.json                schemas/truth-rig-poses.schema.json
 //   truth/<seq>/body_poses.json               schemas/truth-body-poses.schema.json
 //   truth/<seq>/labels3d.json                 schemas/truth-labels3d.schema.json
-//   truth/<seq>/labels2d_<fisheye>.json       schemas/truth-labels2d.schema.json
+//   truth/<seq>/labels2d_<fisheye>.json       schemas/truth-labels2d.schema.json (with --body
+//                                             surface also each label's class with the occluders
+//                                             grown and shrunk by 1 cm)
 //   truth/<seq>/board_corners.json            schemas/truth-board-corners.schema.json
 //   truth/<seq>/alpha_<fisheye>/%06d.png      8-bit, round(255 · alpha)
 //   truth/<seq>/garment_<fisheye>/%06d.png    8-bit tracker::Garment ids
@@ -41,6 +43,7 @@
 
 #include "synth/mocap.h"
 #include "synth/motion.h"
+#include "synth/surface_body.h"
 #include "synth/views.h"
 
 namespace egocap::synth {
@@ -63,6 +66,13 @@ struct SynthOptions {
   double frame_rate_hz = 30.0;
   MocapOptions mocap;             ///< noise_sigma_m is --mocap-noise
   int body_supersampling = 1;
+  /// The body of the capture sequences' fisheye views, their alpha/garment
+  /// truth and their label visibility: "gaussians" (the tracker's 91-Gaussian
+  /// body, tracker/body_model.h) or "surface" (synth/surface_body.h: solid
+  /// capsules and ellipsoids, textured, a shape of its own per subject, on the
+  /// same skeleton). Static views and the hand-eye sequence keep the Gaussian
+  /// body either way. truth/studio.json records it ("body").
+  std::string body = "gaussians";
   int num_threads = 0;            ///< renderer threads (0 = all cores)
   bool quiet = false;             ///< no progress output
   /// Kinds of sequence to write: "capture", "fisheye_calibration", "hand_eye"
@@ -90,6 +100,11 @@ SynthSummary synthesize_session(const SynthOptions& options);
 
 /// The subject's body (shape and colours drawn from the seed), as used by the session.
 tracker::BodyModel subject_body(uint64_t seed, int subject_index);
+
+/// The subject's surface body (synth/surface_body.h) on `skeleton` (its
+/// subject_body()): shape drawn about its build and clothing over its colours,
+/// from the seed's own "surface-subject" stream (the Gaussian draws are untouched).
+SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const tracker::BodyModel& skeleton);
 
 /// The rig board and calibration board specs for a board type.
 BoardSpec rig_board_spec(const std::string& type);

@@ -297,6 +297,20 @@ FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camer
   return f;
 }
 
+FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraModel& camera,
+                                    const Rigid3& cam_from_world, const ViewOptions& o, uint64_t noise_seed) {
+  FisheyeFrame f;
+  const cv::Mat& bgr = composite_body(&layer, green_background(camera, cam_from_world));
+  blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, f.image_bgr8);
+  f.alpha = std::move(layer.alpha);
+  f.garment_id = std::move(layer.garment_id);
+  f.valid = std::move(layer.valid);
+  layer.alpha.release();
+  layer.garment_id.release();
+  layer.valid.release();
+  return f;
+}
+
 cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
                                   const Rigid3& cam_from_world, const PosedBody* body, const ViewOptions& o,
                                   uint64_t noise_seed) {

@@ -88,6 +88,13 @@ struct FisheyeFrame {
 FisheyeFrame render_fisheye_view(const tracker::PosedBody& body, const CameraModel& camera,
                                  const Rigid3& cam_from_world, const ViewOptions& options, uint64_t noise_seed);
 
+/// The same view from a body layer another renderer made (synth/surface_body.h
+/// render_surface_into): `layer` holds premultiplied_bgr, alpha, garment_id and
+/// valid as tracker::RenderResult does; it is composited over the same green
+/// studio with the same blur and noise, and its images move into the frame.
+FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraModel& camera,
+                                    const Rigid3& cam_from_world, const ViewOptions& options, uint64_t noise_seed);
+
 /// A plain scene with no body (calibration sequences): the fisheye sees a
 /// board over the green studio; the board is composited over the background.
 cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
