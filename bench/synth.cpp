@@ -79,6 +79,24 @@ void BM_FisheyeView1280(benchmark::State& state) {
 }
 BENCHMARK(BM_FisheyeView1280)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The same view with synth's surface body (synth/surface_body.h, --body surface).
+void BM_SurfaceFisheyeView1280(benchmark::State& state) {
+  Scene& sc = Scene::get();
+  ViewOptions vo;
+  const Rigid3 cam_from_world = (sc.world_from_rig * sc.rig.rig_from_fisheye[0]).inverse();
+  const SurfaceBody surface = surface_subject_body(1, 0, sc.body);
+  const PosedSurfaceBody posed = surface.pose(sc.posed.world_from_joint);
+  uint64_t seed = 0;
+  render_surface_fisheye_view(posed, sc.rig.fisheyes[0].model, cam_from_world, vo, seed);
+  CpuCounter cpu{state};
+  for (auto _ : state) {
+    auto f = render_surface_fisheye_view(posed, sc.rig.fisheyes[0].model, cam_from_world, vo, ++seed);
+    benchmark::DoNotOptimize(f.image_bgr8.data);
+  }
+  cpu.finish();
+}
+BENCHMARK(BM_SurfaceFisheyeView1280)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_StaticView1280(benchmark::State& state) {
   Scene& sc = Scene::get();
   ViewOptions vo;
