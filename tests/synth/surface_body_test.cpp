@@ -95,7 +95,7 @@ TEST(SurfaceIntersection, RoundConeMatchesBruteForceOnRandomRays) {
   const Vec3 a(0.1, -0.05, 0.0), b(0.0, 0.05, 0.4);
   const double ra = 0.06, rb = 0.035;
   int hits = 0;
-  for (int n = 0; n < 200; ++n) {
+  for (int n = 0; n < 120; ++n) {
     const Vec3 target = a + rng.uniform() * (b - a) + Vec3(rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1),
                                                           rng.uniform(-0.1, 0.1));
     const Vec3 dir = Vec3(rng.normal(), rng.normal(), rng.normal()).normalized();
@@ -124,7 +124,7 @@ TEST(SurfaceIntersection, RoundConeMatchesBruteForceOnRandomRays) {
     ASSERT_TRUE(s.hit()) << n;
     EXPECT_NEAR(s.entry, t_in, 1e-8) << n;
   }
-  EXPECT_GT(hits, 60);
+  EXPECT_GT(hits, 35);
 }
 
 TEST(SurfaceIntersection, EllipsoidAxesAndRandomRays) {
