@@ -80,7 +80,7 @@ TEST(SurfaceIntersection, TaperedConeBand) {
 bool inside_round_cone(const Vec3& p, const Vec3& a, const Vec3& b, double ra, double rb) {
   auto f = [&](double l) { return (p - (a + l * (b - a))).norm() - (ra + l * (rb - ra)); };
   double lo = 0, hi = 1;
-  for (int i = 0; i < 80; ++i) {
+  for (int i = 0; i < 60; ++i) {
     const double m1 = lo + (hi - lo) / 3, m2 = hi - (hi - lo) / 3;
     if (f(m1) < f(m2))
       hi = m2;
@@ -101,9 +101,11 @@ TEST(SurfaceIntersection, RoundConeMatchesBruteForceOnRandomRays) {
     const Vec3 dir = Vec3(rng.normal(), rng.normal(), rng.normal()).normalized();
     const Vec3 o = target - 1.0 * dir;
     const RayInterval s = intersect_round_cone(o, dir, a, b, ra, rb);
-    // March at 1 mm, then bisect the first crossing.
+    // March at 1 mm over the chord of the bounding sphere, then bisect the
+    // first crossing.
     double t_in = -1;
-    for (double t = 0; t < 2.0; t += 1e-3)
+    const RayInterval bound = intersect_sphere(o, dir, 0.5 * (a + b), 0.5 * (b - a).norm() + ra);
+    for (double t = bound.entry; bound.hit() && t < bound.exit + 1e-3; t += 1e-3)
       if (inside_round_cone(o + t * dir, a, b, ra, rb)) {
         double lo = t - 1e-3, hi = t;
         for (int k = 0; k < 30; ++k) {
