@@ -60,10 +60,28 @@
 // grow_m (round cones exactly: radii ± grow_m; ellipsoids approximately:
 // semi-axes ± grow_m), for the ±1 cm stability of a label's class.
 //
+// Measured (scripts/measure_surface_visibility.sh: 48 walk frames at
+// 1280×1024, the demo's pipeline ingest -> track-rig -> annotate with its 15 mm
+// mocap noise, every record incl. the mirrored ones, labels inside the lens):
+// annotate agrees with this body's occlusion test on 92.2 / 87.9 / 91.3 % of
+// the labels for seeds 1 / 2 / 3 (girth fitted 0.968 / 0.910 / 0.920), on 94.7
+// / 91.1 / 92.8 % of those whose class survives ±1 cm of every occluder, and
+// without the girth fit on 89.5 / 81.6 / 88.2 % (stable 91.6 / 83.9 / 89.4 %).
+// On the Gaussian body it shares (the same sessions with --body gaussians)
+// annotate agrees on 94.6 / 95.4 / 93.2 %. The misses are systematic and
+// nearly all "annotate occluded, surface visible": each camera's own-side hip
+// (18-32 of 48 frames), the left knee in the left camera, the far side's
+// elbow and wrist past the torso — the Gaussian torso's 50 % edge lies outside
+// these solids (its silhouette is ≈ 15 % larger, IoU 0.85), so the Gaussian
+// truth calls both hips and the neck hidden in every frame, this body neither.
+//
 // Cost: a 1280×1024 fisheye view casts ~1.3 M rays; primitives are culled per
 // 16×16 tile (tracker::RayTable's tile cones against each primitive's bounding
-// sphere cone), tiles are shared by std::threads; the image does not depend on
-// the thread count.
+// sphere cone; within a tile, primitives nearest first, stopping at the first
+// bound beyond the nearest hit), tiles are shared by std::threads; the image
+// does not depend on the thread count. bench_synth BM_SurfaceFisheyeView1280:
+// 160-210 ms wall, 160 ms process CPU per view with the green studio, blur and
+// noise (the Gaussian body's BM_FisheyeView1280: 420 ms, 400 ms CPU), 2 loaded cores.
 
 #include <array>
 #include <cstdint>
