@@ -110,6 +110,7 @@ void validate(const EnergyOptions& o) {
   non_negative("lambda_limit", o.lambda_limit);
   non_negative("lambda_pose", o.lambda_pose);
   non_negative("lambda_smooth", o.lambda_smooth);
+  non_negative("lambda_detection", o.lambda_detection);
   if (!(o.zeta >= 0.0 && o.zeta <= 1.0)) throw_input_error("tracker options", "zeta must be in [0, 1], got {}", o.zeta);
   if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
     throw_input_error("tracker options", "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
@@ -204,6 +205,8 @@ PoseEnergy::PoseEnergy(const BodyModel& body, std::span<const TrackerView> views
     if (tv.image_bgr8.type() != CV_8UC3 || tv.image_bgr8.cols != w || tv.image_bgr8.rows != h)
       throw_input_error(where, "expected a {}x{} BGR 8-bit image (the camera's size), got {}x{} with {} channels", w,
                         h, tv.image_bgr8.cols, tv.image_bgr8.rows, tv.image_bgr8.channels());
+    cameras_.push_back(tv.camera);
+    head_from_camera_.push_back(tv.head_from_camera);
     auto view = std::make_unique<View>();
     view->n = n;
     view->origin = tv.head_from_camera.translation;
@@ -291,6 +294,27 @@ void PoseEnergy::set_previous_poses(const std::optional<Pose>& t1, const std::op
     throw InputError("tracker: the smoothness term needs both previous poses or neither");
   prev1_ = t1;
   prev2_ = t2;
+}
+
+void PoseEnergy::set_detections(const std::vector<std::vector<Detection>>& per_view) {
+  if (per_view.size() != cameras_.size())
+    throw_input_error("detections", "expected one list per view ({}), got {}", cameras_.size(), per_view.size());
+  std::vector<DetectionRay> rays;
+  for (std::size_t v = 0; v < per_view.size(); ++v)
+    for (const Detection& d : per_view[v]) {
+      const std::string_view name = label_name(d.label);
+      if (!(d.confidence >= 0.0 && d.confidence <= 1.0))
+        throw_input_error("detections", "view {}, {}: confidence must be in [0, 1], got {}", v, name, d.confidence);
+      if (!d.pixel.allFinite()) throw_input_error("detections", "view {}, {}: the pixel is not finite", v, name);
+      if (d.confidence == 0.0) continue;
+      const auto ray = unproject(cameras_[v], d.pixel);
+      if (!ray || !ray->allFinite())
+        throw_input_error("detections", "view {}, {}: pixel ({}, {}) has no ray in the camera model", v, name,
+                          d.pixel.x(), d.pixel.y());
+      rays.push_back({d.label, head_from_camera_[v].translation,
+                      head_from_camera_[v].rotation * ray->normalized(), d.confidence});
+    }
+  detections_ = std::move(rays);
 }
 
 int PoseEnergy::lens_pixels() const { return lens_pixels_; }
@@ -505,6 +529,28 @@ EnergyTerms PoseEnergy::evaluate(const Pose& pose, PoseGradient* gradient, std::
   EnergyTerms terms;
   terms.colour = colour_energy(mu, want_grad ? &grad_mu : nullptr, sampling);
   if (colour_gradient_mu) *colour_gradient_mu = grad_mu;
+  // E_detection: label points (and the gradient of the term in them).
+  std::array<Vec3, kNumLabels> grad_label;
+  grad_label.fill(Vec3::Zero());
+  std::array<Vec3, kNumLabels> label_point;
+  if (!detections_.empty()) {
+    double total_confidence = 0.0;
+    for (const DetectionRay& d : detections_) total_confidence += d.confidence;
+    const double inv_2s2 = 1.0 / (2.0 * kDetectionSigma * kDetectionSigma);
+    for (int l = 0; l < kNumLabels; ++l)
+      label_point[static_cast<std::size_t>(l)] =
+          frames[static_cast<std::size_t>(kLabelJoint[static_cast<std::size_t>(l)])] * body_.label_offset(static_cast<Label>(l));
+    for (const DetectionRay& d : detections_) {
+      const std::size_t l = static_cast<std::size_t>(d.label);
+      const Vec3 m = label_point[l] - d.origin;
+      const Vec3 perp = m - m.dot(d.direction) * d.direction;
+      const double tau = kDetectionDepth * std::exp(-perp.squaredNorm() * inv_2s2);
+      const double w = options_.lambda_detection * d.confidence / total_confidence;
+      terms.detection -= w * -std::expm1(-tau);
+      // ∂(−w V)/∂p = −w e^{−τ} ∂τ/∂p = w e^{−τ} τ r⊥/σ²
+      grad_label[l] += (w * std::exp(-tau) * tau * 2.0 * inv_2s2) * perp;
+    }
+  }
   if (gradient) {
     gradient->fill(0.0);
     // Force and moment of each joint's Gaussians, then summed up the tree
@@ -517,6 +563,12 @@ EnergyTerms PoseEnergy::evaluate(const Pose& pose, PoseGradient* gradient, std::
       force[j] += grad_mu[q];
       moment[j] += mu[q].cross(grad_mu[q]);
     }
+    if (!detections_.empty())
+      for (int l = 0; l < kNumLabels; ++l) {
+        const std::size_t j = static_cast<std::size_t>(kLabelJoint[static_cast<std::size_t>(l)]);
+        force[j] += grad_label[static_cast<std::size_t>(l)];
+        moment[j] += label_point[static_cast<std::size_t>(l)].cross(grad_label[static_cast<std::size_t>(l)]);
+      }
     for (int j = kNumJoints - 1; j >= 1; --j) {
       const std::size_t p = static_cast<std::size_t>(kJointParent[static_cast<std::size_t>(j)]);
       force[p] += force[static_cast<std::size_t>(j)];

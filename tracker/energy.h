@@ -54,6 +54,21 @@
 // ∂E/∂θ_k = a_k · Σ_{j below k} (μ_j − p_k) × ∂E/∂μ_j (a_k the axis, p_k the
 // joint: body_model.h joint_poses).
 //
+// E_detection (paper, "Body-Part Detection Energy"): for each 2D detection
+// of label l in a view (pixel (û, v̂), confidence w ∈ [0, 1]) a Gaussian of
+// σ_det = kDetectionSigma and central optical depth kDetectionDepth sits at
+// the label's 3D point; the term is its agreement with the detection's ray
+// ("as E_color, with d replaced by the confidence"), from that Gaussian alone
+// — V_l = 1 − exp(−τ_l), τ_l = kDetectionDepth · exp(−d_l²/2σ_det²), d_l the
+// distance of the label point from the ray (its support lies in front of the
+// camera, so the erf factor is 1):
+//   E_detection = −λ_detection / M · Σ_detections w · V_l,    M = Σ w
+// A mean in [−1, 0] like E_color's per-pixel mean (the paper sums both over
+// pixels without giving their scales); λ_detection = 1/3 as the paper.
+// The body's own Gaussians do not hide a detection Gaussian: a detector that
+// fires on a hidden wrist has seen through the torso, and the term should
+// pull the wrist there rather than make it visible.
+//
 // E_pose = λ_limit Σ_k (max(0, θ_k − upper_k)² + max(0, lower_k − θ_k)²)
 //        + λ_pose Σ_k ψ(θ_k),                  ψ(x) = √(1 + x²) − 1 (pseudo-Huber)
 // E_smooth = λ_smooth Σ_k ψ(θ_{t−1,k} + ζ (θ_{t−1,k} − θ_{t−2,k}) − θ_k), only
@@ -98,6 +113,17 @@ enum class ColourTerm {
   kComposite,      ///< |Σ V_q a_q + T(∞) background − I|² per pixel (needs background_rgb)
 };
 
+/// The detection Gaussians' size and central optical depth (E_detection).
+constexpr double kDetectionSigma = 0.04;
+constexpr double kDetectionDepth = 1.0;
+
+/// One 2D detection of a label in a view: full-resolution pixel, confidence.
+struct Detection {
+  Label label;
+  Vec2 pixel;               ///< OpenCV pixel coordinates of the view's camera
+  double confidence = 1.0;  ///< [0, 1]
+};
+
 struct EnergyOptions {
   ColourTerm colour_term = ColourTerm::kDissimilarity;
   int resolution = 128;          ///< grid cells per side of each view (16..1024)
@@ -105,6 +131,7 @@ struct EnergyOptions {
   double lambda_limit = 0.1;     ///< paper
   double lambda_pose = 1e-4;     ///< paper
   double lambda_smooth = 0.1;    ///< paper
+  double lambda_detection = 1.0 / 3.0;  ///< paper
   double zeta = 0.25;            ///< paper: the smoothness term's damping
   double cull_sigmas = 4.0;      ///< as RenderOptions::cull_sigmas
   /// As RenderOptions::panel_sigmas, coarser than the renderer's 4: the
@@ -146,6 +173,12 @@ class PoseEnergy {
   PoseEnergy(const PoseEnergy&) = delete;
   PoseEnergy& operator=(const PoseEnergy&) = delete;
 
+  /// The frame's detections, one list per view (same order as the views);
+  /// empty lists: no E_detection. Throws InputError for a wrong view count, a
+  /// confidence outside [0, 1], a non-finite pixel, or a pixel whose ray the
+  /// camera model does not have (naming the view and label).
+  void set_detections(const std::vector<std::vector<Detection>>& per_view);
+
   /// θ_{t−1} and θ_{t−2} for E_smooth (both or neither).
   void set_previous_poses(const std::optional<Pose>& t_minus_1, const std::optional<Pose>& t_minus_2);
 
@@ -178,6 +211,14 @@ class PoseEnergy {
   std::vector<int> colour_index_;  // per Gaussian: its colour's column in View::dissimilarity
   std::vector<Vec3> gaussian_rgb_; // per Gaussian: its colour, RGB in [0, 1]
   std::optional<Pose> prev1_, prev2_;
+  struct DetectionRay {
+    Label label;
+    Vec3 origin, direction;  // head frame, unit direction
+    double confidence;
+  };
+  std::vector<DetectionRay> detections_;
+  std::vector<CameraModel> cameras_;
+  std::vector<Rigid3> head_from_camera_;
   int lens_pixels_ = 0;
   mutable std::int64_t last_pairs_ = 0;
 };

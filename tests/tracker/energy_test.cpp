@@ -285,13 +285,77 @@ TEST(PoseEnergy, RejectsBadInput) {
   EXPECT_THROW(PoseEnergy(body, std::vector<TrackerView>{}, eo), InputError);
 }
 
-// ---------------------------------------------------------------- tracking --
-
 double mean_joint_error_m(const std::array<Vec3, kNumLabels>& a, const std::array<Vec3, kNumLabels>& b) {
   double sum = 0.0;
   for (int l = 1; l < kNumLabels; ++l) sum += (a[static_cast<std::size_t>(l)] - b[static_cast<std::size_t>(l)]).norm();
   return sum / (kNumLabels - 1);  // the 17 labels the paper averages: head excluded
 }
+
+// --------------------------------------------------------------- detections --
+
+/// The 18 labels of `pose` projected into each view: a perfect detector.
+std::vector<std::vector<Detection>> perfect_detections(const BodyModel& body, const Pose& pose,
+                                                       const std::vector<TrackerView>& views) {
+  const PosedBody posed = body.forward(Rigid3::identity(), pose);
+  std::vector<std::vector<Detection>> out(views.size());
+  for (std::size_t v = 0; v < views.size(); ++v)
+    for (int l = 0; l < kNumLabels; ++l) {
+      const auto uv = project(views[v].camera, views[v].head_from_camera.inverse() * posed.labels_in_world[static_cast<std::size_t>(l)]);
+      if (uv && in_image(views[v].camera, *uv)) out[v].push_back({static_cast<Label>(l), *uv, 1.0});
+    }
+  return out;
+}
+
+TEST(PoseEnergyGradient, DetectionTermMatchesCentralDifferences) {
+  const BodyModel body;
+  const auto views = render_views(body, walking_pose());
+  EnergyOptions eo = difference_check_options();
+  eo.colour_weight = 0.0;  // the detection term alone
+  PoseEnergy energy(body, views, eo);
+  energy.set_detections(perfect_detections(body, walking_pose(), views));
+  std::mt19937 rng(5);
+  expect_gradient_matches(energy, random_pose_near(walking_pose(), 0.15, rng), "detections alone");
+  // At the detected pose every label lies on its ray: E = −λ (1 − e^{−depth}).
+  EXPECT_NEAR(energy.evaluate(walking_pose()).detection, -eo.lambda_detection * -std::expm1(-kDetectionDepth), 1e-6);
+}
+
+TEST(PoseEnergy, DetectionsPullTheLabelsOntoTheirRays) {
+  const BodyModel body;
+  const Pose truth = walking_pose();
+  const auto views = render_views(body, truth, 0.4);
+  TrackerOptions to;
+  to.energy.background_rgb = kGreen;
+  to.energy.colour_term = ColourTerm::kComposite;
+  to.energy.colour_weight = 100.0;
+  to.tolerance = 1e-9;
+  PoseEnergy energy(body, views, to.energy);
+  energy.set_detections(perfect_detections(body, truth, views));
+  const auto truth_labels = body.forward(Rigid3::identity(), truth).labels_in_world;
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 2; ++trial) {
+    const Pose start = random_pose_near(truth, deg_to_rad(10.0), rng);
+    const FrameResult r = solve_pose(energy, start, to);
+    const double after = mean_joint_error_m(r.labels_in_head, truth_labels);
+    std::printf("with detections, trial %d: %.1f mm -> %.1f mm in %d iterations\n", trial,
+                1e3 * mean_joint_error_m(body.forward(Rigid3::identity(), start).labels_in_world, truth_labels),
+                1e3 * after, r.iterations);
+    EXPECT_LT(after, 0.006);  // measured 3.4 and 3.2 mm (from 129 and 172 mm)
+  }
+}
+
+TEST(PoseEnergy, RejectsBadDetections) {
+  const BodyModel body;
+  const auto views = render_views(body, Pose{});
+  EnergyOptions eo;
+  eo.resolution = 32;
+  PoseEnergy energy(body, views, eo);
+  EXPECT_THROW(energy.set_detections({{}}), InputError);  // one list for two views
+  EXPECT_THROW(energy.set_detections({{{Label::kNeck, Vec2(100, 100), 1.5}}, {}}), InputError);
+  EXPECT_THROW(energy.set_detections({{{Label::kNeck, Vec2(std::nan(""), 100), 1.0}}, {}}), InputError);
+}
+
+// ---------------------------------------------------------------- tracking --
+
 
 /// Tracking from a start 10° off in every parameter (the errors cascade down
 /// the head-rooted chain: 129 and 172 mm mean over the 17 labels), on the
