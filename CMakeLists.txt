@@ -77,6 +77,7 @@ add_subdirectory(capture)
 add_subdirectory(synth)
 add_subdirectory(annotate)
 add_subdirectory(augment)
+add_subdirectory(validate)
 add_subdirectory(viewer)
 add_subdirectory(cli)
 

@@ -213,6 +213,19 @@ struct MocapJointRow {
   std::string source;                ///< where it came from, e.g. "bvh:sequences/walk/mocap.bvh" or "truth"
 };
 
+/// The bundled tracker's pose of a frame (schema 4+; egocap track-body).
+/// Key: (frame, source).
+struct BodyPoseRow {
+  FrameId frame;
+  std::string source = "tracker";
+  std::array<double, 37> theta_rad{};  ///< tracker/body_model.h parameter order
+  Rigid3 rig_from_head;                ///< the skeleton's head frame in the rig frame
+  double energy_colour = 0, energy_detection = 0, energy_pose = 0, energy_smooth = 0;
+  int iterations = 0;
+  bool converged = false;
+  nlohmann::json settings;             ///< the tracker options it was made with
+};
+
 /// One 2D label in a fisheye camera (annotate's output: the product).
 /// Key: (frame, camera, mirrored_from or camera, label).
 ///
@@ -472,6 +485,9 @@ class Store {
   /// Rig poses of a sequence ordered by frame index.
   std::vector<RigPoseRow> rig_poses(SequenceId sequence) const;
 
+  void upsert_body_poses(std::span<const BodyPoseRow> rows);
+  /// The body poses of a sequence from `source`, by frame index.
+  std::vector<BodyPoseRow> body_poses(SequenceId sequence, const std::string& source = "tracker") const;
   void upsert_mocap_joints(std::span<const MocapJointRow> rows);
   /// Ordered by source, label.
   std::vector<MocapJointRow> mocap_joints(FrameId frame) const;

@@ -536,6 +536,79 @@ std::vector<RigPoseRow> Store::rig_poses(SequenceId sequence) const {
 }
 
 // ---------------------------------------------------------------------------
+// body poses
+
+void Store::upsert_body_poses(std::span<const BodyPoseRow> rows) {
+  run_in_transaction(*this, [&] {
+    auto s = impl_->stmt(db_,
+                         "INSERT OR REPLACE INTO body_poses(frame_id, source, theta_json, qw, qx, qy, qz, tx_m, ty_m, "
+                         "tz_m, energy_colour, energy_detection, energy_pose, energy_smooth, iterations, converged, "
+                         "settings_json) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)",
+                         "writing body poses");
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const BodyPoseRow& r = rows[i];
+      const std::string row = fmt::format("row {}: frame {}, source '{}'", i, r.frame.value, r.source);
+      bool finite = r.rig_from_head.translation.allFinite() && std::abs(r.rig_from_head.rotation.squaredNorm() - 1.0) < 1e-9;
+      for (double v : r.theta_rad) finite = finite && std::isfinite(v);
+      for (double v : {r.energy_colour, r.energy_detection, r.energy_pose, r.energy_smooth}) finite = finite && std::isfinite(v);
+      if (!finite || r.source.empty() || r.iterations < 0)
+        throw_input_error(impl_->db_name, "writing body poses: {}: expected finite parameters, energies and head "
+                          "frame, a source and iterations >= 0", row);
+      s.bind(1, r.frame.value);
+      s.bind(2, r.source);
+      s.bind(3, nlohmann::json(r.theta_rad).dump());
+      const auto& q = r.rig_from_head.rotation;
+      const auto& t = r.rig_from_head.translation;
+      s.bind(4, q.w());
+      s.bind(5, q.x());
+      s.bind(6, q.y());
+      s.bind(7, q.z());
+      s.bind(8, t.x());
+      s.bind(9, t.y());
+      s.bind(10, t.z());
+      s.bind(11, r.energy_colour);
+      s.bind(12, r.energy_detection);
+      s.bind(13, r.energy_pose);
+      s.bind(14, r.energy_smooth);
+      s.bind(15, r.iterations);
+      s.bind(16, r.converged ? 1 : 0);
+      s.bind(17, r.settings.dump());
+      s.run();
+    }
+  });
+}
+
+std::vector<BodyPoseRow> Store::body_poses(SequenceId sequence, const std::string& source) const {
+  std::vector<BodyPoseRow> out;
+  auto s = impl_->stmt(db_,
+                       "SELECT p.frame_id, p.theta_json, p.qw, p.qx, p.qy, p.qz, p.tx_m, p.ty_m, p.tz_m, "
+                       "p.energy_colour, p.energy_detection, p.energy_pose, p.energy_smooth, p.iterations, p.converged, "
+                       "p.settings_json FROM frames f JOIN body_poses p ON p.frame_id = f.id "
+                       "WHERE f.sequence_id = ?1 AND p.source = ?2 ORDER BY f.frame_index",
+                       "reading body poses");
+  s.bind(1, sequence.value);
+  s.bind(2, source);
+  while (s.step()) {
+    BodyPoseRow r;
+    r.frame = FrameId(s.col_int64(0));
+    r.source = source;
+    const auto theta = nlohmann::json::parse(s.col_text(1));
+    for (std::size_t k = 0; k < r.theta_rad.size(); ++k) r.theta_rad[k] = theta.at(k).get<double>();
+    r.rig_from_head = Rigid3(Eigen::Quaterniond(s.col_double(2), s.col_double(3), s.col_double(4), s.col_double(5)),
+                             Vec3(s.col_double(6), s.col_double(7), s.col_double(8)));
+    r.energy_colour = s.col_double(9);
+    r.energy_detection = s.col_double(10);
+    r.energy_pose = s.col_double(11);
+    r.energy_smooth = s.col_double(12);
+    r.iterations = s.col_int(13);
+    r.converged = s.col_int(14) != 0;
+    r.settings = nlohmann::json::parse(s.col_text(15));
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------
 // mocap joints
 
 void Store::upsert_mocap_joints(std::span<const MocapJointRow> rows) {

@@ -17,7 +17,7 @@
 # folder through tests/test_paths.h, defined in one generated file.
 include(GoogleTest)
 set(EGOCAP_ALL_LIBS egocap_core egocap_storage egocap_tracker egocap_capture
-  egocap_synth egocap_annotate egocap_augment egocap_viewer)
+  egocap_synth egocap_annotate egocap_augment egocap_validate egocap_viewer)
 set(EGOCAP_TEST_TIERS fuzz e2e browser cluster)
 set(EGOCAP_FIXTURE_DIR ${CMAKE_BINARY_DIR}/test-tmp/fixtures)
 
@@ -110,7 +110,8 @@ egocap_fixtures_for(test_capture_e2e
 egocap_fixtures_for(test_annotate_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 lens-aprilgrid-s1)
 egocap_fixtures_for(test_e2e kill-checkerboard-s1)
-set(EGOCAP_FIXTURE_USERS test_capture_e2e test_annotate_e2e test_e2e)
+egocap_fixtures_for(test_validate_e2e walk-aprilgrid-s1)
+set(EGOCAP_FIXTURE_USERS test_capture_e2e test_annotate_e2e test_e2e test_validate_e2e)
 
 # ----------------------------------------------------------------- executables
 function(egocap_test_executable target module tier)

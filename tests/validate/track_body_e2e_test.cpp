@@ -1,0 +1,143 @@
+// egocap track-body end to end on a synth session (issue 18's product):
+// ingest, track-rig (rig poses estimated from the static views), annotate
+// (the session's noisy BVH, σ 1.5 cm per joint), then track-body from the
+// fisheye images — the head frame and bone lengths from the mocap, frame 0
+// started from the mocap's pose, every later frame from the previous result,
+// no detections. The tracker's 3D joints are compared with the truth
+// (truth/<seq>/labels3d.json, read by the test only), as is annotate's mocap.
+// Then: a rerun resumes (nothing re-solved, the rows unchanged), and bad input
+// (a detection file with 17 labels per view, a store whose fisheye images are
+// gone) exits 2 with nothing stored.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include "core/json_io.h"
+#include "core/skeleton.h"
+#include "storage/store.h"
+#include "tests/capture/synth_util.h"
+#include "tests/test_paths.h"
+
+using namespace egocap;
+namespace fs = std::filesystem;
+
+namespace {
+
+int run_cli(const std::string& args, const fs::path& log) {
+  const std::string cmd = fmt::format("'{}' --quiet {} >> '{}' 2>&1", EGOCAP_CLI, args, log.string());
+  return WEXITSTATUS(std::system(cmd.c_str()));
+}
+
+std::string read_all(const fs::path& p) {
+  std::ifstream in(p);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+/// Mean over frames of the mean distance of the 17 labels (head excluded) of
+/// `source` (a prefix) from the truth, metres.
+double mean_joint_error(const fs::path& db, const fs::path& session, const std::string& seq, const std::string& source,
+                        int* frames_out) {
+  const auto truth = read_json_file(session / "truth" / seq / "labels3d.json");
+  storage::Store store = storage::Store::open(db);
+  const auto sq = store.find_sequence(store.sessions().at(0).id, seq);
+  double sum = 0;
+  int frames = 0;
+  for (const auto& f : store.frames(*sq)) {
+    double fsum = 0;
+    int n = 0;
+    for (const auto& j : store.mocap_joints(f.id)) {
+      if (j.source.rfind(source, 0) != 0 || j.label == Label::kHead) continue;
+      const auto& t = truth.at("frames").at(static_cast<std::size_t>(f.row.index)).at("points_m").at(static_cast<std::size_t>(j.label));
+      fsum += (j.position_in_world_m - Vec3(t[0].get<double>(), t[1].get<double>(), t[2].get<double>())).norm();
+      ++n;
+    }
+    if (n == 0) continue;
+    EXPECT_EQ(n, kNumLabels - 1) << source << " frame " << f.row.index;
+    sum += fsum / n;
+    ++frames;
+  }
+  *frames_out = frames;
+  return frames ? sum / frames : NAN;
+}
+
+/// Body poses and tracker joints stored for the walk.
+int count_rows(const fs::path& db) {
+  storage::Store store = storage::Store::open(db);
+  const auto sq = store.find_sequence(store.sessions().at(0).id, "walk");
+  int n = static_cast<int>(store.body_poses(*sq).size());
+  for (const auto& f : store.frames(*sq))
+    for (const auto& j : store.mocap_joints(f.id)) n += j.source == "tracker" ? 1 : 0;
+  return n;
+}
+
+TEST(TrackBodyE2E, WalkAprilGridSeed1) {
+  const fs::path session = test::fixture_session("walk-aprilgrid-s1");
+  ASSERT_FALSE(session.empty());
+  const fs::path dir = fs::path(test_paths::kTestTmp) / "track_body_e2e";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path log = dir / "log.txt", db = dir / "labels.db";
+  const double offset = read_json_file(session / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
+  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {}",
+                                db.string(), offset), log), 0) << read_all(log);
+  const fs::path annotated = dir / "annotated.db";
+  fs::copy_file(db, annotated);
+
+  // Bad input first, on copies of the annotated store: nothing may be stored.
+  {
+    const fs::path bad_db = dir / "bad.db";
+    fs::copy_file(annotated, bad_db);
+    std::string labels = "[", entries = "[";
+    for (int l = 0; l < kNumLabels; ++l) labels += fmt::format("{}\"{}\"", l ? "," : "", kLabelNames[static_cast<std::size_t>(l)]);
+    for (int l = 0; l < kNumLabels - 1; ++l) entries += fmt::format("{}[10, 10, 1]", l ? "," : "");
+    const fs::path det = dir / "short.json";
+    std::ofstream(det) << R"({"format": "egocap-detections", "version": 1, "labels": )" << labels
+                       << R"(], "frames": [{"frame": 0, "views": {"fisheye_left": )" << entries << "]}}]}";
+    const fs::path bad_log = dir / "bad.txt";
+    EXPECT_EQ(run_cli(fmt::format("track-body --db '{}' --detections '{}'", bad_db.string(), det.string()), bad_log), 2);
+    EXPECT_NE(read_all(bad_log).find("expected 18 [u, v, confidence] entries"), std::string::npos) << read_all(bad_log);
+    EXPECT_EQ(count_rows(bad_db), 0);
+    // The fisheye images gone from the store (a session recorded without them).
+    {
+      storage::Store store = storage::Store::open(bad_db);
+      store.exec("DELETE FROM frame_images WHERE camera_id IN (SELECT id FROM cameras WHERE kind = 'fisheye')");
+    }
+    std::ofstream(bad_log, std::ios::trunc).close();
+    EXPECT_EQ(run_cli(fmt::format("track-body --db '{}'", bad_db.string()), bad_log), 2);
+    EXPECT_NE(read_all(bad_log).find("fisheye image"), std::string::npos) << read_all(bad_log);
+    EXPECT_EQ(count_rows(bad_db), 0);
+  }
+
+  ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' --iterations 100", db.string()), log), 0) << read_all(log);
+  int tracked_frames = 0, mocap_frames = 0;
+  const double tracker_err = mean_joint_error(db, session, "walk", "tracker", &tracked_frames);
+  const double mocap_err = mean_joint_error(db, session, "walk", "mocap:", &mocap_frames);
+  std::printf("walk-aprilgrid-s1: tracker %.1f mm over %d frames, the noisy mocap %.1f mm over %d frames\n",
+              1e3 * tracker_err, tracked_frames, 1e3 * mocap_err, mocap_frames);
+  EXPECT_EQ(tracked_frames, 3);
+  EXPECT_LT(tracker_err, 0.020);  // measured 16.8 mm (the mocap: 18.6 mm)
+
+  // Resume: a rerun solves nothing and changes no row.
+  storage::Store store = storage::Store::open(db);
+  const auto sq = store.find_sequence(store.sessions().at(0).id, "walk");
+  const auto before = store.body_poses(*sq);
+  const fs::path rerun_log = dir / "rerun.txt";
+  const std::string cmd = fmt::format("'{}' track-body --db '{}' --iterations 100 > '{}' 2>&1", EGOCAP_CLI, db.string(),
+                                      rerun_log.string());
+  ASSERT_EQ(WEXITSTATUS(std::system(cmd.c_str())), 0) << read_all(rerun_log);
+  EXPECT_NE(read_all(rerun_log).find("0 frame(s) tracked"), std::string::npos) << read_all(rerun_log);
+  EXPECT_NE(read_all(rerun_log).find("3 already tracked"), std::string::npos) << read_all(rerun_log);
+  const auto after = store.body_poses(*sq);
+  ASSERT_EQ(after.size(), before.size());
+  for (std::size_t i = 0; i < after.size(); ++i) EXPECT_EQ(after[i].theta_rad, before[i].theta_rad);
+}
+
+}  // namespace
