@@ -2,7 +2,7 @@
 # The tracker on synth sessions: synth -> ingest -> track-rig -> annotate ->
 # track-body, then scripts/compare_body.py against the truth. Only the mocap
 # offset is read from truth/ (as scripts/demo.sh does).
-# Usage: scripts/measure_tracker.sh OUT FRAMES "SEEDS" "MOTIONS" [track-body options...]
+# Usage: [BODY=gaussians|surface] scripts/measure_tracker.sh OUT FRAMES "SEEDS" "MOTIONS" [track-body options...]
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 egocap=${EGOCAP:-$here/build/cli/egocap}
@@ -13,7 +13,8 @@ for motion in $motions; do
   for seed in $seeds; do
     s="$out/$motion-s$seed"
     if [ ! -f "$s/session/session.json" ]; then
-      "$egocap" -q synth --out "$s/session" --frames "$frames" --calib-frames 0 --seed "$seed" --motion "$motion" --threads 2
+      "$egocap" -q synth --out "$s/session" --frames "$frames" --calib-frames 0 --seed "$seed" --motion "$motion" --threads 2 \
+        --body "${BODY:-gaussians}"
     fi
     rm -f "$s/labels.db"
     "$egocap" -q ingest "$s/session" --db "$s/labels.db"
