@@ -1,7 +1,7 @@
 // The tracker's energy and its optimisation (tracker/energy.h, tracker.h):
 // one iteration (energy + analytic gradient over the 37 parameters) at
 // 128×128 cells per view, two fisheye views, the 91-Gaussian body, on all
-// cores; the stochastic iteration (10 % of the pixels, half the Gaussians
+// cores; the stochastic iteration (5 % of the pixels, half the Gaussians
 // dropped from the gradient); the scaling with resolution and with the number
 // of Gaussians (bodies of 91 / 182 / 364 Gaussians: each Gaussian split into
 // 2 or 4 of the same total density); and a frame's whole solve (200
@@ -86,13 +86,15 @@ void BM_StochasticIteration(benchmark::State& state) {
   EnergyOptions eo;
   eo.resolution = 128;
   eo.background_rgb = kGreen;
+  if (std::getenv("EGOCAP_B_THREADS")) eo.num_threads = std::atoi(std::getenv("EGOCAP_B_THREADS"));
   const BodyModel body;
   PoseEnergy energy(body, views(), eo);
   const Pose p = start_pose();
   PoseGradient g{};
   std::uint64_t seed = 1;
   for (auto _ : state) {
-    Sampling s{0.1, 0.5, seed++};
+    const double fraction = std::getenv("EGOCAP_B_FRACTION") ? std::atof(std::getenv("EGOCAP_B_FRACTION")) : TrackerOptions().pixel_fraction;
+    Sampling s{fraction, 0.5, seed++};
     benchmark::DoNotOptimize(energy.evaluate(p, &g, nullptr, &s));
   }
 }

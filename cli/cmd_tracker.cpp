@@ -23,7 +23,7 @@ void register_track_body(CLI::App& root) {
   a->add_option("--detections", detections, "2D joint detections, .json or .csv (tracker/detections.h)")
       ->check(CLI::ExistingFile);
   a->add_flag("--stochastic", opt.tracker.stochastic,
-              "sample 10 % of the pixels and drop half the Gaussians from the gradient per iteration");
+              "sample 5 % of the pixels and drop half the Gaussians from the gradient per iteration");
   a->add_option("--init", init, "start each frame from the previous frame's result or from the mocap's pose")
       ->check(CLI::IsMember({"previous", "mocap"}))
       ->capture_default_str();

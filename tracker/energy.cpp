@@ -156,7 +156,14 @@ double smoothness_energy(const Pose& pose, const Pose& p1, const Pose& p2, const
 
 // -------------------------------------------------------------------- views --
 
+struct TileResult {
+  double energy = 0;
+  std::int64_t pairs = 0;
+  std::vector<std::pair<int, Vec3>> grad;
+};
+
 struct PoseEnergy::View {
+  mutable std::vector<TileResult> results;  // per tile, reused by each evaluation
   int n = 0;                      // grid side
   Vec3 origin = Vec3::Zero();     // camera centre, head frame
   std::vector<Eigen::Vector3d> ray;   // per cell, unit, head frame (zero when invalid)
@@ -361,12 +368,14 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
       c.sin_a = c.contains_origin ? 0.0 : r / dist;
       c.cos_a = c.contains_origin ? -1.0 : std::sqrt(std::max(0.0, 1.0 - c.sin_a * c.sin_a));
     }
-    struct TileResult {
-      double energy = 0;
-      std::int64_t pairs = 0;
-      std::vector<std::pair<int, Vec3>> grad;
-    };
-    std::vector<TileResult> results(view.tiles.size());
+    // Reused between calls (their capacity stays): no allocation per tile.
+    std::vector<TileResult>& results = view.results;
+    results.resize(view.tiles.size());
+    for (TileResult& r : results) {
+      r.energy = 0;
+      r.pairs = 0;
+      r.grad.clear();
+    }
     const int n = view.n;
     const auto run_tile = [&](int ti) {
       const View::Tile& tile = view.tiles[static_cast<std::size_t>(ti)];
@@ -388,12 +397,23 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
       tile_grad.assign(list.size(), Vec3::Zero());
       thread_local std::vector<EnergyRayG> gs;
       thread_local std::vector<double> ga, gb;
-      for (int v = tile.v0; v < tile.v1; ++v)
-        for (int u = tile.u0; u < tile.u1; ++u) {
+      // The tile's cells in order; with sampling, the gap to the next drawn
+      // cell is geometric (each cell drawn with probability `fraction`), so
+      // the cost follows the drawn cells, not all of them.
+      const int tile_w = tile.u1 - tile.u0, tile_cells = tile_w * (tile.v1 - tile.v0);
+      const double log_skip = fraction < 1.0 ? std::log1p(-fraction) : 0.0;
+      const std::uint64_t tile_key = (seed * 0x100000001b3ull + vi) * 0x1000193ull + static_cast<std::uint64_t>(ti);
+      std::uint64_t draws = 0;
+      const auto next_cell = [&](int c) {
+        if (fraction >= 1.0) return c + 1;
+        const double r = 1.0 - unit_draw(tile_key * 0x9e3779b97f4a7c15ull + draws++);  // (0, 1]
+        return c + 1 + static_cast<int>(std::min(1e6, std::floor(std::log(r) / log_skip)));
+      };
+      for (int k = next_cell(-1); k < tile_cells; k = next_cell(k)) {
+          const int v = tile.v0 + k / tile_w, u = tile.u0 + k % tile_w;
           const std::size_t cell = static_cast<std::size_t>(v * n + u);
           if (!view.valid[cell]) continue;
-          const std::uint64_t key = (seed * 0x100000001b3ull + vi) * 0x1000193ull + cell;
-          if (fraction < 1.0 && unit_draw(key) >= fraction) continue;
+          const std::uint64_t key = tile_key * 0x100000001b3ull + cell;
           const Vec3& dir = view.ray[cell];
           gs.clear();
           for (std::size_t l = 0; l < list.size(); ++l) {
@@ -413,8 +433,10 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
             g.pk = model[q].density_per_m * std::exp(-0.5 * d2 * g.inv_s2);
             g.a = g.pk * sigma * kSqrtHalfPi;
             const double bk = b * g.k;
+            // In front of the camera by more than 4√2 σ (most pairs): erf(bk) = 1
+            // and e^{−bk²} = 0 to 1.1e-7, without the two libm calls.
             g.e0 = bk > 4.0 ? 1.0 : std::erf(bk);
-            g.e0b = std::exp(-bk * bk);
+            g.e0b = bk > 4.0 ? 0.0 : std::exp(-bk * bk);
             g.d = view.dissimilarity[cell * static_cast<std::size_t>(view.n_colours) +
                                      static_cast<std::size_t>(colour_index_[q])];
             g.lo = std::max(0.0, b - kSupport * sigma);

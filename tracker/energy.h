@@ -162,6 +162,8 @@ struct Sampling {
 
 using PoseGradient = std::array<double, kNumPoseParams>;
 
+/// Not thread-safe: one evaluate() at a time per PoseEnergy (it reuses its
+/// buffers; the evaluation itself runs on all cores).
 class PoseEnergy {
  public:
   /// Views are sampled once here (rays, cell colours, dissimilarities); the

@@ -46,7 +46,7 @@ struct TrackerOptions {
   double final_step_rad = 0.002;  ///< Adam's last step
   double tolerance = 1e-6;        ///< energy change over 10 iterations that counts as converged
   bool stochastic = false;        ///< sample pixels and drop Gaussians each iteration
-  double pixel_fraction = 0.1;    ///< with stochastic
+  double pixel_fraction = 0.05;   ///< with stochastic: 1 in 20 pixels per iteration
   double gaussian_dropout = 0.5;  ///< with stochastic
   std::uint64_t seed = 1;         ///< the stochastic draws (with the frame index)
 };
