@@ -2,11 +2,11 @@
 // one iteration (energy + analytic gradient over the 37 parameters) at
 // 128×128 cells per view, two fisheye views, the 91-Gaussian body, on all
 // cores; the stochastic iteration (5 % of the pixels, half the Gaussians
-// dropped from the gradient); the scaling with resolution and with the number
-// of Gaussians (bodies of 91 / 182 / 364 Gaussians: each Gaussian split into
-// 2 or 4 of the same total density); and a frame's whole solve (200
-// iterations). The views: the body in a walking pose rendered by the
-// renderer at 1280×1024 on a green backdrop.
+// dropped from the gradient); the scaling with resolution (64, 128, 256
+// cells per side); and a frame's whole solve (200 iterations) with Adam and
+// with the paper's line-search descent side by side (final energy, label
+// error). The views: the body in a walking pose rendered by the renderer at
+// 1280×1024 on a green backdrop; the start 5° off in every parameter.
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core/utility.hpp>
@@ -100,18 +100,33 @@ void BM_StochasticIteration(benchmark::State& state) {
 }
 BENCHMARK(BM_StochasticIteration)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+/// A frame's whole solve (200 iterations, the views' sampling included), and
+/// the solvers side by side: the final energy (composite term) and the mean
+/// error of the 17 labels against the pose the views show.
 void BM_FrameSolve(benchmark::State& state) {
   TrackerOptions to;
   to.energy.background_rgb = kGreen;
+  to.energy.colour_term = ColourTerm::kComposite;
+  to.energy.colour_weight = 100.0;
   to.stochastic = state.range(0) != 0;
+  to.solver = state.range(1) ? Solver::kGradientDescent : Solver::kAdam;
   to.tolerance = 0.0;  // always the full 200 iterations
   const BodyModel body;
+  FrameResult r;
   for (auto _ : state) {
     PoseEnergy energy(body, views(), to.energy);  // per frame: sampling the views is part of it
-    benchmark::DoNotOptimize(solve_pose(energy, start_pose(), to));
+    r = solve_pose(energy, start_pose(), to);
+    benchmark::DoNotOptimize(r);
   }
+  const auto truth = body.forward(Rigid3::identity(), walking_pose()).labels_in_world;
+  double err = 0.0;
+  for (int l = 1; l < kNumLabels; ++l) err += (r.labels_in_head[static_cast<std::size_t>(l)] - truth[static_cast<std::size_t>(l)]).norm();
+  state.counters["energy"] = r.energy.total();
+  state.counters["joint_err_mm"] = 1e3 * err / (kNumLabels - 1);
+  state.counters["iterations"] = r.iterations;
 }
-BENCHMARK(BM_FrameSolve)->ArgNames({"stochastic"})->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
+BENCHMARK(BM_FrameSolve)->ArgNames({"stochastic", "descent"})->Args({0, 0})->Args({1, 0})->Args({0, 1})
+    ->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
 
 }  // namespace
 }  // namespace egocap::tracker
