@@ -39,6 +39,8 @@ void register_track_body(CLI::App& root) {
   a->add_option("--resolution", opt.tracker.energy.resolution, "grid cells per side of each view")
       ->capture_default_str()
       ->check(CLI::Range(16, 1024));
+  a->add_option("--adam-floor", opt.tracker.adam_floor, "Adam's denominator floor, a fraction of the largest RMS gradient")
+      ->capture_default_str();
   a->callback([] {
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;

@@ -76,11 +76,14 @@ FrameResult solve_pose(const PoseEnergy& energy, const Pose& initial, const Trac
       }
       const double c1 = 1.0 - std::pow(b1, it + 1), c2 = 1.0 - std::pow(b2, it + 1);
       PoseGradient dir{};
+      double rms_max = 0.0;
       for (std::size_t k = 0; k < kNumPoseParams; ++k) {
         m[k] = b1 * m[k] + (1 - b1) * grad[k];
         v[k] = b2 * v[k] + (1 - b2) * grad[k] * grad[k];
-        dir[k] = (m[k] / c1) / (std::sqrt(v[k] / c2) + eps);
+        rms_max = std::max(rms_max, std::sqrt(v[k] / c2));
       }
+      const double floor = options.adam_floor * rms_max + eps;
+      for (std::size_t k = 0; k < kNumPoseParams; ++k) dir[k] = (m[k] / c1) / (std::sqrt(v[k] / c2) + floor);
       pose = step_pose(pose, dir, lr);
       lr *= decay;
     }

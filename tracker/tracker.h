@@ -13,7 +13,9 @@
 //                     parameter decaying geometrically to final_step_rad: each
 //                     parameter moves by about the step whatever its gradient's
 //                     scale (a wrist angle's gradient is ~100× smaller than the
-//                     spine's), which plain descent cannot do with one α.
+//                     spine's), which plain descent cannot do with one α — down
+//                     to a floor (adam_floor) below which a parameter's step
+//                     shrinks with its gradient.
 // Stopping: after `iterations`, or when the total energy has changed by less
 // than `tolerance` (absolute, the energy's units) over the last 10 iterations
 // (full evaluations only) — then `converged` is set.
@@ -44,6 +46,13 @@ struct TrackerOptions {
   int iterations = 200;           ///< per frame (the paper's 200)
   double step_rad = 0.03;         ///< Adam's first step; descent's first trial step (largest |Δθ_k|)
   double final_step_rad = 0.002;  ///< Adam's last step
+  /// Adam's denominator is at least this fraction of the largest parameter's
+  /// RMS gradient: a parameter the images hardly see (a leg hidden behind the
+  /// torso) gets a step in proportion to its gradient, not a full step on noise.
+  /// Plain Adam (0) let the hidden legs of synth's gesture drift 150–290 mm
+  /// (37.4 mm mean joint error on seed 2); 0.05 gives 7.9 mm there, and
+  /// walk / gesture seeds 1–3 all stay within 16 mm (scripts/measure_tracker.sh).
+  double adam_floor = 0.05;
   double tolerance = 1e-6;        ///< energy change over 10 iterations that counts as converged
   bool stochastic = false;        ///< sample pixels and drop Gaussians each iteration
   double pixel_fraction = 0.05;   ///< with stochastic: 1 in 20 pixels per iteration
