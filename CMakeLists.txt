@@ -51,6 +51,11 @@ find_package(Threads REQUIRED)
 find_package(OpenImageIO REQUIRED)
 find_package(httplib QUIET)
 find_package(PkgConfig REQUIRED)
+# Exports (exports/): HDF5's C library (libhdf5-dev, serial) and libarchive
+# (libarchive-dev), through their pkg-config files (CMake's FindHDF5 needs the
+# C language enabled to probe the compiler wrapper).
+pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
+pkg_check_modules(LIBARCHIVE REQUIRED IMPORTED_TARGET libarchive)
 pkg_check_modules(APRILTAG REQUIRED IMPORTED_TARGET apriltag)
 
 # Third-party headers are system headers: their warnings are not ours to fix.
@@ -78,6 +83,7 @@ add_subdirectory(synth)
 add_subdirectory(annotate)
 add_subdirectory(augment)
 add_subdirectory(viewer)
+add_subdirectory(exports)
 add_subdirectory(cli)
 
 enable_testing()

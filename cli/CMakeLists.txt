@@ -4,5 +4,5 @@ add_executable(egocap ${_cli_srcs})
 target_include_directories(egocap PRIVATE ${EGOCAP_SOURCE_ROOT})
 target_compile_definitions(egocap PRIVATE EGOCAP_VERSION="${PROJECT_VERSION}")
 target_link_libraries(egocap PRIVATE egocap_core egocap_storage egocap_tracker
-  egocap_capture egocap_synth egocap_annotate egocap_augment egocap_viewer CLI11::CLI11)
+  egocap_capture egocap_synth egocap_annotate egocap_augment egocap_viewer egocap_exports CLI11::CLI11)
 egocap_precompile_headers(egocap LIBRARY)

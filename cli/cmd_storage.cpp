@@ -4,6 +4,8 @@
 #include <iostream>
 
 #include "cli/registry.h"
+#include "augment/matte.h"
+#include "core/error.h"
 #include "core/log.h"
 #include "storage/coco_export.h"
 #include "storage/store.h"
@@ -52,6 +54,7 @@ void register_export(CLI::App& root) {
   static std::string db_path, out_dir, images = "link", session;
   static bool no_mirrored = false;
   static bool augmented = false;
+  static bool masks = false, mask_png = false;
   CLI::App* ex = egocap::cli::subcommand(root, "export", "Write datasets in other tools' formats");
   CLI::App* c = ex->add_subcommand("coco", "COCO keypoints JSON, one file per split (train/validation by subject)");
   c->add_option("--db", db_path, "the label store")->required();
@@ -63,6 +66,9 @@ void register_export(CLI::App& root) {
   c->add_flag("--no-mirrored", no_mirrored, "leave out the mirrored records");
   c->add_flag("--augmented", augmented,
               "also write <split>_augmented.json: the augmented samples (egocap augment), keypoints transformed");
+  c->add_flag("--masks", masks,
+              "body masks: each annotation's segmentation (COCO RLE) from the green-screen keyer's matte");
+  c->add_flag("--mask-png", mask_png, "with --masks: also write each mask as a PNG under masks/");
   c->callback([] {
     egocap::storage::CocoExportOptions o;
     o.out_dir = out_dir;
@@ -72,6 +78,15 @@ void register_export(CLI::App& root) {
     o.include_mirrored = !no_mirrored;
     if (!session.empty()) o.session = session;
     o.quiet = egocap::cli::quiet();
+    if (mask_png && !masks) throw egocap::InputError("--mask-png: needs --masks");
+    if (masks) {
+      o.matte = [](const cv::Mat& bgr8) {
+        egocap::augment::Matte matte;
+        egocap::augment::compute_matte(bgr8, egocap::augment::KeyOptions{}, matte, "export coco --masks");
+        return matte.alpha.clone();
+      };
+      o.mask_png = mask_png;
+    }
     // Not read-only: the export records which images it found not to decode
     // (and the sizes of those it decoded first), for every later stage.
     egocap::storage::OpenOptions so;

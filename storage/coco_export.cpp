@@ -11,12 +11,16 @@
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
 
+#include "core/camera_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "core/skeleton.h"
 #include "core/log.h"
+#include "storage/atomic_file.h"
+#include "storage/coco_rle.h"
+#include "storage/export_records.h"
 
 namespace egocap::storage {
 
@@ -52,45 +56,6 @@ nlohmann::json category() {
 struct Context {
   std::filesystem::path root;  ///< session root
   int width = 0, height = 0;
-};
-
-/// A file written under a temporary name (<path>.tmp) and renamed into place by
-/// close(): a failed write (a full disk) leaves the previous file, or none, and
-/// no temporary behind.
-class Writer {
- public:
-  Writer(const std::filesystem::path& path) : path_(path), tmp_(path.string() + ".tmp") {
-    f_ = std::fopen(tmp_.c_str(), "wb");
-    if (!f_) throw JobError(fmt::format("{}: cannot write: {}", tmp_.string(), std::strerror(errno)));
-  }
-  Writer(const Writer&) = delete;
-  Writer& operator=(const Writer&) = delete;
-  ~Writer() {
-    if (f_) std::fclose(f_);
-    std::error_code ec;
-    if (!closed_) std::filesystem::remove(tmp_, ec);
-  }
-  void put(const std::string& s) {
-    if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) fail(errno);
-  }
-  void close() {
-    int err = std::fflush(f_) == 0 ? 0 : errno;
-    if (std::fclose(f_) != 0 && !err) err = errno;
-    f_ = nullptr;
-    if (err) fail(err);
-    std::error_code ec;
-    std::filesystem::rename(tmp_, path_, ec);
-    if (ec) throw JobError(fmt::format("{}: cannot move {} into place: {}", path_.string(), tmp_.string(), ec.message()));
-    closed_ = true;
-  }
-
- private:
-  [[noreturn]] void fail(int err) {
-    throw JobError(fmt::format("{}: writing failed: {} (disk full?)", path_.string(), std::strerror(err)));
-  }
-  std::filesystem::path path_, tmp_;
-  FILE* f_ = nullptr;
-  bool closed_ = false;
 };
 
 /// Copies `from` to `to` through core's write_file_atomic, so that a failed
@@ -156,30 +121,55 @@ nlohmann::json image_provenance_json(const Label2dRecord& r, const std::string& 
           {"image_camera", image_camera}, {"mirrored", mirrored}};
 }
 
-/// Writes one COCO file: info (description, version, split), licenses and
-/// categories, then the "images" and the "annotations" array, each filled by
-/// one call `pass(i, emit)` (i = 0 images, 1 annotations; `emit(json)` appends
-/// one element, streaming), then reads it back against the schema when asked
-/// (only files a loader can hold anyway). Returns `path`.
-template <typename Pass>
+/// Writes one COCO file in one pass: info (description, version, split),
+/// licenses and categories, then "images", "annotations" and "cameras".
+/// `pass(emit)` calls emit(image, annotation) once per record: the image
+/// goes straight into the file, the annotation into a side file appended
+/// after the images (both temporaries until the end), so that each image is
+/// decoded once and nothing is held in memory. `cameras()` gives the cameras
+/// list once the records are written. Then reads the file back against the
+/// schema when asked (only files a loader can hold anyway). Returns `path`.
+template <typename Pass, typename Cameras>
 std::filesystem::path write_coco_file(const std::filesystem::path& path, const std::string& description,
-                                      const std::string& split_name, const CocoExportOptions& options, Pass&& pass) {
-  Writer w(path);
-  w.put("{\"info\": ");
-  w.put(nlohmann::json({{"description", description}, {"version", "1"}, {"split", split_name}}).dump());
-  w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
-  for (int i = 0; i < 2; ++i) {
-    w.put(i == 0 ? "\"images\": [" : ",\n\"annotations\": [");
+                                      const std::string& split_name, const CocoExportOptions& options, Pass&& pass,
+                                      Cameras&& cameras) {
+  AtomicFile w(path);
+  {
+    AtomicFile side(path.string() + ".annotations");
+    w.put("{\"info\": ");
+    w.put(nlohmann::json({{"description", description}, {"version", "1"}, {"split", split_name}}).dump());
+    w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
+    w.put("\"images\": [");
     bool first = true;
-    const auto emit = [&](const nlohmann::json& element) {
+    pass([&](const nlohmann::json& image, const nlohmann::json& annotation) {
       w.put(first ? "\n" : ",\n");
+      side.put(first ? "\n" : ",\n");
       first = false;
-      w.put(element.dump());
-    };
-    pass(i, emit);
+      w.put(image.dump());
+      side.put(annotation.dump());
+    });
+    w.put("],\n\"annotations\": [");
+    side.close();
+    {
+      std::FILE* f = std::fopen(side.path().c_str(), "rb");
+      if (!f) throw JobError(fmt::format("{}: cannot read it back: {}", side.path().string(), std::strerror(errno)));
+      std::string buf(1 << 20, '\0');
+      size_t n = 0;
+      try {
+        while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) w.put(std::string_view(buf.data(), n));
+      } catch (...) {
+        std::fclose(f);
+        std::filesystem::remove(side.path());
+        throw;
+      }
+      std::fclose(f);
+      std::filesystem::remove(side.path());
+    }
     w.put("]");
+    const nlohmann::json cams = cameras();
+    if (!cams.empty()) w.put(",\n\"cameras\": " + cams.dump());
+    w.put("}\n");
   }
-  w.put("}\n");
   w.close();
   if (options.validate && std::filesystem::file_size(path) <= options.validate_max_bytes)
     validate_json(read_json_file(path), "coco-keypoints", path.string());
@@ -246,21 +236,57 @@ class ImageChecks {
   std::map<std::pair<int64_t, int64_t>, ImageCheckRow> found_;
 };
 
+/// The 3D part of a COCO annotation (issue 26): keypoints_3d (camera frame)
+/// and keypoints_3d_head (head frame), 18 × (X, Y, Z) metres, or null without
+/// joints; the frame's rig pose and its status.
+void add_3d(nlohmann::json& a, const ExportRecord& rec) {
+  if (rec.has_joints) {
+    nlohmann::json cam = nlohmann::json::array(), head = nlohmann::json::array();
+    for (int l = 0; l < kNumLabels; ++l)
+      for (int i = 0; i < 3; ++i) {
+        cam.push_back(rec.joints_in_camera_m[l][i]);
+        head.push_back(rec.joints_in_head_m[l][i]);
+      }
+    a["keypoints_3d"] = std::move(cam);
+    a["keypoints_3d_head"] = std::move(head);
+  } else {
+    a["keypoints_3d"] = nullptr;
+    a["keypoints_3d_head"] = nullptr;
+  }
+  a["world_from_rig"] = rec.world_from_rig ? rigid_to_json(*rec.world_from_rig) : nlohmann::json(nullptr);
+  a["rig_pose_status"] = rec.rig_pose_status;
+}
+
+/// Replaces the keypoints' bbox by the union of the mask's box and the
+/// labelled keypoints, the area by the mask's, and adds the RLE segmentation.
+void add_mask(nlohmann::json& a, const cv::Mat& mask) {
+  const std::vector<uint32_t> runs = rle_runs(mask);
+  a["segmentation"] = {{"size", {mask.rows, mask.cols}}, {"counts", rle_counts_string(runs)}};
+  a["area"] = static_cast<double>(rle_area(runs));
+  const cv::Rect box = mask_box(mask);
+  if (box.area() == 0) return;
+  double x0 = box.x, y0 = box.y, x1 = box.x + box.width - 1, y1 = box.y + box.height - 1;  // pixel centres
+  const auto& kp = a["keypoints"];
+  for (int l = 0; l < kNumLabels; ++l) {
+    if (kp[3 * l + 2].get<int>() == 0) continue;
+    const double x = kp[3 * l].get<double>(), y = kp[3 * l + 1].get<double>();
+    x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+  }
+  a["bbox"] = {x0, y0, x1 - x0, y1 - y0};
+}
+
 }  // namespace
 
 CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& options) {
   CocoExportSummary summary;
   std::filesystem::create_directories(options.out_dir);
-  // Session roots and the sizes the camera models state (small tables).
-  std::map<std::string, std::filesystem::path> roots;
+  // The sizes the camera models state (a small table).
   std::map<int64_t, std::pair<int, int>> model_sizes;
-  for (const auto& s : store.sessions()) {
-    roots[s.row.name] = s.row.root_path;
+  for (const auto& s : store.sessions())
     for (const auto& c : store.cameras(s.id)) {
       const auto& m = c.row.model;
       model_sizes[c.id.value] = {m.value("width", 0), m.value("height", 0)};
     }
-  }
   ImageChecks checks(options, model_sizes);
   // What this export found is recorded even when a write fails part way.
   const auto record_findings = [&] {
@@ -276,69 +302,84 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
       q.split = split;
       q.session = options.session;
       q.include_mirrored = options.include_mirrored;
+      ExportRecordReader reader(store, q);
       summary.files.push_back(write_coco_file(
           path, "EgoCap Workbench automatic annotation (mocap projected into fisheye)", split_name, options,
-          [&](int pass, const auto& emit) {
-            storage::Label2dReader reader = store.read_labels_2d(q);
-            storage::LabeledImage img;
+          [&](const auto& emit) {
+            ExportRecord rec;
             int64_t id = 0;
-            while (reader.next_image(img)) {
-              const auto& r = img.first;
-              const bool mirrored = (r.flags & storage::label_flags::kMirrored) != 0;
-              const std::filesystem::path src = roots[r.session] / r.image_path;
+            while (reader.next(rec)) {
+              const auto& r = rec.image.first;
+              const bool mirrored = rec.mirrored;
+              const std::filesystem::path src = rec.image_file();
               // A mirrored image is written flipped (not with `none`): decode it for that.
-              const bool flip_now = pass == 0 && mirrored && options.images != CocoImageMode::kNone;
+              const bool flip_now = mirrored && options.images != CocoImageMode::kNone;
               cv::Mat pixels;
-              const ImageCheckRow check = r.image_status == storage::ImageStatus::kOk
-                                              ? checks.check(r, src, flip_now ? &pixels : nullptr)
-                                              : ImageCheckRow{r.frame, r.image_camera, r.image_status, 0, 0, {}};
+              const ImageCheckRow check = checks.check(r, src, flip_now ? &pixels : nullptr);
               if (check.status != storage::ImageStatus::kOk) {
-                if (pass == 0) ++summary.skipped_images;
+                ++summary.skipped_images;
                 continue;
               }
               ++id;
-              nlohmann::json j;
-              if (pass == 0) {
-                std::string file_name;
-                const std::string ext = std::filesystem::path(r.image_path).extension().string();
-                const std::filesystem::path rel_out =
-                    std::filesystem::path("images") / r.session / r.sequence /
-                    (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
-                    fmt::format("{:06d}{}", r.frame_index, ext.empty() ? ".png" : ext);
-                if (options.images == CocoImageMode::kNone) {
-                  file_name = mirrored ? rel_out.generic_string() : r.image_path;
-                } else if (mirrored) {
-                  cv::Mat flipped;
-                  cv::flip(pixels, flipped, 1);
-                  std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-                  write_image(options.out_dir / rel_out, flipped);
-                  ++summary.images_written;
-                  file_name = rel_out.generic_string();
-                } else if (options.images == CocoImageMode::kCopy) {
-                  std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
-                  copy_file_atomic(src, options.out_dir / rel_out);
-                  ++summary.images_written;
-                  file_name = rel_out.generic_string();
-                } else {
-                  file_name = relative_or_absolute(src, options.out_dir);
-                }
-                // The size of the image file the entry names (the source's: a flip keeps it),
-                // which is the image camera's, not the camera the labels are for.
-                j = {{"id", id},
-                     {"file_name", file_name},
-                     {"width", check.width_px},
-                     {"height", check.height_px},
-                     {"egocap", image_provenance_json(r, r.image_camera_name, mirrored)}};
-                ++summary.images;
+              std::string file_name;
+              const std::string ext = std::filesystem::path(r.image_path).extension().string();
+              const std::filesystem::path rel_stem = std::filesystem::path(r.session) / r.sequence /
+                                                     (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
+                                                     fmt::format("{:06d}", r.frame_index);
+              const std::filesystem::path rel_out =
+                  std::filesystem::path("images") / (rel_stem.string() + (ext.empty() ? ".png" : ext));
+              if (options.images == CocoImageMode::kNone) {
+                file_name = mirrored ? rel_out.generic_string() : r.image_path;
+              } else if (mirrored) {
+                cv::Mat flipped;
+                cv::flip(pixels, flipped, 1);
+                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                write_image(options.out_dir / rel_out, flipped);
+                ++summary.images_written;
+                file_name = rel_out.generic_string();
+              } else if (options.images == CocoImageMode::kCopy) {
+                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                copy_file_atomic(src, options.out_dir / rel_out);
+                ++summary.images_written;
+                file_name = rel_out.generic_string();
               } else {
-                uint32_t flags = 0;
-                for (const auto& l : img.labels) flags |= l.flags;
-                j = annotation_json(id, img.labels);
-                j["egocap_flags"] = flags;
-                ++summary.annotations;
+                file_name = relative_or_absolute(src, options.out_dir);
               }
-              emit(j);
+              // The size of the image file the entry names (the source's: a flip keeps it),
+              // which is the image camera's, not the camera the labels are for.
+              nlohmann::json image = {{"id", id},
+                                      {"file_name", file_name},
+                                      {"width", check.width_px},
+                                      {"height", check.height_px},
+                                      {"camera_id", rec.camera->index + 1},
+                                      {"egocap", image_provenance_json(r, r.image_camera_name, mirrored)}};
+              uint32_t flags = 0;
+              for (const auto& l : rec.image.labels) flags |= l.flags;
+              nlohmann::json annotation = annotation_json(id, rec.image.labels);
+              annotation["egocap_flags"] = flags;
+              add_3d(annotation, rec);
+              if (options.matte) {
+                const cv::Mat mask = body_mask(rec, options.matte);
+                add_mask(annotation, mask);
+                if (options.mask_png) {
+                  const std::filesystem::path rel_mask = std::filesystem::path("masks") / (rel_stem.string() + ".png");
+                  std::filesystem::create_directories((options.out_dir / rel_mask).parent_path());
+                  write_image(options.out_dir / rel_mask, mask * 255);
+                  image["mask_file"] = rel_mask.generic_string();
+                  ++summary.masks_written;
+                }
+                ++summary.masks;
+              }
+              ++summary.images;
+              ++summary.annotations;
+              emit(image, annotation);
             }
+            summary.skipped_images += reader.skipped();
+          },
+          [&] {
+            nlohmann::json cams = nlohmann::json::array();
+            for (const auto& c : reader.cameras()) cams.push_back(c->to_json());
+            return cams;
           }));
     }
   } catch (...) {
@@ -379,7 +420,7 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
     q.include_mirrored = true;  // samples of a (frame, camera) are fetched once, mirrored ones included
     summary.files.push_back(write_coco_file(
         path, "EgoCap Workbench augmented training samples (egocap augment)", split_name, options,
-        [&](int pass, const auto& emit) {
+        [&](const auto& emit) {
           storage::Label2dReader reader = store.read_labels_2d(q);
           storage::LabeledImage img;
           std::set<std::pair<int64_t, int64_t>> seen;  // (frame, camera) already exported
@@ -393,31 +434,27 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
               const bool mirrored = src.value("flip", false);
               if (mirrored && !options.include_mirrored) continue;
               ++id;
-              nlohmann::json j;
-              if (pass == 0) {
-                const std::filesystem::path dir = job_dir(row);
-                const std::filesystem::path image = dir.empty() ? std::filesystem::path(row.image_path) : dir / row.image_path;
-                const nlohmann::json& geo = row.params.value("geometry", nlohmann::json::object());
-                j = {{"id", id},
-                     {"file_name", relative_or_absolute(image, options.out_dir)},
-                     {"width", row.width_px},
-                     {"height", row.height_px},
-                     {"egocap", image_provenance_json(r, src.value("image_camera", r.camera_name), mirrored)}};
-                j["egocap"]["sample"] = {{"id", s.id.value},
-                                         {"job_seed", row.job_seed},
-                                         {"sample_index", row.sample_index},
-                                         {"key", row.params.value("sample_key", std::string())},
-                                         {"scale", geo.value("scale", 1.0)},
-                                         {"mirror", geo.value("mirror", false)}};
-                ++summary.images;
-              } else {
-                j = annotation_json(id, row.labels);
-                ++summary.annotations;
-              }
-              emit(j);
+              const std::filesystem::path dir = job_dir(row);
+              const std::filesystem::path image = dir.empty() ? std::filesystem::path(row.image_path) : dir / row.image_path;
+              const nlohmann::json& geo = row.params.value("geometry", nlohmann::json::object());
+              nlohmann::json j = {{"id", id},
+                                  {"file_name", relative_or_absolute(image, options.out_dir)},
+                                  {"width", row.width_px},
+                                  {"height", row.height_px},
+                                  {"egocap", image_provenance_json(r, src.value("image_camera", r.camera_name), mirrored)}};
+              j["egocap"]["sample"] = {{"id", s.id.value},
+                                       {"job_seed", row.job_seed},
+                                       {"sample_index", row.sample_index},
+                                       {"key", row.params.value("sample_key", std::string())},
+                                       {"scale", geo.value("scale", 1.0)},
+                                       {"mirror", geo.value("mirror", false)}};
+              ++summary.images;
+              ++summary.annotations;
+              emit(j, annotation_json(id, row.labels));
             }
           }
-        }));
+        },
+        [] { return nlohmann::json::array(); }));
   }
   return summary;
 }

@@ -48,6 +48,7 @@
 #include <optional>
 #include <string>
 
+#include "storage/export_records.h"
 #include "storage/store.h"
 
 namespace egocap::storage {
@@ -66,6 +67,15 @@ struct CocoExportOptions {
   /// benchmarks of the JSON writing without image files).
   bool check_images = true;
   bool quiet = false;
+  /// Body masks: with a matte (the CLI wires augment's chroma keyer), each
+  /// annotation gets `segmentation` (COCO RLE of alpha >= 0.5, flipped for a
+  /// mirrored record), `area` = the mask's pixel count and `bbox` = the union
+  /// of the mask's box and the labelled keypoints. Empty: no masks.
+  ImageMatte matte;
+  /// With a matte: also write each mask as an 8-bit PNG (0 / 255) under
+  /// out_dir/masks/<session>/<sequence>/<camera>/<frame>.png, named by the
+  /// image entry's `mask_file`.
+  bool mask_png = false;
 };
 
 struct CocoExportSummary {
@@ -74,6 +84,8 @@ struct CocoExportSummary {
   int64_t skipped_images = 0;  ///< image status not ok (recorded before, or found now)
   int64_t unreadable_found = 0;  ///< images this export found not to decode (recorded in the store)
   int64_t images_written = 0;  ///< files copied or flipped
+  int64_t masks = 0;           ///< annotations with a segmentation
+  int64_t masks_written = 0;   ///< mask PNG files written
   std::vector<std::filesystem::path> files;  ///< the JSON files written
   std::string brief() const;
 };

@@ -17,7 +17,7 @@
 # folder through tests/test_paths.h, defined in one generated file.
 include(GoogleTest)
 set(EGOCAP_ALL_LIBS egocap_core egocap_storage egocap_tracker egocap_capture
-  egocap_synth egocap_annotate egocap_augment egocap_viewer)
+  egocap_synth egocap_annotate egocap_augment egocap_viewer egocap_exports)
 set(EGOCAP_TEST_TIERS fuzz e2e browser cluster)
 set(EGOCAP_FIXTURE_DIR ${CMAKE_BINARY_DIR}/test-tmp/fixtures)
 

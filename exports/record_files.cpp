@@ -1,0 +1,63 @@
+#include "exports/record_files.h"
+
+#include <cerrno>
+#include <cstring>
+
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "storage/atomic_file.h"
+
+namespace egocap::exports {
+
+namespace {
+std::string clean(const std::string& s) {
+  std::string out = s;
+  for (char& c : out)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-')) c = '-';
+  return out;
+}
+}  // namespace
+
+std::string record_stem(const storage::ExportRecord& record) {
+  const auto& r = record.image.first;
+  const std::string cam = record.mirrored ? r.camera_name + "_from_" + r.image_camera_name : r.camera_name;
+  return fmt::format("{}__{}__{}__{:06d}", clean(r.session), clean(r.sequence), clean(cam), r.frame_index);
+}
+
+std::pair<int, int> record_image_size(const storage::ExportRecord& record) {
+  const auto& r = record.image.first;
+  if (r.image_width_px > 0 && r.image_height_px > 0) return {r.image_width_px, r.image_height_px};
+  if (record.camera && record.camera->model)
+    return {image_width(*record.camera->model), image_height(*record.camera->model)};
+  const cv::Mat im = read_image(record.image_file());
+  return {im.cols, im.rows};
+}
+
+std::string image_extension(const storage::ExportRecord& record) {
+  const std::string ext = std::filesystem::path(record.image.first.image_path).extension().string();
+  return ext.empty() ? ".png" : ext;
+}
+
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest) {
+  std::error_code ec;
+  if (std::filesystem::exists(std::filesystem::symlink_status(dest, ec))) return false;
+  std::filesystem::create_directories(dest.parent_path(), ec);
+  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dest.parent_path().string(), ec.message()));
+  if (record.mirrored) {
+    cv::Mat flipped;
+    cv::flip(read_image(record.image_file()), flipped, 1);
+    write_image(dest, flipped);  // atomic
+    return true;
+  }
+  const std::filesystem::path tmp = dest.string() + ".tmp";
+  std::filesystem::remove(tmp, ec);
+  std::filesystem::create_symlink(std::filesystem::absolute(record.image_file()), tmp, ec);
+  if (ec) throw JobError(fmt::format("{}: cannot create a link: {}", dest.string(), ec.message()));
+  storage::publish_temporary(tmp, dest);
+  return true;
+}
+
+}  // namespace egocap::exports

@@ -1,0 +1,35 @@
+#pragma once
+// Helpers the file-based exporters share: a record's flat file stem, its
+// image's size, and the image file placed in an export folder (linked, or
+// flipped for a mirrored record).
+
+#include <filesystem>
+#include <string>
+#include <utility>
+
+#include "storage/export_records.h"
+
+namespace egocap::exports {
+
+/// "<session>__<sequence>__<camera>[_from_<image camera>]__<frame, 6 digits>":
+/// unique per record, no dots (WebDataset takes the key up to the first dot)
+/// and no folders. Characters other than [A-Za-z0-9_-] become '-'.
+std::string record_stem(const storage::ExportRecord& record);
+
+/// The image's size in pixels (width, height): the decoded size the store
+/// recorded, else the camera model's, else the file's header (decoded).
+std::pair<int, int> record_image_size(const storage::ExportRecord& record);
+
+/// Places the record's image at `dest`: a symbolic link to the absolute
+/// source path for an original record (nothing copied), a horizontally
+/// flipped copy (decoded, flipped, encoded in the source's format) for a
+/// mirrored one. Atomic (temporary + rename); a destination that exists
+/// already is kept (a resumed export does not redo it). Returns true when it
+/// wrote something. JobError naming `dest` on a failed write, InputError
+/// naming the source when a mirrored source does not decode.
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest);
+
+/// The file extension of the record's image (".png" when it has none).
+std::string image_extension(const storage::ExportRecord& record);
+
+}  // namespace egocap::exports
