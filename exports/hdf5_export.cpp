@@ -68,10 +68,15 @@ class Handle {
 class SequenceFile {
  public:
   SequenceFile(const std::filesystem::path& path, const Hdf5ExportOptions& options) : path_(path), options_(options) {
-    tmp_ = path.string() + ".tmp";
-    std::error_code ec;
-    std::filesystem::remove(tmp_, ec);
-    file_ = Handle(H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    // The file is built in memory (HDF5's core driver, no backing store) and
+    // written by storage::AtomicFile at close(): a full disk is then an error
+    // of ours to report, never an HDF5 file left half-closed (libhdf5 keeps a
+    // file whose close failed open, and crashes at exit on it).
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_fapl_core(fapl.get(), 16 << 20, 0);
+    Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+    H5Pset_obj_track_times(fcpl.get(), 0);  // no timestamps: the same store gives the same bytes
+    file_ = Handle(H5Fcreate(path.filename().c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
     if (file_.get() < 0) fail("cannot create the file");
     str_type_ = Handle(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(str_type_.get(), H5T_VARIABLE);
@@ -92,8 +97,6 @@ class SequenceFile {
   ~SequenceFile() {
     datasets_.clear();
     file_.reset();
-    std::error_code ec;
-    if (!published_) std::filesystem::remove(tmp_, ec);
   }
 
   void append(const storage::ExportRecord& rec, int camera_index) {
@@ -136,10 +139,15 @@ class SequenceFile {
   void close() {
     flush();
     datasets_.clear();
-    if (H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) < 0) fail("writing failed (disk full?)");
-    if (file_.reset() < 0) fail("writing failed (disk full?)");
-    storage::publish_temporary(tmp_, path_);
-    published_ = true;
+    if (H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) < 0) fail("cannot finish the file");
+    const ssize_t size = H5Fget_file_image(file_.get(), nullptr, 0);
+    if (size < 0) fail("cannot finish the file");
+    std::string image(static_cast<size_t>(size), '\0');
+    if (H5Fget_file_image(file_.get(), image.data(), image.size()) != size) fail("cannot finish the file");
+    file_.reset();
+    storage::AtomicFile out(path_);
+    out.put(image);
+    out.close();
   }
 
   int64_t records() const { return written_ + static_cast<int64_t>(pending_); }
@@ -151,16 +159,14 @@ class SequenceFile {
     std::vector<hsize_t> tail;  ///< dims after N
   };
 
-  [[noreturn]] void fail(const std::string& what) {
-    const int err = errno;
-    throw JobError(fmt::format("{}: {}{}", path_.string(), what, err ? fmt::format(" ({})", std::strerror(err)) : ""));
-  }
+  [[noreturn]] void fail(const std::string& what) { throw JobError(fmt::format("{}: HDF5: {}", path_.string(), what)); }
 
   void add(const std::string& name, hid_t type, std::vector<hsize_t> tail) {
     std::vector<hsize_t> dims{0}, max{H5S_UNLIMITED}, chunk{static_cast<hsize_t>(options_.chunk_records)};
     for (hsize_t t : tail) dims.push_back(t), max.push_back(t), chunk.push_back(t);
     Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max.data()), H5Sclose);
     Handle plist(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    H5Pset_obj_track_times(plist.get(), 0);
     H5Pset_chunk(plist.get(), static_cast<int>(chunk.size()), chunk.data());
     if (options_.deflate_level > 0 && H5Zfilter_avail(H5Z_FILTER_DEFLATE) > 0) H5Pset_deflate(plist.get(), options_.deflate_level);
     Handle ds(H5Dcreate2(file_.get(), name.c_str(), type, space.get(), H5P_DEFAULT, plist.get(), H5P_DEFAULT), H5Dclose);
@@ -178,7 +184,7 @@ class SequenceFile {
     H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
     Handle mem_space(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), H5Sclose);
     if (H5Dwrite(d.id.get(), d.type, mem_space.get(), file_space.get(), H5P_DEFAULT, data) < 0)
-      fail("writing dataset " + name + " failed (disk full?)");
+      fail("writing dataset " + name + " failed");
   }
 
   void flush() {
@@ -195,7 +201,7 @@ class SequenceFile {
     pending_ = 0;
   }
 
-  std::filesystem::path path_, tmp_;
+  std::filesystem::path path_;
   const Hdf5ExportOptions& options_;
   Handle file_, str_type_;
   std::map<std::string, Dataset> datasets_;
@@ -206,7 +212,6 @@ class SequenceFile {
   std::map<std::string, std::vector<double>> f64_;
   size_t pending_ = 0;
   int64_t written_ = 0;
-  bool published_ = false;
 };
 
 std::string clean_name(const std::string& s) {

@@ -26,9 +26,10 @@
 // label_names (JSON list), flip_idx (JSON list: core's kLabelFlip),
 // cameras_json (JSON list of ExportCamera::to_json(), index = camera_index).
 //
-// Files: each is written under "<name>.tmp" and renamed into place when
-// complete; a failure (a full disk) leaves no file under the final name and
-// throws JobError naming it. A rerun rewrites every file (labels only: fast).
+// Files: each is built in memory (HDF5's core driver) and written under
+// "<name>.tmp", then renamed into place (storage/atomic_file.h): a failure (a
+// full disk) leaves no file under the final name and throws JobError naming
+// it. No timestamps are stored: the same store gives the same bytes. A rerun rewrites every file (labels only: fast).
 
 #include <filesystem>
 #include <optional>

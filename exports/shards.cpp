@@ -164,7 +164,7 @@ class TarWriter {
     const char* msg = a_ ? archive_error_string(a_) : nullptr;
     const int err = a_ ? archive_errno(a_) : 0;
     throw JobError(fmt::format("{}: {}: {}{}", path_.string(), what, msg ? msg : "libarchive error",
-                               err && !msg ? fmt::format(" ({})", std::strerror(err)) : ""));
+                               err > 0 ? fmt::format(" ({})", std::strerror(err)) : ""));
   }
   std::filesystem::path path_, tmp_;
   archive* a_ = nullptr;

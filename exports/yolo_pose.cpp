@@ -79,8 +79,10 @@ YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOpti
   for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
     const std::string name = storage::short_split_name(split);
     const std::filesystem::path images = options.out_dir / "images" / name, labels = options.out_dir / "labels" / name;
-    std::filesystem::create_directories(images);
-    std::filesystem::create_directories(labels);
+    for (const auto& dir : {images, labels}) {
+      std::filesystem::create_directories(dir, ec);
+      if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
+    }
     storage::Label2dQuery q;
     q.split = split;
     q.session = options.session;

@@ -19,7 +19,7 @@ published descriptions, not from the workbench's code:
   HDF5        read with h5py; compared with the SQLite store read with sqlite3.
 
 Usage (each prints one JSON object of figures; exit 1 on a failed check):
-  check_exports.py coco COCO_DIR
+  check_exports.py coco COCO_DIR [--truth SESSION/truth]
   check_exports.py yolo YOLO_DIR
   check_exports.py hdf5 H5_DIR --db labels.db
   check_exports.py shards SHARD_DIR [--coco COCO_DIR]
@@ -191,6 +191,16 @@ def check_coco(args):
                     require(png is not None, f"{im['mask_file']}: does not read")
                     require(np.array_equal(png > 0, m > 0), f"{im['mask_file']}: differs from the RLE")
                     figures["masks_checked_against_png"] += 1
+                if args.truth:  # synth's truth/<sequence>/alpha_<image camera>/<frame>.png, 8-bit
+                    e = im["egocap"]
+                    t = cv2.imread(os.path.join(args.truth, e["sequence"], "alpha_" + e["image_camera"],
+                                                "%06d.png" % e["frame_index"]), cv2.IMREAD_UNCHANGED)
+                    require(t is not None, f"no truth alpha for image {im['id']}")
+                    t = t >= 128
+                    if e["mirrored"]:
+                        t = t[:, ::-1]
+                    iou = float((t & (m > 0)).sum() / max(1, (t | (m > 0)).sum()))
+                    figures["min_mask_iou_vs_truth"] = min(figures.get("min_mask_iou_vs_truth", 1.0), iou)
                 x, y, w, h = a["bbox"]
                 ys, xs = np.nonzero(m)
                 if len(xs):
@@ -439,6 +449,7 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--db")
     ap.add_argument("--coco")
+    ap.add_argument("--truth", help="coco: a synth session's truth/ folder, to compare the masks with its alpha")
     args = ap.parse_args()
     try:
         figures = {"coco": check_coco, "yolo": check_yolo, "hdf5": check_hdf5, "shards": check_shards}[args.kind](args)

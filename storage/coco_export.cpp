@@ -275,11 +275,18 @@ void add_mask(nlohmann::json& a, const cv::Mat& mask) {
   a["bbox"] = {x0, y0, x1 - x0, y1 - y0};
 }
 
+/// Creates `dir`; JobError naming it and the system's reason.
+void make_folder(const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
+}
+
 }  // namespace
 
 CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& options) {
   CocoExportSummary summary;
-  std::filesystem::create_directories(options.out_dir);
+  make_folder(options.out_dir);
   // The sizes the camera models state (a small table).
   std::map<int64_t, std::pair<int, int>> model_sizes;
   for (const auto& s : store.sessions())
@@ -333,12 +340,12 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               } else if (mirrored) {
                 cv::Mat flipped;
                 cv::flip(pixels, flipped, 1);
-                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                make_folder((options.out_dir / rel_out).parent_path());
                 write_image(options.out_dir / rel_out, flipped);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (options.images == CocoImageMode::kCopy) {
-                std::filesystem::create_directories((options.out_dir / rel_out).parent_path());
+                make_folder((options.out_dir / rel_out).parent_path());
                 copy_file_atomic(src, options.out_dir / rel_out);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
@@ -363,7 +370,7 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
                 add_mask(annotation, mask);
                 if (options.mask_png) {
                   const std::filesystem::path rel_mask = std::filesystem::path("masks") / (rel_stem.string() + ".png");
-                  std::filesystem::create_directories((options.out_dir / rel_mask).parent_path());
+                  make_folder((options.out_dir / rel_mask).parent_path());
                   write_image(options.out_dir / rel_mask, mask * 255);
                   image["mask_file"] = rel_mask.generic_string();
                   ++summary.masks_written;
@@ -397,7 +404,7 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
 
 CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoExportOptions& options) {
   CocoExportSummary summary;
-  std::filesystem::create_directories(options.out_dir);
+  make_folder(options.out_dir);
   std::map<int64_t, std::filesystem::path> job_dirs;  // job id -> its out_dir
   auto job_dir = [&](const storage::SampleRow& row) -> std::filesystem::path {
     if (!row.job) return {};
