@@ -7,7 +7,7 @@ foreach(src ${_bench_srcs})
   add_executable(bench_${name} ${src})
   target_include_directories(bench_${name} PRIVATE ${EGOCAP_SOURCE_ROOT})
   target_link_libraries(bench_${name} PRIVATE egocap_core egocap_storage egocap_tracker
-    egocap_capture egocap_synth egocap_annotate egocap_augment egocap_viewer
+    egocap_capture egocap_synth egocap_annotate egocap_augment egocap_viewer egocap_exports
     ${OpenCV_LIBS} benchmark::benchmark egocap_test_paths)  # tests/test_paths.h
   egocap_precompile_headers(bench_${name} LIBRARY)
 endforeach()

@@ -6,7 +6,8 @@
 #include <cctype>
 #include <chrono>
 #include <cmath>
-#include <fstream>
+#include <cerrno>
+#include <cstring>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -110,12 +111,21 @@ nlohmann::json sample_json(const storage::ExportRecord& rec, const std::string& 
   return j;
 }
 
-std::string read_bytes(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw_input_error(p.string(), "cannot open it");
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) throw_input_error(p.string(), "cannot read it");
-  return bytes;
+/// Reads a whole file into `buf` (reused between calls: no page faults per sample).
+std::string_view read_bytes(const std::filesystem::path& p, std::string& buf) {
+  std::FILE* f = std::fopen(p.c_str(), "rb");
+  if (!f) throw_input_error(p.string(), "cannot open it: {}", std::strerror(errno));
+  size_t n = 0;
+  for (;;) {
+    if (buf.size() < n + (1 << 20)) buf.resize(std::max(buf.size() * 2, n + (1 << 20)));
+    const size_t got = std::fread(buf.data() + n, 1, buf.size() - n, f);
+    n += got;
+    if (got == 0) break;
+  }
+  const bool bad = std::ferror(f);
+  std::fclose(f);
+  if (bad) throw_input_error(p.string(), "cannot read it");
+  return std::string_view(buf.data(), n);
 }
 
 /// A tar being written through libarchive into "<path>.tmp"; published by close().
@@ -123,7 +133,9 @@ class TarWriter {
  public:
   explicit TarWriter(std::filesystem::path path) : path_(std::move(path)), tmp_(path_.string() + ".tmp") {
     a_ = archive_write_new();
+    // 1 MiB writes (libarchive's default block is 10 KiB: ten times the system calls).
     if (!a_ || archive_write_set_format_pax_restricted(a_) != ARCHIVE_OK ||
+        archive_write_set_bytes_per_block(a_, 1 << 20) != ARCHIVE_OK ||
         archive_write_set_bytes_in_last_block(a_, 1) != ARCHIVE_OK ||
         archive_write_open_filename(a_, tmp_.c_str()) != ARCHIVE_OK)
       fail("cannot create it");
@@ -222,13 +234,14 @@ ShardSummary export_shards(const storage::Store& store, const ShardOptions& opti
       std::filesystem::remove(index_path, e2);  // the index says "complete": not until the tar is
       const auto t0 = std::chrono::steady_clock::now();
       TarWriter tar(path);
+      std::string buf;
       for (const auto& p : shard) {
         if (p.mirrored) {
           cv::Mat flipped;
           cv::flip(read_image(p.source), flipped, 1);
           tar.add(p.key + "." + p.ext, encode_like(flipped, p.ext, p.source.string()));
         } else {
-          tar.add(p.key + "." + p.ext, read_bytes(p.source));
+          tar.add(p.key + "." + p.ext, read_bytes(p.source, buf));
         }
         tar.add(p.key + ".json", p.json);
         if (options.matte) {

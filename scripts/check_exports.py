@@ -378,6 +378,10 @@ def check_hdf5(args):
 # ----------------------------------------------------------------- shards
 def check_shards(args):
     import cv2
+    import jsonschema
+    schema = json.load(open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "schemas",
+                                         "shard-sample.schema.json")))
+    validator = jsonschema.Draft7Validator(schema)
     figures = {"shards": 0, "samples": 0, "members": 0, "bytes": 0, "max_reprojection_px": 0.0, "points": 0,
                "mirrored_samples": 0, "masks": 0}
     keys = set()
@@ -397,6 +401,8 @@ def check_shards(args):
                 in_shard.append(current)
                 require("json" in group, f"{path}: sample {current} has no .json")
                 rec = json.loads(group["json"])
+                errors = sorted(validator.iter_errors(rec), key=lambda e: list(e.path))
+                require(not errors, f"{path}: sample {current}: {errors[0].message if errors else ''}")
                 require(rec["key"] == current, f"{path}: sample {current}: key {rec['key']}")
                 img = group.get(rec["image"])
                 require(img is not None, f"{path}: sample {current} has no .{rec['image']}")

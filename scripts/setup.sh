@@ -23,8 +23,8 @@ packages=(
   libeigen3-dev libopencv-dev libopencv-contrib-dev libapriltag-dev libceres-dev
   libopenimageio-dev openimageio-tools nlohmann-json3-dev libvalijson-dev libsqlite3-dev sqlite3
   libgtest-dev libgmock-dev libbenchmark-dev libcli11-dev libspdlog-dev libfmt-dev
-  libcpp-httplib-dev libpng-dev libdeflate-dev
-  python3 python3-jsonschema python3-opencv python3-numpy
+  libcpp-httplib-dev libpng-dev libdeflate-dev libhdf5-dev libarchive-dev
+  python3 python3-jsonschema python3-opencv python3-numpy python3-h5py python3-yaml
   opencv-doc
 )
 

@@ -6,23 +6,35 @@
 // Output, in `out_dir`: one file per split, `<split>.json` ("train",
 // "validation", by the subject's split in the manifest), each
 //   {"info": {...}, "licenses": [],
-//    "images": [{"id", "file_name", "width", "height", "egocap": {session,
-//                sequence, frame_index, camera, image_camera, mirrored}}],
+//    "images": [{"id", "file_name", "width", "height", "camera_id",
+//                ["mask_file"], "egocap": {session, subject, sequence,
+//                frame_index, timestamp_s, camera, image_camera, mirrored}}],
 //    "annotations": [{"id", "image_id", "category_id": 1, "keypoints": [x, y, v] × 18,
 //                     "num_keypoints": count of v > 0, "bbox": [x, y, w, h] of the
 //                     labelled keypoints, "area": w·h, "iscrowd": 0,
-//                     "egocap_flags": label_flags bits OR-ed over the image}],
+//                     "egocap_flags": label_flags bits OR-ed over the image,
+//                     "keypoints_3d": 18 × (X, Y, Z) in the image's camera frame, metres,
+//                     "keypoints_3d_head": the same in the head (rig) frame,
+//                     "world_from_rig": the frame's rig pose, "rig_pose_status",
+//                     ["segmentation": COCO RLE of the body mask, with "area" its pixels]}],
 //    "categories": [{"id": 1, "name": "person", "supercategory": "person",
 //                    "keypoints": the 18 label names (core order),
 //                    "skeleton": core kLabelBones as 1-based pairs,
-//                    "oks_sigmas": 18 per-keypoint OKS sigmas}]}
+//                    "oks_sigmas": 18 per-keypoint OKS sigmas}],
+//    "cameras": [ExportCamera::to_json(): id, name, camera, image_camera,
+//                mirrored, model (the full model; for mirrored records the
+//                mirrored camera), rig_from_camera]}
+// The 3D fields and the cameras are storage/export_records.h's (frames,
+// mirrored cameras, when a record has no joints: null). Projecting
+// keypoints_3d through the image's camera gives the labelled keypoints.
 // v = 0 entries are written as (0, 0, 0) (COCO's convention). Ids start at 1 (pycocotools
 // treats 0 as unmatched): image ids and annotation ids are equal, one person per image.
 // Validates against schemas/coco-keypoints.schema.json.
 //
 // Streaming: images and annotations are written while walking the store's
-// ordered label reader (one image in memory), in two passes (images, then
-// annotations) so the file is never built in memory.
+// ordered label reader (one image in memory), in one pass: the annotations go
+// to a side file appended after the images, so that each image is decoded
+// once (for a flip or a mask) and the file is never built in memory.
 //
 // Images: `link` writes file_name as the path of the original image relative to
 // `out_dir` (nothing copied); `copy` copies each original into

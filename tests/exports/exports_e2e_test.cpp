@@ -319,6 +319,23 @@ TEST_F(Exports, ShardsHoldEverySampleOnceAndAResumedRunGivesTheSameBytes) {
   EXPECT_TRUE(files_under(out) == want) << "the resumed shards differ from the uninterrupted run's";
 }
 
+TEST_F(Exports, BadInputIsOneLineNamingTheFieldOrFile) {
+  const fs::path out = work_dir() / "bad";
+  Result r = cli(fmt::format("export shards --db '{}' --out '{}' --shards 12Q", db_.string(), out.string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--shards: expected a size such as 1G")) << r.output;
+  const fs::path missing = work_dir() / "no-such.db";
+  for (const char* kind : {"yolo-pose", "hdf5", "shards"}) {
+    r = cli(fmt::format("export {} --db '{}' --out '{}'", kind, missing.string(), out.string()));
+    EXPECT_EQ(r.exit_code, 2) << kind << ": " << r.output;
+    EXPECT_THAT(r.output, HasSubstr(missing.string())) << kind;
+  }
+  EXPECT_FALSE(fs::exists(out)) << "a refused export wrote its folder";
+  r = cli(fmt::format("export coco --db '{}' --out '{}' --mask-png", db_.string(), out.string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("--mask-png: needs --masks"));
+}
+
 /// Each export onto a full folder and a read-only one: exit 1 with the
 /// system's reason and the file, nothing half-written; the rerun with room
 /// gives the uninterrupted run's files.
