@@ -167,6 +167,19 @@ void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& label
   render_sample(frame, doc.params, canvas, doc.settings, buffers, image, labels);
 }
 
+cv::Mat sample_body_mask(const SampleDocument& doc) {
+  SourceFrame src = load_source(doc.source, "sample " + doc.params.sample_key);
+  PreparedFrame frame;
+  prepare_frame(src, doc.settings, frame, doc.source.image);
+  cv::Mat hard, hard3, moved, mask;
+  cv::compare(frame.matte.alpha, 0.5, hard, cv::CMP_GE);  // 0 / 255
+  cv::merge(std::vector<cv::Mat>{hard, hard, hard}, hard3);  // apply_jitter moves BGR images
+  apply_jitter(hard3, doc.params.geometry, moved);
+  cv::extractChannel(moved, mask, 0);
+  cv::compare(mask, 128, mask, cv::CMP_GE);
+  return mask / 255;
+}
+
 void rerender_sample(const fs::path& db, storage::SampleId id, const fs::path& out) {
   storage::OpenOptions oo;
   oo.read_only = true;

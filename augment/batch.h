@@ -91,6 +91,14 @@ void tune_allocator_for_batch();
 /// Renders a stored document (as `run_batch` does, uncached): the image and its labels.
 void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& labels);
 
+/// The body mask of a stored sample, in the sample's own image: the keyer's
+/// matte of its source exactly as render_sample keys it (source flipped for a
+/// mirrored view, resized to the output size, chroma-keyed), alpha >= 0.5,
+/// then moved by the sample's scale and mirror (apply_jitter on the 0/255
+/// mask, bilinear, kept where >= 128). CV_8U, 1 on the body, 0 elsewhere.
+/// InputError if the source is gone.
+cv::Mat sample_body_mask(const SampleDocument& doc);
+
 /// Re-renders sample `id` of `db` into `out` (format from the extension).
 /// InputError if the sample does not exist or its source is gone.
 void rerender_sample(const std::filesystem::path& db, storage::SampleId id, const std::filesystem::path& out);

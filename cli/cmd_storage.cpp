@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "cli/registry.h"
+#include "augment/batch.h"
 #include "augment/matte.h"
 #include "core/error.h"
 #include "core/log.h"
@@ -67,7 +68,8 @@ void register_export(CLI::App& root) {
   c->add_flag("--augmented", augmented,
               "also write <split>_augmented.json: the augmented samples (egocap augment), keypoints transformed");
   c->add_flag("--masks", masks,
-              "body masks: each annotation's segmentation (COCO RLE) from the green-screen keyer's matte");
+              "body masks: each annotation's segmentation (COCO RLE) from the green-screen keyer's matte "
+              "(with --augmented: each sample's too, moved by its scale and mirror)");
   c->add_flag("--mask-png", mask_png, "with --masks: also write each mask as a PNG under masks/");
   c->callback([] {
     egocap::storage::CocoExportOptions o;
@@ -86,6 +88,10 @@ void register_export(CLI::App& root) {
         return matte.alpha.clone();
       };
       o.mask_png = mask_png;
+      o.sample_mask = [](const nlohmann::json& params) {
+        return egocap::augment::sample_body_mask(
+            egocap::augment::SampleDocument::from_json(params, "export coco --augmented --masks: a sample's parameters"));
+      };
     }
     // Not read-only: the export records which images it found not to decode
     // (and the sizes of those it decoded first), for every later stage.

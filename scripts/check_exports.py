@@ -145,9 +145,13 @@ def check_coco(args):
                "points": 0, "max_reprojection_px": 0.0, "max_head_frame_m": 0.0,
                "masks": 0, "masks_checked_against_png": 0, "max_mask_area_diff_px": 0,
                "mask_pixels": 0}
-    for path in sorted(glob.glob(os.path.join(args.dir, "*.json"))):
+    source_masks = {}  # (session, sequence, frame, camera, image camera) -> the record's mask
+    # The records' files first, then the augmented samples' (whose masks are compared with their sources').
+    paths = sorted(glob.glob(os.path.join(args.dir, "*.json")), key=lambda p: (p.endswith("_augmented.json"), p))
+    for path in paths:
         d = json.load(open(path))
         figures["files"] += 1
+        augmented = path.endswith("_augmented.json")
         # What a COCO loader indexes (pycocotools' createIndex): ids unique, references resolve.
         imgs = {im["id"]: im for im in d["images"]}
         require(len(imgs) == len(d["images"]), f"{path}: duplicate image ids")
@@ -182,6 +186,28 @@ def check_coco(args):
             if "segmentation" in a:
                 m = rle_mask(a["segmentation"])
                 require(list(m.shape) == [im["height"], im["width"]], f"{path}: image {im['id']}: mask size")
+                e = im["egocap"]
+                key = (e["session"], e["sequence"], e["frame_index"], e["camera"], e["image_camera"])
+                if not augmented:
+                    source_masks[key] = m
+                elif key in source_masks:
+                    # The sample's mask against its source's, moved as the sample's documented
+                    # geometry says: resized to the sample's size, scaled about the centre, mirrored.
+                    sm = im["egocap"]["sample"]
+                    h, w = m.shape
+                    src = source_masks[key]
+                    sx, sy = w / src.shape[1], h / src.shape[0]
+                    k = sm["scale"]
+                    cx, cy = (w - 1) / 2, (h - 1) / 2
+                    # pixel centre x_s of the source -> (x_s + 0.5) sx - 0.5 at the sample size, then about the centre
+                    A = np.array([[k * sx, 0, k * (0.5 * sx - 0.5 - cx) + cx], [0, k * sy, k * (0.5 * sy - 0.5 - cy) + cy]])
+                    if sm["mirror"]:
+                        A[0] = -A[0]
+                        A[0, 2] += w - 1
+                    moved = cv2.warpAffine(src.astype(np.uint8) * 255, A, (w, h), flags=cv2.INTER_LINEAR) >= 128
+                    iou = float((moved & (m > 0)).sum() / max(1, (moved | (m > 0)).sum()))
+                    figures["augmented_masks_vs_source"] = figures.get("augmented_masks_vs_source", 0) + 1
+                    figures["min_augmented_mask_iou_vs_source"] = min(figures.get("min_augmented_mask_iou_vs_source", 1.0), iou)
                 area = int(m.sum())
                 figures["masks"] += 1
                 figures["mask_pixels"] += area
@@ -191,7 +217,7 @@ def check_coco(args):
                     require(png is not None, f"{im['mask_file']}: does not read")
                     require(np.array_equal(png > 0, m > 0), f"{im['mask_file']}: differs from the RLE")
                     figures["masks_checked_against_png"] += 1
-                if args.truth:  # synth's truth/<sequence>/alpha_<image camera>/<frame>.png, 8-bit
+                if args.truth and not augmented:  # synth's truth/<sequence>/alpha_<image camera>/<frame>.png, 8-bit
                     e = im["egocap"]
                     t = cv2.imread(os.path.join(args.truth, e["sequence"], "alpha_" + e["image_camera"],
                                                 "%06d.png" % e["frame_index"]), cv2.IMREAD_UNCHANGED)

@@ -455,9 +455,18 @@ CocoExportSummary export_coco_augmented(const storage::Store& store, const CocoE
                                        {"key", row.params.value("sample_key", std::string())},
                                        {"scale", geo.value("scale", 1.0)},
                                        {"mirror", geo.value("mirror", false)}};
+              nlohmann::json annotation = annotation_json(id, row.labels);
+              if (options.sample_mask) {
+                const cv::Mat mask = options.sample_mask(row.params);
+                if (mask.rows != row.height_px || mask.cols != row.width_px || mask.type() != CV_8U)
+                  throw JobError(fmt::format("samples row {}: its mask is {}x{}, the sample {}x{}", s.id.value, mask.cols,
+                                             mask.rows, row.width_px, row.height_px));
+                add_mask(annotation, mask);
+                ++summary.masks;
+              }
               ++summary.images;
               ++summary.annotations;
-              emit(j, annotation_json(id, row.labels));
+              emit(j, annotation);
             }
           }
         },

@@ -56,6 +56,7 @@
 // no partial file; run the export again to complete it.
 
 #include <cstdint>
+#include <functional>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -88,6 +89,11 @@ struct CocoExportOptions {
   /// out_dir/masks/<session>/<sequence>/<camera>/<frame>.png, named by the
   /// image entry's `mask_file`.
   bool mask_png = false;
+  /// export_coco_augmented with masks: the body mask of a sample (CV_8U, 1 on
+  /// the body, at the sample's size) from its stored parameters document
+  /// (SampleRow::params; the CLI wires augment's sample_body_mask). Each
+  /// augmented annotation then gets `segmentation` and `area` as above.
+  std::function<cv::Mat(const nlohmann::json& sample_params)> sample_mask;
 };
 
 struct CocoExportSummary {

@@ -6,7 +6,8 @@
 // Ultralytics' label format, WebDataset's key rule; h5py against sqlite3):
 //   - COCO with masks: every labelled keypoint of every record, mirrored ones
 //     included, is the projection of its keypoints_3d through its camera
-//     (measured: 1.6e-13 px); masks decode to the mask PNGs, areas equal;
+//     (measured: 1.6e-13 px); masks decode to the mask PNGs, areas equal; each
+//     augmented sample's mask is its source's moved by the sample's geometry;
 //   - YOLO-pose: the format, flip_idx an involution equal to the names'
 //     left/right map and to what the mirrored records show, keypoints in boxes;
 //   - HDF5: the arrays equal the store's rows (and 3D joints recomputed from
@@ -214,18 +215,26 @@ constexpr int kRecords = 9, kMirrored = 3;
 
 TEST_F(Exports, CocoRoundTripsThroughThePublishedOcamFormulasAndItsMasksMatchTheMatte) {
   const fs::path out = work_dir() / "coco";
-  const Result r = cli(fmt::format("export coco --db '{}' --out '{}' --masks --mask-png", db_.string(), out.string()));
+  // One augmented sample per record: --augmented --masks gives each sample its moved mask.
+  Result r = cli(fmt::format("augment --db '{}' --out '{}' --per-frame 1 --threads 2", db_.string(),
+                             (work_dir() / "samples").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = cli(fmt::format("export coco --db '{}' --out '{}' --masks --mask-png --augmented", db_.string(), out.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("9 images"));
   const nlohmann::json f = check(fmt::format("coco '{}' --truth '{}'", out.string(), (session_ / "truth").string()));
-  EXPECT_EQ(f.value("records", 0), kRecords);
+  EXPECT_EQ(f.value("records", 0), 2 * kRecords);  // the records and their samples
   EXPECT_EQ(f.value("records_with_3d", 0), kRecords);
   EXPECT_EQ(f.value("mirrored_records_with_3d", 0), kMirrored);
   EXPECT_EQ(f.value("points", 0), kRecords * 18);  // annotate labelled every joint (68 visible + 40 occluded + mirrored)
   EXPECT_LT(f.value("max_reprojection_px", 1.0), 1e-9);  // measured 1.6e-13 px; the issue asks 1e-3
   EXPECT_LT(f.value("max_head_frame_m", 1.0), 1e-12);
-  EXPECT_EQ(f.value("masks", 0), kRecords);
+  EXPECT_EQ(f.value("masks", 0), 2 * kRecords);
   EXPECT_EQ(f.value("masks_checked_against_png", 0), kRecords);
+  // Each sample's mask against its source record's moved by the sample's
+  // documented resize, scale and mirror in the checker: measured IoU >= 0.986.
+  EXPECT_EQ(f.value("augmented_masks_vs_source", 0), kRecords);
+  EXPECT_GT(f.value("min_augmented_mask_iou_vs_source", 0.0), 0.97);
   EXPECT_EQ(f.value("max_mask_area_diff_px", -1), 0);
   // The keyer's matte against synth's true alpha (>= 0.5): measured 0.754 .. 0.795
   // (the keyer keeps the Gaussian body's soft fall-off beyond alpha 0.5).
@@ -283,7 +292,7 @@ TEST_F(Exports, Hdf5OpensInH5pyAndItsArraysEqualTheStore) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json f = check(fmt::format("hdf5 '{}' --db '{}'", out.string(), db_.string()));
   EXPECT_EQ(f.value("files", 0), 1);
-  EXPECT_EQ(f.value("records", 0), kRecords);
+  EXPECT_EQ(f.value("records", 0), 2 * kRecords);  // the records and their samples
   EXPECT_EQ(f.value("records_with_3d", 0), kRecords);
   EXPECT_EQ(f.value("chunk_records", 0), 4);  // several chunks: the file is read chunk by chunk
   EXPECT_EQ(f.value("max_2d_diff_px", 1.0), 0.0);
