@@ -24,6 +24,10 @@ void AtomicFile::put(std::string_view s) {
   if (std::fwrite(s.data(), 1, s.size(), f_) != s.size()) fail(errno);
 }
 
+void AtomicFile::flush() {
+  if (std::fflush(f_) != 0) fail(errno);
+}
+
 void AtomicFile::close() {
   int err = std::fflush(f_) == 0 ? 0 : errno;
   if (std::fclose(f_) != 0 && !err) err = errno;

@@ -29,6 +29,8 @@ class AtomicFile {
   ~AtomicFile();
 
   void put(std::string_view bytes);
+  /// Flushes what was put to the temporary (JobError on failure), e.g. to read it back.
+  void flush();
   /// Flushes, closes and renames the temporary onto the final name.
   void close();
   const std::filesystem::path& path() const { return path_; }

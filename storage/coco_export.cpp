@@ -135,7 +135,7 @@ std::filesystem::path write_coco_file(const std::filesystem::path& path, const s
                                       Cameras&& cameras) {
   AtomicFile w(path);
   {
-    AtomicFile side(path.string() + ".annotations");
+    AtomicFile side(path.string() + ".annotations");  // only its temporary is ever written
     w.put("{\"info\": ");
     w.put(nlohmann::json({{"description", description}, {"version", "1"}, {"split", split_name}}).dump());
     w.put(",\n\"licenses\": [],\n\"categories\": [" + category().dump() + "],\n");
@@ -149,22 +149,19 @@ std::filesystem::path write_coco_file(const std::filesystem::path& path, const s
       side.put(annotation.dump());
     });
     w.put("],\n\"annotations\": [");
-    side.close();
-    {
-      std::FILE* f = std::fopen(side.path().c_str(), "rb");
-      if (!f) throw JobError(fmt::format("{}: cannot read it back: {}", side.path().string(), std::strerror(errno)));
-      std::string buf(1 << 20, '\0');
-      size_t n = 0;
-      try {
-        while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) w.put(std::string_view(buf.data(), n));
-      } catch (...) {
-        std::fclose(f);
-        std::filesystem::remove(side.path());
-        throw;
-      }
+    // Read back from the side file's temporary, which goes when `side` does (never published).
+    side.flush();
+    std::FILE* f = std::fopen(side.temporary().c_str(), "rb");
+    if (!f) throw JobError(fmt::format("{}: cannot read it back: {}", side.temporary().string(), std::strerror(errno)));
+    std::string buf(1 << 20, '\0');
+    size_t n = 0;
+    try {
+      while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) w.put(std::string_view(buf.data(), n));
+    } catch (...) {
       std::fclose(f);
-      std::filesystem::remove(side.path());
+      throw;
     }
+    std::fclose(f);
     w.put("]");
     const nlohmann::json cams = cameras();
     if (!cams.empty()) w.put(",\n\"cameras\": " + cams.dump());
