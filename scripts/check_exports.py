@@ -20,7 +20,7 @@ published descriptions, not from the workbench's code:
 
 Usage (each prints one JSON object of figures; exit 1 on a failed check):
   check_exports.py coco COCO_DIR [--truth SESSION/truth]
-  check_exports.py yolo YOLO_DIR
+  check_exports.py yolo YOLO_DIR [--links-may-dangle]
   check_exports.py hdf5 H5_DIR --db labels.db
   check_exports.py shards SHARD_DIR [--coco COCO_DIR]
 """
@@ -269,10 +269,15 @@ def check_yolo(args):
                "max_mirror_diff": 0.0, "train": 0, "val": 0}
     for split in ("train", "val"):
         labels = {}
+        image_dir = os.path.join(args.dir, data[split])
+        by_stem = {}
+        for name in os.listdir(image_dir):
+            by_stem.setdefault(name.split(".", 1)[0], []).append(os.path.join(image_dir, name))
         for path in sorted(glob.glob(os.path.join(args.dir, "labels", split, "*.txt"))):
             stem = os.path.basename(path)[:-4]
-            images = glob.glob(os.path.join(args.dir, data[split], stem + ".*"))
-            require(len(images) == 1 and os.path.exists(os.path.realpath(images[0])), f"{path}: no image")
+            images = by_stem.get(stem, [])
+            require(len(images) == 1 and (args.links_may_dangle or os.path.exists(os.path.realpath(images[0]))),
+                    f"{path}: no image")
             lines = [l for l in open(path).read().splitlines() if l.strip()]
             require(len(lines) == 1, f"{path}: {len(lines)} persons")
             try:
@@ -481,6 +486,8 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--db")
     ap.add_argument("--coco")
+    ap.add_argument("--links-may-dangle", action="store_true",
+                    help="yolo: image links need not resolve (bench/exports.sh: the benchmark's images are paths only)")
     ap.add_argument("--truth", help="coco: a synth session's truth/ folder, to compare the masks with its alpha")
     args = ap.parse_args()
     try:
