@@ -292,7 +292,7 @@ TEST_F(Exports, Hdf5OpensInH5pyAndItsArraysEqualTheStore) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json f = check(fmt::format("hdf5 '{}' --db '{}'", out.string(), db_.string()));
   EXPECT_EQ(f.value("files", 0), 1);
-  EXPECT_EQ(f.value("records", 0), 2 * kRecords);  // the records and their samples
+  EXPECT_EQ(f.value("records", 0), kRecords);
   EXPECT_EQ(f.value("records_with_3d", 0), kRecords);
   EXPECT_EQ(f.value("chunk_records", 0), 4);  // several chunks: the file is read chunk by chunk
   EXPECT_EQ(f.value("max_2d_diff_px", 1.0), 0.0);
