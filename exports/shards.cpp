@@ -61,7 +61,7 @@ uint64_t parse_byte_size(const std::string& text, const std::string& where) {
   } catch (const std::exception&) {
     used = 0;
   }
-  if (t.empty() || used != t.size() || !(v > 0) || !std::isfinite(v * mult) || v * mult < 1)
+  if (t.empty() || used != t.size() || !(v > 0) || !(v * mult >= 1 && v * mult < 0x1p62))
     throw_input_error(where, "expected a size such as 1G, 500M, 64K or a number of bytes, got '{}'", text);
   return static_cast<uint64_t>(v * mult);
 }

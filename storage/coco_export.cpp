@@ -316,10 +316,11 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               const auto& r = rec.image.first;
               const bool mirrored = rec.mirrored;
               const std::filesystem::path src = rec.image_file();
-              // A mirrored image is written flipped (not with `none`): decode it for that.
+              // A mirrored image is written flipped (not with `none`) and a mask keys the
+              // image: decode it for that, through the checks (a file that does not decode is left out).
               const bool flip_now = mirrored && options.images != CocoImageMode::kNone;
               cv::Mat pixels;
-              const ImageCheckRow check = checks.check(r, src, flip_now ? &pixels : nullptr);
+              const ImageCheckRow check = checks.check(r, src, flip_now || options.matte ? &pixels : nullptr);
               if (check.status != storage::ImageStatus::kOk) {
                 ++summary.skipped_images;
                 continue;
@@ -363,7 +364,7 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               annotation["egocap_flags"] = flags;
               add_3d(annotation, rec);
               if (options.matte) {
-                const cv::Mat mask = body_mask(rec, options.matte);
+                const cv::Mat mask = body_mask(pixels, mirrored, options.matte, src.string());
                 add_mask(annotation, mask);
                 if (options.mask_png) {
                   const std::filesystem::path rel_mask = std::filesystem::path("masks") / (rel_stem.string() + ".png");

@@ -144,7 +144,10 @@ bool ExportRecordReader::next(ExportRecord& out) {
 }
 
 cv::Mat body_mask(const ExportRecord& record, const ImageMatte& matte) {
-  const cv::Mat bgr = read_image(record.image_file());
+  return body_mask(read_image(record.image_file()), record.mirrored, matte, record.image_file().string());
+}
+
+cv::Mat body_mask(const cv::Mat& bgr, bool mirrored, const ImageMatte& matte, const std::string& where) {
   cv::Mat bgr8 = bgr;
   if (bgr.channels() == 1) cv::merge(std::vector<cv::Mat>{bgr, bgr, bgr}, bgr8);
   if (bgr8.channels() == 4) {
@@ -153,16 +156,15 @@ cv::Mat body_mask(const ExportRecord& record, const ImageMatte& matte) {
     cv::mixChannels(&bgr8, 1, &three, 1, from_to, 3);
     bgr8 = three;
   }
-  if (bgr8.depth() != CV_8U)
-    throw_input_error(record.image_file().string(), "body mask: expected an 8-bit image, got depth {}", bgr8.depth());
+  if (bgr8.depth() != CV_8U) throw_input_error(where, "body mask: expected an 8-bit image, got depth {}", bgr8.depth());
   const cv::Mat alpha = matte(bgr8);
   if (alpha.size() != bgr8.size() || alpha.type() != CV_32F)
-    throw JobError(fmt::format("{}: the matte returned {}x{} type {} for a {}x{} image", record.image_file().string(),
-                               alpha.cols, alpha.rows, alpha.type(), bgr8.cols, bgr8.rows));
+    throw JobError(fmt::format("{}: the matte returned {}x{} type {} for a {}x{} image", where, alpha.cols, alpha.rows,
+                               alpha.type(), bgr8.cols, bgr8.rows));
   cv::Mat mask;
   cv::compare(alpha, 0.5, mask, cv::CMP_GE);  // 255 / 0
   mask /= 255;
-  if (record.mirrored) {
+  if (mirrored) {
     cv::Mat flipped;
     cv::flip(mask, flipped, 1);
     return flipped;

@@ -140,6 +140,9 @@ using ImageMatte = std::function<cv::Mat(const cv::Mat& bgr8)>;
 /// image's size; flipped for a mirrored record. InputError when the image
 /// does not decode.
 cv::Mat body_mask(const ExportRecord& record, const ImageMatte& matte);
+/// The same from the record's image already decoded (`image`: the image
+/// camera's file as read, not flipped); `where` names it in errors.
+cv::Mat body_mask(const cv::Mat& image, bool mirrored, const ImageMatte& matte, const std::string& where);
 
 /// The subject split's short name used by YOLO-style folders: "train" / "val".
 std::string short_split_name(Split split);

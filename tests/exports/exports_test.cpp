@@ -124,7 +124,7 @@ TEST(ShardSize, ParsesBinaryUnitsAndRefusesTheRest) {
   EXPECT_EQ(exports::parse_byte_size("64KiB", "--shards"), 64ull << 10);
   EXPECT_EQ(exports::parse_byte_size("1.5g", "--shards"), 3ull << 29);
   EXPECT_EQ(exports::parse_byte_size("123", "--shards"), 123u);
-  for (const char* bad : {"", "abc", "0", "-1", "1X", "G", "1e400"}) {
+  for (const char* bad : {"", "abc", "0", "-1", "1X", "G", "1e400", "1e300", "0.5"}) {
     try {
       exports::parse_byte_size(bad, "--shards");
       ADD_FAILURE() << "accepted '" << bad << "'";

@@ -19,6 +19,7 @@
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "storage/coco_export.h"
+#include "storage/coco_rle.h"
 #include "storage/store.h"
 #include "tests/storage/fixture.h"
 
@@ -202,6 +203,59 @@ TEST(CocoExport, AMissingFileIsRecordedMissing) {
   ASSERT_TRUE(c);
   EXPECT_EQ(c->status, ImageStatus::kMissing);
   EXPECT_THAT(c->message, HasSubstr("no such file"));
+}
+
+
+/// A stand-in for the keyer: alpha 1 on the pure green disc the session's images hold.
+cv::Mat green_disc_alpha(const cv::Mat& bgr8) {
+  cv::Mat alpha(bgr8.size(), CV_32F, cv::Scalar(0));
+  for (int y = 0; y < bgr8.rows; ++y)
+    for (int x = 0; x < bgr8.cols; ++x) {
+      const auto p = bgr8.at<cv::Vec3b>(y, x);
+      if (p[0] == 0 && p[1] == 255 && p[2] == 0) alpha.at<float>(y, x) = 1;
+    }
+  return alpha;
+}
+
+TEST(CocoExport, MasksAreTheMatteAsRleFlippedForMirroredRecordsAndAMissingFileIsLeftOut) {
+  const fs::path dir = fresh_dir();
+  const TwoLensSession s = make_two_lens_session(dir);
+  fs::remove(s.root / image_rel("fisheye_right", 1));  // frame 1's right image and its mirrored view go
+  Store store = Store::open(s.db);
+  CocoExportOptions o = copy_export(dir / "coco");
+  o.images = CocoImageMode::kLink;
+  o.matte = green_disc_alpha;
+  o.mask_png = true;
+  const CocoExportSummary summary = export_coco(store, o);
+  EXPECT_EQ(summary.images, 3 * kFrames - 2);
+  EXPECT_EQ(summary.skipped_images, 2);
+  EXPECT_EQ(summary.masks, 3 * kFrames - 2);
+  EXPECT_EQ(summary.masks_written, 3 * kFrames - 2);
+  const nlohmann::json train = read_json_file(dir / "coco" / "train.json");
+  ASSERT_EQ(train["annotations"].size(), static_cast<size_t>(3 * kFrames - 2));
+  for (size_t i = 0; i < train["images"].size(); ++i) {
+    const auto& im = train["images"][i];
+    const auto& a = train["annotations"][i];
+    const int f = im["egocap"]["frame_index"];
+    const bool mirrored = im["egocap"]["mirrored"];
+    // The disc of frame f: centre (100 + 30 f, 150), radius 40, in the image camera's image.
+    const cv::Size size = im["egocap"]["image_camera"] == "fisheye_right" ? kRightSize : kLeftSize;
+    cv::Mat want(size, CV_8U, cv::Scalar(0));
+    cv::circle(want, {100 + 30 * f, 150}, 40, cv::Scalar(1), -1);
+    if (mirrored) cv::flip(want, want, 1);
+    const cv::Mat png = read_image(dir / "coco" / im["mask_file"].get<std::string>());
+    EXPECT_EQ(cv::countNonZero(png != want * 255), 0) << im.dump();
+    EXPECT_EQ(a["area"].get<double>(), cv::countNonZero(want)) << im.dump();
+    EXPECT_EQ(a["segmentation"]["size"], nlohmann::json({size.height, size.width}));
+    EXPECT_EQ(a["segmentation"]["counts"], rle_counts_string(rle_runs(want)));
+    // The box holds the disc (pixel indices) and the labelled keypoints.
+    const cv::Rect disc = mask_box(want);
+    EXPECT_LE(a["bbox"][0].get<double>(), disc.x);
+    EXPECT_GE(a["bbox"][0].get<double>() + a["bbox"][2].get<double>(), disc.x + disc.width - 1);
+  }
+  const auto c = store.image_check(s.frames[1], s.right);
+  ASSERT_TRUE(c);
+  EXPECT_EQ(c->status, ImageStatus::kMissing);
 }
 
 }  // namespace
