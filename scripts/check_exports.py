@@ -381,7 +381,8 @@ def check_hdf5(args):
                     figures["max_2d_diff_px"] = max(figures["max_2d_diff_px"], float(np.abs(kp[i][lab] - r["kp"][lab]).max()))
                 # 3D from the store's own rows: world -> image camera, mirrored by x -> -x with the names' flip.
                 fid = r["frame_id"]
-                src = sorted(joints.get(fid, {}).keys())
+                # annotate's source ("mocap:<file>") first: the one the labels come from
+                src = sorted(joints.get(fid, {}).keys(), key=lambda n: (not n.startswith("mocap:"), n))
                 have = bool(src) and fid in poses and cams.get(icam) is not None and cams.get(cam) is not None
                 require(bool(hj[i]) == have, f"{path}: record {i}: has_joints {hj[i]}, the store says {have}")
                 if fid in poses:

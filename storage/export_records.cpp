@@ -117,7 +117,14 @@ bool ExportRecordReader::next(ExportRecord& out) {
   const ExportCamera& image_cam = camera_for(r.image_camera, r.image_camera);
   if (!joints_.empty() && out.world_from_rig && image_cam.rig_from_camera && out.camera->model) {
     std::array<std::optional<Vec3>, kNumLabels> world;
+    // annotate's joints (source "mocap:<file>"), the ones the 2D labels were projected
+    // from; other sources (the tracker's "tracker") only when there are none.
     out.joints_source = joints_.front().source;
+    for (const auto& j : joints_)
+      if (j.source.rfind("mocap:", 0) == 0) {
+        out.joints_source = j.source;
+        break;
+      }
     for (const auto& j : joints_) {
       const int k = static_cast<int>(j.label);
       if (j.source == out.joints_source && k >= 0 && k < kNumLabels) world[k] = j.position_in_world_m;

@@ -30,7 +30,8 @@
 // pose) is given for reference only.
 //
 // 3D context: a record has joints when its frame has mocap joints (one
-// source: the first by name when there are several), a rig pose with a
+// source: annotate's, "mocap:<file>", the labels' own; without one the first
+// by name — the tracker's "tracker" joints are not the labels'), a rig pose with a
 // transform (status not "missing") and its image camera a rig_from_camera;
 // otherwise has_joints is false (its 2D labels are then all visibility 0 as
 // annotate writes them, or come from a run whose mocap is gone).
