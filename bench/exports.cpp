@@ -175,11 +175,25 @@ BENCHMARK(BM_ExportHdf5)->Arg(100000)->Iterations(1)->Unit(benchmark::kSecond);
 
 constexpr int64_t kShardImageBytes = 1 << 20;
 
+/// Reads every source image once (untimed), so that both write benchmarks
+/// read them from the page cache and time the writing only.
+void warm_sources(const fs::path& dir) {
+  std::string buf(kShardImageBytes, '\0');
+  for (const auto& e : fs::recursive_directory_iterator(dir / "img")) {
+    if (!e.is_regular_file()) continue;
+    std::FILE* in = std::fopen(e.path().c_str(), "rb");
+    while (std::fread(buf.data(), 1, buf.size(), in) > 0) {
+    }
+    std::fclose(in);
+  }
+}
+
 void BM_ExportShards(benchmark::State& state) {
   const fs::path dir = make_store(state.range(0) / 2, kShardImageBytes);
   auto st = open_store(dir);
   for (auto _ : state) {
     fs::remove_all(bench_dir() / "shards");
+    warm_sources(dir);
     ::sync();
     exports::ShardOptions o;
     o.out_dir = bench_dir() / "shards";
@@ -204,6 +218,7 @@ void BM_SequentialWrite(benchmark::State& state) {
   std::string buf(kShardImageBytes, '\0');
   for (auto _ : state) {
     fs::remove(bench_dir() / "sequential.bin");
+    warm_sources(dir);
     ::sync();
     const auto t0 = std::chrono::steady_clock::now();
     std::FILE* out = std::fopen((bench_dir() / "sequential.bin").c_str(), "wb");

@@ -19,6 +19,18 @@ out="${TMPDIR:-/tmp}/egocap_bench_exports"
 echo "load: $(cut -d' ' -f1-3 /proc/loadavg); $REPS repetitions (medians)"
 "$bin" --benchmark_repetitions="$REPS" --benchmark_report_aggregates_only=true --benchmark_counters_tabular=true 2>&1 |
   grep -E '^(BM_|Benchmark|-)' | grep -vE '_(mean|stddev|cv)\b'
+# Two more references for the shards' figure, the same bytes to the same disk, timed to sync:
+# GNU tar of the benchmark's 1000 source images, and dd of 1000 MiB of zeros.
+src="$out/store_500_1048576"
+if [ -d "$src/img" ]; then
+  cat "$src"/img/*/*/* > /dev/null  # in the page cache, as for the benchmark
+  sync
+  /usr/bin/time -f "reference: GNU tar of the 1000 source images: %e s" sh -c "tar cf '$out/gnu.tar' -C '$src' img && sync"
+  rm -f "$out/gnu.tar"
+  sync
+  /usr/bin/time -f "reference: dd of 1000 MiB: %e s" sh -c "dd if=/dev/zero of='$out/dd.bin' bs=1M count=1000 status=none && sync"
+  rm -f "$out/dd.bin"
+fi
 echo "check_exports.py coco ($out/coco):"
 /usr/bin/python3 "$here/../scripts/check_exports.py" coco "$out/coco"
 echo "check_exports.py yolo ($out/yolo; the benchmark's images are paths only):"
