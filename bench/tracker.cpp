@@ -82,6 +82,49 @@ void BM_Iteration(benchmark::State& state) {
 BENCHMARK(BM_Iteration)->ArgNames({"res", "composite"})->Args({128, 0})->Args({128, 1})->Args({64, 0})->Args({256, 0})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
+/// The default body with about `count` Gaussians: every other one dropped
+/// (45) or each split into k (182, 364) along its segment, σ scaled by
+/// k^(-1/3) so the body keeps its volume. The views stay the 91-Gaussian
+/// body's: what is measured is the cost, not the fit.
+BodyModel body_with_about(int count) {
+  const BodyModel body;
+  const auto& base = body.gaussians();
+  std::vector<BodyGaussian> out;
+  if (count < static_cast<int>(base.size())) {
+    for (std::size_t i = 0; i < base.size(); i += 2) {
+      BodyGaussian g = base[i];
+      g.sigma_m *= std::cbrt(2.0);
+      out.push_back(g);
+    }
+  } else {
+    const int k = std::max(1, count / static_cast<int>(base.size()));
+    const double s = std::cbrt(1.0 / k);
+    for (const BodyGaussian& g : base)
+      for (int c = 0; c < k; ++c) {
+        BodyGaussian h = g;
+        h.sigma_m = g.sigma_m * s;
+        h.centre_in_joint_m.z() += g.sigma_m * ((c + 0.5) / k - 0.5);
+        out.push_back(h);
+      }
+  }
+  return body.with_gaussians(std::move(out));
+}
+
+/// One full iteration (energy + gradient) against the Gaussian count.
+void BM_IterationByGaussians(benchmark::State& state) {
+  EnergyOptions eo;
+  eo.background_rgb = kGreen;
+  const BodyModel body = body_with_about(static_cast<int>(state.range(0)));
+  PoseEnergy energy(body, views(), eo);
+  const Pose p = start_pose();
+  PoseGradient g{};
+  for (auto _ : state) benchmark::DoNotOptimize(energy.evaluate(p, &g));
+  state.counters["gaussians"] = static_cast<double>(body.gaussians().size());
+  state.counters["pairs"] = static_cast<double>(energy.last_pairs());
+}
+BENCHMARK(BM_IterationByGaussians)->ArgName("about")->Arg(45)->Arg(91)->Arg(182)->Arg(364)
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_StochasticIteration(benchmark::State& state) {
   EnergyOptions eo;
   eo.resolution = 128;

@@ -13,6 +13,7 @@ namespace {
 void register_track_body(CLI::App& root) {
   static std::string db_path, session, sequence, detections, init = "previous", colour_term = "composite",
                      solver = "adam";
+  static double jitter_deg = 0.0;
   static egocap::validate::TrackBodyOptions opt;
   CLI::App* a = root.add_subcommand("track-body",
                                     "Re-estimate the body pose of every frame from the two fisheye views with the "
@@ -27,6 +28,12 @@ void register_track_body(CLI::App& root) {
   a->add_option("--init", init, "start each frame from the previous frame's result or from the mocap's pose")
       ->check(CLI::IsMember({"previous", "mocap"}))
       ->capture_default_str();
+  a->add_option("--init-jitter-deg", jitter_deg,
+                "move each start taken from the mocap by a uniform draw in +-this many degrees per pose parameter "
+                "(a check of the tracker's basin)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 45.0));
+  a->add_option("--init-jitter-seed", opt.init_jitter_seed, "the draws of --init-jitter-deg")->capture_default_str();
   a->add_option("--colour-term", colour_term,
                 "composite (image-formation residual, needs the green screen) or dissimilarity (the paper's)")
       ->check(CLI::IsMember({"composite", "dissimilarity"}))
@@ -39,12 +46,17 @@ void register_track_body(CLI::App& root) {
   a->add_option("--resolution", opt.tracker.energy.resolution, "grid cells per side of each view")
       ->capture_default_str()
       ->check(CLI::Range(16, 1024));
+  a->add_option("--lambda-pose", opt.tracker.energy.lambda_pose,
+                "weight of E_pose's pull towards the rest pose (what decides a limb the views do not show)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   a->add_option("--adam-floor", opt.tracker.adam_floor, "Adam's denominator floor, a fraction of the largest RMS gradient")
       ->capture_default_str();
   a->callback([] {
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     if (!detections.empty()) opt.detections = detections;
+    opt.init_jitter_rad = egocap::deg_to_rad(jitter_deg);
     opt.init = init == "mocap" ? egocap::validate::BodyInit::kMocap : egocap::validate::BodyInit::kPrevious;
     opt.tracker.solver = solver == "adam" ? egocap::tracker::Solver::kAdam : egocap::tracker::Solver::kGradientDescent;
     if (colour_term == "composite") {

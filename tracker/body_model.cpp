@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
+
 namespace egocap::tracker {
 namespace {
 
@@ -292,6 +294,22 @@ BodyModel::BodyModel(const BodyShape& shape, const Appearance& appearance)
     const double sigma = d.sigma * unit * girth;
     gaussians_.push_back({d.joint, c, sigma, kCentralOpticalDepth / (sigma * kSqrt2Pi), d.garment});
   }
+}
+
+BodyModel BodyModel::with_gaussians(std::vector<BodyGaussian> gaussians) const {
+  if (gaussians.empty()) throw_input_error("body model", "a body needs at least one Gaussian");
+  for (std::size_t i = 0; i < gaussians.size(); ++i) {
+    const BodyGaussian& g = gaussians[i];
+    const int j = static_cast<int>(g.joint);
+    if (j < 0 || j >= kNumJoints) throw_input_error("body model", "Gaussian {}: joint {} is not one of the {} joints", i, j, kNumJoints);
+    if (!(std::isfinite(g.sigma_m) && g.sigma_m > 0) || !(std::isfinite(g.density_per_m) && g.density_per_m > 0) ||
+        !g.centre_in_joint_m.allFinite())
+      throw_input_error("body model", "Gaussian {}: sigma_m {} and density_per_m {} must be positive and finite, the centre finite",
+                        i, g.sigma_m, g.density_per_m);
+  }
+  BodyModel out = *this;
+  out.gaussians_ = std::move(gaussians);
+  return out;
 }
 
 std::vector<int> BodyModel::gaussian_mirror() const {

@@ -195,6 +195,12 @@ class BodyModel {
   /// Mirror partner of each Gaussian (index into gaussians(); itself on the
   /// midline). The model is left/right symmetric: every entry is found.
   std::vector<int> gaussian_mirror() const;
+  /// The same skeleton, shape and appearance with another set of Gaussians
+  /// (centres in their joints' frames, metres): a denser or sparser body,
+  /// e.g. for the energy's cost against the Gaussian count (bench/tracker.cpp).
+  /// Throws InputError for an empty set, a joint out of range, or a σ or
+  /// density that is not positive and finite.
+  BodyModel with_gaussians(std::vector<BodyGaussian> gaussians) const;
   /// Replace the appearance (e.g. per-subject colours) keeping the shape.
   void set_appearance(const Appearance& appearance) { appearance_ = appearance; }
 

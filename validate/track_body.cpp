@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <random>
 
 #include <spdlog/spdlog.h>
 
@@ -38,12 +39,25 @@ nlohmann::json settings_json(const TrackBodyOptions& o, bool backdrop) {
           {"step_rad", t.step_rad},
           {"colour_term", t.energy.colour_term == tracker::ColourTerm::kComposite ? "composite" : "dissimilarity"},
           {"colour_weight", t.energy.colour_weight},
+          {"lambda_pose", t.energy.lambda_pose},
+          {"lambda_smooth", t.energy.lambda_smooth},
           {"stochastic", t.stochastic},
           {"pixel_fraction", t.pixel_fraction},
           {"gaussian_dropout", t.gaussian_dropout},
           {"init", o.init == BodyInit::kMocap ? "mocap" : "previous"},
+          {"init_jitter_rad", o.init_jitter_rad},
+          {"init_jitter_seed", o.init_jitter_seed},
           {"detections", o.detections ? o.detections->filename().string() : std::string()},
           {"backdrop", backdrop}};
+}
+
+/// The mocap's pose moved by TrackBodyOptions::init_jitter_rad (see there).
+tracker::Pose jittered(tracker::Pose pose, const TrackBodyOptions& o, std::int64_t frame_index) {
+  if (o.init_jitter_rad <= 0) return pose;
+  std::mt19937_64 rng(o.init_jitter_seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(frame_index));
+  std::uniform_real_distribution<double> u(-o.init_jitter_rad, o.init_jitter_rad);
+  for (double& t : pose.theta_rad) t += u(rng);
+  return tracker::clamp_to_limits(pose);
 }
 
 /// Mean of rigid transforms: quaternions sign-aligned to the first and
@@ -254,7 +268,9 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
         tracker::PoseEnergy energy(body, views, topt.energy);
         if (detections) energy.set_detections(detections->for_frame(static_cast<int>(frames[i].row.index), cam_names));
         if (prev1) energy.set_previous_poses(prev1, prev2 ? prev2 : prev1);
-        const tracker::Pose start = options.init == BodyInit::kMocap || !prev1 ? mocap_pose(i) : *prev1;
+        const tracker::Pose start = options.init == BodyInit::kMocap || !prev1
+                                        ? jittered(mocap_pose(i), options, frames[i].row.index)
+                                        : *prev1;
         const tracker::FrameResult r = tracker::solve_pose(energy, start, topt, static_cast<std::uint64_t>(frames[i].row.index));
         storage::BodyPoseRow row;
         row.frame = fid;

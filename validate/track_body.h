@@ -33,6 +33,7 @@
 // anything is written.
 
 #include <filesystem>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -50,6 +51,13 @@ struct TrackBodyOptions {
   std::optional<std::string> session, sequence;    ///< only these (default: every capture sequence)
   std::optional<std::filesystem::path> detections;  ///< tracker/detections.h file (JSON or CSV)
   BodyInit init = BodyInit::kPrevious;
+  /// A check of the tracker's basin on the lab's own footage: each start taken
+  /// from the mocap (a sequence's first frame, or every frame with kMocap) is
+  /// moved by a uniform draw in ±init_jitter_rad on every pose parameter
+  /// (clamped to the limits), seeded by init_jitter_seed and the frame index.
+  /// 0: the mocap's pose as it is.
+  double init_jitter_rad = 0.0;
+  std::uint64_t init_jitter_seed = 1;
   tracker::TrackerOptions tracker;                  ///< energy, solver, iterations, stochastic
   /// Green-screen matte of a fisheye image (BGR 8-bit in, CV_32F alpha in
   /// [0, 1] out), for the backdrop's colour; empty: no backdrop colour (the

@@ -1,9 +1,12 @@
 #include "tracker/body_model.h"
 
+#include <cmath>
 #include <random>
 #include <set>
 
 #include <gtest/gtest.h>
+
+#include "core/error.h"
 
 namespace egocap::tracker {
 namespace {
@@ -313,6 +316,35 @@ TEST(BodyModel, DefaultRigLooksDownAtTheBody) {
     const Vec3 foot = cam_from_head * body.labels_in_world[static_cast<std::size_t>(Label::kLeftFoot)];
     EXPECT_GT(foot.y(), 0.0);
   }
+}
+
+TEST(BodyModel, WithGaussiansKeepsTheSkeletonAndChecksTheSet) {
+  const BodyModel model;
+  const Pose pose = clamp_to_limits(Pose{});
+  // Its own set: the same posed body.
+  const BodyModel same = model.with_gaussians(model.gaussians());
+  const PosedBody a = model.forward(Rigid3::identity(), pose), b = same.forward(Rigid3::identity(), pose);
+  ASSERT_EQ(b.gaussians.size(), a.gaussians.size());
+  for (std::size_t i = 0; i < a.gaussians.size(); ++i) EXPECT_EQ(a.gaussians[i].centre_in_world, b.gaussians[i].centre_in_world);
+  // One Gaussian on the left hand: posed with the hand, labels unchanged.
+  std::vector<BodyGaussian> one = {model.gaussians().back()};
+  const PosedBody c = model.with_gaussians(one).forward(Rigid3::identity(), pose);
+  ASSERT_EQ(c.gaussians.size(), 1u);
+  EXPECT_EQ(c.gaussians[0].centre_in_world, a.gaussians.back().centre_in_world);
+  EXPECT_EQ(c.labels_in_world, a.labels_in_world);
+  // Bad sets.
+  EXPECT_THROW(model.with_gaussians({}), InputError);
+  for (const double bad : {0.0, -0.01, std::nan("")}) {
+    std::vector<BodyGaussian> s = {model.gaussians().front()};
+    s[0].sigma_m = bad;
+    EXPECT_THROW(model.with_gaussians(s), InputError) << bad;
+    s = {model.gaussians().front()};
+    s[0].density_per_m = bad;
+    EXPECT_THROW(model.with_gaussians(s), InputError) << bad;
+  }
+  std::vector<BodyGaussian> s = {model.gaussians().front()};
+  s[0].joint = static_cast<Joint>(kNumJoints);
+  EXPECT_THROW(model.with_gaussians(s), InputError);
 }
 
 }  // namespace

@@ -1,4 +1,6 @@
 // The girth fit (annotate/girth_fit.h) against silhouettes of known build.
+// e2e tier: each fit renders and scores full 1280x1024 views (6 s in all,
+// 64 s under ASan+UBSan, the slowest suite of the sanitizer stage).
 #include <gtest/gtest.h>
 
 #include <cstdio>
