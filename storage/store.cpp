@@ -335,6 +335,9 @@ Store Store::open(const fs::path& path, const OpenOptions& options) {
                "PRAGMA temp_store = MEMORY;"
                "PRAGMA cache_size = -65536;",  // 64 MiB page cache
                name);
+  // A read-only store refuses writes twice: the connection's SQLITE_OPEN_READONLY
+  // (the URI's mode=ro) and query_only, which makes any write statement an error.
+  if (options.read_only) detail::exec(db, "PRAGMA query_only = 1", name);
   if (pragma_text(db, "PRAGMA foreign_keys", name) != "1")
     throw JobError(name + ": SQLite refused to enable foreign keys (built with SQLITE_OMIT_FOREIGN_KEY?)");
 
