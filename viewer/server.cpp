@@ -14,6 +14,8 @@
 #include <thread>
 #include <unordered_map>
 
+#include <sys/socket.h>
+
 #include <httplib.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -155,6 +157,7 @@ struct Viewer::Impl {
   httplib::Server server;
   std::thread server_thread;
   int bound_port = -1;
+  int listen_socket = -1;  // the server's socket (owned by `server`), for its backlog
 
   // Prefetch of the next frame's images: one worker, a short queue.
   std::mutex prefetch_mutex;
@@ -837,6 +840,15 @@ Viewer::Viewer(ViewerOptions options) {
   impl_->server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   impl_->server.set_keep_alive_timeout(2);
   impl_->server.set_payload_max_length(1 << 16);  // the viewer takes no uploads
+  // cpp-httplib 0.11 listens with a backlog of 5 (compiled into Debian's
+  // library): 50 clients connecting at once would see dropped SYNs and 1 s
+  // retransmits. Keep the socket to raise the backlog after the bind (a
+  // second listen() on Linux changes it); SO_REUSEADDR as httplib's default does.
+  impl_->server.set_socket_options([m = impl_.get()](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    m->listen_socket = sock;
+  });
   impl_->add_routes();
 }
 
@@ -850,6 +862,7 @@ int Viewer::start() {
   if (port < 0)
     throw JobError(fmt::format("egocap view: cannot listen on {}:{} (in use, or not an address of this machine)",
                                m.options.host, m.options.port));
+  if (m.listen_socket >= 0) ::listen(m.listen_socket, SOMAXCONN);
   m.bound_port = port;
   m.server_thread = std::thread([&m] { m.server.listen_after_bind(); });
   m.prefetch_thread = std::thread([&m] { m.prefetch_loop(); });
