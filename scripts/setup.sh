@@ -26,7 +26,14 @@ packages=(
   libcpp-httplib-dev libpng-dev libdeflate-dev libhdf5-dev libarchive-dev
   python3 python3-jsonschema python3-opencv python3-numpy python3-h5py python3-yaml
   opencv-doc
+  chromium nodejs
 )
+# The browser tier (tests/viewer/*_browser_test.cpp) drives Debian's chromium
+# through puppeteer-core, which npm installs below. Debian's nodejs 18 comes
+# without npm (a package of its own); a node from elsewhere (NodeSource) ships
+# its own npm and conflicts with Debian's: ask for the package only when there
+# is no npm at all.
+command -v npm > /dev/null 2>&1 || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -45,6 +52,30 @@ fi
 
 jobs=$(nproc)
 cmake -S "$here" -B "$build_dir" -G Ninja ${cmake_args[@]+"${cmake_args[@]}"}
+
+# puppeteer-core for the browser tier, pinned with its whole tree by
+# tests/viewer/node/package-lock.json (22.x: node >= 18, Debian 12's), into
+# <build>/node (never committed; PUPPETEER_SKIP_DOWNLOAD: it uses
+# /usr/bin/chromium, no browser is downloaded). Only for builds that include
+# the browser test (everything, or the target test_viewer_browser); kept while
+# the lock file is the same.
+want_browser=false
+if ((${#targets[@]} == 0)); then
+  want_browser=true
+else
+  for t in "${targets[@]}"; do [ "$t" = test_viewer_browser ] && want_browser=true; done
+fi
+if $want_browser; then
+  node_dir=$build_dir/node
+  lock=$here/tests/viewer/node/package-lock.json
+  if ! cmp -s "$lock" "$node_dir/package-lock.json" || [ ! -f "$node_dir/node_modules/puppeteer-core/package.json" ]; then
+    echo "setup: installing puppeteer-core (npm ci) into $node_dir"
+    rm -rf "$node_dir"
+    mkdir -p "$node_dir"
+    cp "$here/tests/viewer/node/package.json" "$lock" "$node_dir/"
+    (cd "$node_dir" && PUPPETEER_SKIP_DOWNLOAD=1 npm ci --no-audit --no-fund --loglevel=error)
+  fi
+fi
 if ((${#targets[@]})); then
   cmake --build "$build_dir" -j "$jobs" --target "${targets[@]}"
 else

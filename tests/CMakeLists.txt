@@ -112,7 +112,9 @@ egocap_fixtures_for(test_annotate_e2e
 egocap_fixtures_for(test_e2e kill-checkerboard-s1)
 egocap_fixtures_for(test_validate_e2e walk-aprilgrid-s1)
 egocap_fixtures_for(test_exports_e2e walk-aprilgrid-s1)
-set(EGOCAP_FIXTURE_USERS test_capture_e2e test_annotate_e2e test_e2e test_validate_e2e test_exports_e2e)
+egocap_fixtures_for(test_viewer_browser walk-aprilgrid-s1)
+set(EGOCAP_FIXTURE_USERS test_capture_e2e test_annotate_e2e test_e2e test_validate_e2e test_exports_e2e
+  test_viewer_browser)
 
 # ----------------------------------------------------------------- executables
 function(egocap_test_executable target module tier)

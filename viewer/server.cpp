@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <deque>
 #include <fstream>
+#include <future>
 #include <map>
 #include <mutex>
 #include <set>
@@ -151,6 +152,7 @@ struct Viewer::Impl {
   std::atomic<int64_t> decoded{0}, hits{0};
   std::mutex detections_mutex;
   std::map<std::pair<int64_t, int64_t>, std::string> detections;  // (frame, camera) -> JSON
+  std::map<std::pair<int64_t, int64_t>, std::shared_future<std::string>> detecting;  // being computed
   std::mutex summaries_mutex;
   std::map<int64_t, std::string> summaries;                   // sequence id -> JSON
 
@@ -558,11 +560,38 @@ struct Viewer::Impl {
                           {"rerender", static_cast<bool>(options.hooks.rerender)}}}};
   }
 
+  /// The detections of one view, computed once: a second request (the page's,
+  /// while the prefetch is at it) waits for the first one's result.
   std::string detections_json(int64_t frame_id, int64_t camera_id) {
+    const std::pair key{frame_id, camera_id};
+    std::promise<std::string> promise;
     {
-      std::lock_guard lock(detections_mutex);
-      if (const auto it = detections.find({frame_id, camera_id}); it != detections.end()) return it->second;
+      std::unique_lock lock(detections_mutex);
+      if (const auto it = detections.find(key); it != detections.end()) return it->second;
+      if (const auto it = detecting.find(key); it != detecting.end()) {
+        std::shared_future<std::string> pending = it->second;
+        lock.unlock();
+        return pending.get();  // its HttpError, if it failed
+      }
+      detecting.emplace(key, promise.get_future().share());
     }
+    try {
+      std::string text = compute_detections(frame_id, camera_id);
+      std::lock_guard lock(detections_mutex);
+      if (detections.size() > 4096) detections.clear();
+      detections.emplace(key, text);
+      detecting.erase(key);
+      promise.set_value(text);
+      return text;
+    } catch (...) {
+      std::lock_guard lock(detections_mutex);
+      detecting.erase(key);
+      promise.set_exception(std::current_exception());
+      throw;
+    }
+  }
+
+  std::string compute_detections(int64_t frame_id, int64_t camera_id) {
     if (!options.hooks.detect_board) not_found("board detection is not available in this viewer");
     const FrameInfo& f = frame_with_id(frame_id);
     const SessionInfo& s = sessions.at(f.session.value);
@@ -608,11 +637,7 @@ struct Viewer::Impl {
       throw HttpError{500, fmt::format("board detection in '{}' failed: {}", file.string(), e.what())};
     }
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    std::string text = json{{"camera", cam.row.name}, {"corners", points_json(corners)}, {"detect_ms", ms}}.dump();
-    std::lock_guard lock(detections_mutex);
-    if (detections.size() > 4096) detections.clear();
-    detections.emplace(std::pair{frame_id, camera_id}, text);
-    return text;
+    return json{{"camera", cam.row.name}, {"corners", points_json(corners)}, {"detect_ms", ms}}.dump();
   }
 
   // --- samples -------------------------------------------------------------------
@@ -660,13 +685,16 @@ struct Viewer::Impl {
 
   // --- prefetch ------------------------------------------------------------------
   void queue_prefetch(const SequenceInfo& q, int64_t index) {
-    if (!options.prefetch_next_frame) return;
     const int64_t next = index + 1;
     if (next < 0 || static_cast<size_t>(next) >= q.frames.size() || q.frames[next].value == 0) return;
+    queue_prefetch_frame(q.frames[next].value);
+  }
+  void queue_prefetch_frame(int64_t frame_id) {
+    if (!options.prefetch_next_frame) return;
     std::lock_guard lock(prefetch_mutex);
-    if (!prefetched.insert(q.frames[next].value).second) return;
+    if (!prefetched.insert(frame_id).second) return;
     if (prefetched.size() > 100000) prefetched.clear();
-    prefetch_queue.push_back(q.frames[next].value);
+    prefetch_queue.push_back(frame_id);
     while (prefetch_queue.size() > 4) prefetch_queue.pop_front();
     prefetch_cv.notify_one();
   }
@@ -694,6 +722,18 @@ struct Viewer::Impl {
             scaled_image(file, c.row.kind == storage::CameraKind::kStatic ? kStaticViewWidth : kFisheyeViewWidth);
           } catch (const HttpError&) {
             // a missing image: the view says so when it is asked for
+          }
+        }
+        // Then the board detections (the slower part), once the images are ready.
+        for (const auto& c : s.cameras) {
+          if (c.row.kind != storage::CameraKind::kStatic || !options.hooks.detect_board) continue;
+          {
+            std::lock_guard lock(prefetch_mutex);
+            if (stopping) return;
+          }
+          try {
+            detections_json(frame_id, c.id.value);
+          } catch (const HttpError&) {
           }
         }
       } catch (const std::exception& e) {
@@ -866,6 +906,10 @@ int Viewer::start() {
   m.bound_port = port;
   m.server_thread = std::thread([&m] { m.server.listen_after_bind(); });
   m.prefetch_thread = std::thread([&m] { m.prefetch_loop(); });
+  // The first frame of the first sequences, which a first visit opens.
+  int warm = 0;
+  for (const auto& [id, q] : m.sequences)
+    if (!q.frames.empty() && q.frames[0].value != 0 && warm++ < 2) m.queue_prefetch_frame(q.frames[0].value);
   return port;
 }
 

@@ -40,9 +40,10 @@
 // width asked for (rounded up to 160, 320, 640, 1280 or the full width) and
 // encoded as JPEG (quality 90); the encoded bytes are kept in an LRU cache
 // bounded by `cache_bytes` (viewer/image_cache.h). Board detections are kept
-// per (frame, camera). After a frame view is served, the images of the next
-// frame are prepared on a background thread, so that → is answered from the
-// cache.
+// per (frame, camera). After a frame view is served, the images and board
+// detections of the next frame are prepared on a background thread, so that
+// → is answered from the caches; at start, those of the first frame of the
+// first two sequences.
 //
 // Threading: cpp-httplib's pool of `threads` workers; the store connection is
 // used under one mutex (each query is short), decoding and scaling happen
@@ -97,7 +98,7 @@ struct ViewerOptions {
   int port = 8765;                       ///< 0: any free port (Viewer::port() says which)
   int threads = 8;                       ///< HTTP worker threads, >= 1
   size_t cache_bytes = size_t{256} << 20;  ///< bound of the encoded-image cache, >= 1 MiB
-  bool prefetch_next_frame = true;       ///< prepare frame N+1's images after serving frame N
+  bool prefetch_next_frame = true;       ///< prepare frame N+1's images and detections after serving frame N
   Hooks hooks;
   /// InputError naming the option (`where`: e.g. "egocap view").
   void validate(const std::string& where) const;

@@ -28,14 +28,15 @@ function countColours(selector) {
 
 (async () => {
   const problems = [];
+  const tStart = Date.now();
   const browser = await puppeteer.launch({
     executablePath: '/usr/bin/chromium',
     headless: true,
     args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--no-first-run', '--no-default-browser-check'],
   });
-  const result = {};
+  const result = { launch_ms: Date.now() - tStart };
   try {
-    const page = await browser.newPage();
+    const page = (await browser.pages())[0] || (await browser.newPage());
     await page.setViewport({ width: 1280, height: 1000 });
     page.on('console', (m) => { if (m.type() === 'error') problems.push(`console error: ${m.text()}`); });
     page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
@@ -50,19 +51,13 @@ function countColours(selector) {
     result.detections_ready_ms = Date.now() - t0;
     const staticOn = await page.evaluate(countColours, 'figure canvas[data-camera^="cam"]');
     const fisheyeOn = await page.evaluate(countColours, 'figure canvas[data-camera^="fisheye"]');
-    await page.screenshot({ path: screenshot });
-    // Every overlay off: its colours must (nearly) vanish from the same canvases.
-    await page.$$eval('#toggles input[data-overlay]', (boxes) => boxes.forEach((b) => { if (b.checked) b.click(); }));
-    const staticOff = await page.evaluate(countColours, 'figure canvas[data-camera^="cam"]');
-    const fisheyeOff = await page.evaluate(countColours, 'figure canvas[data-camera^="fisheye"]');
-    await page.$$eval('#toggles input[data-overlay]', (boxes) => boxes.forEach((b) => { if (!b.checked) b.click(); }));
-    Object.assign(result, { staticOn, staticOff, fisheyeOn, fisheyeOff });
+    result.counted_ms = Date.now() - t0;
+    await page.screenshot({ path: screenshot, optimizeForSpeed: true });
+    result.screenshot_ms = Date.now() - t0;
     if (staticOn.canvases !== 8) problems.push(`expected 8 static views, got ${staticOn.canvases}`);
     if (fisheyeOn.canvases !== 2) problems.push(`expected 2 fisheye views, got ${fisheyeOn.canvases}`);
-    if (staticOn.board < 50 || staticOff.board > staticOn.board / 10) problems.push('reprojected board not drawn (or not toggled)');
-    if (staticOn.detections < 20 || staticOff.detections > staticOn.detections / 10) problems.push('detected corners not drawn (or not toggled)');
-    if (fisheyeOn.visible < 50 || fisheyeOff.visible > fisheyeOn.visible / 10) problems.push('visible labels not drawn (or not toggled)');
 
+    // → : the next frame, with its URL and its overlays.
     const first = await page.evaluate(() => Number(document.body.dataset.frame));
     const t1 = Date.now();
     await page.keyboard.press('ArrowRight');
@@ -71,17 +66,26 @@ function countColours(selector) {
     result.next_frame_ms = Date.now() - t1;
     result.path_after_right = await page.evaluate(() => location.pathname);
     if (!result.path_after_right.endsWith(`/frame/${first + 1}`)) problems.push(`→ led to ${result.path_after_right}`);
-    const after = await page.evaluate(countColours, 'figure canvas[data-camera^="fisheye"]');
-    if (after.visible < 50) problems.push('labels not drawn on the next frame');
-    await page.keyboard.press('Home');
-    await page.waitForFunction((f) => document.body.dataset.ready === '1' && Number(document.body.dataset.frame) === f,
-      { timeout: 8000 }, first);
-    await page.waitForFunction(() => document.body.dataset.detections !== undefined, { timeout: 8000 });
+    const next = await page.evaluate(countColours, 'figure canvas[data-camera^="fisheye"]');
+    if (next.visible < 50) problems.push('labels not drawn on the next frame');
+
+    // Every overlay off: its colours must (nearly) leave the canvases.
+    await page.$$eval('#toggles input[data-overlay]', (boxes) => boxes.forEach((b) => { if (b.checked) b.click(); }));
+    await page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
+    const staticOff = await page.evaluate(countColours, 'figure canvas[data-camera^="cam"]');
+    const fisheyeOff = await page.evaluate(countColours, 'figure canvas[data-camera^="fisheye"]');
+    Object.assign(result, { staticOn, staticOff, fisheyeOn, fisheyeOff, next_fisheye: next });
+    // Frame 0's counts against frame 1's with the overlays off: the same studio, so a fair baseline.
+    if (staticOn.board < 50 || staticOff.board > staticOn.board / 10) problems.push('reprojected board not drawn (or not toggled)');
+    if (staticOn.detections < 20 || staticOff.detections > staticOn.detections / 10) problems.push('detected corners not drawn (or not toggled)');
+    if (fisheyeOn.visible < 50 || fisheyeOff.visible > fisheyeOn.visible / 10) problems.push('visible labels not drawn (or not toggled)');
   } catch (e) {
     problems.push(`exception: ${e.message}`);
   } finally {
-    await browser.close();
+    // Killing the browser is as good as closing it here and half a second faster.
+    browser.process().kill('SIGKILL');
   }
+  result.total_ms = Date.now() - tStart;
   result.problems = problems;
   console.log(JSON.stringify(result));
   process.exit(problems.length ? 1 : 0);

@@ -194,8 +194,16 @@ function drawSample(view) {
   drawLabels(ctx, data.labels, state.frame.bones, canvas.width / data.width);
 }
 
+let redrawPending = false;
 function redraw() {
-  for (const v of state.views) if (v.image) v.draw(v);
+  // Coalesced: several toggles in one frame redraw once.
+  if (redrawPending) return;
+  redrawPending = true;
+  requestAnimationFrame(() => {
+    redrawPending = false;
+    for (const v of state.views) if (v.image) v.draw(v);
+    state.redraws = (state.redraws || 0) + 1;
+  });
 }
 
 function drawTimeline() {
