@@ -1,4 +1,4 @@
-// egocap view --db FILE [--port N] [--host 127.0.0.1] [--threads N] [--cache-mb M]
+// egocap view --db FILE [--port N] [--host 127.0.0.1] [--threads N] [--cache-mb M] [--no-prefetch]
 // Serves the local web viewer (viewer/server.h) until Ctrl-C. Wiring only:
 // the viewer uses core and storage; what it needs of the stages comes in as
 // hooks set up here — the rig board (capture's board and rig files), board
@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include <fmt/format.h>
+#include <opencv2/core.hpp>
 #include <spdlog/spdlog.h>
 
 #include "augment/batch.h"
@@ -100,6 +101,7 @@ void register_view(CLI::App& root) {
   struct Args {
     std::string db, host = "127.0.0.1";
     int port = 8765, threads = 8, cache_mb = 256;
+    bool no_prefetch = false;
   };
   static Args a;  // CLI11 binds options to storage that outlives parse()
   cmd->add_option("--db", a.db, "the label store (SQLite), opened read-only")->required();
@@ -107,6 +109,8 @@ void register_view(CLI::App& root) {
   cmd->add_option("--host", a.host, "interface to listen on (default 127.0.0.1: this machine only)");
   cmd->add_option("--threads", a.threads, "HTTP worker threads")->check(egocap::cli::integer_in(1, 256));
   cmd->add_option("--cache-mb", a.cache_mb, "bound of the scaled-image cache, MiB")->check(egocap::cli::integer_in(1, 65536));
+  cmd->add_flag("--no-prefetch", a.no_prefetch,
+                "prepare nothing ahead (by default the next frame's images and detections are, after each frame view)");
   cmd->callback([] {
     egocap::viewer::ViewerOptions o;
     o.db = a.db;
@@ -114,6 +118,7 @@ void register_view(CLI::App& root) {
     o.port = a.port;
     o.threads = a.threads;
     o.cache_bytes = static_cast<size_t>(a.cache_mb) << 20;
+    o.prefetch_next_frame = !a.no_prefetch;
     o.hooks.board = board_geometry;
     o.hooks.detect_board = detect_board;
     const fs::path db = a.db;
@@ -126,6 +131,9 @@ void register_view(CLI::App& root) {
     sigaddset(&signals, SIGINT);
     sigaddset(&signals, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    // The HTTP workers are the parallelism: OpenCV's own pool (cv::resize)
+    // inside each of them only oversubscribes the cores (augment does the same).
+    cv::setNumThreads(1);
     egocap::viewer::Viewer viewer(o);
     const int port = viewer.start();
     std::cout << fmt::format("view: serving {} on http://{}:{}/ (Ctrl-C stops)", a.db, a.host, port) << std::endl;

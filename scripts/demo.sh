@@ -57,3 +57,4 @@ step "the store"
 "$egocap" db info --db "$db"
 echo
 echo "demo done: session $session, store $db, samples $out/samples, COCO $out/coco"
+echo "look at it in a browser: $egocap view --db $db   (then open http://127.0.0.1:8765/)"

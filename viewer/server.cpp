@@ -8,6 +8,7 @@
 #include <deque>
 #include <fstream>
 #include <future>
+#include <list>
 #include <map>
 #include <mutex>
 #include <set>
@@ -149,6 +150,9 @@ struct Viewer::Impl {
   std::map<int64_t, std::optional<BoardGeometry>> boards;     // by session id (hook's answer)
 
   ImageCache images;
+  static constexpr size_t kDecodedKept = 20;  // two frames' views (4-5 MB each at 1280x1024)
+  std::mutex decoded_mutex;
+  std::list<std::pair<fs::path, cv::Mat>> decoded_images;  // most recent first
   std::atomic<int64_t> decoded{0}, hits{0};
   std::mutex detections_mutex;
   std::map<std::pair<int64_t, int64_t>, std::string> detections;  // (frame, camera) -> JSON
@@ -283,12 +287,17 @@ struct Viewer::Impl {
     not_found(fmt::format("camera '{}' has no image at frame {}", camera.name, f.index));
   }
 
-  /// Decodes, scales to the width bucket of `asked_width`, encodes as JPEG; cached.
-  ImageCache::Bytes scaled_image(const fs::path& file, int asked_width) {
-    const std::string key_all = fmt::format("{}|{}", file.string(), asked_width);
-    if (auto hit = images.get(key_all)) {
-      ++hits;
-      return hit;
+  /// The decoded image (shared, not to be modified): the last kDecodedKept
+  /// decodes are kept, so that the detections of a view just shown do not
+  /// decode its file again.
+  cv::Mat decode(const fs::path& file) {
+    {
+      std::lock_guard lock(decoded_mutex);
+      for (auto it = decoded_images.begin(); it != decoded_images.end(); ++it)
+        if (it->first == file) {
+          decoded_images.splice(decoded_images.begin(), decoded_images, it);
+          return it->second;
+        }
     }
     cv::Mat image;
     try {
@@ -297,6 +306,20 @@ struct Viewer::Impl {
       throw HttpError{404, e.what()};
     }
     ++decoded;
+    std::lock_guard lock(decoded_mutex);
+    decoded_images.emplace_front(file, image);
+    while (decoded_images.size() > kDecodedKept) decoded_images.pop_back();
+    return image;
+  }
+
+  /// Decodes, scales to the width bucket of `asked_width`, encodes as JPEG; cached.
+  ImageCache::Bytes scaled_image(const fs::path& file, int asked_width) {
+    const std::string key_all = fmt::format("{}|{}", file.string(), asked_width);
+    if (auto hit = images.get(key_all)) {
+      ++hits;
+      return hit;
+    }
+    cv::Mat image = decode(file);
     if (image.depth() == CV_16U) image.convertTo(image, CV_8U, 1.0 / 257);
     if (image.channels() == 4) cv::cvtColor(image, image, cv::COLOR_BGRA2BGR);
     const int w = width_bucket(asked_width, image.cols);
@@ -599,12 +622,7 @@ struct Viewer::Impl {
     if (cam.row.kind != storage::CameraKind::kStatic)
       not_found(fmt::format("camera '{}' is not a static camera", cam.row.name));
     const fs::path file = frame_image_file(f, FrameId{frame_id}, cam.row, cam.id);
-    cv::Mat image;
-    try {
-      image = read_image(file);
-    } catch (const std::exception& e) {
-      throw HttpError{404, e.what()};
-    }
+    const cv::Mat image = decode(file);
     // Where the solved pose puts the board: the search region tracking uses.
     std::optional<cv::Rect> roi;
     {

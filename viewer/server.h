@@ -39,7 +39,8 @@
 // Caching: decoded images are scaled on the server (cv::INTER_AREA) to the
 // width asked for (rounded up to 160, 320, 640, 1280 or the full width) and
 // encoded as JPEG (quality 90); the encoded bytes are kept in an LRU cache
-// bounded by `cache_bytes` (viewer/image_cache.h). Board detections are kept
+// bounded by `cache_bytes` (viewer/image_cache.h); the last 20 decoded
+// images are kept too (the detections of a view reuse its decode). Board detections are kept
 // per (frame, camera). After a frame view is served, the images and board
 // detections of the next frame are prepared on a background thread, so that
 // → is answered from the caches; at start, those of the first frame of the
