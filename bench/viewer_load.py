@@ -7,7 +7,9 @@ asks) over 6 parallel connections (a browser's per-host limit), then the 8
 views' board detections likewise. Cases, each repeated and reported as
 median / min / max:
   cold   a fresh `egocap view --no-prefetch` per repetition: every image
-         decoded from its PNG, scaled and encoded, every detection computed;
+         decoded from its PNG, scaled and encoded, every detection computed
+         (also the server's CPU time for it, which does not depend on what
+         else the machine runs: on 2 idle cores the wall time is about half);
   warm   the same frame again from the same server (the LRU cache);
   next   with prefetch (the default): frame k viewed, 0.5 s (a key press
          later), then frame k+1 timed — the → case.
@@ -16,6 +18,7 @@ Usage: bench/viewer_load.py EGOCAP DB [REPS]
 import concurrent.futures
 import http.client
 import json
+import os
 import re
 import statistics
 import subprocess
@@ -51,16 +54,26 @@ def stop(p):
     p.wait(timeout=10)
 
 
-def load_frame(port, frame_path, pool):
-    """Seconds to the frame's JSON + images, and to its detections after that."""
+def load_frame(port, frame_path, pool, pid=None, cpu=None):
+    """Seconds to the frame's JSON + images, and to its detections after that;
+    with `pid`, appends the server's CPU seconds for the JSON + images to `cpu`."""
+    c0 = cpu_s(pid) if pid else 0
     t0 = time.perf_counter()
     frame = json.loads(get(port, frame_path))
     images = [v["image"] for v in frame["static_views"] + frame["fisheye_views"] if v["image"]]
     list(pool.map(lambda u: get(port, u), images))
     t_images = time.perf_counter() - t0
+    if pid:
+        cpu.append(cpu_s(pid) - c0)
     det = [v["detections"] for v in frame["static_views"] if v.get("detections")]
     list(pool.map(lambda u: get(port, u), det))
     return t_images, time.perf_counter() - t0, len(images), len(det)
+
+
+def cpu_s(pid):
+    """User + system CPU seconds of a process so far (/proc/PID/stat)."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def summary(name, xs):
@@ -82,12 +95,14 @@ def main():
     print(f"store {db}: session {seq['session']}, sequence {seq['sequence']}, {len(indices)} frames; "
           f"image sizes {sorted(sizes)}; load {open('/proc/loadavg').read().split()[:3]}")
     pool = concurrent.futures.ThreadPoolExecutor(6)
-    cold_images, cold_all, warm_images, next_images, next_all = [], [], [], [], []
+    cold_images, cold_all, warm_images, next_images, next_all, cold_cpu, cold_cpu_images = [], [], [], [], [], [], []
     counts = None
     for r in range(reps):
         p, port = start(egocap, db, "--no-prefetch")
         path = f"{base}/frame/{indices[r % len(indices)]}"
-        ti, ta, ni, nd = load_frame(port, path, pool)
+        c0 = cpu_s(p.pid)
+        ti, ta, ni, nd = load_frame(port, path, pool, p.pid, cold_cpu_images)
+        cold_cpu.append(cpu_s(p.pid) - c0)
         counts = (ni, nd)
         cold_images.append(ti)
         cold_all.append(ta)
@@ -110,6 +125,8 @@ def main():
     print(f"a frame view: its JSON + {counts[0]} images; overlays complete: + {counts[1]} detections")
     print(summary("cold: JSON + images", cold_images))
     print(summary("cold: + detections", cold_all))
+    print(summary("cold: server CPU, JSON + images", cold_cpu_images))
+    print(summary("cold: server CPU, + detections", cold_cpu))
     print(summary("warm (cached): JSON + images", warm_images))
     print(summary("next frame (→, prefetched)", next_images))
     print(summary("next frame, + detections", next_all))

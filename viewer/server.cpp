@@ -153,6 +153,7 @@ struct Viewer::Impl {
   static constexpr size_t kDecodedKept = 20;  // two frames' views (4-5 MB each at 1280x1024)
   std::mutex decoded_mutex;
   std::list<std::pair<fs::path, cv::Mat>> decoded_images;  // most recent first
+  std::map<std::string, std::shared_future<cv::Mat>> decoding;  // file -> being decoded
   std::atomic<int64_t> decoded{0}, hits{0};
   std::mutex detections_mutex;
   std::map<std::pair<int64_t, int64_t>, std::string> detections;  // (frame, camera) -> JSON
@@ -175,7 +176,17 @@ struct Viewer::Impl {
 
   explicit Impl(ViewerOptions o) : options(std::move(o)), store(open_store(options)), images(options.cache_bytes) {
     build_index();
+    // Image URLs are store row ids, meaningful in one store only, and the
+    // browser caches them: a tag of this store (path, size, time) and of this
+    // start in every image URL keeps another store's images, served later on
+    // the same port, out of that cache. The server ignores it.
+    std::error_code ec;
+    const auto mtime = fs::last_write_time(options.db, ec).time_since_epoch().count();
+    store_tag = fmt::format("{:x}", std::hash<std::string>{}(fmt::format(
+        "{}|{}|{}|{}", fs::absolute(options.db, ec).string(), fs::file_size(options.db, ec), mtime,
+        std::chrono::steady_clock::now().time_since_epoch().count())));
   }
+  std::string store_tag;
 
   static storage::Store open_store(const ViewerOptions& o) {
     storage::OpenOptions oo;
@@ -291,24 +302,41 @@ struct Viewer::Impl {
   /// decodes are kept, so that the detections of a view just shown do not
   /// decode its file again.
   cv::Mat decode(const fs::path& file) {
+    std::promise<cv::Mat> promise;
     {
-      std::lock_guard lock(decoded_mutex);
+      std::unique_lock lock(decoded_mutex);
       for (auto it = decoded_images.begin(); it != decoded_images.end(); ++it)
         if (it->first == file) {
           decoded_images.splice(decoded_images.begin(), decoded_images, it);
           return it->second;
         }
+      // Being decoded by another thread (the prefetch, or the page's other request): wait for it.
+      if (const auto it = decoding.find(file.string()); it != decoding.end()) {
+        std::shared_future<cv::Mat> pending = it->second;
+        lock.unlock();
+        return pending.get();
+      }
+      decoding.emplace(file.string(), promise.get_future().share());
     }
     cv::Mat image;
     try {
-      image = read_image(file);
-    } catch (const std::exception& e) {
-      throw HttpError{404, e.what()};
+      try {
+        image = read_image(file);
+      } catch (const std::exception& e) {
+        throw HttpError{404, e.what()};
+      }
+    } catch (...) {
+      std::lock_guard lock(decoded_mutex);
+      decoding.erase(file.string());
+      promise.set_exception(std::current_exception());
+      throw;
     }
     ++decoded;
     std::lock_guard lock(decoded_mutex);
     decoded_images.emplace_front(file, image);
     while (decoded_images.size() > kDecodedKept) decoded_images.pop_back();
+    decoding.erase(file.string());
+    promise.set_value(image);
     return image;
   }
 
@@ -455,7 +483,7 @@ struct Viewer::Impl {
                         {"v", number_or_null(l.uv_px.y())},
                         {"visibility", static_cast<int>(l.visibility)}});
     return {{"id", s.id.value},
-            {"image", fmt::format("/api/sample/{}/image", s.id.value)},
+            {"image", fmt::format("/api/sample/{}/image?s={}", s.id.value, store_tag)},
             {"width", s.row.width_px},
             {"height", s.row.height_px},
             {"job_seed", s.row.job_seed},
@@ -503,8 +531,8 @@ struct Viewer::Impl {
       v["height"] = height;
       v["status"] = img ? storage::to_string(img->status) : "none";
       v["image"] = img && img->status == storage::ImageStatus::kOk
-                       ? json(fmt::format("/api/image/{}/{}?w={}", fid.value, c.id.value,
-                                          is_static ? kStaticViewWidth : kFisheyeViewWidth))
+                       ? json(fmt::format("/api/image/{}/{}?w={}&s={}", fid.value, c.id.value,
+                                          is_static ? kStaticViewWidth : kFisheyeViewWidth, store_tag))
                        : json(nullptr);
       if (is_static) {
         json reprojected = json::array();

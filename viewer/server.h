@@ -15,7 +15,9 @@
 //   /api/sample/ID/image?w=W                   the augmented sample's image
 //   /api/sample/ID/rerender (POST)             re-renders the sample, compares it with the stored file
 // S and Q are the session's and sequence's names (URL-encoded), N the frame
-// index; F, C and ID are store row ids (decimal digits only).
+// index; F, C and ID are store row ids (decimal digits only). The image URLs
+// the JSON names carry s=<tag of this store and start>, ignored here: ids mean
+// something in one store only, and the browser caches images by URL.
 //
 // Overlay geometry is computed here with core's camera models, in OpenCV
 // pixels of the full-resolution image (the page scales it with the image):

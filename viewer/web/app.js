@@ -341,7 +341,7 @@ async function renderFrame(session, sequence, indexText) {
     const details = el('details', {}, el('summary', { text: 'settings' }), el('pre', { text: JSON.stringify(smp.params, null, 1) }));
     sampleGrid.append(figure(canvas, [el('span', { text: `sample ${smp.id} · ${camera} · seed ${smp.job_seed} #${smp.sample_index}` }), button],
       el('div', {}, out, details)));
-    views.push({ kind: 'sample', canvas, data: smp, draw: drawSample, url: `${smp.image}?w=320` });
+    views.push({ kind: 'sample', canvas, data: smp, draw: drawSample, url: `${smp.image}${smp.image.includes('?') ? '&' : '?'}w=320` });
   }
   const body = [el('canvas', { id: 'timeline' }), info, legend(), el('h2', { text: 'Studio views' }), staticGrid,
     el('h2', { text: 'Fisheye views' }), fisheyeGrid];
