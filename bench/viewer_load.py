@@ -6,10 +6,13 @@ views asked 320 px wide, 2 fisheye views 640 px wide, as viewer/web/app.js
 asks) over 6 parallel connections (a browser's per-host limit), then the 8
 views' board detections likewise. Cases, each repeated and reported as
 median / min / max:
-  cold   a fresh `egocap view --no-prefetch` per repetition: every image
-         decoded from its PNG, scaled and encoded, every detection computed
-         (also the server's CPU time for it, which does not depend on what
-         else the machine runs: on 2 idle cores the wall time is about half);
+  unseen a frame never shown before, in a fresh `egocap view --no-prefetch`
+         that has shown another frame (a jump on the timeline): every image
+         decoded from its PNG, scaled and encoded, every detection computed;
+         also the server's CPU time for it, which depends less on what else
+         the machine runs (on 2 idle cores the wall time is about half);
+  first  the first frame view after the server started: the same plus the
+         session's one-time set-up (the board and the detector are loaded);
   warm   the same frame again from the same server (the LRU cache);
   next   with prefetch (the default): frame k viewed, 0.5 s (a key press
          later), then frame k+1 timed — the → case.
@@ -78,7 +81,7 @@ def cpu_s(pid):
 
 def summary(name, xs):
     ms = [1000 * x for x in xs]
-    return f"{name:32s} median {statistics.median(ms):7.1f} ms  (min {min(ms):6.1f}, max {max(ms):6.1f}, n={len(ms)})"
+    return f"{name:38s} median {statistics.median(ms):7.1f} ms  (min {min(ms):6.1f}, max {max(ms):6.1f}, n={len(ms)})"
 
 
 def main():
@@ -97,6 +100,16 @@ def main():
     pool = concurrent.futures.ThreadPoolExecutor(6)
     cold_images, cold_all, warm_images, next_images, next_all, cold_cpu, cold_cpu_images = [], [], [], [], [], [], []
     counts = None
+    unseen_images, unseen_all, unseen_cpu = [], [], []
+    for r in range(reps):
+        # A frame never shown, in a server that has shown another one (its
+        # session's board and detector are loaded): a jump on the timeline.
+        p, port = start(egocap, db, "--no-prefetch")
+        load_frame(port, f"{base}/frame/{indices[0]}", pool)
+        ti, ta, _, _ = load_frame(port, f"{base}/frame/{indices[1 + r % (len(indices) - 1)]}", pool, p.pid, unseen_cpu)
+        unseen_images.append(ti)
+        unseen_all.append(ta)
+        stop(p)
     for r in range(reps):
         p, port = start(egocap, db, "--no-prefetch")
         path = f"{base}/frame/{indices[r % len(indices)]}"
@@ -123,10 +136,13 @@ def main():
         time.sleep(2)
     stop(p)
     print(f"a frame view: its JSON + {counts[0]} images; overlays complete: + {counts[1]} detections")
-    print(summary("cold: JSON + images", cold_images))
-    print(summary("cold: + detections", cold_all))
-    print(summary("cold: server CPU, JSON + images", cold_cpu_images))
-    print(summary("cold: server CPU, + detections", cold_cpu))
+    print(summary("unseen frame: JSON + images", unseen_images))
+    print(summary("unseen frame: + detections", unseen_all))
+    print(summary("unseen frame: server CPU, JSON+images", unseen_cpu))
+    print(summary("first view after start: JSON+images", cold_images))
+    print(summary("first view after start: + detections", cold_all))
+    print(summary("first view: server CPU, JSON + images", cold_cpu_images))
+    print(summary("first view: server CPU, + detections", cold_cpu))
     print(summary("warm (cached): JSON + images", warm_images))
     print(summary("next frame (→, prefetched)", next_images))
     print(summary("next frame, + detections", next_all))

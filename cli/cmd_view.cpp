@@ -134,6 +134,13 @@ void register_view(CLI::App& root) {
     // The HTTP workers are the parallelism: OpenCV's own pool (cv::resize)
     // inside each of them only oversubscribes the cores (augment does the same).
     cv::setNumThreads(1);
+    // Each image a view decodes is a few MB of fresh buffers, which glibc
+    // would mmap and unmap one by one; on these VMs the page faults alone took
+    // 14-23 ms of a 1280x1024 decode's buffers in a micro-benchmark (0.4 ms
+    // once kept). augment's setting keeps them in the heap. (bench/viewer.sh
+    // under the shared machine's load: 420-640 ms for a frame never shown,
+    // too noisy to credit this with a figure.)
+    egocap::augment::tune_allocator_for_batch();
     egocap::viewer::Viewer viewer(o);
     const int port = viewer.start();
     std::cout << fmt::format("view: serving {} on http://{}:{}/ (Ctrl-C stops)", a.db, a.host, port) << std::endl;
