@@ -592,8 +592,16 @@ std::vector<BodyPoseRow> Store::body_poses(SequenceId sequence, const std::strin
     BodyPoseRow r;
     r.frame = FrameId(s.col_int64(0));
     r.source = source;
-    const auto theta = nlohmann::json::parse(s.col_text(1));
-    for (std::size_t k = 0; k < r.theta_rad.size(); ++k) r.theta_rad[k] = theta.at(k).get<double>();
+    const std::string where = fmt::format("{}: body_poses frame {} theta_json", impl_->db_name, r.frame.value);
+    const json theta = parse_json_column(s.col_text(1), where);
+    // The column's CHECK holds the length, not the type: a store another tool
+    // wrote may hold anything there.
+    if (!theta.is_array() || theta.size() != r.theta_rad.size())
+      throw_input_error(where, "expected an array of {} numbers", r.theta_rad.size());
+    for (std::size_t k = 0; k < r.theta_rad.size(); ++k) {
+      if (!theta[k].is_number()) throw_input_error(where, "entry {}: expected a number, got {}", k, theta[k].dump());
+      r.theta_rad[k] = theta[k].get<double>();
+    }
     r.rig_from_head = Rigid3(Eigen::Quaterniond(s.col_double(2), s.col_double(3), s.col_double(4), s.col_double(5)),
                              Vec3(s.col_double(6), s.col_double(7), s.col_double(8)));
     r.energy_colour = s.col_double(9);
@@ -602,7 +610,7 @@ std::vector<BodyPoseRow> Store::body_poses(SequenceId sequence, const std::strin
     r.energy_smooth = s.col_double(12);
     r.iterations = s.col_int(13);
     r.converged = s.col_int(14) != 0;
-    r.settings = nlohmann::json::parse(s.col_text(15));
+    r.settings = parse_json_column(s.col_text(15), impl_->db_name + ": body_poses.settings_json");
     out.push_back(std::move(r));
   }
   return out;
