@@ -25,6 +25,10 @@ nlohmann::json read_json_file(const std::filesystem::path& path) {
     return nlohmann::json::parse(in);
   } catch (const nlohmann::json::parse_error& e) {
     throw_input_error(path.string(), "invalid JSON at byte {}: {}", e.byte, e.what());
+  } catch (const nlohmann::json::exception& e) {
+    // Not a syntax error but still the file's fault: a number beyond double's
+    // range ("1e999": out_of_range.406), too deep a nesting.
+    throw_input_error(path.string(), "invalid JSON: {}", e.what());
   }
 }
 
