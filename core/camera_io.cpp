@@ -1,7 +1,9 @@
 #include "core/camera_io.h"
 
 #include <cmath>
+#include <cstdint>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -13,6 +15,10 @@
 namespace egocap {
 namespace fs = std::filesystem;
 namespace {
+
+/// The largest image side a camera file may give, pixels: far beyond any
+/// sensor, small enough that sizes and pixel counts stay in int.
+constexpr int kMaxImageSidePx = 1 << 16;
 
 std::string lower_extension(const fs::path& p) {
   std::string ext = p.extension().string();
@@ -145,8 +151,11 @@ OCamCamera load_ocam_txt(const fs::path& path) {
   const double w = reader.number("image size (height width)");
   if (!reader.at_end())
     throw_input_error(path.string(), "line {}: unexpected data after the image size block", reader.line());
-  if (h < 1 || w < 1 || h != std::floor(h) || w != std::floor(w))
-    throw_input_error(path.string(), "image size must be two positive integers (height width), got {} {}", h, w);
+  // The upper bound keeps the casts below defined (found by fuzz_ocam_txt:
+  // "1.1e80" as a height was undefined behaviour in the cast to int).
+  if (!(h >= 1 && w >= 1 && h <= kMaxImageSidePx && w <= kMaxImageSidePx) || h != std::floor(h) || w != std::floor(w))
+    throw_input_error(path.string(), "image size must be two positive integers (height width) of at most {}, got {} {}",
+                      kMaxImageSidePx, h, w);
   cam.height = static_cast<int>(h);
   cam.width = static_cast<int>(w);
   if (n_pol < 2) throw_input_error(path.string(), "direct polynomial needs at least 2 coefficients");
@@ -211,9 +220,11 @@ double json_number(const nlohmann::json& j, const char* key, const std::string& 
 }
 
 int json_positive_int(const nlohmann::json& j, const char* key, const std::string& where) {
-  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number_integer() || j.at(key).get<int>() < 1)
-    throw_input_error(where, "field /{}: missing or not a positive integer", key);
-  return j.at(key).get<int>();
+  // Read as 64 bits: get<int>() wraps 4294967297 to 1.
+  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number_integer() || j.at(key).get<int64_t>() < 1 ||
+      j.at(key).get<int64_t>() > kMaxImageSidePx)
+    throw_input_error(where, "field /{}: missing or not a positive integer of at most {}", key, kMaxImageSidePx);
+  return static_cast<int>(j.at(key).get<int64_t>());
 }
 
 std::vector<double> json_numbers(const nlohmann::json& j, const char* key, const std::string& where,
@@ -361,6 +372,16 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
 
 CameraCalibration load_opencv_file(const fs::path& path) {
   const std::string file = path.string();
+  {
+    // OpenCV 4.6's XML parser takes a NUL byte for the end of its buffer and
+    // reads on through a null pointer (found by fuzz_camera_xml: a SEGV in
+    // cv::FileStorage::open); a YAML/XML camera file is text.
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw_input_error(file, "cannot open OpenCV calibration file");
+    std::istreambuf_iterator<char> it(in), end;
+    for (size_t offset = 0; it != end; ++it, ++offset)
+      if (*it == '\0') throw_input_error(file, "byte {} is NUL: not a YAML/XML text file", offset);
+  }
   cv::FileStorage store;
   try {
     if (!store.open(file, cv::FileStorage::READ)) throw_input_error(file, "cannot open OpenCV calibration file");
@@ -404,8 +425,8 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     }
     m.width = static_cast<int>(store["image_width"]);
     m.height = static_cast<int>(store["image_height"]);
-    if (m.width < 1 || m.height < 1)
-      throw_input_error(file, "fields image_width/image_height: missing or not positive");
+    if (m.width < 1 || m.height < 1 || m.width > kMaxImageSidePx || m.height > kMaxImageSidePx)
+      throw_input_error(file, "fields image_width/image_height: missing or not in 1..{}", kMaxImageSidePx);
     cal.model = m;
 
     cv::Mat rvec = read_matrix(store, "rvec", file), tvec = read_matrix(store, "tvec", file);
