@@ -16,6 +16,9 @@ endif()
 option(EGOCAP_WERROR "Treat warnings as errors (CI)" OFF)
 option(EGOCAP_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(EGOCAP_BUILD_BENCH "Build the benchmarks in bench/" ON)
+# libFuzzer targets (fuzz/): every library instrumented for coverage and built
+# with ASan + UBSan. Clang only; off in the normal build (bench/fuzz.sh).
+option(EGOCAP_FUZZ "Build the libFuzzer targets in fuzz/ (clang: -fsanitize=fuzzer,address,undefined)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -36,6 +39,15 @@ if(EGOCAP_SANITIZE)
   # std::function) when ASan instruments it; GCC's manual warns that
   # -fsanitize=address can cause such false positives.
   add_compile_options(-Wno-maybe-uninitialized)
+endif()
+
+if(EGOCAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "EGOCAP_FUZZ needs clang (CXX=clang++-14; bench/fuzz.sh sets it up)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -91,4 +103,7 @@ enable_testing()
 add_subdirectory(tests)
 if(EGOCAP_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(EGOCAP_FUZZ)
+  add_subdirectory(fuzz)
 endif()

@@ -26,6 +26,7 @@ packages=(
   libcpp-httplib-dev libpng-dev libdeflate-dev libhdf5-dev libarchive-dev
   python3 python3-jsonschema python3-opencv python3-numpy python3-h5py python3-yaml
   opencv-doc
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -12,6 +12,7 @@
 
 #include "annotate/bvh.h"
 #include "annotate/mocap.h"
+#include "tests/fuzz_parsers.h"
 #include "tests/fuzz_smoke.h"
 #include "tests/test_paths.h"
 
@@ -90,6 +91,15 @@ TEST(MocapFuzzSmoke, PositionCsvParserRejectsMutationsWithInputError) {
     parse_position_csv(text, "fuzz.csv");
   });
   EXPECT_GT(accepted, 0);
+}
+
+// Mapping JSON (the built-in mappings, schemas/mappings), each bound to the
+// synth studio's BVH and to CMU's (tests/fuzz_parsers.h fuzz_mapping).
+TEST(MocapFuzzSmoke, MappingJsonRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
+  const std::vector<std::string> tokens = {"\"offset_m\": [1e308, 0, 0]", "\"head\"", "\"Head\"", "[]", "{}",
+                                           "null", "\"between\"", "-1", ","};
+  test::fuzz_smoke("mapping JSON", fuzz::seeds("mapping"), 250, tokens, fuzz::fuzz_mapping);
 }
 
 }  // namespace

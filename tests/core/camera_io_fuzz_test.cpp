@@ -12,6 +12,7 @@
 
 #include "core/camera.h"
 #include "core/camera_io.h"
+#include "tests/fuzz_parsers.h"
 #include "tests/fuzz_smoke.h"
 #include "tests/test_paths.h"
 
@@ -67,6 +68,49 @@ TEST(CameraIoFuzzSmoke, OpenCvCameraYamlRejectsMutationsWithInputError) {
     load_camera_file(file);
   });
   fs::remove_all(file.parent_path());
+}
+
+// The workbench's camera JSON (an OCamCalib lens, a named lens with its field
+// of view, a pinhole camera with its pose) and OpenCV's XML form of the YAML
+// files above: the seeds of their libFuzzer targets (fuzz/corpus/camera_*).
+TEST(CameraIoFuzzSmoke, CameraJsonRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = fs::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
+  const std::vector<std::string> tokens = {"\"width\": 1e10", "\"height\": -1", "\"name\": 7", "[]", "{}", "null",
+                                           "\"model\": \"ocamcalib\"", "\"max_angle_rad\": 1e308", "-0"};
+  test::fuzz_smoke("camera JSON", fuzz::seeds("camera_json"), 400, tokens, fuzz::fuzz_camera_json);
+}
+
+TEST(CameraIoFuzzSmoke, OpenCvCameraXmlRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = fs::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
+  const std::vector<std::string> tokens = {"<rows>3</rows>", "<cols>9</cols>", "<dt>d</dt>", "<data>", "</data>",
+                                           "type_id=\"opencv-matrix\"", "<image_width>-1</image_width>", "<", ">"};
+  test::fuzz_smoke("OpenCV camera XML", fuzz::seeds("camera_xml"), 400, tokens, fuzz::fuzz_camera_xml);
+}
+
+// Found by the libFuzzer targets (bench/fuzz.sh), each a regression case:
+//   - fuzz_ocam_txt: an image size of 1.1e80 was cast to int (undefined
+//     behaviour, UBSan's "outside the range of representable values");
+//   - fuzz_camera_json: a number beyond double's range ("1e999") threw
+//     nlohmann's out_of_range through read_json_file; a width of 2^32 + 1
+//     was read as 1;
+//   - fuzz_camera_xml: NUL bytes in an XML camera file crashed OpenCV 4.6's
+//     XML parser (SEGV in cv::FileStorage::open).
+TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
+  fuzz::corpus_dir() = fs::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
+  std::string ocam = fuzz::seeds("ocam_txt").at(0);  // ocam_752x480.txt: "480 752" is its last block
+  ASSERT_NE(ocam.rfind("480 752"), std::string::npos);
+  ocam.replace(ocam.rfind("480 752"), 7, "1.11111e+80 752");
+  EXPECT_THROW(fuzz::fuzz_ocam_txt(ocam), InputError);
+  EXPECT_THROW(fuzz::fuzz_camera_json(R"({"model": "pinhole", "width": 640, "height": 480, "fx": 1.8668e6505,
+                                         "fy": 500, "cx": 320, "cy": 240})"),
+               InputError);
+  EXPECT_THROW(fuzz::fuzz_camera_json(R"({"model": "pinhole", "width": 4294967297, "height": 480, "fx": 500,
+                                         "fy": 500, "cx": 320, "cy": 240})"),
+               InputError);
+  std::string xml = fuzz::seeds("camera_xml").at(1);  // synth_cam00.xml
+  ASSERT_NE(xml.find("type_id=\""), std::string::npos);
+  xml.replace(xml.find("type_id=\"") + 8, 0, std::string(59, '\0'));
+  EXPECT_THROW(fuzz::fuzz_camera_xml(xml), InputError);
 }
 
 }  // namespace
