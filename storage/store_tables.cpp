@@ -1,6 +1,10 @@
 // The label store: typed reads and writes of every table, and the streaming
 // label reader. Connection, migrations and transactions are in store.cpp.
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstring>
 #include <stdexcept>
 
@@ -1111,44 +1115,115 @@ std::vector<QcResultRow> Store::qc_results(SequenceId sequence, bool flagged_onl
 // ---------------------------------------------------------------------------
 // jobs
 
+// ---------------------------------------------------------------------------
+// job locks: one process runs a job at a time
+//
+// A job being run holds a write lock on one byte of "<store>-jobs.lock" (the
+// byte at the FNV-1a hash of its name), an open-file-description lock
+// (F_OFD_SETLK): the kernel drops it when the process ends, however it ends
+// (kill -9 included), so a crashed job never blocks its resume. A second
+// process that begins the same job while the first runs it is refused with
+// JobError before it writes anything; SQLite's own locks keep each
+// transaction whole but would let both run the job, batch by batch.
+
+detail::StoreState::~StoreState() {
+  if (job_lock_fd >= 0) ::close(job_lock_fd);  // drops every lock this Store holds
+}
+
+namespace {
+
+off_t job_lock_offset(const std::string& name) {
+  uint64_t h = 1469598103934665603ull;
+  for (const unsigned char c : name) h = (h ^ c) * 1099511628211ull;
+  return static_cast<off_t>(h >> 2);  // positive, below 2^62
+}
+
+bool set_byte_lock(int fd, off_t at, short type) {
+  struct flock fl {};
+  fl.l_type = type;
+  fl.l_whence = SEEK_SET;
+  fl.l_start = at;
+  fl.l_len = 1;
+  while (::fcntl(fd, F_OFD_SETLK, &fl) != 0) {
+    if (errno == EINTR) continue;
+    if (errno == EAGAIN || errno == EACCES) return false;
+    throw JobError(fmt::format("locking a job (fcntl F_OFD_SETLK): {}", std::strerror(errno)));
+  }
+  return true;
+}
+
+}  // namespace
+
 JobResume Store::begin_or_resume_job(const std::string& name, const json& params) {
-  const json given = params.is_null() ? json::object() : params;
-  // Normalise through text so numbers compare as stored.
-  const json given_norm = json::parse(given.dump());
-  JobResume out;
-  run_in_transaction(*this, [&] {
-    auto find = impl_->stmt(db_, "SELECT id, params_json, status, cursor FROM jobs WHERE name = ?1",
-                            "finding job '" + name + "'");
-    find.bind(1, name);
-    if (find.step()) {
-      out.id = JobId{find.col_int64(0)};
-      const json stored = parse_json_column(find.col_text(1), impl_->db_name + ": jobs.params_json");
-      out.status = job_status_from_string(find.col_text(2), impl_->db_name + ": jobs.status");
-      out.cursor = find.col_int64(3);
-      out.resumed = true;
-      find.reset();
-      if (stored != given_norm)
-        throw_input_error(impl_->db_name, "job '{}' exists with different params (stored {}, given {}); a resumed "
-                          "job must be the same job: use another job name", name, stored.dump(), given_norm.dump());
-      if (out.status != JobStatus::kDone) {
-        auto up = impl_->stmt(db_,
-                              "UPDATE jobs SET status = 'running', "
-                              "updated_at = strftime('%Y-%m-%dT%H:%M:%SZ', 'now') WHERE id = ?1",
-                              "resuming job '" + name + "'");
-        up.bind(1, out.id.value);
-        up.run();
-        out.status = JobStatus::kRunning;
-      }
-      return;
+  const std::string lock_path = path_.string() + "-jobs.lock";
+  const off_t lock_at = job_lock_offset(name);
+  bool locked_here = false;
+  bool held = false;
+  for (const auto& [id, at] : impl_->job_locks) held = held || at == lock_at;
+  if (!held && !path_.empty() && path_ != ":memory:") {
+    if (impl_->job_lock_fd < 0) {
+      impl_->job_lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+      if (impl_->job_lock_fd < 0)
+        throw JobError(fmt::format("{}: cannot open the job lock file: {}", lock_path, std::strerror(errno)));
     }
-    find.reset();
-    auto ins = impl_->stmt(db_, "INSERT INTO jobs(name, params_json, status, cursor) VALUES (?1, ?2, 'running', 0) "
-                           "RETURNING id", "creating job '" + name + "'");
-    ins.bind(1, name);
-    ins.bind(2, given_norm.dump());
-    out.id = JobId{returning_id(ins)};
-  });
-  return out;
+    if (!set_byte_lock(impl_->job_lock_fd, lock_at, F_WRLCK))
+      throw JobError(fmt::format("{}: job '{}' is being run by another process (it holds {}); wait for it to end, "
+                                 "then run the same command again to resume or check it",
+                                 impl_->db_name, name, lock_path));
+    locked_here = true;
+  }
+  const auto begin = [&] {
+    const json given = params.is_null() ? json::object() : params;
+    // Normalise through text so numbers compare as stored.
+    const json given_norm = json::parse(given.dump());
+    JobResume out;
+    run_in_transaction(*this, [&] {
+      auto find = impl_->stmt(db_, "SELECT id, params_json, status, cursor FROM jobs WHERE name = ?1",
+                              "finding job '" + name + "'");
+      find.bind(1, name);
+      if (find.step()) {
+        out.id = JobId{find.col_int64(0)};
+        const json stored = parse_json_column(find.col_text(1), impl_->db_name + ": jobs.params_json");
+        out.status = job_status_from_string(find.col_text(2), impl_->db_name + ": jobs.status");
+        out.cursor = find.col_int64(3);
+        out.resumed = true;
+        find.reset();
+        if (stored != given_norm)
+          throw_input_error(impl_->db_name, "job '{}' exists with different params (stored {}, given {}); a resumed "
+                            "job must be the same job: use another job name", name, stored.dump(), given_norm.dump());
+        if (out.status != JobStatus::kDone) {
+          auto up = impl_->stmt(db_,
+                                "UPDATE jobs SET status = 'running', "
+                                "updated_at = strftime('%Y-%m-%dT%H:%M:%SZ', 'now') WHERE id = ?1",
+                                "resuming job '" + name + "'");
+          up.bind(1, out.id.value);
+          up.run();
+          out.status = JobStatus::kRunning;
+        }
+        return;
+      }
+      find.reset();
+      auto ins = impl_->stmt(db_, "INSERT INTO jobs(name, params_json, status, cursor) VALUES (?1, ?2, 'running', 0) "
+                             "RETURNING id", "creating job '" + name + "'");
+      ins.bind(1, name);
+      ins.bind(2, given_norm.dump());
+      out.id = JobId{returning_id(ins)};
+    });
+    return out;
+  };
+  try {
+    JobResume out = begin();
+    if (locked_here) {
+      if (out.status == JobStatus::kDone)
+        set_byte_lock(impl_->job_lock_fd, lock_at, F_UNLCK);  // nothing to run
+      else
+        impl_->job_locks[out.id.value] = lock_at;
+    }
+    return out;
+  } catch (...) {
+    if (locked_here) set_byte_lock(impl_->job_lock_fd, lock_at, F_UNLCK);
+    throw;
+  }
 }
 
 void Store::advance_job_cursor(JobId job, int64_t cursor) {
@@ -1173,6 +1248,11 @@ void Store::finish_job(JobId job, JobStatus status, const std::string& message) 
   s.bind(3, message);
   s.run();
   if (sqlite3_changes(db_) == 0) throw_input_error(impl_->db_name, "no job with id {}", job.value);
+  const auto lock = impl_->job_locks.find(job.value);
+  if (lock != impl_->job_locks.end() && status != JobStatus::kRunning) {
+    set_byte_lock(impl_->job_lock_fd, lock->second, F_UNLCK);
+    impl_->job_locks.erase(lock);
+  }
 }
 
 JobRow Store::get_job(JobId job) const {
