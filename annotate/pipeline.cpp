@@ -455,7 +455,16 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       store.finish_job(job.id, storage::JobStatus::kDone);
       ++summary.sequences;
     } catch (const Error& e) {
-      store.finish_job(job.id, storage::JobStatus::kFailed, e.what());
+      try {
+        store.finish_job(job.id, storage::JobStatus::kFailed, e.what());
+      } catch (const Error&) {
+        // The store itself failed (a full disk): the job stays 'running', which
+        // resumes the same way; the first error is the one to report.
+      }
+      if (dynamic_cast<const JobError*>(&e))
+        throw JobError(fmt::format("{}; the committed batches are kept and the job resumes from the first frame "
+                                   "not done: run the same command again",
+                                   e.what()));
       throw;
     }
   }

@@ -3,11 +3,15 @@
 #if defined(__GLIBC__)
 #include <malloc.h>
 #endif
+#include <fcntl.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <map>
 #include <mutex>
@@ -55,6 +59,21 @@ std::string BatchSummary::brief() const {
 }
 
 namespace {
+
+/// The output folder exists (made if missing) and takes a new file: checked
+/// before the job starts, so that a read-only or unwritable folder is one
+/// clear error instead of a failure after the first chunk's rendering.
+void require_writable_folder(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw JobError(fmt::format("{}: cannot create the output folder: {}", dir.string(), ec.message()));
+  const fs::path probe = dir / fmt::format(".egocap-write-check-{}.tmp", ::getpid());
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0)
+    throw JobError(fmt::format("{}: cannot write to the output folder: {}", dir.string(), std::strerror(errno)));
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
 
 struct ImageTask {
   std::string session, sequence, camera, image_camera;
@@ -232,6 +251,9 @@ BatchSummary run_batch(const BatchOptions& o) {
                            {"backgrounds", library.describe()},
                            {"settings", o.settings.to_json()}, {"draw", o.draw.to_json()},
                            {"query", query},         {"use_truth_masks", o.use_truth_masks}};
+  if (const auto existing = store.find_job(job_name);
+      !existing || store.get_job(*existing).status != storage::JobStatus::kDone)
+    require_writable_folder(out_abs);
   const storage::JobResume job = store.begin_or_resume_job(job_name, job_params);
   summary.resumed = job.resumed;
   summary.images_before = std::min<int64_t>(job.cursor, summary.images_total);
@@ -409,7 +431,12 @@ BatchSummary run_batch(const BatchOptions& o) {
           "from image {}",
           what, done_end, summary.images_total,
           removed ? fmt::format(" ({} sample files of unfinished images removed)", removed) : "", done_end + 1);
-      store.finish_job(job.id, storage::JobStatus::kFailed, message);
+      try {
+        store.finish_job(job.id, storage::JobStatus::kFailed, message);
+      } catch (const Error&) {
+        // The store's own disk is full too: the job stays 'running' (it
+        // resumes the same way) and the message above is the one to report.
+      }
       progress.finish();
       throw JobError(message);
     }

@@ -11,6 +11,7 @@
 //     images flipped) on a 2-frame 320x256 synth session (labels: the
 //     session's true 2D labels, mirrored as annotate mirrors them, so the test
 //     does not depend on the annotate stage), ~7 MiB of samples;
+//   - augment onto a read-only folder: refused before its job starts;
 //   - synth itself (it publishes its session folder by rename);
 //   - calibrate fisheye --out/--json and calibrate studio --out on Debian's
 //     opencv-doc photos left01..07 (skipped where opencv-doc is not installed).
@@ -20,6 +21,7 @@
 #include <unistd.h>
 
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -144,6 +146,10 @@ class SmallDisk {
     std::fclose(f);
   }
   void free_filler() { fs::remove(filler()); }
+  /// Remounts the filesystem read-only.
+  bool read_only() {
+    return std::system(fmt::format("mount -o remount,ro '{}' > /dev/null 2>&1", dir_.string()).c_str()) == 0;
+  }
 
  private:
   fs::path filler() const { return dir_ / "filler.bin"; }
@@ -347,6 +353,24 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
   const auto got_coco = files_under(coco);
   EXPECT_EQ(got_coco.size(), want_coco.size()) << listing(got_coco);
   EXPECT_TRUE(got_coco == want_coco) << "the rerun's export differs from the uninterrupted one";
+
+  // --- augment onto a read-only folder (the folder itself, or its parent
+  // when it does not exist yet): refused before its job starts, naming the
+  // folder and the system's reason; no job row.
+  ASSERT_TRUE(disk.read_only());
+  for (const fs::path& out : {coco, disk.dir() / "augment_ro"}) {
+    const auto t0 = std::chrono::steady_clock::now();
+    r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), out.string()));
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("augment onto a read-only %s: exit %d after %.2f s\n%s", out.string().c_str(), r.exit_code, s,
+                r.output.c_str());
+    EXPECT_EQ(r.exit_code, 1) << r.output;
+    EXPECT_THAT(r.output, HasSubstr("Read-only file system")) << r.output;
+    EXPECT_THAT(r.output, HasSubstr(out.string())) << r.output;
+    storage::Store store = storage::Store::open(db_);
+    EXPECT_FALSE(store.find_job(fmt::format("augment seed=1 out={}", fs::absolute(out).string())))
+        << "the refused run left a job behind";
+  }
 }
 
 TEST_F(DiskFull, SynthFailsWithoutLeavingAFolderAndTheRerunWritesTheSameSession) {
