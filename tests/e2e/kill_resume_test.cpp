@@ -1,5 +1,5 @@
 // Kill and resume (DESIGN.md: "A resumed job gives the bytes an uninterrupted
-// one gives"): `egocap track-rig`, `annotate` and `augment`, each killed with
+// one gives"): `egocap track-rig`, `annotate`, `augment` and `export coco`, each killed with
 // SIGKILL at several points of its job and run again until it completes, must
 // leave the store (every table, row by row) and augment's sample files exactly
 // as one uninterrupted run leaves them.
@@ -23,7 +23,22 @@
 // has reached the kill point the child is killed where it stands, somewhere
 // inside the next batch. Every kill point is reached whatever the machine's
 // speed; the child is never killed before it, and at most a slice after it.
-// After every kill: PRAGMA integrity_check = ok and the job not done.
+// After every kill: PRAGMA integrity_check = ok and the job not done. A
+// kill waits for the child to hold the job's lock as well (it has passed
+// begin_or_resume_job), so that a kill at a cursor the job already has lands
+// in its work after the resume, not in its start-up.
+//
+// Kill points: CI runs the three hand-chosen ones per command below (the
+// test's wall time is CI's budget). EGOCAP_KILL_POINTS=N runs N per command,
+// spread over every cursor the job commits and, at each, over the first
+// slices of the batch after it (~20 per command: EGOCAP_KILL_POINTS=20, about
+// 4 minutes on 2 cores).
+//
+// export coco has no job: it writes every file again, each atomically
+// (temporary + rename). It is killed once its output folder holds a number
+// of files; after each kill every file under its final name is whole (the
+// uninterrupted run's bytes) and the rerun gives the uninterrupted folder,
+// with no temporary left behind.
 //
 // The store dump leaves out only the columns that hold wall-clock times:
 // schema_migrations.applied_at, sessions.created_at, jobs.started_at and
@@ -35,6 +50,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -55,189 +71,18 @@
 
 #include "core/json_io.h"
 #include "tests/capture/synth_util.h"
+#include "tests/e2e/store_dump.h"
 #include "tests/test_paths.h"
-
-extern char** environ;
 
 namespace {
 
 namespace fs = std::filesystem;
 namespace test = egocap::test;
+using namespace egocap::test::e2e;
 using egocap::read_json_file;
 using egocap::write_json_file;
 
 constexpr int kFrames = 40;
-
-// --- running the CLI ---------------------------------------------------------
-
-pid_t spawn_cli(const std::vector<std::string>& args, const fs::path& log) {
-  std::vector<std::string> argv_s = {EGOCAP_CLI, "--quiet"};
-  argv_s.insert(argv_s.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : argv_s) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, EGOCAP_CLI, &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  return rc == 0 ? pid : -1;
-}
-
-/// Runs the CLI to its end; its exit code (-1 when it did not exit normally).
-int run_cli(const std::vector<std::string>& args, const fs::path& log) {
-  const pid_t pid = spawn_cli(args, log);
-  if (pid < 0) return -1;
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-
-// --- reading the store with SQLite itself -------------------------------------
-
-struct Db {
-  sqlite3* h = nullptr;
-  Db(const fs::path& p, int flags) {
-    if (sqlite3_open_v2(p.c_str(), &h, flags, nullptr) != SQLITE_OK) {
-      sqlite3_close(h);
-      h = nullptr;
-    }
-  }
-  ~Db() { sqlite3_close(h); }
-  Db(const Db&) = delete;
-  Db& operator=(const Db&) = delete;
-};
-
-/// The cursor and status of the job whose name starts with `prefix`; nullopt
-/// when there is none yet or the store is busy (the child may be stopped
-/// holding a lock: never wait for it).
-struct JobState {
-  int64_t cursor = 0;
-  std::string status;
-};
-std::optional<JobState> job_state(sqlite3* h, const std::string& prefix) {
-  sqlite3_stmt* s = nullptr;
-  if (!h) return std::nullopt;
-  if (sqlite3_prepare_v2(h, "SELECT cursor, status FROM jobs WHERE substr(name, 1, length(?1)) = ?1", -1, &s,
-                         nullptr) != SQLITE_OK)
-    return std::nullopt;
-  sqlite3_bind_text(s, 1, prefix.c_str(), -1, SQLITE_TRANSIENT);
-  std::optional<JobState> out;
-  if (sqlite3_step(s) == SQLITE_ROW)
-    out = JobState{sqlite3_column_int64(s, 0), reinterpret_cast<const char*>(sqlite3_column_text(s, 1))};
-  sqlite3_finalize(s);
-  return out;
-}
-std::optional<JobState> job_state(const fs::path& db, const std::string& prefix) {
-  if (!fs::exists(db)) return std::nullopt;
-  Db d(db, SQLITE_OPEN_READONLY);
-  return job_state(d.h, prefix);
-}
-
-std::string integrity_check(const fs::path& db) {
-  Db d(db, SQLITE_OPEN_READWRITE);  // read-write: opening recovers the killed writer's WAL
-  if (!d.h) return "cannot open " + db.string();
-  sqlite3_stmt* s = nullptr;
-  std::string out;
-  if (sqlite3_prepare_v2(d.h, "PRAGMA integrity_check", -1, &s, nullptr) != SQLITE_OK) return sqlite3_errmsg(d.h);
-  while (sqlite3_step(s) == SQLITE_ROW) out += reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
-  sqlite3_finalize(s);
-  return out;
-}
-
-std::vector<std::vector<std::string>> query(sqlite3* h, const std::string& sql) {
-  std::vector<std::vector<std::string>> rows;
-  sqlite3_stmt* s = nullptr;
-  if (sqlite3_prepare_v2(h, sql.c_str(), -1, &s, nullptr) != SQLITE_OK) {
-    ADD_FAILURE() << sql << ": " << sqlite3_errmsg(h);
-    return rows;
-  }
-  while (sqlite3_step(s) == SQLITE_ROW) {
-    std::vector<std::string> row;
-    for (int c = 0; c < sqlite3_column_count(s); ++c) {
-      switch (sqlite3_column_type(s, c)) {
-        case SQLITE_NULL: row.push_back("NULL"); break;
-        case SQLITE_INTEGER: row.push_back(std::to_string(sqlite3_column_int64(s, c))); break;
-        case SQLITE_FLOAT: row.push_back(fmt::format("{:a}", sqlite3_column_double(s, c))); break;  // exact bits
-        case SQLITE_BLOB: {
-          const auto* p = static_cast<const unsigned char*>(sqlite3_column_blob(s, c));
-          std::string hex = "x'";
-          for (int k = 0; k < sqlite3_column_bytes(s, c); ++k) hex += fmt::format("{:02x}", p[k]);
-          row.push_back(hex + "'");
-          break;
-        }
-        default: row.push_back(fmt::format("'{}'", reinterpret_cast<const char*>(sqlite3_column_text(s, c))));
-      }
-    }
-    rows.push_back(std::move(row));
-  }
-  sqlite3_finalize(s);
-  return rows;
-}
-
-/// Columns left out of the dump: wall-clock times (see the top).
-const std::set<std::string> kTimeColumns = {"schema_migrations.applied_at", "sessions.created_at", "jobs.started_at",
-                                            "jobs.updated_at"};
-
-/// The store as lines "<table> <row>", every table's rows ordered by its key
-/// (then by every column), the schema and user_version first.
-std::vector<std::string> dump_store(const fs::path& db) {
-  std::vector<std::string> out;
-  Db d(db, SQLITE_OPEN_READONLY);
-  if (!d.h) {
-    ADD_FAILURE() << "cannot open " << db;
-    return out;
-  }
-  for (const auto& r : query(d.h, "PRAGMA user_version")) out.push_back("user_version " + r.at(0));
-  for (const auto& r : query(d.h, "SELECT type, name, sql FROM sqlite_schema ORDER BY type, name"))
-    out.push_back("schema " + r.at(0) + " " + r.at(1) + " " + r.at(2));
-  for (const auto& t : query(d.h, "SELECT name FROM sqlite_schema WHERE type = 'table' ORDER BY name")) {
-    const std::string table = t.at(0).substr(1, t.at(0).size() - 2);
-    std::vector<std::string> cols;
-    std::map<int, std::string> key;
-    for (const auto& c : query(d.h, fmt::format("PRAGMA table_info(\"{}\")", table))) {
-      const std::string name = c.at(1).substr(1, c.at(1).size() - 2);
-      if (kTimeColumns.count(table + "." + name)) continue;
-      cols.push_back('"' + name + '"');
-      if (c.at(5) != "0") key[std::stoi(c.at(5))] = '"' + name + '"';
-    }
-    std::string order;
-    for (const auto& [k, name] : key) order += name + ", ";
-    for (size_t i = 0; i < cols.size(); ++i) order += std::to_string(i + 1) + (i + 1 < cols.size() ? ", " : "");
-    std::string list;
-    for (size_t i = 0; i < cols.size(); ++i) list += cols[i] + (i + 1 < cols.size() ? ", " : "");
-    for (const auto& r : query(d.h, fmt::format("SELECT {} FROM \"{}\" ORDER BY {}", list, table, order))) {
-      std::string line = table;
-      for (const auto& v : r) line += " " + v;
-      out.push_back(std::move(line));
-    }
-  }
-  return out;
-}
-
-/// Every regular file under `dir`: relative path -> bytes.
-std::map<std::string, std::string> read_tree(const fs::path& dir) {
-  std::map<std::string, std::string> out;
-  if (!fs::exists(dir)) return out;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) out[e.path().lexically_relative(dir).generic_string()] = test::read_text(e.path());
-  return out;
-}
-
-/// A page-for-page copy of a closed store (SQLite's backup API: the WAL a
-/// closed store may keep beside it is part of what it copies).
-void copy_store(const fs::path& from, const fs::path& to) {
-  for (const char* ext : {"", "-wal", "-shm", "-journal"}) fs::remove(to.string() + ext);
-  Db src(from, SQLITE_OPEN_READONLY), dst(to, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
-  ASSERT_TRUE(src.h && dst.h) << from << " -> " << to;
-  sqlite3_backup* b = sqlite3_backup_init(dst.h, "main", src.h, "main");
-  ASSERT_NE(b, nullptr) << sqlite3_errmsg(dst.h);
-  EXPECT_EQ(sqlite3_backup_step(b, -1), SQLITE_DONE) << from;
-  EXPECT_EQ(sqlite3_backup_finish(b), SQLITE_OK) << sqlite3_errmsg(dst.h);
-}
 
 /// For the report: how the rig poses of two track-rig dumps differ (frames,
 /// largest translation and rotation change, status or view-count changes).
@@ -314,8 +159,57 @@ fs::path spoilt_session(const fs::path& root, const fs::path& dir) {
 
 // --- the kill/resume loop -----------------------------------------------------
 
+/// Where to kill: once the job's cursor has reached `cursor` and the child
+/// holds the job's lock (it has passed begin_or_resume_job: it is working,
+/// not starting up), after `extra_slices` more slices.
+struct KillPoint {
+  int64_t cursor = 0;
+  int extra_slices = 0;
+};
+
+/// Whether some process holds a lock on the store's job-lock file
+/// (storage/store.h: a running job holds one byte of "<store>-jobs.lock").
+bool job_lock_held(const fs::path& db) {
+  const int fd = ::open((db.string() + "-jobs.lock").c_str(), O_RDWR | O_CLOEXEC);
+  if (fd < 0) return false;
+  struct flock fl {};
+  fl.l_type = F_WRLCK;
+  fl.l_whence = SEEK_SET;
+  fl.l_start = 0;
+  fl.l_len = 0;  // the whole file
+  const bool held = ::fcntl(fd, F_OFD_GETLK, &fl) == 0 && fl.l_type != F_UNLCK;
+  ::close(fd);
+  return held;
+}
+
+/// The kill points of a command whose cursor moves in steps of `step` up to
+/// `job_end`: the hand-chosen `ci` ones (the default, what CI runs), or with
+/// EGOCAP_KILL_POINTS=N, N points spread over every cursor the job commits
+/// (0, step, 2 step, ...) and, at each cursor, over the first
+/// `spread_slices` slices of the batch after it (the next batch's work, its
+/// commit, the resume after a kill at the same cursor).
+std::vector<KillPoint> kill_points(const std::vector<int64_t>& ci, int64_t step, int64_t job_end, int spread_slices) {
+  std::vector<KillPoint> out;
+  const char* env = std::getenv("EGOCAP_KILL_POINTS");
+  const int n = env ? std::atoi(env) : 0;
+  if (n <= 0) {
+    for (const int64_t c : ci) out.push_back({c, 0});
+    return out;
+  }
+  std::vector<int64_t> cursors;
+  for (int64_t c = 0; c < job_end; c += step) cursors.push_back(c);
+  const int per = (n + static_cast<int>(cursors.size()) - 1) / static_cast<int>(cursors.size());
+  for (int k = 0; k < n; ++k) {
+    const size_t c = static_cast<size_t>(k) / static_cast<size_t>(per);
+    const int j = k % per;
+    out.push_back({cursors.at(std::min(c, cursors.size() - 1)), j * spread_slices / per});
+  }
+  return out;
+}
+
 struct KillRecord {
   int64_t target = 0;
+  int extra_slices = 0;
   int64_t seen = -1;    ///< the cursor read while the child was stopped
   int64_t cursor = -1;  ///< the cursor after the kill: where the rerun resumes
 };
@@ -326,19 +220,20 @@ struct KillRecord {
 /// stops: shorter than one of its batches. Returns the kills; checks the store
 /// after each.
 std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, const fs::path& db,
-                                        const std::string& job_prefix, const std::vector<int64_t>& kill_at,
+                                        const std::string& job_prefix, const std::vector<KillPoint>& kill_at,
                                         int64_t job_end, int slice_us, const fs::path& log) {
   std::vector<KillRecord> kills;
-  for (const int64_t target : kill_at) {
-    SCOPED_TRACE(fmt::format("kill at cursor {}", target));
+  for (const auto& [target, extra_slices] : kill_at) {
+    SCOPED_TRACE(fmt::format("kill at cursor {} + {} slices", target, extra_slices));
     const pid_t pid = spawn_cli(args, log);
     if (pid < 0) {
       ADD_FAILURE() << "cannot start " << EGOCAP_CLI;
       return kills;
     }
-    KillRecord k{target, -1, -1};
+    KillRecord k{target, extra_slices, -1, -1};
     int status = 0;
     bool ended = false;
+    int reached = -1;  // slices since the kill condition first held
     Db reader(db, SQLITE_OPEN_READONLY);  // each query reads the last commit the WAL index shows
     for (;;) {
       std::this_thread::sleep_for(std::chrono::microseconds(slice_us));
@@ -348,10 +243,11 @@ std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, co
         break;
       }
       const auto st = job_state(reader.h, job_prefix);
-      if (st && st->cursor >= target) {
+      if (reached < 0 && st && st->cursor >= target && job_lock_held(db)) reached = 0;
+      if (reached >= 0 && reached++ >= extra_slices) {
         kill(pid, SIGKILL);
         waitpid(pid, &status, 0);
-        k.seen = st->cursor;
+        k.seen = st ? st->cursor : -1;
         break;
       }
       kill(pid, SIGCONT);
@@ -394,9 +290,21 @@ std::string diff_lines(const std::vector<std::string>& a, const std::vector<std:
 }
 
 std::string kills_text(const std::vector<KillRecord>& kills) {
-  std::string s;
-  for (const auto& k : kills) s += fmt::format(" {} (target {}, seen {})", k.cursor, k.target, k.seen);
+  std::string s = fmt::format(" {} points:", kills.size());
+  for (const auto& k : kills)
+    s += k.extra_slices ? fmt::format(" {} (target {}+{}, seen {})", k.cursor, k.target, k.extra_slices, k.seen)
+                        : fmt::format(" {} (target {}, seen {})", k.cursor, k.target, k.seen);
   return s;
+}
+
+/// Regular files under `dir`, temporaries included.
+int count_files(const fs::path& dir) {
+  int n = 0;
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator(dir, ec); !ec && it != fs::recursive_directory_iterator();
+       it.increment(ec))
+    n += it->is_regular_file(ec) ? 1 : 0;
+  return n;
 }
 
 TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
@@ -458,7 +366,7 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   {  // track-rig: batches of 10 frames, cursor = next frame.
     SCOPED_TRACE("track-rig");
     copy_store(work / "ingested.db", db);
-    const auto kills = kill_and_resume(track, db, "track-rig:", {10, 20, 30}, kFrames, 4000, log);
+    const auto kills = kill_and_resume(track, db, "track-rig:", kill_points({10, 20, 30}, 10, kFrames, 50), kFrames, 4000, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_track) << "track-rig killed at" << kills_text(kills) << ": " << diff_lines(ref_track, got);
     std::printf("track-rig killed at cursor%s: store %s (%s)\n", kills_text(kills).c_str(),
@@ -467,7 +375,7 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
   {  // annotate: batches of 5 frames, cursor = next frame.
     SCOPED_TRACE("annotate");
     copy_store(work / "tracked.db", db);
-    const auto kills = kill_and_resume(annotate, db, "annotate:", {5, 20, 35}, kFrames, 200, log);
+    const auto kills = kill_and_resume(annotate, db, "annotate:", kill_points({5, 20, 35}, 5, kFrames, 10), kFrames, 200, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_annotate) << "annotate killed at" << kills_text(kills) << ": "
                                      << diff_lines(ref_annotate, got);
@@ -478,7 +386,8 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
     SCOPED_TRACE("augment");
     copy_store(work / "annotated.db", db);
     fs::remove_all(out);
-    const auto kills = kill_and_resume(augment, db, "augment", {0, 32, 96}, 3 * kFrames, 4000, log);
+    const auto kills = kill_and_resume(augment, db, "augment", kill_points({0, 32, 96}, 32, 3 * kFrames, 50), 3 * kFrames,
+                                       4000, log);
     const auto got = dump_store(db);
     EXPECT_TRUE(got == ref_augment) << "augment killed at" << kills_text(kills) << ": " << diff_lines(ref_augment, got);
     const auto files = read_tree(out);
@@ -491,6 +400,63 @@ TEST(KillResume, TrackRigAnnotateAugmentGiveTheBytesOfAnUninterruptedRun) {
                                 << differ.front();
     std::printf("augment killed at cursor%s: store %s, %zu of %zu files differ\n", kills_text(kills).c_str(),
                 got == ref_augment ? "identical" : "differs", differ.size(), ref_files.size());
+  }
+  {  // export coco (no job: it writes every file again, each atomically):
+     // killed once the output folder holds a number of files, then run again.
+    SCOPED_TRACE("export coco");
+    const fs::path coco = work / "coco";
+    const std::vector<std::string> exporter = {"export", "coco", "--db", dbs, "--out", coco.string(), "--images", "copy"};
+    copy_store(work / "annotated.db", db);
+    fs::remove_all(coco);
+    t = std::chrono::steady_clock::now();
+    ASSERT_EQ(run_cli(exporter, log), 0) << test::read_text(log);
+    const double export_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    const auto ref_coco = read_tree(coco);
+    ASSERT_EQ(ref_coco.size(), 2u + 3u * kFrames);  // train.json, validation.json, the images
+    const auto ref_export_store = dump_store(db);     // it records what it decoded (frame_images)
+    fs::remove_all(coco);
+    copy_store(work / "annotated.db", db);
+    std::vector<int> targets = {1, 40, 100};
+    if (const char* env = std::getenv("EGOCAP_KILL_POINTS"); env && std::atoi(env) > 0) {
+      targets.clear();
+      const int n = std::atoi(env);
+      for (int k = 0; k < n; ++k) targets.push_back(k * static_cast<int>(ref_coco.size()) / n);
+    }
+    std::string points;
+    for (const int target : targets) {
+      const pid_t pid = spawn_cli(exporter, log);
+      ASSERT_GT(pid, 0);
+      int status = 0, seen = -1;
+      for (;;) {
+        std::this_thread::sleep_for(std::chrono::microseconds(2000));
+        if (kill(pid, SIGSTOP) != 0) break;
+        if (waitpid(pid, &status, WUNTRACED) != pid || !WIFSTOPPED(status)) break;  // it ended
+        if (const int n = count_files(coco); n >= target) {
+          kill(pid, SIGKILL);
+          waitpid(pid, &status, 0);
+          seen = n;
+          break;
+        }
+        kill(pid, SIGCONT);
+      }
+      ASSERT_GE(seen, 0) << "export coco ended before the folder held " << target << " files";
+      points += fmt::format(" {}", seen);
+      // What is there under a final name is whole: the uninterrupted run's bytes.
+      for (const auto& [name, bytes] : read_tree(coco)) {
+        if (name.find(".tmp") != std::string::npos) continue;
+        ASSERT_TRUE(ref_coco.count(name)) << name;
+        EXPECT_TRUE(bytes == ref_coco.at(name)) << name << ": a partial file after a kill at " << seen << " files";
+      }
+      EXPECT_EQ(integrity_check(db), "ok");
+    }
+    EXPECT_EQ(run_cli(exporter, log), 0) << test::read_text(log);
+    const auto got = read_tree(coco);
+    EXPECT_TRUE(got == ref_coco) << got.size() << " files after the rerun, " << ref_coco.size() << " expected";
+    const auto got_store = dump_store(db);
+    EXPECT_TRUE(got_store == ref_export_store) << "the store after the killed exports: "
+                                               << diff_lines(ref_export_store, got_store);
+    std::printf("export coco (%.1f s uninterrupted) killed at %zu points, files present:%s; rerun %s\n", export_s,
+                targets.size(), points.c_str(), got == ref_coco ? "identical" : "differs");
   }
   std::printf("kill/resume test: %.1f s\n",
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
