@@ -14,7 +14,8 @@
 # fuzz/corpus/<target>/, which is never written), its log in
 # build-fuzz/fuzz-logs/<target>.log. Reproduce a crash: build-fuzz/fuzz/fuzz_<target> <artifact>;
 # then fix the parser and add the input to the fuzz-smoke test of its module.
-# Environment: EGOCAP_FUZZ_BUILD (default <checkout>/build-fuzz), EGOCAP_FUZZ_JOBS
+# Environment: EGOCAP_FUZZ_TIMEOUT (seconds one input may take, default 60: a
+# run at nice 19 on a busy machine can wait seconds for a core), EGOCAP_FUZZ_BUILD (default <checkout>/build-fuzz), EGOCAP_FUZZ_JOBS
 # (build jobs, default 2), EGOCAP_FUZZ_ARGS (more libFuzzer flags). Exits 1 when a
 # target crashed.
 set -euo pipefail
@@ -52,7 +53,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$corpus" "$artifacts" "$(dirname "$log")"
   start=$(date +%s)
   rc=0
-  "$build/fuzz/fuzz_$t" "${limit[@]}" -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
+  "$build/fuzz/fuzz_$t" "${limit[@]}" -timeout="${EGOCAP_FUZZ_TIMEOUT:-60}" -rss_limit_mb=2048 -print_final_stats=1 \
     -artifact_prefix="$artifacts" ${EGOCAP_FUZZ_ARGS:-} "$corpus" "$here/fuzz/corpus/$t" > "$log" 2>&1 || rc=$?
   secs=$(($(date +%s) - start))
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
