@@ -116,15 +116,22 @@ int wait_exit(pid_t pid) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-TEST(StoreWriters, ASecondAnnotateOnTheStoreRefusesAndTheFirstCompletesAlone) {
-  const Annotated a = prepare("store_writers_two");
-  ASSERT_FALSE(a.reference.empty());
+void second_annotate_refuses(const Annotated& a) {
   const fs::path db = a.work / "labels.db";
   copy_store(a.base_db, db);
   const auto args = with_db(a.annotate_args, db);
 
   const pid_t first = spawn_cli(args, a.log);
   ASSERT_GT(first, 0);
+  struct Reap {  // a failed assertion below must not leave the stopped child behind
+    pid_t pid;
+    ~Reap() {
+      if (pid > 0) {
+        kill(pid, SIGKILL);
+        waitpid(pid, nullptr, 0);
+      }
+    }
+  } reap{first};
   ASSERT_TRUE(stop_inside_job(first, db, "annotate", 10, 300)) << "annotate ended before its cursor reached 10\n"
                                                                << test::read_text(a.log);
   const auto before = job_state(db, "annotate");
@@ -144,6 +151,7 @@ TEST(StoreWriters, ASecondAnnotateOnTheStoreRefusesAndTheFirstCompletesAlone) {
   EXPECT_EQ(after->status, "running");
 
   kill(first, SIGCONT);
+  reap.pid = -1;
   EXPECT_EQ(wait_exit(first), 0) << test::read_text(a.log);
   EXPECT_EQ(integrity_check(db), "ok");
   const auto got = dump_store(db);
@@ -152,7 +160,6 @@ TEST(StoreWriters, ASecondAnnotateOnTheStoreRefusesAndTheFirstCompletesAlone) {
   // The job done, the same command finds nothing to do and changes nothing.
   EXPECT_EQ(run_cli(args, a.log), 0) << test::read_text(a.log);
   EXPECT_TRUE(dump_store(db) == a.reference);
-  if (!HasFailure()) fs::remove_all(a.work);
 }
 
 bool under_ci() {
@@ -168,14 +175,12 @@ uint64_t available_bytes(const fs::path& dir) {
   return static_cast<uint64_t>(s.f_bavail) * s.f_frsize;
 }
 
-TEST(StoreWriters, AnnotateOnAFullDiskFailsCleanlyAndResumesToTheSameRows) {
-  const Annotated a = prepare("store_writers_full");
-  ASSERT_FALSE(a.reference.empty());
+void annotate_on_a_full_disk(const Annotated& a) {
   const fs::path mount = a.work / "small_disk";
   fs::create_directories(mount);
   if (shell(fmt::format("mount -t tmpfs -o size=16m tmpfs '{}'", mount.string())) != 0) {
     if (under_ci()) FAIL() << "CI=true but mounting a tmpfs failed (uid " << ::getuid() << ")";
-    GTEST_SKIP() << "no small filesystem (mounting a tmpfs needs root)";
+    GTEST_SKIP() << "no small filesystem (mounting a tmpfs needs root): the full-disk part is skipped";
   }
   struct Unmount {
     fs::path dir;
@@ -230,10 +235,23 @@ TEST(StoreWriters, AnnotateOnAFullDiskFailsCleanlyAndResumesToTheSameRows) {
   EXPECT_EQ(integrity_check(db), "ok");
   const auto got = dump_store(db);
   EXPECT_TRUE(got == a.reference) << "the resumed store differs from an uninterrupted run's";
-  if (!HasFailure()) {
-    std::error_code ec;
-    fs::remove(db, ec);
+  std::error_code ec;
+  fs::remove(db, ec);
+}
+
+// One test for both (one ingest and one uninterrupted annotate: CI's time).
+TEST(StoreWriters, ASecondAnnotateIsRefusedAndAFullDiskUnderTheStoreLosesNothing) {
+  const Annotated a = prepare("store_writers");
+  ASSERT_FALSE(a.reference.empty());
+  {
+    SCOPED_TRACE("two annotates on one store");
+    second_annotate_refuses(a);
   }
+  {
+    SCOPED_TRACE("annotate with its store on a full disk");
+    annotate_on_a_full_disk(a);
+  }
+  if (!HasFailure()) fs::remove_all(a.work);
 }
 
 }  // namespace
