@@ -1,7 +1,8 @@
 # libFuzzer targets (EGOCAP_FUZZ=ON, clang; bench/fuzz.sh builds and runs
 # them): one executable fuzz_<name> per reader of outside data, each a
 # LLVMFuzzerTestOneInput over one entry of tests/fuzz_parsers.h, the same
-# entries the CI's fuzz-smoke tier (tests/*/*_fuzz_test.cpp) drives with
+# entries the CI's fuzz-smoke tier (tests/fuzz/, tests/core, tests/annotate)
+# drives with
 # deterministic mutations. Seeds: fuzz/corpus/<name>/ (real files of each
 # format; tests/fuzz_parsers.h names their sources).
 # (one line: bench/fuzz.sh reads it)

@@ -6,9 +6,10 @@
 //
 // Two kinds of callers: the libFuzzer targets (fuzz/fuzz_target.cpp, one
 // executable per entry, bench/fuzz.sh) and the CI's fuzz-smoke tier
-// (tests/*/*_fuzz_test.cpp, deterministic mutations of the same seeds,
-// tests/fuzz_smoke.h). Seeds: fuzz/corpus/<entry name without fuzz_>/, real
-// files of each format (fuzz/corpus/README.md says where each comes from).
+// (tests/fuzz/, tests/core/camera_io_fuzz_test.cpp,
+// tests/annotate/mocap_fuzz_test.cpp: deterministic mutations of the same
+// seeds, tests/fuzz_smoke.h). Seeds: fuzz/corpus/<entry name without fuzz_>/,
+// real files of each format (fuzz/corpus/README.md says where each comes from).
 //
 // The readers that take a path get the bytes through a file in a scratch
 // folder of this process (scratch_dir(): /dev/shm where it exists, else the
