@@ -2,8 +2,7 @@
 # them): one executable fuzz_<name> per reader of outside data, each a
 # LLVMFuzzerTestOneInput over one entry of tests/fuzz_parsers.h, the same
 # entries the CI's fuzz-smoke tier (tests/fuzz/, tests/core, tests/annotate)
-# drives with
-# deterministic mutations. Seeds: fuzz/corpus/<name>/ (real files of each
+# drives with deterministic mutations. Seeds: fuzz/corpus/<name>/ (real files of each
 # format; tests/fuzz_parsers.h names their sources).
 # (one line: bench/fuzz.sh reads it)
 set(EGOCAP_FUZZ_TARGETS bvh mocap_csv mapping ocam_txt camera_json camera_yaml camera_xml session board_json board_kalibr_yaml detections_json detections_csv png store_json)
