@@ -373,20 +373,51 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
 CameraCalibration load_opencv_file(const fs::path& path) {
   const std::string file = path.string();
   {
-    // OpenCV 4.6's XML parser takes a NUL byte for the end of its buffer and
-    // reads on through a null pointer (found by fuzz_camera_xml: a SEGV in
-    // cv::FileStorage::open); a YAML/XML camera file is text.
+    // What OpenCV 4.6's parser does not survive (found by fuzz_camera_xml,
+    // SEGVs in cv::FileStorage::open): a NUL byte, which it takes for the end
+    // of its buffer, and, in XML, a file that ends inside a tag ("<?xml l=":
+    // its skipSpaces returns a null pointer at the end, which the tag parser
+    // reads). A YAML/XML camera file is text, its tags closed.
     std::ifstream in(path, std::ios::binary);
     if (!in) throw_input_error(file, "cannot open OpenCV calibration file");
-    std::istreambuf_iterator<char> it(in), end;
-    for (size_t offset = 0; it != end; ++it, ++offset)
-      if (*it == '\0') throw_input_error(file, "byte {} is NUL: not a YAML/XML text file", offset);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (const size_t nul = text.find('\0'); nul != std::string::npos)
+      throw_input_error(file, "byte {} is NUL: not a YAML/XML text file", nul);
+    if (lower_extension(path) == ".xml") {
+      for (size_t i = text.find('<'); i != std::string::npos; i = text.find('<', i)) {
+        size_t end = std::string::npos;
+        if (text.compare(i, 4, "<!--") == 0) {
+          end = text.find("-->", i + 4);
+          if (end != std::string::npos) end += 2;
+        } else {
+          char quote = 0;
+          for (size_t j = i + 1; j < text.size() && end == std::string::npos; ++j) {
+            const char c = text[j];
+            if (quote) {
+              if (c == quote) quote = 0;
+            } else if (c == '"' || c == '\'') {
+              quote = c;
+            } else if (c == '>') {
+              end = j;
+            }
+          }
+        }
+        if (end == std::string::npos) throw_input_error(file, "byte {}: an XML tag or comment that does not end", i);
+        i = end + 1;
+      }
+    }
   }
   cv::FileStorage store;
   try {
     if (!store.open(file, cv::FileStorage::READ)) throw_input_error(file, "cannot open OpenCV calibration file");
   } catch (const cv::Exception& e) {
     throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", opencv_reason(e));
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // OpenCV's parser lets standard exceptions through too (found by
+    // fuzz_camera_yaml: std::length_error for a key ":cols").
+    throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", e.what());
   }
   try {
     CameraCalibration cal;
@@ -450,6 +481,10 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     return cal;
   } catch (const cv::Exception& e) {
     throw_input_error(file, "malformed OpenCV calibration file: {}", opencv_reason(e));
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw_input_error(file, "malformed OpenCV calibration file: {}", e.what());
   }
 }
 
@@ -494,6 +529,9 @@ CameraCalibration load_camera_file(const fs::path& path) {
   if (ext == ".json") {
     const nlohmann::json j = read_json_file(path);
     const std::string where = path.string();
+    // (j.value() below throws nlohmann's type_error on anything but an
+    // object: found by fuzz_camera_json on a file holding one number.)
+    if (!j.is_object()) throw_input_error(where, "expected a JSON object (a camera model), got {}", j.type_name());
     CameraCalibration cal;
     cal.name = j.value("name", path.stem().string());
     if (j.contains("model") && j.at("model").is_object()) {

@@ -93,8 +93,12 @@ TEST(CameraIoFuzzSmoke, OpenCvCameraXmlRejectsMutationsWithInputError) {
 //   - fuzz_camera_json: a number beyond double's range ("1e999") threw
 //     nlohmann's out_of_range through read_json_file; a width of 2^32 + 1
 //     was read as 1;
-//   - fuzz_camera_xml: NUL bytes in an XML camera file crashed OpenCV 4.6's
-//     XML parser (SEGV in cv::FileStorage::open).
+//   - fuzz_camera_xml: NUL bytes in an XML camera file, or a file that ends
+//     inside a tag, crashed OpenCV 4.6's XML parser (SEGV in
+//     cv::FileStorage::open);
+//   - fuzz_camera_yaml: OpenCV's YAML parser threw std::length_error, which
+//     only cv::Exception was caught for;
+//   - fuzz_camera_json: a file holding a number threw nlohmann's type_error.
 TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
   fuzz::corpus_dir() = fs::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   std::string ocam = fuzz::seeds("ocam_txt").at(0);  // ocam_752x480.txt: "480 752" is its last block
@@ -111,6 +115,17 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
   ASSERT_NE(xml.find("type_id=\""), std::string::npos);
   xml.replace(xml.find("type_id=\"") + 8, 0, std::string(59, '\0'));
   EXPECT_THROW(fuzz::fuzz_camera_xml(xml), InputError);
+  // A file that ends inside a tag: OpenCV's XML parser read a null pointer.
+  for (const char* truncated : {"<?xml l=", "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix type_id=",
+                                "<?xml version=\"1.0\"?>\n<opencv_storage>\n<!-- a comment"})
+    EXPECT_THROW(fuzz::fuzz_camera_xml(truncated), InputError) << truncated;
+  // OpenCV's YAML parser let a std::length_error through (a key ":cols").
+  std::string yaml = fuzz::seeds("camera_yaml").at(1);  // synth_cam00.yml
+  ASSERT_NE(yaml.find("   cols: 3"), std::string::npos);
+  yaml.replace(yaml.find("   cols: 3"), 10, "   :cols: 3");
+  EXPECT_THROW(fuzz::fuzz_camera_yaml(yaml), InputError);
+  // A camera JSON file holding a number, not an object: nlohmann's type_error from j.value().
+  EXPECT_THROW(fuzz::fuzz_camera_json("77777777777"), InputError);
 }
 
 }  // namespace
