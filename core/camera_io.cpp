@@ -1,7 +1,9 @@
 #include "core/camera_io.h"
 
 #include <cmath>
+#include <cstdint>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -13,6 +15,10 @@
 namespace egocap {
 namespace fs = std::filesystem;
 namespace {
+
+/// The largest image side a camera file may give, pixels: far beyond any
+/// sensor, small enough that sizes and pixel counts stay in int.
+constexpr int kMaxImageSidePx = 1 << 16;
 
 std::string lower_extension(const fs::path& p) {
   std::string ext = p.extension().string();
@@ -145,8 +151,11 @@ OCamCamera load_ocam_txt(const fs::path& path) {
   const double w = reader.number("image size (height width)");
   if (!reader.at_end())
     throw_input_error(path.string(), "line {}: unexpected data after the image size block", reader.line());
-  if (h < 1 || w < 1 || h != std::floor(h) || w != std::floor(w))
-    throw_input_error(path.string(), "image size must be two positive integers (height width), got {} {}", h, w);
+  // The upper bound keeps the casts below defined (found by fuzz_ocam_txt:
+  // "1.1e80" as a height was undefined behaviour in the cast to int).
+  if (!(h >= 1 && w >= 1 && h <= kMaxImageSidePx && w <= kMaxImageSidePx) || h != std::floor(h) || w != std::floor(w))
+    throw_input_error(path.string(), "image size must be two positive integers (height width) of at most {}, got {} {}",
+                      kMaxImageSidePx, h, w);
   cam.height = static_cast<int>(h);
   cam.width = static_cast<int>(w);
   if (n_pol < 2) throw_input_error(path.string(), "direct polynomial needs at least 2 coefficients");
@@ -211,9 +220,11 @@ double json_number(const nlohmann::json& j, const char* key, const std::string& 
 }
 
 int json_positive_int(const nlohmann::json& j, const char* key, const std::string& where) {
-  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number_integer() || j.at(key).get<int>() < 1)
-    throw_input_error(where, "field /{}: missing or not a positive integer", key);
-  return j.at(key).get<int>();
+  // Read as 64 bits: get<int>() wraps 4294967297 to 1.
+  if (!j.is_object() || !j.contains(key) || !j.at(key).is_number_integer() || j.at(key).get<int64_t>() < 1 ||
+      j.at(key).get<int64_t>() > kMaxImageSidePx)
+    throw_input_error(where, "field /{}: missing or not a positive integer of at most {}", key, kMaxImageSidePx);
+  return static_cast<int>(j.at(key).get<int64_t>());
 }
 
 std::vector<double> json_numbers(const nlohmann::json& j, const char* key, const std::string& where,
@@ -361,11 +372,52 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
 
 CameraCalibration load_opencv_file(const fs::path& path) {
   const std::string file = path.string();
+  {
+    // What OpenCV 4.6's parser does not survive (found by fuzz_camera_xml,
+    // SEGVs in cv::FileStorage::open): a NUL byte, which it takes for the end
+    // of its buffer, and, in XML, a file that ends inside a tag ("<?xml l=":
+    // its skipSpaces returns a null pointer at the end, which the tag parser
+    // reads). A YAML/XML camera file is text, its tags closed.
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw_input_error(file, "cannot open OpenCV calibration file");
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (const size_t nul = text.find('\0'); nul != std::string::npos)
+      throw_input_error(file, "byte {} is NUL: not a YAML/XML text file", nul);
+    if (lower_extension(path) == ".xml") {
+      for (size_t i = text.find('<'); i != std::string::npos; i = text.find('<', i)) {
+        size_t end = std::string::npos;
+        if (text.compare(i, 4, "<!--") == 0) {
+          end = text.find("-->", i + 4);
+          if (end != std::string::npos) end += 2;
+        } else {
+          char quote = 0;
+          for (size_t j = i + 1; j < text.size() && end == std::string::npos; ++j) {
+            const char c = text[j];
+            if (quote) {
+              if (c == quote) quote = 0;
+            } else if (c == '"' || c == '\'') {
+              quote = c;
+            } else if (c == '>') {
+              end = j;
+            }
+          }
+        }
+        if (end == std::string::npos) throw_input_error(file, "byte {}: an XML tag or comment that does not end", i);
+        i = end + 1;
+      }
+    }
+  }
   cv::FileStorage store;
   try {
     if (!store.open(file, cv::FileStorage::READ)) throw_input_error(file, "cannot open OpenCV calibration file");
   } catch (const cv::Exception& e) {
     throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", opencv_reason(e));
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // OpenCV's parser lets standard exceptions through too (found by
+    // fuzz_camera_yaml: std::length_error for a key ":cols").
+    throw_input_error(file, "not a readable OpenCV YAML/XML file: {}", e.what());
   }
   try {
     CameraCalibration cal;
@@ -404,8 +456,8 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     }
     m.width = static_cast<int>(store["image_width"]);
     m.height = static_cast<int>(store["image_height"]);
-    if (m.width < 1 || m.height < 1)
-      throw_input_error(file, "fields image_width/image_height: missing or not positive");
+    if (m.width < 1 || m.height < 1 || m.width > kMaxImageSidePx || m.height > kMaxImageSidePx)
+      throw_input_error(file, "fields image_width/image_height: missing or not in 1..{}", kMaxImageSidePx);
     cal.model = m;
 
     cv::Mat rvec = read_matrix(store, "rvec", file), tvec = read_matrix(store, "tvec", file);
@@ -429,6 +481,10 @@ CameraCalibration load_opencv_file(const fs::path& path) {
     return cal;
   } catch (const cv::Exception& e) {
     throw_input_error(file, "malformed OpenCV calibration file: {}", opencv_reason(e));
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw_input_error(file, "malformed OpenCV calibration file: {}", e.what());
   }
 }
 
@@ -473,6 +529,9 @@ CameraCalibration load_camera_file(const fs::path& path) {
   if (ext == ".json") {
     const nlohmann::json j = read_json_file(path);
     const std::string where = path.string();
+    // (j.value() below throws nlohmann's type_error on anything but an
+    // object: found by fuzz_camera_json on a file holding one number.)
+    if (!j.is_object()) throw_input_error(where, "expected a JSON object (a camera model), got {}", j.type_name());
     CameraCalibration cal;
     cal.name = j.value("name", path.stem().string());
     if (j.contains("model") && j.at("model").is_object()) {

@@ -27,6 +27,7 @@ packages=(
   python3 python3-jsonschema python3-opencv python3-numpy python3-h5py python3-yaml
   opencv-doc
   chromium nodejs
+  clang-14 libclang-rt-14-dev
 )
 # The browser tier (tests/viewer/*_browser_test.cpp) drives Debian's chromium
 # through puppeteer-core, which npm installs below. Debian's nodejs 18 comes
