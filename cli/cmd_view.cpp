@@ -135,9 +135,10 @@ void register_view(CLI::App& root) {
     // inside each of them only oversubscribes the cores (augment does the same).
     cv::setNumThreads(1);
     // Each image a view decodes is a few MB of fresh buffers, which glibc
-    // would mmap and unmap one by one; on these VMs the page faults alone took
-    // 14-23 ms of a 1280x1024 decode's buffers in a micro-benchmark (0.4 ms
-    // once kept). augment's setting keeps them in the heap. (bench/viewer.sh
+    // would mmap and unmap one by one; on these VMs a first pass over a fresh
+    // 4 MB buffer (a colour conversion of a 1280x1024 frame) took 14-23 ms in
+    // a micro-benchmark, 0.4 ms over a kept one. augment's setting keeps them
+    // in the heap. (bench/viewer.sh
     // under the shared machine's load: 420-640 ms for a frame never shown,
     // too noisy to credit this with a figure.)
     egocap::augment::tune_allocator_for_batch();
