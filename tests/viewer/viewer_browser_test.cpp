@@ -14,7 +14,10 @@
 // What it needs is installed by scripts/setup.sh: chromium, nodejs and
 // puppeteer-core (npm, into <build>/node). A missing one fails the test.
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <poll.h>
+#include <sys/socket.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -65,7 +68,8 @@ struct ViewProcess {
   int port = 0;
   std::string output;
 
-  bool start(const fs::path& db) {
+  bool start(const fs::path& db, int port_to_use) {
+    const std::string port_arg = std::to_string(port_to_use);
     int fds[2];
     if (pipe(fds) != 0) return false;
     pid = fork();
@@ -74,7 +78,7 @@ struct ViewProcess {
       dup2(fds[1], STDERR_FILENO);
       close(fds[0]);
       close(fds[1]);
-      execl(EGOCAP_CLI, EGOCAP_CLI, "view", "--db", db.c_str(), "--port", "0", static_cast<char*>(nullptr));
+      execl(EGOCAP_CLI, EGOCAP_CLI, "view", "--db", db.c_str(), "--port", port_arg.c_str(), static_cast<char*>(nullptr));
       _exit(127);
     }
     close(fds[1]);
@@ -108,6 +112,39 @@ struct ViewProcess {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
   ~ViewProcess() { stop(); }
+};
+
+/// A loopback port that was free a moment ago (the kernel's pick for port 0).
+int free_port() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof addr;
+  int port = 0;
+  if (bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0 &&
+      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) == 0)
+    port = ntohs(addr.sin_port);
+  close(fd);
+  return port;
+}
+
+/// A command started now, its output read when finish() is called.
+struct Background {
+  FILE* pipe = nullptr;
+  explicit Background(const std::string& cmd) : pipe(popen((cmd + " 2>&1").c_str(), "r")) {}
+  Result finish() {
+    Result r;
+    if (!pipe) return r;
+    std::array<char, 4096> buf{};
+    size_t n = 0;
+    while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) r.output.append(buf.data(), n);
+    const int status = pclose(pipe);
+    pipe = nullptr;
+    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return r;
+  }
+  ~Background() { finish(); }
 };
 
 /// The fixture's truth written as a tracker and annotate would: rig poses, 2D labels.
@@ -162,21 +199,23 @@ TEST(ViewerBrowser, FrameOverlaysDrawnArrowKeyAdvancesNoConsoleErrors) {
   const fs::path db = dir / "labels.db";
   const auto t0 = std::chrono::steady_clock::now();
   auto seconds = [](auto since) { return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count(); };
+  // The browser starts first (its start is the slowest part) and waits for the viewer.
+  const int port = free_port();
+  ASSERT_GT(port, 0);
+  const std::string url = fmt::format("http://127.0.0.1:{}/session/synth-seed1/sequence/walk/frame/0", port);
+  const fs::path screenshot = dir / "frame0.png";
+  Background browser(fmt::format("/usr/bin/node '{}/tests/viewer/viewer_browser_check.cjs' '{}' '{}' '{}'",
+                                 EGOCAP_SOURCE_DIR, puppeteer.string(), url, screenshot.string()));
   const Result ingest = run(fmt::format("'{}' -q ingest '{}' --db '{}'", EGOCAP_CLI, session.string(), db.string()));
   ASSERT_EQ(ingest.exit_code, 0) << ingest.output;
   write_truth(db, session);
   if (HasFatalFailure()) return;
-
   const double store_s = seconds(t0);
-  const auto t1 = std::chrono::steady_clock::now();
   ViewProcess view;
-  ASSERT_TRUE(view.start(db)) << "egocap view did not print its URL:\n" << view.output;
-  const std::string url = fmt::format("http://127.0.0.1:{}/session/synth-seed1/sequence/walk/frame/0", view.port);
-  const fs::path screenshot = dir / "frame0.png";
-  const Result check = run(fmt::format("/usr/bin/node '{}/tests/viewer/viewer_browser_check.cjs' '{}' '{}' '{}'",
-                                       EGOCAP_SOURCE_DIR, puppeteer.string(), url, screenshot.string()));
-  std::printf("store %.2f s, viewer and browser %.2f s; viewer_browser_check.cjs: %s\n", store_s, seconds(t1),
-              check.output.c_str());
+  ASSERT_TRUE(view.start(db, port)) << "egocap view did not print its URL:\n" << view.output;
+  ASSERT_EQ(view.port, port);
+  const Result check = browser.finish();
+  std::printf("store %.2f s, all %.2f s; viewer_browser_check.cjs: %s\n", store_s, seconds(t0), check.output.c_str());
   EXPECT_EQ(check.exit_code, 0) << check.output;
   EXPECT_TRUE(fs::exists(screenshot) && fs::file_size(screenshot) > 10000) << screenshot;
   EXPECT_EQ(view.stop(), 0) << "egocap view did not stop cleanly on SIGTERM:\n" << view.output;
