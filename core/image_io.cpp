@@ -82,15 +82,20 @@ void check_png_chunks(const std::vector<uint8_t>& bytes, const std::string& wher
 
 // One read of the whole file (an istreambuf_iterator copy costs ~15 ms for a
 // 3 MB frame; this ~0.2 ms, the CRCs ~0.5 ms, the decode ~60 ms).
-std::vector<uint8_t> read_file_bytes(const std::filesystem::path& path) {
+void read_file_bytes_into(const std::filesystem::path& path, std::vector<uint8_t>& bytes) {
   std::error_code ec;
   const auto size = std::filesystem::file_size(path, ec);
   std::FILE* f = ec ? nullptr : std::fopen(path.c_str(), "rb");
   if (!f) throw_input_error(path.string(), "cannot read image: cannot open the file");
-  std::vector<uint8_t> bytes(size);
+  bytes.resize(size);
   const size_t got = size ? std::fread(bytes.data(), 1, size, f) : 0;
   std::fclose(f);
   if (got != size) throw_input_error(path.string(), "cannot read image: read {} of its {} bytes", got, size);
+}
+
+std::vector<uint8_t> read_file_bytes(const std::filesystem::path& path) {
+  std::vector<uint8_t> bytes;
+  read_file_bytes_into(path, bytes);
   return bytes;
 }
 
@@ -112,6 +117,25 @@ cv::Mat read_image_opencv(const std::filesystem::path& path, int imread_flags) {
   }
   if (image.empty()) throw_input_error(path.string(), "corrupt, truncated or unsupported image");
   return image;
+}
+
+void read_image_into(const std::filesystem::path& path, cv::Mat& image) {
+  if (!is_png_or_jpeg(path)) {
+    image = read_image(path);
+    return;
+  }
+  if (!std::filesystem::is_regular_file(path)) throw_input_error(path.string(), "cannot read image: no such file");
+  // The file's bytes in a buffer kept per thread (same reason as `image`).
+  thread_local std::vector<uint8_t> bytes;
+  read_file_bytes_into(path, bytes);
+  cv::Mat decoded;
+  try {
+    if (is_png(path)) check_png_chunks(bytes, path.string());
+    decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED, &image);
+  } catch (const cv::Exception& e) {
+    throw_input_error(path.string(), "corrupt or truncated image: {}", e.msg);
+  }
+  if (decoded.empty()) throw_input_error(path.string(), "corrupt, truncated or unsupported image");
 }
 
 cv::Mat read_image(const std::filesystem::path& path) {

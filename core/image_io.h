@@ -20,6 +20,12 @@ struct ImageWriteOptions {
 /// Reads an image; throws InputError naming the file when it cannot.
 /// Grey images come back 1-channel, colour BGR(A).
 cv::Mat read_image(const std::filesystem::path& path);
+/// As read_image, decoding into `image`: a PNG or JPEG reuses its buffer when
+/// its size and type already fit (else it is reallocated). For a process that
+/// decodes many frames of one size (the viewer): fresh multi-MB buffers cost
+/// their page faults, ~8 ms per 1280x1024 BGR frame on these VMs, a third of
+/// the decode itself.
+void read_image_into(const std::filesystem::path& path, cv::Mat& image);
 /// Reads an image through OpenCV's codecs as cv::imread(path, imread_flags)
 /// does (e.g. cv::IMREAD_GRAYSCALE), for any format OpenCV reads. A PNG's chunk
 /// structure is checked before the codec sees it, so that a truncated or

@@ -16,7 +16,9 @@
 #include <thread>
 #include <unordered_map>
 
+#include <sys/resource.h>
 #include <sys/socket.h>
+#include <unistd.h>
 
 #include <httplib.h>
 #include <fmt/format.h>
@@ -153,6 +155,10 @@ struct Viewer::Impl {
   static constexpr size_t kDecodedKept = 20;  // two frames' views (4-5 MB each at 1280x1024)
   std::mutex decoded_mutex;
   std::list<std::pair<fs::path, cv::Mat>> decoded_images;  // most recent first
+  // As many as decodes are kept: the first two frames after start decode into
+  // touched pages, and from then on every eviction hands one on.
+  static constexpr size_t kSpareBuffers = kDecodedKept;
+  std::vector<cv::Mat> spare_buffers;  // decode buffers for reuse (guarded by decoded_mutex)
   std::map<std::string, std::shared_future<cv::Mat>> decoding;  // file -> being decoded
   std::atomic<int64_t> decoded{0}, hits{0};
   std::mutex detections_mutex;
@@ -301,6 +307,15 @@ struct Viewer::Impl {
   /// The decoded image (shared, not to be modified): the last kDecodedKept
   /// decodes are kept, so that the detections of a view just shown do not
   /// decode its file again.
+  /// A buffer of an image decoded earlier and no longer kept, or an empty one.
+  cv::Mat spare_buffer() {
+    std::lock_guard lock(decoded_mutex);
+    if (spare_buffers.empty()) return {};
+    cv::Mat m = std::move(spare_buffers.back());
+    spare_buffers.pop_back();
+    return m;
+  }
+
   cv::Mat decode(const fs::path& file) {
     std::promise<cv::Mat> promise;
     {
@@ -318,10 +333,10 @@ struct Viewer::Impl {
       }
       decoding.emplace(file.string(), promise.get_future().share());
     }
-    cv::Mat image;
+    cv::Mat image = spare_buffer();
     try {
       try {
-        image = read_image(file);
+        read_image_into(file, image);
       } catch (const std::exception& e) {
         throw HttpError{404, e.what()};
       }
@@ -334,7 +349,12 @@ struct Viewer::Impl {
     ++decoded;
     std::lock_guard lock(decoded_mutex);
     decoded_images.emplace_front(file, image);
-    while (decoded_images.size() > kDecodedKept) decoded_images.pop_back();
+    while (decoded_images.size() > kDecodedKept) {
+      // Held by nobody else: its buffer decodes a later file (read_image_into).
+      cv::Mat& old = decoded_images.back().second;
+      if (old.u && old.u->refcount == 1 && spare_buffers.size() < kSpareBuffers) spare_buffers.push_back(std::move(old));
+      decoded_images.pop_back();
+    }
     decoding.erase(file.string());
     promise.set_value(image);
     return image;
@@ -745,7 +765,28 @@ struct Viewer::Impl {
     prefetch_cv.notify_one();
   }
 
+  /// Decode buffers of the largest camera image (BGR), their pages touched
+  /// here, in the background, before any request needs one: a fresh process's
+  /// first decodes would otherwise pay every page fault (read_image_into).
+  void prepare_spare_buffers() {
+    int w = 0, h = 0;
+    for (const auto& [id, s] : sessions)
+      for (const auto& [cam, model] : s.models)
+        if (image_width(model) * image_height(model) > w * h) w = image_width(model), h = image_height(model);
+    if (w <= 0 || h <= 0 || static_cast<int64_t>(w) * h > (int64_t{1} << 26)) return;
+    for (size_t k = 0; k < kSpareBuffers; ++k) {
+      cv::Mat m(h, w, CV_8UC3, cv::Scalar::all(0));
+      std::lock_guard lock(decoded_mutex);
+      if (spare_buffers.size() >= kSpareBuffers) return;
+      spare_buffers.push_back(std::move(m));
+    }
+  }
+
   void prefetch_loop() {
+    // Background work at the lowest priority (Linux: per thread): it takes
+    // the CPU that the page's own requests leave idle, never theirs.
+    setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 19);
+    prepare_spare_buffers();
     for (;;) {
       int64_t frame_id = 0;
       {

@@ -41,6 +41,30 @@ TEST(ImageIo, LosslessFormatsRoundTripExactly) {
   }
 }
 
+TEST(ImageIo, ReadIntoReusesAFittingBufferAndGivesReadImagesPixels) {
+  const auto dir = test::scratch_dir();
+  const cv::Mat img = gradient(CV_8UC3), grey = gradient(CV_8UC1);
+  write_image(dir / "a.png", img);
+  write_image(dir / "g.png", grey);
+  write_image(dir / "t.tif", img);
+  cv::Mat buffer(img.rows, img.cols, CV_8UC3, cv::Scalar::all(7));
+  const uchar* data = buffer.data;
+  read_image_into(dir / "a.png", buffer);
+  EXPECT_EQ(buffer.data, data);  // the same memory, decoded into
+  EXPECT_EQ(cv::norm(buffer, img, cv::NORM_INF), 0.0);
+  read_image_into(dir / "g.png", buffer);  // another type: reallocated, read_image's result
+  EXPECT_EQ(buffer.type(), CV_8UC1);
+  EXPECT_EQ(cv::norm(buffer, grey, cv::NORM_INF), 0.0);
+  read_image_into(dir / "t.tif", buffer);  // OpenImageIO's path
+  EXPECT_EQ(cv::norm(buffer, read_image(dir / "t.tif"), cv::NORM_INF), 0.0);
+  EXPECT_THROW(read_image_into(dir / "missing.png", buffer), InputError);
+  {
+    std::ofstream out(dir / "cut.png", std::ios::binary);
+    out << "\x89PNG\r\n\x1a\n";
+  }
+  EXPECT_THROW(read_image_into(dir / "cut.png", buffer), InputError);
+}
+
 TEST(ImageIo, SamePixelsSameBytes) {
   const auto dir = test::scratch_dir();
   const cv::Mat img = gradient(CV_8UC3);
