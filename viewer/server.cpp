@@ -766,7 +766,7 @@ struct Viewer::Impl {
   }
 
   /// Decode buffers of the largest camera image (BGR), their pages touched
-  /// here, in the background, before any request needs one: a fresh process's
+  /// here, before the server answers (~0.2 s of start-up): a fresh process's
   /// first decodes would otherwise pay every page fault (read_image_into).
   void prepare_spare_buffers() {
     int w = 0, h = 0;
@@ -786,7 +786,6 @@ struct Viewer::Impl {
     // Background work at the lowest priority (Linux: per thread): it takes
     // the CPU that the page's own requests leave idle, never theirs.
     setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 19);
-    prepare_spare_buffers();
     for (;;) {
       int64_t frame_id = 0;
       {
@@ -991,6 +990,7 @@ int Viewer::start() {
                                m.options.host, m.options.port));
   if (m.listen_socket >= 0) ::listen(m.listen_socket, SOMAXCONN);
   m.bound_port = port;
+  m.prepare_spare_buffers();
   m.server_thread = std::thread([&m] { m.server.listen_after_bind(); });
   m.prefetch_thread = std::thread([&m] { m.prefetch_loop(); });
   // The first frame of the first sequences, which a first visit opens.

@@ -210,6 +210,10 @@ TEST(ViewerBrowser, FrameOverlaysDrawnArrowKeyAdvancesNoConsoleErrors) {
   ASSERT_EQ(ingest.exit_code, 0) << ingest.output;
   write_truth(db, session);
   if (HasFatalFailure()) return;
+  // Augmented samples, for the re-render through augment's own code path.
+  const Result augment = run(fmt::format("'{}' -q augment --db '{}' --out '{}' --per-frame 1 --threads 2 --seed 7",
+                                         EGOCAP_CLI, db.string(), (dir / "samples").string()));
+  ASSERT_EQ(augment.exit_code, 0) << augment.output;
   const double store_s = seconds(t0);
   ViewProcess view;
   ASSERT_TRUE(view.start(db, port)) << "egocap view did not print its URL:\n" << view.output;
@@ -218,6 +222,22 @@ TEST(ViewerBrowser, FrameOverlaysDrawnArrowKeyAdvancesNoConsoleErrors) {
   std::printf("store %.2f s, all %.2f s; viewer_browser_check.cjs: %s\n", store_s, seconds(t0), check.output.c_str());
   EXPECT_EQ(check.exit_code, 0) << check.output;
   EXPECT_TRUE(fs::exists(screenshot) && fs::file_size(screenshot) > 10000) << screenshot;
+  // The re-render button's request: egocap view's hook runs augment's
+  // --rerender path (augment::rerender_sample); its bytes equal the file's.
+  const std::string post = fmt::format(
+      "/usr/bin/python3 -c \"import http.client, sqlite3, sys\n"
+      "sample = sqlite3.connect('file:{}?mode=ro', uri=True).execute('SELECT min(id) FROM samples').fetchone()[0]\n"
+      "c = http.client.HTTPConnection('127.0.0.1', {}, timeout=60)\n"
+      "c.request('POST', '/api/sample/%d/rerender' % sample)\n"
+      "sys.stdout.write(c.getresponse().read().decode())\"",
+      db.string(), port);
+  const Result rerender = run(post);
+  ASSERT_EQ(rerender.exit_code, 0) << rerender.output;
+  const nlohmann::json r = nlohmann::json::parse(rerender.output, nullptr, false);
+  ASSERT_FALSE(r.is_discarded()) << rerender.output;
+  std::printf("re-render: %s\n", rerender.output.c_str());
+  EXPECT_EQ(r.value("identical", false), true) << rerender.output;
+  EXPECT_GT(r.value("rerendered_bytes", 0), 10000) << rerender.output;
   EXPECT_EQ(view.stop(), 0) << "egocap view did not stop cleanly on SIGTERM:\n" << view.output;
 }
 
