@@ -12,24 +12,22 @@
 namespace egocap {
 namespace {
 
-class CaptureFuzzSmoke : public ::testing::Test {
- protected:
-  void SetUp() override { fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus"; }
-};
-
-TEST_F(CaptureFuzzSmoke, SessionManifestRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, SessionManifestRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {"\"images\": \"a/%d%n.png\"", "\"num_frames\": -1", "%s", "%999999999d",
                                            "\"kind\": \"hand_eye\"", "\"../../x\"", "{}", "[]", "null", "1e999"};
   test::fuzz_smoke("session manifest", fuzz::seeds("session"), 300, tokens, fuzz::fuzz_session);
 }
 
-TEST_F(CaptureFuzzSmoke, BoardJsonRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, BoardJsonRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {"\"rows\": 2147483647", "\"cols\": 100000", "\"inner_cols\": 99999",
                                            "\"tag_size_m\": 1e-300", "\"family\": \"tag16h5\"", "-0", "1e308"};
   test::fuzz_smoke("board JSON", fuzz::seeds("board_json"), 300, tokens, fuzz::fuzz_board_json);
 }
 
-TEST_F(CaptureFuzzSmoke, KalibrTargetYamlRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, KalibrTargetYamlRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {"tagCols: 99999\n", "targetRows: -3\n", "tagSpacing: nan\n", "#", ":",
                                            "target_type: 'circlegrid'\n", "tagSize: 1e400\n"};
   test::fuzz_smoke("Kalibr target YAML", fuzz::seeds("board_kalibr_yaml"), 400, tokens, fuzz::fuzz_board_kalibr_yaml);
@@ -38,7 +36,8 @@ TEST_F(CaptureFuzzSmoke, KalibrTargetYamlRejectsMutationsWithInputError) {
 // Found by the fuzz smoke: a number beyond double's range ("1e999") in any
 // JSON file made nlohmann throw out_of_range.406 through read_json_file,
 // which caught only its parse_error; every JSON reader passed it on.
-TEST_F(CaptureFuzzSmoke, ANumberBeyondDoubleInAJsonFileIsAnInputError) {
+TEST(ParserFuzzSmoke, ANumberBeyondDoubleInAJsonFileIsAnInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   EXPECT_THROW(fuzz::fuzz_board_json(R"({"type": "checkerboard", "inner_cols": 9, "inner_rows": 6,
                                         "square_size_m": 0.011e3088})"),
                InputError);

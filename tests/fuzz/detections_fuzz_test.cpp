@@ -10,18 +10,15 @@
 namespace egocap::tracker {
 namespace {
 
-class DetectionsFuzzSmoke : public ::testing::Test {
- protected:
-  void SetUp() override { fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus"; }
-};
-
-TEST_F(DetectionsFuzzSmoke, JsonRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, DetectionsJsonRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {"[1e999, 2, 0.5]", "\"frame\": -2147483649", "\"frame\": 1e30", "[]",
                                            "{}", "null", "\"head\"", "-1"};
   test::fuzz_smoke("detections JSON", fuzz::seeds("detections_json"), 600, tokens, fuzz::fuzz_detections_json);
 }
 
-TEST_F(DetectionsFuzzSmoke, CsvRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, DetectionsCsvRejectsMutationsWithInputError) {
+  fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {",", "\n", ",nan", ",1e999", "\r\n", "99999999999999999999,", "head",
                                            "fisheye_left", "-"};
   test::fuzz_smoke("detections CSV", fuzz::seeds("detections_csv"), 800, tokens, fuzz::fuzz_detections_csv);

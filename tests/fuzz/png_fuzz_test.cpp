@@ -11,7 +11,7 @@
 namespace egocap::augment {
 namespace {
 
-TEST(PngFuzzSmoke, FastDecoderRejectsMutationsWithInputError) {
+TEST(ParserFuzzSmoke, PngFastDecoderRejectsMutationsWithInputError) {
   fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {std::string("\0\0\0\0IEND\xae\x42\x60\x82", 12),
                                            std::string("\x7f\xff\xff\xff", 4), std::string("\0\0\0\0", 4), "IDAT",

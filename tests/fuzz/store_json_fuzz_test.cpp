@@ -12,7 +12,7 @@
 namespace egocap::storage {
 namespace {
 
-TEST(StoreJsonFuzzSmoke, StoredJsonReadersRejectMutationsWithInputError) {
+TEST(ParserFuzzSmoke, StoredJsonReadersRejectMutationsWithInputError) {
   fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   const std::vector<std::string> tokens = {"\"a\"", "null", "[]", "{}", "1e999", "-1", ",", "\"rotation_wxyz\":",
                                            "\"model\": \"ocamcalib\""};
@@ -24,7 +24,7 @@ TEST(StoreJsonFuzzSmoke, StoredJsonReadersRejectMutationsWithInputError) {
 // right length but not numbers (which the column's CHECK lets through), or
 // any bad text in a store whose CHECKs were off, threw json exceptions, not
 // InputError.
-TEST(StoreJsonFuzzSmoke, BodyPoseAnglesThatAreNotNumbersAreAnInputError) {
+TEST(ParserFuzzSmoke, StoredBodyPoseAnglesThatAreNotNumbersAreAnInputError) {
   fuzz::corpus_dir() = std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   std::string strings = "\x05[";
   for (int k = 0; k < 37; ++k) strings += std::string(k ? "," : "") + "\"a\"";
