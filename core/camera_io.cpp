@@ -533,7 +533,12 @@ CameraCalibration load_camera_file(const fs::path& path) {
     // object: found by fuzz_camera_json on a file holding one number.)
     if (!j.is_object()) throw_input_error(where, "expected a JSON object (a camera model), got {}", j.type_name());
     CameraCalibration cal;
-    cal.name = j.value("name", path.stem().string());
+    cal.name = path.stem().string();
+    if (j.contains("name")) {
+      // (j.value() threw nlohmann's type_error for a number: fuzz_camera_json.)
+      if (!j.at("name").is_string()) throw_input_error(where, "field /name: expected a string");
+      cal.name = j.at("name").get<std::string>();
+    }
     if (j.contains("model") && j.at("model").is_object()) {
       cal.model = camera_model_from_json(j.at("model"), where + " /model");
       if (j.contains("cam_from_world")) cal.cam_from_world = rigid_from_json(j.at("cam_from_world"), where + " /cam_from_world");

@@ -126,6 +126,10 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
   EXPECT_THROW(fuzz::fuzz_camera_yaml(yaml), InputError);
   // A camera JSON file holding a number, not an object: nlohmann's type_error from j.value().
   EXPECT_THROW(fuzz::fuzz_camera_json("77777777777"), InputError);
+  // ... and a "name" that is a number: nlohmann's type_error from j.value("name", ...).
+  EXPECT_THROW(fuzz::fuzz_camera_json(R"({"name": 5, "model": {"model": "pinhole", "width": 640, "height": 480,
+                                         "fx": 500, "fy": 500, "cx": 320, "cy": 240}})"),
+               InputError);
 }
 
 }  // namespace

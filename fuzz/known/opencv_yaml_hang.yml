@@ -1,0 +1,3 @@
+%YAML:1.tri·3
+   co§¼ttttttttttt t:4#ettttttttttttttttttttvtttttttttttttttttttttttttttttttttttttML:1.tri·3
+ 4#e-5 ]
