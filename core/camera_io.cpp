@@ -370,6 +370,47 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
   return m;
 }
 
+/// OpenCV 4.6's YAML parser never returns on some malformed lines (found by
+/// fuzz_camera_yaml: after an indented mapping, a line "x# -" with no colon:
+/// 19 bytes, the same in Debian's python3-opencv). The files it writes hold
+/// only `key: value` lines, comments, directives, "- " list items and the
+/// continuation lines of a [ ... ] or { ... } flow: anything else is refused
+/// here, naming the line, before OpenCV sees it.
+void check_opencv_yaml_lines(const std::string& text, const std::string& file) {
+  int depth = 0;  // open [ and { across lines, outside quotes
+  size_t line_start = 0;
+  for (int line = 1; line_start < text.size(); ++line) {
+    size_t end = text.find('\n', line_start);
+    if (end == std::string::npos) end = text.size();
+    const std::string_view l(text.data() + line_start, end - line_start);
+    const size_t first = l.find_first_not_of(" \t\r");
+    if (depth == 0 && first != std::string_view::npos) {
+      const std::string_view body = l.substr(first);
+      const bool fine = body[0] == '#' || (first == 0 && body[0] == '%') || body.substr(0, 3) == "---" ||
+                        body.substr(0, 3) == "..." || body[0] == '-' || body[0] == '[' || body[0] == '{' ||
+                        body.find(':') < body.find('#');
+      if (!fine)
+        throw_input_error(file, "line {}: expected `key: value`, a comment or a list item, got '{}'", line,
+                          std::string(body.substr(0, 40)));
+    }
+    char quote = 0;
+    for (const char c : l) {
+      if (quote) {
+        if (c == quote) quote = 0;
+      } else if (c == '"' || c == '\'') {
+        quote = c;
+      } else if (c == '#') {
+        break;
+      } else if (c == '[' || c == '{') {
+        ++depth;
+      } else if (c == ']' || c == '}') {
+        depth = std::max(0, depth - 1);
+      }
+    }
+    line_start = end + 1;
+  }
+}
+
 CameraCalibration load_opencv_file(const fs::path& path) {
   const std::string file = path.string();
   {
@@ -405,6 +446,8 @@ CameraCalibration load_opencv_file(const fs::path& path) {
         if (end == std::string::npos) throw_input_error(file, "byte {}: an XML tag or comment that does not end", i);
         i = end + 1;
       }
+    } else {
+      check_opencv_yaml_lines(text, file);
     }
   }
   cv::FileStorage store;

@@ -98,7 +98,8 @@ TEST(CameraIoFuzzSmoke, OpenCvCameraXmlRejectsMutationsWithInputError) {
 //     cv::FileStorage::open);
 //   - fuzz_camera_yaml: OpenCV's YAML parser threw std::length_error, which
 //     only cv::Exception was caught for;
-//   - fuzz_camera_json: a file holding a number threw nlohmann's type_error.
+//   - fuzz_camera_json: a file holding a number threw nlohmann's type_error;
+//   - fuzz_camera_yaml: lines on which OpenCV's YAML parser never returns.
 TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
   fuzz::corpus_dir() = fs::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus";
   std::string ocam = fuzz::seeds("ocam_txt").at(0);  // ocam_752x480.txt: "480 752" is its last block
@@ -124,6 +125,22 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
   ASSERT_NE(yaml.find("   cols: 3"), std::string::npos);
   yaml.replace(yaml.find("   cols: 3"), 10, "   :cols: 3");
   EXPECT_THROW(fuzz::fuzz_camera_yaml(yaml), InputError);
+  // Lines on which OpenCV 4.6's YAML parser never returns (the fuzzer's
+  // 116-byte input, fuzz/known/opencv_yaml_hang.yml, reduced to 19 bytes):
+  // refused before OpenCV reads them.
+  for (const char* hang : {"%YAML:1.\n c:4\n4#e-\n", "%YAML:1.0\n c:4\nx# -\n"}) {
+    try {
+      fuzz::fuzz_camera_yaml(hang);
+      ADD_FAILURE() << "accepted: " << hang;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("line 3: expected `key: value`"), std::string::npos) << e.what();
+    }
+  }
+  {
+    std::ifstream in(fs::path(EGOCAP_SOURCE_DIR) / "fuzz/known/opencv_yaml_hang.yml", std::ios::binary);
+    ASSERT_TRUE(in);
+    EXPECT_THROW(fuzz::fuzz_camera_yaml(std::string(std::istreambuf_iterator<char>(in), {})), InputError);
+  }
   // A camera JSON file holding a number, not an object: nlohmann's type_error from j.value().
   EXPECT_THROW(fuzz::fuzz_camera_json("77777777777"), InputError);
   // ... and a "name" that is a number: nlohmann's type_error from j.value("name", ...).
