@@ -185,9 +185,9 @@ inline const fs::path& session_root() {
   static const fs::path root = [] {
     const fs::path dir = scratch_dir() / "session";
     fs::create_directories(dir);
-    std::function<void(const nlohmann::json&)> stub = [&](const nlohmann::json& j) {
+    std::function<void(const nlohmann::json&)> touch_named_files = [&](const nlohmann::json& j) {
       if (j.is_object() || j.is_array()) {
-        for (const auto& v : j) stub(v);
+        for (const auto& v : j) touch_named_files(v);
       } else if (j.is_string()) {
         const std::string s = j.get<std::string>();
         if (s.find('/') != std::string::npos && s.find('%') == std::string::npos && s.find("..") == std::string::npos &&
@@ -197,7 +197,7 @@ inline const fs::path& session_root() {
         }
       }
     };
-    for (const auto& text : seeds("session")) stub(nlohmann::json::parse(text));
+    for (const auto& text : seeds("session")) touch_named_files(nlohmann::json::parse(text));
     return dir;
   }();
   return root;

@@ -38,6 +38,7 @@
 #include "core/json_io.h"
 #include "core/skeleton.h"
 #include "storage/store.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 namespace egocap {
@@ -46,22 +47,11 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  ///< stdout and stderr
-};
+using Result = test::ShellResult;
 
 Result run_cli(const std::string& args) {
-  const std::string cmd = fmt::format("'{}' -q {} 2>&1", EGOCAP_CLI, args);
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  const std::string cmd = fmt::format("'{}' -q {}", EGOCAP_CLI, args);
+  return test::run_shell(cmd);
 }
 
 /// Every regular file under `dir`: relative path -> bytes.

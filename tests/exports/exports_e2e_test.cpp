@@ -36,6 +36,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/json_io.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 namespace egocap {
@@ -44,21 +45,10 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  ///< stdout and stderr
-};
+using Result = test::ShellResult;
 
 Result run(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return test::run_shell(cmd);
 }
 
 Result cli(const std::string& args) { return run(fmt::format("'{}' -q {}", EGOCAP_CLI, args)); }

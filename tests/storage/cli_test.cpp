@@ -10,6 +10,7 @@
 
 #include "storage/store.h"
 #include "tests/storage/fixture.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 namespace egocap::storage {
@@ -18,22 +19,11 @@ namespace {
 using ::testing::HasSubstr;
 using testing::fresh_dir;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;  ///< stdout and stderr
-};
+using Result = test::ShellResult;
 
 Result run_cli(const std::string& args) {
-  const std::string cmd = std::string(EGOCAP_CLI) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  const std::string cmd = std::string(EGOCAP_CLI) + " " + args + "";
+  return test::run_shell(cmd);
 }
 
 TEST(DbCli, MigrateThenInfo) {

@@ -36,6 +36,7 @@
 #include "core/camera_io.h"
 #include "core/json_io.h"
 #include "storage/store.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 namespace egocap {
@@ -44,21 +45,10 @@ namespace {
 namespace fs = std::filesystem;
 using namespace egocap::storage;
 
-struct Result {
-  int exit_code = -1;
-  std::string output;
-};
+using Result = test::ShellResult;
 
 Result run(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n = 0;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return test::run_shell(cmd);
 }
 
 /// `egocap view` as a child process; its first line of output names the port.
