@@ -22,7 +22,7 @@
 //     every calibration-board corner in every fisheye (through its model —
 //     OCamCalib or pinhole, core/camera.h, with core's analytic Jacobian), and
 //     jointly every rig-board corner in every static view the rig-pose solver
-//     kept (pinhole, rig_pose.h's project_pinhole); parameters X_c, Z and all
+//     kept (pinhole, core's project_pinhole); parameters X_c, Z and all
 //     W_i (the rig poses are re-estimated, not fixed). The studio cameras fix
 //     the world frame: no gauge freedom.
 //  4. Outliers: a fisheye frame whose RMS exceeds outlier_frame_rms_px (and

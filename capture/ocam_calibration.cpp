@@ -12,90 +12,12 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/ocam_polynomial.h"
 
 namespace egocap {
 namespace {
 
-constexpr double kToolboxMaxTheta = 1.2;  // findinvpoly.m fits θ ∈ [−π/2, 1.2]
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// OCamCalib's native axes ↔ OpenCV's (core/camera.h): the same matrix both ways.
-const Mat3& native_opencv_swap() {
-  static const Mat3 m = (Mat3() << 0, 1, 0, 1, 0, 0, 0, 0, -1).finished();
-  return m;
-}
-
-/// Ascending polynomial and derivative (Horner).
-template <typename T>
-T horner(const T* coeffs, int n, const T& x, T* derivative) {
-  T value = T(0), slope = T(0);
-  for (int i = n - 1; i >= 0; --i) {
-    slope = slope * x + value;
-    value = value * x + coeffs[i];
-  }
-  *derivative = slope;
-  return value;
-}
-
-double horner(const std::vector<double>& c, double x, double* derivative = nullptr) {
-  double d = 0;
-  const double v = horner(c.data(), static_cast<int>(c.size()), x, &d);
-  if (derivative) *derivative = d;
-  return v;
-}
-
-/// Root ρ > 0 of h(ρ) = f(ρ)·n − z·ρ (the pixel radius of a ray with horizontal
-/// norm n > 0 and native z), the first sign change of h from h(0) = a0·n < 0,
-/// refined by safeguarded Newton. Fails where no such root exists below
-/// rho_limit or where the elevation is not increasing at the root (h' ≤ 0).
-bool solve_rho(const std::vector<double>& pol, double n, double z, double rho_guess, double rho_limit,
-               double* rho_out) {
-  auto h = [&](double r, double* dh) {
-    double df = 0;
-    const double f = horner(pol, r, &df);
-    *dh = df * n - z;
-    return f * n - z * r;
-  };
-  double dh = 0;
-  if (!(h(0.0, &dh) < 0.0)) return false;
-  double lo = 0.0;
-  double hi = rho_guess > 0 ? rho_guess * 1.05 + 1.0 : 1.0;
-  while (h(hi, &dh) <= 0.0) {
-    lo = hi;
-    hi *= 1.5;
-    if (hi > rho_limit) return false;
-  }
-  double r = std::clamp(rho_guess, lo, hi);
-  if (!(r > lo && r < hi)) r = 0.5 * (lo + hi);
-  for (int it = 0; it < 100; ++it) {
-    const double v = h(r, &dh);
-    if (v < 0) lo = r; else hi = r;
-    double next = (dh != 0.0) ? r - v / dh : 0.5 * (lo + hi);
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    const double step = std::abs(next - r);
-    r = next;
-    if (step < 1e-12 * (1.0 + r) || hi - lo < 1e-12 * (1.0 + r)) break;
-  }
-  h(r, &dh);
-  if (!(dh > 0.0) || !std::isfinite(r)) return false;
-  *rho_out = r;
-  return true;
-}
-
-/// Native (row, col) of a native-frame point through the direct polynomial.
-bool project_native(const OCamCamera& cam, const Vec3& q, double rho_guess, double rho_limit, Vec2* rowcol) {
-  const double n = std::hypot(q.x(), q.y());
-  if (n < 1e-300) {
-    if (!(q.z() < 0)) return false;
-    *rowcol = Vec2(cam.xc, cam.yc);
-    return true;
-  }
-  double rho = 0;
-  if (!solve_rho(cam.pol, n, q.z(), rho_guess, rho_limit, &rho)) return false;
-  const double x = q.x() * rho / n, y = q.y() * rho / n;
-  *rowcol = Vec2(cam.c * x + cam.d * y + cam.xc, cam.e * x + y + cam.yc);
-  return true;
-}
 
 // ------------------------------------------------------------ linear step --
 
@@ -291,19 +213,17 @@ struct LinearEstimate {
   }
 };
 
-double rho_limit_for(int width, int height) { return 4.0 * std::hypot(width, height); }
-
 /// Per-board squared residuals (2-D) of native poses through the direct polynomial.
 bool board_residuals(const OCamCamera& cam, const BoardObservation& o, const Rigid3& native_from_board,
                      std::vector<double>* sq) {
   sq->clear();
-  const double limit = rho_limit_for(cam.width, cam.height);
+  const double limit = ocam_rho_limit_px(cam.width, cam.height);
   for (size_t i = 0; i < o.corners_px.size(); ++i) {
     const Vec3 q = native_from_board * o.points_in_board[i];
     const Vec2 obs(o.corners_px[i].y(), o.corners_px[i].x());  // (row, col)
     const double guess = std::hypot(obs.x() - cam.xc, obs.y() - cam.yc);
     Vec2 rc;
-    if (!project_native(cam, q, guess, limit, &rc)) return false;
+    if (!project_native_direct(cam, q, guess, limit, &rc)) return false;
     sq->push_back((rc - obs).squaredNorm());
   }
   return true;
@@ -395,7 +315,7 @@ struct DirectReprojection {
     const double nd = scalar_value(n), zd = scalar_value(q[2]);
     if (!(nd > 1e-12)) return false;
     double r0 = 0;
-    if (!solve_rho(fd, nd, zd * s, rho_guess / s, rho_limit / s, &r0)) return false;
+    if (!pol_radius_of_ray(fd, nd, zd * s, rho_guess / s, rho_limit / s, &r0)) return false;
     // One Newton step in T: value stays r0 (h(r0) = 0), derivative = −h_p / h_r.
     T r(r0);
     T dF;
@@ -458,7 +378,7 @@ Refined refine(OCamCamera& cam, std::vector<Rigid3>& native_from_board, const st
   popt.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(popt);
   ceres::HuberLoss loss(opt.huber_px);
-  const double limit = rho_limit_for(cam.width, cam.height);
+  const double limit = ocam_rho_limit_px(cam.width, cam.height);
   for (size_t k = 0; k < used.size(); ++k) {
     const BoardObservation& o = *used[k].obs;
     for (size_t i = 0; i < o.corners_px.size(); ++i) {
@@ -527,79 +447,6 @@ void OCamCalibrationOptions::validate(const std::string& where) const {
   if (invpol_max_degree < 1 || invpol_max_degree > 40)
     throw_input_error(where, "invpol_max_degree: expected 1..40, got {}", invpol_max_degree);
   if (!(fov_margin_rad >= 0)) throw_input_error(where, "fov_margin_rad: expected >= 0, got {}", fov_margin_rad);
-}
-
-std::optional<Vec2> project_direct(const OCamCamera& cam, const Vec3& p_in_cam) {
-  const Vec3 q = native_opencv_swap() * p_in_cam;
-  const double n = std::hypot(q.x(), q.y());
-  const double theta = std::atan2(q.z(), n);
-  const double guess = std::max(1.0, std::abs(horner(cam.invpol, theta)));
-  Vec2 rc;
-  if (!project_native(cam, q, cam.invpol.empty() ? 1.0 : guess, rho_limit_for(cam.width, cam.height), &rc))
-    return std::nullopt;
-  return Vec2(rc.y(), rc.x());
-}
-
-double monotone_max_angle_rad(const OCamCamera& cam, double rho_limit_px) {
-  const double step = 0.25;
-  double theta_prev = -kPi / 2;
-  for (double rho = step; rho <= rho_limit_px; rho += step) {
-    const double theta = std::atan2(horner(cam.pol, rho), rho);
-    if (theta <= theta_prev || theta > kToolboxMaxTheta) break;
-    theta_prev = theta;
-  }
-  return theta_prev + kPi / 2;
-}
-
-double fit_inverse_polynomial(OCamCamera& cam, double max_angle_rad, double max_error_px, int max_degree) {
-  const double theta_max = max_angle_rad - kPi / 2;
-  const double limit = rho_limit_for(cam.width, cam.height);
-  // Dense samples of the exact ρ(θ) (root of the direct polynomial); the fit
-  // uses every second one, the error is measured on all of them.
-  const int num = 4001;
-  std::vector<double> theta(num), rho(num);
-  double guess = 1.0;
-  for (int i = 0; i < num; ++i) {
-    theta[i] = -kPi / 2 + (theta_max + kPi / 2) * i / (num - 1);
-    if (i == 0) { rho[i] = 0; continue; }
-    double r = 0;
-    if (!solve_rho(cam.pol, std::cos(theta[i]), std::sin(theta[i]), guess, limit, &r) ||
-        (i > 1 && !(r > rho[i - 1])))
-      throw JobError(fmt::format("inverse polynomial: the direct polynomial is not one-to-one up to {:.2f} deg "
-                                 "from the axis (fails at {:.2f} deg)",
-                                 rad_to_deg(max_angle_rad), rad_to_deg(theta[i] + kPi / 2)));
-    rho[i] = r;
-    guess = r;
-  }
-  double best = kInf;
-  for (int deg = 1; deg <= max_degree; ++deg) {
-    const int m = (num + 1) / 2;
-    Eigen::MatrixXd V(m, deg + 1);
-    Eigen::VectorXd y(m);
-    for (int i = 0; i < m; ++i) {
-      double p = 1;
-      for (int j = 0; j <= deg; ++j) {
-        V(i, j) = p;
-        p *= theta[2 * i];
-      }
-      y(i) = rho[2 * i];
-    }
-    Eigen::VectorXd scale = V.colwise().norm().transpose();
-    for (int j = 0; j <= deg; ++j) V.col(j) /= scale(j);
-    Eigen::VectorXd coef = V.colPivHouseholderQr().solve(y).cwiseQuotient(scale);
-    std::vector<double> inv(coef.data(), coef.data() + coef.size());
-    double err = 0;
-    for (int i = 0; i < num; ++i) err = std::max(err, std::abs(horner(inv, theta[i]) - rho[i]));
-    if (err < best) best = err;
-    if (err <= max_error_px) {
-      cam.invpol = std::move(inv);
-      cam.max_angle_rad = max_angle_rad;
-      return err;
-    }
-  }
-  throw JobError(fmt::format("inverse polynomial: no degree up to {} fits the direct mapping to {} px over "
-                             "{:.2f} deg from the axis (best {:.4f} px)",
-                             max_degree, max_error_px, rad_to_deg(max_angle_rad), best));
 }
 
 OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observations, int width, int height,
@@ -777,7 +624,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
 
   // Valid field of view and the inverse polynomial.
   const double half_diagonal = std::hypot(width / 2.0, height / 2.0);
-  const double monotone = monotone_max_angle_rad(cam, half_diagonal);
+  const double monotone = pol_monotone_max_angle_rad(cam, half_diagonal);
   if (monotone < observed)
     throw JobError(fmt::format("fisheye calibration: the fitted direct polynomial is one-to-one only up to {:.1f} "
                                "deg from the axis but corners were seen at {:.1f} deg; try another pol_degree",

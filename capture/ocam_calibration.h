@@ -48,6 +48,7 @@
 
 #include "core/camera.h"
 #include "core/geometry.h"
+#include "core/ocam_polynomial.h"  // project_direct, fit_inverse_polynomial: the model's maths
 
 namespace egocap {
 
@@ -122,22 +123,6 @@ struct OCamCalibrationResult {
 OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observations, int width,
                                      int height, const OCamCalibrationOptions& options = {});
 
-/// Exact projection through the direct polynomial (no inverse polynomial):
-/// solves f(ρ)·n = Z·ρ on the increasing branch. nullopt when no root exists.
-/// Used for synthetic ground truth and by the calibration itself.
-std::optional<Vec2> project_direct(const OCamCamera& cam, const Vec3& p_in_cam);
 
-/// Fits cam.invpol to the direct polynomial on elevations θ ∈ [−π/2, max_angle − π/2]
-/// (findinvpoly: the degree grows until the max error ≤ max_error_px) and sets
-/// cam.max_angle_rad = max_angle_rad. Returns the measured max error (pixels).
-/// Throws JobError when the direct polynomial is not one-to-one on that range or
-/// no degree up to max_degree reaches the tolerance.
-double fit_inverse_polynomial(OCamCamera& cam, double max_angle_rad, double max_error_px = 0.01,
-                              int max_degree = 30);
-
-/// Largest angle from the optical axis (radians) up to which the direct
-/// polynomial's elevation atan2(f(ρ), ρ) increases with ρ (searched for ρ up to
-/// rho_limit_px), capped at the toolbox's θ ≤ 1.2 rad.
-double monotone_max_angle_rad(const OCamCamera& cam, double rho_limit_px);
 
 }  // namespace egocap

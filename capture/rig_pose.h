@@ -8,8 +8,8 @@
 //     world_from_board = world_from_cam · cam_from_board; the candidate with the
 //     smallest truncated reprojection cost over ALL views wins.
 //  2. Refine: one Ceres problem over every observed corner's reprojection error
-//     (pixels) in every view, pinhole + OpenCV distortion (templated copy of
-//     core's PinholeCamera::project, tested against it), Huber loss.
+//     (pixels) in every view, pinhole + OpenCV distortion (core's templated
+//     project_pinhole, the formula PinholeCamera::project uses), Huber loss.
 //  3. Reject outlier views (RMS > outlier_view_rms_px after the solve), worst
 //     first, re-solving each time.
 //  4. Uncertainty: ceres::Covariance of (rotation vector, translation), scaled
@@ -91,22 +91,6 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
 /// frames (ok / single_view) by interpolation (core interpolate()); they get
 /// status interpolated. `frames` must be sorted by frame index.
 void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid3& board_from_rig);
-
-/// Reprojection of a world point into a pinhole camera, templated for Ceres
-/// autodiff; the same formula as core's PinholeCamera::project. Returns false for Z <= 0.
-template <typename T>
-bool project_pinhole(const PinholeCamera& c, const T p_in_cam[3], T uv[2]) {
-  if (!(p_in_cam[2] > T(0))) return false;
-  const T x = p_in_cam[0] / p_in_cam[2], y = p_in_cam[1] / p_in_cam[2];
-  const auto& d = c.distortion;
-  const T r2 = x * x + y * y, r4 = r2 * r2, r6 = r4 * r2;
-  const T radial = (T(1) + d[0] * r2 + d[1] * r4 + d[4] * r6) / (T(1) + d[5] * r2 + d[6] * r4 + d[7] * r6);
-  const T xd = x * radial + T(2) * d[2] * x * y + d[3] * (r2 + T(2) * x * x);
-  const T yd = y * radial + d[2] * (r2 + T(2) * y * y) + T(2) * d[3] * x * y;
-  uv[0] = c.fx * xd + c.cx;
-  uv[1] = c.fy * yd + c.cy;
-  return true;
-}
 
 /// Ceres autodiff residual (px) of one rig-board corner seen by a static
 /// camera; parameter blocks: the rotation vector of world_from_board (3) and

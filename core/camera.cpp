@@ -5,26 +5,9 @@
 
 #include <fmt/format.h>
 
+#include "core/ocam_polynomial.h"
+
 namespace egocap {
-namespace {
-
-/// Evaluates an ascending polynomial and its derivative with Horner's rule.
-double horner(const std::vector<double>& coeffs, double x, double* derivative = nullptr) {
-  double value = 0.0, slope = 0.0;
-  for (auto it = coeffs.rbegin(); it != coeffs.rend(); ++it) {
-    slope = slope * x + value;
-    value = value * x + *it;
-  }
-  if (derivative) *derivative = slope;
-  return value;
-}
-
-// The one place where OCamCalib's axes meet OpenCV's (see camera.h):
-// native (x_oc, y_oc, z_oc) = (Y, X, -Z); pixel (u, v) = (col, row).
-inline Vec3 native_from_opencv(const Vec3& p) { return {p.y(), p.x(), -p.z()}; }
-inline Vec3 opencv_from_native(const Vec3& q) { return {q.y(), q.x(), -q.z()}; }
-
-}  // namespace
 
 bool in_image(const CameraModel& cam, const Vec2& uv) {
   const int w = image_width(cam), h = image_height(cam);
@@ -44,15 +27,14 @@ bool has_direction(const Vec3& p) { return p.allFinite() && p.cwiseAbs().maxCoef
 // ---------------------------------------------------------------- pinhole --
 
 Vec2 PinholeCamera::distort(const Vec2& xy, Eigen::Matrix2d* jacobian) const {
-  const auto& [k1, k2, p1, p2, k3, k4, k5, k6] = distortion;
-  const double x = xy.x(), y = xy.y();
-  const double r2 = x * x + y * y;
-  const double a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-  const double b = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
-  const double radial = a / b;
-  const Vec2 out(x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-                 y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y);
+  Vec2 out;
+  double terms[3];
+  pinhole_distort(distortion, xy.x(), xy.y(), &out.x(), &out.y(), terms);
   if (jacobian) {
+    const auto& [k1, k2, p1, p2, k3, k4, k5, k6] = distortion;
+    const double x = xy.x(), y = xy.y();
+    const double r2 = terms[0], a = terms[1], b = terms[2];
+    const double radial = a / b;
     const double da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
     const double db = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2);
     const double dradial = (da * b - a * db) / (b * b);  // d radial / d r2
@@ -106,7 +88,7 @@ std::optional<Vec2> OCamCamera::project(const Vec3& p_in_cam, Mat23* jacobian) c
   const double n = std::hypot(q.x(), q.y());
   const double theta = std::atan2(q.z(), n);  // = atan(z/n) for n > 0; -pi/2 on the forward axis
   if (theta + kPi / 2.0 > max_angle_rad) return std::nullopt;
-  const Eigen::Matrix3d dq_dp = (Eigen::Matrix3d() << 0, 1, 0, 1, 0, 0, 0, 0, -1).finished();
+  const Mat3& dq_dp = native_opencv_swap();
   Eigen::Matrix2d affine;
   affine << c, d, e, 1.0;  // (row, col) = affine * (x, y) + (xc, yc)
 
@@ -166,7 +148,6 @@ ValidFovDerivation OCamCamera::derive_valid_fov(double tolerance_px, const std::
   // The toolbox (findinvpoly.m) fits invpol on θ ∈ [-π/2, 1.2] wherever the
   // direct polynomial has one root ρ in (0, half-diagonal). Walk ρ outwards
   // and stop where any of those conditions, or agreement with invpol, fails.
-  constexpr double kToolboxMaxTheta = 1.2;
   ValidFovDerivation out;
   out.half_diagonal_px = std::hypot(width / 2.0, height / 2.0);
   out.tolerance_px = tolerance_px;
@@ -179,7 +160,7 @@ ValidFovDerivation OCamCamera::derive_valid_fov(double tolerance_px, const std::
   out.stop_angle_rad = std::numeric_limits<double>::quiet_NaN();
   out.stop_reason = "reached the image's half-diagonal";
   for (double rho = step; rho <= out.half_diagonal_px; rho += step) {
-    const double theta = std::atan2(horner(pol, rho), rho);
+    const double theta = pol_elevation_rad(pol, rho);
     const double angle_deg = rad_to_deg(theta + kPi / 2.0);
     auto stop = [&](std::string reason) {
       out.stop_rho_px = rho;
@@ -190,9 +171,9 @@ ValidFovDerivation OCamCamera::derive_valid_fov(double tolerance_px, const std::
       stop(fmt::format("the direct polynomial stops being one-to-one (its angle falls back to {:.2f} deg)", angle_deg));
       break;
     }
-    if (theta > kToolboxMaxTheta) {
+    if (theta > kToolboxMaxElevationRad) {
       stop(fmt::format("left the toolbox's fitted range (elevation 1.2 rad, {:.2f} deg from the axis)",
-                       rad_to_deg(kToolboxMaxTheta + kPi / 2.0)));
+                       rad_to_deg(kToolboxMaxElevationRad + kPi / 2.0)));
       break;
     }
     const double rho_inv = horner(invpol, theta);

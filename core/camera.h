@@ -87,6 +87,41 @@ struct PinholeCamera {
   Vec2 distort(const Vec2& xy, Eigen::Matrix2d* jacobian = nullptr) const;
 };
 
+/// PinholeCamera's distortion (the formula at the top of this file) on any
+/// scalar: double, or ceres::Jet for autodiff, so that Ceres residuals and
+/// PinholeCamera share one formula. Normalised (x, y) -> distorted (x', y');
+/// `radial_terms`, when given, receives r², the radial factor's numerator and
+/// its denominator (for Jacobians).
+template <typename T>
+void pinhole_distort(const std::array<double, 8>& distortion, const T& x, const T& y, T* xd, T* yd,
+                     T* radial_terms = nullptr) {
+  const auto& [k1, k2, p1, p2, k3, k4, k5, k6] = distortion;
+  const T r2 = x * x + y * y;
+  const T a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+  const T b = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
+  const T radial = a / b;
+  *xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+  *yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+  if (radial_terms) {
+    radial_terms[0] = r2;
+    radial_terms[1] = a;
+    radial_terms[2] = b;
+  }
+}
+
+/// PinholeCamera::project on any scalar (see pinhole_distort). Writes (u, v)
+/// and returns true for Z > 0; false otherwise (nothing written).
+template <typename T>
+bool project_pinhole(const PinholeCamera& cam, const T p_in_cam[3], T uv[2]) {
+  if (!(p_in_cam[2] > T(0))) return false;
+  const T inv_z = 1.0 / p_in_cam[2];
+  T xd, yd;
+  pinhole_distort(cam.distortion, T(p_in_cam[0] * inv_z), T(p_in_cam[1] * inv_z), &xd, &yd);
+  uv[0] = cam.fx * xd + cam.cx;
+  uv[1] = cam.fy * yd + cam.cy;
+  return true;
+}
+
 /// How OCamCamera::derive_valid_fov found the valid field of view: what it
 /// compared, and where and why it stopped.
 struct ValidFovDerivation {

@@ -11,9 +11,9 @@
 // a1 = 0 as the toolbox forces) is fitted by least squares to
 // z(ρ) = -ρ / tan α(ρ) over the image circle up to `fit_max_angle_rad`; the
 // inverse polynomial invpol (world2cam, ascending in the elevation
-// θ = α - π/2) is then fitted to the inverse of the *fitted* pol, growing the
-// degree until its largest error is below `invpol_tolerance_px` (the toolbox's
-// findinvpoly does the same with 0.01 px). The centre is off the image centre
+// θ = α - π/2) is then fitted to the inverse of the *fitted* pol by core's
+// fit_inverse_polynomial (findinvpoly's method: the degree grows until the
+// largest error is below `invpol_tolerance_px`, 0.01 px as the toolbox). The centre is off the image centre
 // and the affine part (c, d, e) is slightly off identity, as in real files.
 // derive_valid_fov() is called on the result.
 
@@ -42,9 +42,5 @@ OCamCamera make_fisheye_lens(const FisheyeLensOptions& options);
 
 /// The physical lens radius ρ(α) (pixels) that make_fisheye_lens approximates.
 double fisheye_lens_radius_px(const FisheyeLensOptions& options, double alpha_rad);
-
-/// Largest |ρ_invpol(θ) - ρ_pol^-1(θ)| over the fitted range, pixels: how well
-/// the two polynomials agree (the tolerance the fit reached).
-double invpol_max_error_px(const OCamCamera& cam, double max_angle_rad);
 
 }  // namespace egocap::synth

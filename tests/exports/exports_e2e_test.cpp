@@ -287,7 +287,9 @@ TEST_F(Exports, Hdf5OpensInH5pyAndItsArraysEqualTheStore) {
   EXPECT_EQ(f.value("chunk_records", 0), 4);  // several chunks: the file is read chunk by chunk
   EXPECT_EQ(f.value("max_2d_diff_px", 1.0), 0.0);
   EXPECT_LT(f.value("max_3d_diff_m", 1.0), 1e-12);
-  EXPECT_EQ(f.value("max_pose_diff", 1.0), 0.0);
+  // The file's matrix is Eigen's of the stored quaternion, the checker's its
+  // own formula's: ulps apart (measured 0 and 4.4e-16, depending on the pose).
+  EXPECT_LT(f.value("max_pose_diff", 1.0), 1e-12);
 }
 
 TEST_F(Exports, ShardsHoldEverySampleOnceAndAResumedRunGivesTheSameBytes) {

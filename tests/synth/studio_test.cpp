@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/camera_io.h"
+#include "core/ocam_polynomial.h"
 #include "synth/lens.h"
 #include "synth/mocap.h"
 #include "synth/motion.h"
@@ -26,14 +27,14 @@ TEST(FisheyeLens, FitsTheToolboxTolerancesAndCoversHalfASphere) {
   EXPECT_EQ(cam.pol[1], 0.0);  // the toolbox forces a1 = 0
   EXPECT_LT(cam.pol[0], 0.0);  // points in front of the lens have z < 0
   // invpol agrees with the inverse of pol to the toolbox's 0.01 px over the fitted range.
-  EXPECT_LT(invpol_max_error_px(cam, o.fit_max_angle_rad), 0.01);
+  EXPECT_LT(inverse_polynomial_error_px(cam, o.fit_max_angle_rad), 0.01);
   // The derived valid field of view covers at least the 180° lens. derive_valid_fov
   // may go past the fitted 95° where invpol still agrees with pol to 0.05 px (the
   // two fitted polynomials stay consistent a little beyond the fit), never past the
   // toolbox's θ ≤ 1.2 rad cap (α ≤ 158.8°); for this lens it stops near 103°.
   EXPECT_GE(rad_to_deg(cam.max_angle_rad), 90.0);
   EXPECT_LE(rad_to_deg(cam.max_angle_rad), 110.0);
-  EXPECT_LT(invpol_max_error_px(cam, cam.max_angle_rad), 0.05);
+  EXPECT_LT(inverse_polynomial_error_px(cam, cam.max_angle_rad), 0.05);
   // A ray 90° off the axis lands on the ~1000 px image circle (within the 1 % affine tweak).
   const Vec3 side(std::sin(deg_to_rad(90.0)), 0.0, std::cos(deg_to_rad(90.0)));
   const auto uv = cam.project(side);
