@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "core/error.h"
+#include "tracker/transmittance.h"
 
 namespace egocap::annotate {
 namespace {
@@ -204,23 +205,8 @@ double OcclusionBody::optical_depth(const Vec3& origin, const Vec3& target, doub
   const double len = n.norm();
   if (len <= 0) return 0;
   n /= len;
-  double depth = 0;
-  constexpr double kSqrtHalfPi = 1.2533141373155003;
-  constexpr double kInvSqrt2 = 0.7071067811865476;
-  for (const auto& g : gaussians_) {
-    if (g.joint == skip_a || g.joint == skip_b) continue;
-    const Vec3 d = g.centre_in_world - origin;
-    const double mu_bar = d.dot(n);
-    const double perp2 = d.squaredNorm() - mu_bar * mu_bar;
-    const double s2 = g.sigma_m * g.sigma_m;
-    const double cull = cull_sigmas * g.sigma_m;
-    if (perp2 > cull * cull) continue;
-    if (mu_bar < -cull || mu_bar > len + cull) continue;
-    const double peak = g.density_per_m * std::exp(-perp2 / (2 * s2));
-    const double k = kInvSqrt2 / g.sigma_m;
-    depth += peak * g.sigma_m * kSqrtHalfPi * (std::erf((len - mu_bar) * k) + std::erf(mu_bar * k));
-  }
-  return depth;
+  const auto skip = [&](const OcclusionGaussian& g) { return g.joint == skip_a || g.joint == skip_b; };
+  return tracker::segment_optical_depth(gaussians_, origin, n, len, cull_sigmas, skip);
 }
 
 double OcclusionBody::label_transmittance(const Vec3& camera_centre, int label, const OcclusionOptions& options) const {

@@ -61,8 +61,8 @@
 // and only the fitted body can differ). Occluded iff the transmittance
 // exp(−depth) < `min_transmittance` (default 0.5: the half-opaque iso-surface,
 // the model's silhouette edge).
-// Transmittance has a closed form per Gaussian (FIELD-NOTES, "The paper's
-// tracker"): along o + s·n, G is a 1-D Gaussian with mean μ̄ = (μ − o)·n,
+// Transmittance has a closed form per Gaussian (the paper's eq.
+// PreciseGaussianVisibility; tracker/transmittance.h computes it): along o + s·n, G is a 1-D Gaussian with mean μ̄ = (μ − o)·n,
 // σ, peak c·exp(−(|μ − o|² − μ̄²)/2σ²); its integral over [0, L] is
 // peak·σ·√(π/2)·[erf((L − μ̄)/(σ√2)) + erf(μ̄/(σ√2))]. Gaussians further than
 // 4σ from the segment are skipped (their contribution is < 4e-4 of a central

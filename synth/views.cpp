@@ -6,7 +6,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
-#include "synth/random.h"
+#include "core/random.h"
+#include "tracker/transmittance.h"
 
 namespace egocap::synth {
 namespace {
@@ -133,21 +134,8 @@ const cv::Mat& green_background(const CameraModel& camera, const Rigid3& cam_fro
 
 double transmittance(std::span<const PosedGaussian> gaussians, const Vec3& origin, const Vec3& direction,
                      double s_m, const std::vector<bool>& ignore) {
-  double tau = 0;
-  const double sqrt_half_pi = std::sqrt(kPi / 2.0);
-  for (size_t i = 0; i < gaussians.size(); ++i) {
-    if (!ignore.empty() && ignore[i]) continue;
-    const PosedGaussian& g = gaussians[i];
-    const Vec3 m = g.centre_in_world - origin;
-    const double mu = m.dot(direction);
-    const double perp2 = m.squaredNorm() - mu * mu;
-    const double s2 = g.sigma_m * g.sigma_m;
-    if (perp2 > 16.0 * s2) continue;
-    const double cbar = g.density_per_m * std::exp(-perp2 / (2 * s2));
-    const double k = 1.0 / (std::sqrt(2.0) * g.sigma_m);
-    tau += cbar * g.sigma_m * sqrt_half_pi * (std::erf((s_m - mu) * k) + std::erf(mu * k));
-  }
-  return std::exp(-tau);
+  const auto skip = [&](const PosedGaussian& g) { return !ignore.empty() && ignore[&g - gaussians.data()]; };
+  return std::exp(-tracker::segment_optical_depth(gaussians, origin, direction, s_m, 4.0, skip));
 }
 
 std::vector<bool> label_own_segments(const tracker::BodyModel& body, Label label) {

@@ -46,8 +46,8 @@ struct ViewOptions {
 };
 
 /// T(s) along origin + s·direction (direction unit) through the Gaussians,
-/// skipping those flagged in `ignore` (may be empty) and those farther than
-/// 4σ from the ray.
+/// skipping those flagged in `ignore` (may be empty): tracker's
+/// segment_optical_depth (tracker/transmittance.h), culled at 4σ.
 double transmittance(std::span<const tracker::PosedGaussian> gaussians, const Vec3& origin, const Vec3& direction,
                      double s_m, const std::vector<bool>& ignore = {});
 
