@@ -5,7 +5,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "augment/sample_rng.h"
+#include "core/random.h"
 #include "core/error.h"
 #include "core/image_io.h"
 
@@ -189,7 +189,7 @@ cv::Mat carpet(cv::RNG& rng, int side) {
 cv::Mat render_procedural_background(BackgroundKind kind, uint64_t seed, int side_px) {
   if (side_px < 16 || side_px > 8192)
     throw_input_error("background", "canvas side must be in [16, 8192] px, got {}", side_px);
-  cv::RNG rng(mix64(seed ^ (0x1234567ull + static_cast<uint64_t>(kind))));
+  cv::RNG rng(splitmix64(seed ^ (0x1234567ull + static_cast<uint64_t>(kind))));
   switch (kind) {
     case BackgroundKind::kTiles: return tiles(rng, side_px);
     case BackgroundKind::kWood: return wood(rng, side_px);
@@ -264,7 +264,7 @@ BackgroundLibrary BackgroundLibrary::procedural(int per_kind, uint64_t seed, int
     for (size_t k = 0; k < kBackgroundKindNames.size(); ++k) {
       BackgroundRef r;
       r.kind = static_cast<BackgroundKind>(k);
-      r.seed = mix64(seed + 1000003ull * i + k) >> 11;  // < 2^53: exact in any JSON reader
+      r.seed = splitmix64(seed + 1000003ull * i + k) >> 11;  // < 2^53: exact in any JSON reader
       lib.canvases_.push_back(load_background(r, side));
       lib.refs_.push_back(r);
     }

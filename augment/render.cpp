@@ -5,7 +5,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "augment/sample_rng.h"
+#include "core/random.h"
 #include "core/error.h"
 #include "core/json_io.h"
 
@@ -253,7 +253,7 @@ SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key
   SampleParams p;
   p.job_seed = job_seed;
   p.sample_key = sample_key;
-  p.rng_seed = sample_seed(job_seed, hash_string(sample_key));
+  p.rng_seed = sample_seed(job_seed, fnv1a64(sample_key));
   SampleRng rng(p.rng_seed);
   // Fixed draw order (changing it changes every sample: bump the params version).
   const size_t bg = rng.below(library.size());

@@ -64,7 +64,7 @@ struct DrawOptions {
 struct SampleParams {
   uint64_t job_seed = 0;    ///< < 2^53 (exact in every JSON reader)
   std::string sample_key;   ///< stable identity of the sample (hashed with the job seed)
-  uint64_t rng_seed = 0;    ///< sample_seed(job_seed, hash_string(sample_key)), for reference
+  uint64_t rng_seed = 0;    ///< sample_seed(job_seed, fnv1a64(sample_key)), for reference
   BackgroundRef background;
   BackgroundPlacement placement;
   RecolourPlan recolour{};
@@ -125,7 +125,7 @@ void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, P
                    const std::string& where = "frame");
 
 /// Reusable per-thread buffers of render_sample (fresh full-size allocations
-/// per sample cost ~10×, FIELD-NOTES).
+/// per sample cost ~10× the time in page faults, measured).
 struct RenderBuffers {
   cv::Mat background, composite;
   std::vector<RowSpan> nonzero_rows;  ///< per row of `composite`: the span outside which it is black

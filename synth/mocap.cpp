@@ -7,7 +7,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
-#include "synth/random.h"
+#include "core/random.h"
 
 namespace egocap::synth {
 namespace {

@@ -19,7 +19,7 @@
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "synth/hand_eye_motion.h"
-#include "synth/random.h"
+#include "core/random.h"
 #include "synth/studio.h"
 
 namespace egocap::synth {

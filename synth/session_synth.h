@@ -29,7 +29,7 @@
 // only some of those kinds: a kept sequence is byte-identical to the same
 // sequence of the full session (each draws from its own random streams).
 //
-// Determinism: every random choice comes from synth/random.h streams of the
+// Determinism: every random choice comes from core/random.h streams of the
 // seed, image noise from cv::RNG seeded per (sequence, frame, camera); the same
 // options give byte-identical files (PNG; mp4 with --video depends on the codec).
 // The folder is written under a temporary name beside the target and renamed

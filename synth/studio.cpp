@@ -7,7 +7,7 @@
 
 #include "core/error.h"
 #include "synth/lens.h"
-#include "synth/random.h"
+#include "core/random.h"
 #include "tracker/body_model.h"
 
 namespace egocap::synth {

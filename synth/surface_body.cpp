@@ -5,7 +5,7 @@
 #include <cmath>
 #include <thread>
 
-#include "synth/random.h"
+#include "core/random.h"
 
 namespace egocap::synth {
 namespace {

@@ -92,14 +92,13 @@
 
 #include "core/camera.h"
 #include "core/geometry.h"
+#include "core/random.h"
 #include "core/skeleton.h"
 #include "tracker/body_model.h"
 #include "tracker/render.h"
 #include "synth/views.h"
 
 namespace egocap::synth {
-
-class Random;
 
 enum class SurfaceKind : std::uint8_t { kRoundCone = 0, kEllipsoid = 1 };
 

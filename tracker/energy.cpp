@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "core/random.h"
 #include "tracker/colour.h"
 
 // The 8-lane helpers of energy_march.inc never cross a call (always inlined);
@@ -84,14 +85,8 @@ double march(std::vector<EnergyRayG>& gs, std::vector<double>& ga, std::vector<d
   return baseline::march_energy(gs, ga, gb, panel_sigmas, min_t, want_gradient, visibility);
 }
 
-/// splitmix64 (Steele et al. 2014): the stochastic draws, a pure function of their key.
-inline std::uint64_t mix(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
-inline double unit_draw(std::uint64_t key) { return static_cast<double>(mix(key) >> 11) * 0x1.0p-53; }
+/// The stochastic draws, a pure function of their key (core/random.h's splitmix64).
+inline double unit_draw(std::uint64_t key) { return unit_interval(splitmix64(key)); }
 
 double pseudo_huber(double x) { return std::sqrt(1.0 + x * x) - 1.0; }
 double pseudo_huber_derivative(double x) { return x / std::sqrt(1.0 + x * x); }

@@ -9,7 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "augment/render.h"
-#include "augment/sample_rng.h"
+#include "core/random.h"
 #include "core/error.h"
 #include "synthetic_frame.h"
 
@@ -209,12 +209,12 @@ TEST(Render, StoredDocumentErrorsNameTheField) {
 
 TEST(Render, RngIsStable) {
   // Pinned values: if these change, every stored sample changes.
-  EXPECT_EQ(mix64(0), 0xe220a8397b1dcdafull);
-  SampleRng r(sample_seed(1, hash_string("a")));
+  EXPECT_EQ(splitmix64(0), 0xe220a8397b1dcdafull);
+  SampleRng r(sample_seed(1, fnv1a64("a")));
   const double u = r.uniform();
   EXPECT_GE(u, 0.0);
   EXPECT_LT(u, 1.0);
-  SampleRng r2(sample_seed(1, hash_string("a")));
+  SampleRng r2(sample_seed(1, fnv1a64("a")));
   EXPECT_EQ(r2.uniform(), u);
 }
 

@@ -12,7 +12,7 @@
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "synth/motion.h"
-#include "synth/random.h"
+#include "core/random.h"
 #include "synth/session_synth.h"
 #include "synth/studio.h"
 #include "synth/surface_body.h"
