@@ -1,10 +1,5 @@
 # augment: matting, compositing, recolouring, jitter, batch rendering.
-# libdeflate for the fast PNG codec (png_writer.h); libdeflate-dev comes with
-# libtiff-dev (a dependency of libopenimageio-dev).
-find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
-find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
-egocap_stage_library(augment DEPS egocap_core egocap_storage ${OpenCV_LIBS} ${LIBDEFLATE_LIBRARY} Threads::Threads)
-target_include_directories(egocap_augment PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
+egocap_stage_library(augment DEPS egocap_core egocap_storage ${OpenCV_LIBS} Threads::Threads)
 # The per-pixel loops (keying, compositing, jitter, PNG filtering) are written
 # as plain loops for the compiler to vectorise: -O3 (GCC's -O2 only vectorises
 # with its "very cheap" cost model, which leaves most of them scalar). Not in

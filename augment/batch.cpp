@@ -22,7 +22,7 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
-#include "augment/png_writer.h"
+#include "core/png_codec.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/progress.h"
@@ -215,7 +215,7 @@ void rerender_sample(const fs::path& db, storage::SampleId id, const fs::path& o
   Keypoints labels;
   render_document(doc, image, labels);
   if (!out.parent_path().empty()) fs::create_directories(out.parent_path());
-  write_sample_image(out, image);
+  write_image_fast(out, image);
 }
 
 void tune_allocator_for_batch() {
@@ -345,7 +345,7 @@ BatchSummary run_batch(const BatchOptions& o) {
             t0 = std::chrono::steady_clock::now();
             const fs::path rel = rel_dir / fmt::format("{:06d}_{}_{}.{}", task.frame_index,
                                                        task.flip ? "from_" + task.image_camera : "own", k, o.format);
-            write_sample_image(out_abs / rel, image);
+            write_image_fast(out_abs / rel, image);
             t.encode += seconds_since(t0);
             storage::SampleRow row;
             row.source_frame = task.frame;

@@ -45,7 +45,7 @@ struct BatchOptions {
   std::optional<std::filesystem::path> backgrounds;  ///< folder of images; empty = procedural set
   int procedural_per_kind = 8;                       ///< size of the default set: 5 kinds × this
   uint64_t seed = 1;                                  ///< job seed, < 2^53
-  std::string format = "png";                         ///< "png" (png_writer.h: Sub filter, RLE deflate as zlib level 1 Z_RLE) or "jpg" (quality 95)
+  std::string format = "png";                         ///< "png" (core/png_codec.h: Sub filter, libdeflate level 1) or "jpg" (quality 95)
   int threads = 0;                                    ///< 0 = all hardware threads
   int chunk_images = 32;                              ///< images per transaction
   bool use_truth_masks = true;   ///< use <session>/truth/<seq>/garment_<cam>/%06d.png when present

@@ -8,7 +8,7 @@
 //
 // BM_AugmentFiles: the whole job on files with 1 or 2 worker threads — decode,
 //   key, decompose, K × (background, recolour, composite, gamma, scale/mirror),
-//   encode + write as the batch does (augment/png_writer.h: decode through
+//   encode + write as the batch does (core/png_codec.h: decode through
 //   libdeflate's inflate; encode with the Sub filter and an RLE deflate coder,
 //   zlib's level 1 Z_RLE as cv::imwrite; or JPEG quality 95 through core's writer).
 //   Counters: samples/s, process CPU ms per sample, and per stage the worker
@@ -38,7 +38,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "augment/batch.h"
-#include "augment/png_writer.h"
+#include "core/png_codec.h"
 #include "augment/render.h"
 #include "core/image_io.h"
 #include "tests/augment/synthetic_frame.h"
@@ -133,7 +133,7 @@ StageTimes run_pass(int threads, bool with_io, const std::vector<cv::Mat>* decod
         render_sample(frame, p, j.library.canvas(j.library.index_of(p.background)), j.settings, buffers, image, labels);
         c1 = thread_cpu_s();
         t.render += c1 - c0;
-        if (with_io) write_sample_image(out / fmt::format("{:06d}_{}.{}", i, k, g_format), image);
+        if (with_io) write_image_fast(out / fmt::format("{:06d}_{}.{}", i, k, g_format), image);
         c0 = thread_cpu_s();
         t.encode += c0 - c1;
         benchmark::DoNotOptimize(image.data);
@@ -225,7 +225,7 @@ void BM_RenderSample(benchmark::State& state) {
 BENCHMARK(BM_RenderSample)->Unit(benchmark::kMillisecond);
 
 // Codec costs, one thread: arg 0 = OpenCV (libpng + zlib, what the python
-// baseline uses), 1 = augment/png_writer.h (libdeflate inflate; RLE deflate coder). Decode: one source
+// baseline uses), 1 = core/png_codec.h (libdeflate inflate; RLE deflate coder). Decode: one source
 // frame; encode: one rendered 640×512 sample (file size as a counter).
 void BM_DecodeFrame(benchmark::State& state) {
   cv::setNumThreads(1);

@@ -40,7 +40,7 @@ for fmt in $FORMATS; do
   done
 done
 # stage costs, one thread, once (in memory: no decode / encode); codecs:
-# BM_DecodeFrame / BM_EncodeSamplePng arg 0 = OpenCV's libpng (the baseline's), 1 = augment/png_writer.h
+# BM_DecodeFrame / BM_EncodeSamplePng arg 0 = OpenCV's libpng (the baseline's), 1 = core/png_codec.h
 taskset -c "$cores" "$bin" --inputs "$work/in" --per-frame "$K" \
   --benchmark_filter='BM_AugmentInMemory|BM_PrepareFrame|BM_RenderSample|BM_DecodeFrame|BM_EncodeSamplePng' --benchmark_format=json \
   --benchmark_out="$work/stages.json" --benchmark_out_format=json >/dev/null 2>"$work/cpp.err" || { cat "$work/cpp.err"; exit 1; }

@@ -13,9 +13,9 @@ per sample random floor (rotation/scale/offset/mirror/gain, warpAffine),
            recolour of non-skin garments, composite inside the circle, gamma
            LUT, scale about the centre + mirror (warpAffine), encode + write:
            PNG with cv2.imwrite's defaults (OpenCV 4.6: Sub row filter, zlib
-           level 1, Z_RLE; the C++ writer, augment/png_writer.h, does exactly
-           this method with its own coder: files within ~0.2 % of these;
-           passing IMWRITE_PNG_COMPRESSION explicitly would switch libpng to
+           level 1, Z_RLE; the C++ writer, core/png_codec.h, uses the same
+           Sub filter with libdeflate level 1: files ~1-4 % larger; passing
+           IMWRITE_PNG_COMPRESSION explicitly would switch libpng to
            adaptive filtering, ~2x slower) or JPEG quality 95 (--format jpg;
            the C++ side writes it with cv::imwrite too, core/image_io).
 Where the C++ side does less work for the same pixels (the background warped

@@ -31,7 +31,7 @@
 #include "annotate/bvh.h"
 #include "annotate/mapping.h"
 #include "annotate/mocap.h"
-#include "augment/png_writer.h"
+#include "core/png_codec.h"
 #include "capture/board.h"
 #include "capture/session.h"
 #include "core/camera.h"
@@ -245,7 +245,7 @@ inline void fuzz_detections_csv(const std::string& bytes) { fuzz_detections("det
 
 inline void fuzz_png(const std::string& bytes) {
   cv::Mat out;
-  if (augment::decode_png_fast(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), out, "fuzz.png") &&
+  if (decode_png_fast(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), out, "fuzz.png") &&
       !out.empty()) {
     // What augment does next: the pixels are read whole (ASan checks each row).
     uint64_t sum = 0;

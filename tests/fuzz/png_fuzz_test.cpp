@@ -1,4 +1,4 @@
-// Fuzz smoke of augment's own PNG decoder (augment/png_writer.h,
+// Fuzz smoke of the workbench's own PNG decoder (core/png_codec.h,
 // decode_png_fast: it parses untrusted images itself) on the seeds of its
 // libFuzzer target (fuzz/corpus/png: small PNGs of every colour type it
 // takes, every row filter; tests/fuzz_parsers.h).

@@ -1,4 +1,4 @@
-// The libdeflate PNG codec of augment/png_writer.h against OpenCV's libpng
+// The libdeflate PNG codec of core/png_codec.h against OpenCV's libpng
 // codec: the same pixels both ways, for every row filter libpng chooses and
 // every fast-path pixel layout; clear errors for corrupt or truncated files.
 #include <gtest/gtest.h>
@@ -11,7 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "augment/png_writer.h"
+#include "core/png_codec.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "tests/test_paths.h"
@@ -86,13 +86,11 @@ TEST(PngCodec, EncodesWhatLibpngReadsExactly) {
       InputError);
 }
 
-// The RLE deflate coder (zlib's Z_RLE: literals and distance-1 runs, dynamic
-// Huffman blocks of ≤ 16383 symbols) on the shapes that stress it: a single
-// pixel, one-pixel columns, all-constant images (runs only, runs across block
-// boundaries and of every length), noise (literals only, many blocks, codes near
-// the 15-bit limit), and mixes. Read back by zlib (OpenCV's libpng, strict
-// about incomplete codes) and by libdeflate, pixel for pixel.
-TEST(PngCodec, RleDeflateRoundTripsEveryShape) {
+// The encoder on the shapes that stress a deflate stream: a single pixel,
+// one-pixel columns, all-constant images (long runs), noise (literals only,
+// codes near the 15-bit limit), and mixes. Read back by zlib (OpenCV's libpng,
+// strict about incomplete codes) and by libdeflate, pixel for pixel.
+TEST(PngCodec, RoundTripsEveryShape) {
   std::vector<cv::Mat> images;
   images.push_back(cv::Mat(1, 1, CV_8UC3, cv::Scalar(1, 2, 3)));
   images.push_back(cv::Mat(300, 1, CV_8UC3, cv::Scalar(0, 0, 0)));
