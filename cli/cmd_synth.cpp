@@ -13,6 +13,7 @@
 
 #include <fmt/format.h>
 
+#include "annotate/labels.h"
 #include "annotate/mapping.h"
 #include "annotate/mocap.h"
 #include "cli/registry.h"
@@ -24,29 +25,28 @@ namespace {
 
 namespace fs = std::filesystem;
 
-/// Studio (z up) point from a mocap point for the axis convention.
-egocap::Vec3 studio_from_mocap(const egocap::Vec3& p, const std::string& axes) {
-  if (axes == "y_up") return {p.z(), p.x(), p.y()};  // inverse of synth's x_m = y_w, y_m = z_w, z_m = x_w
-  return p;                                          // z_up
-}
-
 egocap::synth::Motion motion_from_bvh(const fs::path& file, const std::string& mapping_name, const std::string& units,
                                       const std::string& axes, const egocap::tracker::BodyModel& body,
                                       double duration_s, double rate_hz) {
-  egocap::annotate::MocapReadOptions ro;
+  namespace annotate = egocap::annotate;
+  annotate::MocapReadOptions ro;
   ro.units = units;
-  const egocap::annotate::MocapClip clip = egocap::annotate::load_mocap(file, ro);
-  const auto mapping = egocap::annotate::resolve_mapping(egocap::annotate::load_mapping(mapping_name), clip);
+  const annotate::MocapClip clip = annotate::load_mocap(file, ro);
+  const auto mapping = annotate::resolve_mapping(annotate::load_mapping(mapping_name), clip);
+  // The clip at the video rate from its start, as long as the session lasts:
+  // annotate's own sync (video time 0 = the clip's first sample) and axes.
+  annotate::SyncOptions sync;
+  sync.mocap_offset_s = clip.start_s();
+  sync.world_from_mocap = annotate::world_from_mocap_axes(axes, "--bvh-axes");
+  const double span_s = std::min(clip.end_s() - clip.start_s(), duration_s + 1.0 / rate_hz);
+  std::vector<double> times_s;
+  for (int k = 0; k / rate_hz <= span_s + 1e-9; ++k) times_s.push_back(k / rate_hz);
+  const auto labels = annotate::sync_labels(clip, mapping, times_s, sync, file.string());
   egocap::synth::LabelTrack track;
   track.observed.fill(true);
-  // Sample the clip at the video rate from its start, as long as the session lasts.
-  const double end = std::min(clip.end_s(), clip.start_s() + duration_s + 1.0 / rate_hz);
-  for (double t = clip.start_s(); t <= end + 1e-9; t += 1.0 / rate_hz) {
-    const auto pts = egocap::annotate::label_points(mapping, clip.sample(std::min(t, clip.end_s())));
-    std::array<egocap::Vec3, egocap::kNumLabels> studio;
-    for (int l = 0; l < egocap::kNumLabels; ++l) studio[l] = studio_from_mocap(pts[l], axes);
-    track.times_s.push_back(t - clip.start_s());
-    track.positions_m.push_back(studio);
+  for (size_t k = 0; k < times_s.size(); ++k) {
+    track.times_s.push_back(times_s[k]);
+    track.positions_m.push_back(*labels[k]);
   }
   double rms = 0;
   auto motion = egocap::synth::make_tracked_motion(track, body, &rms);
@@ -58,7 +58,7 @@ egocap::synth::Motion motion_from_bvh(const fs::path& file, const std::string& m
 void register_synth(CLI::App& root) {
   static egocap::synth::SynthOptions opt;
   static std::string out, resolution = "1280x1024", motion = "walk", bvh_mapping = "captury", bvh_units = "auto",
-                     bvh_axes = "y_up", mocap_units = "mm";
+                     bvh_axes = "zxy", mocap_units = "mm";
   static double mocap_noise = 0.015, mocap_rate = 50.0, mocap_offset = 0.137;
   CLI::App* c = root.add_subcommand("synth",
                                     "Write a synthetic studio session (static + fisheye views, calibrations, BVH mocap) "
@@ -78,8 +78,9 @@ void register_synth(CLI::App& root) {
   c->add_option("--bvh-mapping", bvh_mapping, "label mapping of --motion FILE.bvh (annotate built-in or .json)")
       ->capture_default_str();
   c->add_option("--bvh-units", bvh_units, "units of --motion FILE.bvh (auto, m, cm, mm, ...)")->capture_default_str();
-  c->add_option("--bvh-axes", bvh_axes, "up axis of --motion FILE.bvh")
-      ->check(CLI::IsMember({"y_up", "z_up"}))
+  c->add_option("--bvh-axes", bvh_axes,
+                "axes of --motion FILE.bvh, as annotate's --axes: z_up, y_up (= x-zy, BVH's usual), zxy (the "
+                "software studio's own export), or any signed permutation")
       ->capture_default_str();
   c->add_option("--resolution", resolution, "WxH of every camera")->capture_default_str();
   c->add_option("--noise", opt.noise_sigma, "image noise sigma, 8-bit grey levels")->capture_default_str();
