@@ -371,13 +371,17 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
 }
 
 /// OpenCV 4.6's YAML parser never returns on some malformed lines (found by
-/// fuzz_camera_yaml: after an indented mapping, a line "x# -" with no colon:
-/// 19 bytes, the same in Debian's python3-opencv). The files it writes hold
-/// only `key: value` lines, comments, directives, "- " list items and the
-/// continuation lines of a [ ... ] or { ... } flow: anything else is refused
-/// here, naming the line, before OpenCV sees it.
+/// fuzz_camera_yaml, the same in Debian's python3-opencv): after a mapping
+/// indented by k columns, a line indented by fewer than k that holds a '-'
+/// ("x# -" with no colon, 19 bytes; "e: -", 20 bytes). The files it writes
+/// hold only `key: value` lines, comments, directives, "- " list items and the
+/// continuation lines of a [ ... ] or { ... } flow, and never a line indented
+/// less than the first key (in YAML a dedent below the root mapping is no
+/// document at all): anything else is refused here, naming the line, before
+/// OpenCV sees it.
 void check_opencv_yaml_lines(const std::string& text, const std::string& file) {
   int depth = 0;  // open [ and { across lines, outside quotes
+  int root_indent = -1, root_line = 0;  // the first key's indentation and line
   size_t line_start = 0;
   for (int line = 1; line_start < text.size(); ++line) {
     size_t end = text.find('\n', line_start);
@@ -392,6 +396,14 @@ void check_opencv_yaml_lines(const std::string& text, const std::string& file) {
       if (!fine)
         throw_input_error(file, "line {}: expected `key: value`, a comment or a list item, got '{}'", line,
                           std::string(body.substr(0, 40)));
+      const bool content = body[0] != '#' && body[0] != '%' && body.substr(0, 3) != "---" && body.substr(0, 3) != "...";
+      if (content && root_indent < 0) {
+        root_indent = static_cast<int>(first);
+        root_line = line;
+      } else if (content && static_cast<int>(first) < root_indent) {
+        throw_input_error(file, "line {}: indented by {} columns, less than the first key (line {}, {} columns)",
+                          line, first, root_line, root_indent);
+      }
     }
     char quote = 0;
     for (const char c : l) {

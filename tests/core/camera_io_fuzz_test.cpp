@@ -136,6 +136,16 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
       EXPECT_NE(std::string(e.what()).find("line 3: expected `key: value`"), std::string::npos) << e.what();
     }
   }
+  // The campaign's second hang (62 bytes, reduced to 20): the same dedent, with a colon.
+  for (const char* hang : {"%YAML:1.\n   t:d\ne: -\n", "%YAML:1.0\n   t: d\ne: - 5\n",
+                           "%YAML:1.0%YAMo d\xe5t: d\n\n   col  c\xefls: 3\n   dt: d\n  me: -5  c]\n\n"}) {
+    try {
+      fuzz::fuzz_camera_yaml(hang);
+      ADD_FAILURE() << "accepted: " << hang;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("less than the first key"), std::string::npos) << e.what();
+    }
+  }
   {
     std::ifstream in(fs::path(EGOCAP_SOURCE_DIR) / "fuzz/known/opencv_yaml_hang.yml", std::ios::binary);
     ASSERT_TRUE(in);
