@@ -15,7 +15,7 @@
 // always the same float). The four first-level sums run in one fused pass
 // (vertical running sums, then horizontal running sums, then a and b per
 // row), the two second-level ones in a second pass that writes q: ~3–4× less
-// than six cv::boxFilter calls plus the products (FIELD-NOTES). The horizontal
+// than six cv::boxFilter calls plus the products (measured). The horizontal
 // running sums (one dependent chain of double adds per row and quantity) run
 // for 4 rows side by side; every sum is still the same sequence of
 // additions, so the result does not depend on that blocking.

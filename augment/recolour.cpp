@@ -60,7 +60,8 @@ inline float dist3(float x0, float x1, float x2, const float* c) {
 // the same empty-cluster repair (the farthest member of the largest cluster
 // moves), and the attempt with the lowest compactness (cv::sum of the squared
 // distances) wins. So the centres are cv::kmeans's, without its per-sample
-// function calls and AoS loops (~5× less, FIELD-NOTES). Writes K × 3 centres.
+// function calls and AoS loops (~5× less time, measured against cv::kmeans on the
+// same points). Writes K × 3 centres.
 void kmeans3(const std::vector<cv::Vec3f>& pts, int K, int max_iter, double eps, int attempts, cv::RNG& rng,
              float* best_centres) {
   const int N = static_cast<int>(pts.size());

@@ -6,7 +6,7 @@
 //                               transaction (multi-row INSERTs of 64 rows,
 //                               bound by index, cached statements).
 //   BM_LabelsOnePerTxn          one transaction (and one fsync) per row.
-//   BM_LabelsSingleRowStmt/...  the FIELD-NOTES baseline for comparison: one
+//   BM_LabelsSingleRowStmt/...  the usual SQLite bulk-insert recipe, for comparison: one
 //                               prepared single-row INSERT per row, 10 k rows
 //                               per transaction, synchronous NORMAL (arg 1)
 //                               or FULL (arg 2).
@@ -107,7 +107,7 @@ void BM_LabelsOnePerTxn(benchmark::State& state) {
 }
 BENCHMARK(BM_LabelsOnePerTxn)->Iterations(3000)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-// The FIELD-NOTES recipe, on the same schema and connection: single-row
+// The usual SQLite bulk-insert recipe, on the same schema and connection: single-row
 // prepared INSERT, 10 k rows per transaction.
 void BM_LabelsSingleRowStmt(benchmark::State& state) {
   Fixture fx("single_row", 20000);

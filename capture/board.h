@@ -26,7 +26,8 @@
 // four tags around it at their corners, so each tag corner is a saddle point
 // (refined as one by detection). The margin then starts at the squares' outer edge.
 // Detection (capture/detect.h): 1-bit borders with separated tags by AprilTag 3
-// (Kalibr's touching grids defeat it, FIELD-NOTES); 2-bit borders by OpenCV's
+// (Kalibr's grids defeat it: their touching black corner squares break the
+// white quad border it looks for, apriltag issues #141, #328, #370); 2-bit borders by OpenCV's
 // aruco.
 // Corner ids: corner k of tag t is id (t - first_id)·4 + k, in AprilTag 3's
 // order (its `p[k]`, counter-clockwise on screen with y down), which is also

@@ -2,8 +2,8 @@
 // Image files; pixels in cv::Mat, BGR(A) like the rest of OpenCV, 8 or 16 bit.
 // PNG and JPEG use OpenCV's codecs (about twice as fast as OIIO's PNG path on
 // these machines, measured); every other format (TIFF, EXR, ...) OpenImageIO.
-// PNG compression defaults to level 1 (level 6 is ~7x slower for little gain,
-// see FIELD-NOTES), JPEG quality to 95. Writes are deterministic: the same
+// PNG compression defaults to level 1 (a 640×512 frame encodes at ~100/s at
+// level 1, ~15/s at level 6, measured here), JPEG quality to 95. Writes are deterministic: the same
 // pixels give the same bytes.
 
 #include <filesystem>

@@ -207,3 +207,9 @@ foreach(dir ${_test_dirs})
     endif()
   endforeach()
 endforeach()
+
+# The include graph matches each library's DEPS (scripts/check_includes.py):
+# a room that includes another room's header must link it, and the rooms'
+# DEPS have no cycle. Seconds; in the unit tier.
+add_test(NAME IncludeGraph COMMAND /usr/bin/python3 ${EGOCAP_SOURCE_ROOT}/scripts/check_includes.py ${EGOCAP_SOURCE_ROOT})
+set_tests_properties(IncludeGraph PROPERTIES LABELS unit)

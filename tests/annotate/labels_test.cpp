@@ -28,7 +28,7 @@ namespace {
 // Equidistant fisheye rho = f * alpha, centred, identity affine.
 OCamCamera equidistant_lens(double f = 320) { return test::equidistant_ocam_lens(f, 511.5, 639.5, 2.5); }
 
-// The same projection written out independently (FIELD-NOTES mapping, OpenCV frame).
+// The same projection written out independently (OCamCalib's world2cam with its axes mapped to OpenCV's frame).
 Vec2 equidistant_pixel(const Vec3& p, double f = 320) {
   const double n = std::hypot(p.x(), p.y());
   const double alpha = std::atan2(n, p.z());

@@ -170,7 +170,7 @@ TEST(KalibrBoard, DetectsRenderedKalibrGrid) {
                 "corner error median %.3f max %.3f px\n",
                 k, d.tags_found, visible, missing.c_str(), at3, med, mx);
     EXPECT_EQ(d.tags_found, visible) << "view " << k;
-    EXPECT_EQ(at3, 0) << "view " << k;  // the touching corner squares defeat AprilTag 3 (FIELD-NOTES)
+    EXPECT_EQ(at3, 0) << "view " << k;  // the touching corner squares defeat AprilTag 3 (no white border, no quad)
     EXPECT_EQ(err.size(), d.corners.size()) << "view " << k;
     EXPECT_LT(med, 0.1) << "view " << k;  // measured 0.038-0.045 px
     EXPECT_LT(mx, 0.2) << "view " << k;   // measured 0.090-0.095 px
