@@ -12,44 +12,16 @@
 #include <opencv2/core/utility.hpp>
 
 #include "tests/tracker/cameras.h"
+#include "tests/tracker/poses.h"
 #include "tracker/render.h"
 #include "tracker/tracker.h"
 
 namespace egocap::tracker {
 namespace {
 
-const Vec3 kGreen(0.15, 0.65, 0.20);
-
-Pose walking_pose() {
-  Pose p;
-  p[pose_index("neck_flex")] = 0.25;
-  p[pose_index("right_shoulder_flex")] = 0.4;
-  p[pose_index("left_shoulder_flex")] = -0.3;
-  p[pose_index("right_elbow_flex")] = 0.6;
-  p[pose_index("left_elbow_flex")] = 0.3;
-  p[pose_index("right_hip_flex")] = 0.35;
-  p[pose_index("left_hip_flex")] = -0.15;
-  p[pose_index("right_knee_flex")] = 0.4;
-  p[pose_index("left_knee_flex")] = 0.2;
-  return p;
-}
-
+/// The walking body at 1280×1024 on green (the tests' scene, tests/tracker/poses.h).
 const std::vector<TrackerView>& views() {
-  static const std::vector<TrackerView> v = [] {
-    const BodyModel body;
-    const PosedBody posed = body.forward(Rigid3::identity(), walking_pose());
-    std::vector<TrackerView> out;
-    for (bool left : {true, false}) {
-      TrackerView tv;
-      tv.camera = equidistant_fisheye();
-      tv.head_from_camera = default_head_from_rig() * default_rig_from_camera(left);
-      RenderOptions ro;
-      ro.background_rgb = kGreen;
-      tv.image_bgr8 = render(posed, tv.camera, tv.head_from_camera.inverse(), ro).colour_bgr8;
-      out.push_back(tv);
-    }
-    return out;
-  }();
+  static const std::vector<TrackerView> v = render_views(BodyModel(), walking_pose(), 1.0);
   return v;
 }
 

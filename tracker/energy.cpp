@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/random.h"
 #include "tracker/colour.h"
+#include "tracker/gauss_legendre.h"
 
 // The 8-lane helpers of energy_march.inc never cross a call (always inlined);
 // GCC's note on the vector ABI is noise (as in render.cpp).
@@ -21,30 +22,9 @@
 namespace egocap::tracker {
 namespace {
 
-constexpr double kSqrtHalfPi = 1.25331413731550025121;  // √(π/2)
-constexpr double kInvSqrt2 = 0.70710678118654752440;
-constexpr double kErfSaturation = 3.5;
 constexpr double kSupport = 4.0;  // σ, as render.h kSupportSigmas
 constexpr int kTile = 8;          // cells per tile side
 
-struct GlRule {
-  int n;
-  std::array<double, 8> x, w;
-};
-// Gauss–Legendre, 8 nodes on [-1, 1] (index 6: the renderer's table layout).
-constexpr std::array<GlRule, 7> kGl = {{
-    {},
-    {},
-    {},
-    {},
-    {},
-    {},
-    {8,
-     {-0.96028985649753623168, -0.79666647741362673959, -0.52553240991632898582, -0.18343464249564980494,
-      0.18343464249564980494, 0.52553240991632898582, 0.79666647741362673959, 0.96028985649753623168},
-     {0.10122853629037625915, 0.22238103445337447054, 0.31370664587788728734, 0.36268378337836198297,
-      0.36268378337836198297, 0.31370664587788728734, 0.22238103445337447054, 0.10122853629037625915}},
-}};
 
 /// A Gaussian along one ray (energy_march.inc).
 struct EnergyRayG {

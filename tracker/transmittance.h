@@ -21,6 +21,7 @@
 #include <cmath>
 
 #include "core/geometry.h"
+#include "tracker/gauss_legendre.h"
 
 namespace egocap::tracker {
 
@@ -30,8 +31,6 @@ namespace egocap::tracker {
 inline double gaussian_segment_optical_depth(const Vec3& centre, double sigma_m, double density_per_m,
                                              const Vec3& origin, const Vec3& unit_direction, double length_m,
                                              double cull_sigmas) {
-  constexpr double kSqrtHalfPi = 1.2533141373155003;  // √(π/2)
-  constexpr double kInvSqrt2 = 0.7071067811865476;
   const Vec3 d = centre - origin;
   const double mu_bar = d.dot(unit_direction);
   const double perp2 = d.squaredNorm() - mu_bar * mu_bar;
