@@ -19,6 +19,7 @@
 #include "tests/capture/render_util.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 
 namespace {
 
@@ -127,7 +128,7 @@ void BM_TrackCheckerboardFrame(benchmark::State& state) {
     std::erase_if(obs, [](const ViewObservations& o) { return o.corners.empty(); });
     FramePose p = solve_board_pose(f.board, f.views, obs, Rigid3::identity());
     sb_views = p.num_views;
-    if (opt.guided_corners && p.status != RigPoseStatus::missing)
+    if (opt.guided_corners && p.status != storage::RigPoseStatus::kMissing)
       p = solve_with_guided_corners(f.board, f.views, f.images, obs, p, p.world_from_board, Rigid3::identity(), opt,
                                     nullptr, nullptr);
     views = p.num_views;

@@ -23,6 +23,7 @@
 
 namespace {
 using namespace egocap;
+using namespace egocap::capture;
 
 /// The studio's lens (synth/lens.h): the one `egocap synth` puts on the rig.
 OCamCamera true_fisheye() { return synth::make_fisheye_lens(synth::FisheyeLensOptions{}); }

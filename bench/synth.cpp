@@ -41,7 +41,7 @@ struct Scene {
   std::vector<CameraCalibration> statics;
   std::vector<cv::Mat> backgrounds;
   HeadRig rig;
-  Board board = Board::from_spec(rig_board_spec("aprilgrid"));
+  capture::Board board = capture::Board::from_spec(rig_board_spec("aprilgrid"));
   tracker::BodyModel body = subject_body(1, 0);
   tracker::PosedBody posed;
   Rigid3 world_from_rig, world_from_board;

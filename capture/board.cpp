@@ -15,7 +15,7 @@
 #include "core/error.h"
 #include "core/json_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 using nlohmann::json;
 
 namespace {
@@ -383,4 +383,4 @@ double Board::albedo(const Vec2& xy) const {
   return tag_bits_[(t * total_width_ + by) * total_width_ + bx];
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

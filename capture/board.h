@@ -65,7 +65,7 @@
 
 #include "core/geometry.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 enum class BoardType { aprilgrid, checkerboard };
 /// Where tag first_id sits: top-left, ids along rows downwards (this project's
@@ -186,4 +186,4 @@ struct TagFamilyInfo {
 /// InputError for an unsupported family name.
 TagFamilyInfo tag_family_info(const std::string& family, const std::string& where);
 
-}  // namespace egocap
+}  // namespace egocap::capture

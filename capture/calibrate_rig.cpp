@@ -16,7 +16,7 @@
 #include "core/json_io.h"
 #include "core/progress.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -432,12 +432,12 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
   if (!o.sequence.empty()) {
     seq = s.find_sequence(o.sequence);
     if (!seq) throw_input_error(s.root.string(), "no sequence '{}' in the session", o.sequence);
-    if (seq->kind != SequenceKind::hand_eye)
+    if (seq->kind != storage::SequenceKind::kHandEye)
       throw_input_error(s.root.string(), "sequence '{}' is a {} sequence, expected hand_eye", o.sequence,
                         to_string(seq->kind));
   } else {
     for (const auto& q : s.sequences)
-      if (q.kind == SequenceKind::hand_eye) {
+      if (q.kind == storage::SequenceKind::kHandEye) {
         seq = &q;
         break;
       }
@@ -471,7 +471,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
     f.frame = i;
     const TrackedFrame t = tracker.track(i);
     f.rig_status = t.pose.status;
-    if (t.pose.status == RigPoseStatus::ok || t.pose.status == RigPoseStatus::single_view) {
+    if (storage::is_solved(t.pose.status)) {
       f.world_from_board = t.pose.world_from_board;
       for (const auto& vo : t.observations)
         if (std::find(t.pose.views_used.begin(), t.pose.views_used.end(),
@@ -480,7 +480,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
     }
     std::vector<cv::Mat> images(readers.size());
     for (size_t c = 0; c < readers.size(); ++c) {
-      FrameImageStatus st = FrameImageStatus::ok;
+      storage::ImageStatus st = storage::ImageStatus::kOk;
       images[c] = readers[c].read(i, &st);
     }
     const auto obs = detect_parallel(detectors, images, 2);
@@ -556,4 +556,4 @@ RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalib
   return files;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

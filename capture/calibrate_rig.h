@@ -51,7 +51,7 @@
 #include "capture/track.h"
 #include "core/camera.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 /// One frame of a hand–eye sequence as measured.
 struct HandEyeFrame {
@@ -61,7 +61,7 @@ struct HandEyeFrame {
   std::vector<ViewObservations> static_observations;
   /// The rig-pose solver's world_from_board; nullopt when it found none.
   std::optional<Rigid3> world_from_board;
-  RigPoseStatus rig_status = RigPoseStatus::missing;
+  storage::RigPoseStatus rig_status = storage::RigPoseStatus::kMissing;
   /// Calibration-board corners per fisheye camera name (empty: not found).
   std::map<std::string, std::vector<CornerObservation>> fisheye_corners;
 };
@@ -167,4 +167,4 @@ struct RigCalibrationFiles {
 RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalibrationResult& result,
                                           const std::filesystem::path& out_dir, bool update_manifest);
 
-}  // namespace egocap
+}  // namespace egocap::capture

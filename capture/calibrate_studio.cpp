@@ -5,7 +5,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
                                       const IntrinsicsOptions& options) {
@@ -66,4 +66,4 @@ IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std:
   return out;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -12,7 +12,7 @@
 #include "capture/detect.h"
 #include "core/camera.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 struct IntrinsicsOptions {
   bool fix_aspect_ratio = false;  ///< CALIB_FIX_ASPECT_RATIO (fx = fy)
@@ -34,4 +34,4 @@ struct IntrinsicsResult {
 IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
                                       const IntrinsicsOptions& options = {});
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -15,7 +15,7 @@
 
 #include "core/error.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 cv::Mat to_grey8(const cv::Mat& image) {
   if (image.empty()) throw InputError("detect: empty image");
@@ -1085,9 +1085,9 @@ BoardDetection BoardDetector::detect(const cv::Mat& image, const cv::Rect& roi_p
   return d;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 
 /// The local affine frame of a predicted corner: pixel offset d ↔ board
@@ -1299,4 +1299,4 @@ std::vector<CornerObservation> refine_predicted_corners(const cv::Mat& grey, con
   return out;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

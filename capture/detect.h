@@ -47,7 +47,7 @@
 #include "capture/board.h"
 #include "core/geometry.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 struct CornerObservation {
   int corner_id = -1;  ///< Board corner id
@@ -218,4 +218,4 @@ std::vector<CornerObservation> refine_predicted_corners(const cv::Mat& grey, con
                                                         const GuidedCornerOptions& options = {},
                                                         GuidedCornerStats* stats = nullptr);
 
-}  // namespace egocap
+}  // namespace egocap::capture

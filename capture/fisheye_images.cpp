@@ -15,7 +15,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace fs = std::filesystem;
 
 namespace {
@@ -188,4 +188,4 @@ nlohmann::json FisheyeCalibrationRun::image_circle_json() const {
   return j;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

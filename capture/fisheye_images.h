@@ -22,7 +22,7 @@
 #include "capture/ocam_calibration.h"
 #include "core/image_circle.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 /// One frame to calibrate from.
 struct CalibrationFrame {
@@ -69,4 +69,4 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
                                                const OCamCalibrationOptions& options = {},
                                                const FisheyeDetectionOptions& detection = {});
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -13,7 +13,7 @@
 
 #include "core/error.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 
 constexpr double kToolboxMaxTheta = 1.2;  // findinvpoly.m fits θ ∈ [−π/2, 1.2]
@@ -865,4 +865,4 @@ std::string OCamCalibrationReport::brief() const {
       rad_to_deg(observed_max_angle_rad), rad_to_deg(valid_max_angle_rad), invpol_degree, invpol_max_error_px);
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -49,7 +49,7 @@
 #include "core/camera.h"
 #include "core/geometry.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 /// One image's detected board: corners_px[i] is the image of points_in_board[i].
 struct BoardObservation {
@@ -140,4 +140,4 @@ double fit_inverse_polynomial(OCamCamera& cam, double max_angle_rad, double max_
 /// rho_limit_px), capped at the toolbox's θ ≤ 1.2 rad.
 double monotone_max_angle_rad(const OCamCamera& cam, double rho_limit_px);
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -3,7 +3,7 @@
 #include "core/camera_io.h"
 #include "core/json_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 using nlohmann::json;
 
 RigDefinition rig_from_json(const json& j, const std::string& where) {
@@ -35,4 +35,4 @@ void save_rig(const RigDefinition& rig, const std::filesystem::path& path) {
   write_json_file(path, j);
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -13,7 +13,7 @@
 
 #include "core/geometry.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 struct RigDefinition {
   Rigid3 rig_from_board;
@@ -28,4 +28,4 @@ RigDefinition load_rig(const std::filesystem::path& path);
 nlohmann::json rig_to_json(const RigDefinition& rig);
 void save_rig(const RigDefinition& rig, const std::filesystem::path& path);
 
-}  // namespace egocap
+}  // namespace egocap::capture

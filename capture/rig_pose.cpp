@@ -10,17 +10,7 @@
 #include "core/camera_io.h"
 #include "core/error.h"
 
-namespace egocap {
-
-std::string to_string(RigPoseStatus s) {
-  switch (s) {
-    case RigPoseStatus::ok: return "ok";
-    case RigPoseStatus::single_view: return "single_view";
-    case RigPoseStatus::interpolated: return "interpolated";
-    case RigPoseStatus::missing: return "missing";
-  }
-  return "missing";
-}
+namespace egocap::capture {
 
 StaticView load_static_view(const std::string& name, const std::filesystem::path& file) {
   CameraCalibration cal = load_camera_file(file);
@@ -176,7 +166,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
     out.num_views = n_used;
     out.num_corners = n_corners;
     out.rms_px = std::sqrt(sum2 / std::max(1, n_corners));
-    out.status = n_used >= 2 ? RigPoseStatus::ok : RigPoseStatus::single_view;
+    out.status = n_used >= 2 ? storage::RigPoseStatus::kOk : storage::RigPoseStatus::kSingleView;
     for (size_t a = 0; a < active.size(); ++a)
       (used[a] ? out.views_used : out.views_rejected).push_back(views[static_cast<size_t>(active[a]->view)].name);
     // 4. Covariance.
@@ -209,7 +199,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
 
 void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid3& board_from_rig) {
   const auto solved = [](const FramePose& f) {
-    return f.status == RigPoseStatus::ok || f.status == RigPoseStatus::single_view;
+    return storage::is_solved(f.status);
   };
   int last = -1;
   for (int i = 0; i < static_cast<int>(frames.size()); ++i) {
@@ -224,7 +214,7 @@ void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid
           const double s = static_cast<double>(f.frame - a.frame) / (b.frame - a.frame);
           f.world_from_board = interpolate(a.world_from_board, b.world_from_board, s);
           f.world_from_rig = f.world_from_board * board_from_rig;
-          f.status = RigPoseStatus::interpolated;
+          f.status = storage::RigPoseStatus::kInterpolated;
           f.sigma_rotation_rad = std::max(a.sigma_rotation_rad, b.sigma_rotation_rad);
           f.sigma_translation_m = std::max(a.sigma_translation_m, b.sigma_translation_m);
         }
@@ -234,4 +224,4 @@ void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid
   }
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

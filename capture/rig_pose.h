@@ -16,8 +16,9 @@
 //     by the residual variance; reported as 1-sigma totals
 //     sigma_rotation_rad = sqrt(trace Σ_rot), sigma_translation_m = sqrt(trace Σ_t)
 //     (translation of the board centre).
-// Status: ok (>= 2 views used), single_view (1 view: weak depth), missing
-// (no usable view), interpolated (a short gap bridged by bridge_gaps()).
+// Status (storage::RigPoseStatus, the store's word for it): ok (>= 2 views
+// used), single_view (1 view: weak depth), missing (no usable view),
+// interpolated (a short gap bridged by bridge_gaps()).
 // world_from_rig = world_from_board · board_from_rig.
 
 #include <filesystem>
@@ -30,8 +31,9 @@
 #include "capture/detect.h"
 #include "core/camera.h"
 #include "core/geometry.h"
+#include "storage/vocabulary.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 /// A calibrated static camera. Only the pinhole model is supported for studio cameras.
 struct StaticView {
@@ -62,12 +64,9 @@ struct RigPoseOptions {
   int max_gap_frames = 5;           ///< bridge_gaps(): longest run of missing frames interpolated
 };
 
-enum class RigPoseStatus { ok, single_view, interpolated, missing };
-std::string to_string(RigPoseStatus s);
-
 struct FramePose {
   int frame = -1;
-  RigPoseStatus status = RigPoseStatus::missing;
+  storage::RigPoseStatus status = storage::RigPoseStatus::kMissing;
   Rigid3 world_from_board;
   Rigid3 world_from_rig;
   int num_views = 0;    ///< views used in the final solve
@@ -136,4 +135,4 @@ struct StaticBoardCornerResidual {
   }
 };
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -7,7 +7,7 @@
 #include "core/error.h"
 #include "core/json_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -90,23 +90,6 @@ fs::path ViewSource::frame_path(int frame) const {
   return fs::path(out);
 }
 
-std::string to_string(SequenceKind kind) {
-  switch (kind) {
-    case SequenceKind::capture: return "capture";
-    case SequenceKind::fisheye_calibration: return "fisheye_calibration";
-    case SequenceKind::hand_eye: return "hand_eye";
-  }
-  return "capture";
-}
-
-SequenceKind sequence_kind_from_string(const std::string& s, const std::string& where) {
-  if (s == "capture") return SequenceKind::capture;
-  if (s == "fisheye_calibration") return SequenceKind::fisheye_calibration;
-  if (s == "hand_eye") return SequenceKind::hand_eye;
-  throw_input_error(where, "unknown sequence kind '{}' (expected capture, fisheye_calibration or hand_eye)",
-                    s);
-}
-
 const SessionSequence* Session::find_sequence(const std::string& n) const {
   for (const auto& s : sequences)
     if (s.name == n) return &s;
@@ -177,7 +160,7 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
     q.subject = jq.at("subject").get<std::string>();
     if (!subject_ids.count(q.subject))
       throw_input_error(where, "field {}/subject: subject '{}' is not listed in /subjects", f, q.subject);
-    q.kind = sequence_kind_from_string(jq.at("kind").get<std::string>(), where + ": field " + f + "/kind");
+    q.kind = storage::sequence_kind_from_string(jq.at("kind").get<std::string>(), where + ": field " + f + "/kind");
     q.num_frames = jq.at("num_frames").get<int>();
     q.frame_rate_hz = jq.at("frame_rate_hz").get<double>();
     if (jq.contains("static_views")) {
@@ -204,7 +187,7 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
     }
     if (jq.contains("calibration_board"))
       q.calibration_board = require_file(root, jq.at("calibration_board"), where, f + "/calibration_board");
-    if (q.kind != SequenceKind::capture && !q.calibration_board)
+    if (q.kind != storage::SequenceKind::kCapture && !q.calibration_board)
       throw_input_error(where, "field {}/calibration_board: required for a {} sequence", f, to_string(q.kind));
     s.sequences.push_back(std::move(q));
   }
@@ -288,4 +271,4 @@ fs::path write_session(const Session& s, const fs::path& dir) {
   return file;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

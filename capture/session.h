@@ -22,7 +22,9 @@
 
 #include <nlohmann/json.hpp>
 
-namespace egocap {
+#include "storage/vocabulary.h"
+
+namespace egocap::capture {
 
 struct SessionSubject {
   std::string id;
@@ -55,11 +57,6 @@ struct ViewSource {
   std::filesystem::path frame_path(int frame) const;
 };
 
-enum class SequenceKind { capture, fisheye_calibration, hand_eye };
-std::string to_string(SequenceKind kind);
-/// InputError naming `where` for an unknown kind.
-SequenceKind sequence_kind_from_string(const std::string& s, const std::string& where);
-
 struct SessionMocap {
   std::filesystem::path file;
   std::string format = "bvh";  ///< "bvh" | "csv"
@@ -68,7 +65,7 @@ struct SessionMocap {
 struct SessionSequence {
   std::string name;
   std::string subject;  ///< a SessionSubject::id
-  SequenceKind kind = SequenceKind::capture;
+  storage::SequenceKind kind = storage::SequenceKind::kCapture;
   int num_frames = 0;
   double frame_rate_hz = 30.0;
   std::map<std::string, ViewSource> static_views;   ///< key: static camera name
@@ -123,4 +120,4 @@ nlohmann::json session_to_json(const Session& s, const std::filesystem::path& ro
 /// referenced files to exist yet. Returns the path written.
 std::filesystem::path write_session(const Session& s, const std::filesystem::path& dir);
 
-}  // namespace egocap
+}  // namespace egocap::capture

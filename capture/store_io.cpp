@@ -12,54 +12,20 @@
 #include "core/log.h"
 #include "core/progress.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace st = storage;
 namespace fs = std::filesystem;
-
-st::SequenceKind to_store(SequenceKind k) {
-  switch (k) {
-    case SequenceKind::capture: return st::SequenceKind::kCapture;
-    case SequenceKind::fisheye_calibration: return st::SequenceKind::kFisheyeCalibration;
-    case SequenceKind::hand_eye: return st::SequenceKind::kHandEye;
-  }
-  return st::SequenceKind::kCapture;
-}
-st::ImageStatus to_store(FrameImageStatus s) {
-  switch (s) {
-    case FrameImageStatus::ok: return st::ImageStatus::kOk;
-    case FrameImageStatus::missing: return st::ImageStatus::kMissing;
-    case FrameImageStatus::unreadable: return st::ImageStatus::kUnreadable;
-  }
-  return st::ImageStatus::kMissing;
-}
-st::RigPoseStatus to_store(RigPoseStatus s) {
-  switch (s) {
-    case RigPoseStatus::ok: return st::RigPoseStatus::kOk;
-    case RigPoseStatus::single_view: return st::RigPoseStatus::kSingleView;
-    case RigPoseStatus::interpolated: return st::RigPoseStatus::kInterpolated;
-    case RigPoseStatus::missing: return st::RigPoseStatus::kMissing;
-  }
-  return st::RigPoseStatus::kMissing;
-}
-RigPoseStatus rig_pose_status_from_store(st::RigPoseStatus s) {
-  switch (s) {
-    case st::RigPoseStatus::kOk: return RigPoseStatus::ok;
-    case st::RigPoseStatus::kSingleView: return RigPoseStatus::single_view;
-    case st::RigPoseStatus::kInterpolated: return RigPoseStatus::interpolated;
-    default: return RigPoseStatus::missing;
-  }
-}
 
 st::RigPoseRow rig_pose_row(st::FrameId frame, const FramePose& f) {
   st::RigPoseRow r;
   r.frame = frame;
-  r.status = to_store(f.status);
-  if (f.status != RigPoseStatus::missing) {
+  r.status = f.status;
+  if (f.status != st::RigPoseStatus::kMissing) {
     r.world_from_rig = f.world_from_rig;
-    r.rms_px = f.status == RigPoseStatus::interpolated ? NAN : f.rms_px;
+    r.rms_px = f.status == st::RigPoseStatus::kInterpolated ? NAN : f.rms_px;
     r.sigma_rotation_rad = f.sigma_rotation_rad;
     r.sigma_translation_m = f.sigma_translation_m;
-    if (f.status != RigPoseStatus::interpolated && !f.covariance.isZero()) r.covariance = f.covariance;
+    if (f.status != st::RigPoseStatus::kInterpolated && !f.covariance.isZero()) r.covariance = f.covariance;
   }
   r.num_views = f.num_views;
   r.num_corners = f.num_corners;
@@ -69,8 +35,8 @@ st::RigPoseRow rig_pose_row(st::FrameId frame, const FramePose& f) {
 FramePose frame_pose_from_row(const st::RigPoseRow& r, int frame_index, const Rigid3& rig_from_board) {
   FramePose p;
   p.frame = frame_index;
-  p.status = r.world_from_rig ? rig_pose_status_from_store(r.status) : RigPoseStatus::missing;
-  if (p.status != RigPoseStatus::missing) {
+  p.status = r.world_from_rig ? r.status : st::RigPoseStatus::kMissing;
+  if (p.status != st::RigPoseStatus::kMissing) {
     p.world_from_rig = *r.world_from_rig;
     p.world_from_board = p.world_from_rig * rig_from_board;
     p.sigma_rotation_rad = r.sigma_rotation_rad;
@@ -110,10 +76,10 @@ ImageCircleMeasurement measure_fisheye_image_circle(const Session& s, const std:
         continue;
       }
       FrameReader reader(*view);
-      FrameImageStatus status{};
+      st::ImageStatus status{};
       std::string message;
       const cv::Mat image = reader.read(static_cast<int>(at), &status, &message);
-      if (status == FrameImageStatus::ok) {
+      if (status == st::ImageStatus::kOk) {
         meter.add(image, reader.path_of(static_cast<int>(at)));
       } else {
         spdlog::info("{}: camera '{}': image circle: skipping a frame: {}", s.name, camera, message);
@@ -194,7 +160,7 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
         {sid, c.name, st::CameraKind::kFisheye, camera_model_to_json(cal.model), std::nullopt, rig_from_camera});
   }
   for (const auto& q : s.sequences) {
-    st::SequenceRow row{sid, std::nullopt, q.name, to_store(q.kind), q.frame_rate_hz, q.num_frames};
+    st::SequenceRow row{sid, std::nullopt, q.name, q.kind, q.frame_rate_hz, q.num_frames};
     if (subjects.count(q.subject)) row.subject = subjects.at(q.subject);
     const st::SequenceId qid = store.upsert_sequence(row);
     std::vector<st::FrameRow> frames;
@@ -207,8 +173,8 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
         FrameReader reader(src);
         for (int i = 0; i < q.num_frames; ++i) {
           const auto status = reader.probe(i);
-          if (status != FrameImageStatus::ok) ++missing_per_cam[cam], ++out.frame_images_missing;
-          images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), rel(reader.path_of(i), s.root), to_store(status)});
+          if (status != st::ImageStatus::kOk) ++missing_per_cam[cam], ++out.frame_images_missing;
+          images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), rel(reader.path_of(i), s.root), status});
         }
       }
     store.upsert_frame_images(images);
@@ -223,7 +189,7 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
 }
 
 TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::SessionId sid, const SessionSequence& q,
-                                       bool quiet, TrackOptions options) {
+                                       const TrackOptions& options) {
   TrackSummary out;
   out.frames = q.num_frames;
   const auto qid = store.find_sequence(sid, q.name);
@@ -253,11 +219,11 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
     for (const auto& r : store.rig_poses(*qid)) {  // in frame order
       const auto it = index_of_frame.find(r.frame.value);
       if (it == index_of_frame.end() || it->second >= job.cursor || !r.world_from_rig) continue;
-      if (r.status == st::RigPoseStatus::kOk || r.status == st::RigPoseStatus::kSingleView)
+      if (st::is_solved(r.status))
         tracker.remember_solved_pose(it->second, *r.world_from_rig);
     }
   }
-  Progress progress("track-rig " + q.name, q.num_frames, "frames", quiet);
+  Progress progress("track-rig " + q.name, q.num_frames, "frames");
   progress.advance(job.cursor);
   const int batch = 10;
   for (int start = static_cast<int>(job.cursor); start < q.num_frames; start += batch) {
@@ -270,7 +236,7 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
       if (!fid) throw InputError(fmt::format("{}: frame {} of '{}' not ingested", store.path().string(), i, q.name));
       rows.push_back(rig_pose_row(*fid, t.pose));
       for (const auto& [cam, status] : t.image_status)
-        if (status == FrameImageStatus::unreadable) {
+        if (status == st::ImageStatus::kUnreadable) {
           spdlog::warn("{}: {}", q.name, t.image_message.at(cam));
           bad_images.push_back({*fid, cams.at(cam), "", st::ImageStatus::kUnreadable});
         }
@@ -298,11 +264,11 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
     p.frame = static_cast<int>(f.row.index);
     if (r) {
       p = frame_pose_from_row(*r, static_cast<int>(f.row.index), rig_from_board);
-      if (p.status == RigPoseStatus::interpolated) p.status = RigPoseStatus::missing;  // re-bridged below
+      if (p.status == st::RigPoseStatus::kInterpolated) p.status = st::RigPoseStatus::kMissing;  // re-bridged below
     }
-    if (p.status == RigPoseStatus::ok || p.status == RigPoseStatus::single_view) {
+    if (st::is_solved(p.status)) {
       ++out.solved;
-      out.single_view += p.status == RigPoseStatus::single_view;
+      out.single_view += p.status == st::RigPoseStatus::kSingleView;
     }
     poses.push_back(p);
     fids.push_back(f.id);
@@ -318,7 +284,7 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
   bridge_gaps(poses, options.pose.max_gap_frames, tracker.board_from_rig());
   std::vector<st::RigPoseRow> interp;
   for (size_t k = 0; k < poses.size(); ++k)
-    if (poses[k].status == RigPoseStatus::interpolated) interp.push_back(rig_pose_row(fids[k], poses[k]));
+    if (poses[k].status == st::RigPoseStatus::kInterpolated) interp.push_back(rig_pose_row(fids[k], poses[k]));
   st::Transaction tx(store);
   if (!interp.empty()) store.upsert_rig_poses(interp);
   store.finish_job(job.id, st::JobStatus::kDone);
@@ -330,4 +296,24 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
   return out;
 }
 
-}  // namespace egocap
+std::vector<TrackSummary> track_rig(st::Store& store, const TrackRigSelection& selection, const TrackOptions& options) {
+  const std::vector<st::Stored<st::SessionId, st::SessionRow>> sessions = store.sessions();
+  if (sessions.empty()) throw InputError(store.path().string() + ": no sessions; run egocap ingest first");
+  std::vector<TrackSummary> out;
+  for (const auto& ses : sessions) {
+    if (!selection.session.empty() && ses.row.name != selection.session) continue;
+    const Session s = session_from_json(ses.row.manifest, ses.row.root_path, ses.row.root_path + "/session.json");
+    for (const auto& q : s.sequences) {
+      if (q.kind != st::SequenceKind::kCapture && q.kind != st::SequenceKind::kHandEye) continue;
+      if (!selection.sequence.empty() && q.name != selection.sequence) continue;
+      if (q.static_views.empty()) continue;
+      out.push_back(track_sequence_into_store(store, s, ses.id, q, options));
+    }
+  }
+  if (out.empty())
+    throw InputError(fmt::format("{}: no sequence matches (session '{}', sequence '{}')", store.path().string(),
+                                 selection.session, selection.sequence));
+  return out;
+}
+
+}  // namespace egocap::capture

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "capture/rig_pose.h"
 #include "capture/session.h"
@@ -12,13 +13,7 @@
 #include "core/image_circle.h"
 #include "storage/store.h"
 
-namespace egocap {
-
-storage::SequenceKind to_store(SequenceKind kind);
-storage::ImageStatus to_store(FrameImageStatus status);
-storage::RigPoseStatus to_store(RigPoseStatus status);
-/// The store's status back (kMissing for anything unknown).
-RigPoseStatus rig_pose_status_from_store(storage::RigPoseStatus status);
+namespace egocap::capture {
 
 /// A frame's pose as a store row: world_from_rig, RMS (NaN for interpolated
 /// frames), uncertainty, covariance (solved frames only), views and corners used.
@@ -66,9 +61,24 @@ struct TrackSummary {
 /// track-rig for one ingested sequence: resumable (a store job with a frame
 /// cursor, batches of 10 frames per transaction), unreadable frames recorded,
 /// short gaps bridged (rig_pose.h bridge_gaps) once all frames are solved.
+/// Progress: a core Progress bar (silenced by Progress::set_enabled(false)).
 /// InputError when the sequence/cameras/frames are not ingested; JobError
 /// (and the job marked failed) when no view ever sees the board.
 TrackSummary track_sequence_into_store(storage::Store& store, const Session& session, storage::SessionId session_id,
-                                       const SessionSequence& sequence, bool quiet, TrackOptions options = {});
+                                       const SessionSequence& sequence, const TrackOptions& options = {});
 
-}  // namespace egocap
+/// Which ingested sequences track-rig solves: of every session in the store
+/// (in store order), its capture and hand_eye sequences with static views
+/// (in manifest order), narrowed by name where a name is given.
+struct TrackRigSelection {
+  std::string session;   ///< a session's name; empty: every session
+  std::string sequence;  ///< a sequence's name; empty: every sequence of the kinds above
+};
+
+/// track_sequence_into_store for every selected sequence (the sessions'
+/// manifests as ingest recorded them). InputError naming the store when it
+/// holds no session, or when the selection matches no sequence.
+std::vector<TrackSummary> track_rig(storage::Store& store, const TrackRigSelection& selection,
+                                    const TrackOptions& options = {});
+
+}  // namespace egocap::capture

@@ -10,17 +10,8 @@
 #include "core/error.h"
 #include "core/image_io.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace fs = std::filesystem;
-
-std::string to_string(FrameImageStatus s) {
-  switch (s) {
-    case FrameImageStatus::ok: return "ok";
-    case FrameImageStatus::missing: return "missing";
-    case FrameImageStatus::unreadable: return "unreadable";
-  }
-  return "missing";
-}
 
 FrameReader::FrameReader(ViewSource source) : source_(std::move(source)) {}
 
@@ -29,42 +20,42 @@ std::string FrameReader::path_of(int frame) const {
   return source_.video->string() + "#" + std::to_string(frame);
 }
 
-FrameImageStatus FrameReader::probe(int frame) {
+storage::ImageStatus FrameReader::probe(int frame) {
   if (source_.images) {
     const fs::path p = source_.frame_path(frame);
     std::error_code ec;
-    return fs::is_regular_file(p, ec) && fs::file_size(p, ec) > 0 ? FrameImageStatus::ok : FrameImageStatus::missing;
+    return fs::is_regular_file(p, ec) && fs::file_size(p, ec) > 0 ? storage::ImageStatus::kOk : storage::ImageStatus::kMissing;
   }
   if (video_frames_ < 0) {
     cv::VideoCapture cap(source_.video->string());
     video_frames_ = cap.isOpened() ? static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT)) : 0;
   }
-  return frame < video_frames_ ? FrameImageStatus::ok : FrameImageStatus::missing;
+  return frame < video_frames_ ? storage::ImageStatus::kOk : storage::ImageStatus::kMissing;
 }
 
-cv::Mat FrameReader::read(int frame, FrameImageStatus* status, std::string* message) {
-  const auto fail = [&](FrameImageStatus s, const std::string& m) {
+cv::Mat FrameReader::read(int frame, storage::ImageStatus* status, std::string* message) {
+  const auto fail = [&](storage::ImageStatus s, const std::string& m) {
     *status = s;
     if (message) *message = m;
     return cv::Mat();
   };
   if (source_.images) {
     const fs::path p = source_.frame_path(frame);
-    if (!fs::is_regular_file(p)) return fail(FrameImageStatus::missing, p.string() + ": no such file");
+    if (!fs::is_regular_file(p)) return fail(storage::ImageStatus::kMissing, p.string() + ": no such file");
     try {
       cv::Mat m = read_image(p);
-      if (m.empty()) return fail(FrameImageStatus::unreadable, p.string() + ": empty image");
-      *status = FrameImageStatus::ok;
+      if (m.empty()) return fail(storage::ImageStatus::kUnreadable, p.string() + ": empty image");
+      *status = storage::ImageStatus::kOk;
       return m;
     } catch (const std::exception& e) {
-      return fail(FrameImageStatus::unreadable, e.what());
+      return fail(storage::ImageStatus::kUnreadable, e.what());
     }
   }
   if (!video_) {
     video_ = std::make_unique<cv::VideoCapture>(source_.video->string());
     next_video_frame_ = 0;
   }
-  if (!video_->isOpened()) return fail(FrameImageStatus::unreadable, source_.video->string() + ": cannot open video");
+  if (!video_->isOpened()) return fail(storage::ImageStatus::kUnreadable, source_.video->string() + ": cannot open video");
   if (frame != next_video_frame_) {
     video_->set(cv::CAP_PROP_POS_FRAMES, frame);
     next_video_frame_ = frame;
@@ -73,8 +64,8 @@ cv::Mat FrameReader::read(int frame, FrameImageStatus* status, std::string* mess
   const bool ok = video_->read(m);
   ++next_video_frame_;
   if (!ok || m.empty())
-    return fail(FrameImageStatus::missing, fmt::format("{}: no frame {}", source_.video->string(), frame));
-  *status = FrameImageStatus::ok;
+    return fail(storage::ImageStatus::kMissing, fmt::format("{}: no frame {}", source_.video->string(), frame));
+  *status = storage::ImageStatus::kOk;
   return m;
 }
 
@@ -236,7 +227,7 @@ std::vector<ViewObservations> guided_view_corners(const Board& board, const std:
 
 namespace {
 
-bool solved(const FramePose& p) { return p.status == RigPoseStatus::ok || p.status == RigPoseStatus::single_view; }
+bool solved(const FramePose& p) { return storage::is_solved(p.status); }
 
 bool contains(const std::vector<std::string>& v, const std::string& s) {
   return std::find(v.begin(), v.end(), s) != v.end();
@@ -323,11 +314,11 @@ TrackedFrame RigTracker::track(int frame) {
   TrackedFrame out;
   std::vector<cv::Mat> images(views_.size());
   for (size_t v = 0; v < views_.size(); ++v) {
-    FrameImageStatus st = FrameImageStatus::ok;
+    storage::ImageStatus st = storage::ImageStatus::kOk;
     std::string msg;
     images[v] = readers_[v].read(frame, &st, &msg);
     out.image_status[views_[v].name] = st;
-    if (st != FrameImageStatus::ok) out.image_message[views_[v].name] = msg;
+    if (st != storage::ImageStatus::kOk) out.image_message[views_[v].name] = msg;
   }
   const auto detect_and_solve = [&](const std::vector<cv::Rect>* rois) {
     std::vector<ViewObservations> obs = detect_views(images, rois);
@@ -384,4 +375,4 @@ void RigTracker::remember_solved_pose(int frame, const Rigid3& world_from_rig) {
   last_pose_frame_ = frame;
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

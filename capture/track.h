@@ -1,10 +1,12 @@
 #pragma once
 // Tracking the rig board through a session's sequence: frame reading from
 // image sequences (printf patterns) or videos, per-view detection, per-frame
-// pose (capture/rig_pose.h). Storage-free: the CLI writes what it returns.
+// pose (capture/rig_pose.h). It writes nothing: track_sequence_into_store
+// (capture/store_io.h) records what it returns, resumably.
 //
-// Frame status per view: ok, missing (no file / past the video's end),
-// unreadable (a file that does not decode). Neither is fatal.
+// Frame status per view (storage::ImageStatus, the word the store records):
+// ok, missing (no file / past the video's end), unreadable (a file that does
+// not decode). Neither is fatal.
 
 #include <filesystem>
 #include <map>
@@ -20,10 +22,7 @@
 #include "capture/rig_pose.h"
 #include "capture/session.h"
 
-namespace egocap {
-
-enum class FrameImageStatus { ok, missing, unreadable };
-std::string to_string(FrameImageStatus s);
+namespace egocap::capture {
 
 /// Reads the frames of one view. Owns its cv::VideoCapture for a video view
 /// (sequential reads are fast; a jump re-seeks).
@@ -32,9 +31,9 @@ class FrameReader {
   explicit FrameReader(ViewSource source);
   /// Frame `frame` (0-based); empty Mat with `status` set when not ok, and
   /// `message` saying why.
-  cv::Mat read(int frame, FrameImageStatus* status, std::string* message = nullptr);
+  cv::Mat read(int frame, storage::ImageStatus* status, std::string* message = nullptr);
   /// Existence only (no decoding) — what ingest records. Videos: frame < frame count.
-  FrameImageStatus probe(int frame);
+  storage::ImageStatus probe(int frame);
   /// Image path of a frame; for a video "<video file>#<frame>".
   std::string path_of(int frame) const;
 
@@ -82,7 +81,7 @@ struct TrackOptions {
 
 struct TrackedFrame {
   FramePose pose;
-  std::map<std::string, FrameImageStatus> image_status;  ///< per static camera
+  std::map<std::string, storage::ImageStatus> image_status;  ///< per static camera
   std::map<std::string, std::string> image_message;     ///< why, when not ok
   std::map<std::string, int> corners_seen;             ///< per static camera
   bool roi_search = false;  ///< the pose came from the predicted-ROI search (false: full images)
@@ -186,4 +185,4 @@ std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detect
 /// The rig definition's board_from_rig for a session (identity without a rig file).
 Rigid3 session_board_from_rig(const Session& session);
 
-}  // namespace egocap
+}  // namespace egocap::capture

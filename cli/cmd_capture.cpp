@@ -27,10 +27,10 @@ namespace st = egocap::storage;
 namespace fs = std::filesystem;
 
 void run_ingest(const std::string& session_dir, const std::string& db_path) {
-  const egocap::Session s = egocap::read_session(session_dir);
-  for (const auto& w : egocap::session_warnings(s)) spdlog::warn("ingest: {}: {}", session_dir, w);
+  const egocap::capture::Session s = egocap::capture::read_session(session_dir);
+  for (const auto& w : egocap::capture::session_warnings(s)) spdlog::warn("ingest: {}: {}", session_dir, w);
   auto store = st::Store::open(db_path);
-  const egocap::IngestSummary r = egocap::ingest_session(s, store);
+  const egocap::capture::IngestSummary r = egocap::capture::ingest_session(s, store);
   spdlog::info("ingested session '{}': {} subjects, {} cameras, {} sequences, {} frames ({} frame images missing)",
                s.name, s.subjects.size(), r.cameras, r.sequences, r.frames, r.frame_images_missing);
 }
@@ -39,23 +39,7 @@ void run_track_rig(const std::string& db_path, const std::string& session_name, 
   st::OpenOptions open_options;
   open_options.create_if_missing = false;
   auto store = st::Store::open(db_path, open_options);
-  std::vector<st::Stored<st::SessionId, st::SessionRow>> sessions = store.sessions();
-  if (sessions.empty()) throw egocap::InputError(db_path + ": no sessions; run egocap ingest first");
-  bool any = false;
-  for (const auto& ses : sessions) {
-    if (!session_name.empty() && ses.row.name != session_name) continue;
-    const egocap::Session s = egocap::session_from_json(ses.row.manifest, ses.row.root_path, ses.row.root_path + "/session.json");
-    for (const auto& q : s.sequences) {
-      if (q.kind != egocap::SequenceKind::capture && q.kind != egocap::SequenceKind::hand_eye) continue;
-      if (!sequence_name.empty() && q.name != sequence_name) continue;
-      if (q.static_views.empty()) continue;
-      egocap::track_sequence_into_store(store, s, ses.id, q, egocap::cli::quiet());
-      any = true;
-    }
-  }
-  if (!any)
-    throw egocap::InputError(fmt::format("{}: no sequence matches (session '{}', sequence '{}')", db_path, session_name,
-                                         sequence_name));
+  egocap::capture::track_rig(store, {session_name, sequence_name});
 }
 
 // ---------------------------------------------------------------------------
@@ -82,10 +66,10 @@ void register_capture(CLI::App& root) {
   studio->add_flag("--fix-aspect-ratio", fix_aspect, "keep fx = fy");
   studio->add_option("IMAGES", images, "board images of one camera")->required();
   studio->callback([] {
-    egocap::IntrinsicsOptions opt;
+    egocap::capture::IntrinsicsOptions opt;
     opt.fix_aspect_ratio = fix_aspect;
     std::vector<fs::path> paths(images.begin(), images.end());
-    const auto r = egocap::calibrate_intrinsics(egocap::Board::load(board_path), paths, opt);
+    const auto r = egocap::capture::calibrate_intrinsics(egocap::capture::Board::load(board_path), paths, opt);
     for (const auto& p : r.images_skipped) spdlog::warn("{}: board not found, skipped", p.string());
     egocap::CameraCalibration c{fs::path(out_path).stem().string(), r.camera, std::nullopt};
     egocap::save_camera_file(c, out_path);
@@ -107,15 +91,15 @@ void register_capture(CLI::App& root) {
   rigc->add_option("--outlier-px", rig_outlier, "fisheye frames above this RMS (and 3x the median) are dropped")
       ->capture_default_str();
   rigc->callback([] {
-    const egocap::Session s = egocap::read_session(rig_session);
-    egocap::RigCalibrationOptions opt;
+    const egocap::capture::Session s = egocap::capture::read_session(rig_session);
+    egocap::capture::RigCalibrationOptions opt;
     opt.sequence = rig_sequence;
     opt.huber_px = rig_huber;
     opt.outlier_frame_rms_px = rig_outlier;
     opt.quiet = egocap::cli::quiet();
-    const egocap::RigCalibrationResult r = egocap::calibrate_rig(s, opt);
+    const egocap::capture::RigCalibrationResult r = egocap::capture::calibrate_rig(s, opt);
     const fs::path out = rig_out.empty() ? s.root / "calibration/rig/calibrated" : fs::path(rig_out);
-    const auto files = egocap::write_rig_calibration(s, r, out, rig_update);
+    const auto files = egocap::capture::write_rig_calibration(s, r, out, rig_update);
     std::cout << fmt::format("sequence {}: {} frames, rig board posed in {}, static rms_px {:.3f}, rotation spread "
                              "{:.1f}/{:.1f}/{:.1f} deg\n",
                              r.sequence, r.frames_total, r.frames_with_rig_pose, r.static_rms_px,

@@ -41,15 +41,15 @@ void register_fisheye(CLI::App& root) {
   cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")
       ->check(egocap::cli::integer_in(1, 100000));
   cmd->callback([] {
-    const egocap::Board board = egocap::Board::load(args.board);
-    const auto frames = egocap::read_calibration_frames(args.images, args.video_stride);
+    const egocap::capture::Board board = egocap::capture::Board::load(args.board);
+    const auto frames = egocap::capture::read_calibration_frames(args.images, args.video_stride);
     if (!egocap::cli::quiet()) spdlog::info("detecting the board in {} images from {}", frames.size(), args.images);
-    egocap::OCamCalibrationOptions opt;
+    egocap::capture::OCamCalibrationOptions opt;
     opt.pol_degree = args.pol_degree;
     opt.num_threads = args.threads;
-    egocap::FisheyeDetectionOptions det;
+    egocap::capture::FisheyeDetectionOptions det;
     det.num_threads = args.threads;
-    const egocap::FisheyeCalibrationRun run = egocap::calibrate_fisheye_frames(frames, board, opt, det);
+    const egocap::capture::FisheyeCalibrationRun run = egocap::capture::calibrate_fisheye_frames(frames, board, opt, det);
     const auto& rep = run.result.report;
     for (const auto& ir : rep.images)
       if (!ir.used) spdlog::warn("{}: not used: {} ({})", ir.image_name, ir.rejection, ir.detail);

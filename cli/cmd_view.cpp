@@ -36,16 +36,16 @@ namespace fs = std::filesystem;
 /// The session's rig board in the rig frame, with the lines the page draws:
 /// each tag's outline (AprilGrid) or the grid between neighbouring corners.
 std::optional<egocap::viewer::BoardGeometry> board_geometry(const egocap::storage::SessionRow& row) {
-  const egocap::Session session = egocap::read_session(row.root_path);
-  const egocap::Board board = egocap::Board::load(session.board);
-  const egocap::Rigid3 rig_from_board = egocap::session_board_from_rig(session).inverse();
+  const egocap::capture::Session session = egocap::capture::read_session(row.root_path);
+  const egocap::capture::Board board = egocap::capture::Board::load(session.board);
+  const egocap::Rigid3 rig_from_board = egocap::capture::session_board_from_rig(session).inverse();
   egocap::viewer::BoardGeometry g;
   for (const egocap::Vec3& x_in_board : board.corner_points()) g.corners_in_rig_m.push_back(rig_from_board * x_in_board);
   const int n = static_cast<int>(g.corners_in_rig_m.size());
   auto edge = [&](int a, int b) {
     if (a >= 0 && b >= 0 && a < n && b < n) g.edges.push_back({a, b});
   };
-  if (board.type() == egocap::BoardType::aprilgrid) {
+  if (board.type() == egocap::capture::BoardType::aprilgrid) {
     for (int t = 0; t < board.num_tags(); ++t)
       if (const auto ids = board.tag_corner_ids(board.spec().first_id + t))
         for (int k = 0; k < 4; ++k) edge((*ids)[k], (*ids)[(k + 1) % 4]);
@@ -64,11 +64,11 @@ std::optional<egocap::viewer::BoardGeometry> board_geometry(const egocap::storag
 /// (BoardDetector is not thread-safe; the HTTP workers live as long as the server).
 std::vector<egocap::Vec2> detect_board(const egocap::storage::SessionRow& row, const std::string& /*camera*/,
                                        const cv::Mat& image, const std::optional<cv::Rect>& roi) {
-  thread_local std::map<std::string, std::unique_ptr<egocap::BoardDetector>> detectors;
+  thread_local std::map<std::string, std::unique_ptr<egocap::capture::BoardDetector>> detectors;
   auto& d = detectors[row.root_path];
   if (!d) {
-    const egocap::Session session = egocap::read_session(row.root_path);
-    d = std::make_unique<egocap::BoardDetector>(egocap::Board::load(session.board));
+    const egocap::capture::Session session = egocap::capture::read_session(row.root_path);
+    d = std::make_unique<egocap::capture::BoardDetector>(egocap::capture::Board::load(session.board));
   }
   std::vector<egocap::Vec2> out;
   for (const auto& c : (roi ? d->detect(image, *roi) : d->detect(image)).corners) out.push_back(c.uv_px);

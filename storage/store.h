@@ -49,6 +49,7 @@
 
 #include "core/geometry.h"
 #include "core/skeleton.h"
+#include "storage/vocabulary.h"
 
 struct sqlite3;
 struct sqlite3_stmt;
@@ -83,28 +84,8 @@ struct Stored {
   Row row;
 };
 
-// ---------------------------------------------------------------------------
-// Enumerations (stored as short lower-case words, see to_string()).
-enum class Split { kTrain, kValidation };                          // "train", "validation"
-enum class CameraKind { kStatic, kFisheye };                       // "static", "fisheye"
-enum class SequenceKind { kCapture, kFisheyeCalibration, kHandEye };  // "capture", "fisheye_calibration", "hand_eye"
-enum class ImageStatus { kOk, kMissing, kUnreadable };             // "ok", "missing", "unreadable"
-enum class RigPoseStatus { kOk, kSingleView, kInterpolated, kMissing };  // "ok", "single_view", "interpolated", "missing"
-enum class JobStatus { kRunning, kDone, kFailed };                 // "running", "done", "failed"
-
-std::string to_string(Split v);
-std::string to_string(CameraKind v);
-std::string to_string(SequenceKind v);
-std::string to_string(ImageStatus v);
-std::string to_string(RigPoseStatus v);
-std::string to_string(JobStatus v);
-/// Parsers; InputError "<where>: expected one of ..., got '<text>'".
-Split split_from_string(const std::string& s, const std::string& where);
-CameraKind camera_kind_from_string(const std::string& s, const std::string& where);
-SequenceKind sequence_kind_from_string(const std::string& s, const std::string& where);
-ImageStatus image_status_from_string(const std::string& s, const std::string& where);
-RigPoseStatus rig_pose_status_from_string(const std::string& s, const std::string& where);
-JobStatus job_status_from_string(const std::string& s, const std::string& where);
+// Enumerations (Split, CameraKind, SequenceKind, ImageStatus, RigPoseStatus,
+// JobStatus): storage/vocabulary.h, the one set every stage shares.
 
 /// Bits of Label2dRow::flags.
 namespace label_flags {

@@ -9,7 +9,7 @@
 
 namespace egocap::synth {
 
-BoardLayer render_board_layer(const Board& board, const CameraModel& camera, const Rigid3& cam_from_board,
+BoardLayer render_board_layer(const capture::Board& board, const CameraModel& camera, const Rigid3& cam_from_board,
                               const BoardRenderOptions& options) {
   BoardLayer layer;
   const int w = image_width(camera), h = image_height(camera);

@@ -32,7 +32,7 @@ struct BoardRenderOptions {
   double back_albedo = 0.45; ///< albedo of the board's back plate
 };
 
-BoardLayer render_board_layer(const Board& board, const CameraModel& camera, const Rigid3& cam_from_board,
+BoardLayer render_board_layer(const capture::Board& board, const CameraModel& camera, const Rigid3& cam_from_board,
                               const BoardRenderOptions& options = {});
 
 }  // namespace egocap::synth

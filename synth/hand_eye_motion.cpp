@@ -5,7 +5,7 @@
 
 namespace egocap::synth {
 
-Rigid3 hand_eye_world_from_calibration_board(const Board& calibration_board) {
+Rigid3 hand_eye_world_from_calibration_board(const capture::Board& calibration_board) {
   Mat3 rb;  // board x along world y, board y along world x, board z down (front faces up)
   rb.col(0) = Vec3(0, 1, 0);
   rb.col(1) = Vec3(1, 0, 0);

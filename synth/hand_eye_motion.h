@@ -37,7 +37,7 @@ inline constexpr double kHandEyeBoardHeightM = 0.90;
 /// Pose of the calibration board (board frame → world, metres): horizontal,
 /// printed side up, on a stand kHandEyeBoardHeightM high in front of the
 /// wearer (centre at x = 0.65 m).
-Rigid3 hand_eye_world_from_calibration_board(const Board& calibration_board);
+Rigid3 hand_eye_world_from_calibration_board(const capture::Board& calibration_board);
 
 /// Head motion of the hand–eye sequence at time t_s (seconds): standing at
 /// the origin facing +x, looking around near level (see the constraints above).

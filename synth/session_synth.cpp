@@ -54,7 +54,7 @@ class ViewSink {
   /// Closes the view and returns where its frames are. A video is read back:
   /// cv::VideoWriter reports no write errors, so a full disk shows only as a
   /// file that does not open or holds fewer frames (JobError naming it).
-  ViewSource finish() {
+  capture::ViewSource finish() {
     if (video_ && writer_.isOpened()) {
       writer_.release();
       const fs::path file = root_ / (rel_dir_ + ".mp4");
@@ -70,8 +70,8 @@ class ViewSink {
   json manifest_entry() const {
     return video_ ? json{{"video", rel_dir_ + ".mp4"}} : json{{"images", rel_dir_ + "/%06d.png"}};
   }
-  ViewSource source() const {
-    ViewSource s;
+  capture::ViewSource source() const {
+    capture::ViewSource s;
     if (video_)
       s.video = rel_dir_ + ".mp4";
     else
@@ -92,8 +92,8 @@ struct Studio {
   std::vector<CameraCalibration> statics;
   std::vector<cv::Mat> static_backgrounds;
   HeadRig rig;
-  Board rig_board = Board::from_spec(rig_board_spec("aprilgrid"));
-  Board calib_board = Board::from_spec(calibration_board_spec("aprilgrid"));
+  capture::Board rig_board = capture::Board::from_spec(rig_board_spec("aprilgrid"));
+  capture::Board calib_board = capture::Board::from_spec(calibration_board_spec("aprilgrid"));
 };
 
 json corners_json(const std::vector<CornerView>& corners) {
@@ -104,7 +104,7 @@ json corners_json(const std::vector<CornerView>& corners) {
 
 /// Corners of a board seen by a fisheye (no body): 2 when in the valid FOV and
 /// the printed side faces the camera, else 0.
-std::vector<CornerView> fisheye_corners(const Board& board, const Rigid3& cam_from_board, const CameraModel& cam,
+std::vector<CornerView> fisheye_corners(const capture::Board& board, const Rigid3& cam_from_board, const CameraModel& cam,
                                         const PosedBody* body, const Rigid3& world_from_cam) {
   std::vector<CornerView> out;
   const bool front = cam_from_board.inverse().translation.z() < 0;
@@ -132,8 +132,8 @@ std::string subject_id(int i) { return fmt::format("s{:02d}", i + 1); }
 
 }  // namespace
 
-BoardSpec rig_board_spec(const std::string& type) {
-  BoardSpec s;
+capture::BoardSpec rig_board_spec(const std::string& type) {
+  capture::BoardSpec s;
   if (type == "aprilgrid") {
     // Few large tags, as a lab would print for a board that the studio ring
     // sees from 2-3 m: 2 × 3 tag36h11 of 140 mm (17.5 mm bits, ~4-5 px per bit
@@ -142,7 +142,7 @@ BoardSpec rig_board_spec(const std::string& type) {
     // 0.3-0.5 px off). 35 mm spacing: two bits, every tag keeps its own
     // one-bit white quiet zone. 0.55 × 0.375 m with the margin: about the
     // checkerboard rig board's 0.48 × 0.41 m.
-    s.type = BoardType::aprilgrid;
+    s.type = capture::BoardType::aprilgrid;
     s.rows = 2;
     s.cols = 3;
     s.tag_size_m = 0.14;
@@ -152,17 +152,17 @@ BoardSpec rig_board_spec(const std::string& type) {
     // The same 2 × 3 grid of 140 mm tag36h11 as Kalibr's target generator
     // prints it: 2-bit black border (14 mm bits), gaps of 0.3 × the tag size
     // with a black square at every crossing, tag 0 bottom-left.
-    s.type = BoardType::aprilgrid;
+    s.type = capture::BoardType::aprilgrid;
     s.rows = 2;
     s.cols = 3;
     s.tag_size_m = 0.14;
     s.tag_spacing_m = 0.3 * 0.14;
     s.border_bits = 2;
-    s.first_tag = FirstTag::bottom_left;
+    s.first_tag = capture::FirstTag::bottom_left;
     s.corner_squares = true;
     s.margin_m = 0.03;
   } else if (type == "checkerboard") {
-    s.type = BoardType::checkerboard;
+    s.type = capture::BoardType::checkerboard;
     s.inner_cols = 5;  // few large squares: the static cameras see the board small and slanted
     s.inner_rows = 4;
     s.square_size_m = 0.07;
@@ -173,14 +173,14 @@ BoardSpec rig_board_spec(const std::string& type) {
   return s;
 }
 
-BoardSpec calibration_board_spec(const std::string& type) {
-  BoardSpec s = rig_board_spec(type);
+capture::BoardSpec calibration_board_spec(const std::string& type) {
+  capture::BoardSpec s = rig_board_spec(type);
   // A board that fills a wide angle of the fisheye's view from 0.3-0.6 m (60-90°
   // across): the views that make the OCam intrinsics observable to <= 0.1 px
   // (capture's tests/capture/ocam_test_lens.h ViewDesign; a 0.42 m board at
   // 0.45-0.85 m left 0.5 px of model error). 0.61 × 0.45 m of tags; 60 mm tags
   // are 4-8 px per bit at 1280×1024 from that range.
-  if (s.type == BoardType::aprilgrid) {
+  if (s.type == capture::BoardType::aprilgrid) {
     s.rows = 6;
     s.cols = 8;
     s.tag_size_m = 0.06;
@@ -277,8 +277,8 @@ SynthSummary synthesize_session(const SynthOptions& o) {
     sco.width = o.width;
     sco.height = o.height;
     st.statics = make_static_cameras(sco, o.seed);
-    st.rig_board = Board::from_spec(rig_board_spec(o.board), "rig board");
-    st.calib_board = Board::from_spec(calibration_board_spec(o.board), "calibration board");
+    st.rig_board = capture::Board::from_spec(rig_board_spec(o.board), "rig board");
+    st.calib_board = capture::Board::from_spec(calibration_board_spec(o.board), "calibration board");
     HeadRigOptions hro;
     hro.width = o.width;
     hro.height = o.height;
@@ -290,7 +290,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
     fs::create_directories(tmp / "boards");
     st.rig_board.save(tmp / "boards/rig_board.json");
     st.calib_board.save(tmp / "boards/calib_board.json");
-    Session session;
+    capture::Session session;
     session.name = fmt::format("synth-seed{}", o.seed);
     session.created_by = "egocap synth 0.1.0";
     session.board = "boards/rig_board.json";
@@ -383,10 +383,10 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       const std::string sdir = "sequences/" + seq;
       const fs::path tdir = tmp / "truth" / seq;
       fs::create_directories(tdir);
-      SessionSequence ss;
+      capture::SessionSequence ss;
       ss.name = seq;
       ss.subject = subject_id(s);
-      ss.kind = SequenceKind::capture;
+      ss.kind = storage::SequenceKind::kCapture;
       ss.num_frames = o.frames;
       ss.frame_rate_hz = o.frame_rate_hz;
       std::vector<ViewSink> static_sinks, fish_sinks;
@@ -520,7 +520,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       json mt = mx.truth;
       mt["file"] = sdir + "/mocap.bvh";
       mocap_truth["sequences"][seq] = mt;
-      ss.mocap = SessionMocap{sdir + "/mocap.bvh", "bvh"};
+      ss.mocap = capture::SessionMocap{sdir + "/mocap.bvh", "bvh"};
       write_json_file(tdir / "rig_poses.json", rig_poses);
       write_json_file(tdir / "body_poses.json", body_poses);
       write_json_file(tdir / "labels3d.json", labels3d);
@@ -557,10 +557,10 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         rb.col(2) = Vec3(1, 0, 0);
         const Vec3 board_centre_w(1.5, 0.0, 1.2);
         const Rigid3 world_from_calib(rb, board_centre_w - rb * centre_b);
-        SessionSequence ss;
+        capture::SessionSequence ss;
         ss.name = seq;
         ss.subject = subject_id(0);
-        ss.kind = SequenceKind::fisheye_calibration;
+        ss.kind = storage::SequenceKind::kFisheyeCalibration;
         ss.num_frames = o.calibration_frames;
         ss.frame_rate_hz = o.frame_rate_hz;
         ss.calibration_board = "boards/calib_board.json";
@@ -617,10 +617,10 @@ SynthSummary synthesize_session(const SynthOptions& o) {
         fs::create_directories(tdir);
         const BodyModel& body = bodies[0];
         const Rigid3 world_from_calib = hand_eye_world_from_calibration_board(st.calib_board);
-        SessionSequence ss;
+        capture::SessionSequence ss;
         ss.name = seq;
         ss.subject = subject_id(0);
-        ss.kind = SequenceKind::hand_eye;
+        ss.kind = storage::SequenceKind::kHandEye;
         ss.num_frames = o.calibration_frames;
         ss.frame_rate_hz = o.frame_rate_hz;
         ss.calibration_board = "boards/calib_board.json";
@@ -673,7 +673,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
     progress.finish();
     write_json_file(tmp / "truth/mocap.json", mocap_truth);
     write_json_file(tmp / "truth/studio.json", studio_truth);
-    write_session(session, tmp);
+    capture::write_session(session, tmp);
     summary.sequences = static_cast<int>(session.sequences.size());
 
     // Publish: replace the target only now that everything is written.

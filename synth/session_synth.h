@@ -107,7 +107,7 @@ tracker::BodyModel subject_body(uint64_t seed, int subject_index);
 SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const tracker::BodyModel& skeleton);
 
 /// The rig board and calibration board specs for a board type.
-BoardSpec rig_board_spec(const std::string& type);
-BoardSpec calibration_board_spec(const std::string& type);
+capture::BoardSpec rig_board_spec(const std::string& type);
+capture::BoardSpec calibration_board_spec(const std::string& type);
 
 }  // namespace egocap::synth

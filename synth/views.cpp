@@ -243,7 +243,7 @@ void composite_board(cv::Mat& bgr255, const BoardLayer& layer, const tracker::Re
 
 }  // namespace
 
-StaticFrame render_static_view(const PosedBody& body, const Board& board, const Rigid3& world_from_board,
+StaticFrame render_static_view(const PosedBody& body, const capture::Board& board, const Rigid3& world_from_board,
                                const CameraModel& camera, const Rigid3& cam_from_world, const cv::Mat& background,
                                const ViewOptions& o, uint64_t noise_seed) {
   StaticFrame f;
@@ -311,7 +311,7 @@ FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraMo
   return f;
 }
 
-cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
+cv::Mat render_fisheye_board_view(const capture::Board& board, const Rigid3& world_from_board, const CameraModel& camera,
                                   const Rigid3& cam_from_world, const PosedBody* body, const ViewOptions& o,
                                   uint64_t noise_seed) {
   thread_local tracker::RenderResult rr;

@@ -74,7 +74,7 @@ struct StaticFrame {
   std::vector<CornerView> corners;  ///< every corner of the board, id order
 };
 
-StaticFrame render_static_view(const tracker::PosedBody& body, const Board& board, const Rigid3& world_from_board,
+StaticFrame render_static_view(const tracker::PosedBody& body, const capture::Board& board, const Rigid3& world_from_board,
                                const CameraModel& camera, const Rigid3& cam_from_world, const cv::Mat& background,
                                const ViewOptions& options, uint64_t noise_seed);
 
@@ -97,7 +97,7 @@ FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraMo
 
 /// A plain scene with no body (calibration sequences): the fisheye sees a
 /// board over the green studio; the board is composited over the background.
-cv::Mat render_fisheye_board_view(const Board& board, const Rigid3& world_from_board, const CameraModel& camera,
+cv::Mat render_fisheye_board_view(const capture::Board& board, const Rigid3& world_from_board, const CameraModel& camera,
                                   const Rigid3& cam_from_world, const tracker::PosedBody* body,
                                   const ViewOptions& options, uint64_t noise_seed);
 

@@ -205,9 +205,9 @@ inline const fs::path& session_root() {
 
 inline void fuzz_session(const std::string& bytes) {
   write_bytes(session_root() / "session.json", bytes);
-  const Session s = read_session(session_root());
-  session_warnings(s);
-  session_to_json(s, s.root);
+  const capture::Session s = capture::read_session(session_root());
+  capture::session_warnings(s);
+  capture::session_to_json(s, s.root);
   for (const auto& q : s.sequences) {
     for (const auto* views : {&q.static_views, &q.fisheye_views})
       for (const auto& [cam, view] : *views)
@@ -216,17 +216,17 @@ inline void fuzz_session(const std::string& bytes) {
 }
 
 /// What detection and synth ask of a board first.
-inline void use_board(const Board& b) {
-  Board::from_json(b.to_json(), "round trip");
+inline void use_board(const capture::Board& b) {
+  capture::Board::from_json(b.to_json(), "round trip");
   b.albedo(b.centre_m().head<2>());
   b.feature_size_m();
   if (b.num_tags() > 0) b.tag_corner_ids(0);
   if (b.max_corner_id() > 0) b.corner_point(b.max_corner_id() - 1);
 }
 
-inline void fuzz_board_json(const std::string& bytes) { use_board(Board::load(scratch_file("board.json", bytes))); }
+inline void fuzz_board_json(const std::string& bytes) { use_board(capture::Board::load(scratch_file("board.json", bytes))); }
 inline void fuzz_board_kalibr_yaml(const std::string& bytes) {
-  use_board(Board::load(scratch_file("board.yaml", bytes)));
+  use_board(capture::Board::load(scratch_file("board.yaml", bytes)));
 }
 
 // --- tracker ----------------------------------------------------------------

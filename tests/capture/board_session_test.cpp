@@ -15,6 +15,7 @@
 
 namespace fs = std::filesystem;
 using namespace egocap;
+using namespace egocap::capture;
 using nlohmann::json;
 
 namespace {

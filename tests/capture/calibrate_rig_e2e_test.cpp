@@ -16,6 +16,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 // ---------------------------------------------------------------- synth e2e

@@ -21,6 +21,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {
@@ -84,7 +85,7 @@ Scene make_scene(int frames, Vec3 axis_mask = Vec3(1, 1, 1), double noise_px = 0
     const Rigid3 wfb = h * world_from_board0;
     HandEyeFrame f;
     f.frame = i;
-    f.rig_status = RigPoseStatus::ok;
+    f.rig_status = storage::RigPoseStatus::kOk;
     for (size_t v = 0; v < p.static_views.size(); ++v) {
       ViewObservations vo;
       vo.view = static_cast<int>(v);

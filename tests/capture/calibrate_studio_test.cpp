@@ -9,6 +9,7 @@
 #include "capture/calibrate_studio.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 TEST(CalibrateStudio, MatchesOpenCvDocReference) {

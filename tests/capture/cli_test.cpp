@@ -18,6 +18,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {

@@ -11,6 +11,7 @@
 #include "tests/capture/synth_util.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 // AprilTag corners on synth's studio views (the rig board's 140 mm tags, ~35 px

@@ -18,7 +18,7 @@
 #include "core/camera_io.h"
 #include "tests/test_paths.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 namespace fs = std::filesystem;
 
@@ -125,4 +125,4 @@ TEST(OCamCalibFiles, RefittedInversePolynomialMatchesDirectMapping) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

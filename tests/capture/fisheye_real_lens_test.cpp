@@ -14,7 +14,7 @@
 #include "core/error.h"
 #include "tests/test_paths.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 namespace fs = std::filesystem;
 
@@ -118,4 +118,4 @@ TEST(FisheyeRealLens, MissingFolderIsAnInputError) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -18,7 +18,7 @@
 #include "tests/capture/fisheye_synth_util.h"
 #include "tests/capture/ocam_test_lens.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 namespace fs = std::filesystem;
 
@@ -86,4 +86,4 @@ TEST(FisheyeSynthCalibration, TrueCornersWithNoiseRecoverTheStudioLens) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

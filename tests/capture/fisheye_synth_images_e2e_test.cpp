@@ -20,7 +20,7 @@
 #include "tests/capture/fisheye_synth_util.h"
 #include "tests/capture/ocam_test_lens.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 namespace fs = std::filesystem;
 
@@ -122,4 +122,4 @@ TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -16,6 +16,7 @@
 #include "tests/capture/synth_util.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 // synth's checkerboard studio, seed 2 (3 frames): SB alone finds the whole
@@ -39,7 +40,7 @@ TEST(GuidedCorners, SynthCheckerboardSeed2MultiViewAgainstTruth) {
       const Rigid3 tr = rigid_from_json(truth["frames"][static_cast<size_t>(i)]["world_from_rig"], "truth");
       const double te = 1e3 * translation_distance_m(t.pose.world_from_rig, tr);
       const double re = rad_to_deg(rotation_distance_rad(t.pose.world_from_rig, tr));
-      multi[guided] += t.pose.status == RigPoseStatus::ok;
+      multi[guided] += t.pose.status == storage::RigPoseStatus::kOk;
       worst_mm[guided] = std::max(worst_mm[guided], te);
       std::printf("guided %d frame %d: %s, %d views (%zu guided), %d corners, error %.3f mm %.4f deg\n", guided, i,
                   to_string(t.pose.status).c_str(), t.pose.num_views, t.guided_views.size(), t.pose.num_corners, te, re);

@@ -23,6 +23,7 @@
 #include "tests/capture/synth_util.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {

@@ -11,7 +11,7 @@
 #include "capture/ocam_calibration.h"
 #include "tests/capture/ocam_test_lens.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 
 using test::aligned_difference;
@@ -80,4 +80,4 @@ TEST(OCamCalibration, RecoversSyntheticFisheyeOnSeveralSeeds) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

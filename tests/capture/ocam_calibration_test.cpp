@@ -13,7 +13,7 @@
 #include "tests/capture/ocam_test_lens.h"
 #include "core/error.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 
 using test::aligned_difference;
@@ -147,4 +147,4 @@ TEST(OCamCalibration, InversePolynomialMeetsItsTolerance) {
 }
 
 }  // namespace
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -15,7 +15,7 @@
 
 namespace egocap::test {
 
-inline cv::Mat render_board(const Board& board, const PinholeCamera& cam, const Rigid3& cam_from_board,
+inline cv::Mat render_board(const capture::Board& board, const PinholeCamera& cam, const Rigid3& cam_from_board,
                             int ss = 4, double noise_sigma = 2.0, uint64_t seed = 1) {
   cv::Mat img(cam.height, cam.width, CV_64F, cv::Scalar(128));
   const Rigid3 board_from_cam = cam_from_board.inverse();
@@ -62,7 +62,7 @@ inline cv::Mat render_board(const Board& board, const PinholeCamera& cam, const 
 }
 
 /// Truth pixel of every corner that projects inside the image.
-inline std::vector<std::pair<int, Vec2>> true_corners(const Board& board, const PinholeCamera& cam,
+inline std::vector<std::pair<int, Vec2>> true_corners(const capture::Board& board, const PinholeCamera& cam,
                                                       const Rigid3& cam_from_board) {
   std::vector<std::pair<int, Vec2>> out;
   for (int i = 0; i < board.num_corners(); ++i) {
@@ -73,7 +73,7 @@ inline std::vector<std::pair<int, Vec2>> true_corners(const Board& board, const 
 }
 
 /// world_from_board placing the board centre at `centre` with its printed side facing `front_dir`.
-inline Rigid3 board_pose_facing(const Board& board, const Vec3& centre, const Vec3& front_dir, double roll_rad = 0) {
+inline Rigid3 board_pose_facing(const capture::Board& board, const Vec3& centre, const Vec3& front_dir, double roll_rad = 0) {
   const Vec3 z = -front_dir.normalized();
   Vec3 x = Vec3::UnitZ().cross(z);
   if (x.norm() < 1e-6) x = Vec3::UnitX();

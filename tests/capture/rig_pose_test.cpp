@@ -8,6 +8,7 @@
 #include "render_util.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 
 namespace {
 
@@ -74,7 +75,7 @@ TEST(RigPose, MultiViewAccuracyOutliersSingleViewAndMissing) {
                                                  Vec3(std::cos(0.7 * k), std::sin(0.7 * k), 0.6), 0.3 * k);
     const auto obs = observe(st, truth, k + 1);
     const FramePose f = solve_board_pose(st.board, st.views, obs, board_from_rig);
-    ASSERT_EQ(f.status, RigPoseStatus::ok);
+    ASSERT_EQ(f.status, storage::RigPoseStatus::kOk);
     EXPECT_GE(f.num_views, 2);
     const double te = translation_distance_m(f.world_from_board, truth);
     const double re = rotation_distance_rad(f.world_from_board, truth);
@@ -100,12 +101,12 @@ TEST(RigPose, MultiViewAccuracyOutliersSingleViewAndMissing) {
       EXPECT_LT(translation_distance_m(g.world_from_board, truth), 1.5e-3);
       // One view only: weak but flagged.
       const FramePose one = solve_board_pose(st.board, st.views, {obs[0]}, board_from_rig);
-      EXPECT_EQ(one.status, RigPoseStatus::single_view);
+      EXPECT_EQ(one.status, storage::RigPoseStatus::kSingleView);
       EXPECT_EQ(one.num_views, 1);
       EXPECT_LT(translation_distance_m(one.world_from_board, truth), 0.02);  // depth from one view: cm level
       EXPECT_GT(one.sigma_translation_m, f.sigma_translation_m);
       // No view: missing.
-      EXPECT_EQ(solve_board_pose(st.board, st.views, {}, board_from_rig).status, RigPoseStatus::missing);
+      EXPECT_EQ(solve_board_pose(st.board, st.views, {}, board_from_rig).status, storage::RigPoseStatus::kMissing);
     }
   }
 }
@@ -114,13 +115,13 @@ TEST(RigPose, BridgeShortGapsOnly) {
   std::vector<FramePose> f(12);
   for (int i = 0; i < 12; ++i) f[static_cast<size_t>(i)].frame = i;
   const auto set = [&](int i, double x) {
-    f[static_cast<size_t>(i)].status = RigPoseStatus::ok;
+    f[static_cast<size_t>(i)].status = storage::RigPoseStatus::kOk;
     f[static_cast<size_t>(i)].world_from_board = Rigid3::from_rotation_vector(Vec3(0, 0, x), Vec3(x, 0, 0));
   };
   set(0, 0.0), set(3, 0.3), set(11, 1.1);  // gap of 2 (bridged), gap of 7 (not)
   bridge_gaps(f, 5, Rigid3::identity());
-  EXPECT_EQ(f[1].status, RigPoseStatus::interpolated);
+  EXPECT_EQ(f[1].status, storage::RigPoseStatus::kInterpolated);
   EXPECT_NEAR(f[2].world_from_board.translation.x(), 0.2, 1e-12);
   EXPECT_NEAR(f[2].world_from_board.rotation_vector().z(), 0.2, 1e-12);
-  EXPECT_EQ(f[5].status, RigPoseStatus::missing);
+  EXPECT_EQ(f[5].status, storage::RigPoseStatus::kMissing);
 }

@@ -11,6 +11,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 // Issue 15 item 15: both fisheye cameras naming one calibration file was

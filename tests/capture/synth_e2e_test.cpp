@@ -26,6 +26,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {
@@ -106,11 +107,11 @@ Accuracy track_against_truth(const fs::path& root, const std::string& label, con
     std::string line = fmt::format("{} frame {:2d}: {:<11} views {} corners {:3d} rms {:.3f} px  hidden-by-body views {}",
                                    label, i, to_string(t.pose.status), t.pose.num_views, t.pose.num_corners,
                                    t.pose.rms_px, hidden_views);
-    if (t.pose.status == RigPoseStatus::ok || t.pose.status == RigPoseStatus::single_view) {
+    if (t.pose.status == storage::RigPoseStatus::kOk || t.pose.status == storage::RigPoseStatus::kSingleView) {
       const double te = 1e3 * translation_distance_m(t.pose.world_from_rig, truth_rig);
       const double re = rad_to_deg(rotation_distance_rad(t.pose.world_from_rig, truth_rig));
       line += fmt::format("  error {:.3f} mm {:.4f} deg  sigma {:.3f} mm", te, re, 1e3 * t.pose.sigma_translation_m);
-      if (t.pose.status == RigPoseStatus::ok) {
+      if (t.pose.status == storage::RigPoseStatus::kOk) {
         acc.t_mm.push_back(te), acc.r_deg.push_back(re), ++acc.ok;
       } else {
         ++acc.single;
@@ -172,11 +173,11 @@ void check_arm_occlusion(const std::string& board, uint64_t seed) {
   int fewer = 0, hidden_used = 0, ok = 0, single = 0, missing = 0;
   for (int i : occluded) {
     const FramePose& p = poses[static_cast<size_t>(i)];
-    if (p.status == RigPoseStatus::missing) {  // every view lost the board: bridged later (track-rig)
+    if (p.status == storage::RigPoseStatus::kMissing) {  // every view lost the board: bridged later (track-rig)
       ++missing;
       continue;
     }
-    ok += p.status == RigPoseStatus::ok, single += p.status == RigPoseStatus::single_view;
+    ok += p.status == storage::RigPoseStatus::kOk, single += p.status == storage::RigPoseStatus::kSingleView;
     const Rigid3 tr = rigid_from_json(truth["frames"][static_cast<size_t>(i)]["world_from_rig"], "truth");
     t_occ.push_back(1e3 * translation_distance_m(p.world_from_rig, tr));
     r_occ.push_back(rad_to_deg(rotation_distance_rad(p.world_from_rig, tr)));
@@ -248,7 +249,7 @@ void check_single_view(const std::string& board, uint64_t seed) {
   ingest_session(variant, store);
   const auto sid = store.find_session(variant.name);
   ASSERT_TRUE(sid);
-  const TrackSummary sum = track_sequence_into_store(store, variant, *sid, *variant.find_sequence("hand_eye"), true);
+  const TrackSummary sum = track_sequence_into_store(store, variant, *sid, *variant.find_sequence("hand_eye"));
   const auto qid = store.find_sequence(*sid, "hand_eye");
   ASSERT_TRUE(qid);
   const nlohmann::json truth = read_json_file(root / "truth/hand_eye/rig_poses.json");

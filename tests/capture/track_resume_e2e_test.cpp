@@ -20,6 +20,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {
@@ -61,7 +62,7 @@ TEST(TrackResume, PredictionRebuiltFromStoredPosesTracksTheSameBits) {
   const int cursor = n - 1;
   std::vector<storage::RigPoseRow> rows;
   for (int i = 0; i < cursor; ++i) {
-    ASSERT_NE(tracked[static_cast<size_t>(i)].pose.status, RigPoseStatus::missing) << "frame " << i;
+    ASSERT_NE(tracked[static_cast<size_t>(i)].pose.status, storage::RigPoseStatus::kMissing) << "frame " << i;
     rows.push_back(rig_pose_row(*store.find_frame(*qid, i), tracked[static_cast<size_t>(i)].pose));
   }
   store.upsert_rig_poses(rows);

@@ -17,6 +17,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {
@@ -104,7 +105,7 @@ TEST(Track, SessionOnDiskAgainstTruthWithCorruptAndMissingFrames) {
     std::printf("frame %d: %s, %d views, RMS %.3f px, error %.3f mm %.4f deg\n", i, to_string(t.pose.status).c_str(),
                 t.pose.num_views, t.pose.rms_px, te * 1e3, re);
     for (const auto& [cam, n] : t.corners_seen) std::printf("  %s: %d corners%s\n", cam.c_str(), n, t.roi_search ? " (roi)" : "");
-    EXPECT_EQ(t.pose.status, RigPoseStatus::ok);
+    EXPECT_EQ(t.pose.status, storage::RigPoseStatus::kOk);
     EXPECT_LT(te, 1e-3);
     // Measured 0.004-0.051 deg: frame 1 loses cam01 to the corrupt file and its
     // third view (cam00) sees the board grazing; 1.5x the worst.
@@ -113,19 +114,19 @@ TEST(Track, SessionOnDiskAgainstTruthWithCorruptAndMissingFrames) {
     EXPECT_LT(translation_distance_m(t.pose.world_from_rig, d.truth_world_from_board[i] * d.rig_from_board.inverse()),
               1.5e-3);
     if (i == 1) {
-      EXPECT_EQ(t.image_status.at("cam01"), FrameImageStatus::unreadable);
+      EXPECT_EQ(t.image_status.at("cam01"), storage::ImageStatus::kUnreadable);
       EXPECT_NE(t.image_message.at("cam01").find("000001.png"), std::string::npos);
     }
     if (i == 2) {
-      EXPECT_EQ(t.image_status.at("cam02"), FrameImageStatus::missing);
+      EXPECT_EQ(t.image_status.at("cam02"), storage::ImageStatus::kMissing);
     }
     if (i == 0) {
-      EXPECT_EQ(t.image_status.at("cam01"), FrameImageStatus::ok);
+      EXPECT_EQ(t.image_status.at("cam01"), storage::ImageStatus::kOk);
     }
   }
   FrameReader r(s.sequences[0].static_views.at("cam02"));
-  EXPECT_EQ(r.probe(2), FrameImageStatus::missing);
-  EXPECT_EQ(r.probe(3), FrameImageStatus::ok);
+  EXPECT_EQ(r.probe(2), storage::ImageStatus::kMissing);
+  EXPECT_EQ(r.probe(3), storage::ImageStatus::kOk);
 }
 
 TEST(Track, BadCalibrationsAndBoardNeverSeen) {
@@ -133,7 +134,7 @@ TEST(Track, BadCalibrationsAndBoardNeverSeen) {
   {
     const Session s = read_session(d.root);
     RigTracker tracker(s, "walk");
-    for (int i = 0; i < 2; ++i) EXPECT_EQ(tracker.track(i).pose.status, RigPoseStatus::missing);
+    for (int i = 0; i < 2; ++i) EXPECT_EQ(tracker.track(i).pose.status, storage::RigPoseStatus::kMissing);
     try {
       RigTracker bad(s, "run");
       ADD_FAILURE() << "no error for an unknown sequence";

@@ -62,11 +62,11 @@ class SynthSession : public ::testing::Test {
 fs::path* SynthSession::dir_ = nullptr;
 
 TEST_F(SynthSession, ManifestAndTruthValidate) {
-  const Session s = read_session(*dir_);  // schema + cross-references + files exist
+  const capture::Session s = capture::read_session(*dir_);  // schema + cross-references + files exist
   ASSERT_EQ(s.sequences.size(), 3u);
-  EXPECT_EQ(s.sequences[0].kind, SequenceKind::capture);
-  EXPECT_EQ(s.sequences[1].kind, SequenceKind::fisheye_calibration);
-  EXPECT_EQ(s.sequences[2].kind, SequenceKind::hand_eye);
+  EXPECT_EQ(s.sequences[0].kind, storage::SequenceKind::kCapture);
+  EXPECT_EQ(s.sequences[1].kind, storage::SequenceKind::kFisheyeCalibration);
+  EXPECT_EQ(s.sequences[2].kind, storage::SequenceKind::kHandEye);
   EXPECT_EQ(s.static_cameras.size(), 4u);
   EXPECT_TRUE(fs::exists(s.sequences[0].static_views.at("cam00").frame_path(5)));
   EXPECT_TRUE(fs::exists(s.sequences[0].fisheye_views.at("fisheye_right").frame_path(5)));
@@ -162,7 +162,7 @@ TEST_F(SynthSession, LabelVisibilityAgreesWithTheAlphaMasks) {
 }
 
 TEST_F(SynthSession, FisheyeImagesAreBlackOutsideTheImageCircle) {
-  const Session s = read_session(*dir_);
+  const capture::Session s = capture::read_session(*dir_);
   const OCamCamera cam = load_ocam_txt(s.fisheye_cameras[0].calibration);
   const cv::Mat img = read_image(s.sequences[0].fisheye_views.at("fisheye_left").frame_path(0));
   int checked = 0;
@@ -210,12 +210,12 @@ TEST(SynthVideo, Mp4ViewsDecodeToThePngFrames) {
   o.video = true;
   o.out_dir = tmp_dir("video_mp4");
   synthesize_session(o);
-  const Session png = read_session(png_dir);
-  const Session mp4 = read_session(o.out_dir);
+  const capture::Session png = capture::read_session(png_dir);
+  const capture::Session mp4 = capture::read_session(o.out_dir);
   ASSERT_EQ(mp4.sequences.size(), 1u);
-  const SessionSequence& seq = mp4.sequences[0];
+  const capture::SessionSequence& seq = mp4.sequences[0];
   int views = 0;
-  auto check = [&](const std::string& cam, const ViewSource& view, const ViewSource& png_view) {
+  auto check = [&](const std::string& cam, const capture::ViewSource& view, const capture::ViewSource& png_view) {
     ASSERT_TRUE(view.video.has_value()) << cam;
     EXPECT_EQ(view.video->extension(), ".mp4");
     cv::VideoCapture cap(view.video->string());
@@ -306,7 +306,7 @@ TEST(SynthCli, SequencesKeepsOnlyTheNamedKindsWithTheSameBytes) {
   }
   EXPECT_EQ(he_files, 2 * (2 + 2) + 2);  // 2 frames of 2 static + 2 fisheye views; rig poses, corners
   EXPECT_GT(cap_files, 2 * 4 + 2 * 2);
-  const Session s = read_session(he);
+  const capture::Session s = capture::read_session(he);
   ASSERT_EQ(s.sequences.size(), 1u);
   EXPECT_EQ(s.sequences[0].name, "hand_eye");
   // Unknown kinds and calibration kinds without calibration frames are refused.

@@ -21,7 +21,7 @@ namespace {
 TEST(StaticView, BoardCornersInTruthLandOnTheImage) {
   StaticCameraOptions sco;
   const auto cams = make_static_cameras(sco, 21);
-  const Board board = Board::from_spec(rig_board_spec("checkerboard"));
+  const capture::Board board = capture::Board::from_spec(rig_board_spec("checkerboard"));
   HeadRigOptions hro;
   hro.board_min_m = board.min_xy_m();
   hro.board_max_m = board.max_xy_m();
