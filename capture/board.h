@@ -67,6 +67,9 @@
 
 namespace egocap::capture {
 
+/// The layout of each type is Board's (below, board.cpp); what each type does
+/// its own way beyond it (its detector, fisheye calibration's detection,
+/// guided refinement, its wireframe) is its entry in capture/board_type.h.
 enum class BoardType { aprilgrid, checkerboard };
 /// Where tag first_id sits: top-left, ids along rows downwards (this project's
 /// default), or bottom-left, rows going up (Kalibr's AprilGrid).

@@ -459,7 +459,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
     pb.fisheyes.push_back({name, load_camera_file(fc->calibration).model});
     readers.emplace_back(src);
     // Fisheye images: the curved-edge refinement, not the homography model
-    // fit (capture/fisheye_images.cpp's settings).
+    // fit (fisheye calibration's settings, capture/aprilgrid_detector.cpp).
     DetectorOptions fisheye_detector = o.track.detector;
     fisheye_detector.refine_tag_edges = true;
     fisheye_detector.refine_tag_model = false;

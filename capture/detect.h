@@ -1,7 +1,10 @@
 #pragma once
 // Board detection in one image: corner ids (capture/board.h numbering) and
 // sub-pixel positions in OpenCV's pixel convention (centre of the top-left
-// pixel at (0, 0)).
+// pixel at (0, 0)). BoardDetector runs the board type's own detector
+// (capture/board_type.h): capture/aprilgrid_detector.cpp,
+// capture/checkerboard_detector.cpp; the prediction-guided corners below are
+// capture/guided_corners.cpp.
 //
 //   aprilgrid     border_bits 1: AprilTag 3 (apriltag_detector_detect). Its
 //                 corners are at +0.5 px (apriltag#121): converted once here
@@ -10,7 +13,7 @@
 //                 border_bits 2 (Kalibr's AprilGrid, whose touching corner
 //                 squares defeat AprilTag 3): OpenCV's aruco with the same
 //                 family's dictionary and markerBorderBits = 2, four passes
-//                 merged (capture/detect.cpp aruco_candidates); its corners,
+//                 merged (capture/aprilgrid_detector.cpp aruco_candidates); its corners,
 //                 clockwise from the tag's top-left, are reordered to board.h's.
 //                 Tags it missed are predicted from the layout and kept when
 //                 their bits read as printed (recover_missing_tags); while some
@@ -72,7 +75,7 @@ struct DetectorOptions {
   int max_hamming = 1;
   double min_decision_margin = 25.0;
   /// Re-measure each tag's outer corners at full resolution from its four outer
-  /// edges (capture/detect.cpp refine_tag_corners): sub-pixel edge positions
+  /// edges (capture/aprilgrid_detector.cpp refine_tag_corners): sub-pixel edge positions
   /// along the edge normals, a robust quadratic per edge (edges curve under
   /// fisheye distortion), corners where the curves meet. AprilTag 3's own
   /// corners come from straight-line fits on the decimated segmentation and
@@ -85,7 +88,7 @@ struct DetectorOptions {
   bool refine_tag_edges = true;
   /// Then fit each tag's known printed pattern (its id gives its bits) through a
   /// homography, with blur, gain and offset, to the image patch
-  /// (capture/detect.cpp fit_tag_model): every pixel of every bit edge votes.
+  /// (capture/aprilgrid_detector.cpp fit_tag_model): every pixel of every bit edge votes.
   /// For pinhole views (the homography is exact for a plane); fisheye
   /// calibration turns it off (curved edges). Tags where the fit fails or
   /// leaves a large residual (partly hidden) keep the edge-refined corners.
@@ -94,11 +97,11 @@ struct DetectorOptions {
   double max_edge_refine_shift_px = 3.0;
   /// 2-bit grids (aruco): look for the tags aruco missed where the found
   /// tags' layout puts them, keeping those whose bits read their printed
-  /// pattern (capture/detect.cpp recover_missing_tags).
+  /// pattern (capture/aprilgrid_detector.cpp recover_missing_tags).
   bool recover_missing_tags = true;
   /// 2-bit grids (aruco), when some tag is still missing: aruco again on the
   /// board's region upsampled 2x, then the layout recovery again
-  /// (capture/detect.cpp upsampled_candidates). Tags it adds are decoded by
+  /// (capture/aprilgrid_detector.cpp upsampled_candidates). Tags it adds are decoded by
   /// aruco, like the first passes'.
   bool upsampled_pass = true;
   /// Refine AprilTag corners with cv::cornerSubPix (window half-size below).
@@ -207,7 +210,7 @@ struct GuidedCornerStats {
 
 /// Refines predicted inner corners of a checkerboard in an 8-bit grey image
 /// (a saddle point from the prediction: cv::cornerSubPix's estimate over a
-/// window shaped by the predicted grid, capture/detect.cpp refine_saddle) and
+/// window shaped by the predicted grid, capture/guided_corners.cpp refine_saddle) and
 /// keeps those that pass the checks of GuidedCornerOptions: window and
 /// quadrant samples inside the image, shift, quadrant contrast and colours as
 /// the board prints them (Board::albedo), point symmetry. Returns the kept corners sorted by id.

@@ -1,17 +1,15 @@
 #include "capture/fisheye_images.h"
 
-#include "capture/detect.h"
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <thread>
 
-#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "capture/board_type.h"
 #include "core/error.h"
 #include "core/image_io.h"
 
@@ -71,58 +69,12 @@ BoardObservation detect_calibration_board(const CalibrationFrame& frame, const B
                                           const FisheyeDetectionOptions& options) {
   BoardObservation obs;
   obs.image_name = frame.name;
-  if (board.type() == BoardType::aprilgrid) {
-    // AprilTag grids: every decoded tag counts, partial boards at the rim of
-    // the fisheye circle included. One detector per call: BoardDetector is not
-    // thread-safe and calibration runs one call per image.
-    DetectorOptions opt;
-    opt.refine_tag_edges = true;  // curved edges: AprilTag's straight-line corners are 0.27 px off (median)
-    opt.refine_tag_model = false;  // a homography does not fit a tag under fisheye distortion
-    BoardDetector detector(board, opt);
-    for (const CornerObservation& c : detector.detect(frame.gray).corners) {
-      const auto point = board.corner_point(c.corner_id);
-      if (!point) continue;
-      obs.corners_px.push_back(c.uv_px);
-      obs.points_in_board.push_back(*point);
-    }
-    return obs;
-  }
-  const cv::Size pattern(board.spec().inner_cols, board.spec().inner_rows);
-  std::vector<cv::Point2f> corners;
-  bool found = cv::findChessboardCorners(frame.gray, pattern, corners,
-                                         cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE);
-  if (found) {
-    // Refinement window: under 40 % of the closest corner spacing (small squares at a fisheye rim).
-    double spacing = 1e9;
-    for (int r = 0; r < pattern.height; ++r)
-      for (int c = 0; c < pattern.width; ++c) {
-        const auto& p = corners[r * pattern.width + c];
-        if (c + 1 < pattern.width) spacing = std::min(spacing, cv::norm(p - corners[r * pattern.width + c + 1]));
-        if (r + 1 < pattern.height) spacing = std::min(spacing, cv::norm(p - corners[(r + 1) * pattern.width + c]));
-      }
-    const int win = std::clamp(static_cast<int>(0.4 * spacing), 2, 11);
-    cv::cornerSubPix(frame.gray, corners, cv::Size(win, win), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
-  } else if (options.try_sb) {
-    const int sb = cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY;
-    found = cv::findChessboardCornersSB(frame.gray, pattern, corners, sb);
-    // Then with a normalised image, then at twice the size (small squares of
-    // a catadioptric or fisheye rim). Measured on OCamCalib's MiniOmni sample
-    // set (7 x 11, 752 x 480): 11 of 15 images, 14 with these two.
-    if (!found) found = cv::findChessboardCornersSB(frame.gray, pattern, corners, sb | cv::CALIB_CB_NORMALIZE_IMAGE);
-    if (!found) {
-      cv::Mat up;
-      cv::resize(frame.gray, up, cv::Size(), 2.0, 2.0, cv::INTER_CUBIC);
-      found = cv::findChessboardCornersSB(up, pattern, corners, sb | cv::CALIB_CB_NORMALIZE_IMAGE);
-      // Pixel centres: upscaled (i + 0.5) / 2 - 0.5 in the original (cv::resize's mapping).
-      for (auto& c : corners) c = cv::Point2f((c.x + 0.5f) * 0.5f - 0.5f, (c.y + 0.5f) * 0.5f - 0.5f);
-    }
-  }
-  if (!found) return obs;
-  const auto& pts = board.corner_points();
-  for (size_t k = 0; k < corners.size(); ++k) {
-    obs.corners_px.emplace_back(corners[k].x, corners[k].y);
-    obs.points_in_board.push_back(pts[k]);
+  const BoardTypeInfo& type = board_type_info(board.type());
+  for (const CornerObservation& c : type.detect_fisheye_calibration(frame.gray, board, options.try_sb)) {
+    const auto point = board.corner_point(c.corner_id);
+    if (!point) continue;
+    obs.corners_px.push_back(c.uv_px);
+    obs.points_in_board.push_back(*point);
   }
   return obs;
 }
@@ -151,10 +103,7 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
                       "the board ({}) was not found in any of the {} images: check that --board matches the "
                       "printed target (checkerboards: inner corner counts, not squares; AprilTag grids: family, "
                       "first id, layout) and that the board is visible in some images",
-                      board.type() == BoardType::checkerboard
-                          ? fmt::format("{}x{} inner corners checkerboard", board.spec().inner_cols,
-                                        board.spec().inner_rows)
-                          : fmt::format("{}x{} AprilTag grid", board.spec().cols, board.spec().rows),
+                      board_type_info(board.type()).describe(board),
                       frames.size());
   try {
     run.result = calibrate_ocam(obs, frames.front().gray.cols, frames.front().gray.rows, options);

@@ -6,6 +6,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "capture/board_type.h"
 #include "capture/rig.h"
 #include "core/error.h"
 #include "core/image_io.h"
@@ -160,7 +161,7 @@ std::vector<ViewObservations> RigTracker::detect_views(const std::vector<cv::Mat
 std::vector<PredictedCorner> predict_board_corners(const Board& board, const StaticView& view,
                                                    const Rigid3& world_from_board) {
   std::vector<PredictedCorner> out;
-  if (board.type() != BoardType::checkerboard) return out;
+  if (!board_type_info(board.type()).saddle_corners) return out;
   const Rigid3 cam_from_board = view.cam_from_world * world_from_board;
   if (cam_from_board.inverse().translation.z() >= 0) return out;  // the back of the board (z points into it)
   const double h = 0.5 * board.spec().square_size_m;
@@ -327,7 +328,7 @@ TrackedFrame RigTracker::track(int frame) {
     out.pose = solve_board_pose(board_, views_, obs, board_from_rig_, options_.pose);
     out.observations = std::move(obs);
   };
-  const bool guided = options_.guided_corners && board_.type() == BoardType::checkerboard;
+  const bool guided = options_.guided_corners && board_type_info(board_.type()).saddle_corners;
   const auto add_guided = [&](const Rigid3& prediction, bool from_previous) {
     std::vector<ViewObservations> used;
     std::vector<std::string> gviews;

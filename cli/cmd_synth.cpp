@@ -24,6 +24,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
+std::vector<std::string> synth_board_names() {
+  std::vector<std::string> names;
+  for (const auto& b : egocap::synth::synth_boards()) names.emplace_back(b.name);
+  return names;
+}
+
 /// Studio (z up) point from a mocap point for the axis convention.
 egocap::Vec3 studio_from_mocap(const egocap::Vec3& p, const std::string& axes) {
   if (axes == "y_up") return {p.z(), p.x(), p.y()};  // inverse of synth's x_m = y_w, y_m = z_w, z_m = x_w
@@ -72,7 +78,7 @@ void register_synth(CLI::App& root) {
   c->add_option("--seed", opt.seed, "random seed (same seed and options: same bytes)")->capture_default_str();
   c->add_option("--cameras", opt.cameras, "number of static cameras")->capture_default_str();
   c->add_option("--board", opt.board, "rig and calibration board type")
-      ->check(CLI::IsMember({"aprilgrid", "kalibr", "checkerboard"}))
+      ->check(CLI::IsMember(synth_board_names()))
       ->capture_default_str();
   c->add_option("--motion", motion, "walk, gesture, crouch or a .bvh file")->capture_default_str();
   c->add_option("--bvh-mapping", bvh_mapping, "label mapping of --motion FILE.bvh (annotate built-in or .json)")

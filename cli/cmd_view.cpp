@@ -21,6 +21,7 @@
 
 #include "augment/batch.h"
 #include "capture/board.h"
+#include "capture/board_type.h"
 #include "capture/detect.h"
 #include "capture/session.h"
 #include "capture/track.h"
@@ -45,18 +46,7 @@ std::optional<egocap::viewer::BoardGeometry> board_geometry(const egocap::storag
   auto edge = [&](int a, int b) {
     if (a >= 0 && b >= 0 && a < n && b < n) g.edges.push_back({a, b});
   };
-  if (board.type() == egocap::capture::BoardType::aprilgrid) {
-    for (int t = 0; t < board.num_tags(); ++t)
-      if (const auto ids = board.tag_corner_ids(board.spec().first_id + t))
-        for (int k = 0; k < 4; ++k) edge((*ids)[k], (*ids)[(k + 1) % 4]);
-  } else {
-    const int cols = board.spec().inner_cols, rows = board.spec().inner_rows;
-    for (int r = 0; r < rows; ++r)
-      for (int c = 0; c < cols; ++c) {
-        if (c + 1 < cols) edge(r * cols + c, r * cols + c + 1);
-        if (r + 1 < rows) edge(r * cols + c, (r + 1) * cols + c);
-      }
-  }
+  for (const auto& [a, b] : egocap::capture::board_type_info(board.type()).corner_edges(board)) edge(a, b);
   return g;
 }
 

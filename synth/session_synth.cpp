@@ -130,69 +130,94 @@ std::vector<CornerView> fisheye_corners(const capture::Board& board, const Rigid
 
 std::string subject_id(int i) { return fmt::format("s{:02d}", i + 1); }
 
+capture::BoardSpec aprilgrid_rig_board() {
+  capture::BoardSpec s;
+  // Few large tags, as a lab would print for a board that the studio ring
+  // sees from 2-3 m: 2 × 3 tag36h11 of 140 mm (17.5 mm bits, ~4-5 px per bit
+  // in the static 1280×1024 views, where the old 3 × 4 grid of 80 mm tags
+  // gave ~2.5 px bits that AprilTag 3 decoded in 2 of 8 views and located
+  // 0.3-0.5 px off). 35 mm spacing: two bits, every tag keeps its own
+  // one-bit white quiet zone. 0.55 × 0.375 m with the margin: about the
+  // checkerboard rig board's 0.48 × 0.41 m.
+  s.type = capture::BoardType::aprilgrid;
+  s.rows = 2;
+  s.cols = 3;
+  s.tag_size_m = 0.14;
+  s.tag_spacing_m = 0.035;
+  s.margin_m = 0.03;
+  return s;
+}
+
+capture::BoardSpec kalibr_rig_board() {
+  capture::BoardSpec s;
+  // The same 2 × 3 grid of 140 mm tag36h11 as Kalibr's target generator
+  // prints it: 2-bit black border (14 mm bits), gaps of 0.3 × the tag size
+  // with a black square at every crossing, tag 0 bottom-left.
+  s.type = capture::BoardType::aprilgrid;
+  s.rows = 2;
+  s.cols = 3;
+  s.tag_size_m = 0.14;
+  s.tag_spacing_m = 0.3 * 0.14;
+  s.border_bits = 2;
+  s.first_tag = capture::FirstTag::bottom_left;
+  s.corner_squares = true;
+  s.margin_m = 0.03;
+  return s;
+}
+
+capture::BoardSpec checkerboard_rig_board() {
+  capture::BoardSpec s;
+  s.type = capture::BoardType::checkerboard;
+  s.inner_cols = 5;  // few large squares: the static cameras see the board small and slanted
+  s.inner_rows = 4;
+  s.square_size_m = 0.07;
+  s.margin_m = 0.03;
+  return s;
+}
+
+// A board that fills a wide angle of the fisheye's view from 0.3-0.6 m (60-90°
+// across): the views that make the OCam intrinsics observable to <= 0.1 px
+// (capture's tests/capture/ocam_test_lens.h ViewDesign; a 0.42 m board at
+// 0.45-0.85 m left 0.5 px of model error). 0.61 × 0.45 m of tags; 60 mm tags
+// are 4-8 px per bit at 1280×1024 from that range.
+capture::BoardSpec tag_calibration_board(capture::BoardSpec s) {
+  s.rows = 6;
+  s.cols = 8;
+  s.tag_size_m = 0.06;
+  s.tag_spacing_m = 0.018;  // 0.3 × the tag: Kalibr's ratio too
+  s.first_id = 100;  // distinct from the rig board's tags
+  return s;
+}
+
+capture::BoardSpec checkerboard_calibration_board() {
+  capture::BoardSpec s = checkerboard_rig_board();
+  s.inner_cols = 11;
+  s.inner_rows = 8;
+  s.square_size_m = 0.05;
+  return s;
+}
+
+constexpr SynthBoard kSynthBoards[] = {
+    {"aprilgrid", aprilgrid_rig_board, [] { return tag_calibration_board(aprilgrid_rig_board()); }},
+    {"kalibr", kalibr_rig_board, [] { return tag_calibration_board(kalibr_rig_board()); }},
+    {"checkerboard", checkerboard_rig_board, checkerboard_calibration_board},
+};
+
+const SynthBoard& synth_board(const std::string& name) {
+  for (const SynthBoard& b : kSynthBoards)
+    if (b.name == name) return b;
+  std::string names;
+  for (const SynthBoard& b : kSynthBoards) names += std::string(names.empty() ? "" : ", ") + std::string(b.name);
+  throw InputError("board: expected one of " + names + ", got '" + name + "'");
+}
+
 }  // namespace
 
-capture::BoardSpec rig_board_spec(const std::string& type) {
-  capture::BoardSpec s;
-  if (type == "aprilgrid") {
-    // Few large tags, as a lab would print for a board that the studio ring
-    // sees from 2-3 m: 2 × 3 tag36h11 of 140 mm (17.5 mm bits, ~4-5 px per bit
-    // in the static 1280×1024 views, where the old 3 × 4 grid of 80 mm tags
-    // gave ~2.5 px bits that AprilTag 3 decoded in 2 of 8 views and located
-    // 0.3-0.5 px off). 35 mm spacing: two bits, every tag keeps its own
-    // one-bit white quiet zone. 0.55 × 0.375 m with the margin: about the
-    // checkerboard rig board's 0.48 × 0.41 m.
-    s.type = capture::BoardType::aprilgrid;
-    s.rows = 2;
-    s.cols = 3;
-    s.tag_size_m = 0.14;
-    s.tag_spacing_m = 0.035;
-    s.margin_m = 0.03;
-  } else if (type == "kalibr") {
-    // The same 2 × 3 grid of 140 mm tag36h11 as Kalibr's target generator
-    // prints it: 2-bit black border (14 mm bits), gaps of 0.3 × the tag size
-    // with a black square at every crossing, tag 0 bottom-left.
-    s.type = capture::BoardType::aprilgrid;
-    s.rows = 2;
-    s.cols = 3;
-    s.tag_size_m = 0.14;
-    s.tag_spacing_m = 0.3 * 0.14;
-    s.border_bits = 2;
-    s.first_tag = capture::FirstTag::bottom_left;
-    s.corner_squares = true;
-    s.margin_m = 0.03;
-  } else if (type == "checkerboard") {
-    s.type = capture::BoardType::checkerboard;
-    s.inner_cols = 5;  // few large squares: the static cameras see the board small and slanted
-    s.inner_rows = 4;
-    s.square_size_m = 0.07;
-    s.margin_m = 0.03;
-  } else {
-    throw InputError("--board: expected aprilgrid, kalibr or checkerboard, got '" + type + "'");
-  }
-  return s;
-}
+std::span<const SynthBoard> synth_boards() { return kSynthBoards; }
 
-capture::BoardSpec calibration_board_spec(const std::string& type) {
-  capture::BoardSpec s = rig_board_spec(type);
-  // A board that fills a wide angle of the fisheye's view from 0.3-0.6 m (60-90°
-  // across): the views that make the OCam intrinsics observable to <= 0.1 px
-  // (capture's tests/capture/ocam_test_lens.h ViewDesign; a 0.42 m board at
-  // 0.45-0.85 m left 0.5 px of model error). 0.61 × 0.45 m of tags; 60 mm tags
-  // are 4-8 px per bit at 1280×1024 from that range.
-  if (s.type == capture::BoardType::aprilgrid) {
-    s.rows = 6;
-    s.cols = 8;
-    s.tag_size_m = 0.06;
-    s.tag_spacing_m = 0.018;  // 0.3 × the tag: Kalibr's ratio too
-    s.first_id = 100;  // distinct from the rig board's tags
-  } else {
-    s.inner_cols = 11;
-    s.inner_rows = 8;
-    s.square_size_m = 0.05;
-  }
-  return s;
-}
+capture::BoardSpec rig_board_spec(const std::string& name) { return synth_board(name).rig(); }
+
+capture::BoardSpec calibration_board_spec(const std::string& name) { return synth_board(name).calibration(); }
 
 BodyModel subject_body(uint64_t seed, int subject_index) {
   Random rng = stream(seed, "subject", static_cast<uint64_t>(subject_index));

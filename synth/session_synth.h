@@ -39,7 +39,9 @@
 #include <filesystem>
 #include <optional>
 #include <set>
+#include <span>
 #include <string>
+#include <string_view>
 
 #include "synth/mocap.h"
 #include "synth/motion.h"
@@ -55,7 +57,7 @@ struct SynthOptions {
   int calibration_frames = 24;    ///< frames of each calibration sequence (0 = none)
   uint64_t seed = 1;
   int cameras = 8;                ///< static cameras
-  std::string board = "aprilgrid";  ///< "aprilgrid" | "kalibr" (Kalibr-style AprilGrid) | "checkerboard"
+  std::string board = "aprilgrid";  ///< a synth_boards() name: "aprilgrid", "kalibr" (Kalibr-style AprilGrid), "checkerboard"
   std::string motion = "walk";    ///< built-in name; ignored when custom_motion is set
   std::optional<Motion> custom_motion;  ///< e.g. from a BVH file (the CLI builds it)
   std::string custom_motion_name = "bvh";
@@ -106,8 +108,19 @@ tracker::BodyModel subject_body(uint64_t seed, int subject_index);
 /// from the seed's own "surface-subject" stream (the Gaussian draws are untouched).
 SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const tracker::BodyModel& skeleton);
 
-/// The rig board and calibration board specs for a board type.
-capture::BoardSpec rig_board_spec(const std::string& type);
-capture::BoardSpec calibration_board_spec(const std::string& type);
+/// A board synth prints, chosen by SessionSynthOptions::board: the rig board
+/// the studio ring sees and the calibration board the fisheyes see.
+struct SynthBoard {
+  std::string_view name;  ///< SessionSynthOptions::board's word
+  capture::BoardSpec (*rig)();
+  capture::BoardSpec (*calibration)();
+};
+/// Every board synth prints: "aprilgrid", "kalibr" (Kalibr's AprilGrid), "checkerboard".
+std::span<const SynthBoard> synth_boards();
+
+/// The rig board and calibration board specs of synth_boards()' entry `name`;
+/// InputError naming the field `board` for a name it has not.
+capture::BoardSpec rig_board_spec(const std::string& name);
+capture::BoardSpec calibration_board_spec(const std::string& name);
 
 }  // namespace egocap::synth

@@ -106,7 +106,7 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
     std::map<int, std::array<Vec2, 4>> ref;  // board.h corner order
     for (size_t i = 0; i < ref_ids.size(); ++i)
       if (board.tag_corner_ids(ref_ids[i]))
-        for (int k = 0; k < 4; ++k)  // aruco's corner order to board.h's (capture/detect.cpp aruco_candidates)
+        for (int k = 0; k < 4; ++k)  // aruco's corner order to board.h's (capture/aprilgrid_detector.cpp aruco_candidates)
           ref[ref_ids[i]][static_cast<size_t>(k)] = Vec2(ref_c[i][(5 - k) % 4].x, ref_c[i][(5 - k) % 4].y);
     std::vector<double> err;
     for (const auto& c : d.corners) {
