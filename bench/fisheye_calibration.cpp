@@ -136,7 +136,7 @@ void BM_FisheyeCalibration30Images(benchmark::State& state) {
   opt.num_threads = 2;
   FisheyeDetectionOptions det;
   det.num_threads = 2;
-  FisheyeCalibrationRun run;
+  FisheyeCalibrationResult run;
   for (auto _ : state) {
     run = calibrate_fisheye_frames(d.frames, d.board, opt, det);
     benchmark::DoNotOptimize(run.result.camera.pol.data());

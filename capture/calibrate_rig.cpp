@@ -188,7 +188,21 @@ Rigid3 average(const std::vector<Rigid3>& v) {
 
 }  // namespace
 
+void RigCalibrationOptions::validate(const std::string& where) const {
+  track.validate(where + ": track");
+  if (!(huber_px > 0)) throw_input_error(where, "huber_px: expected > 0, got {}", huber_px);
+  if (!(outlier_frame_rms_px > 0)) throw_input_error(where, "outlier_frame_rms_px: expected > 0, got {}", outlier_frame_rms_px);
+  if (max_outlier_rounds < 0) throw_input_error(where, "max_outlier_rounds: expected >= 0, got {}", max_outlier_rounds);
+  if (min_frames < 3) throw_input_error(where, "min_frames: expected >= 3 (the closed form needs 3), got {}", min_frames);
+  if (min_fisheye_corners < 4) throw_input_error(where, "min_fisheye_corners: expected >= 4, got {}", min_fisheye_corners);
+  if (!(min_rotation_spread_deg >= 0))
+    throw_input_error(where, "min_rotation_spread_deg: expected >= 0, got {}", min_rotation_spread_deg);
+  if (max_iterations < 1) throw_input_error(where, "max_iterations: expected >= 1, got {}", max_iterations);
+  if (num_threads < 1) throw_input_error(where, "num_threads: expected >= 1, got {}", num_threads);
+}
+
 RigCalibrationResult solve_rig_calibration(const HandEyeProblem& pb, const RigCalibrationOptions& o) {
+  o.validate();
   const std::string where = "sequence '" + pb.sequence + "'";
   if (pb.fisheyes.empty()) throw InputError(where + ": no fisheye views to calibrate");
   if (pb.static_views.empty()) throw InputError(where + ": no static views (the rig board's poses come from them)");
@@ -338,7 +352,7 @@ RigCalibrationResult solve_rig_calibration(const HandEyeProblem& pb, const RigCa
     ceres::Solver::Options sopts;
     sopts.linear_solver_type = ceres::SPARSE_SCHUR;
     sopts.max_num_iterations = o.max_iterations;
-    sopts.num_threads = 2;
+    sopts.num_threads = o.num_threads;
     sopts.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(sopts, &problem, &summary);
@@ -427,13 +441,14 @@ RigCalibrationResult solve_rig_calibration(const HandEyeProblem& pb, const RigCa
   return out;
 }
 
-HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptions& o) {
+HandEyeProblem read_hand_eye_problem(const Session& s, const std::string& sequence, const RigCalibrationOptions& o) {
+  o.validate();
   const SessionSequence* seq = nullptr;
-  if (!o.sequence.empty()) {
-    seq = s.find_sequence(o.sequence);
-    if (!seq) throw_input_error(s.root.string(), "no sequence '{}' in the session", o.sequence);
+  if (!sequence.empty()) {
+    seq = s.find_sequence(sequence);
+    if (!seq) throw_input_error(s.root.string(), "no sequence '{}' in the session", sequence);
     if (seq->kind != storage::SequenceKind::kHandEye)
-      throw_input_error(s.root.string(), "sequence '{}' is a {} sequence, expected hand_eye", o.sequence,
+      throw_input_error(s.root.string(), "sequence '{}' is a {} sequence, expected hand_eye", sequence,
                         to_string(seq->kind));
   } else {
     for (const auto& q : s.sequences)
@@ -465,7 +480,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
     fisheye_detector.refine_tag_model = false;
     detectors.emplace_back(pb.calibration_board, fisheye_detector);
   }
-  Progress progress("calibrate-rig " + seq->name, seq->num_frames, "frames", o.quiet);
+  Progress progress("calibrate-rig " + seq->name, seq->num_frames, "frames");
   for (int i = 0; i < seq->num_frames; ++i) {
     HandEyeFrame f;
     f.frame = i;
@@ -483,7 +498,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
       storage::ImageStatus st = storage::ImageStatus::kOk;
       images[c] = readers[c].read(i, &st);
     }
-    const auto obs = detect_parallel(detectors, images, 2);
+    const auto obs = detect_parallel(detectors, images, o.track.detection_threads);
     for (size_t c = 0; c < readers.size(); ++c)
       if (!obs[c].corners.empty()) f.fisheye_corners[pb.fisheyes[c].name] = obs[c].corners;
     pb.frames.push_back(std::move(f));
@@ -493,11 +508,13 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const RigCalibrationOptio
   return pb;
 }
 
-RigCalibrationResult calibrate_rig(const Session& session, const RigCalibrationOptions& options) {
-  return solve_rig_calibration(read_hand_eye_problem(session, options), options);
+RigCalibrationResult calibrate_rig(const Session& session, const std::string& sequence,
+                                   const RigCalibrationOptions& options) {
+  return solve_rig_calibration(read_hand_eye_problem(session, sequence, options), options);
 }
 
-json rig_calibration_to_json(const RigCalibrationResult& r) {
+json RigCalibrationResult::to_json() const {
+  const RigCalibrationResult& r = *this;
   json j = {{"format", "egocap-rig-calibration"},
             {"version", 1},
             {"sequence", r.sequence},
@@ -528,6 +545,22 @@ json rig_calibration_to_json(const RigCalibrationResult& r) {
   return j;
 }
 
+std::string RigCalibrationResult::brief() const {
+  std::string out = fmt::format("sequence {}: {} frames, rig board posed in {}, static rms_px {:.3f}, rotation spread "
+                                "{:.1f}/{:.1f}/{:.1f} deg\n",
+                                sequence, frames_total, frames_with_rig_pose, static_rms_px, rotation_spread_deg[0],
+                                rotation_spread_deg[1], rotation_spread_deg[2]);
+  for (const auto& c : cameras) {
+    std::string outliers;
+    for (const auto& f : c.frames)
+      if (f.outlier) outliers += fmt::format(" {}({:.2f}px)", f.frame, f.rms_px);
+    out += fmt::format("{}: frames {} rms_px {:.3f} sigma {:.4f} deg {:.3f} mm outlier frames:{}\n", c.camera,
+                       c.frames_used, c.rms_px, rad_to_deg(c.sigma_rotation_rad), 1e3 * c.sigma_translation_m,
+                       outliers.empty() ? " none" : outliers);
+  }
+  return out;
+}
+
 RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalibrationResult& result,
                                           const fs::path& out_dir, bool update_manifest) {
   fs::create_directories(out_dir);
@@ -543,7 +576,7 @@ RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalib
   files.rig = out_dir / "rig.json";
   save_rig(rig, files.rig);
   files.report = out_dir / "rig_calibration.json";
-  const json report = rig_calibration_to_json(result);
+  const json report = result.to_json();
   validate_json(report, "rig-calibration", files.report.string());
   write_json_file(files.report, report);
   if (update_manifest) {

@@ -83,7 +83,6 @@ struct HandEyeProblem {
 };
 
 struct RigCalibrationOptions {
-  std::string sequence;  ///< empty: the session's first hand_eye sequence
   TrackOptions track;    ///< rig-board detection and pose in the static views
   double huber_px = 1.0;
   /// A fisheye frame above this RMS (px) and above 3x its camera's median is
@@ -95,8 +94,12 @@ struct RigCalibrationOptions {
   /// Rotation diversity: the second-largest RMS spread (degrees) of the rig
   /// board's rotations about their principal axes.
   double min_rotation_spread_deg = 2.0;
-  int max_iterations = 100;
-  bool quiet = true;  ///< progress output while reading/detecting
+  int max_iterations = 100;  ///< Ceres iterations per solve (step 3)
+  int num_threads = 2;       ///< Ceres threads (step 3)
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense
+  /// (the tracking options as "<where>: track: ...").
+  void validate(const std::string& where = "rig calibration options") const;
 };
 
 struct FisheyeFrameResidual {
@@ -129,6 +132,11 @@ struct RigCalibrationResult {
   int static_corners = 0;
   Vec3 rotation_spread_deg = Vec3::Zero();  ///< RMS spread about the principal axes, largest first
   int ceres_iterations = 0;
+
+  /// The report (schemas/rig-calibration.schema.json).
+  nlohmann::json to_json() const;
+  /// One line for the sequence, one per camera (its outlier frames), each ending in a newline.
+  std::string brief() const;
 };
 
 /// camera_from_board from board corners seen through any core camera model
@@ -139,16 +147,17 @@ std::optional<Rigid3> ray_pnp(const CameraModel& camera, const Board& board,
 /// Solves a problem (steps 2-4 above). InputError for the bad inputs above.
 RigCalibrationResult solve_rig_calibration(const HandEyeProblem& problem, const RigCalibrationOptions& options = {});
 
-/// Reads the session's hand_eye sequence: rig-board detection and pose in the
-/// static views (RigTracker), calibration-board detection in each fisheye view
-/// (BoardDetector), fisheye models from the session's fisheye calibration files.
-HandEyeProblem read_hand_eye_problem(const Session& session, const RigCalibrationOptions& options = {});
+/// Reads the session's hand_eye sequence `sequence` (empty: the session's
+/// first hand_eye sequence): rig-board detection and pose in the static views
+/// (RigTracker), calibration-board detection in each fisheye view
+/// (BoardDetector), fisheye models from the session's fisheye calibration
+/// files. Progress: a core Progress bar (silenced by Progress::set_enabled(false)).
+HandEyeProblem read_hand_eye_problem(const Session& session, const std::string& sequence,
+                                     const RigCalibrationOptions& options = {});
 
 /// read_hand_eye_problem + solve_rig_calibration.
-RigCalibrationResult calibrate_rig(const Session& session, const RigCalibrationOptions& options = {});
-
-/// The report (schemas/rig-calibration.schema.json).
-nlohmann::json rig_calibration_to_json(const RigCalibrationResult& result);
+RigCalibrationResult calibrate_rig(const Session& session, const std::string& sequence,
+                                   const RigCalibrationOptions& options = {});
 
 struct RigCalibrationFiles {
   std::map<std::string, std::filesystem::path> board_from_camera;  ///< per camera: core rigid_to_json file

@@ -2,13 +2,36 @@
 
 #include <opencv2/calib3d.hpp>
 
+#include "core/camera_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
 
 namespace egocap::capture {
 
+void IntrinsicsOptions::validate(const std::string& where) const {
+  if (radial_terms < 1 || radial_terms > 3) throw_input_error(where, "radial_terms: expected 1..3, got {}", radial_terms);
+  if (min_corners < 4) throw_input_error(where, "min_corners: expected >= 4, got {}", min_corners);
+  detector.validate(where + ": detector");
+}
+
+nlohmann::json IntrinsicsResult::to_json() const {
+  nlohmann::json used = nlohmann::json::array(), skipped = nlohmann::json::array();
+  for (const auto& p : images_used) used.push_back(p.string());
+  for (const auto& p : images_skipped) skipped.push_back(p.string());
+  return {{"camera", camera_model_to_json(CameraModel(camera))},
+          {"rms_px", rms_px},
+          {"images_used", used},
+          {"images_skipped", skipped}};
+}
+
+std::string IntrinsicsResult::brief() const {
+  return fmt::format("rms_px {:.4f} images {} fx {:.3f} fy {:.3f} cx {:.3f} cy {:.3f}", rms_px, images_used.size(),
+                     camera.fx, camera.fy, camera.cx, camera.cy);
+}
+
 IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
                                       const IntrinsicsOptions& options) {
+  options.validate();
   IntrinsicsResult out;
   BoardDetector det(board, options.detector);
   std::vector<std::vector<cv::Point3f>> obj;

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "capture/board.h"
 #include "capture/detect.h"
 #include "core/camera.h"
@@ -18,8 +20,11 @@ struct IntrinsicsOptions {
   bool fix_aspect_ratio = false;  ///< CALIB_FIX_ASPECT_RATIO (fx = fy)
   bool zero_tangential = false;   ///< CALIB_ZERO_TANGENT_DIST
   int radial_terms = 3;           ///< k1..k3 (2: fix k3 = 0)
-  int min_corners = 12;
+  int min_corners = 12;           ///< corners an image needs to be used
   DetectorOptions detector;
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "studio intrinsics options") const;
 };
 
 struct IntrinsicsResult {
@@ -28,6 +33,11 @@ struct IntrinsicsResult {
   std::vector<std::filesystem::path> images_used;
   std::vector<std::filesystem::path> images_skipped;  ///< board not found / unreadable
   std::vector<Rigid3> cam_from_board;                 ///< per used image
+
+  /// {"camera": core camera_model_to_json form, "rms_px", "images_used", "images_skipped"}.
+  nlohmann::json to_json() const;
+  /// "rms_px … images … fx … fy … cx … cy …", one line, no newline.
+  std::string brief() const;
 };
 
 /// InputError when fewer than 3 images show the board or the images disagree in size.

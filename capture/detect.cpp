@@ -23,9 +23,37 @@ cv::Mat to_grey8(const cv::Mat& image) {
   return m;
 }
 
+void DetectorOptions::validate(const std::string& where) const {
+  if (!(quad_decimate >= 1)) throw_input_error(where, "quad_decimate: expected >= 1, got {}", quad_decimate);
+  if (!(roi_quad_decimate >= 1)) throw_input_error(where, "roi_quad_decimate: expected >= 1, got {}", roi_quad_decimate);
+  if (nthreads < 1) throw_input_error(where, "nthreads: expected >= 1, got {}", nthreads);
+  if (max_hamming < 0) throw_input_error(where, "max_hamming: expected >= 0, got {}", max_hamming);
+  if (!(min_decision_margin >= 0)) throw_input_error(where, "min_decision_margin: expected >= 0, got {}", min_decision_margin);
+  if (!(max_edge_refine_shift_px > 0))
+    throw_input_error(where, "max_edge_refine_shift_px: expected > 0, got {}", max_edge_refine_shift_px);
+  if (subpix_half_window < 1) throw_input_error(where, "subpix_half_window: expected >= 1, got {}", subpix_half_window);
+  if (chessboard_flags < -1) throw_input_error(where, "chessboard_flags: expected -1 or OpenCV's flags, got {}", chessboard_flags);
+}
+
+void GuidedCornerOptions::validate(const std::string& where) const {
+  if (!(min_spacing_px > 0)) throw_input_error(where, "min_spacing_px: expected > 0, got {}", min_spacing_px);
+  if (!(window_squares > 0 && window_squares < 1))
+    throw_input_error(where, "window_squares: expected (0, 1), got {}", window_squares);
+  if (!(max_shift_frac > 0)) throw_input_error(where, "max_shift_frac: expected > 0, got {}", max_shift_frac);
+  if (!(max_shift_px > 0)) throw_input_error(where, "max_shift_px: expected > 0, got {}", max_shift_px);
+  if (!(min_contrast >= 0)) throw_input_error(where, "min_contrast: expected >= 0, got {}", min_contrast);
+  if (!(min_quadrant_separation >= 0))
+    throw_input_error(where, "min_quadrant_separation: expected >= 0, got {}", min_quadrant_separation);
+  if (!(min_correlation >= -1 && min_correlation <= 1))
+    throw_input_error(where, "min_correlation: expected [-1, 1], got {}", min_correlation);
+  if (!(max_asymmetry >= 0)) throw_input_error(where, "max_asymmetry: expected >= 0, got {}", max_asymmetry);
+}
+
 struct BoardDetector::Impl {
-  Impl(Board b, const DetectorOptions& options)
-      : board(std::move(b)), detector(board_type_info(board.type()).make_detector(board, options)) {}
+  Impl(Board b, const DetectorOptions& options) : board(std::move(b)) {
+    options.validate();
+    detector = board_type_info(board.type()).make_detector(board, options);
+  }
   Board board;
   std::unique_ptr<BoardTypeDetector> detector;
 };

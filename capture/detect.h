@@ -43,6 +43,7 @@
 // the AprilTag detector's internal state: use one BoardDetector per thread.
 
 #include <memory>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -121,6 +122,9 @@ struct DetectorOptions {
   /// spacing, 2..5 px. Measured on synth's slanted 1280x1024 studio views:
   /// 0.15 px RMS -> 0.09-0.11 px against the true corners.
   bool chessboard_subpix = true;
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "detector options") const;
 };
 
 class BoardDetector {
@@ -201,6 +205,9 @@ struct GuidedCornerOptions {
   /// the window, divided by the contrast; an arm, the board's edge or an
   /// occluding contour through the window breaks it.
   double max_asymmetry = 0.2;
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "guided corner options") const;
 };
 
 /// Why predicted corners were dropped (counts), for diagnostics and tests.

@@ -79,12 +79,13 @@ BoardObservation detect_calibration_board(const CalibrationFrame& frame, const B
   return obs;
 }
 
-FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
+FisheyeCalibrationResult calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
                                                const OCamCalibrationOptions& options,
                                                const FisheyeDetectionOptions& detection) {
   options.validate();
+  detection.validate();
   if (frames.empty()) throw_input_error("fisheye calibration", "no images given");
-  FisheyeCalibrationRun run;
+  FisheyeCalibrationResult run;
   run.num_frames = static_cast<int>(frames.size());
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<BoardObservation> obs(frames.size());
@@ -100,7 +101,7 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
   for (const auto& o : obs) run.num_detected += o.corners_px.empty() ? 0 : 1;
   if (run.num_detected == 0)
     throw_input_error("fisheye calibration",
-                      "the board ({}) was not found in any of the {} images: check that --board matches the "
+                      "the board ({}) was not found in any of the {} images: check that the board file matches the "
                       "printed target (checkerboards: inner corner counts, not squares; AprilTag grids: family, "
                       "first id, layout) and that the board is visible in some images",
                       board_type_info(board.type()).describe(board),
@@ -128,7 +129,24 @@ FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFram
   return run;
 }
 
-nlohmann::json FisheyeCalibrationRun::image_circle_json() const {
+void FisheyeDetectionOptions::validate(const std::string& where) const {
+  if (num_threads < 1) throw_input_error(where, "num_threads: expected >= 1, got {}", num_threads);
+}
+
+nlohmann::json FisheyeCalibrationResult::to_json() const {
+  nlohmann::json j = result.report.to_json();
+  j["detection_time_s"] = detection_time_s;
+  j["image_circle"] = image_circle_json();
+  return j;
+}
+
+std::string FisheyeCalibrationResult::brief() const {
+  const OCamCalibrationReport& rep = result.report;
+  return fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f}", rep.rms_px, rep.num_used_images,
+                     rep.images.size(), rad_to_deg(rep.observed_max_angle_rad));
+}
+
+nlohmann::json FisheyeCalibrationResult::image_circle_json() const {
   nlohmann::json j = image_circle.to_json();
   if (image_circle_angles) {
     j["rim_angle_deg"] = {rad_to_deg(image_circle_angles->min_rad), rad_to_deg(image_circle_angles->max_rad)};

@@ -38,13 +38,16 @@ std::vector<CalibrationFrame> read_calibration_frames(const std::filesystem::pat
 struct FisheyeDetectionOptions {
   int num_threads = 2;    ///< frames detected in parallel
   bool try_sb = true;     ///< fall back to findChessboardCornersSB when the classic detector fails
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "fisheye detection options") const;
 };
 
 /// Detects the board in one frame; empty corners when not found.
 BoardObservation detect_calibration_board(const CalibrationFrame& frame, const Board& board,
                                           const FisheyeDetectionOptions& options = {});
 
-struct FisheyeCalibrationRun {
+struct FisheyeCalibrationResult {
   OCamCalibrationResult result;
   double detection_time_s = 0;
   int num_frames = 0;
@@ -57,6 +60,11 @@ struct FisheyeCalibrationRun {
   /// {"centre_px", "radius_px", "frames", "rim_points", ..., "rim_angle_deg": [min, max],
   ///  "rim_points_beyond_valid_fov"} or {"frames", "why"} when no circle was seen.
   nlohmann::json image_circle_json() const;
+  /// The calibration report (OCamCalibrationReport::to_json) with
+  /// "detection_time_s" and "image_circle" (image_circle_json) added.
+  nlohmann::json to_json() const;
+  /// "rms_px … used_images … of … observed_fov_deg …", one line, no newline.
+  std::string brief() const;
 };
 
 /// Detects the board in every frame and calibrates. Frames without a board are
@@ -65,7 +73,7 @@ struct FisheyeCalibrationRun {
 /// result's camera (OCamCamera::image_circle: saved as a comment in
 /// calib_results.txt and in the JSON form). InputError when no frame shows
 /// the board, when the board type cannot be detected, or as calibrate_ocam.
-FisheyeCalibrationRun calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
+FisheyeCalibrationResult calibrate_fisheye_frames(const std::vector<CalibrationFrame>& frames, const Board& board,
                                                const OCamCalibrationOptions& options = {},
                                                const FisheyeDetectionOptions& detection = {});
 

@@ -87,6 +87,7 @@ std::vector<CornerObservation> refine_predicted_corners(const cv::Mat& grey, con
                                                         const GuidedCornerOptions& o, GuidedCornerStats* stats) {
   if (!board_type_info(board.type()).saddle_corners)
     throw InputError("refine_predicted_corners: checkerboard boards only (AprilGrid corners are not saddle points)");
+  o.validate();
   if (grey.empty() || grey.type() != CV_8UC1)
     throw InputError("refine_predicted_corners: expected a non-empty 8-bit single-channel image");
   GuidedCornerStats st;

@@ -115,6 +115,10 @@ struct OCamCalibrationReport {
 struct OCamCalibrationResult {
   OCamCamera camera;
   OCamCalibrationReport report;
+
+  /// The report's (the camera itself: core save_ocam_txt / camera_model_to_json).
+  nlohmann::json to_json() const { return report.to_json(); }
+  std::string brief() const { return report.brief(); }
 };
 
 /// Calibrates an OCamCalib model from board observations of one camera whose

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <ceres/ceres.h>
+#include <fmt/format.h>
 #include <ceres/rotation.h>
 #include <opencv2/calib3d.hpp>
 
@@ -11,6 +12,38 @@
 #include "core/error.h"
 
 namespace egocap::capture {
+
+void RigPoseOptions::validate(const std::string& where) const {
+  if (!(huber_px > 0)) throw_input_error(where, "huber_px: expected > 0, got {}", huber_px);
+  if (!(outlier_view_rms_px > 0)) throw_input_error(where, "outlier_view_rms_px: expected > 0, got {}", outlier_view_rms_px);
+  if (min_corners_per_view < 4)
+    throw_input_error(where, "min_corners_per_view: expected >= 4 (planar PnP), got {}", min_corners_per_view);
+  if (max_iterations < 1) throw_input_error(where, "max_iterations: expected >= 1, got {}", max_iterations);
+  if (num_threads < 1) throw_input_error(where, "num_threads: expected >= 1, got {}", num_threads);
+  if (max_gap_frames < 0) throw_input_error(where, "max_gap_frames: expected >= 0, got {}", max_gap_frames);
+}
+
+nlohmann::json FramePose::to_json() const {
+  nlohmann::json j = {{"frame", frame},
+                      {"status", storage::to_string(status)},
+                      {"num_views", num_views},
+                      {"num_corners", num_corners},
+                      {"rms_px", rms_px},
+                      {"sigma_rotation_rad", sigma_rotation_rad},
+                      {"sigma_translation_m", sigma_translation_m},
+                      {"views_used", views_used},
+                      {"views_rejected", views_rejected}};
+  if (status != storage::RigPoseStatus::kMissing) {
+    j["world_from_board"] = rigid_to_json(world_from_board);
+    j["world_from_rig"] = rigid_to_json(world_from_rig);
+  }
+  return j;
+}
+
+std::string FramePose::brief() const {
+  return fmt::format("frame {}: {}, {} views, {} corners, rms_px {:.3f}", frame, storage::to_string(status), num_views,
+                     num_corners, rms_px);
+}
 
 StaticView load_static_view(const std::string& name, const std::filesystem::path& file) {
   CameraCalibration cal = load_camera_file(file);
@@ -51,6 +84,7 @@ std::vector<double> view_errors2(const Board& board, const StaticView& v, const 
 FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& views,
                            const std::vector<ViewObservations>& observations, const Rigid3& board_from_rig,
                            const RigPoseOptions& options) {
+  options.validate();
   require_unambiguous_origin(board, "rig board", "rig pose (several views of one board frame)");
   FramePose out;
   // Keep views with enough known corners.
@@ -130,7 +164,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
     ceres::Solver::Options sopts;
     sopts.linear_solver_type = ceres::DENSE_QR;
     sopts.max_num_iterations = options.max_iterations;
-    sopts.num_threads = 1;
+    sopts.num_threads = options.num_threads;
     sopts.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(sopts, &problem, &summary);

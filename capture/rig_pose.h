@@ -26,6 +26,7 @@
 #include <vector>
 
 #include <ceres/rotation.h>
+#include <nlohmann/json.hpp>
 
 #include "capture/board.h"
 #include "capture/detect.h"
@@ -59,9 +60,13 @@ struct RigPoseOptions {
   /// out 1.7 px off (opencv#15712) and pulled the pose by millimetres at 3 px.
   double outlier_view_rms_px = 1.0;
   int min_corners_per_view = 4;
-  int max_iterations = 50;
+  int max_iterations = 50;          ///< Ceres iterations per solve
+  int num_threads = 1;              ///< Ceres threads (one frame's solve is small; frames run one after another)
   bool compute_covariance = true;
   int max_gap_frames = 5;           ///< bridge_gaps(): longest run of missing frames interpolated
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "rig pose options") const;
 };
 
 struct FramePose {
@@ -79,6 +84,13 @@ struct FramePose {
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   std::vector<std::string> views_used;
   std::vector<std::string> views_rejected;  ///< outliers (RMS too high) or failed PnP
+
+  /// {"frame", "status", "num_views", "num_corners", "rms_px", "sigma_rotation_rad",
+  ///  "sigma_translation_m", "views_used", "views_rejected", and for a frame
+  ///  with a pose "world_from_board", "world_from_rig" (core rigid_to_json)}.
+  nlohmann::json to_json() const;
+  /// "frame 12: ok, 3 views, 84 corners, rms_px 0.214", one line.
+  std::string brief() const;
 };
 
 /// Solves one frame. Never throws for bad observations: the status says what happened.

@@ -75,8 +75,22 @@ Rigid3 session_board_from_rig(const Session& session) {
   return load_rig(*session.rig).board_from_rig();
 }
 
+void TrackOptions::validate(const std::string& where) const {
+  detector.validate(where + ": detector");
+  pose.validate(where + ": pose");
+  guided.validate(where + ": guided");
+  if (!(roi_margin_frac >= 0)) throw_input_error(where, "roi_margin_frac: expected >= 0, got {}", roi_margin_frac);
+  if (roi_margin_px < 0) throw_input_error(where, "roi_margin_px: expected >= 0, got {}", roi_margin_px);
+  if (roi_max_age_frames < 1) throw_input_error(where, "roi_max_age_frames: expected >= 1, got {}", roi_max_age_frames);
+  if (guided_min_corners < 1) throw_input_error(where, "guided_min_corners: expected >= 1, got {}", guided_min_corners);
+  if (!(guided_max_residual_px > 0))
+    throw_input_error(where, "guided_max_residual_px: expected > 0, got {}", guided_max_residual_px);
+  if (detection_threads < 1) throw_input_error(where, "detection_threads: expected >= 1, got {}", detection_threads);
+}
+
 RigTracker::RigTracker(const Session& session, const std::string& sequence, TrackOptions options)
     : board_(Board::load(session.board)), options_(options) {
+  options_.validate();
   require_unambiguous_origin(board_, session.board.string(), "rig pose tracking (the static views must agree on the rig board's frame)");
   const SessionSequence* seq = session.find_sequence(sequence);
   if (!seq) throw_input_error(session.root.string(), "no sequence '{}' in the session", sequence);
@@ -155,7 +169,7 @@ Rigid3 RigTracker::extrapolated_pose(int frame) const {
 
 std::vector<ViewObservations> RigTracker::detect_views(const std::vector<cv::Mat>& images,
                                                        const std::vector<cv::Rect>* rois) {
-  return detect_parallel(detectors_, images, 2, rois);
+  return detect_parallel(detectors_, images, options_.detection_threads, rois);
 }
 
 std::vector<PredictedCorner> predict_board_corners(const Board& board, const StaticView& view,

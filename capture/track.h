@@ -77,6 +77,12 @@ struct TrackOptions {
   GuidedCornerOptions guided;
   int guided_min_corners = 6;
   double guided_max_residual_px = 1.0;
+  /// Views detected in parallel (detect_parallel), one detector per view.
+  int detection_threads = 2;
+
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense
+  /// (the nested options as "<where>: detector: <field>: ...").
+  void validate(const std::string& where = "track options") const;
 };
 
 struct TrackedFrame {

@@ -73,8 +73,7 @@ void register_capture(CLI::App& root) {
     for (const auto& p : r.images_skipped) spdlog::warn("{}: board not found, skipped", p.string());
     egocap::CameraCalibration c{fs::path(out_path).stem().string(), r.camera, std::nullopt};
     egocap::save_camera_file(c, out_path);
-    std::cout << fmt::format("rms_px {:.4f} images {} fx {:.3f} fy {:.3f} cx {:.3f} cy {:.3f}\n", r.rms_px,
-                             r.images_used.size(), r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy);
+    std::cout << r.brief() << "\n";
   });
 
   static std::string rig_session, rig_sequence, rig_out;
@@ -93,25 +92,12 @@ void register_capture(CLI::App& root) {
   rigc->callback([] {
     const egocap::capture::Session s = egocap::capture::read_session(rig_session);
     egocap::capture::RigCalibrationOptions opt;
-    opt.sequence = rig_sequence;
     opt.huber_px = rig_huber;
     opt.outlier_frame_rms_px = rig_outlier;
-    opt.quiet = egocap::cli::quiet();
-    const egocap::capture::RigCalibrationResult r = egocap::capture::calibrate_rig(s, opt);
+    const egocap::capture::RigCalibrationResult r = egocap::capture::calibrate_rig(s, rig_sequence, opt);
     const fs::path out = rig_out.empty() ? s.root / "calibration/rig/calibrated" : fs::path(rig_out);
     const auto files = egocap::capture::write_rig_calibration(s, r, out, rig_update);
-    std::cout << fmt::format("sequence {}: {} frames, rig board posed in {}, static rms_px {:.3f}, rotation spread "
-                             "{:.1f}/{:.1f}/{:.1f} deg\n",
-                             r.sequence, r.frames_total, r.frames_with_rig_pose, r.static_rms_px,
-                             r.rotation_spread_deg[0], r.rotation_spread_deg[1], r.rotation_spread_deg[2]);
-    for (const auto& c : r.cameras) {
-      std::string outliers;
-      for (const auto& f : c.frames)
-        if (f.outlier) outliers += fmt::format(" {}({:.2f}px)", f.frame, f.rms_px);
-      std::cout << fmt::format("{}: frames {} rms_px {:.3f} sigma {:.4f} deg {:.3f} mm outlier frames:{}\n", c.camera,
-                               c.frames_used, c.rms_px, egocap::rad_to_deg(c.sigma_rotation_rad),
-                               1e3 * c.sigma_translation_m, outliers.empty() ? " none" : outliers);
-    }
+    std::cout << r.brief();
     std::cout << "wrote " << files.rig.string() << ", " << files.report.string() << "\n";
   });
 }

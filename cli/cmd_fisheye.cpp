@@ -49,7 +49,7 @@ void register_fisheye(CLI::App& root) {
     opt.num_threads = args.threads;
     egocap::capture::FisheyeDetectionOptions det;
     det.num_threads = args.threads;
-    const egocap::capture::FisheyeCalibrationRun run = egocap::capture::calibrate_fisheye_frames(frames, board, opt, det);
+    const egocap::capture::FisheyeCalibrationResult run = egocap::capture::calibrate_fisheye_frames(frames, board, opt, det);
     const auto& rep = run.result.report;
     for (const auto& ir : rep.images)
       if (!ir.used) spdlog::warn("{}: not used: {} ({})", ir.image_name, ir.rejection, ir.detail);
@@ -61,9 +61,7 @@ void register_fisheye(CLI::App& root) {
       egocap::save_camera_file(cal, args.json);
     }
     if (!args.report.empty()) {
-      nlohmann::json j = rep.to_json();
-      j["detection_time_s"] = run.detection_time_s;
-      j["image_circle"] = run.image_circle_json();
+      nlohmann::json j = run.to_json();
       j["images_source"] = args.images;
       j["board"] = args.board;
       egocap::write_json_file(args.report, j);
@@ -77,9 +75,7 @@ void register_fisheye(CLI::App& root) {
       else
         spdlog::info("calibration images: {}", run.image_circle.brief());
     }
-    std::cout << fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f} -> {}\n", rep.rms_px,
-                             rep.num_used_images, rep.images.size(), egocap::rad_to_deg(rep.observed_max_angle_rad),
-                             args.out);
+    std::cout << run.brief() << " -> " << args.out << "\n";
   });
 }
 

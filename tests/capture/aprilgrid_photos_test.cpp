@@ -171,7 +171,7 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   for (const char* f : {"tumvi_1520525725372653511.jpg", "tumvi_a.jpg", "tumvi_r45.jpg", "tumvi_right.jpg",
                         "tumvi_top.jpg", "tumvi_top_right.jpg"})
     frames.push_back({f, cv::imread((kDir / f).string(), cv::IMREAD_GRAYSCALE)});
-  const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, kalibr_grid(6));
+  const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, kalibr_grid(6));
   const OCamCalibrationReport& r = run.result.report;
   std::printf("TUM VI frames: board in %d of %d, %d used, %d corners, RMS %.3f px, centre row %.1f col %.1f\n",
               run.num_detected, run.num_frames, r.num_used_images, r.num_points, r.rms_px, run.result.camera.xc,

@@ -43,7 +43,7 @@ TEST(FisheyeRealLens, OpenCvLeftImagesCalibrateAsWellAsOpenCv) {
   const auto frames = left_frames();
   if (frames.size() < 13) GTEST_SKIP() << "opencv-doc sample images not installed in " << kData;
   const Board board = opencv_sample_board();
-  const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board);
+  const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
   const auto& rep = run.result.report;
   EXPECT_EQ(run.num_detected, 13);
   EXPECT_EQ(rep.num_used_images, 13);

@@ -56,7 +56,7 @@ TEST(FisheyeSynthImages, DetectedCornersMatchTheTrueProjections) {
   raw_opt.refine_tag_model = false;
   DetectorOptions ref_opt;
   ref_opt.refine_tag_edges = true;
-  ref_opt.refine_tag_model = false;  // fisheye: curved edges (capture/fisheye_images.cpp's settings)
+  ref_opt.refine_tag_model = false;  // fisheye: curved edges (fisheye calibration's settings, capture/aprilgrid_detector.cpp)
   BoardDetector raw(board, raw_opt), refined(board, ref_opt);
   int unmatched_raw = 0, unmatched = 0;
   const auto before = test::percentiles(corner_errors(frames, truth, raw, &unmatched_raw));
@@ -85,7 +85,7 @@ TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
     ASSERT_EQ(frames.size(), static_cast<size_t>(kCalibFrames));
     OCamCalibrationOptions opt;
     opt.num_threads = 2;
-    const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board, opt);
+    const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board, opt);
     const auto& rep = run.result.report;
     const OCamCamera truth = load_ocam_txt(root / "calibration/fisheye" / (cam + ".txt"));
     // Measured 36 / 37 of the 40 frames detected and used (left / right): a

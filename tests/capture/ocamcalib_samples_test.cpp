@@ -37,7 +37,7 @@ void check_set(const SampleSet& s) {
   spec.square_size_m = s.square_m;
   const Board board = Board::from_spec(spec, std::string(s.folder) + " board");
   ASSERT_TRUE(board.symmetric());
-  const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board);
+  const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
   const OCamCalibrationReport& r = run.result.report;
   const OCamCamera& cam = run.result.camera;
   std::printf("%s (%dx%d inner corners, symmetric): board found in %d of %d images (%.1f s), %d used, RMS %.4f px "

@@ -92,7 +92,7 @@ TEST(TumViPublishedIntrinsics, OCamFitMatchesTheCamchain) {
   }
   const Board board = Board::from_kalibr_yaml(
       "target_type: 'aprilgrid'\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n", "april_6x6.yaml");
-  const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, board);
+  const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
   const OCamCamera& cam = run.result.camera;
   const OCamCalibrationReport& rep = run.result.report;
   ASSERT_EQ(rep.num_used_images, 6);
