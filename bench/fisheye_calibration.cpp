@@ -23,6 +23,7 @@
 
 namespace {
 using namespace egocap;
+using namespace egocap::capture;
 
 /// The studio's lens (synth/lens.h): the one `egocap synth` puts on the rig.
 OCamCamera true_fisheye() { return synth::make_fisheye_lens(synth::FisheyeLensOptions{}); }
@@ -135,7 +136,7 @@ void BM_FisheyeCalibration30Images(benchmark::State& state) {
   opt.num_threads = 2;
   FisheyeDetectionOptions det;
   det.num_threads = 2;
-  FisheyeCalibrationRun run;
+  FisheyeCalibrationResult run;
   for (auto _ : state) {
     run = calibrate_fisheye_frames(d.frames, d.board, opt, det);
     benchmark::DoNotOptimize(run.result.camera.pol.data());

@@ -66,8 +66,11 @@
 
 #include "core/geometry.h"
 
-namespace egocap {
+namespace egocap::capture {
 
+/// The layout of each type is Board's (below, board.cpp); what each type does
+/// its own way beyond it (its detector, fisheye calibration's detection,
+/// guided refinement, its wireframe) is its entry in capture/board_type.h.
 enum class BoardType { aprilgrid, checkerboard };
 /// Where tag first_id sits: top-left, ids along rows downwards (this project's
 /// default), or bottom-left, rows going up (Kalibr's AprilGrid).
@@ -187,4 +190,4 @@ struct TagFamilyInfo {
 /// InputError for an unsupported family name.
 TagFamilyInfo tag_family_info(const std::string& family, const std::string& where);
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -14,7 +14,7 @@
 #include "core/error.h"
 #include "core/ocam_polynomial.h"
 
-namespace egocap {
+namespace egocap::capture {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -712,4 +712,4 @@ std::string OCamCalibrationReport::brief() const {
       rad_to_deg(observed_max_angle_rad), rad_to_deg(valid_max_angle_rad), invpol_degree, invpol_max_error_px);
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -50,7 +50,7 @@
 #include "core/geometry.h"
 #include "core/ocam_polynomial.h"  // project_direct, fit_inverse_polynomial: the model's maths
 
-namespace egocap {
+namespace egocap::capture {
 
 /// One image's detected board: corners_px[i] is the image of points_in_board[i].
 struct BoardObservation {
@@ -116,6 +116,10 @@ struct OCamCalibrationReport {
 struct OCamCalibrationResult {
   OCamCamera camera;
   OCamCalibrationReport report;
+
+  /// The report's (the camera itself: core save_ocam_txt / camera_model_to_json).
+  nlohmann::json to_json() const { return report.to_json(); }
+  std::string brief() const { return report.brief(); }
 };
 
 /// Calibrates an OCamCalib model from board observations of one camera whose
@@ -125,4 +129,4 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
 
 
 
-}  // namespace egocap
+}  // namespace egocap::capture

@@ -4,22 +4,45 @@
 #include <cmath>
 
 #include <ceres/ceres.h>
+#include <fmt/format.h>
 #include <ceres/rotation.h>
 #include <opencv2/calib3d.hpp>
 
 #include "core/camera_io.h"
 #include "core/error.h"
 
-namespace egocap {
+namespace egocap::capture {
 
-std::string to_string(RigPoseStatus s) {
-  switch (s) {
-    case RigPoseStatus::ok: return "ok";
-    case RigPoseStatus::single_view: return "single_view";
-    case RigPoseStatus::interpolated: return "interpolated";
-    case RigPoseStatus::missing: return "missing";
+void RigPoseOptions::validate(const std::string& where) const {
+  if (!(huber_px > 0)) throw_input_error(where, "huber_px: expected > 0, got {}", huber_px);
+  if (!(outlier_view_rms_px > 0)) throw_input_error(where, "outlier_view_rms_px: expected > 0, got {}", outlier_view_rms_px);
+  if (min_corners_per_view < 4)
+    throw_input_error(where, "min_corners_per_view: expected >= 4 (planar PnP), got {}", min_corners_per_view);
+  if (max_iterations < 1) throw_input_error(where, "max_iterations: expected >= 1, got {}", max_iterations);
+  if (num_threads < 1) throw_input_error(where, "num_threads: expected >= 1, got {}", num_threads);
+  if (max_gap_frames < 0) throw_input_error(where, "max_gap_frames: expected >= 0, got {}", max_gap_frames);
+}
+
+nlohmann::json FramePose::to_json() const {
+  nlohmann::json j = {{"frame", frame},
+                      {"status", storage::to_string(status)},
+                      {"num_views", num_views},
+                      {"num_corners", num_corners},
+                      {"rms_px", rms_px},
+                      {"sigma_rotation_rad", sigma_rotation_rad},
+                      {"sigma_translation_m", sigma_translation_m},
+                      {"views_used", views_used},
+                      {"views_rejected", views_rejected}};
+  if (status != storage::RigPoseStatus::kMissing) {
+    j["world_from_board"] = rigid_to_json(world_from_board);
+    j["world_from_rig"] = rigid_to_json(world_from_rig);
   }
-  return "missing";
+  return j;
+}
+
+std::string FramePose::brief() const {
+  return fmt::format("frame {}: {}, {} views, {} corners, rms_px {:.3f}", frame, storage::to_string(status), num_views,
+                     num_corners, rms_px);
 }
 
 StaticView load_static_view(const std::string& name, const std::filesystem::path& file) {
@@ -61,6 +84,7 @@ std::vector<double> view_errors2(const Board& board, const StaticView& v, const 
 FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& views,
                            const std::vector<ViewObservations>& observations, const Rigid3& board_from_rig,
                            const RigPoseOptions& options) {
+  options.validate();
   require_unambiguous_origin(board, "rig board", "rig pose (several views of one board frame)");
   FramePose out;
   // Keep views with enough known corners.
@@ -140,7 +164,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
     ceres::Solver::Options sopts;
     sopts.linear_solver_type = ceres::DENSE_QR;
     sopts.max_num_iterations = options.max_iterations;
-    sopts.num_threads = 1;
+    sopts.num_threads = options.num_threads;
     sopts.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(sopts, &problem, &summary);
@@ -176,7 +200,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
     out.num_views = n_used;
     out.num_corners = n_corners;
     out.rms_px = std::sqrt(sum2 / std::max(1, n_corners));
-    out.status = n_used >= 2 ? RigPoseStatus::ok : RigPoseStatus::single_view;
+    out.status = n_used >= 2 ? storage::RigPoseStatus::kOk : storage::RigPoseStatus::kSingleView;
     for (size_t a = 0; a < active.size(); ++a)
       (used[a] ? out.views_used : out.views_rejected).push_back(views[static_cast<size_t>(active[a]->view)].name);
     // 4. Covariance.
@@ -209,7 +233,7 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
 
 void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid3& board_from_rig) {
   const auto solved = [](const FramePose& f) {
-    return f.status == RigPoseStatus::ok || f.status == RigPoseStatus::single_view;
+    return storage::is_solved(f.status);
   };
   int last = -1;
   for (int i = 0; i < static_cast<int>(frames.size()); ++i) {
@@ -224,7 +248,7 @@ void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid
           const double s = static_cast<double>(f.frame - a.frame) / (b.frame - a.frame);
           f.world_from_board = interpolate(a.world_from_board, b.world_from_board, s);
           f.world_from_rig = f.world_from_board * board_from_rig;
-          f.status = RigPoseStatus::interpolated;
+          f.status = storage::RigPoseStatus::kInterpolated;
           f.sigma_rotation_rad = std::max(a.sigma_rotation_rad, b.sigma_rotation_rad);
           f.sigma_translation_m = std::max(a.sigma_translation_m, b.sigma_translation_m);
         }
@@ -234,4 +258,4 @@ void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid
   }
 }
 
-}  // namespace egocap
+}  // namespace egocap::capture

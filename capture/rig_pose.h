@@ -16,8 +16,9 @@
 //     by the residual variance; reported as 1-sigma totals
 //     sigma_rotation_rad = sqrt(trace Σ_rot), sigma_translation_m = sqrt(trace Σ_t)
 //     (translation of the board centre).
-// Status: ok (>= 2 views used), single_view (1 view: weak depth), missing
-// (no usable view), interpolated (a short gap bridged by bridge_gaps()).
+// Status (storage::RigPoseStatus, the store's word for it): ok (>= 2 views
+// used), single_view (1 view: weak depth), missing (no usable view),
+// interpolated (a short gap bridged by bridge_gaps()).
 // world_from_rig = world_from_board · board_from_rig.
 
 #include <filesystem>
@@ -25,13 +26,15 @@
 #include <vector>
 
 #include <ceres/rotation.h>
+#include <nlohmann/json.hpp>
 
 #include "capture/board.h"
 #include "capture/detect.h"
 #include "core/camera.h"
 #include "core/geometry.h"
+#include "storage/vocabulary.h"
 
-namespace egocap {
+namespace egocap::capture {
 
 /// A calibrated static camera. Only the pinhole model is supported for studio cameras.
 struct StaticView {
@@ -57,17 +60,18 @@ struct RigPoseOptions {
   /// out 1.7 px off (opencv#15712) and pulled the pose by millimetres at 3 px.
   double outlier_view_rms_px = 1.0;
   int min_corners_per_view = 4;
-  int max_iterations = 50;
+  int max_iterations = 50;          ///< Ceres iterations per solve
+  int num_threads = 1;              ///< Ceres threads (one frame's solve is small; frames run one after another)
   bool compute_covariance = true;
   int max_gap_frames = 5;           ///< bridge_gaps(): longest run of missing frames interpolated
-};
 
-enum class RigPoseStatus { ok, single_view, interpolated, missing };
-std::string to_string(RigPoseStatus s);
+  /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
+  void validate(const std::string& where = "rig pose options") const;
+};
 
 struct FramePose {
   int frame = -1;
-  RigPoseStatus status = RigPoseStatus::missing;
+  storage::RigPoseStatus status = storage::RigPoseStatus::kMissing;
   Rigid3 world_from_board;
   Rigid3 world_from_rig;
   int num_views = 0;    ///< views used in the final solve
@@ -80,6 +84,13 @@ struct FramePose {
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   std::vector<std::string> views_used;
   std::vector<std::string> views_rejected;  ///< outliers (RMS too high) or failed PnP
+
+  /// {"frame", "status", "num_views", "num_corners", "rms_px", "sigma_rotation_rad",
+  ///  "sigma_translation_m", "views_used", "views_rejected", and for a frame
+  ///  with a pose "world_from_board", "world_from_rig" (core rigid_to_json)}.
+  nlohmann::json to_json() const;
+  /// "frame 12: ok, 3 views, 84 corners, rms_px 0.214", one line.
+  std::string brief() const;
 };
 
 /// Solves one frame. Never throws for bad observations: the status says what happened.
@@ -120,4 +131,4 @@ struct StaticBoardCornerResidual {
   }
 };
 
-}  // namespace egocap
+}  // namespace egocap::capture

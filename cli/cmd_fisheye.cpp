@@ -41,15 +41,15 @@ void register_fisheye(CLI::App& root) {
   cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")
       ->check(egocap::cli::integer_in(1, 100000));
   cmd->callback([] {
-    const egocap::Board board = egocap::Board::load(args.board);
-    const auto frames = egocap::read_calibration_frames(args.images, args.video_stride);
+    const egocap::capture::Board board = egocap::capture::Board::load(args.board);
+    const auto frames = egocap::capture::read_calibration_frames(args.images, args.video_stride);
     if (!egocap::cli::quiet()) spdlog::info("detecting the board in {} images from {}", frames.size(), args.images);
-    egocap::OCamCalibrationOptions opt;
+    egocap::capture::OCamCalibrationOptions opt;
     opt.pol_degree = args.pol_degree;
     opt.num_threads = args.threads;
-    egocap::FisheyeDetectionOptions det;
+    egocap::capture::FisheyeDetectionOptions det;
     det.num_threads = args.threads;
-    const egocap::FisheyeCalibrationRun run = egocap::calibrate_fisheye_frames(frames, board, opt, det);
+    const egocap::capture::FisheyeCalibrationResult run = egocap::capture::calibrate_fisheye_frames(frames, board, opt, det);
     const auto& rep = run.result.report;
     for (const auto& ir : rep.images)
       if (!ir.used) spdlog::warn("{}: not used: {} ({})", ir.image_name, ir.rejection, ir.detail);
@@ -61,9 +61,7 @@ void register_fisheye(CLI::App& root) {
       egocap::save_camera_file(cal, args.json);
     }
     if (!args.report.empty()) {
-      nlohmann::json j = rep.to_json();
-      j["detection_time_s"] = run.detection_time_s;
-      j["image_circle"] = run.image_circle_json();
+      nlohmann::json j = run.to_json();
       j["images_source"] = args.images;
       j["board"] = args.board;
       egocap::write_json_file(args.report, j);
@@ -77,9 +75,7 @@ void register_fisheye(CLI::App& root) {
       else
         spdlog::info("calibration images: {}", run.image_circle.brief());
     }
-    std::cout << fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f} -> {}\n", rep.rms_px,
-                             rep.num_used_images, rep.images.size(), egocap::rad_to_deg(rep.observed_max_angle_rad),
-                             args.out);
+    std::cout << run.brief() << " -> " << args.out << "\n";
   });
 }
 

@@ -25,6 +25,12 @@ namespace {
 
 namespace fs = std::filesystem;
 
+std::vector<std::string> synth_board_names() {
+  std::vector<std::string> names;
+  for (const auto& b : egocap::synth::synth_boards()) names.emplace_back(b.name);
+  return names;
+}
+
 egocap::synth::Motion motion_from_bvh(const fs::path& file, const std::string& mapping_name, const std::string& units,
                                       const std::string& axes, const egocap::tracker::BodyModel& body,
                                       double duration_s, double rate_hz) {
@@ -72,7 +78,7 @@ void register_synth(CLI::App& root) {
   c->add_option("--seed", opt.seed, "random seed (same seed and options: same bytes)")->capture_default_str();
   c->add_option("--cameras", opt.cameras, "number of static cameras")->capture_default_str();
   c->add_option("--board", opt.board, "rig and calibration board type")
-      ->check(CLI::IsMember({"aprilgrid", "kalibr", "checkerboard"}))
+      ->check(CLI::IsMember(synth_board_names()))
       ->capture_default_str();
   c->add_option("--motion", motion, "walk, gesture, crouch or a .bvh file")->capture_default_str();
   c->add_option("--bvh-mapping", bvh_mapping, "label mapping of --motion FILE.bvh (annotate built-in or .json)")

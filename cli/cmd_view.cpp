@@ -21,6 +21,7 @@
 
 #include "augment/batch.h"
 #include "capture/board.h"
+#include "capture/board_type.h"
 #include "capture/detect.h"
 #include "capture/session.h"
 #include "capture/track.h"
@@ -36,27 +37,16 @@ namespace fs = std::filesystem;
 /// The session's rig board in the rig frame, with the lines the page draws:
 /// each tag's outline (AprilGrid) or the grid between neighbouring corners.
 std::optional<egocap::viewer::BoardGeometry> board_geometry(const egocap::storage::SessionRow& row) {
-  const egocap::Session session = egocap::read_session(row.root_path);
-  const egocap::Board board = egocap::Board::load(session.board);
-  const egocap::Rigid3 rig_from_board = egocap::session_board_from_rig(session).inverse();
+  const egocap::capture::Session session = egocap::capture::read_session(row.root_path);
+  const egocap::capture::Board board = egocap::capture::Board::load(session.board);
+  const egocap::Rigid3 rig_from_board = egocap::capture::session_board_from_rig(session).inverse();
   egocap::viewer::BoardGeometry g;
   for (const egocap::Vec3& x_in_board : board.corner_points()) g.corners_in_rig_m.push_back(rig_from_board * x_in_board);
   const int n = static_cast<int>(g.corners_in_rig_m.size());
   auto edge = [&](int a, int b) {
     if (a >= 0 && b >= 0 && a < n && b < n) g.edges.push_back({a, b});
   };
-  if (board.type() == egocap::BoardType::aprilgrid) {
-    for (int t = 0; t < board.num_tags(); ++t)
-      if (const auto ids = board.tag_corner_ids(board.spec().first_id + t))
-        for (int k = 0; k < 4; ++k) edge((*ids)[k], (*ids)[(k + 1) % 4]);
-  } else {
-    const int cols = board.spec().inner_cols, rows = board.spec().inner_rows;
-    for (int r = 0; r < rows; ++r)
-      for (int c = 0; c < cols; ++c) {
-        if (c + 1 < cols) edge(r * cols + c, r * cols + c + 1);
-        if (r + 1 < rows) edge(r * cols + c, (r + 1) * cols + c);
-      }
-  }
+  for (const auto& [a, b] : egocap::capture::board_type_info(board.type()).corner_edges(board)) edge(a, b);
   return g;
 }
 
@@ -64,11 +54,11 @@ std::optional<egocap::viewer::BoardGeometry> board_geometry(const egocap::storag
 /// (BoardDetector is not thread-safe; the HTTP workers live as long as the server).
 std::vector<egocap::Vec2> detect_board(const egocap::storage::SessionRow& row, const std::string& /*camera*/,
                                        const cv::Mat& image, const std::optional<cv::Rect>& roi) {
-  thread_local std::map<std::string, std::unique_ptr<egocap::BoardDetector>> detectors;
+  thread_local std::map<std::string, std::unique_ptr<egocap::capture::BoardDetector>> detectors;
   auto& d = detectors[row.root_path];
   if (!d) {
-    const egocap::Session session = egocap::read_session(row.root_path);
-    d = std::make_unique<egocap::BoardDetector>(egocap::Board::load(session.board));
+    const egocap::capture::Session session = egocap::capture::read_session(row.root_path);
+    d = std::make_unique<egocap::capture::BoardDetector>(egocap::capture::Board::load(session.board));
   }
   std::vector<egocap::Vec2> out;
   for (const auto& c : (roi ? d->detect(image, *roi) : d->detect(image)).corners) out.push_back(c.uv_px);

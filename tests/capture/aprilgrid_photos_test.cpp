@@ -21,6 +21,7 @@
 #include "tests/test_paths.h"
 
 using namespace egocap;
+using namespace egocap::capture;
 namespace fs = std::filesystem;
 
 namespace {
@@ -105,7 +106,7 @@ TEST(AprilGridPhotos, TagsAndCornersAgainstAruco) {
     std::map<int, std::array<Vec2, 4>> ref;  // board.h corner order
     for (size_t i = 0; i < ref_ids.size(); ++i)
       if (board.tag_corner_ids(ref_ids[i]))
-        for (int k = 0; k < 4; ++k)  // aruco's corner order to board.h's (capture/detect.cpp aruco_candidates)
+        for (int k = 0; k < 4; ++k)  // aruco's corner order to board.h's (capture/aprilgrid_detector.cpp aruco_candidates)
           ref[ref_ids[i]][static_cast<size_t>(k)] = Vec2(ref_c[i][(5 - k) % 4].x, ref_c[i][(5 - k) % 4].y);
     std::vector<double> err;
     for (const auto& c : d.corners) {
@@ -170,7 +171,7 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   for (const char* f : {"tumvi_1520525725372653511.jpg", "tumvi_a.jpg", "tumvi_r45.jpg", "tumvi_right.jpg",
                         "tumvi_top.jpg", "tumvi_top_right.jpg"})
     frames.push_back({f, cv::imread((kDir / f).string(), cv::IMREAD_GRAYSCALE)});
-  const FisheyeCalibrationRun run = calibrate_fisheye_frames(frames, kalibr_grid(6));
+  const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, kalibr_grid(6));
   const OCamCalibrationReport& r = run.result.report;
   std::printf("TUM VI frames: board in %d of %d, %d used, %d corners, RMS %.3f px, centre row %.1f col %.1f\n",
               run.num_detected, run.num_frames, r.num_used_images, r.num_points, r.rms_px, run.result.camera.xc,
