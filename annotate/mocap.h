@@ -11,7 +11,7 @@
 //   One row per sample, times strictly increasing, units per CsvReadOptions.
 // Frames: everything a clip returns is in the mocap's own world frame, metres.
 // The mocap clock starts wherever the file starts (t = 0 at the first BVH frame;
-// the CSV's own time column); annotate/timesync.h maps video time onto it.
+// the CSV's own time column); sync_labels (annotate/labels.h) maps video time onto it.
 
 #include <filesystem>
 #include <string>

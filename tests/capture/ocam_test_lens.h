@@ -48,7 +48,7 @@ inline OCamCamera true_fisheye() {
   cam.c = 1.0007;
   cam.d = 0.0005;
   cam.e = -0.0004;
-  capture::fit_inverse_polynomial(cam, deg_to_rad(105.0), 0.001, 30);
+  fit_inverse_polynomial(cam, deg_to_rad(105.0), 0.001, 30);
   cam.derive_valid_fov();
   return cam;
 }
@@ -128,7 +128,7 @@ inline SyntheticSet make_views(const OCamCamera& truth, int num, unsigned seed, 
       const Vec3 p = cam_from_board * P;
       const double angle = std::atan2(std::hypot(p.x(), p.y()), p.z());
       if (angle > deg_to_rad(92.0)) continue;
-      const auto uv = capture::project_direct(truth, p);
+      const auto uv = project_direct(truth, p);
       if (!uv || !in_image(truth, *uv)) continue;
       o.corners_px.push_back(*uv + Vec2(noise(rng), noise(rng)));
       o.points_in_board.push_back(P);
@@ -153,7 +153,7 @@ inline double max_projection_difference(const OCamCamera& truth, const OCamCamer
   for (double a = 0; a <= max_angle + 1e-12; a += deg_to_rad(step_deg)) {
     for (double phi = 0; phi < 2 * kPi; phi += deg_to_rad(2 * step_deg)) {
       const Vec3 ray(std::sin(a) * std::cos(phi), std::sin(a) * std::sin(phi), std::cos(a));
-      const auto t = capture::project_direct(truth, ray);
+      const auto t = project_direct(truth, ray);
       const auto e = est.project(est_from_true * ray);
       if (!t || !e) return std::numeric_limits<double>::infinity();
       worst = std::max(worst, (*t - *e).norm());
@@ -179,7 +179,7 @@ inline double aligned_difference(const OCamCamera& truth, const OCamCamera& est,
   for (double a = 0; a <= max_angle; a += deg_to_rad(3.0))
     for (double phi = 0; phi < 2 * kPi; phi += deg_to_rad(6.0)) {
       rays.emplace_back(std::sin(a) * std::cos(phi), std::sin(a) * std::sin(phi), std::cos(a));
-      target.push_back(*capture::project_direct(truth, rays.back()));
+      target.push_back(*project_direct(truth, rays.back()));
     }
   auto rot = [](const Vec3& w) {
     return w.norm() > 0 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix() : Mat3::Identity();

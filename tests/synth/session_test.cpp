@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "core/random.h"
 #include "capture/session.h"
 #include "core/camera_io.h"
 #include "core/image_io.h"
@@ -249,9 +250,7 @@ std::map<std::string, std::string> hash_tree(const fs::path& root) {
     ss << f.rdbuf();
     const std::string data = ss.str();
     // FNV-1a 64 of the bytes plus the size.
-    uint64_t h = 0xcbf29ce484222325ULL;
-    for (unsigned char c : data) h = (h ^ c) * 0x100000001b3ULL;
-    out[fs::relative(e.path(), root).string()] = std::to_string(h) + ":" + std::to_string(data.size());
+    out[fs::relative(e.path(), root).string()] = std::to_string(fnv1a64(data)) + ":" + std::to_string(data.size());
   }
   return out;
 }
