@@ -1,6 +1,7 @@
 #include "capture/board.h"
 
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <fstream>
 #include <map>
@@ -51,8 +52,17 @@ int int_field(const json& j, const char* key, int dflt, const std::string& where
   if (!j.contains(key)) return dflt;
   if (!j[key].is_number_integer())
     throw_input_error(where, "field /{}: expected an integer, got {}", key, j[key].dump());
-  return j[key].get<int>();
+  // get<int>() would wrap a larger integer silently (4444444442 -> 1494771482).
+  const json& v = j[key];
+  const bool fits = v.is_number_unsigned() ? v.get<uint64_t>() <= uint64_t(std::numeric_limits<int>::max())
+                                           : v.get<int64_t>() >= std::numeric_limits<int>::min() &&
+                                                 v.get<int64_t>() <= std::numeric_limits<int>::max();
+  if (!fits) throw_input_error(where, "field /{}: {} does not fit a 32-bit integer", key, v.dump());
+  return v.get<int>();
 }
+
+/// Rows, columns and inner corners a side of any board (a 10 000-tag side is no printable board).
+constexpr int kMaxBoardCells = 10000;
 
 }  // namespace
 
@@ -74,8 +84,11 @@ Board Board::from_spec(const BoardSpec& spec, const std::string& where) {
   b.spec_ = spec;
   if (spec.type == BoardType::aprilgrid) {
     const TagFamilyInfo info = tag_family_info(spec.family, where);
-    if (spec.rows < 1) throw_input_error(where, "field /rows: must be >= 1, got {}", spec.rows);
-    if (spec.cols < 1) throw_input_error(where, "field /cols: must be >= 1, got {}", spec.cols);
+    // At most kMaxBoardCells a side: products of rows and cols stay far inside an int.
+    if (spec.rows < 1 || spec.rows > kMaxBoardCells)
+      throw_input_error(where, "field /rows: must be 1..{}, got {}", kMaxBoardCells, spec.rows);
+    if (spec.cols < 1 || spec.cols > kMaxBoardCells)
+      throw_input_error(where, "field /cols: must be 1..{}, got {}", kMaxBoardCells, spec.cols);
     if (!(spec.tag_size_m > 0) || !std::isfinite(spec.tag_size_m))
       throw_input_error(where, "field /tag_size_m: must be > 0 metres, got {}", spec.tag_size_m);
     if (!(spec.tag_spacing_m > 0) || !std::isfinite(spec.tag_spacing_m))
@@ -143,8 +156,10 @@ Board Board::from_spec(const BoardSpec& spec, const std::string& where) {
       }
     }
   } else {
-    if (spec.inner_cols < 2) throw_input_error(where, "field /inner_cols: must be >= 2, got {}", spec.inner_cols);
-    if (spec.inner_rows < 2) throw_input_error(where, "field /inner_rows: must be >= 2, got {}", spec.inner_rows);
+    if (spec.inner_cols < 2 || spec.inner_cols > kMaxBoardCells)
+      throw_input_error(where, "field /inner_cols: must be 2..{}, got {}", kMaxBoardCells, spec.inner_cols);
+    if (spec.inner_rows < 2 || spec.inner_rows > kMaxBoardCells)
+      throw_input_error(where, "field /inner_rows: must be 2..{}, got {}", kMaxBoardCells, spec.inner_rows);
     if (!(spec.square_size_m > 0) || !std::isfinite(spec.square_size_m))
       throw_input_error(where, "field /square_size_m: must be > 0 metres, got {}", spec.square_size_m);
     const double s = spec.square_size_m;

@@ -46,5 +46,21 @@ TEST(ParserFuzzSmoke, ANumberBeyondDoubleInAJsonFileIsAnInputError) {
   EXPECT_THROW(fuzz::fuzz_session(manifest), InputError);
 }
 
+// Found by the 1-hour fuzz_board_json run: "rows": 4444444442 wrapped to
+// 1494771482 in nlohmann's get<int>(), and rows · cols then overflowed an int
+// (UBSan). An integer beyond 32 bits and a side beyond 10 000 are InputErrors.
+TEST(ParserFuzzSmoke, BoardSidesBeyondAnIntOrTenThousandAreInputErrors) {
+  for (const char* rows : {"4444444442", "-4444444442", "1494771482", "10001"}) {
+    const std::string board = std::string(R"({"type": "aprilgrid", "family": "tag36h11", "cols": 6, "rows": )") + rows +
+                              R"(, "tag_size_m": 0.14, "tag_spacing_m": 0.042, "first_id": 0})";
+    try {
+      fuzz::fuzz_board_json(board);
+      ADD_FAILURE() << "accepted rows " << rows;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("/rows"), std::string::npos) << e.what();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace egocap
