@@ -11,15 +11,12 @@
 #include <map>
 #include <optional>
 
-#include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h11.h>
 #include <opencv2/aruco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/apriltag_family.h"
 #include "capture/image_sampling.h"
 #include "core/error.h"
 
@@ -368,16 +365,12 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
 struct AprilGridDetector final : BoardTypeDetector {
   Board board;
   DetectorOptions options;
-  apriltag_family_t* family = nullptr;  // owned; destroyed after the detector
-  void (*family_destroy)(apriltag_family_t*) = nullptr;
+  AprilTagFamily family;                    // outlives the detector (declared first)
   apriltag_detector_t* detector = nullptr;  // owned
 
-  AprilGridDetector(Board b, DetectorOptions o) : board(std::move(b)), options(o) {
+  AprilGridDetector(Board b, DetectorOptions o)
+      : board(std::move(b)), options(o), family(board.spec().family, "board") {
     const std::string& f = board.spec().family;
-    if (f == "tag36h11") family = tag36h11_create(), family_destroy = tag36h11_destroy;
-    else if (f == "tag25h9") family = tag25h9_create(), family_destroy = tag25h9_destroy;
-    else if (f == "tag16h5") family = tag16h5_create(), family_destroy = tag16h5_destroy;
-    else throw InputError("board: unsupported tag family '" + f + "'");
     if (board.spec().border_bits == 2) {
       // OpenCV's aruco decodes the AprilTag families with a 2-bit border (Kalibr's AprilGrid).
       const int dict = f == "tag36h11" ? cv::aruco::DICT_APRILTAG_36h11
@@ -386,7 +379,7 @@ struct AprilGridDetector final : BoardTypeDetector {
       aruco_dict = cv::aruco::getPredefinedDictionary(dict);
     }
     detector = apriltag_detector_create();
-    apriltag_detector_add_family_bits(detector, family, std::min(2, std::max(0, options.max_hamming)));
+    apriltag_detector_add_family_bits(detector, family.get(), std::min(2, std::max(0, options.max_hamming)));
     detector->quad_decimate = options.quad_decimate;
     detector->nthreads = std::max(1, options.nthreads);
     detector->refine_edges = options.refine_edges;
@@ -399,7 +392,6 @@ struct AprilGridDetector final : BoardTypeDetector {
   }
   ~AprilGridDetector() override {
     if (detector) apriltag_detector_destroy(detector);  // does not free the family
-    if (family) family_destroy(family);
   }
   AprilGridDetector(const AprilGridDetector&) = delete;
   AprilGridDetector& operator=(const AprilGridDetector&) = delete;
@@ -975,7 +967,7 @@ std::unique_ptr<BoardTypeDetector> make_detector(const Board& board, const Detec
 }  // namespace
 
 const BoardTypeInfo& aprilgrid_type_info() {
-  static const BoardTypeInfo info{BoardType::aprilgrid, "aprilgrid", /*saddle_corners=*/false, make_detector,
+  static const BoardTypeInfo info{BoardType::aprilgrid, "aprilgrid", &aprilgrid_layout(), /*saddle_corners=*/false, make_detector,
                                   detect_fisheye_calibration, tag_edges, describe};
   return info;
 }

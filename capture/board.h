@@ -58,6 +58,7 @@
 
 #include <array>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -68,9 +69,10 @@
 
 namespace egocap::capture {
 
-/// The layout of each type is Board's (below, board.cpp); what each type does
-/// its own way beyond it (its detector, fisheye calibration's detection,
-/// guided refinement, its wireframe) is its entry in capture/board_type.h.
+/// What each type does its own way — its layout (fields, checks, corners,
+/// albedo: capture/board_pattern.h), its detector, fisheye calibration's
+/// detection, guided refinement, its wireframe — is its entry in
+/// capture/board_type.h; Board asks the entry.
 enum class BoardType { aprilgrid, checkerboard };
 /// Where tag first_id sits: top-left, ids along rows downwards (this project's
 /// default), or bottom-left, rows going up (Kalibr's AprilGrid).
@@ -96,6 +98,8 @@ struct BoardSpec {
 
 /// Albedo value for points that are not on the physical board.
 inline constexpr double kOffBoard = -1.0;
+
+class BoardPattern;  // capture/board_pattern.h: one type's printed layout
 
 class Board {
  public:
@@ -125,13 +129,13 @@ class Board {
 
   const BoardSpec& spec() const { return spec_; }
   BoardType type() const { return spec_.type; }
-  /// A checkerboard that looks the same after a half turn (both inner counts
-  /// odd or both even): its origin corner cannot be told from the image.
-  bool symmetric() const {
-    return spec_.type == BoardType::checkerboard && (spec_.inner_cols % 2) == (spec_.inner_rows % 2);
-  }
+  /// A board that looks the same after a half turn (a checkerboard with both
+  /// inner counts odd or both even): its origin corner cannot be told from the
+  /// image. origin_ambiguity() says why, for a message; empty when not.
+  bool symmetric() const { return !origin_ambiguity_.empty(); }
+  const std::string& origin_ambiguity() const { return origin_ambiguity_; }
   /// Bits across a tag's black square (aprilgrid; 0 for a checkerboard).
-  int tag_black_bits() const { return spec_.type == BoardType::aprilgrid ? width_at_border_ : 0; }
+  int tag_black_bits() const;
 
   /// Number of corners and their ids (ascending) and board-frame points (z = 0).
   int num_corners() const { return static_cast<int>(corner_ids_.size()); }
@@ -144,7 +148,7 @@ class Board {
 
   /// AprilGrid: number of tags, tag id of grid cell (r, c), and the four corner
   /// ids of a tag id (nullopt when the tag is not on this board).
-  int num_tags() const { return spec_.type == BoardType::aprilgrid ? spec_.rows * spec_.cols : 0; }
+  int num_tags() const;
   std::optional<std::array<int, 4>> tag_corner_ids(int tag_id) const;
 
   /// Physical board extent in the board frame (margin included), metres.
@@ -166,28 +170,18 @@ class Board {
   double feature_size_m() const;
 
  private:
-  BoardSpec spec_;
+  BoardSpec spec_;  ///< as validated, margin_m resolved
+  std::shared_ptr<const BoardPattern> pattern_;  ///< the type's layout; null for a default-constructed Board
+  // The pattern's corners and extent, kept here for the inline queries.
   std::vector<int> corner_ids_;
   std::vector<Vec3> corner_points_;
   Vec2 min_xy_ = Vec2::Zero(), max_xy_ = Vec2::Zero();
-  // AprilGrid: per tag, its bit image as printed (total_width_² bytes, 0 black /
-  // 1 white, white quiet-zone ring included): apriltag_to_image's, with the
-  // black border widened to border_bits. width_at_border_: bits across the
-  // black square (the family's width_at_border + 2·(border_bits − 1)).
-  int total_width_ = 0, width_at_border_ = 0;
-  std::vector<uint8_t> tag_bits_;
+  std::string origin_ambiguity_;
 };
 
 /// InputError "<where>: <purpose> needs a board whose origin corner can be told
 /// apart ..." for a symmetric checkerboard; nothing otherwise. For estimators
 /// that tie several views or frames to one board frame (rig pose, hand–eye).
 void require_unambiguous_origin(const Board& board, const std::string& where, const std::string& purpose);
-
-/// Family facts without a detector: ncodes, width_at_border, total_width.
-struct TagFamilyInfo {
-  int ncodes = 0, width_at_border = 0, total_width = 0, border_bits = 0;
-};
-/// InputError for an unsupported family name.
-TagFamilyInfo tag_family_info(const std::string& family, const std::string& where);
 
 }  // namespace egocap::capture

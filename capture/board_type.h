@@ -1,15 +1,15 @@
 #pragma once
 // What each board type does its own way, one entry per type: the word board
-// files name it by, its detector, how fisheye calibration finds it, whether
+// files name it by, its layout (capture/board_pattern.h), its detector, how fisheye calibration finds it, whether
 // its corners are saddle points of the print (prediction-guided refinement),
 // the printed edges between its corners, and how a message names a board of
 // it. Callers ask the entry (board_type_info(board.type())) instead of
 // branching on the type.
 //
 // Adding a board type (README "how to add a board type"): its enumerator and
-// fields (BoardSpec, capture/board.h) and its layout (capture/board.cpp:
-// corners, albedo, JSON and Kalibr forms); one unit defining its
-// BoardTypeInfo (as capture/aprilgrid_detector.cpp and
+// fields (BoardSpec, capture/board.h); one unit with its layout (JSON and
+// Kalibr fields, checks, corners, albedo: as capture/aprilgrid_board.cpp and
+// capture/checkerboard_board.cpp); one unit defining its BoardTypeInfo (as capture/aprilgrid_detector.cpp and
 // capture/checkerboard_detector.cpp do) and its line in board_types()
 // (capture/board_type.cpp); its branch in schemas/board.schema.json; synth's
 // print of it, when synth should render one (synth/session_synth.cpp
@@ -28,6 +28,7 @@
 #include <opencv2/core.hpp>
 
 #include "capture/board.h"
+#include "capture/board_pattern.h"
 #include "capture/detect.h"
 
 namespace egocap::capture {
@@ -48,6 +49,8 @@ struct BoardTypeInfo {
   BoardType type;
   /// The board file's "type" (schemas/board.schema.json), also Kalibr's target_type.
   std::string_view name;
+  /// Its fields, their checks and its printed pattern.
+  const BoardLayout* layout = nullptr;
   /// Its corners are saddle points of the print (a checkerboard's inner
   /// corners): refine_predicted_corners (capture/detect.h) refines them from a
   /// prediction, and track-rig's guided corners (TrackOptions::guided_corners) use it.
