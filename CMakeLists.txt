@@ -99,6 +99,8 @@ add_subdirectory(viewer)
 add_subdirectory(exports)
 add_subdirectory(cli)
 
+add_subdirectory(testing)
+
 enable_testing()
 add_subdirectory(tests)
 if(EGOCAP_BUILD_BENCH)

@@ -41,7 +41,7 @@
 #include "core/png_codec.h"
 #include "augment/render.h"
 #include "core/image_io.h"
-#include "tests/augment/synthetic_frame.h"
+#include "testing/green_screen_frame.h"
 
 namespace {
 

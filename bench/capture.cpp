@@ -16,7 +16,7 @@
 
 #include "capture/rig_pose.h"
 #include "capture/track.h"
-#include "tests/capture/render_util.h"
+#include "testing/pinhole_board_render.h"
 
 using namespace egocap;
 using namespace egocap::capture;

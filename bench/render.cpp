@@ -1,6 +1,6 @@
 // Ray-casting renderer of the Gaussian body (tracker/render.h): milliseconds
 // per 1280×1024 frame, on all cores (2 on CI machines).
-//   fisheye: the OCam model of an equidistant 180° lens (tests/tracker/cameras.h),
+//   fisheye: the OCam model of an equidistant 180° lens (testing/tracker_cameras.h),
 //            the left camera of the default head rig, the body in an
 //            egocentric walking pose 0.2–1.8 m below it;
 //   static:  a pinhole studio camera 4 m from the body;
@@ -10,7 +10,7 @@
 
 #include <benchmark/benchmark.h>
 
-#include "tests/tracker/cameras.h"
+#include "testing/tracker_cameras.h"
 #include "tracker/body_model.h"
 #include "tracker/render.h"
 

@@ -11,15 +11,15 @@
 
 #include <opencv2/core/utility.hpp>
 
-#include "tests/tracker/cameras.h"
-#include "tests/tracker/poses.h"
+#include "testing/tracker_cameras.h"
+#include "testing/tracker_scenes.h"
 #include "tracker/render.h"
 #include "tracker/tracker.h"
 
 namespace egocap::tracker {
 namespace {
 
-/// The walking body at 1280×1024 on green (the tests' scene, tests/tracker/poses.h).
+/// The walking body at 1280×1024 on green (the tests' scene, testing/tracker_scenes.h).
 const std::vector<TrackerView>& views() {
   static const std::vector<TrackerView> v = render_views(BodyModel(), walking_pose(), 1.0);
   return v;

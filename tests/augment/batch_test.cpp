@@ -17,7 +17,7 @@
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "storage/coco_export.h"
-#include "synthetic_frame.h"
+#include "testing/green_screen_frame.h"
 #include "tests/test_paths.h"
 
 namespace egocap::augment {

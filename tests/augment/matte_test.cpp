@@ -1,5 +1,5 @@
 // Chroma keying against exact truth: synthetic green-screen frames whose
-// coverage α is known (tests/augment/synthetic_frame.h).
+// coverage α is known (testing/green_screen_frame.h).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,7 +8,7 @@
 #include "augment/backgrounds.h"
 #include "core/error.h"
 #include "augment/matte.h"
-#include "synthetic_frame.h"
+#include "testing/green_screen_frame.h"
 
 namespace egocap::augment {
 namespace {

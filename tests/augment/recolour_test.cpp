@@ -9,7 +9,7 @@
 
 #include "augment/matte.h"
 #include "augment/recolour.h"
-#include "synthetic_frame.h"
+#include "testing/green_screen_frame.h"
 
 namespace egocap::augment {
 namespace {

@@ -11,7 +11,7 @@
 #include "augment/render.h"
 #include "core/random.h"
 #include "core/error.h"
-#include "synthetic_frame.h"
+#include "testing/green_screen_frame.h"
 
 namespace egocap::augment {
 namespace {

@@ -14,7 +14,7 @@
 #include "capture/session.h"
 #include "core/camera_io.h"
 #include "core/image_io.h"
-#include "render_util.h"
+#include "testing/pinhole_board_render.h"
 #include "tests/test_paths.h"
 
 using namespace egocap;

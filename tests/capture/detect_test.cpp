@@ -8,7 +8,7 @@
 
 #include "capture/detect.h"
 #include "core/image_io.h"
-#include "render_util.h"
+#include "testing/pinhole_board_render.h"
 #include "tests/capture/fisheye_synth_util.h"
 #include "tests/capture/synth_util.h"
 

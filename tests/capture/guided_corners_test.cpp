@@ -19,7 +19,7 @@
 #include "core/image_io.h"
 #include "core/camera_io.h"
 #include "core/json_io.h"
-#include "render_util.h"
+#include "testing/pinhole_board_render.h"
 #include "tests/capture/synth_util.h"
 
 using namespace egocap;

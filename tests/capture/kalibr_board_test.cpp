@@ -15,7 +15,7 @@
 #include "capture/detect.h"
 #include "capture/rig_pose.h"
 #include "core/error.h"
-#include "render_util.h"
+#include "testing/pinhole_board_render.h"
 #include "tests/test_paths.h"
 
 using namespace egocap;

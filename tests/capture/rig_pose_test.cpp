@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "capture/rig_pose.h"
-#include "render_util.h"
+#include "testing/pinhole_board_render.h"
 
 using namespace egocap;
 using namespace egocap::capture;

@@ -9,7 +9,7 @@
 
 #include "core/error.h"
 #include "tracker/body_model.h"
-#include "tests/tracker/cameras.h"
+#include "testing/tracker_cameras.h"
 
 namespace egocap::tracker {
 namespace {

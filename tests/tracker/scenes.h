@@ -12,8 +12,8 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/tracker/cameras.h"
-#include "tests/tracker/poses.h"
+#include "testing/tracker_cameras.h"
+#include "testing/tracker_scenes.h"
 #include "tracker/energy.h"
 #include "tracker/render.h"
 

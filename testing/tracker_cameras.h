@@ -1,5 +1,6 @@
 #pragma once
-// Camera models shared by the tracker tests and bench/render.cpp.
+// Camera models shared by the tracker tests and the benchmarks (bench/render.cpp,
+// bench/tracker.cpp).
 
 #include <algorithm>
 #include <cmath>

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "tests/tracker/cameras.h"
+#include "testing/tracker_cameras.h"
 #include "tracker/energy.h"
 #include "tracker/render.h"
 
