@@ -967,8 +967,8 @@ std::unique_ptr<BoardTypeDetector> make_detector(const Board& board, const Detec
 }  // namespace
 
 const BoardTypeInfo& aprilgrid_type_info() {
-  static const BoardTypeInfo info{BoardType::aprilgrid, "aprilgrid", &aprilgrid_layout(), /*saddle_corners=*/false, make_detector,
-                                  detect_fisheye_calibration, tag_edges, describe};
+  static const BoardTypeInfo info{BoardType::aprilgrid, "aprilgrid", &aprilgrid_layout(), /*saddle_corners=*/false,
+                                  make_detector, detect_fisheye_calibration, tag_edges, describe};
   return info;
 }
 

@@ -191,8 +191,8 @@ std::unique_ptr<BoardTypeDetector> make_detector(const Board& board, const Detec
 }  // namespace
 
 const BoardTypeInfo& checkerboard_type_info() {
-  static const BoardTypeInfo info{BoardType::checkerboard, "checkerboard", &checkerboard_layout(), /*saddle_corners=*/true, make_detector,
-                                  detect_fisheye_calibration, grid_edges, describe};
+  static const BoardTypeInfo info{BoardType::checkerboard, "checkerboard", &checkerboard_layout(), /*saddle_corners=*/true,
+                                  make_detector, detect_fisheye_calibration, grid_edges, describe};
   return info;
 }
 
