@@ -172,35 +172,49 @@ cv::Rect padded_box(const cv::Mat& mask, int pad) {
   return cv::Rect(b.x - pad, b.y - pad, b.width + 2 * pad, b.height + 2 * pad) & cv::Rect(0, 0, mask.cols, mask.rows);
 }
 
-}  // namespace
+// Runs `body(std::integral_constant<int, K>{})` for the key's dominant
+// channel K = k: the pixel loops are instantiated per key channel (constant
+// offsets: the compiler vectorises the interleaved BGR reads).
+template <class Body>
+void with_key_channel(int k, Body&& body) {
+  if (k == 0) body(std::integral_constant<int, 0>{});
+  else if (k == 1) body(std::integral_constant<int, 1>{});
+  else body(std::integral_constant<int, 2>{});
+}
 
-void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std::string& where) {
-  if (bgr.empty() || bgr.type() != CV_8UC3)
-    throw_input_error(where, "expected a non-empty 8-bit BGR image for chroma keying, got type {} ({}x{})",
-                      bgr.type(), bgr.cols, bgr.rows);
+// The lens' image circle (given or detected) as a mask, and its run of
+// columns on each row: the sensor is black outside it, where D = 0 would read
+// as foreground, so every later step keeps α = 0 there.
+void image_circle_mask(const cv::Mat& bgr, const KeyOptions& o, Matte& m) {
   const int W = bgr.cols, H = bgr.rows;
-  const int k = key_channel(o.key_bgr);
-  const int ka = (k + 1) % 3, kb = (k + 2) % 3;
   m.circle = o.circle ? *o.circle : detect_image_circle(bgr, 12, o.circle_margin_px);
   m.circle_mask.create(bgr.size(), CV_8U);
   m.circle_mask.setTo(0);
   cv::circle(m.circle_mask, cv::Point2d(m.circle.cx_px, m.circle.cy_px) * 16.0,
              static_cast<int>(std::lround(m.circle.radius_px * 16.0)), cv::Scalar(255), cv::FILLED,
              cv::LINE_8, 4);
+  m.circle_rows.resize(static_cast<size_t>(H));
+  for (int y = 0; y < H; ++y) {
+    const uchar* c = m.circle_mask.ptr<uchar>(y);
+    int x0 = 0, x1 = W;
+    while (x0 < W && !c[x0]) ++x0;
+    while (x1 > x0 && !c[x1 - 1]) --x1;
+    m.circle_rows[static_cast<size_t>(y)] = cv::Vec2i(x0, x1);
+  }
+}
 
-  // D and the confident-screen mask.
+// The colour difference D of every pixel (m.diff) and the confidently-screen
+// mask the plate is estimated from (m.hard, used as "confident" until
+// soft_alpha overwrites it): inside the circle, I_k >= 16 and a chroma ratio
+// D/I_k of at least plate_ratio_fraction of the key's.
+void colour_difference_and_confident_screen(const cv::Mat& bgr, const KeyOptions& o, int k, Matte& m) {
+  const int W = bgr.cols, H = bgr.rows;
+  const int ka = (k + 1) % 3, kb = (k + 2) % 3;
   const float key_d = float(o.key_bgr[k]) - std::max(o.key_bgr[ka], o.key_bgr[kb]);
   const float ratio_min = float(o.plate_ratio_fraction) * key_d / float(o.key_bgr[k]);
   m.diff.create(bgr.size(), CV_32F);
-  m.hard.create(bgr.size(), CV_8U);  // used as "confident" first
-  // The pixel loops are instantiated per key channel (constant offsets: the
-  // compiler vectorises the interleaved BGR reads).
-  auto per_key = [k](auto&& body) {
-    if (k == 0) body(std::integral_constant<int, 0>{});
-    else if (k == 1) body(std::integral_constant<int, 1>{});
-    else body(std::integral_constant<int, 2>{});
-  };
-  per_key([&](auto kc) {
+  m.hard.create(bgr.size(), CV_8U);
+  with_key_channel(k, [&](auto kc) {
     constexpr int K = decltype(kc)::value, A = (K + 1) % 3, B = (K + 2) % 3;
     for (int y = 0; y < H; ++y) {
       const uchar* p = bgr.ptr<uchar>(y);
@@ -247,24 +261,26 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       }
     }
   });
-  estimate_plate_low(bgr, m.hard, cv::Rect(0, 0, W, H), o, m, m.plate_low,
+}
+
+// The key plate P: the clean screen behind every pixel, from the confident
+// screen pixels at low resolution (estimate_plate_low; the key colour where
+// there are none), bilinearly up to full size.
+void estimate_plate(const cv::Mat& bgr, const KeyOptions& o, Matte& m) {
+  estimate_plate_low(bgr, m.hard, cv::Rect(0, 0, bgr.cols, bgr.rows), o, m, m.plate_low,
                      cv::Vec3f(o.key_bgr[0], o.key_bgr[1], o.key_bgr[2]));
   cv::resize(m.plate_low, m.plate, bgr.size(), 0, 0, cv::INTER_LINEAR);
+}
 
-  // Soft alpha from the normalised difference.
-  m.alpha.create(bgr.size(), CV_32F);
+// Soft α from the normalised difference d = D(I)/D(P) (the header's formula)
+// and the hard mask α >= 0.5, only on the image circle's run of each row:
+// α = 0 outside it.
+void soft_alpha(const KeyOptions& o, int k, Matte& m) {
+  const int W = m.diff.cols, H = m.diff.rows;
+  m.alpha.create(m.diff.size(), CV_32F);
   const float tb = float(o.t_background), span = float(o.t_background - o.t_foreground);
   const float dmin = float(o.min_plate_difference);
-  // (only on the image circle's run of each row: α = 0 outside it)
-  m.circle_rows.resize(static_cast<size_t>(H));
-  for (int y = 0; y < H; ++y) {
-    const uchar* c = m.circle_mask.ptr<uchar>(y);
-    int x0 = 0, x1 = W;
-    while (x0 < W && !c[x0]) ++x0;
-    while (x1 > x0 && !c[x1 - 1]) --x1;
-    m.circle_rows[static_cast<size_t>(y)] = cv::Vec2i(x0, x1);
-  }
-  per_key([&](auto kc) {
+  with_key_channel(k, [&](auto kc) {
     constexpr int K = decltype(kc)::value, A = (K + 1) % 3, B = (K + 2) % 3;
     for (int y = 0; y < H; ++y) {
       const float* d = m.diff.ptr<float>(y);
@@ -307,70 +323,83 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       }
     }
   });
+}
 
-  // Clean-up of the hard mask.
-  if (o.morph_radius_px > 0) {
-    const int r = o.morph_radius_px;
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
-    // on the mask's bounding box padded by 2r + 1: the opening is 0 outside the
-    // mask, and inside the box it is the full-frame one (OpenCV's filters read
-    // a view's parent beyond the view)
-    const cv::Rect box = padded_box(m.hard, 2 * r + 1);
-    if (box.area() > 0) {
-      cv::Mat h = m.hard(box);
-      cv::morphologyEx(h, m.work2, cv::MORPH_OPEN, se);
-      m.work2.copyTo(h);
+// Opens the hard mask (morph_radius_px): specks of screen noise that read as
+// foreground, and thin spurs, go.
+void open_hard_mask(const KeyOptions& o, Matte& m) {
+  const int r = o.morph_radius_px;
+  const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
+  // on the mask's bounding box padded by 2r + 1: the opening is 0 outside the
+  // mask, and inside the box it is the full-frame one (OpenCV's filters read
+  // a view's parent beyond the view)
+  const cv::Rect box = padded_box(m.hard, 2 * r + 1);
+  if (box.area() > 0) {
+    cv::Mat h = m.hard(box);
+    cv::morphologyEx(h, m.work2, cv::MORPH_OPEN, se);
+    m.work2.copyTo(h);
+  }
+}
+
+// Drops foreground islands and fills background holes smaller than
+// min_component_area_px: a subject is one large region, the screen another.
+void remove_small_components(const KeyOptions& o, Matte& m) {
+  const int W = m.hard.cols, H = m.hard.rows;
+  cv::Mat& labels = m.cc_labels;
+  cv::Mat& stats = m.cc_stats;
+  cv::Mat& centroids = m.cc_centroids;
+  // Both passes on the hard mask's bounding box padded by 1 px: islands lie
+  // inside it (exact); a background region is a hole when it lies inside it
+  // too — regions reaching the box's border connect to the rest of the
+  // screen (a tiny pocket between the subject and the circle's rim that
+  // crosses the box is kept as background).
+  const cv::Rect box = cv::boundingRect(m.hard);
+  const cv::Rect roi = box.area() > 0 ? cv::Rect(box.x - 1, box.y - 1, box.width + 2, box.height + 2) &
+                                            cv::Rect(0, 0, W, H)
+                                      : cv::Rect();
+  for (int pass = 0; pass < 2 && roi.area() > 0; ++pass) {
+    // pass 0: foreground islands; pass 1: holes (background inside the circle)
+    const cv::Mat hard = m.hard(roi);
+    if (pass == 0) {
+      hard.copyTo(m.work2);
+    } else {
+      cv::bitwise_not(hard, m.work2);
+      cv::bitwise_and(m.work2, m.circle_mask(roi), m.work2);
+    }
+    const int n = cv::connectedComponentsWithStats(m.work2, labels, stats, centroids, 8, CV_32S);
+    std::vector<uchar> drop(n, 0);
+    bool any = false;
+    for (int i = 1; i < n; ++i) {
+      const int* st = stats.ptr<int>(i);
+      const bool touches_border = st[cv::CC_STAT_LEFT] == 0 || st[cv::CC_STAT_TOP] == 0 ||
+                                  st[cv::CC_STAT_LEFT] + st[cv::CC_STAT_WIDTH] == roi.width ||
+                                  st[cv::CC_STAT_TOP] + st[cv::CC_STAT_HEIGHT] == roi.height;
+      if (st[cv::CC_STAT_AREA] < o.min_component_area_px && !(pass == 1 && touches_border)) drop[i] = 1, any = true;
+    }
+    if (!any) continue;
+    for (int y = 0; y < roi.height; ++y) {
+      const int* l = labels.ptr<int>(y);
+      uchar* h = m.hard.ptr<uchar>(y + roi.y) + roi.x;
+      for (int x = 0; x < roi.width; ++x)
+        if (drop[l[x]]) h[x] = pass == 0 ? 0 : 255;
     }
   }
-  if (o.min_component_area_px > 0) {
-    cv::Mat& labels = m.cc_labels;
-    cv::Mat& stats = m.cc_stats;
-    cv::Mat& centroids = m.cc_centroids;
-    // Both passes on the hard mask's bounding box padded by 1 px: islands lie
-    // inside it (exact); a background region is a hole when it lies inside it
-    // too — regions reaching the box's border connect to the rest of the
-    // screen (a tiny pocket between the subject and the circle's rim that
-    // crosses the box is kept as background).
-    const cv::Rect box = cv::boundingRect(m.hard);
-    const cv::Rect roi = box.area() > 0 ? cv::Rect(box.x - 1, box.y - 1, box.width + 2, box.height + 2) &
-                                              cv::Rect(0, 0, W, H)
-                                        : cv::Rect();
-    for (int pass = 0; pass < 2 && roi.area() > 0; ++pass) {
-      // pass 0: foreground islands; pass 1: holes (background inside the circle)
-      const cv::Mat hard = m.hard(roi);
-      if (pass == 0) {
-        hard.copyTo(m.work2);
-      } else {
-        cv::bitwise_not(hard, m.work2);
-        cv::bitwise_and(m.work2, m.circle_mask(roi), m.work2);
-      }
-      const int n = cv::connectedComponentsWithStats(m.work2, labels, stats, centroids, 8, CV_32S);
-      std::vector<uchar> drop(n, 0);
-      bool any = false;
-      for (int i = 1; i < n; ++i) {
-        const int* st = stats.ptr<int>(i);
-        const bool touches_border = st[cv::CC_STAT_LEFT] == 0 || st[cv::CC_STAT_TOP] == 0 ||
-                                    st[cv::CC_STAT_LEFT] + st[cv::CC_STAT_WIDTH] == roi.width ||
-                                    st[cv::CC_STAT_TOP] + st[cv::CC_STAT_HEIGHT] == roi.height;
-        if (st[cv::CC_STAT_AREA] < o.min_component_area_px && !(pass == 1 && touches_border)) drop[i] = 1, any = true;
-      }
-      if (!any) continue;
-      for (int y = 0; y < roi.height; ++y) {
-        const int* l = labels.ptr<int>(y);
-        uchar* h = m.hard.ptr<uchar>(y + roi.y) + roi.x;
-        for (int x = 0; x < roi.width; ++x)
-          if (drop[l[x]]) h[x] = pass == 0 ? 0 : 255;
-      }
-    }
-  }
+}
 
-  // Edge band and its soft alpha: dilate − erode of the hard mask, on its
-  // bounding box padded past the reach of both (outside it the band is 0;
-  // OpenCV's filters read a view's parent beyond the view, so inside the box
-  // the result is the full-frame one).
-  m.band.create(bgr.size(), CV_8U);
+// The edge band's erosion radius for the local foreground colour F: the hard
+// mask eroded past the band, so F comes from opaque pixels only.
+int foreground_erosion_px(const KeyOptions& o) { return o.edge_band_px + 2; }
+
+// The edge band, where α stays soft: dilate − erode of the hard mask by
+// edge_band_px, on the mask's bounding box padded past the reach of both the
+// band and foreground_erosion_px (outside it the band is 0; OpenCV's filters
+// read a view's parent beyond the view, so inside the box the result is the
+// full-frame one). Returns that box (empty without a hard mask): neither the
+// mask nor the band reaches beyond it.
+cv::Rect edge_band(const KeyOptions& o, Matte& m) {
+  const int r_band = o.edge_band_px, r_inner = foreground_erosion_px(o);
+  m.band.create(m.hard.size(), CV_8U);
   m.band.setTo(0);
-  const int r_band = o.edge_band_px, r_inner = o.edge_band_px + 2;
   const cv::Rect hard_box = padded_box(m.hard, std::max(r_band, r_inner) + 1);
   if (hard_box.area() > 0) {
     const cv::Mat hard = m.hard(hard_box);
@@ -380,107 +409,129 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
     cv::erode(hard, m.work2, se);
     cv::subtract(band, m.work2, band);
   }
-  // Foreground unmixing in the band: with the local foreground colour F (a
-  // plate of the confident foreground, the hard mask eroded past the band),
-  // I = αF + (1 − α)P. The plane fit I = u·F + v·P gives α = 1 − v (matte.h);
-  // where F ∥ P it is ill-posed and D(I) = α·D(F) + (1 − α)·D(P) gives
-  //     d' = (D(I) − D(F)) / (D(P) − D(F))  estimates 1 − α
-  // instead (exact only while the max channel of D does not switch between
-  // F and P). F is only needed in the band: it is interpolated there from
-  // the low-resolution plate (the taps of cv::resize INTER_LINEAR), never at
-  // full size.
-  const cv::Rect band_box = hard_box.area() > 0 ? padded_box(m.band, 0) : cv::Rect();
-  if (o.unmix_foreground && band_box.area() > 0) {
-    const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r_inner + 1, 2 * r_inner + 1));
-    m.work2.create(bgr.size(), CV_8U);
-    m.work2.setTo(0);
-    cv::Mat inner = m.work2(hard_box);
-    cv::erode(m.hard(hard_box), inner, se);
-    estimate_plate_low(bgr, m.work2, hard_box, o, m, m.fg_plate, cv::Vec3f(128, 128, 128));
-    const cv::Mat& fl = m.fg_plate;
-    std::vector<int> xi, yi;
-    std::vector<float> xw, yw;
-    linear_taps(fl.cols, W, band_box.x, band_box.x + band_box.width, xi, xw);
-    linear_taps(fl.rows, H, band_box.y, band_box.y + band_box.height, yi, yw);
-    const int last_x = fl.cols - 1, last_y = fl.rows - 1;
-    const double snap = o.unmix_snap, plane_min_sin2 = o.unmix_min_sin2;
-    for (int y = band_box.y; y < band_box.y + band_box.height; ++y) {
-      const uchar* p = bgr.ptr<uchar>(y);
-      const uchar* b = m.band.ptr<uchar>(y);
-      const float* d = m.diff.ptr<float>(y);
-      const float* pl = m.plate.ptr<float>(y);
-      const uchar* c = m.circle_mask.ptr<uchar>(y);
-      float* a = m.alpha.ptr<float>(y);
-      const int j = y - band_box.y;
-      const float* r0 = fl.ptr<float>(yi[j]);
-      const float* r1 = fl.ptr<float>(std::min(yi[j] + 1, last_y));
-      const float ty = yw[j];
-      for (int x = band_box.x; x < band_box.x + band_box.width; ++x) {
-        if (!b[x] || !c[x]) continue;
-        const int i = x - band_box.x;
-        const int x0 = 3 * xi[i], x1 = 3 * std::min(xi[i] + 1, last_x);
-        const float tx = xw[i];
-        float fp[3];
-        for (int ch = 0; ch < 3; ++ch) {
-          const float top = r0[x0 + ch] + tx * (r0[x1 + ch] - r0[x0 + ch]);
-          const float bot = r1[x0 + ch] + tx * (r1[x1 + ch] - r1[x0 + ch]);
-          fp[ch] = top + ty * (bot - top);
-        }
-        // I = u·F + v·P in least squares (the plane of F and P through black:
-        // the foreground's brightness u/α is free, so shading does not read as
-        // coverage); α = 1 − v, snapped near 0 and 1 against noise
-        const uchar* px = p + 3 * x;
-        double ff = 0, pp = 0, fpd = 0, fi = 0, pi = 0;
-        for (int ch = 0; ch < 3; ++ch) {
-          const double fc = fp[ch], pc = pl[3 * x + ch], ic = px[ch];
-          ff += fc * fc, pp += pc * pc, fpd += fc * pc, fi += fc * ic, pi += pc * ic;
-        }
-        const double det = ff * pp - fpd * fpd;
-        if (det > plane_min_sin2 * ff * pp && det > 0) {
-          const double v = (ff * pi - fpd * fi) / det;
-          a[x] = static_cast<float>(std::clamp((1.0 - snap - v) / (1.0 - 2.0 * snap), 0.0, 1.0));
-          continue;
-        }
-        // F and P nearly parallel (a screen-coloured foreground): the colour
-        // difference's unmixing
-        const float dp = std::max(dmin, colour_difference(pl + 3 * x, k));
-        const float df = std::min(colour_difference(fp, k), dp - dmin);
-        a[x] = std::clamp((tb - (d[x] - df) / (dp - df)) / span, 0.f, 1.f);
+  return hard_box;
+}
+
+// Foreground unmixing in the band: with the local foreground colour F (a
+// plate of the confident foreground, the hard mask eroded past the band),
+// I = αF + (1 − α)P. The plane fit I = u·F + v·P gives α = 1 − v (matte.h);
+// where F ∥ P it is ill-posed and D(I) = α·D(F) + (1 − α)·D(P) gives
+//     d' = (D(I) − D(F)) / (D(P) − D(F))  estimates 1 − α
+// instead (exact only while the max channel of D does not switch between
+// F and P). F is only needed in the band: it is interpolated there from
+// the low-resolution plate (the taps of cv::resize INTER_LINEAR), never at
+// full size. `hard_box` is edge_band()'s box, `band_box` the band's own
+// bounding box.
+void unmix_band(const cv::Mat& bgr, const KeyOptions& o, int k, const cv::Rect& hard_box, const cv::Rect& band_box,
+                Matte& m) {
+  const int W = bgr.cols, H = bgr.rows;
+  const int r_inner = foreground_erosion_px(o);
+  const float tb = float(o.t_background), span = float(o.t_background - o.t_foreground);
+  const float dmin = float(o.min_plate_difference);
+  const cv::Mat se = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r_inner + 1, 2 * r_inner + 1));
+  m.work2.create(bgr.size(), CV_8U);
+  m.work2.setTo(0);
+  cv::Mat inner = m.work2(hard_box);
+  cv::erode(m.hard(hard_box), inner, se);
+  estimate_plate_low(bgr, m.work2, hard_box, o, m, m.fg_plate, cv::Vec3f(128, 128, 128));
+  const cv::Mat& fl = m.fg_plate;
+  std::vector<int> xi, yi;
+  std::vector<float> xw, yw;
+  linear_taps(fl.cols, W, band_box.x, band_box.x + band_box.width, xi, xw);
+  linear_taps(fl.rows, H, band_box.y, band_box.y + band_box.height, yi, yw);
+  const int last_x = fl.cols - 1, last_y = fl.rows - 1;
+  const double snap = o.unmix_snap, plane_min_sin2 = o.unmix_min_sin2;
+  for (int y = band_box.y; y < band_box.y + band_box.height; ++y) {
+    const uchar* p = bgr.ptr<uchar>(y);
+    const uchar* b = m.band.ptr<uchar>(y);
+    const float* d = m.diff.ptr<float>(y);
+    const float* pl = m.plate.ptr<float>(y);
+    const uchar* c = m.circle_mask.ptr<uchar>(y);
+    float* a = m.alpha.ptr<float>(y);
+    const int j = y - band_box.y;
+    const float* r0 = fl.ptr<float>(yi[j]);
+    const float* r1 = fl.ptr<float>(std::min(yi[j] + 1, last_y));
+    const float ty = yw[j];
+    for (int x = band_box.x; x < band_box.x + band_box.width; ++x) {
+      if (!b[x] || !c[x]) continue;
+      const int i = x - band_box.x;
+      const int x0 = 3 * xi[i], x1 = 3 * std::min(xi[i] + 1, last_x);
+      const float tx = xw[i];
+      float fp[3];
+      for (int ch = 0; ch < 3; ++ch) {
+        const float top = r0[x0 + ch] + tx * (r0[x1 + ch] - r0[x0 + ch]);
+        const float bot = r1[x0 + ch] + tx * (r1[x1 + ch] - r1[x0 + ch]);
+        fp[ch] = top + ty * (bot - top);
       }
+      // I = u·F + v·P in least squares (the plane of F and P through black:
+      // the foreground's brightness u/α is free, so shading does not read as
+      // coverage); α = 1 − v, snapped near 0 and 1 against noise
+      const uchar* px = p + 3 * x;
+      double ff = 0, pp = 0, fpd = 0, fi = 0, pi = 0;
+      for (int ch = 0; ch < 3; ++ch) {
+        const double fc = fp[ch], pc = pl[3 * x + ch], ic = px[ch];
+        ff += fc * fc, pp += pc * pc, fpd += fc * pc, fi += fc * ic, pi += pc * ic;
+      }
+      const double det = ff * pp - fpd * fpd;
+      if (det > plane_min_sin2 * ff * pp && det > 0) {
+        const double v = (ff * pi - fpd * fi) / det;
+        a[x] = static_cast<float>(std::clamp((1.0 - snap - v) / (1.0 - 2.0 * snap), 0.0, 1.0));
+        continue;
+      }
+      // F and P nearly parallel (a screen-coloured foreground): the colour
+      // difference's unmixing
+      const float dp = std::max(dmin, colour_difference(pl + 3 * x, k));
+      const float df = std::min(colour_difference(fp, k), dp - dmin);
+      a[x] = std::clamp((tb - (d[x] - df) / (dp - df)) / span, 0.f, 1.f);
     }
   }
-  // The guided filter runs only on the band's bounding box, padded by the
-  // filter's reach (two box filters of radius r): the band's values are the
-  // same as a full-frame filter's, at a fraction of the cost.
-  cv::Rect roi;
-  const bool filtered = o.guided_radius_px > 0 && band_box.area() > 0;
-  if (filtered) {
-    const int pad = 2 * o.guided_radius_px + 2;
-    roi = cv::Rect(band_box.x - pad, band_box.y - pad, band_box.width + 2 * pad, band_box.height + 2 * pad) &
-          cv::Rect(0, 0, W, H);
-    // guide: the normalised colour difference d (where the screen/subject edge shows best)
-    m.guide.create(roi.size(), CV_32F);
-    for (int y = 0; y < roi.height; ++y) {
-      const float* d = m.diff.ptr<float>(y + roi.y) + roi.x;
-      const float* pl = m.plate.ptr<float>(y + roi.y) + 3 * roi.x;
-      float* g = m.guide.ptr<float>(y);
-      int x = 0;
+}
+
+// Smooths the band's soft α with a guided filter (He et al.; guided_radius_px,
+// guided_eps), only on the band's bounding box padded by the filter's reach
+// (two box filters of radius r): the band's values are the same as a
+// full-frame filter's, at a fraction of the cost. Returns that ROI, nothing
+// when the filter does not run (guided_radius_px 0, or no band); the filtered
+// α is in m.work1 there.
+std::optional<cv::Rect> guided_filter_band(const KeyOptions& o, int k, const cv::Rect& band_box, Matte& m) {
+  const int W = m.diff.cols, H = m.diff.rows;
+  const int ka = (k + 1) % 3, kb = (k + 2) % 3;
+  const float dmin = float(o.min_plate_difference);
+  if (!(o.guided_radius_px > 0 && band_box.area() > 0)) return std::nullopt;
+  const int pad = 2 * o.guided_radius_px + 2;
+  const cv::Rect roi =
+      cv::Rect(band_box.x - pad, band_box.y - pad, band_box.width + 2 * pad, band_box.height + 2 * pad) &
+      cv::Rect(0, 0, W, H);
+  // guide: the normalised colour difference d (where the screen/subject edge shows best)
+  m.guide.create(roi.size(), CV_32F);
+  for (int y = 0; y < roi.height; ++y) {
+    const float* d = m.diff.ptr<float>(y + roi.y) + roi.x;
+    const float* pl = m.plate.ptr<float>(y + roi.y) + 3 * roi.x;
+    float* g = m.guide.ptr<float>(y);
+    int x = 0;
 #if CV_SIMD128
-      // 4 at a time: v_max(a, b) is colour_difference's a > b ? a : b
-      const cv::v_float32x4 vdmin = cv::v_setall_f32(dmin);
-      for (; x + 4 <= roi.width; x += 4, pl += 12) {
-        cv::v_float32x4 q[3];
-        cv::v_load_deinterleave(pl, q[0], q[1], q[2]);
-        cv::v_store(g + x, cv::v_load(d + x) / cv::v_max(vdmin, q[k] - cv::v_max(q[ka], q[kb])));
-      }
-#endif
-      for (; x < roi.width; ++x, pl += 3)
-        g[x] = d[x] / std::max(dmin, colour_difference(pl, k));
+    // 4 at a time: v_max(a, b) is colour_difference's a > b ? a : b
+    const cv::v_float32x4 vdmin = cv::v_setall_f32(dmin);
+    for (; x + 4 <= roi.width; x += 4, pl += 12) {
+      cv::v_float32x4 q[3];
+      cv::v_load_deinterleave(pl, q[0], q[1], q[2]);
+      cv::v_store(g + x, cv::v_load(d + x) / cv::v_max(vdmin, q[k] - cv::v_max(q[ka], q[kb])));
     }
-    guided_filter_gray(m.guide, m.alpha(roi), o.guided_radius_px, o.guided_eps, m.work1, m.scratch);
+#endif
+    for (; x < roi.width; ++x, pl += 3)
+      g[x] = d[x] / std::max(dmin, colour_difference(pl, k));
   }
-  // Final α: soft in the band, the hard mask elsewhere, 0 outside the
-  // circle. Neither the mask nor the band reaches beyond hard_box: α = 0 there.
+  guided_filter_gray(m.guide, m.alpha(roi), o.guided_radius_px, o.guided_eps, m.work1, m.scratch);
+  return roi;
+}
+
+// Final α: soft in the band (the guided filter's where it ran), the hard mask
+// elsewhere, 0 outside the circle. Neither the mask nor the band reaches
+// beyond hard_box: α = 0 there.
+void final_alpha(const cv::Rect& hard_box, const std::optional<cv::Rect>& filtered_roi, Matte& m) {
+  const int W = m.alpha.cols, H = m.alpha.rows;
+  const bool filtered = filtered_roi.has_value();
+  const cv::Rect roi = filtered_roi.value_or(cv::Rect());
   m.fg_box = hard_box;
   const cv::Rect hb = hard_box;
   for (int y = 0; y < H; ++y) {
@@ -517,6 +568,26 @@ void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std:
       }
     }
   }
+}
+
+}  // namespace
+
+void compute_matte(const cv::Mat& bgr, const KeyOptions& o, Matte& m, const std::string& where) {
+  if (bgr.empty() || bgr.type() != CV_8UC3)
+    throw_input_error(where, "expected a non-empty 8-bit BGR image for chroma keying, got type {} ({}x{})",
+                      bgr.type(), bgr.cols, bgr.rows);
+  const int k = key_channel(o.key_bgr);
+  image_circle_mask(bgr, o, m);
+  colour_difference_and_confident_screen(bgr, o, k, m);
+  estimate_plate(bgr, o, m);
+  soft_alpha(o, k, m);
+  if (o.morph_radius_px > 0) open_hard_mask(o, m);
+  if (o.min_component_area_px > 0) remove_small_components(o, m);
+  const cv::Rect hard_box = edge_band(o, m);
+  const cv::Rect band_box = hard_box.area() > 0 ? padded_box(m.band, 0) : cv::Rect();
+  if (o.unmix_foreground && band_box.area() > 0) unmix_band(bgr, o, k, hard_box, band_box, m);
+  const std::optional<cv::Rect> filtered_roi = guided_filter_band(o, k, band_box, m);
+  final_alpha(hard_box, filtered_roi, m);
 }
 
 void extract_foreground(const cv::Mat& bgr, const Matte& m, const KeyOptions& o, cv::Mat& fg) {
