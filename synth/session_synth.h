@@ -7,6 +7,9 @@
 //   boards/rig_board.json, boards/calib_board.json
 //   calibration/static/camNN.yml              OpenCV FileStorage, cam_from_world (rvec/tvec)
 //   calibration/fisheye/fisheye_{left,right}.txt   OCamCalib calib_results.txt
+//   calibration/rig/rig.json                  schemas/rig.schema.json: the true rig, as a calibrated
+//                                             session carries it (calibrate rig --update-session
+//                                             replaces it)
 //   sequences/<seq>/static/<cam>/%06d.png     capture and hand_eye sequences
 //   sequences/<seq>/fisheye/<cam>/%06d.png
 //   sequences/<seq>/mocap.bvh                 capture sequences (mocap.h)
@@ -108,10 +111,10 @@ tracker::BodyModel subject_body(uint64_t seed, int subject_index);
 /// from the seed's own "surface-subject" stream (the Gaussian draws are untouched).
 SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const tracker::BodyModel& skeleton);
 
-/// A board synth prints, chosen by SessionSynthOptions::board: the rig board
+/// A board synth prints, chosen by SynthOptions::board: the rig board
 /// the studio ring sees and the calibration board the fisheyes see.
 struct SynthBoard {
-  std::string_view name;  ///< SessionSynthOptions::board's word
+  std::string_view name;  ///< SynthOptions::board's word
   capture::BoardSpec (*rig)();
   capture::BoardSpec (*calibration)();
 };
