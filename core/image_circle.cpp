@@ -3,13 +3,13 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <random>
 #include <vector>
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/random.h"
 
 namespace egocap {
 
@@ -205,12 +205,12 @@ ImageCircleMeasurement ImageCircleMeter::measure() const {
   // circle is first found by consensus (circles through three rim points, a
   // fixed-seed draw: the one most points lie within 1.5 px of), then refined
   // by least squares on the points near it.
-  std::mt19937 rng(20240607u);
-  std::uniform_int_distribution<size_t> pick(0, all - 1);
+  Random rng = stream(20240607u, "image_circle consensus");
+  const auto pick = [&] { return static_cast<size_t>(rng.below(all)); };
   CircleFit best;
   size_t best_support = 0;
   for (int trial = 0; trial < 300; ++trial) {
-    const Vec2 &a = rim[pick(rng)], &b = rim[pick(rng)], &c = rim[pick(rng)];
+    const Vec2 &a = rim[pick()], &b = rim[pick()], &c = rim[pick()];
     Eigen::Matrix2d m;
     m << 2 * (b - a).transpose(), 2 * (c - a).transpose();
     if (std::abs(m.determinant()) < 1e-6) continue;

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <map>
-#include <random>
 
 #include <spdlog/spdlog.h>
 
@@ -12,6 +11,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/progress.h"
+#include "core/random.h"
 #include "tracker/detections.h"
 #include "tracker/inverse_kinematics.h"
 #include "tracker/render.h"
@@ -54,9 +54,8 @@ nlohmann::json settings_json(const TrackBodyOptions& o, bool backdrop) {
 /// The mocap's pose moved by TrackBodyOptions::init_jitter_rad (see there).
 tracker::Pose jittered(tracker::Pose pose, const TrackBodyOptions& o, std::int64_t frame_index) {
   if (o.init_jitter_rad <= 0) return pose;
-  std::mt19937_64 rng(o.init_jitter_seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(frame_index));
-  std::uniform_real_distribution<double> u(-o.init_jitter_rad, o.init_jitter_rad);
-  for (double& t : pose.theta_rad) t += u(rng);
+  Random rng = stream(o.init_jitter_seed, "track-body init jitter", static_cast<std::uint64_t>(frame_index));
+  for (double& t : pose.theta_rad) t += rng.uniform(-o.init_jitter_rad, o.init_jitter_rad);
   return tracker::clamp_to_limits(pose);
 }
 

@@ -141,19 +141,19 @@ TEST(TrackBodyE2E, WalkAprilGridSeed1) {
   for (std::size_t i = 0; i < after.size(); ++i) EXPECT_EQ(after[i].theta_rad, before[i].theta_rad);
 
   // The basin: the first frame started 10° off in every parameter (other
-  // settings, so every frame is solved again). Measured 40.6 mm from this
-  // draw (seed 1), 100 iterations a frame: NOT within the issue's 20 mm. On
-  // the 12-frame sessions of scripts/measure_tracker.sh, 200 iterations, the
-  // same draw ends within 16 mm on walk seeds 1-3 and at 33-35 mm on gesture
-  // seeds 1-3 (the left leg, which the torso hides, stays where the draw put
-  // it); draws 2-4 end at 12-13 mm on gesture seed 1. The test holds what is.
+  // settings, so every frame is solved again). Measured 17.3 mm from this
+  // draw (seed 1, core/random.h's "track-body init jitter" stream), 100
+  // iterations a frame; bound 26 mm (1.5x). The draw decides it: the former
+  // seeding (a bare mt19937_64) gave 40.6 mm from its draw 1 here, and 33-35 mm
+  // on scripts/measure_tracker.sh's gesture seeds 1-3, where the left leg,
+  // which the torso hides, stays where the draw put it (issue 18).
   ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' --iterations 100 --init-jitter-deg 10", db.string()), log), 0)
       << read_all(log);
   const double jittered_err = mean_joint_error(db, session, "walk", "tracker", &tracked_frames);
   std::printf("walk-aprilgrid-s1 from 10 degrees off: tracker %.1f mm over %d frames\n", 1e3 * jittered_err,
               tracked_frames);
   EXPECT_EQ(tracked_frames, 3);
-  EXPECT_LT(jittered_err, 0.050);
+  EXPECT_LT(jittered_err, 0.026);
   const auto jittered = store.body_poses(*sq);
   ASSERT_EQ(jittered.size(), before.size());
   EXPECT_NE(jittered[0].theta_rad, before[0].theta_rad);
