@@ -26,13 +26,22 @@
 
 namespace egocap {
 
-/// SplitMix64's output function of one state: a bijective 64-bit mix.
-constexpr uint64_t splitmix64(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
+/// SplitMix64's state increment (2^64 / the golden ratio, odd).
+inline constexpr uint64_t kSplitMix64Gamma = 0x9e3779b97f4a7c15ull;
+
+/// SplitMix64's finaliser: a bijective 64-bit mix (also a hash of a 64-bit key).
+constexpr uint64_t mix64(uint64_t x) {
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
   x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
   return x ^ (x >> 31);
 }
+
+/// SplitMix64's output function of one state: the state stepped once, mixed.
+constexpr uint64_t splitmix64(uint64_t x) { return mix64(x + kSplitMix64Gamma); }
+
+/// The n-th output (from 0) of SplitMix64(seed) without stepping through the
+/// first n: counter-based draws that any thread can take in any order.
+constexpr uint64_t splitmix64_at(uint64_t seed, uint64_t n) { return splitmix64(seed + n * kSplitMix64Gamma); }
 
 /// FNV-1a 64 of a string (stable across platforms), for textual keys.
 constexpr uint64_t fnv1a64(std::string_view s) {
@@ -56,7 +65,7 @@ class SplitMix64 {
   static constexpr result_type max() { return std::numeric_limits<uint64_t>::max(); }
   result_type operator()() {
     const uint64_t z = splitmix64(state_);
-    state_ += 0x9e3779b97f4a7c15ull;
+    state_ += kSplitMix64Gamma;
     return z;
   }
 

@@ -38,15 +38,12 @@ int solve_quadratic(double a, double b, double c, double& t0, double& t1) {
   return 2;
 }
 
-/// Hash of an integer lattice point to [0, 1) (SplitMix64 finaliser).
+/// Hash of an integer lattice point to [0, 1) (SplitMix64's finaliser, core/random.h).
 double lattice_value(std::int64_t x, std::int64_t y, std::int64_t z) {
   std::uint64_t h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ULL ^
                     static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4FULL ^
                     static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ULL;
-  h = (h ^ (h >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  h = (h ^ (h >> 27)) * 0x94D049BB133111EBULL;
-  h ^= h >> 31;
-  return static_cast<double>(h >> 11) * 0x1.0p-53;
+  return unit_interval(mix64(h));
 }
 
 /// Value noise in [0, 1): lattice values blended with a smoothstep (C1).

@@ -65,8 +65,9 @@ double march(std::vector<EnergyRayG>& gs, std::vector<double>& ga, std::vector<d
   return baseline::march_energy(gs, ga, gb, panel_sigmas, min_t, want_gradient, visibility);
 }
 
-/// The stochastic draws, a pure function of their key (core/random.h's splitmix64).
-inline double unit_draw(std::uint64_t key) { return unit_interval(splitmix64(key)); }
+/// The stochastic draws: the n-th uniform of the stream `key`, a pure function of
+/// both (core/random.h's counter-based SplitMix64), so threads draw in any order.
+inline double unit_draw(std::uint64_t key, std::uint64_t n) { return unit_interval(splitmix64_at(key, n)); }
 
 double pseudo_huber(double x) { return std::sqrt(1.0 + x * x) - 1.0; }
 double pseudo_huber_derivative(double x) { return x / std::sqrt(1.0 + x * x); }
@@ -377,18 +378,18 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
       // the cost follows the drawn cells, not all of them.
       const int tile_w = tile.u1 - tile.u0, tile_cells = tile_w * (tile.v1 - tile.v0);
       const double log_skip = fraction < 1.0 ? std::log1p(-fraction) : 0.0;
-      const std::uint64_t tile_key = (seed * 0x100000001b3ull + vi) * 0x1000193ull + static_cast<std::uint64_t>(ti);
+      const std::uint64_t tile_key = stream_seed(seed, "energy tile cells", vi, static_cast<std::uint64_t>(ti));
       std::uint64_t draws = 0;
       const auto next_cell = [&](int c) {
         if (fraction >= 1.0) return c + 1;
-        const double r = 1.0 - unit_draw(tile_key * 0x9e3779b97f4a7c15ull + draws++);  // (0, 1]
+        const double r = 1.0 - unit_draw(tile_key, draws++);  // (0, 1]
         return c + 1 + static_cast<int>(std::min(1e6, std::floor(std::log(r) / log_skip)));
       };
       for (int k = next_cell(-1); k < tile_cells; k = next_cell(k)) {
           const int v = tile.v0 + k / tile_w, u = tile.u0 + k % tile_w;
           const std::size_t cell = static_cast<std::size_t>(v * n + u);
           if (!view.valid[cell]) continue;
-          const std::uint64_t key = tile_key * 0x100000001b3ull + cell;
+          const std::uint64_t key = stream_seed(seed, "energy cell gaussians", vi, cell);
           const Vec3& dir = view.ray[cell];
           gs.clear();
           for (std::size_t l = 0; l < list.size(); ++l) {
@@ -417,7 +418,7 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
             g.lo = std::max(0.0, b - kSupport * sigma);
             g.hi = hi;
             g.slot = static_cast<int>(l);
-            g.keep_gradient = dropout == 0.0 || unit_draw(key * 0x9e3779b97f4a7c15ull + q) >= dropout;
+            g.keep_gradient = dropout == 0.0 || unit_draw(key, q) >= dropout;
             gs.push_back(g);
           }
           double d_bg = has_bg ? view.background_dissimilarity[cell] : 0.0;

@@ -6,6 +6,7 @@
 #include <deque>
 
 #include "core/error.h"
+#include "core/random.h"
 
 namespace egocap::tracker {
 
@@ -56,7 +57,8 @@ FrameResult solve_pose(const PoseEnergy& energy, const Pose& initial, const Trac
   Sampling sampling{options.pixel_fraction, options.gaussian_dropout, 0};
   const Sampling* sp = options.stochastic ? &sampling : nullptr;
   const auto draw_seed = [&](int it) {
-    return options.seed * 0x9e3779b97f4a7c15ull + frame_index * 0x100000001b3ull + static_cast<std::uint64_t>(it);
+    return stream_seed(options.seed, "tracker sampling", static_cast<std::uint64_t>(frame_index),
+                       static_cast<std::uint64_t>(it));
   };
 
   int it = 0;
