@@ -390,13 +390,19 @@ void check_opencv_yaml_lines(const std::string& text, const std::string& file) {
     const size_t first = l.find_first_not_of(" \t\r");
     if (depth == 0 && first != std::string_view::npos) {
       const std::string_view body = l.substr(first);
-      const bool fine = body[0] == '#' || (first == 0 && body[0] == '%') || body.substr(0, 3) == "---" ||
-                        body.substr(0, 3) == "..." || body[0] == '-' || body[0] == '[' || body[0] == '{' ||
-                        body.find(':') < body.find('#');
+      // A marker ("---", "...") and a list item ("- x") end at a blank; a line
+      // that only starts with dashes ("----n: 1") is neither, nor a key (the
+      // third hang: OpenCV 4.6 never returns on "----n: 1.0\n----\n").
+      const auto ends_at = [&](size_t n) { return body.size() == n || body[n] == ' ' || body[n] == '\t' || body[n] == '\r'; };
+      const bool marker = (body.substr(0, 3) == "---" || body.substr(0, 3) == "...") && ends_at(3);
+      const bool list_item = body[0] == '-' && ends_at(1);
+      const bool key_value = body[0] != '-' && body.find(':') < body.find('#');
+      const bool fine = body[0] == '#' || (first == 0 && body[0] == '%') || marker || list_item || body[0] == '[' ||
+                        body[0] == '{' || key_value;
       if (!fine)
         throw_input_error(file, "line {}: expected `key: value`, a comment or a list item, got '{}'", line,
                           std::string(body.substr(0, 40)));
-      const bool content = body[0] != '#' && body[0] != '%' && body.substr(0, 3) != "---" && body.substr(0, 3) != "...";
+      const bool content = body[0] != '#' && body[0] != '%' && !marker;
       if (content && root_indent < 0) {
         root_indent = static_cast<int>(first);
         root_line = line;

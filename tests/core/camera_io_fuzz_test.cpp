@@ -146,10 +146,22 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
       EXPECT_NE(std::string(e.what()).find("less than the first key"), std::string::npos) << e.what();
     }
   }
-  {
-    std::ifstream in(fs::path(EGOCAP_SOURCE_DIR) / "fuzz/known/opencv_yaml_hang.yml", std::ios::binary);
-    ASSERT_TRUE(in);
-    EXPECT_THROW(fuzz::fuzz_camera_yaml(std::string(std::istreambuf_iterator<char>(in), {})), InputError);
+  // The campaign's third hang (74 bytes, fuzz/known/opencv_yaml_hang3.yml,
+  // reduced to 28): lines that only start with dashes, read as document
+  // markers. Markers and list items end at a blank; "-n: 1" is no key.
+  for (const char* hang : {"%YAML:1.0\n----n: 1.0\n----\n", "%YAML:1.0\n----nnnnidth: 1.0\n----28\n",
+                           "%YAML:1.0\n-n: 1.0\n"}) {
+    try {
+      fuzz::fuzz_camera_yaml(hang);
+      ADD_FAILURE() << "accepted: " << hang;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("line 2: expected `key: value`"), std::string::npos) << e.what();
+    }
+  }
+  for (const char* known : {"opencv_yaml_hang.yml", "opencv_yaml_hang3.yml"}) {
+    std::ifstream in(fs::path(EGOCAP_SOURCE_DIR) / "fuzz/known" / known, std::ios::binary);
+    ASSERT_TRUE(in) << known;
+    EXPECT_THROW(fuzz::fuzz_camera_yaml(std::string(std::istreambuf_iterator<char>(in), {})), InputError) << known;
   }
   // A camera JSON file holding a number, not an object: nlohmann's type_error from j.value().
   EXPECT_THROW(fuzz::fuzz_camera_json("77777777777"), InputError);
