@@ -1,7 +1,8 @@
-# core: geometry, camera models, skeleton and labels, errors, logging, progress.
-# Imports nothing of ours. Of OpenCV it uses core (cv::Mat as the image type,
-# cv::FileStorage for the YAML/XML calibrations studios deliver) and imgcodecs
-# (PNG/JPEG, measurably faster here than OIIO's; OIIO does every other format).
+# core: geometry, camera models, skeleton and labels, errors, logging, progress,
+# image and video frame I/O. Imports nothing of ours. Of OpenCV it uses core
+# (cv::Mat as the image type, cv::FileStorage for the YAML/XML calibrations
+# studios deliver), imgcodecs (PNG/JPEG, measurably faster here than OIIO's;
+# OIIO does every other format) and videoio (video frames, frame_source.h).
 # zlib (zlib1g-dev, which libpng-dev brings) for the CRCs of a PNG's chunks;
 # libdeflate for the fast PNG codec (png_codec.h; libdeflate-dev comes with
 # libtiff-dev, a dependency of libopenimageio-dev).
@@ -9,7 +10,7 @@ find_package(ZLIB REQUIRED)
 find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h REQUIRED)
 find_library(LIBDEFLATE_LIBRARY deflate REQUIRED)
 egocap_stage_library(core DEPS Eigen3::Eigen nlohmann_json::nlohmann_json
-  spdlog::spdlog fmt::fmt opencv_core opencv_imgcodecs OpenImageIO::OpenImageIO Threads::Threads ZLIB::ZLIB
+  spdlog::spdlog fmt::fmt opencv_core opencv_imgcodecs opencv_videoio OpenImageIO::OpenImageIO Threads::Threads ZLIB::ZLIB
   ${LIBDEFLATE_LIBRARY})
 target_include_directories(egocap_core PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
 # The checkout's absolute paths live in this one generated file only: a
