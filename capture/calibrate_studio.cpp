@@ -4,7 +4,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
-#include "core/image_io.h"
+#include "core/frame_source.h"
 
 namespace egocap::capture {
 
@@ -40,7 +40,7 @@ IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std:
   for (const auto& p : images) {
     cv::Mat m;
     try {
-      m = read_image(p);
+      m = read_frame(p);  // a still, or "<video>#<frame>"
     } catch (const InputError&) {
       out.images_skipped.push_back(p);
       continue;

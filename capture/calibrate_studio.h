@@ -40,7 +40,9 @@ struct IntrinsicsResult {
   std::string brief() const;
 };
 
-/// InputError when fewer than 3 images show the board or the images disagree in size.
+/// `images`: stored frame paths, stills or "<video>#<frame>" (core/frame_source.h);
+/// one that does not read is skipped. InputError when fewer than 3 images show
+/// the board or the images disagree in size.
 IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
                                       const IntrinsicsOptions& options = {});
 

@@ -7,10 +7,10 @@
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "capture/board_type.h"
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 
 namespace egocap::capture {
@@ -48,12 +48,15 @@ std::vector<CalibrationFrame> read_calibration_frames(const fs::path& source, in
     if (frames.empty())
       throw_input_error(source.string(), "folder holds no images (.png .jpg .jpeg .bmp .tif .tiff)");
   } else {
-    cv::VideoCapture cap(source.string());
-    if (!cap.isOpened()) throw_input_error(source.string(), "cannot open as a video (and it is not a folder)");
-    cv::Mat img;
-    for (int i = 0; cap.read(img); ++i) {
+    FrameSource video = FrameSource::video(source);
+    FrameStatus status = FrameStatus::kOk;
+    for (int i = 0;; ++i) {
+      const cv::Mat img = video.read(i, &status);  // in order: no seeking
+      if (status == FrameStatus::kUnreadable)
+        throw_input_error(source.string(), "cannot open as a video (and it is not a folder)");
+      if (status != FrameStatus::kOk) break;
       if (i % video_stride) continue;
-      frames.push_back({fmt::format("{}#{}", source.filename().string(), i), to_gray(img).clone()});
+      frames.push_back({format_frame_path(source.filename(), i), to_gray(img).clone()});
     }
     if (frames.empty()) throw_input_error(source.string(), "video has no frames");
   }

@@ -5,6 +5,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/json_io.h"
 
 namespace egocap::capture {
@@ -83,11 +84,7 @@ json view_to_json(const ViewSource& v, const fs::path& root) {
 
 fs::path ViewSource::frame_path(int frame) const {
   if (!images) throw InputError("frame_path: view is a video, not an image sequence");
-  const std::string pat = images->string();
-  const int n = std::snprintf(nullptr, 0, pat.c_str(), first_index + frame);
-  std::string out(static_cast<size_t>(n), '\0');
-  std::snprintf(out.data(), out.size() + 1, pat.c_str(), first_index + frame);
-  return fs::path(out);
+  return FrameSource::image_sequence(*images, first_index).path_of(frame);
 }
 
 const SessionSequence* Session::find_sequence(const std::string& n) const {

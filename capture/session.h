@@ -47,7 +47,9 @@ struct SessionFisheyeCamera {
   std::optional<double> field_of_view_deg = std::nullopt;
 };
 
-/// Where one camera's frames of one sequence live: exactly one of images/video.
+/// Where one camera's frames of one sequence live: exactly one of images/video
+/// (the manifest's words; core's FrameSource, core/frame_source.h, reads them
+/// and names their stored paths, "<video>#<frame>" for a video's).
 struct ViewSource {
   std::optional<std::filesystem::path> images;  ///< printf pattern, e.g. ".../%06d.png"
   std::optional<std::filesystem::path> video;   ///< a file cv::VideoCapture reads

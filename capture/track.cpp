@@ -4,69 +4,33 @@
 #include <cmath>
 #include <thread>
 
-#include <opencv2/imgcodecs.hpp>
 
 #include "capture/board_type.h"
 #include "capture/rig.h"
 #include "core/error.h"
-#include "core/image_io.h"
 
 namespace egocap::capture {
 namespace fs = std::filesystem;
 
-FrameReader::FrameReader(ViewSource source) : source_(std::move(source)) {}
+FrameReader::FrameReader(const ViewSource& source)
+    : source_(source.images ? FrameSource::image_sequence(*source.images, source.first_index)
+                            : FrameSource::video(source.video.value_or(fs::path()))) {}
 
-std::string FrameReader::path_of(int frame) const {
-  if (source_.images) return source_.frame_path(frame).string();
-  return source_.video->string() + "#" + std::to_string(frame);
+storage::ImageStatus to_image_status(FrameStatus status) {
+  switch (status) {
+    case FrameStatus::kOk: return storage::ImageStatus::kOk;
+    case FrameStatus::kMissing: return storage::ImageStatus::kMissing;
+    case FrameStatus::kUnreadable: return storage::ImageStatus::kUnreadable;
+  }
+  return storage::ImageStatus::kUnreadable;
 }
 
-storage::ImageStatus FrameReader::probe(int frame) {
-  if (source_.images) {
-    const fs::path p = source_.frame_path(frame);
-    std::error_code ec;
-    return fs::is_regular_file(p, ec) && fs::file_size(p, ec) > 0 ? storage::ImageStatus::kOk : storage::ImageStatus::kMissing;
-  }
-  if (video_frames_ < 0) {
-    cv::VideoCapture cap(source_.video->string());
-    video_frames_ = cap.isOpened() ? static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT)) : 0;
-  }
-  return frame < video_frames_ ? storage::ImageStatus::kOk : storage::ImageStatus::kMissing;
-}
+storage::ImageStatus FrameReader::probe(int frame) { return to_image_status(source_.probe(frame)); }
 
 cv::Mat FrameReader::read(int frame, storage::ImageStatus* status, std::string* message) {
-  const auto fail = [&](storage::ImageStatus s, const std::string& m) {
-    *status = s;
-    if (message) *message = m;
-    return cv::Mat();
-  };
-  if (source_.images) {
-    const fs::path p = source_.frame_path(frame);
-    if (!fs::is_regular_file(p)) return fail(storage::ImageStatus::kMissing, p.string() + ": no such file");
-    try {
-      cv::Mat m = read_image(p);
-      if (m.empty()) return fail(storage::ImageStatus::kUnreadable, p.string() + ": empty image");
-      *status = storage::ImageStatus::kOk;
-      return m;
-    } catch (const std::exception& e) {
-      return fail(storage::ImageStatus::kUnreadable, e.what());
-    }
-  }
-  if (!video_) {
-    video_ = std::make_unique<cv::VideoCapture>(source_.video->string());
-    next_video_frame_ = 0;
-  }
-  if (!video_->isOpened()) return fail(storage::ImageStatus::kUnreadable, source_.video->string() + ": cannot open video");
-  if (frame != next_video_frame_) {
-    video_->set(cv::CAP_PROP_POS_FRAMES, frame);
-    next_video_frame_ = frame;
-  }
-  cv::Mat m;
-  const bool ok = video_->read(m);
-  ++next_video_frame_;
-  if (!ok || m.empty())
-    return fail(storage::ImageStatus::kMissing, fmt::format("{}: no frame {}", source_.video->string(), frame));
-  *status = storage::ImageStatus::kOk;
+  FrameStatus s = FrameStatus::kOk;
+  cv::Mat m = source_.read(frame, &s, message);
+  *status = to_image_status(s);
   return m;
 }
 

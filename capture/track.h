@@ -1,6 +1,6 @@
 #pragma once
-// Tracking the rig board through a session's sequence: frame reading from
-// image sequences (printf patterns) or videos, per-view detection, per-frame
+// Tracking the rig board through a session's sequence: per-view frame reading
+// (FrameReader over core/frame_source.h), per-view detection, per-frame
 // pose (capture/rig_pose.h). It writes nothing: track_sequence_into_store
 // (capture/store_io.h) records what it returns, resumably.
 //
@@ -15,34 +15,36 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "capture/board.h"
 #include "capture/detect.h"
 #include "capture/rig_pose.h"
 #include "capture/session.h"
+#include "core/frame_source.h"
 
 namespace egocap::capture {
 
-/// Reads the frames of one view. Owns its cv::VideoCapture for a video view
-/// (sequential reads are fast; a jump re-seeks).
+/// The frames of one view, with the store's word for their status: a thin
+/// adaptor over core's FrameSource (core/frame_source.h: image sequences and
+/// videos, the stored "<video>#<frame>" paths, sequential reads of a video
+/// without seeking), mapping its FrameStatus onto storage::ImageStatus.
 class FrameReader {
  public:
-  explicit FrameReader(ViewSource source);
+  explicit FrameReader(const ViewSource& source);
   /// Frame `frame` (0-based); empty Mat with `status` set when not ok, and
   /// `message` saying why.
   cv::Mat read(int frame, storage::ImageStatus* status, std::string* message = nullptr);
   /// Existence only (no decoding) — what ingest records. Videos: frame < frame count.
   storage::ImageStatus probe(int frame);
-  /// Image path of a frame; for a video "<video file>#<frame>".
-  std::string path_of(int frame) const;
+  /// Stored path of a frame: its image file; for a video "<video file>#<frame>".
+  std::string path_of(int frame) const { return source_.path_of(frame); }
 
  private:
-  ViewSource source_;
-  std::unique_ptr<cv::VideoCapture> video_;
-  int next_video_frame_ = 0;
-  int video_frames_ = -1;
+  FrameSource source_;
 };
+
+/// The store's word for core's frame status (the same three cases).
+storage::ImageStatus to_image_status(FrameStatus status);
 
 struct TrackOptions {
   DetectorOptions detector;
