@@ -12,7 +12,7 @@
 #include "annotate/mocap.h"
 #include "core/camera_io.h"
 #include "core/error.h"
-#include "core/image_io.h"
+#include "core/frame_source.h"
 #include "core/json_io.h"
 #include "core/progress.h"
 #include "tracker/body_model.h"
@@ -85,14 +85,13 @@ std::vector<SilhouetteView> silhouette_views(const storage::Store& store, const 
         const std::filesystem::path path = root / im.image_path;
         cv::Mat bgr;
         try {
-          bgr = read_image(path);
+          bgr = read_frame(path);  // a still, or "<video>#<frame>"
           checks.push_back({im.frame, im.camera, storage::ImageStatus::kOk, bgr.cols, bgr.rows, {}});
         } catch (const Error& e) {
           spdlog::warn("annotate: girth fit skips {}: {}", path.string(), e.what());
-          std::error_code ec;
           checks.push_back({im.frame, im.camera,
-                            std::filesystem::is_regular_file(path, ec) ? storage::ImageStatus::kUnreadable
-                                                                       : storage::ImageStatus::kMissing,
+                            frame_file_exists(path) ? storage::ImageStatus::kUnreadable
+                                                    : storage::ImageStatus::kMissing,
                             0, 0, fmt::format("annotate: {}", e.what())});
           continue;
         }

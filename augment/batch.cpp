@@ -24,6 +24,7 @@
 
 #include "core/png_codec.h"
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/progress.h"
 
@@ -162,7 +163,7 @@ SourceFrame source_from_image(cv::Mat image, const SampleSource& s, const std::s
 }
 
 SourceFrame load_source(const SampleSource& s, const std::string& where) {
-  return source_from_image(read_image_fast(s.image), s, where);
+  return source_from_image(read_frame(s.image), s, where);
 }
 
 std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
@@ -307,16 +308,15 @@ BatchSummary run_batch(const BatchOptions& o) {
           auto t0 = std::chrono::steady_clock::now();
           cv::Mat decoded;
           try {
-            decoded = read_image_fast(task.image);
+            decoded = read_frame(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
             if (!task.decoded_before)
               res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
                                                        decoded.cols, decoded.rows, {}};
           } catch (const InputError& e) {
             // The first stage to find that the file does not decode records it (once, for every stage).
-            std::error_code ec;
             res.image_check = storage::ImageCheckRow{
                 task.frame, task.image_camera_id,
-                fs::is_regular_file(task.image, ec) ? storage::ImageStatus::kUnreadable : storage::ImageStatus::kMissing,
+                frame_file_exists(task.image) ? storage::ImageStatus::kUnreadable : storage::ImageStatus::kMissing,
                 0, 0, fmt::format("augment: {}", e.what())};
             throw;
           }

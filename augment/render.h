@@ -78,7 +78,7 @@ struct SampleParams {
 
 /// Where a sample's pixels come from.
 struct SampleSource {
-  std::string image;             ///< path of the source image (absolute or relative to the cwd)
+  std::string image;             ///< the source frame's stored path, a still or "<video>#<frame>" (core/frame_source.h), absolute or relative to the cwd
   bool flip = false;             ///< mirror the source first (a mirrored camera view)
   std::string garment_mask;      ///< optional garment-id mask path (synth truth); empty = k-means
   std::vector<int> skin_ids;     ///< ids of skin in that mask

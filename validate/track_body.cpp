@@ -10,7 +10,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
-#include "core/image_io.h"
+#include "core/frame_source.h"
 #include "core/progress.h"
 #include "tracker/detections.h"
 #include "tracker/inverse_kinematics.h"
@@ -202,7 +202,7 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
           tracker::TrackerView v;
           v.camera = cams[c].model;
           v.head_from_camera = rig_from_head.inverse() * cams[c].rig_from_camera;
-          v.image_bgr8 = read_image(root / image_paths[i][c]);
+          v.image_bgr8 = read_frame(root / image_paths[i][c]);  // a still, or "<video>#<frame>"
           views.push_back(std::move(v));
         }
         return views;

@@ -30,6 +30,7 @@
 #include "core/camera.h"
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/skeleton.h"
 #include "viewer/image_cache.h"
@@ -295,10 +296,9 @@ struct Viewer::Impl {
       if (r.status != storage::ImageStatus::kOk)
         not_found(fmt::format("the image of camera '{}' at frame {} is {} in the store", camera.name, f.index,
                               storage::to_string(r.status)));
-      if (r.image_path.empty() || r.image_path.find('#') != std::string::npos)
-        not_found(fmt::format("the image of camera '{}' at frame {} is a video frame ('{}'); the viewer shows "
-                              "image files only", camera.name, f.index, r.image_path));
-      const fs::path p(r.image_path);
+      if (r.image_path.empty())
+        not_found(fmt::format("the image of camera '{}' at frame {} has no path in the store", camera.name, f.index));
+      const fs::path p(r.image_path);  // a still, or "<video>#<frame>" (core/frame_source.h)
       return p.is_absolute() ? p : fs::path(sessions.at(f.session.value).row.root_path) / p;
     }
     not_found(fmt::format("camera '{}' has no image at frame {}", camera.name, f.index));
@@ -336,7 +336,7 @@ struct Viewer::Impl {
     cv::Mat image = spare_buffer();
     try {
       try {
-        read_image_into(file, image);
+        read_frame_into(file, image);
       } catch (const std::exception& e) {
         throw HttpError{404, e.what()};
       }
