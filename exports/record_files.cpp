@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 #include "storage/atomic_file.h"
 
@@ -32,11 +33,16 @@ std::pair<int, int> record_image_size(const storage::ExportRecord& record) {
   if (r.image_width_px > 0 && r.image_height_px > 0) return {r.image_width_px, r.image_height_px};
   if (record.camera && record.camera->model)
     return {image_width(*record.camera->model), image_height(*record.camera->model)};
-  const cv::Mat im = read_image(record.image_file());
+  const cv::Mat im = read_frame(record.image_file());
   return {im.cols, im.rows};
 }
 
+bool is_video_frame(const storage::ExportRecord& record) {
+  return parse_frame_path(record.image_file()).video_frame.has_value();
+}
+
 std::string image_extension(const storage::ExportRecord& record) {
+  if (is_video_frame(record)) return ".png";
   const std::string ext = std::filesystem::path(record.image.first.image_path).extension().string();
   return ext.empty() ? ".png" : ext;
 }
@@ -48,8 +54,12 @@ bool place_image(const storage::ExportRecord& record, const std::filesystem::pat
   if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dest.parent_path().string(), ec.message()));
   if (record.mirrored) {
     cv::Mat flipped;
-    cv::flip(read_image(record.image_file()), flipped, 1);
+    cv::flip(read_frame(record.image_file()), flipped, 1);
     write_image(dest, flipped);  // atomic
+    return true;
+  }
+  if (is_video_frame(record)) {
+    write_image(dest, read_frame(record.image_file()));  // atomic; no file to link to
     return true;
   }
   const std::filesystem::path tmp = dest.string() + ".tmp";

@@ -1,7 +1,9 @@
 #pragma once
 // Helpers the file-based exporters share: a record's flat file stem, its
 // image's size, and the image file placed in an export folder (linked, or
-// flipped for a mirrored record).
+// flipped for a mirrored record). A record's image is a stored frame path
+// (core/frame_source.h): a still, or "<video>#<frame>", which no reader of an
+// export could open; a video frame is therefore exported decoded, as a PNG.
 
 #include <filesystem>
 #include <string>
@@ -20,16 +22,22 @@ std::string record_stem(const storage::ExportRecord& record);
 /// recorded, else the camera model's, else the file's header (decoded).
 std::pair<int, int> record_image_size(const storage::ExportRecord& record);
 
+/// Whether the record's image is a frame of a video ("<video>#<frame>").
+/// InputError naming the path when its frame number is malformed.
+bool is_video_frame(const storage::ExportRecord& record);
+
 /// Places the record's image at `dest`: a symbolic link to the absolute
 /// source path for an original record (nothing copied), a horizontally
 /// flipped copy (decoded, flipped, encoded in the source's format) for a
-/// mirrored one. Atomic (temporary + rename); a destination that exists
+/// mirrored one; a video frame decoded (and flipped when mirrored) and
+/// encoded by dest's extension (image_extension: PNG). Atomic (temporary + rename); a destination that exists
 /// already is kept (a resumed export does not redo it). Returns true when it
 /// wrote something. JobError naming `dest` on a failed write, InputError
-/// naming the source when a mirrored source does not decode.
+/// naming the source when a mirrored source or a video frame does not decode.
 bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest);
 
-/// The file extension of the record's image (".png" when it has none).
+/// The file extension of the record's image (".png" when it has none, and for
+/// a video frame).
 std::string image_extension(const storage::ExportRecord& record);
 
 }  // namespace egocap::exports

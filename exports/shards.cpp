@@ -16,7 +16,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
-#include "core/image_io.h"
+#include "core/frame_source.h"
 #include "core/json_io.h"
 #include "core/log.h"
 #include "core/skeleton.h"
@@ -74,6 +74,7 @@ struct Planned {
   std::string ext;             ///< without the dot
   std::filesystem::path source;
   bool mirrored = false;
+  bool video_frame = false;    ///< source is "<video>#<frame>": decoded and encoded as PNG
   std::string json;            ///< the sample's record
   uint64_t estimate = 0;       ///< tar bytes, estimated
   storage::ExportRecord record;  ///< kept for the mask (only with a matte)
@@ -238,8 +239,10 @@ ShardSummary export_shards(const storage::Store& store, const ShardOptions& opti
       for (const auto& p : shard) {
         if (p.mirrored) {
           cv::Mat flipped;
-          cv::flip(read_image(p.source), flipped, 1);
+          cv::flip(read_frame(p.source), flipped, 1);
           tar.add(p.key + "." + p.ext, encode_like(flipped, p.ext, p.source.string()));
+        } else if (p.video_frame) {
+          tar.add(p.key + "." + p.ext, encode_like(read_frame(p.source), p.ext, p.source.string()));
         } else {
           tar.add(p.key + "." + p.ext, read_bytes(p.source, buf));
         }
@@ -261,11 +264,20 @@ ShardSummary export_shards(const storage::Store& store, const ShardOptions& opti
     while (reader.next(rec)) {
       Planned p;
       p.key = record_stem(rec);
-      p.ext = image_extension(rec).substr(1);
       p.source = rec.image_file();
       p.mirrored = rec.mirrored;
+      try {
+        p.ext = image_extension(rec).substr(1);
+        p.video_frame = is_video_frame(rec);
+      } catch (const InputError& e) {
+        spdlog::warn("export shards: {}; left out", e.what());
+        ++summary.skipped_images;
+        continue;
+      }
       std::error_code e3;
-      const auto size = std::filesystem::file_size(p.source, e3);
+      // A video frame's PNG size is not known before it is encoded: its video file's size stands in for
+      // the existence check, and w * h bytes (about a lossless PNG of a camera frame) for the estimate.
+      const auto size = std::filesystem::file_size(p.video_frame ? parse_frame_path(p.source).file : p.source, e3);
       if (e3) {
         spdlog::warn("export shards: {}: {}; left out", p.source.string(), e3.message());
         ++summary.skipped_images;
@@ -280,7 +292,8 @@ ShardSummary export_shards(const storage::Store& store, const ShardOptions& opti
         continue;
       }
       p.json = sample_json(rec, p.key, split_name, p.ext, w, h).dump();
-      p.estimate = tar_member_bytes(size) + tar_member_bytes(p.json.size()) +
+      p.estimate = tar_member_bytes(p.video_frame ? static_cast<uint64_t>(w) * h : size) +
+                   tar_member_bytes(p.json.size()) +
                    (options.matte ? tar_member_bytes(static_cast<uint64_t>(w) * h / 20) : 0);
       if (options.matte) p.record = rec;
       if (!shard.empty() && shard_estimate + p.estimate > options.shard_bytes) flush();

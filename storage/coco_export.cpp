@@ -13,6 +13,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "core/progress.h"
@@ -201,13 +202,12 @@ class ImageChecks {
     }
     ImageCheckRow c{r.frame, r.image_camera, ImageStatus::kOk, 0, 0, {}};
     try {
-      cv::Mat im = read_image(file);
+      cv::Mat im = read_frame(file);  // a still, or "<video>#<frame>"
       c.width_px = im.cols;
       c.height_px = im.rows;
       if (pixels) *pixels = std::move(im);
     } catch (const InputError& e) {
-      std::error_code ec;
-      c.status = std::filesystem::is_regular_file(file, ec) ? ImageStatus::kUnreadable : ImageStatus::kMissing;
+      c.status = frame_file_exists(file) ? ImageStatus::kUnreadable : ImageStatus::kMissing;
       c.message = fmt::format("export coco: {}", e.what());
       spdlog::warn("{}; left out of the export and recorded as {} in the store", c.message, to_string(c.status));
     }
@@ -316,18 +316,30 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               const auto& r = rec.image.first;
               const bool mirrored = rec.mirrored;
               const std::filesystem::path src = rec.image_file();
-              // A mirrored image is written flipped (not with `none`) and a mask keys the
-              // image: decode it for that, through the checks (a file that does not decode is left out).
+              // A mirrored image is written flipped (not with `none`), a video frame
+              // ("<video>#<frame>") decoded as a PNG (no file to link or copy), and a mask
+              // keys the image: decode it for those, through the checks (a file that does
+              // not decode is left out).
               const bool flip_now = mirrored && options.images != CocoImageMode::kNone;
+              bool video_frame = false;
+              try {
+                video_frame = parse_frame_path(src).video_frame.has_value();
+              } catch (const InputError& e) {
+                spdlog::warn("export coco: {}; left out", e.what());
+                ++summary.skipped_images;
+                continue;
+              }
+              const bool decode_now = video_frame && options.images != CocoImageMode::kNone;
               cv::Mat pixels;
-              const ImageCheckRow check = checks.check(r, src, flip_now || options.matte ? &pixels : nullptr);
+              const ImageCheckRow check =
+                  checks.check(r, src, flip_now || decode_now || options.matte ? &pixels : nullptr);
               if (check.status != storage::ImageStatus::kOk) {
                 ++summary.skipped_images;
                 continue;
               }
               ++id;
               std::string file_name;
-              const std::string ext = std::filesystem::path(r.image_path).extension().string();
+              const std::string ext = video_frame ? ".png" : std::filesystem::path(r.image_path).extension().string();
               const std::filesystem::path rel_stem = std::filesystem::path(r.session) / r.sequence /
                                                      (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
                                                      fmt::format("{:06d}", r.frame_index);
@@ -340,6 +352,11 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
                 cv::flip(pixels, flipped, 1);
                 make_folder((options.out_dir / rel_out).parent_path());
                 write_image(options.out_dir / rel_out, flipped);
+                ++summary.images_written;
+                file_name = rel_out.generic_string();
+              } else if (video_frame) {
+                make_folder((options.out_dir / rel_out).parent_path());
+                write_image(options.out_dir / rel_out, pixels);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (options.images == CocoImageMode::kCopy) {

@@ -41,7 +41,10 @@
 // out_dir/images/<session>/<sequence>/<camera>/<frame>.<ext>; `none` writes the
 // path relative to the session root. Mirrored records need a flipped image: it is
 // always written (cv::flip of the source) into out_dir/images/... except with
-// `none`. Images whose status is not ok are skipped and counted.
+// `none`. So is a frame of a video (stored as "<video>#<frame>", core/frame_source.h:
+// no file to link or copy): decoded and written as .png, except with `none`, which
+// writes the stored "<video>#<frame>" path. Images whose status is not ok are
+// skipped and counted.
 //
 // Every listed image decodes: an image that no stage has decoded yet (no size in
 // its frame_images row) is decoded by the export, and one that does not decode is

@@ -8,6 +8,7 @@
 
 #include "core/camera_io.h"
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/log.h"
 
@@ -151,7 +152,7 @@ bool ExportRecordReader::next(ExportRecord& out) {
 }
 
 cv::Mat body_mask(const ExportRecord& record, const ImageMatte& matte) {
-  return body_mask(read_image(record.image_file()), record.mirrored, matte, record.image_file().string());
+  return body_mask(read_frame(record.image_file()), record.mirrored, matte, record.image_file().string());
 }
 
 cv::Mat body_mask(const cv::Mat& bgr, bool mirrored, const ImageMatte& matte, const std::string& where) {
