@@ -10,6 +10,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -24,6 +25,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "core/camera_io.h"
 #include "core/error.h"
@@ -281,6 +284,49 @@ TEST_F(WebViewer, BadIdsAre404WithAMessage) {
     EXPECT_THAT(r.body, HasSubstr(says)) << target;
   }
   EXPECT_EQ(http(port_, "POST", "/api/sample/999/rerender").status, 404);
+}
+
+// A fisheye view recorded as a video: the store names its frames
+// "<video>#<n>" (core/frame_source.h) and the viewer shows frame n of it.
+// Each of the 3 frames is one flat colour, 60 grey levels apart in two
+// channels; through mp4v and the viewer's JPEG the mean colour of each frame
+// shown stays within 4.0 grey levels of the one written (measured; bound 5).
+TEST(WebViewerVideo, FisheyeVideoFramesAreShownFromTheirVideo) {
+  Scene s = make_scene("video");
+  const auto colour = [](int i) { return cv::Scalar(30 + 60 * i, 200 - 60 * i, 90); };
+  {
+    cv::VideoWriter w((s.dir / "session" / "fisheye_left.mp4").string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
+                      30.0, cv::Size(160, 120));
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 3; ++i) w.write(cv::Mat(120, 160, CV_8UC3, colour(i)));
+  }
+  {
+    Store store = Store::open(s.db);
+    const SessionId session = store.upsert_session({"studio-a", (s.dir / "session").string(), {{"format", "egocap-session"}}});
+    const SubjectId subject = store.upsert_subject({session, "s01", Split::kTrain});
+    const SequenceId seq = store.upsert_sequence({session, subject, "walk", SequenceKind::kCapture, 30.0, 3});
+    const std::vector<FrameId> frames =
+        store.upsert_frames(std::vector<FrameRow>{{seq, 0, 0.0}, {seq, 1, 1 / 30.0}, {seq, 2, 2 / 30.0}});
+    std::vector<FrameImageRow> images;
+    for (int i = 0; i < 3; ++i) images.push_back({frames[i], s.fisheye, fmt::format("fisheye_left.mp4#{}", i), ImageStatus::kOk});
+    store.upsert_frame_images(images);
+  }
+  Viewer viewer(options_for(s));
+  const int port = viewer.start();
+  double worst = 0;
+  for (const int i : {2, 0, 1}) {  // out of order: each read seeks
+    const Reply r = get(port, fmt::format("/api/session/studio-a/sequence/walk/frame/{}", i));
+    ASSERT_EQ(r.status, 200) << r.body;
+    const std::string url = nlohmann::json::parse(r.body)["fisheye_views"][0]["image"];
+    const Reply image = get(port, url);
+    ASSERT_EQ(image.status, 200) << image.body;
+    const cv::Mat jpeg = cv::imdecode(std::vector<uchar>(image.body.begin(), image.body.end()), cv::IMREAD_COLOR);
+    ASSERT_FALSE(jpeg.empty());
+    const cv::Scalar got = cv::mean(jpeg), want = colour(i);
+    for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(got[c] - want[c]));
+  }
+  std::printf("video frames in the viewer: mean colour within %.2f grey levels of the colour written\n", worst);
+  EXPECT_LT(worst, 5.0);
 }
 
 TEST_F(WebViewer, FiftyConcurrentFrameRequestsAllSucceed) {
