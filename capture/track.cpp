@@ -4,7 +4,6 @@
 #include <cmath>
 #include <thread>
 
-
 #include "capture/board_type.h"
 #include "capture/rig.h"
 #include "core/error.h"
