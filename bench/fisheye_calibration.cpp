@@ -141,7 +141,7 @@ void BM_FisheyeCalibration30Images(benchmark::State& state) {
     run = calibrate_fisheye_frames(d.frames, d.board, opt, det);
     benchmark::DoNotOptimize(run.result.camera.pol.data());
   }
-  const auto& rep = run.result.report;
+  const auto& rep = run.result;
   state.counters["detect_s"] = run.detection_time_s;
   state.counters["solve_s"] = rep.solve_time_s;
   state.counters["detected"] = run.num_detected;

@@ -113,7 +113,7 @@ FisheyeCalibrationResult calibrate_fisheye_frames(const std::vector<CalibrationF
   }
   for (size_t i = 0; i < obs.size(); ++i) {
     if (!obs[i].corners_px.empty()) continue;
-    auto& ir = run.result.report.images[i];
+    auto& ir = run.result.images[i];
     ir.rejection = "board not found";
     ir.detail = "the detector found no complete board";
   }
@@ -134,16 +134,15 @@ void FisheyeDetectionOptions::validate(const std::string& where) const {
 }
 
 nlohmann::json FisheyeCalibrationResult::to_json() const {
-  nlohmann::json j = result.report.to_json();
+  nlohmann::json j = result.to_json();
   j["detection_time_s"] = detection_time_s;
   j["image_circle"] = image_circle_json();
   return j;
 }
 
 std::string FisheyeCalibrationResult::brief() const {
-  const OCamCalibrationReport& rep = result.report;
-  return fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f}", rep.rms_px, rep.num_used_images,
-                     rep.images.size(), rad_to_deg(rep.observed_max_angle_rad));
+  return fmt::format("rms_px {:.4f} used_images {} of {} observed_fov_deg {:.2f}", result.rms_px,
+                     result.num_used_images, result.images.size(), rad_to_deg(result.observed_max_angle_rad));
 }
 
 nlohmann::json FisheyeCalibrationResult::image_circle_json() const {

@@ -60,7 +60,7 @@ struct FisheyeCalibrationResult {
   /// {"centre_px", "radius_px", "frames", "rim_points", ..., "rim_angle_deg": [min, max],
   ///  "rim_points_beyond_valid_fov"} or {"frames", "why"} when no circle was seen.
   nlohmann::json image_circle_json() const;
-  /// The calibration report (OCamCalibrationReport::to_json) with
+  /// The calibration report (OCamCalibrationResult::to_json) with
   /// "detection_time_s" and "image_circle" (image_circle_json) added.
   nlohmann::json to_json() const;
   /// "rms_px … used_images … of … observed_fov_deg …", one line, no newline.

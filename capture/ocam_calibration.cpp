@@ -457,7 +457,6 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
     throw_input_error("fisheye calibration", "image size: expected positive width and height, got {}x{}", width,
                       height);
   OCamCalibrationResult result;
-  OCamCalibrationReport& rep = result.report;
   std::vector<Observed> used;
   for (size_t k = 0; k < observations.size(); ++k) {
     const BoardObservation& o = observations[k];
@@ -472,22 +471,22 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
         throw_input_error(name, "board point {}: z = {} m, expected a planar board (z = 0)", i,
                           o.points_in_board[i].z());
     }
-    OCamImageReport ir;
+    OCamImageResult ir;
     ir.image_name = name;
     ir.num_corners = static_cast<int>(o.corners_px.size());
     if (ir.num_corners < opt.min_corners) {
       ir.rejection = "too few corners";
       ir.detail = fmt::format("{} corners, need at least {}", ir.num_corners, opt.min_corners);
     } else {
-      used.push_back({&o, rep.images.size()});
+      used.push_back({&o, result.images.size()});
     }
-    rep.images.push_back(ir);
+    result.images.push_back(ir);
   }
 
   auto require_enough = [&](const char* stage) {
     if (static_cast<int>(used.size()) >= opt.min_images) return;
     std::string reasons;
-    for (const auto& ir : rep.images)
+    for (const auto& ir : result.images)
       if (!ir.rejection.empty()) reasons += fmt::format("; {}: {} ({})", ir.image_name, ir.rejection, ir.detail);
     throw_input_error("fisheye calibration",
                       "{} usable image(s) of {} {}, need at least {}: add views where the board is detected with "
@@ -512,7 +511,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
     std::vector<Observed> keep;
     for (size_t k = 0; k < boards.size(); ++k) {
       if (boards[k].ok) { keep.push_back(used[k]); continue; }
-      auto& ir = rep.images[used[k].index];
+      auto& ir = result.images[used[k].index];
       ir.rejection = "failed to converge";
       ir.detail = "linear pose estimate failed: " + boards[k].why;
     }
@@ -549,7 +548,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
   if (!best.ok)
     throw JobError("fisheye calibration: the linear estimate failed for every distortion centre tried (no "
                    "solution with a0 < 0 whose points all project): check the board's corner order and size");
-  rep.linear_rms_px = best.rms_px;
+  result.linear_rms_px = best.rms_px;
   OCamCamera cam = best.cam;
   std::vector<Rigid3> poses;
   {
@@ -560,7 +559,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
         poses.push_back(best.native_from_board[k]);
         continue;
       }
-      auto& ir = rep.images[used[k].index];
+      auto& ir = result.images[used[k].index];
       ir.rejection = "failed to converge";
       ir.detail = "its corners do not project through the linear estimate (wrong corner order?)";
     }
@@ -572,8 +571,8 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
   if (opt.refine) {
     for (int pass = 0; pass < 4; ++pass) {
       const Refined rf = refine(cam, poses, used, s, opt);
-      rep.refinement_iterations += rf.iterations;
-      rep.refinement_converged = rf.converged;
+      result.refinement_iterations += rf.iterations;
+      result.refinement_converged = rf.converged;
       if (rf.iterations == 0 && !rf.converged)
         throw JobError("fisheye calibration: refinement failed: " + rf.message);
       std::vector<double> rms(used.size());
@@ -591,7 +590,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
           keep_poses.push_back(poses[k]);
           continue;
         }
-        auto& ir = rep.images[used[k].index];
+        auto& ir = result.images[used[k].index];
         ir.rejection = std::isfinite(rms[k]) ? "outlier" : "failed to converge";
         ir.detail = std::isfinite(rms[k])
                         ? fmt::format("RMS {:.3f} px > {:.3f} px ({}x the median image RMS)", rms[k], threshold,
@@ -610,7 +609,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
   double observed = 0;
   for (size_t k = 0; k < used.size(); ++k) {
     const BoardObservation& o = *used[k].obs;
-    auto& ir = rep.images[used[k].index];
+    auto& ir = result.images[used[k].index];
     ir.used = true;
     ir.cam_from_board = Rigid3(swap * poses[k].rotation_matrix(), swap * poses[k].translation);
     for (const Vec3& P : o.points_in_board) {
@@ -620,7 +619,7 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
     }
     observed = std::max(observed, ir.max_angle_rad);
   }
-  rep.observed_max_angle_rad = observed;
+  result.observed_max_angle_rad = observed;
 
   // Valid field of view and the inverse polynomial.
   const double half_diagonal = std::hypot(width / 2.0, height / 2.0);
@@ -630,15 +629,15 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
                                "deg from the axis but corners were seen at {:.1f} deg; try another pol_degree",
                                rad_to_deg(monotone), rad_to_deg(observed)));
   const double valid = std::min(observed + opt.fov_margin_rad, monotone);
-  rep.invpol_max_error_px = fit_inverse_polynomial(cam, valid, opt.invpol_max_error_px, opt.invpol_max_degree);
-  rep.invpol_degree = static_cast<int>(cam.invpol.size()) - 1;
-  rep.valid_max_angle_rad = cam.max_angle_rad;
+  result.invpol_max_error_px = fit_inverse_polynomial(cam, valid, opt.invpol_max_error_px, opt.invpol_max_degree);
+  result.invpol_degree = static_cast<int>(cam.invpol.size()) - 1;
+  result.valid_max_angle_rad = cam.max_angle_rad;
 
   // Residuals as a user of the saved model gets them: core's world2cam via invpol.
   double sum = 0, maxe = 0;
   int count = 0;
   for (const auto& u : used) {
-    auto& ir = rep.images[u.index];
+    auto& ir = result.images[u.index];
     double isum = 0;
     for (size_t i = 0; i < u.obs->corners_px.size(); ++i) {
       const Vec3 p = ir.cam_from_board * u.obs->points_in_board[i];
@@ -653,17 +652,17 @@ OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observ
     count += static_cast<int>(u.obs->corners_px.size());
     maxe = std::max(maxe, ir.max_error_px);
   }
-  rep.num_used_images = static_cast<int>(used.size());
-  rep.num_points = count;
-  rep.rms_px = std::sqrt(sum / count);
-  rep.rms_per_axis_px = rep.rms_px / std::sqrt(2.0);
-  rep.max_error_px = maxe;
-  rep.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  result.num_used_images = static_cast<int>(used.size());
+  result.num_points = count;
+  result.rms_px = std::sqrt(sum / count);
+  result.rms_per_axis_px = result.rms_px / std::sqrt(2.0);
+  result.max_error_px = maxe;
+  result.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   result.camera = std::move(cam);
   return result;
 }
 
-nlohmann::json OCamCalibrationReport::to_json() const {
+nlohmann::json OCamCalibrationResult::to_json() const {
   nlohmann::json imgs = nlohmann::json::array();
   for (const auto& ir : images) {
     nlohmann::json j = {{"image", ir.image_name}, {"num_corners", ir.num_corners}, {"used", ir.used}};
@@ -701,7 +700,7 @@ nlohmann::json OCamCalibrationReport::to_json() const {
           {"images", imgs}};
 }
 
-std::string OCamCalibrationReport::brief() const {
+std::string OCamCalibrationResult::brief() const {
   int rejected = 0;
   for (const auto& ir : images) rejected += ir.used ? 0 : 1;
   return fmt::format(

@@ -4,7 +4,8 @@
 // Input: per image, the detected board corners (pixels, OpenCV convention:
 // u = column, v = row, the centre of the top-left pixel at (0, 0)) and the
 // matching board-frame points (metres, z = 0 plane). Output: an OCamCamera
-// with its native parameters (core/camera.h) and a report.
+// with its native parameters (core/camera.h) and how well it fits
+// (OCamCalibrationResult: brief() for logs, to_json() for the report file).
 //
 // Steps (all in OCamCalib's native axes: x = row - xc, y = col - yc, z < 0 in
 // front of the lens; the native frame is a proper rotation of OpenCV's):
@@ -81,7 +82,7 @@ struct OCamCalibrationOptions {
 };
 
 /// Per image: whether it was used, and why not.
-struct OCamImageReport {
+struct OCamImageResult {
   std::string image_name;
   int num_corners = 0;
   bool used = false;
@@ -93,8 +94,11 @@ struct OCamImageReport {
   Rigid3 cam_from_board;        ///< OpenCV camera frame, metres (valid when used)
 };
 
-struct OCamCalibrationReport {
-  std::vector<OCamImageReport> images;
+/// The calibrated camera and how well it fits: per image, overall, and what
+/// each step gave.
+struct OCamCalibrationResult {
+  OCamCamera camera;
+  std::vector<OCamImageResult> images;  ///< one per observation, input order
   int num_used_images = 0;
   int num_points = 0;               ///< corners of the used images
   double linear_rms_px = 0;         ///< after the linear estimate at the searched centre
@@ -109,24 +113,15 @@ struct OCamCalibrationReport {
   bool refinement_converged = false;
   double solve_time_s = 0;
 
+  /// The calibration report (format "egocap-fisheye-calibration-report"): the
+  /// fit, not the camera itself (core save_ocam_txt / camera_model_to_json).
   nlohmann::json to_json() const;
   std::string brief() const;  ///< one paragraph for logs
-};
-
-struct OCamCalibrationResult {
-  OCamCamera camera;
-  OCamCalibrationReport report;
-
-  /// The report's (the camera itself: core save_ocam_txt / camera_model_to_json).
-  nlohmann::json to_json() const { return report.to_json(); }
-  std::string brief() const { return report.brief(); }
 };
 
 /// Calibrates an OCamCalib model from board observations of one camera whose
 /// images are width × height pixels.
 OCamCalibrationResult calibrate_ocam(const std::vector<BoardObservation>& observations, int width,
                                      int height, const OCamCalibrationOptions& options = {});
-
-
 
 }  // namespace egocap::capture

@@ -50,7 +50,7 @@ void register_fisheye(CLI::App& root) {
     egocap::capture::FisheyeDetectionOptions det;
     det.num_threads = args.threads;
     const egocap::capture::FisheyeCalibrationResult run = egocap::capture::calibrate_fisheye_frames(frames, board, opt, det);
-    const auto& rep = run.result.report;
+    const auto& rep = run.result;
     for (const auto& ir : rep.images)
       if (!ir.used) spdlog::warn("{}: not used: {} ({})", ir.image_name, ir.rejection, ir.detail);
     egocap::save_ocam_txt(run.result.camera, args.out);

@@ -172,11 +172,11 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
                         "tumvi_top.jpg", "tumvi_top_right.jpg"})
     frames.push_back({f, cv::imread((kDir / f).string(), cv::IMREAD_GRAYSCALE)});
   const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, kalibr_grid(6));
-  const OCamCalibrationReport& r = run.result.report;
+  const OCamCalibrationResult& r = run.result;
   std::printf("TUM VI frames: board in %d of %d, %d used, %d corners, RMS %.3f px, centre row %.1f col %.1f\n",
               run.num_detected, run.num_frames, r.num_used_images, r.num_points, r.rms_px, run.result.camera.xc,
               run.result.camera.yc);
-  for (const OCamImageReport& im : r.images)
+  for (const OCamImageResult& im : r.images)
     std::printf("  %-30s %3d corners, RMS %.3f px, max %.3f px, to %.1f deg\n", im.image_name.c_str(), im.num_corners,
                 im.rms_px, im.max_error_px, im.max_angle_rad * 180 / M_PI);
   EXPECT_EQ(run.num_detected, 6);
@@ -186,7 +186,7 @@ TEST(AprilGridPhotos, TumViFramesCalibrateTheFisheye) {
   // degree-4 polynomial bends least well (degree 5: RMS 0.111 px). A corner put on the wrong
   // saddle (the neighbouring tag's, across a corner square) would be 5-10 px off.
   EXPECT_LT(r.rms_px, 0.21);
-  for (const OCamImageReport& im : r.images) EXPECT_LT(im.max_error_px, 2.0) << im.image_name;
+  for (const OCamImageResult& im : r.images) EXPECT_LT(im.max_error_px, 2.0) << im.image_name;
   EXPECT_NEAR(run.result.camera.xc, 511.5, 20.0);
   EXPECT_NEAR(run.result.camera.yc, 511.5, 20.0);
 }

@@ -44,7 +44,7 @@ TEST(FisheyeRealLens, OpenCvLeftImagesCalibrateAsWellAsOpenCv) {
   if (frames.size() < 13) GTEST_SKIP() << "opencv-doc sample images not installed in " << kData;
   const Board board = opencv_sample_board();
   const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
-  const auto& rep = run.result.report;
+  const auto& rep = run.result;
   EXPECT_EQ(run.num_detected, 13);
   EXPECT_EQ(rep.num_used_images, 13);
   // OpenCV's shipped calibration of these photos: RMS 0.393 px (2-D RMS, the

@@ -70,17 +70,16 @@ TEST(FisheyeSynthCalibration, TrueCornersWithNoiseRecoverTheStudioLens) {
       OCamCalibrationOptions opt;
       opt.num_threads = 2;
       const OCamCalibrationResult res = calibrate_ocam(obs, truth.width, truth.height, opt);
-      const auto& rep = res.report;
       // σ = 0.2 px per axis: a converged fit leaves ≈ σ·sqrt(1 − params/obs) ≈ 0.2 px per
       // axis; the 0.25 px is that per-axis RMS (ocam_calibration_test.cpp).
-      EXPECT_LE(rep.rms_per_axis_px, 0.25) << rep.brief();
-      EXPECT_GT(rep.observed_max_angle_rad, deg_to_rad(85.0));  // the staging reaches the rim
+      EXPECT_LE(res.rms_per_axis_px, 0.25) << res.brief();
+      EXPECT_GT(res.observed_max_angle_rad, deg_to_rad(85.0));  // the staging reaches the rim
       // The bound on the model over the observed field of view, dense
       // 0.5° ray grid, after the unobservable frame rotation (ocam_test_lens.h).
-      const double diff = test::aligned_difference(truth, res.camera, rep.observed_max_angle_rad);
-      EXPECT_LE(diff, 0.1) << rep.brief();
+      const double diff = test::aligned_difference(truth, res.camera, res.observed_max_angle_rad);
+      EXPECT_LE(diff, 0.1) << res.brief();
       std::printf("seed %d %s: %zu views, %s; model vs truth max %.4f px over %.1f deg\n", static_cast<int>(seed),
-                  cam.c_str(), obs.size(), rep.brief().c_str(), diff, rad_to_deg(rep.observed_max_angle_rad));
+                  cam.c_str(), obs.size(), res.brief().c_str(), diff, rad_to_deg(res.observed_max_angle_rad));
     }
   }
 }

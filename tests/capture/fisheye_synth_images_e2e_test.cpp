@@ -86,7 +86,7 @@ TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
     OCamCalibrationOptions opt;
     opt.num_threads = 2;
     const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board, opt);
-    const auto& rep = run.result.report;
+    const auto& rep = run.result;
     const OCamCamera truth = load_ocam_txt(root / "calibration/fisheye" / (cam + ".txt"));
     // Measured 36 / 37 of the 40 frames detected and used (left / right): a
     // loss of three or more frames is a regression.

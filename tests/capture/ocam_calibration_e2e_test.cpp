@@ -50,32 +50,31 @@ TEST(OCamCalibration, RecoversSyntheticFisheyeOnSeveralSeeds) {
     OCamCalibrationOptions opt;
     opt.num_threads = 2;
     const OCamCalibrationResult res = calibrate_ocam(set.observations, 1280, 1024, opt);
-    const auto& rep = res.report;
-    EXPECT_EQ(rep.num_used_images, kViews);
+    EXPECT_EQ(res.num_used_images, kViews);
     // σ = 0.2 px per axis: the per-axis RMS of a converged fit is σ·sqrt(1 − params/obs) ≈ 0.2;
     // 0.25 px is the bound (the 2-D RMS, OpenCV's definition, is √2 larger).
-    EXPECT_LE(rep.rms_per_axis_px, 0.25);
-    EXPECT_GT(rep.rms_per_axis_px, 0.17);  // not over-fitted: close to the noise level
-    EXPECT_NEAR(rep.rms_px, rep.rms_per_axis_px * std::sqrt(2.0), 1e-12);
+    EXPECT_LE(res.rms_per_axis_px, 0.25);
+    EXPECT_GT(res.rms_per_axis_px, 0.17);  // not over-fitted: close to the noise level
+    EXPECT_NEAR(res.rms_px, res.rms_per_axis_px * std::sqrt(2.0), 1e-12);
     // The linear step alone is already in the right basin (toolbox: ~0.6 px on real data).
-    EXPECT_LT(rep.linear_rms_px, 5.0);
-    EXPECT_NEAR(rep.observed_max_angle_rad, set.max_angle_rad, deg_to_rad(0.5));
-    EXPECT_GE(res.camera.max_angle_rad, rep.observed_max_angle_rad);
-    EXPECT_LE(rep.invpol_max_error_px, 0.01);
+    EXPECT_LT(res.linear_rms_px, 5.0);
+    EXPECT_NEAR(res.observed_max_angle_rad, set.max_angle_rad, deg_to_rad(0.5));
+    EXPECT_GE(res.camera.max_angle_rad, res.observed_max_angle_rad);
+    EXPECT_LE(res.invpol_max_error_px, 0.01);
     // The bound on the model itself over the observed field of view,
     // after the rotation of the camera frame that images cannot see (aligned_difference).
     double angle = 0;
-    const double diff = aligned_difference(truth, res.camera, rep.observed_max_angle_rad, &angle);
-    EXPECT_LE(diff, kModelBoundPx) << rep.brief();
+    const double diff = aligned_difference(truth, res.camera, res.observed_max_angle_rad, &angle);
+    EXPECT_LE(diff, kModelBoundPx) << res.brief();
     EXPECT_LT(angle, deg_to_rad(0.1));  // the unseen rotation is small (≈ 2e-4 rad from d, e ~ 5e-4)
     // Centre within a fraction of a pixel (6 500+ corners pin it down).
     EXPECT_NEAR(res.camera.xc, truth.xc, 0.2);
     EXPECT_NEAR(res.camera.yc, truth.yc, 0.2);
-    RecordProperty(fmt::format("seed{}_rms_per_axis_px", seed), fmt::format("{:.4f}", rep.rms_per_axis_px));
+    RecordProperty(fmt::format("seed{}_rms_per_axis_px", seed), fmt::format("{:.4f}", res.rms_per_axis_px));
     RecordProperty(fmt::format("seed{}_max_model_diff_px", seed), fmt::format("{:.4f}", diff));
     std::printf("seed %u: %s; model difference max %.4f px over %.1f deg (aligning rotation %.2e rad, unaligned %.4f px)\n",
-                seed, rep.brief().c_str(), diff, rad_to_deg(rep.observed_max_angle_rad), angle,
-                max_projection_difference(truth, res.camera, rep.observed_max_angle_rad));
+                seed, res.brief().c_str(), diff, rad_to_deg(res.observed_max_angle_rad), angle,
+                max_projection_difference(truth, res.camera, res.observed_max_angle_rad));
   }
 }
 

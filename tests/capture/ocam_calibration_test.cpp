@@ -35,8 +35,8 @@ TEST(OCamCalibration, NoiseFreeDataIsRecoveredExactly) {
   const SyntheticSet set = make_views(truth, 12, 7, 0.0);
   const OCamCalibrationResult res = calibrate_ocam(set.observations, 1280, 1024);
   // Exact data: the only error left is the inverse polynomial's ≤ 0.01 px.
-  EXPECT_LT(res.report.rms_px, 0.012);
-  EXPECT_LT(aligned_difference(truth, res.camera, res.report.observed_max_angle_rad), 0.02);
+  EXPECT_LT(res.rms_px, 0.012);
+  EXPECT_LT(aligned_difference(truth, res.camera, res.observed_max_angle_rad), 0.02);
   // The roll gauge moves d and e along d − e; d + c·e is fixed to first order.
   EXPECT_NEAR(res.camera.d + res.camera.c * res.camera.e, truth.d + truth.c * truth.e, 2e-5);
   EXPECT_NEAR(res.camera.c, truth.c, 1e-4);
@@ -52,19 +52,18 @@ TEST(OCamCalibration, ReportsRejectedImagesAndWhy) {
   auto& bad = set.observations[5];
   std::shuffle(bad.points_in_board.begin(), bad.points_in_board.begin() + 6, rng);
   const OCamCalibrationResult res = calibrate_ocam(set.observations, 1280, 1024);
-  const auto& rep = res.report;
-  ASSERT_EQ(rep.images.size(), 14u);
-  EXPECT_FALSE(rep.images[3].used);
-  EXPECT_EQ(rep.images[3].rejection, "too few corners");
-  EXPECT_FALSE(rep.images[5].used);
-  EXPECT_EQ(rep.images[5].rejection, "outlier");
-  EXPECT_EQ(rep.num_used_images, 12);
-  EXPECT_LE(rep.rms_per_axis_px, 0.25);
-  const nlohmann::json j = rep.to_json();
+  ASSERT_EQ(res.images.size(), 14u);
+  EXPECT_FALSE(res.images[3].used);
+  EXPECT_EQ(res.images[3].rejection, "too few corners");
+  EXPECT_FALSE(res.images[5].used);
+  EXPECT_EQ(res.images[5].rejection, "outlier");
+  EXPECT_EQ(res.num_used_images, 12);
+  EXPECT_LE(res.rms_per_axis_px, 0.25);
+  const nlohmann::json j = res.to_json();
   EXPECT_EQ(j["images"][3]["rejection"], "too few corners");
   EXPECT_EQ(j["images"][5]["rejection"], "outlier");
   EXPECT_TRUE(j["images"][0]["used"].get<bool>());
-  EXPECT_NEAR(j["rms_px"].get<double>(), rep.rms_px, 1e-12);
+  EXPECT_NEAR(j["rms_px"].get<double>(), res.rms_px, 1e-12);
   EXPECT_GT(j["observed_max_angle_deg"].get<double>(), 80.0);
 }
 

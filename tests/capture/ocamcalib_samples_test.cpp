@@ -38,7 +38,7 @@ void check_set(const SampleSet& s) {
   const Board board = Board::from_spec(spec, std::string(s.folder) + " board");
   ASSERT_TRUE(board.symmetric());
   const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
-  const OCamCalibrationReport& r = run.result.report;
+  const OCamCalibrationResult& r = run.result;
   const OCamCamera& cam = run.result.camera;
   std::printf("%s (%dx%d inner corners, symmetric): board found in %d of %d images (%.1f s), %d used, RMS %.4f px "
               "(OCamCalib %.4f), centre row %.2f col %.2f (OCamCalib %.2f %.2f, 0-based)\n",

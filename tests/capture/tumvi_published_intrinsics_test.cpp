@@ -94,7 +94,7 @@ TEST(TumViPublishedIntrinsics, OCamFitMatchesTheCamchain) {
       "target_type: 'aprilgrid'\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n", "april_6x6.yaml");
   const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board);
   const OCamCamera& cam = run.result.camera;
-  const OCamCalibrationReport& rep = run.result.report;
+  const OCamCalibrationResult& rep = run.result;
   ASSERT_EQ(rep.num_used_images, 6);
   const double max_angle = rep.observed_max_angle_rad;
 
@@ -109,7 +109,7 @@ TEST(TumViPublishedIntrinsics, OCamFitMatchesTheCamchain) {
       const double phi = std::atan2(b, a);
       grid.emplace_back(std::sin(th) * std::cos(phi), std::sin(th) * std::sin(phi), std::cos(th));
     }
-  for (const OCamImageReport& im : rep.images) {
+  for (const OCamImageResult& im : rep.images) {
     if (!im.used) continue;
     for (const Vec3& p : board.corner_points()) {
       const Vec3 x = im.cam_from_board * p;
