@@ -270,19 +270,9 @@ StaticFrame render_static_view(const PosedBody& body, const capture::Board& boar
 
 FisheyeFrame render_fisheye_view(const PosedBody& body, const CameraModel& camera, const Rigid3& cam_from_world,
                                  const ViewOptions& o, uint64_t noise_seed) {
-  FisheyeFrame f;
   thread_local tracker::RenderResult rr;  // buffers reused view after view
   render_body(body, camera, cam_from_world, o, rr);
-  const cv::Mat& bgr = composite_body(&rr, green_background(camera, cam_from_world));
-  blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, f.image_bgr8);
-  // Handed out: the next render must not write into them.
-  f.alpha = std::move(rr.alpha);
-  f.garment_id = std::move(rr.garment_id);
-  f.valid = std::move(rr.valid);
-  rr.alpha.release();
-  rr.garment_id.release();
-  rr.valid.release();
-  return f;
+  return composite_fisheye_view(rr, camera, cam_from_world, o, noise_seed);
 }
 
 FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraModel& camera,
@@ -290,6 +280,7 @@ FisheyeFrame composite_fisheye_view(tracker::RenderResult& layer, const CameraMo
   FisheyeFrame f;
   const cv::Mat& bgr = composite_body(&layer, green_background(camera, cam_from_world));
   blur_noise_to_bgr8(bgr, &tracker::cached_ray_table(camera, 1)->valid_mask(), o, noise_seed, f.image_bgr8);
+  // Handed out: the next render into `layer` must not write into them.
   f.alpha = std::move(layer.alpha);
   f.garment_id = std::move(layer.garment_id);
   f.valid = std::move(layer.valid);
