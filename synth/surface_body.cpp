@@ -251,27 +251,25 @@ SurfaceBody::SurfaceBody(const tracker::BodyModel& skeleton, const SurfaceShape&
       default: return look.skin;
     }
   };
-  auto cone = [&](J j, Vec3 a, double ra, Vec3 b, double rb, Garment g) {
-    SurfacePrimitive p;
-    p.kind = SurfaceKind::kRoundCone;
+  // A primitive of `kind` on joint j, anchored at a, dressed in garment g;
+  // the caller sets its shape.
+  auto add = [&](SurfaceKind kind, J j, Vec3 a, Garment g) -> SurfacePrimitive& {
+    SurfacePrimitive& p = primitives_.emplace_back();
+    p.kind = kind;
     p.joint = j;
     p.a_m = a;
+    p.garment = g;
+    p.texture = texture_of(g);
+    return p;
+  };
+  auto cone = [&](J j, Vec3 a, double ra, Vec3 b, double rb, Garment g) {
+    SurfacePrimitive& p = add(SurfaceKind::kRoundCone, j, a, g);
     p.b_m = b;
     p.radius_a_m = ra;
     p.radius_b_m = rb;
-    p.garment = g;
-    p.texture = texture_of(g);
-    primitives_.push_back(p);
   };
   auto ellipsoid = [&](J j, Vec3 c, Vec3 semi, Garment g) {
-    SurfacePrimitive p;
-    p.kind = SurfaceKind::kEllipsoid;
-    p.joint = j;
-    p.a_m = c;
-    p.semi_axes_m = semi;
-    p.garment = g;
-    p.texture = texture_of(g);
-    primitives_.push_back(p);
+    add(SurfaceKind::kEllipsoid, j, c, g).semi_axes_m = semi;
   };
   auto bone = [&](J child) { return skeleton.rest_offset(child); };
   const auto& sh = shape_;
