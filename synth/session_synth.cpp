@@ -154,19 +154,14 @@ capture::BoardSpec aprilgrid_rig_board() {
 }
 
 capture::BoardSpec kalibr_rig_board() {
-  capture::BoardSpec s;
   // The same 2 × 3 grid of 140 mm tag36h11 as Kalibr's target generator
   // prints it: 2-bit black border (14 mm bits), gaps of 0.3 × the tag size
   // with a black square at every crossing, tag 0 bottom-left.
-  s.type = capture::BoardType::aprilgrid;
-  s.rows = 2;
-  s.cols = 3;
-  s.tag_size_m = 0.14;
-  s.tag_spacing_m = 0.3 * 0.14;
+  capture::BoardSpec s = aprilgrid_rig_board();
+  s.tag_spacing_m = 0.3 * s.tag_size_m;
   s.border_bits = 2;
   s.first_tag = capture::FirstTag::bottom_left;
   s.corner_squares = true;
-  s.margin_m = 0.03;
   return s;
 }
 
