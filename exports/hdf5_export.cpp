@@ -227,9 +227,7 @@ Hdf5ExportSummary export_hdf5(const storage::Store& store, const Hdf5ExportOptio
   options.validate("export hdf5");
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // errors become JobErrors naming the file, not a stack on stderr
   Hdf5ExportSummary summary;
-  std::error_code ec;
-  std::filesystem::create_directories(options.out_dir, ec);
-  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", options.out_dir.string(), ec.message()));
+  create_folder(options.out_dir);
   storage::Label2dQuery q;
   q.session = options.session;
   q.sequence = options.sequence;

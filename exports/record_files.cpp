@@ -41,11 +41,16 @@ std::string image_extension(const storage::ExportRecord& record) {
   return ext.empty() ? ".png" : ext;
 }
 
+void create_folder(const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
+}
+
 bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest) {
   std::error_code ec;
   if (std::filesystem::exists(std::filesystem::symlink_status(dest, ec))) return false;
-  std::filesystem::create_directories(dest.parent_path(), ec);
-  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dest.parent_path().string(), ec.message()));
+  create_folder(dest.parent_path());
   if (record.mirrored) {
     cv::Mat flipped;
     cv::flip(read_image(record.image_file()), flipped, 1);

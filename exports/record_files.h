@@ -32,4 +32,8 @@ bool place_image(const storage::ExportRecord& record, const std::filesystem::pat
 /// The file extension of the record's image (".png" when it has none).
 std::string image_extension(const storage::ExportRecord& record);
 
+/// Creates the folder `dir` and its parents (nothing when it exists);
+/// JobError "<dir>: cannot create the folder: <why>" when that fails.
+void create_folder(const std::filesystem::path& dir);
+
 }  // namespace egocap::exports

@@ -198,9 +198,7 @@ std::string encode_like(const cv::Mat& image, const std::string& ext, const std:
 ShardSummary export_shards(const storage::Store& store, const ShardOptions& options) {
   options.validate("export shards");
   ShardSummary summary;
-  std::error_code ec;
-  std::filesystem::create_directories(options.out_dir, ec);
-  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", options.out_dir.string(), ec.message()));
+  create_folder(options.out_dir);
   for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
     const std::string split_name = storage::short_split_name(split);
     storage::Label2dQuery q;

@@ -71,18 +71,14 @@ std::string data_yaml(const std::filesystem::path& out_dir) {
 YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOptions& options) {
   options.validate("export yolo-pose");
   YoloPoseSummary summary;
+  create_folder(options.out_dir);
   std::error_code ec;
-  std::filesystem::create_directories(options.out_dir, ec);
-  if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", options.out_dir.string(), ec.message()));
   // A previous data.yaml goes first: until this run ends, the folder is unfinished.
   std::filesystem::remove(options.out_dir / "data.yaml", ec);
   for (const storage::Split split : {storage::Split::kTrain, storage::Split::kValidation}) {
     const std::string name = storage::short_split_name(split);
     const std::filesystem::path images = options.out_dir / "images" / name, labels = options.out_dir / "labels" / name;
-    for (const auto& dir : {images, labels}) {
-      std::filesystem::create_directories(dir, ec);
-      if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
-    }
+    for (const auto& dir : {images, labels}) create_folder(dir);
     storage::Label2dQuery q;
     q.split = split;
     q.session = options.session;
