@@ -83,14 +83,40 @@ double silhouette_soft_iou(const tracker::BodyModel& model, std::span<const Silh
   return soft_iou(sums(model, views, grid_rays(views, stride_px), uniform_girth(girth_scale)));
 }
 
-GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
+void GirthFitOptions::validate(const std::string& where) const {
+  if (!(min_scale > 0) || !std::isfinite(min_scale)) throw_input_error(where, "min_scale must be > 0, got {}", min_scale);
+  if (!(max_scale > min_scale) || !std::isfinite(max_scale))
+    throw_input_error(where, "max_scale must be > min_scale ({}), got {}", min_scale, max_scale);
+  if (!(tolerance > 0)) throw_input_error(where, "tolerance must be > 0, got {}", tolerance);
+  if (stride_px < 1) throw_input_error(where, "stride_px must be >= 1, got {}", stride_px);
+  if (!(chest_refine_range >= 0 && chest_refine_range < 1))
+    throw_input_error(where, "chest_refine_range must be in [0, 1), got {}", chest_refine_range);
+  if (!(mismatch_soft_iou >= 0 && mismatch_soft_iou <= min_soft_iou && min_soft_iou <= 1))
+    throw_input_error(where, "need 0 <= mismatch_soft_iou ({}) <= min_soft_iou ({}) <= 1", mismatch_soft_iou,
+                      min_soft_iou);
+}
+
+std::string GirthFitResult::brief() const {
+  return fmt::format("girth {:.3f}, soft IoU {:.3f} over {} views ({} pixels){}{}", girth_scale, soft_iou, views,
+                     pixels, reason.empty() ? "" : ": ", reason);
+}
+
+nlohmann::json GirthFitResult::to_json() const {
+  static constexpr const char* kVerdicts[] = {"accepted", "not_evidence", "mismatch"};
+  return {{"girth_scale", girth_scale},
+          {"joint_girths", joint_girths},
+          {"soft_iou", soft_iou},
+          {"area_ratio", area_ratio},
+          {"views", views},
+          {"pixels", pixels},
+          {"verdict", kVerdicts[static_cast<int>(verdict)]},
+          {"reason", reason}};
+}
+
+GirthFitResult fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
                          const GirthFitOptions& o) {
   if (views.empty()) throw_input_error("girth fit", "no fisheye view to fit the subject's girth to");
-  if (!(o.min_scale > 0 && o.max_scale > o.min_scale && o.tolerance > 0 && o.stride_px >= 1 &&
-        o.chest_refine_range >= 0 && o.chest_refine_range < 1 && o.mismatch_soft_iou >= 0 &&
-        o.min_soft_iou >= o.mismatch_soft_iou && o.min_soft_iou <= 1))
-    throw_input_error("girth fit", "options out of range (need 0 < min < max, tolerance > 0, stride >= 1, "
-                      "0 <= chest refine range < 1, 0 <= mismatch soft IoU <= min soft IoU <= 1)");
+  o.validate();
   std::vector<ViewRays> rays = grid_rays(views, o.stride_px);
   // Rays that miss the body even at the widest girth and see screen add ≤ 1e-3
   // each to the areas: dropped (most of the image). Rays near the head too.
@@ -112,7 +138,7 @@ GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const Silhou
     r.dirs_in_world.resize(kept);
     r.alpha_image.resize(kept);
   }
-  GirthFit fit;
+  GirthFitResult fit;
   fit.views = static_cast<int>(views.size());
   for (const auto& r : rays) fit.pixels += static_cast<int64_t>(r.dirs_in_world.size());
   // Golden-section search for the maximum of a unimodal f on [lo, hi].

@@ -58,6 +58,7 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "annotate/occlusion.h"
@@ -77,7 +78,7 @@ struct SilhouetteView {
   cv::Mat alpha;                               ///< CV_32F matte in [0, 1], the camera's image size
 };
 
-// What a fit is worth (GirthFit::verdict). A silhouette that does not constrain
+// What a fit is worth (GirthFitResult::verdict). A silhouette that does not constrain
 // the girth drives the search to an end of its range: frames that show no
 // wearer (a uniform grey keys to a uniform partial alpha, so the widest body
 // overlaps most of it) or a matte much wider than the body. Such a fit is not
@@ -100,7 +101,7 @@ struct GirthFitOptions {
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
   /// > 0: after the one-scale fit, the chest's (spine_upper) girth alone is
-  /// fitted within ± this fraction of it, the rest held (GirthFit::joint_girths);
+  /// fitted within ± this fraction of it, the rest held (GirthFitResult::joint_girths);
   /// the rest is then refitted within the same ± range of the one-scale fit, and
   /// the chest once more in its first range. Every range is also cut to
   /// [min_scale, max_scale]: no factor leaves it.
@@ -109,9 +110,12 @@ struct GirthFitOptions {
   double min_soft_iou = 0.5;
   /// Below this the mocap and the images do not match (kMismatch).
   double mismatch_soft_iou = 0.1;
+
+  /// Throws InputError "<where>: <field> ..." when an option is out of range.
+  void validate(const std::string& where = "girth fit") const;
 };
 
-struct GirthFit {
+struct GirthFitResult {
   double girth_scale = 1.0;  ///< every joint but the chest (all joints when chest_refine_range = 0)
   JointGirths joint_girths = uniform_girth(1.0);  ///< per joint (= girth_scale unless refined)
   double soft_iou = 0;    ///< overlap at the fitted scale, in [0, 1]
@@ -122,12 +126,16 @@ struct GirthFit {
   /// Why the verdict is not kAccepted ("girth 1.349 at the top of its range
   /// [0.750, 1.350]; soft IoU 0.449 < 0.5"); empty when accepted.
   std::string reason;
+
+  std::string brief() const;  ///< "girth 1.042, soft IoU 0.861 over 2 views (...)", with the reason
+  /// {"girth_scale", "joint_girths", "soft_iou", "area_ratio", "views", "pixels", "verdict", "reason"}.
+  nlohmann::json to_json() const;
 };
 
 /// Fits the girth scale and judges the fit (verdict, reason). InputError when
 /// there is no view, a matte's size differs from its camera's image, or options
 /// are out of range; a poor fit is not an error here (the caller decides).
-GirthFit fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
+GirthFitResult fit_girth_scale(const tracker::BodyModel& model, std::span<const SilhouetteView> views,
                          const GirthFitOptions& options = {});
 
 /// The soft IoU of the model silhouette at one girth scale.

@@ -362,7 +362,7 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
           spdlog::warn("annotate: {}: no fisheye image to fit the subject's girth to; the model's proportions are used",
                        girth.sequence);
         } else {
-          const GirthFit fit = fit_girth_scale(body_model, views);
+          const GirthFitResult fit = fit_girth_scale(body_model, views);
           girth.soft_iou = fit.soft_iou;
           const std::string figures =
               fmt::format("{} fisheye silhouettes: girth {:.3f}, chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}",

@@ -76,30 +76,31 @@ double pseudo_huber_derivative(double x) { return x / std::sqrt(1.0 + x * x); }
 
 // ------------------------------------------------------------------ options --
 
-void validate(const EnergyOptions& o) {
+void EnergyOptions::validate(const std::string& where) const {
+  const EnergyOptions& o = *this;
   if (o.resolution < 16 || o.resolution > 1024)
-    throw_input_error("tracker options", "resolution must be in [16, 1024], got {}", o.resolution);
-  const auto non_negative = [](const char* name, double v) {
-    if (!(v >= 0.0) || !std::isfinite(v)) throw_input_error("tracker options", "{} must be finite and >= 0, got {}", name, v);
+    throw_input_error(where, "resolution must be in [16, 1024], got {}", o.resolution);
+  const auto non_negative = [&](const char* name, double v) {
+    if (!(v >= 0.0) || !std::isfinite(v)) throw_input_error(where, "{} must be finite and >= 0, got {}", name, v);
   };
   non_negative("colour_weight", o.colour_weight);
   non_negative("lambda_limit", o.lambda_limit);
   non_negative("lambda_pose", o.lambda_pose);
   non_negative("lambda_smooth", o.lambda_smooth);
   non_negative("lambda_detection", o.lambda_detection);
-  if (!(o.zeta >= 0.0 && o.zeta <= 1.0)) throw_input_error("tracker options", "zeta must be in [0, 1], got {}", o.zeta);
+  if (!(o.zeta >= 0.0 && o.zeta <= 1.0)) throw_input_error(where, "zeta must be in [0, 1], got {}", o.zeta);
   if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
-    throw_input_error("tracker options", "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
+    throw_input_error(where, "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
   if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
-    throw_input_error("tracker options", "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
+    throw_input_error(where, "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
   if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
-    throw_input_error("tracker options", "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
-  if (o.num_threads < 0) throw_input_error("tracker options", "num_threads must be >= 0, got {}", o.num_threads);
+    throw_input_error(where, "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
+  if (o.num_threads < 0) throw_input_error(where, "num_threads must be >= 0, got {}", o.num_threads);
   if (o.colour_term == ColourTerm::kComposite && !o.background_rgb)
-    throw_input_error("tracker options", "the composite colour term needs background_rgb (the backdrop's colour)");
+    throw_input_error(where, "the composite colour term needs background_rgb (the backdrop's colour)");
   if (o.background_rgb && (!o.background_rgb->allFinite() || o.background_rgb->minCoeff() < 0.0 ||
                            o.background_rgb->maxCoeff() > 1.0))
-    throw_input_error("tracker options", "background_rgb must be RGB in [0, 1]");
+    throw_input_error(where, "background_rgb must be RGB in [0, 1]");
 }
 
 // -------------------------------------------------------------- prior terms --
@@ -159,7 +160,7 @@ struct PoseEnergy::View {
 
 PoseEnergy::PoseEnergy(const BodyModel& body, std::span<const TrackerView> views, const EnergyOptions& options)
     : body_(body), options_(options) {
-  validate(options_);
+  options_.validate();
   if (views.empty()) throw InputError("tracker: no fisheye view given");
   // Distinct Gaussian colours: d is computed once per cell and colour.
   std::vector<Vec3> colours;

@@ -143,9 +143,10 @@ struct EnergyOptions {
   /// A known backdrop (a green screen), RGB in [0, 1]: adds the background
   /// behind the body to E_color as one more layer (see the file comment).
   std::optional<Vec3> background_rgb;
+
+  /// Throws InputError "<where>: <field> ..." when an option is out of range.
+  void validate(const std::string& where = "tracker options") const;
 };
-/// Throws InputError naming the field when an option is out of range.
-void validate(const EnergyOptions& options);
 
 /// The energy's terms at a pose (each already weighted).
 struct EnergyTerms {

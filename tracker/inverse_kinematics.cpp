@@ -4,7 +4,9 @@
 #include <cmath>
 
 #include <Eigen/Dense>
+#include <fmt/format.h>
 
+#include "core/camera_io.h"
 #include "core/error.h"
 
 namespace egocap::tracker {
@@ -57,14 +59,31 @@ double cost_of(const BodyModel& body, const Rigid3& t, const Pose& pose, const s
 
 }  // namespace
 
-LabelFit fit_pose_to_labels(const BodyModel& body, const std::array<Vec3, kNumLabels>& x,
-                            const std::optional<LabelFit>& start, const LabelFitOptions& options) {
+void LabelFitOptions::validate(const std::string& where) const {
+  if (iterations < 1 || iterations > 100000)
+    throw_input_error(where, "iterations must be in [1, 100000], got {}", iterations);
+  if (!(prior_weight >= 0.0) || !std::isfinite(prior_weight))
+    throw_input_error(where, "prior_weight must be finite and >= 0, got {}", prior_weight);
+}
+
+std::string LabelFitResult::brief() const { return fmt::format("RMS {:.4f} m over {} labels", rms_m, labels_used); }
+
+nlohmann::json LabelFitResult::to_json() const {
+  return {{"frame_from_head", rigid_to_json(frame_from_head)},
+          {"theta_rad", pose.theta_rad},
+          {"rms_m", rms_m},
+          {"labels_used", labels_used}};
+}
+
+LabelFitResult fit_pose_to_labels(const BodyModel& body, const std::array<Vec3, kNumLabels>& x,
+                                  const std::optional<LabelFitResult>& start, const LabelFitOptions& options) {
+  options.validate();
   int finite = 0;
   for (const Vec3& p : x) finite += p.allFinite() ? 1 : 0;
   if (finite < 6 || !finite_label(x, Label::kHead) || !finite_label(x, Label::kNeck))
     throw InputError(fmt::format("label fit: needs the head, the neck and at least 6 labels, got {} finite", finite));
   if (options.fix_head && !start) throw InputError("label fit: fix_head needs a start with the head frame");
-  LabelFit fit;
+  LabelFitResult fit;
   if (start) {
     fit = *start;
   } else {

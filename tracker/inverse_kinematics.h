@@ -19,7 +19,10 @@
 
 #include <array>
 #include <optional>
+#include <string>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "core/geometry.h"
 #include "core/skeleton.h"
@@ -32,21 +35,29 @@ struct LabelFitOptions {
   /// Keep `start`'s head frame (a known mount): fit θ only.
   bool fix_head = false;
   double prior_weight = 1e-4;  ///< m² per rad²: 1 cm² of label residual weighs as 1 rad² of bending
+
+  /// Throws InputError "<where>: <field> ..." when an option is out of range.
+  void validate(const std::string& where = "label fit options") const;
 };
 
-struct LabelFit {
+struct LabelFitResult {
   Rigid3 frame_from_head;  ///< the head joint's frame in the points' frame
   Pose pose;               ///< clamped to the limits
   double rms_m = 0;        ///< RMS label residual
   int labels_used = 0;
+
+  std::string brief() const;  ///< "RMS 0.012 m over 17 labels"
+  /// {"frame_from_head": core rigid_to_json, "theta_rad", "rms_m", "labels_used"}.
+  nlohmann::json to_json() const;
 };
 
 /// Fits the model to `points` (the 18 labels, in any rigid frame, metres;
 /// NaN = missing). `start`: a first guess (else the head at the head label,
 /// upright, facing the mean of the shoulders' normal). Throws InputError with
 /// fewer than 6 finite labels or without the head and neck.
-LabelFit fit_pose_to_labels(const BodyModel& body, const std::array<Vec3, kNumLabels>& points,
-                            const std::optional<LabelFit>& start = std::nullopt, const LabelFitOptions& options = {});
+LabelFitResult fit_pose_to_labels(const BodyModel& body, const std::array<Vec3, kNumLabels>& points,
+                                  const std::optional<LabelFitResult>& start = std::nullopt,
+                                  const LabelFitOptions& options = {});
 
 /// A BodyShape whose bone lengths match the median label distances over
 /// `frames` (each the 18 labels, metres, NaN = missing): the height from the

@@ -143,19 +143,6 @@ double integrate(std::vector<RayG>& gs, std::vector<double>& vis, double panel_s
   return baseline::integrate(gs, vis, panel_sigmas, nodes, min_t);
 }
 
-void validate(const RenderOptions& o) {
-  if (o.supersample < 1 || o.supersample > 8)
-    throw_input_error("RenderOptions", "supersample must be in [1, 8], got {}", o.supersample);
-  if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
-    throw_input_error("RenderOptions", "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
-  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
-    throw_input_error("RenderOptions", "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
-  if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
-    throw_input_error("RenderOptions", "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
-  if (o.quadrature_nodes < 2 || o.quadrature_nodes > 8)
-    throw_input_error("RenderOptions", "quadrature_nodes must be in [2, 8], got {}", o.quadrature_nodes);
-  if (o.num_threads < 0) throw_input_error("RenderOptions", "num_threads must be >= 0, got {}", o.num_threads);
-}
 
 void check_gaussians(std::span<const PosedGaussian> gaussians) {
   for (std::size_t q = 0; q < gaussians.size(); ++q) {
@@ -206,6 +193,21 @@ std::vector<double> camera_key(const CameraModel& camera, int supersample) {
 }
 
 }  // namespace
+
+void RenderOptions::validate(const std::string& where) const {
+  const RenderOptions& o = *this;
+  if (o.supersample < 1 || o.supersample > 8)
+    throw_input_error(where, "supersample must be in [1, 8], got {}", o.supersample);
+  if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
+    throw_input_error(where, "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
+  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
+    throw_input_error(where, "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
+  if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
+    throw_input_error(where, "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
+  if (o.quadrature_nodes < 2 || o.quadrature_nodes > 8)
+    throw_input_error(where, "quadrature_nodes must be in [2, 8], got {}", o.quadrature_nodes);
+  if (o.num_threads < 0) throw_input_error(where, "num_threads must be >= 0, got {}", o.num_threads);
+}
 
 MarchIsa best_march_isa() { return static_cast<MarchIsa>(detect_march_isa()); }
 void set_march_isa(MarchIsa isa) {
@@ -296,7 +298,7 @@ std::shared_ptr<const RayTable> cached_ray_table(const CameraModel& camera, int 
 
 RenderResult render(std::span<const PosedGaussian> gaussians, const CameraModel& camera,
                     const Rigid3& cam_from_world, const RenderOptions& options) {
-  validate(options);
+  options.validate();
   check_gaussians(gaussians);
   return render(gaussians, *cached_ray_table(camera, options.supersample), cam_from_world, options);
 }
@@ -315,7 +317,7 @@ RenderResult render(std::span<const PosedGaussian> gaussians, const RayTable& ra
 
 void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays, const Rigid3& cam_from_world,
                  const RenderOptions& options, RenderResult& out) {
-  validate(options);
+  options.validate();
   const int w = rays.width(), h = rays.height(), ss = rays.supersample();
   out.rays_integrated = 0;
   out.gaussian_ray_pairs = 0;
@@ -492,7 +494,7 @@ void render_into(std::span<const PosedGaussian> gaussians, const RayTable& rays,
 
 RayIntegral integrate_ray(std::span<const PosedGaussian> gaussians, const Vec3& origin, const Vec3& direction,
                           const RenderOptions& options) {
-  validate(options);
+  options.validate();
   if (!(direction.norm() > 0.0) || !direction.allFinite() || !origin.allFinite())
     throw_input_error("integrate_ray", "origin must be finite and direction non-zero");
   check_gaussians(gaussians);

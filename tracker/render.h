@@ -104,6 +104,9 @@ struct RenderOptions {
   double id_min_alpha = 0.5;            ///< ids are written where alpha ≥ this
   bool want_premultiplied = false;      ///< also fill RenderResult::premultiplied_bgr
   bool want_colour = true;              ///< fill RenderResult::colour_bgr8 (false: left empty)
+
+  /// Throws InputError "<where>: <field> ..." when an option is out of range.
+  void validate(const std::string& where = "RenderOptions") const;
 };
 
 struct RenderResult {

@@ -5,24 +5,45 @@
 #include <cmath>
 #include <deque>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
 #include "core/random.h"
 
 namespace egocap::tracker {
 
-void validate(const TrackerOptions& o) {
-  validate(o.energy);
+void TrackerOptions::validate(const std::string& where) const {
+  const TrackerOptions& o = *this;
+  o.energy.validate(where);
   if (o.iterations < 1 || o.iterations > 100000)
-    throw_input_error("tracker options", "iterations must be in [1, 100000], got {}", o.iterations);
+    throw_input_error(where, "iterations must be in [1, 100000], got {}", o.iterations);
   if (!(o.step_rad > 0.0 && o.step_rad <= 1.0))
-    throw_input_error("tracker options", "step_rad must be in (0, 1], got {}", o.step_rad);
+    throw_input_error(where, "step_rad must be in (0, 1], got {}", o.step_rad);
   if (!(o.final_step_rad > 0.0 && o.final_step_rad <= o.step_rad))
-    throw_input_error("tracker options", "final_step_rad must be in (0, step_rad], got {}", o.final_step_rad);
-  if (!(o.tolerance >= 0.0)) throw_input_error("tracker options", "tolerance must be >= 0, got {}", o.tolerance);
+    throw_input_error(where, "final_step_rad must be in (0, step_rad], got {}", o.final_step_rad);
+  if (!(o.tolerance >= 0.0)) throw_input_error(where, "tolerance must be >= 0, got {}", o.tolerance);
   if (o.stochastic && !(o.pixel_fraction > 0.0 && o.pixel_fraction <= 1.0))
-    throw_input_error("tracker options", "pixel_fraction must be in (0, 1], got {}", o.pixel_fraction);
+    throw_input_error(where, "pixel_fraction must be in (0, 1], got {}", o.pixel_fraction);
   if (o.stochastic && !(o.gaussian_dropout >= 0.0 && o.gaussian_dropout < 1.0))
-    throw_input_error("tracker options", "gaussian_dropout must be in [0, 1), got {}", o.gaussian_dropout);
+    throw_input_error(where, "gaussian_dropout must be in [0, 1), got {}", o.gaussian_dropout);
+}
+
+std::string FrameResult::brief() const {
+  return fmt::format("{} iterations{}, E {:.5f} (colour {:.5f}, detection {:.5f}, pose {:.5f}, smooth {:.5f}), {:.2f} s",
+                     iterations, converged ? " (converged)" : "", energy.total(), energy.colour, energy.detection,
+                     energy.pose, energy.smooth, seconds);
+}
+
+nlohmann::json FrameResult::to_json() const {
+  nlohmann::json labels = nlohmann::json::array();
+  for (const Vec3& p : labels_in_head) labels.push_back({p.x(), p.y(), p.z()});
+  return {{"theta_rad", pose.theta_rad},
+          {"iterations", iterations},
+          {"converged", converged},
+          {"energy", {{"colour", energy.colour}, {"detection", energy.detection}, {"pose", energy.pose},
+                      {"smooth", energy.smooth}, {"total", energy.total()}}},
+          {"seconds", seconds},
+          {"labels_in_head_m", labels}};
 }
 
 namespace {
@@ -43,7 +64,7 @@ double max_abs(const PoseGradient& g) {
 
 FrameResult solve_pose(const PoseEnergy& energy, const Pose& initial, const TrackerOptions& options,
                        std::uint64_t frame_index) {
-  validate(options);
+  options.validate();
   const auto t0 = std::chrono::steady_clock::now();
   FrameResult result;
   Pose pose = clamp_to_limits(initial);
@@ -141,7 +162,7 @@ FrameResult solve_pose(const PoseEnergy& energy, const Pose& initial, const Trac
 
 SequenceTracker::SequenceTracker(const BodyModel& body, const TrackerOptions& options)
     : body_(body), options_(options) {
-  validate(options_);
+  options_.validate();
 }
 
 void SequenceTracker::reset(const Pose& initial) {

@@ -30,7 +30,10 @@
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "core/skeleton.h"
 #include "tracker/body_model.h"
@@ -58,9 +61,10 @@ struct TrackerOptions {
   double pixel_fraction = 0.05;   ///< with stochastic: 1 in 20 pixels per iteration
   double gaussian_dropout = 0.5;  ///< with stochastic
   std::uint64_t seed = 1;         ///< the stochastic draws (with the frame index)
+
+  /// Throws InputError "<where>: <field> ..." when an option (or energy's) is out of range.
+  void validate(const std::string& where = "tracker options") const;
 };
-/// Throws InputError naming the field when an option is out of range.
-void validate(const TrackerOptions& options);
 
 struct FrameResult {
   Pose pose;                       ///< radians, clamped to the limits
@@ -69,6 +73,12 @@ struct FrameResult {
   bool converged = false;
   std::array<Vec3, kNumLabels> labels_in_head;  ///< metres, head frame
   double seconds = 0;              ///< wall time of the solve
+
+  /// One line for logs: iterations, convergence, the energy's terms.
+  std::string brief() const;
+  /// {"theta_rad": [...], "iterations", "converged", "energy": {terms}, "seconds",
+  ///  "labels_in_head_m": [[x, y, z] × 18]}.
+  nlohmann::json to_json() const;
 };
 
 /// Minimises the energy from `initial`. `frame_index` varies the stochastic draws.

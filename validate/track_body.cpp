@@ -95,7 +95,7 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
     // The backdrop's colour is measured below; everything else is checked now.
     tracker::TrackerOptions check = options.tracker;
     if (!check.energy.background_rgb) check.energy.background_rgb = Vec3::Zero();
-    tracker::validate(check);
+    check.validate("track-body tracker options");
   }
   TrackBodySummary summary;
   std::optional<tracker::DetectionSet> detections;
@@ -189,7 +189,7 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
       ++summary.sequences;
       const Rigid3 rig_from_head = mean_rigid(heads);
       const auto mocap_pose = [&](std::size_t i) {
-        tracker::LabelFit start;
+        tracker::LabelFitResult start;
         start.frame_from_head = rig_from_head;
         tracker::LabelFitOptions held;
         held.fix_head = true;

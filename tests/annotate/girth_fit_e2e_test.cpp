@@ -61,7 +61,7 @@ TEST(GirthFit, RecoversTheBuildOfASilhouette) {
   const tracker::BodyModel model;
   for (const double truth : {0.92, 1.0, 1.12}) {
     const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
-    const GirthFit fit = fit_girth_scale(model, views);
+    const GirthFitResult fit = fit_girth_scale(model, views);
     // Model and matte come from the same body here, so the overlap peaks at
     // the true scale; what limits the fit is the pixel grid (every 6th pixel)
     // and the golden-section tolerance (0.002).
@@ -69,6 +69,11 @@ TEST(GirthFit, RecoversTheBuildOfASilhouette) {
     EXPECT_GT(fit.soft_iou, 0.97);
     EXPECT_EQ(fit.views, 2);
     EXPECT_GT(fit.pixels, 1000);
+    const nlohmann::json j = fit.to_json();
+    EXPECT_DOUBLE_EQ(j.at("girth_scale").get<double>(), fit.girth_scale);
+    EXPECT_EQ(j.at("verdict"), "accepted");
+    EXPECT_EQ(j.at("joint_girths").size(), fit.joint_girths.size());
+    EXPECT_NE(fit.brief().find(fmt::format("girth {:.3f}", fit.girth_scale)), std::string::npos) << fit.brief();
   }
 }
 
@@ -80,7 +85,7 @@ TEST(GirthFit, FitsTheChestOfItsOwn) {
   JointGirths truth = uniform_girth(1.06);
   truth[static_cast<int>(Joint::kSpineUpper)] = 1.00;
   const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
-  const GirthFit fit = fit_girth_scale(model, views);
+  const GirthFitResult fit = fit_girth_scale(model, views);
   // Same pixel-grid and tolerance limits as above; the chest is ~15 % of the
   // scored silhouette, so the one-scale fit lands between 1.00 and 1.06 (nearer 1.06).
   EXPECT_NEAR(fit.girth_scale, 1.06, 0.02);
@@ -88,7 +93,7 @@ TEST(GirthFit, FitsTheChestOfItsOwn) {
   EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kRightElbow)], fit.girth_scale, 1e-12);
   GirthFitOptions one;
   one.chest_refine_range = 0;
-  const GirthFit single = fit_girth_scale(model, views, one);
+  const GirthFitResult single = fit_girth_scale(model, views, one);
   EXPECT_EQ(single.joint_girths[static_cast<int>(Joint::kSpineUpper)], single.girth_scale);
   EXPECT_GT(single.girth_scale, 1.01);
 }
@@ -99,7 +104,7 @@ TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {
   // must not move the fit.
   const tracker::BodyModel model;
   std::vector<SilhouetteView> views = {view_at(1.05, 0.4)};
-  const GirthFit clean = fit_girth_scale(model, views);
+  const GirthFitResult clean = fit_girth_scale(model, views);
   cv::Mat& a = views[0].alpha;
   // A disc of "foreground" inside the image circle (380 px from its centre)
   // where the body's matte is empty.
@@ -116,7 +121,7 @@ TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {
     placed = true;
   }
   ASSERT_TRUE(placed) << "no empty spot for the backdrop disc";
-  const GirthFit dirty = fit_girth_scale(model, views);
+  const GirthFitResult dirty = fit_girth_scale(model, views);
   EXPECT_NEAR(dirty.girth_scale, clean.girth_scale, 0.005);
   EXPECT_NEAR(clean.girth_scale, 1.05, 0.01);
 }
@@ -128,6 +133,19 @@ TEST(GirthFit, BadInputsAreInputErrors) {
   v.alpha = cv::Mat(10, 10, CV_32F, cv::Scalar(0));
   EXPECT_THROW(fit_girth_scale(model, std::vector<SilhouetteView>{v}), InputError);
   EXPECT_THROW(OcclusionBody(model, v.labels_in_world, 0.0), InputError);
+  // Options out of range: the message names the field (the estimator convention).
+  GirthFitOptions o;
+  o.max_scale = 0.5;  // below min_scale
+  try {
+    fit_girth_scale(model, std::vector<SilhouetteView>{view_at(1.0, 0.0)}, o);
+    ADD_FAILURE() << "max_scale below min_scale accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("girth fit: max_scale must be > min_scale (0.75), got 0.5"), std::string::npos)
+        << e.what();
+  }
+  o = GirthFitOptions();
+  o.stride_px = 0;
+  EXPECT_THROW(o.validate(), InputError);
 }
 
 }  // namespace
@@ -150,7 +168,7 @@ std::vector<SilhouetteView> grey_views(float alpha) {
 TEST(GirthFit, EveryFactorStaysInItsRange) {
   const tracker::BodyModel model;
   const GirthFitOptions o;
-  const GirthFit fit = fit_girth_scale(model, grey_views(0.45f), o);
+  const GirthFitResult fit = fit_girth_scale(model, grey_views(0.45f), o);
   for (int j = 0; j < kNumJoints; ++j) {
     EXPECT_GE(fit.joint_girths[j], o.min_scale) << joint_name(static_cast<Joint>(j));
     EXPECT_LE(fit.joint_girths[j], o.max_scale) << joint_name(static_cast<Joint>(j));
@@ -160,18 +178,18 @@ TEST(GirthFit, EveryFactorStaysInItsRange) {
 TEST(GirthFit, AFitAtABoundOrThatMissesTheBodyIsNotEvidence) {
   const tracker::BodyModel model;
   // Grey frames: the girth ends at the top of its range (within the 0.002 tolerance).
-  const GirthFit grey = fit_girth_scale(model, grey_views(0.45f));
+  const GirthFitResult grey = fit_girth_scale(model, grey_views(0.45f));
   EXPECT_GT(grey.girth_scale, 1.35 - 0.002);
   EXPECT_EQ(grey.verdict, GirthFitVerdict::kNotEvidence);
   EXPECT_NE(grey.reason.find("girth 1.349 at the top of its range [0.750, 1.350]"), std::string::npos) << grey.reason;
   // An empty matte (nothing keyed where the mocap puts the body): no overlap at all.
-  const GirthFit empty = fit_girth_scale(model, grey_views(0.0f));
+  const GirthFitResult empty = fit_girth_scale(model, grey_views(0.0f));
   EXPECT_EQ(empty.verdict, GirthFitVerdict::kMismatch);
   EXPECT_EQ(empty.soft_iou, 0.0);
   EXPECT_NE(empty.reason.find("barely overlap"), std::string::npos) << empty.reason;
   // The body's own silhouette: accepted (soft IoU 0.97+, RecoversTheBuildOfASilhouette).
   const std::vector<SilhouetteView> good = {view_at(1.04, 0.4), view_at(1.04, -0.5)};
-  const GirthFit fit = fit_girth_scale(model, good);
+  const GirthFitResult fit = fit_girth_scale(model, good);
   EXPECT_EQ(fit.verdict, GirthFitVerdict::kAccepted) << fit.reason;
   EXPECT_TRUE(fit.reason.empty());
   std::printf("soft IoU: grey %.3f (girth %.3f), empty %.3f, own silhouette %.4f (girth %.3f)\n", grey.soft_iou,
@@ -180,7 +198,7 @@ TEST(GirthFit, AFitAtABoundOrThatMissesTheBodyIsNotEvidence) {
   // a threshold above its soft IoU.
   GirthFitOptions strict;
   strict.min_soft_iou = 0.5 * (1 + fit.soft_iou);
-  const GirthFit picky = fit_girth_scale(model, good, strict);
+  const GirthFitResult picky = fit_girth_scale(model, good, strict);
   EXPECT_EQ(picky.verdict, GirthFitVerdict::kNotEvidence);
   EXPECT_NE(picky.reason.find(fmt::format("soft IoU {:.3f} < {:.3g}", picky.soft_iou, strict.min_soft_iou)),
             std::string::npos)

@@ -104,13 +104,40 @@ TEST(PoseEnergy, RejectsBadDetections) {
 TEST(SolvePose, RejectsBadOptions) {
   TrackerOptions o;
   o.iterations = 0;
-  EXPECT_THROW(validate(o), InputError);
+  EXPECT_THROW(o.validate(), InputError);
   o = TrackerOptions();
   o.energy.colour_term = ColourTerm::kComposite;  // without a backdrop colour
-  EXPECT_THROW(validate(o), InputError);
+  EXPECT_THROW(o.validate(), InputError);
   o = TrackerOptions();
   o.final_step_rad = 2 * o.step_rad;
-  EXPECT_THROW(validate(o), InputError);
+  EXPECT_THROW(o.validate(), InputError);
+  o = TrackerOptions();
+  o.energy.resolution = 8;
+  try {
+    o.validate("track-body");
+    ADD_FAILURE() << "resolution 8 accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("track-body: resolution must be in [16, 1024], got 8"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(SolvePose, AFrameResultReportsItself) {
+  FrameResult r;
+  r.iterations = 42;
+  r.converged = true;
+  r.energy.colour = 0.5;
+  r.energy.pose = 0.25;
+  r.pose.theta_rad[3] = 0.125;
+  r.labels_in_head.fill(Vec3(1, 2, 3));
+  const nlohmann::json j = r.to_json();
+  EXPECT_EQ(j.at("iterations"), 42);
+  EXPECT_EQ(j.at("converged"), true);
+  EXPECT_DOUBLE_EQ(j.at("energy").at("total").get<double>(), 0.75);
+  EXPECT_DOUBLE_EQ(j.at("theta_rad").at(3).get<double>(), 0.125);
+  ASSERT_EQ(j.at("labels_in_head_m").size(), static_cast<std::size_t>(kNumLabels));
+  EXPECT_DOUBLE_EQ(j.at("labels_in_head_m").at(17).at(2).get<double>(), 3.0);
+  EXPECT_NE(r.brief().find("42 iterations (converged), E 0.75000"), std::string::npos) << r.brief();
 }
 
 

@@ -27,7 +27,7 @@ TEST(LabelFit, RecoversTheLabelsOfAPoseAndTheHeadFrame) {
     const Pose truth = some_pose(rng, 0.35);
     const Rigid3 world_from_head = Rigid3::from_rotation_vector(Vec3(0.2, -0.1, 1.3 * trial), Vec3(1.0, 2.0 - trial, 1.6));
     const auto labels = body.forward(world_from_head, truth).labels_in_world;
-    const LabelFit fit = fit_pose_to_labels(body, labels);
+    const LabelFitResult fit = fit_pose_to_labels(body, labels);
     const auto fitted = body.forward(fit.frame_from_head, fit.pose).labels_in_world;
     double worst = 0.0;
     for (int l = 0; l < kNumLabels; ++l) worst = std::max(worst, (fitted[static_cast<std::size_t>(l)] - labels[static_cast<std::size_t>(l)]).norm());
@@ -38,11 +38,11 @@ TEST(LabelFit, RecoversTheLabelsOfAPoseAndTheHeadFrame) {
     EXPECT_LT(translation_distance_m(fit.frame_from_head, world_from_head), 3e-3);
     // The head's orientation is not fixed by the labels (the header); with
     // the true head frame held, θ is: every label within 2 mm.
-    LabelFit start;
+    LabelFitResult start;
     start.frame_from_head = world_from_head;
     LabelFitOptions held;
     held.fix_head = true;
-    const LabelFit with_head = fit_pose_to_labels(body, labels, start, held);
+    const LabelFitResult with_head = fit_pose_to_labels(body, labels, start, held);
     EXPECT_EQ(with_head.frame_from_head.translation, world_from_head.translation);
     EXPECT_LT(with_head.rms_m, 2e-3);
     const auto refit = body.forward(with_head.frame_from_head, with_head.pose).labels_in_world;
@@ -58,12 +58,33 @@ TEST(LabelFit, MissingLabelsAndBadInput) {
   auto partial = labels;
   partial[static_cast<std::size_t>(Label::kLeftFoot)] = Vec3::Constant(std::nan(""));
   partial[static_cast<std::size_t>(Label::kRightHand)] = Vec3::Constant(std::nan(""));
-  const LabelFit fit = fit_pose_to_labels(body, partial);
+  const LabelFitResult fit = fit_pose_to_labels(body, partial);
   EXPECT_EQ(fit.labels_used, 16);
   EXPECT_LT(fit.rms_m, 2e-3);
   auto headless = labels;
   headless[0] = Vec3::Constant(std::nan(""));
   EXPECT_THROW(fit_pose_to_labels(body, headless), InputError);
+
+  // The estimator convention: the result reports itself, bad options name their field.
+  const nlohmann::json j = fit.to_json();
+  EXPECT_EQ(j.at("labels_used"), 16);
+  EXPECT_DOUBLE_EQ(j.at("rms_m").get<double>(), fit.rms_m);
+  EXPECT_EQ(j.at("theta_rad").size(), static_cast<std::size_t>(kNumPoseParams));
+  EXPECT_TRUE(j.at("frame_from_head").contains("rotation_wxyz"));
+  EXPECT_NE(fit.brief().find("over 16 labels"), std::string::npos) << fit.brief();
+  LabelFitOptions bad;
+  bad.iterations = 0;
+  try {
+    fit_pose_to_labels(body, labels, std::nullopt, bad);
+    ADD_FAILURE() << "iterations 0 accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("label fit options: iterations must be in [1, 100000], got 0"),
+              std::string::npos)
+        << e.what();
+  }
+  bad = LabelFitOptions();
+  bad.prior_weight = -1;
+  EXPECT_THROW(bad.validate("here"), InputError);
 }
 
 TEST(ShapeFromLabels, RecoversHeightAndBoneScales) {
