@@ -253,24 +253,28 @@ SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const BodyMod
   return SurfaceBody(skeleton, shape, look);
 }
 
-void validate(const SynthOptions& o) {
-  if (o.out_dir.empty()) throw InputError("--out: an output folder is required");
-  if (o.frames < 1 || o.frames > 100000) throw InputError(fmt::format("--frames: expected 1..100000, got {}", o.frames));
-  if (o.calibration_frames < 0) throw InputError("--calib-frames: must be >= 0");
-  if (o.cameras < 2 || o.cameras > 64) throw InputError(fmt::format("--cameras: expected 2..64, got {}", o.cameras));
+void SynthOptions::validate(const std::string& where) const {
+  const SynthOptions& o = *this;
+  if (o.out_dir.empty()) throw_input_error(where, "out_dir: an output folder is required");
+  if (o.frames < 1 || o.frames > 100000) throw_input_error(where, "frames: expected 1..100000, got {}", o.frames);
+  if (o.calibration_frames < 0)
+    throw_input_error(where, "calibration_frames: must be >= 0, got {}", o.calibration_frames);
+  if (o.cameras < 2 || o.cameras > 64) throw_input_error(where, "cameras: expected 2..64, got {}", o.cameras);
   if (o.width < 64 || o.height < 64 || o.width > 8192 || o.height > 8192)
-    throw InputError(fmt::format("--resolution: expected 64..8192 per side, got {}x{}", o.width, o.height));
-  if (o.noise_sigma < 0 || o.noise_sigma > 50) throw InputError("--noise: expected 0..50 grey levels");
-  if (o.subjects < 1 || o.subjects > 16) throw InputError("--subjects: expected 1..16");
+    throw_input_error(where, "width x height: expected 64..8192 per side, got {}x{}", o.width, o.height);
+  if (!(o.noise_sigma >= 0 && o.noise_sigma <= 50))
+    throw_input_error(where, "noise_sigma: expected 0..50 grey levels, got {}", o.noise_sigma);
+  if (o.subjects < 1 || o.subjects > 16) throw_input_error(where, "subjects: expected 1..16, got {}", o.subjects);
   if (o.body != "gaussians" && o.body != "surface")
-    throw InputError(fmt::format("--body: expected gaussians or surface, got '{}'", o.body));
-  if (o.mocap.noise_sigma_m < 0 || o.mocap.noise_sigma_m > 0.2) throw InputError("--mocap-noise: expected 0..0.2 m");
+    throw_input_error(where, "body: expected gaussians or surface, got '{}'", o.body);
+  if (!(o.mocap.noise_sigma_m >= 0 && o.mocap.noise_sigma_m <= 0.2))
+    throw_input_error(where, "mocap.noise_sigma_m: expected 0..0.2 m, got {}", o.mocap.noise_sigma_m);
   for (const std::string& kind : o.sequences)
     if (std::find(std::begin(kSequenceKinds), std::end(kSequenceKinds), kind) == std::end(kSequenceKinds))
-      throw InputError(fmt::format("--sequences: unknown sequence kind '{}' (expected capture, fisheye_calibration or "
-                                   "hand_eye)", kind));
+      throw_input_error(where, "sequences: unknown sequence kind '{}' (expected capture, fisheye_calibration or hand_eye)",
+                        kind);
   if (o.calibration_frames == 0 && !o.sequences.empty() && !o.sequences.count("capture"))
-    throw InputError("--sequences: only calibration sequences asked for, but --calib-frames is 0");
+    throw_input_error(where, "sequences: only calibration sequences asked for, but calibration_frames is 0");
   rig_board_spec(o.board);
   if (!o.custom_motion) make_builtin_motion(o.motion, BodyModel());
 }
@@ -840,7 +844,7 @@ void write_hand_eye_sequence(const SynthOptions& o, const Studio& st, const Body
 }  // namespace
 
 SynthSummary synthesize_session(const SynthOptions& o) {
-  validate(o);
+  o.validate();
   const auto keep = [&o](const char* kind) { return o.sequences.empty() || o.sequences.count(kind) > 0; };
   const bool keep_capture = keep("capture"), keep_fisheye_calibration = keep("fisheye_calibration"),
              keep_hand_eye = keep("hand_eye");

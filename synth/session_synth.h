@@ -84,6 +84,9 @@ struct SynthOptions {
   /// (kSequenceKinds). Empty: all of them. Truth, boards and calibrations are
   /// written whatever is kept.
   std::set<std::string> sequences;
+
+  /// InputError "<where>: <field>: ..." for impossible options.
+  void validate(const std::string& where = "synth options") const;
 };
 
 /// The sequence kinds SynthOptions::sequences may name, in the order written.
@@ -96,8 +99,6 @@ struct SynthSummary {
   double seconds = 0;
 };
 
-/// InputError for impossible options (naming the option).
-void validate(const SynthOptions& options);
 
 /// Writes the session. InputError when out_dir is a non-empty folder and
 /// !force, or options are invalid.

@@ -13,6 +13,7 @@
 #include "core/random.h"
 #include "capture/session.h"
 #include "core/camera_io.h"
+#include "core/error.h"
 #include "core/image_io.h"
 #include "core/json_io.h"
 #include "synth/session_synth.h"
@@ -321,6 +322,19 @@ TEST(SynthCli, BadOptionsAreInputErrors) {
   EXPECT_EQ(run_cli("synth --out " + d.string() + " --motion moonwalk"), 2);
   EXPECT_EQ(run_cli("synth --out " + d.string() + " --motion /nonexistent.bvh"), 2);
   EXPECT_FALSE(fs::exists(d / "session.json"));
+  // The library names its fields, not the CLI's flags (the estimator convention).
+  synth::SynthOptions o;
+  o.out_dir = d;
+  o.frames = 0;
+  try {
+    o.validate();
+    ADD_FAILURE() << "frames 0 accepted";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "synth options: frames: expected 1..100000, got 0");
+  }
+  o.frames = 3;
+  o.cameras = 1;
+  EXPECT_THROW(o.validate("here"), InputError);
 }
 
 }  // namespace
