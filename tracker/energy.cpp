@@ -12,6 +12,7 @@
 #include "core/random.h"
 #include "tracker/colour.h"
 #include "tracker/gauss_legendre.h"
+#include "tracker/transmittance.h"
 
 // The 8-lane helpers of energy_march.inc never cross a call (always inlined);
 // GCC's note on the vector ABI is noise (as in render.cpp).
@@ -326,6 +327,11 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
 
   for (std::size_t vi = 0; vi < views_.size(); ++vi) {
     const View& view = *views_[vi];
+    // The view's two streams of draws (core/random.h): which cells of a tile,
+    // and which Gaussians of a cell leave the gradient; a tile and a cell take
+    // their own stream from these by counter, in any thread.
+    const std::uint64_t tile_streams = stream_seed(seed, "energy tile cells", vi);
+    const std::uint64_t cell_streams = stream_seed(seed, "energy cell gaussians", vi);
     // Per Gaussian: the cone of directions from the camera within the cull radius.
     struct Cone {
       Vec3 axis;
@@ -379,7 +385,7 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
       // the cost follows the drawn cells, not all of them.
       const int tile_w = tile.u1 - tile.u0, tile_cells = tile_w * (tile.v1 - tile.v0);
       const double log_skip = fraction < 1.0 ? std::log1p(-fraction) : 0.0;
-      const std::uint64_t tile_key = stream_seed(seed, "energy tile cells", vi, static_cast<std::uint64_t>(ti));
+      const std::uint64_t tile_key = splitmix64_at(tile_streams, static_cast<std::uint64_t>(ti));
       std::uint64_t draws = 0;
       const auto next_cell = [&](int c) {
         if (fraction >= 1.0) return c + 1;
@@ -390,7 +396,7 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
           const int v = tile.v0 + k / tile_w, u = tile.u0 + k % tile_w;
           const std::size_t cell = static_cast<std::size_t>(v * n + u);
           if (!view.valid[cell]) continue;
-          const std::uint64_t key = stream_seed(seed, "energy cell gaussians", vi, cell);
+          const std::uint64_t key = dropout == 0.0 ? 0 : splitmix64_at(cell_streams, cell);
           const Vec3& dir = view.ray[cell];
           gs.clear();
           for (std::size_t l = 0; l < list.size(); ++l) {
@@ -407,12 +413,14 @@ double PoseEnergy::colour_energy(std::span<const Vec3> mu, std::vector<Vec3>* gr
             g.sigma = sigma;
             g.k = kInvSqrt2 / sigma;
             g.inv_s2 = 1.0 / (sigma * sigma);
-            g.pk = model[q].density_per_m * std::exp(-0.5 * d2 * g.inv_s2);
-            g.a = g.pk * sigma * kSqrtHalfPi;
+            // 0.5 · inv_s2 is 1/(2σ²) to the bit (a power-of-two scale).
+            const RayGaussianTerms t =
+                ray_gaussian_terms(b, d2, sigma, g.k, 0.5 * g.inv_s2, model[q].density_per_m);
+            g.pk = t.peak;
+            g.a = t.a;
+            g.e0 = t.e0;
+            // Its b-derivative's e^{−(bk)²} = 0 to 1.1e-7 where e0 = 1: no libm call either.
             const double bk = b * g.k;
-            // In front of the camera by more than 4√2 σ (most pairs): erf(bk) = 1
-            // and e^{−bk²} = 0 to 1.1e-7, without the two libm calls.
-            g.e0 = bk > 4.0 ? 1.0 : std::erf(bk);
             g.e0b = bk > 4.0 ? 0.0 : std::exp(-bk * bk);
             g.d = view.dissimilarity[cell * static_cast<std::size_t>(view.n_colours) +
                                      static_cast<std::size_t>(colour_index_[q])];

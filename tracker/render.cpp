@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "tracker/gauss_legendre.h"
+#include "tracker/transmittance.h"
 
 // The 8-lane helpers of render_integrate.inc are internal and always inlined:
 // their ABI (the baseline target passes 32-byte vectors in memory) never
@@ -82,10 +83,10 @@ inline void consider(const CamGaussian& g, const Vec3& o, const Vec3& n, int slo
   r.b = b;
   r.sigma = g.sigma;
   r.k = g.k;
-  r.pk = g.density * std::exp(-d2 * g.inv_2s2);
-  r.a = r.pk * g.sigma * kSqrtHalfPi;
-  // erf(4) = 1 − 1.5e-8: Gaussians in front of the camera skip the erf.
-  r.e0 = b * g.k > 4.0 ? 1.0 : std::erf(b * g.k);
+  const RayGaussianTerms t = ray_gaussian_terms(b, d2, g.sigma, g.k, g.inv_2s2, g.density);
+  r.pk = t.peak;
+  r.a = t.a;
+  r.e0 = t.e0;
   r.lo = std::max(0.0, b - kSupportSigmas * g.sigma);
   r.hi = hi;
   r.slot = slot;

@@ -47,6 +47,27 @@ inline double gaussian_segment_optical_depth(const Vec3& centre, double sigma_m,
 /// of elements with centre_in_world, sigma_m and density_per_m
 /// (tracker::PosedGaussian, annotate's OcclusionGaussian); `skip(g)` leaves
 /// one out (a label's own segments).
+/// One Gaussian's terms along a ray origin + s·n (n unit), for the marches of
+/// the renderer and the energy, which integrate T along the ray: with b its
+/// centre's position along the ray, d² its squared distance from it, and
+/// k = 1/(√2 σ), the optical depth from the origin to s is
+///   τ(s) = a [erf((s − b) k) + e0],  a = peak σ √(π/2),  peak = c exp(−d² / 2σ²),  e0 = erf(b k):
+/// the segment formula above with L = s. `inv_2s2` = 1/(2σ²) and `k` come
+/// precomputed per Gaussian (the callers' hot loops). e0 = 1 where b k > 4
+/// (erf(4) = 1 − 1.5e-8): Gaussians in front of the origin skip the libm call.
+struct RayGaussianTerms {
+  double peak = 0, a = 0, e0 = 0;
+};
+inline RayGaussianTerms ray_gaussian_terms(double b, double d2, double sigma_m, double k, double inv_2s2,
+                                           double density_per_m) {
+  RayGaussianTerms t;
+  t.peak = density_per_m * std::exp(-d2 * inv_2s2);
+  t.a = t.peak * sigma_m * kSqrtHalfPi;
+  const double bk = b * k;
+  t.e0 = bk > 4.0 ? 1.0 : std::erf(bk);
+  return t;
+}
+
 template <typename Range, typename Skip>
 double segment_optical_depth(const Range& gaussians, const Vec3& origin, const Vec3& unit_direction, double length_m,
                              double cull_sigmas, Skip&& skip) {
