@@ -90,12 +90,7 @@ void EnergyOptions::validate(const std::string& where) const {
   non_negative("lambda_smooth", o.lambda_smooth);
   non_negative("lambda_detection", o.lambda_detection);
   if (!(o.zeta >= 0.0 && o.zeta <= 1.0)) throw_input_error(where, "zeta must be in [0, 1], got {}", o.zeta);
-  if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
-    throw_input_error(where, "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
-  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
-    throw_input_error(where, "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
-  if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
-    throw_input_error(where, "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
+  validate_march_options(o.cull_sigmas, o.panel_sigmas, o.min_transmittance, where);
   if (o.num_threads < 0) throw_input_error(where, "num_threads must be >= 0, got {}", o.num_threads);
   if (o.colour_term == ColourTerm::kComposite && !o.background_rgb)
     throw_input_error(where, "the composite colour term needs background_rgb (the backdrop's colour)");

@@ -5,6 +5,9 @@
 // exact segment transmittance (transmittance.h). Internal to tracker/.
 
 #include <array>
+#include <string>
+
+#include "core/error.h"
 
 namespace egocap::tracker {
 
@@ -39,5 +42,17 @@ inline constexpr std::array<GlRule, 7> kGl = {{
      {0.10122853629037625915, 0.22238103445337447054, 0.31370664587788728734, 0.36268378337836198297,
       0.36268378337836198297, 0.31370664587788728734, 0.22238103445337447054, 0.10122853629037625915}},
 }};
+
+/// The march's three options, which the renderer and the energy both take:
+/// InputError "<where>: <field> must be in ..." when one is out of range.
+inline void validate_march_options(double cull_sigmas, double panel_sigmas, double min_transmittance,
+                                   const std::string& where) {
+  if (!(cull_sigmas >= 1.0 && cull_sigmas <= 10.0))
+    throw_input_error(where, "cull_sigmas must be in [1, 10], got {}", cull_sigmas);
+  if (!(panel_sigmas > 0.0 && panel_sigmas <= 8.0))
+    throw_input_error(where, "panel_sigmas must be in (0, 8], got {}", panel_sigmas);
+  if (!(min_transmittance >= 0.0 && min_transmittance < 1.0))
+    throw_input_error(where, "min_transmittance must be in [0, 1), got {}", min_transmittance);
+}
 
 }  // namespace egocap::tracker

@@ -199,12 +199,7 @@ void RenderOptions::validate(const std::string& where) const {
   const RenderOptions& o = *this;
   if (o.supersample < 1 || o.supersample > 8)
     throw_input_error(where, "supersample must be in [1, 8], got {}", o.supersample);
-  if (!(o.cull_sigmas >= 1.0 && o.cull_sigmas <= 10.0))
-    throw_input_error(where, "cull_sigmas must be in [1, 10], got {}", o.cull_sigmas);
-  if (!(o.panel_sigmas > 0.0 && o.panel_sigmas <= 8.0))
-    throw_input_error(where, "panel_sigmas must be in (0, 8], got {}", o.panel_sigmas);
-  if (!(o.min_transmittance >= 0.0 && o.min_transmittance < 1.0))
-    throw_input_error(where, "min_transmittance must be in [0, 1), got {}", o.min_transmittance);
+  validate_march_options(o.cull_sigmas, o.panel_sigmas, o.min_transmittance, where);
   if (o.quadrature_nodes < 2 || o.quadrature_nodes > 8)
     throw_input_error(where, "quadrature_nodes must be in [2, 8], got {}", o.quadrature_nodes);
   if (o.num_threads < 0) throw_input_error(where, "num_threads must be >= 0, got {}", o.num_threads);
