@@ -46,8 +46,14 @@ fs::path resolve(const fs::path& root, const std::string& rel) {
 fs::path require_file(const fs::path& root, const json& j, const std::string& where,
                       const std::string& field) {
   const fs::path p = resolve(root, j.get<std::string>());
-  if (!fs::is_regular_file(p))
-    throw_input_error(where, "field {}: file '{}' does not exist", field, p.string());
+  // The error_code form: a name the file system refuses (a component longer
+  // than 255 bytes, found by fuzz_session) is the manifest's fault, not a throw
+  // of std::filesystem_error.
+  std::error_code ec;
+  if (!fs::is_regular_file(p, ec))
+    throw_input_error(where, "field {}: file '{}' {}", field, p.string(),
+                      ec && ec != std::errc::no_such_file_or_directory ? "cannot be opened: " + ec.message()
+                                                                       : std::string("does not exist"));
   return p;
 }
 
@@ -209,9 +215,11 @@ std::vector<std::string> session_warnings(const Session& s) {
 
 Session read_session(const fs::path& path) {
   fs::path file = path;
-  if (fs::is_directory(path)) file = path / "session.json";
-  if (!fs::is_regular_file(file))
-    throw_input_error(path.string(), "no session manifest (expected a folder with session.json or the file itself)");
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) file = path / "session.json";
+  if (!fs::is_regular_file(file, ec))
+    throw_input_error(path.string(), "no session manifest (expected a folder with session.json or the file itself){}",
+                      ec && ec != std::errc::no_such_file_or_directory ? ": " + ec.message() : std::string());
   const json j = read_json_file(file);
   return session_from_json(j, file.parent_path().empty() ? fs::path(".") : file.parent_path(), file.string());
 }

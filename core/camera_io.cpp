@@ -373,8 +373,9 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const char* key, const std::strin
 /// OpenCV 4.6's YAML parser never returns on some malformed lines (found by
 /// fuzz_camera_yaml, the same in Debian's python3-opencv): after a mapping
 /// indented by k columns, a line indented by fewer than k that holds a '-'
-/// ("x# -" with no colon, 19 bytes; "e: -", 20 bytes). The files it writes
-/// hold only `key: value` lines, comments, directives, "- " list items and the
+/// ("x# -" with no colon, 19 bytes; "e: -", 20 bytes), or a second document
+/// ("  x: 1\n---\n  -"). The files it writes hold one document of only
+/// `key: value` lines, comments, directives, "- " list items and the
 /// continuation lines of a [ ... ] or { ... } flow, and never a line indented
 /// less than the first key (in YAML a dedent below the root mapping is no
 /// document at all): anything else is refused here, naming the line, before
@@ -402,6 +403,12 @@ void check_opencv_yaml_lines(const std::string& text, const std::string& file) {
       if (!fine)
         throw_input_error(file, "line {}: expected `key: value`, a comment or a list item, got '{}'", line,
                           std::string(body.substr(0, 40)));
+      // A second document: OpenCV writes one, and 4.6 never returns on an
+      // indented mapping followed by "---" and a list item ("  x: 1\n---\n  -",
+      // the fourth hang).
+      if (marker && body[0] == '-' && root_indent >= 0)
+        throw_input_error(file, "line {}: a second YAML document ('---' after line {}'s content): a camera file holds one",
+                          line, root_line);
       const bool content = body[0] != '#' && body[0] != '%' && !marker;
       if (content && root_indent < 0) {
         root_indent = static_cast<int>(first);
@@ -579,7 +586,11 @@ void save_opencv_file(const CameraCalibration& cal, const fs::path& path) {
 }  // namespace
 
 CameraCalibration load_camera_file(const fs::path& path) {
-  if (!fs::exists(path)) throw_input_error(path.string(), "camera file does not exist");
+  std::error_code ec;
+  if (!fs::exists(path, ec))
+    throw_input_error(path.string(), "camera file {}",
+                      ec && ec != std::errc::no_such_file_or_directory ? "cannot be opened: " + ec.message()
+                                                                       : std::string("does not exist"));
   const std::string ext = lower_extension(path);
   if (ext == ".txt") {
     CameraCalibration cal;

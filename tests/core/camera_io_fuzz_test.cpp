@@ -158,7 +158,18 @@ TEST(CameraIoFuzzSmoke, InputsTheFuzzersFoundAreInputErrors) {
       EXPECT_NE(std::string(e.what()).find("line 2: expected `key: value`"), std::string::npos) << e.what();
     }
   }
-  for (const char* known : {"opencv_yaml_hang.yml", "opencv_yaml_hang3.yml"}) {
+  // The fourth (72 bytes, fuzz/known/opencv_yaml_hang4.yml, reduced to 21): an
+  // indented mapping, then a second document whose first line is a list item.
+  for (const char* hang : {"%YAML:1.0\n  x: 1\n---\n  -\n", "%YAML:1.0\n x: 1\n---\n - 1\n",
+                           "%YAML:1.0\n---\n  x:1\n---\n  -\n  a:1\n---\n  L:0\n"}) {
+    try {
+      fuzz::fuzz_camera_yaml(hang);
+      ADD_FAILURE() << "accepted: " << hang;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("a second YAML document"), std::string::npos) << e.what();
+    }
+  }
+  for (const char* known : {"opencv_yaml_hang.yml", "opencv_yaml_hang3.yml", "opencv_yaml_hang4.yml"}) {
     std::ifstream in(fs::path(EGOCAP_SOURCE_DIR) / "fuzz/known" / known, std::ios::binary);
     ASSERT_TRUE(in) << known;
     EXPECT_THROW(fuzz::fuzz_camera_yaml(std::string(std::istreambuf_iterator<char>(in), {})), InputError) << known;

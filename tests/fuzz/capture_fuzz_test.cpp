@@ -3,6 +3,9 @@
 // manifest (synth's, with and without calibration sequences), board JSON
 // (synth's AprilGrid, checkerboard and Kalibr-style boards) and Kalibr's
 // target YAML.
+#include <fstream>
+#include <iterator>
+
 #include <gtest/gtest.h>
 
 #include "tests/fuzz_parsers.h"
@@ -17,6 +20,25 @@ TEST(ParserFuzzSmoke, SessionManifestRejectsMutationsWithInputError) {
   const std::vector<std::string> tokens = {"\"images\": \"a/%d%n.png\"", "\"num_frames\": -1", "%s", "%999999999d",
                                            "\"kind\": \"hand_eye\"", "\"../../x\"", "{}", "[]", "null", "1e999"};
   test::fuzz_smoke("session manifest", fuzz::seeds("session"), 300, tokens, fuzz::fuzz_session);
+}
+
+TEST(ParserFuzzSmoke, AFileNameTheFileSystemRefusesIsAnInputError) {
+  // Found by the 1-hour fuzz_session run of session 15: a calibration path with
+  // a component longer than 255 bytes made std::filesystem::is_regular_file
+  // throw filesystem_error (ENAMETOOLONG) out of the manifest reader.
+  std::ifstream in(std::filesystem::path(EGOCAP_SOURCE_DIR) / "fuzz/corpus/session/synth_walk_aprilgrid.json");
+  ASSERT_TRUE(in);
+  std::string manifest((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string long_name(300, 'x');
+  const size_t at = manifest.find("calibration/");
+  ASSERT_NE(at, std::string::npos);
+  manifest.insert(at, long_name + "/");
+  try {
+    fuzz::fuzz_session(manifest);
+    FAIL() << "accepted a 300-byte path component";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("File name too long"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ParserFuzzSmoke, BoardJsonRejectsMutationsWithInputError) {
