@@ -93,6 +93,13 @@ void register_synth(CLI::App& root) {
   c->add_option("--mocap-noise", mocap_noise, "mocap joint noise sigma per axis, metres")->capture_default_str();
   c->add_option("--mocap-rate", mocap_rate, "mocap frame rate, Hz")->capture_default_str();
   c->add_option("--mocap-offset", mocap_offset, "mocap clock offset, seconds (>= 0): t_mocap = t_video + offset (annotate's --mocap-offset)")->capture_default_str();
+  c->add_option("--mocap-world-yaw", opt.mocap.world_yaw_deg,
+                "degrees: the mocap system's world turned about the studio's vertical (egocap register-mocap finds it)")
+      ->capture_default_str();
+  static std::vector<double> mocap_shift;
+  c->add_option("--mocap-world-shift", mocap_shift, "metres X,Y,Z: the mocap world's origin in the studio")
+      ->delimiter(',')
+      ->expected(3);
   c->add_option("--mocap-units", mocap_units, "BVH units written")
       ->check(CLI::IsMember({"mm", "cm", "m"}))
       ->capture_default_str();
@@ -120,6 +127,7 @@ void register_synth(CLI::App& root) {
     opt.mocap.frame_rate_hz = mocap_rate;
     opt.mocap.mocap_offset_s = mocap_offset;
     opt.mocap.units_name = mocap_units;
+    if (!mocap_shift.empty()) opt.mocap.world_shift_m = egocap::Vec3(mocap_shift[0], mocap_shift[1], mocap_shift[2]);
     opt.mocap.metres_per_unit = mocap_units == "mm" ? 0.001 : mocap_units == "cm" ? 0.01 : 1.0;
     opt.quiet = egocap::cli::quiet();
     opt.sequences = std::set<std::string>(sequences.begin(), sequences.end());

@@ -131,6 +131,12 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
   if (o.rotation_order != "ZXY" && o.rotation_order != "XYZ")
     throw InputError("mocap: rotation order must be ZXY or XYZ, got " + o.rotation_order);
   if (o.noise_sigma_m < 0) throw InputError("mocap: noise sigma must be >= 0");
+  if (!std::isfinite(o.world_yaw_deg) || !o.world_shift_m.allFinite())
+    throw InputError("mocap: world_yaw_deg and world_shift_m must be finite");
+  // The mocap world in the studio (studio axes): world = studio_from_mocap_world * x.
+  const Rigid3 studio_from_mocap_world(Eigen::Quaterniond(Eigen::AngleAxisd(o.world_yaw_deg * kPi / 180.0, Vec3::UnitZ())),
+                                       o.world_shift_m);
+  const bool world_moved = o.world_yaw_deg != 0.0 || !o.world_shift_m.isZero(0.0);
   const std::vector<Node> nodes = make_nodes(body);
   const int n = static_cast<int>(nodes.size());
   const Mat3 a = mocap_from_world_axes();
@@ -182,7 +188,10 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
   for (int k = 0; k < frames; ++k) {
     const double t = k * dt - o.mocap_offset_s;  // video time of mocap frame k
     const MotionSample s = motion(t);
-    const auto joints = body.joint_poses(s.world_from_head, s.pose);
+    // Every joint in the mocap's own world (still studio axes): BVH offsets
+    // stay in their parents' frames, so a moved world changes only the root.
+    const auto joints = body.joint_poses(
+        world_moved ? Rigid3(studio_from_mocap_world.inverse() * s.world_from_head) : s.world_from_head, s.pose);
     const std::vector<Vec3> truth = node_positions(joints);
     Random rng = stream(seed, "mocap-noise", static_cast<uint64_t>(k));
     std::vector<Vec3> target(n);
@@ -234,7 +243,7 @@ MocapExport export_mocap_bvh(const BodyModel& body, const Motion& motion, double
       {"rotation_order", o.rotation_order},
       {"noise_sigma_m", o.noise_sigma_m},
       {"noise_model", "independent Gaussian per axis per joint per frame; bones re-aimed, lengths kept"},
-      {"world_from_mocap", rigid_to_json(Rigid3(Mat3(a.transpose()), Vec3::Zero()))},
+      {"world_from_mocap", rigid_to_json(studio_from_mocap_world * Rigid3(Mat3(a.transpose()), Vec3::Zero()))},
       {"world_from_mocap_note", "world = world_from_mocap * (metres_per_unit * p_file)"},
       {"label_sources", labels},
       {"label_sources_note", "annotate mocap-mapping layout: a label is a node (point) or the point `fraction` of the way from one node toward another"}};

@@ -26,7 +26,11 @@
 // Mocap world (the file's frame): Y up, the studio's axes permuted
 //   x_mocap = y_world, y_mocap = z_world, z_mocap = x_world,
 // same origin, in `metres_per_unit` units (default millimetres). In the rest
-// pose the actor faces +Z.
+// pose the actor faces +Z. A mocap system's world is seldom the studio's:
+// `world_yaw_deg` and `world_shift_m` move it (default: not at all), so that
+//   x_world = Rz(world_yaw_deg) · (axes⁻¹ · x_mocap) + world_shift_m,
+// which truth/mocap.json's world_from_mocap states and `egocap register-mocap`
+// has to find.
 //
 // Clock (annotate's convention, `egocap annotate --mocap-offset`):
 //   t_mocap = t_video + mocap_offset_s,
@@ -59,6 +63,8 @@ struct MocapOptions {
   double noise_sigma_m = 0.015;
   double mocap_offset_s = 0.137;   ///< t_mocap = t_video + mocap_offset_s, seconds (>= 0)
   std::string rotation_order = "ZXY";  ///< "ZXY" or "XYZ"
+  double world_yaw_deg = 0;        ///< the mocap world turned about the studio's vertical (z), degrees
+  Vec3 world_shift_m = Vec3::Zero();  ///< the mocap world's origin in the studio, metres
 };
 
 struct MocapExport {

@@ -269,6 +269,11 @@ void SynthOptions::validate(const std::string& where) const {
     throw_input_error(where, "body: expected gaussians or surface, got '{}'", o.body);
   if (!(o.mocap.noise_sigma_m >= 0 && o.mocap.noise_sigma_m <= 0.2))
     throw_input_error(where, "mocap.noise_sigma_m: expected 0..0.2 m, got {}", o.mocap.noise_sigma_m);
+  if (!(std::abs(o.mocap.world_yaw_deg) <= 360.0))
+    throw_input_error(where, "mocap.world_yaw_deg: expected -360..360 degrees, got {}", o.mocap.world_yaw_deg);
+  if (!(o.mocap.world_shift_m.allFinite() && o.mocap.world_shift_m.cwiseAbs().maxCoeff() <= 100.0))
+    throw_input_error(where, "mocap.world_shift_m: expected finite metres within 100 m of the studio, got ({}, {}, {})",
+                      o.mocap.world_shift_m.x(), o.mocap.world_shift_m.y(), o.mocap.world_shift_m.z());
   for (const std::string& kind : o.sequences)
     if (std::find(std::begin(kSequenceKinds), std::end(kSequenceKinds), kind) == std::end(kSequenceKinds))
       throw_input_error(where, "sequences: unknown sequence kind '{}' (expected capture, fisheye_calibration or hand_eye)",
