@@ -94,12 +94,12 @@ std::vector<std::optional<Labels3d>> sync_labels(const MocapClip& clip, const Re
     }
     const auto pose = clip.sample(std::clamp(t, clip.start_s(), clip.end_s()));
     Labels3d p = label_points(mapping, pose);
-    for (auto& x : p) x = options.world_from_mocap * x;
+    for (auto& x : p) x = options.world_from_mocap * (options.mocap_scale * x);
     out[i] = p;
     if (torso) {
       auto joints = body_joint_points(mapping, pose);
       for (auto& x : joints)
-        if (x) x = options.world_from_mocap * *x;
+        if (x) x = options.world_from_mocap * (options.mocap_scale * *x);
       (*torso)[i] = torso_joints(joints);
     }
   }

@@ -78,6 +78,7 @@ struct SyncOptions {
   /// without labels (nullopt: visibility 0 downstream).
   bool allow_partial = false;
   Rigid3 world_from_mocap;  ///< mocap frame -> studio frame
+  double mocap_scale = 1.0;  ///< x_world = world_from_mocap · (mocap_scale · x_mocap) (a registration's scale)
 };
 
 /// How far (in mocap sample intervals) a video frame may lie outside the clip and

@@ -199,6 +199,12 @@ int MocapClip::num_samples() const {
   return std::get<Bvh>(data_).num_frames;
 }
 
+double MocapClip::sample_time_s(int i) const {
+  if (i < 0 || i >= num_samples()) throw_input_error(source(), "sample {} out of range ({} samples)", i, num_samples());
+  if (const auto* c = std::get_if<PositionClip>(&data_)) return c->times_s[static_cast<size_t>(i)];
+  return i * std::get<Bvh>(data_).frame_time_s;
+}
+
 double MocapClip::sample_interval_s() const {
   if (const auto* b = std::get_if<Bvh>(&data_)) return b->frame_time_s;
   const int n = num_samples();

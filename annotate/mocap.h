@@ -61,6 +61,8 @@ class MocapClip {
   /// Mean sample interval, seconds.
   double sample_interval_s() const;
   int num_samples() const;
+  /// Mocap time of stored sample i, seconds (BVH: i · Frame Time).
+  double sample_time_s(int i) const;
 
   /// world_from_point for every point at mocap time t (BVH: slerp of joint rotations
   /// + linear position channels, then FK; CSV: linear positions). InputError when t

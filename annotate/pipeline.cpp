@@ -10,6 +10,7 @@
 #include "annotate/labels.h"
 #include "annotate/mapping.h"
 #include "annotate/mocap.h"
+#include "annotate/sequence_mocap.h"
 #include "core/camera_io.h"
 #include "core/error.h"
 #include "core/frame_source.h"
@@ -47,13 +48,76 @@ std::string AnnotateSummary::brief() const {
 
 namespace {
 
-struct SeqWork {
-  storage::SessionId session;
-  std::string session_name;
-  storage::Stored<storage::SequenceId, storage::SequenceRow> seq;
-  std::filesystem::path mocap_file;
-  std::string mocap_format;
+/// Where a sequence's mocap clock and world come from: its stored registration
+/// (egocap register-mocap) or the options' --mocap-offset and --axes.
+struct MocapPlacement {
+  bool registered = false;
+  double offset_s = 0;
+  Rigid3 world_from_mocap;
+  double scale = 1;
+
+  /// The job's parameters: the options, plus the registration when one is used
+  /// (a new registration is a new job, which overwrites the labels).
+  nlohmann::json job_params(const AnnotateOptions& o) const {
+    nlohmann::json j = o.to_json();
+    if (registered)
+      j["mocap_registration"] = {
+          {"offset_s", offset_s}, {"world_from_mocap", rigid_to_json(world_from_mocap)}, {"scale", scale}};
+    return j;
+  }
+  /// What placed the mocap, for messages that ask the user to check it.
+  std::string describe(const AnnotateOptions& o) const {
+    if (registered)
+      return fmt::format("the stored mocap registration (offset {:.4f} s, scale {:.5f}: egocap register-mocap) and "
+                         "--units (now '{}')",
+                         offset_s, scale, o.units);
+    return fmt::format("--axes (now '{}'), --units (now '{}') and --mocap-offset (now {} s)", o.axes, o.units,
+                       o.mocap_offset_s);
+  }
 };
+
+MocapPlacement mocap_placement(const storage::Store& store, const SequenceMocap& w, const AnnotateOptions& o,
+                               const std::string& where) {
+  MocapPlacement p;
+  std::optional<storage::MocapRegistrationRow> reg;
+  if (o.mocap_registration != MocapRegistrationUse::kIgnore) reg = store.mocap_registration(w.sequence.id);
+  if (!reg) {
+    if (o.mocap_registration == MocapRegistrationUse::kRequire)
+      throw_input_error(where,
+                        "no mocap registration is stored for this sequence: run `egocap register-mocap --db {}` "
+                        "first, or pass --mocap-registration none with --axes and --mocap-offset",
+                        store.path().string());
+    p.offset_s = o.mocap_offset_s;
+    p.world_from_mocap = world_from_mocap_axes(o.axes, "--axes");
+    return p;
+  }
+  if (o.mocap_registration == MocapRegistrationUse::kAuto && o.placement_given)
+    throw_input_error(where,
+                      "a mocap registration is stored for this sequence (offset {:.4f} s, by egocap register-mocap) "
+                      "and --axes or --mocap-offset were given too: drop them to use the registration, or pass "
+                      "--mocap-registration none to place the mocap by them instead",
+                      reg->offset_s);
+  if (reg->mocap_source != w.mocap_file_in_manifest)
+    throw_input_error(where,
+                      "the stored mocap registration was made from '{}', but the sequence's mocap is now '{}': run "
+                      "egocap register-mocap again",
+                      reg->mocap_source, w.mocap_file_in_manifest);
+  const auto units_it = reg->settings.find("units");  // a store another tool wrote may hold anything there
+  const std::string reg_units =
+      units_it != reg->settings.end() && units_it->is_string() ? units_it->get<std::string>() : std::string("?");
+  if (reg_units != o.units)
+    throw_input_error(where,
+                      "the stored mocap registration read the mocap with --units '{}', annotate reads it with '{}': "
+                      "give annotate the same units (the registration's scale and translation are in those units' "
+                      "metres), or run egocap register-mocap again",
+                      reg_units, o.units);
+  p.registered = true;
+  p.offset_s = reg->offset_s;
+  p.world_from_mocap = reg->world_from_mocap;
+  p.scale = reg->scale;
+  return p;
+}
+
 
 /// Fisheye views for the girth fit: up to `n` frames spread over the sequence
 /// with an ok rig pose and mocap, every camera whose image reads. What reading
@@ -141,8 +205,9 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
                           const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
                           const std::map<int64_t, storage::RigPoseRow>& poses,
                           const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
-                          const Rigid3& world_from_mocap, const AnnotateOptions& options, const std::string& where) {
+                          const MocapPlacement& placement, const AnnotateOptions& options, const std::string& where) {
   if (!(options.max_head_to_rig_m > 0)) return;
+  const Rigid3& world_from_mocap = placement.world_from_mocap;
   Vec3 rig_from_centre = Vec3::Zero();  // the cameras' mean centre, rig frame
   for (const auto& c : cams) rig_from_centre += c.second.rig_from_camera.translation / static_cast<double>(cams.size());
   struct Sample {
@@ -155,16 +220,16 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
     if (!labels3d[i] || p == poses.end() || !p->second.world_from_rig ||
         p->second.status == storage::RigPoseStatus::kMissing)
       continue;
-    samples.push_back({i, world_from_mocap.inverse() * (*labels3d[i])[static_cast<int>(Label::kHead)],
+    samples.push_back({i, (1.0 / placement.scale) * (world_from_mocap.inverse() * (*labels3d[i])[static_cast<int>(Label::kHead)]),
                        *p->second.world_from_rig * rig_from_centre});
   }
   if (samples.empty()) return;
-  const auto distances = [&](const Rigid3& w_from_m) {
+  const auto distances = [&](const Rigid3& w_from_m, double scale) {
     std::vector<double> d;
-    for (const auto& s : samples) d.push_back((w_from_m * s.head_in_mocap - s.centre_in_world).norm());
+    for (const auto& s : samples) d.push_back((w_from_m * (scale * s.head_in_mocap) - s.centre_in_world).norm());
     return d;
   };
-  const std::vector<double> d = distances(world_from_mocap);
+  const std::vector<double> d = distances(world_from_mocap, placement.scale);
   size_t worst = 0;
   int beyond = 0;
   for (size_t k = 0; k < d.size(); ++k) {
@@ -172,12 +237,20 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
     beyond += d[k] > options.max_head_to_rig_m;
   }
   if (beyond == 0) return;
+  if (placement.registered)
+    throw_input_error(where,
+                      "the mocap's head is {:.2f} m from the tracked rig's fisheye cameras at frame {} ({} of {} frames "
+                      "with a rig pose beyond {:.2f} m, median {:.2f} m) with {}: rerun egocap register-mocap "
+                      "(the rig poses or the mocap changed since?), or pass --mocap-registration none with --axes and "
+                      "--mocap-offset",
+                      d[worst], frames[samples[worst].frame].row.index, beyond, samples.size(), options.max_head_to_rig_m,
+                      median(d), placement.describe(options));
   // Which axes specs would keep the head near the rig in every frame (a hint,
   // not a fix: a subject who stays near the studio's origin fits several that
   // differ by a turn about the vertical), best median first.
   std::vector<std::pair<double, std::string>> fits;
   for (const auto& spec : all_axes_specs()) {
-    const std::vector<double> e = distances(world_from_mocap_axes(spec, "axes"));
+    const std::vector<double> e = distances(world_from_mocap_axes(spec, "axes"), 1.0);
     if (*std::max_element(e.begin(), e.end()) <= options.max_head_to_rig_m) fits.push_back({median(e), spec});
   }
   std::sort(fits.begin(), fits.end());
@@ -228,7 +301,7 @@ std::pair<int64_t, int64_t> visibility_changes(const tracker::BodyModel& body_mo
 AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& options) {
   AnnotateSummary summary;
   const MocapMapping mapping = load_mapping(options.mapping);
-  const Rigid3 world_from_mocap = world_from_mocap_axes(options.axes, "--axes");
+  (void)world_from_mocap_axes(options.axes, "--axes");  // a bad spec is an error before any work
   std::map<std::string, Rigid3> rig_file_cams;
   if (!options.rig_file.empty()) {
     const nlohmann::json rj = read_json_file(options.rig_file);
@@ -243,45 +316,26 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
     throw_input_error("--girth", "expected a positive girth scale, got {}", *options.girth_scale);
 
   // Collect work.
-  std::vector<SeqWork> work;
+  const std::vector<SequenceMocap> work =
+      sequences_with_mocap(store, options.session, options.sequence, "annotate", &summary.sequences_skipped);
   int64_t total_frames = 0;
-  for (const auto& s : store.sessions()) {
-    if (options.session && s.row.name != *options.session) continue;
-    const auto& manifest = s.row.manifest;
-    for (const auto& q : store.sequences(s.id)) {
-      if (options.sequence && q.row.name != *options.sequence) continue;
-      if (q.row.kind != storage::SequenceKind::kCapture) continue;
-      const nlohmann::json* mj = nullptr;
-      if (manifest.contains("sequences"))
-        for (const auto& js : manifest.at("sequences"))
-          if (js.value("name", "") == q.row.name && js.contains("mocap")) mj = &js.at("mocap");
-      if (!mj) {
-        spdlog::info("annotate: {}/{} has no mocap, skipped", s.row.name, q.row.name);
-        ++summary.sequences_skipped;
-        continue;
-      }
-      SeqWork w;
-      w.session = s.id;
-      w.session_name = s.row.name;
-      w.seq = q;
-      w.mocap_file = std::filesystem::path(s.row.root_path) / mj->at("file").get<std::string>();
-      w.mocap_format = mj->value("format", "auto");
-      work.push_back(w);
-      total_frames += q.row.num_frames;
-    }
-  }
+  for (const auto& w : work) total_frames += w.sequence.row.num_frames;
   Progress progress("annotate", total_frames, "frames", options.quiet);
 
   for (const auto& w : work) {
-    const std::string where = fmt::format("{}: sequence '{}'", store.path().string(), w.seq.row.name);
+    const std::string where = fmt::format("{}: sequence '{}'", store.path().string(), w.sequence.row.name);
     // The options are part of the job's name: re-running with other options (a corrected
     // offset) is a new job that overwrites the labels; the same options resume.
-    const std::string job_name = fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.seq.row.name,
-                                             std::hash<std::string>{}(options.to_json().dump()));
-    const storage::JobResume job = store.begin_or_resume_job(job_name, options.to_json());
+    // Where the mocap's clock and world come from: the stored registration
+    // (egocap register-mocap) or the options' offset and axes.
+    const MocapPlacement placement = mocap_placement(store, w, options, where);
+    const nlohmann::json params = placement.job_params(options);
+    const std::string job_name = fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.sequence.row.name,
+                                             std::hash<std::string>{}(params.dump()));
+    const storage::JobResume job = store.begin_or_resume_job(job_name, params);
     if (job.status == storage::JobStatus::kDone) {
       ++summary.sequences_skipped;
-      progress.advance(w.seq.row.num_frames);
+      progress.advance(w.sequence.row.num_frames);
       continue;
     }
     try {
@@ -330,13 +384,14 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
                      where, mapping.name, label_name(c.a), a.a, label_name(c.b), b.a, 1e3 * c.max_distance_m,
                      c.frames, clip.source());
       }
-      const auto frames = store.frames(w.seq.id);
+      const auto frames = store.frames(w.sequence.id);
       std::vector<double> times;
       for (const auto& f : frames) times.push_back(f.row.timestamp_s);
       SyncOptions so;
-      so.mocap_offset_s = options.mocap_offset_s;
+      so.mocap_offset_s = placement.offset_s;
       so.allow_partial = options.allow_partial_mocap;
-      so.world_from_mocap = world_from_mocap;
+      so.world_from_mocap = placement.world_from_mocap;
+      so.mocap_scale = placement.scale;
       for (const auto& skipped : resolved.skipped_body_joints)
         spdlog::info("annotate: {}: mapping {}: {}; the occlusion body places it from the labels", where, mapping.name,
                      skipped);
@@ -344,11 +399,11 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       const auto labels3d = sync_labels(clip, resolved, times, so, where, &torso);
       // Rig poses by frame id.
       std::map<int64_t, storage::RigPoseRow> poses;
-      for (auto& p : store.rig_poses(w.seq.id)) poses.emplace(p.frame.value, p);
+      for (auto& p : store.rig_poses(w.sequence.id)) poses.emplace(p.frame.value, p);
       const std::string source = "mocap:" + w.mocap_file.filename().string();
-      check_mocap_near_rig(labels3d, frames, poses, cams, world_from_mocap, options, where);
+      check_mocap_near_rig(labels3d, frames, poses, cams, placement, options, where);
       // The subject's build for the occlusion body.
-      AnnotateSummary::Girth girth{w.session_name + "/" + w.seq.row.name, 1.0, uniform_girth(1.0), "default", std::nullopt};
+      AnnotateSummary::Girth girth{w.session_name + "/" + w.sequence.row.name, 1.0, uniform_girth(1.0), "default", std::nullopt};
       if (options.girth_scale) {
         girth.scale = *options.girth_scale;
         girth.joints = uniform_girth(girth.scale);
@@ -370,10 +425,9 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
                           fit.area_ratio, fit.soft_iou);
           if (fit.verdict == GirthFitVerdict::kMismatch)
             throw_input_error(where,
-                              "girth fit to {}: {}; the mocap does not match the fisheye images: check --axes (now "
-                              "'{}'), --units (now '{}') and --mocap-offset (now {} s), and that the frames show the "
-                              "subject on green screen (--no-girth-fit skips the fit)",
-                              figures, fit.reason, options.axes, options.units, options.mocap_offset_s);
+                              "girth fit to {}: {}; the mocap does not match the fisheye images: check {}, and "
+                              "that the frames show the subject on green screen (--no-girth-fit skips the fit)",
+                              figures, fit.reason, placement.describe(options));
           if (fit.verdict == GirthFitVerdict::kNotEvidence) {
             const auto [changed, total] = visibility_changes(body_model, labels3d, torso, frames, poses, cams,
                                                              girth.joints, fit.joint_girths, options.occlusion_options);

@@ -42,11 +42,23 @@
 
 namespace egocap::annotate {
 
+enum class MocapRegistrationUse { kAuto, kRequire, kIgnore };
+
 struct AnnotateOptions {
   std::string mapping = "captury";  ///< built-in name or mapping .json path
   std::string units = "auto";       ///< mocap units (annotate/bvh.h)
   std::string axes = "y_up";        ///< world_from_mocap axes spec (annotate/labels.h)
   double mocap_offset_s = 0;        ///< t_mocap = t_video + offset
+  /// A sequence's stored mocap registration (egocap register-mocap,
+  /// annotate/mocap_registration.h) places its mocap instead of axes and
+  /// mocap_offset_s: kAuto uses it where one is stored, kRequire refuses a
+  /// sequence without one, kIgnore places every mocap by axes and offset. A
+  /// registration made from another mocap file or with other units is refused.
+  MocapRegistrationUse mocap_registration = MocapRegistrationUse::kAuto;
+  /// The caller was given axes or mocap_offset_s explicitly (the CLI's flags):
+  /// with kAuto and a stored registration that is a conflict (InputError), not
+  /// a silent choice between them.
+  bool placement_given = false;
   bool allow_partial_mocap = false; ///< frames outside the mocap get visibility 0 instead of an error
   /// The rig is worn on the head: in every frame with a rig pose, the mocap's
   /// head label must lie within this distance (metres) of the mean centre of

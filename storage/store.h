@@ -251,6 +251,24 @@ struct SampleRow {
   std::vector<SampleLabel> labels;   ///< at most one per label index
 };
 
+/// The mocap's registration to the studio for one capture sequence (schema
+/// 5+; egocap register-mocap, annotate/mocap_registration.h). Key: sequence.
+///   t_mocap = t_video + offset_s;  x_world = scale · world_from_mocap · x_mocap.
+struct MocapRegistrationRow {
+  SequenceId sequence;
+  double offset_s = 0;
+  Rigid3 world_from_mocap;
+  double scale = 1;
+  double sigma_offset_s = NAN;       ///< 1-sigma; NaN = unknown (stored NULL)
+  double sigma_rotation_rad = NAN;
+  double sigma_translation_m = NAN;
+  double rms_m = 0;                  ///< residual of the mocap head against the rig, metres
+  int samples_used = 0;              ///< mocap samples the fit used
+  std::string mocap_source;          ///< the mocap file (as the manifest names it)
+  nlohmann::json result;             ///< MocapRegistrationResult::to_json()
+  nlohmann::json settings;           ///< the options it was made with
+};
+
 /// One quality-check result (tracker / QC). Key: (frame, camera or none, check_name).
 struct QcResultRow {
   FrameId frame;
@@ -465,6 +483,11 @@ class Store {
   std::optional<RigPoseRow> rig_pose(FrameId frame) const;
   /// Rig poses of a sequence ordered by frame index.
   std::vector<RigPoseRow> rig_poses(SequenceId sequence) const;
+
+  /// Replaces the sequence's registration (schema 5+).
+  void upsert_mocap_registration(const MocapRegistrationRow& row);
+  /// The sequence's registration, if one is stored (none on a schema older than 5).
+  std::optional<MocapRegistrationRow> mocap_registration(SequenceId sequence) const;
 
   void upsert_body_poses(std::span<const BodyPoseRow> rows);
   /// The body poses of a sequence from `source`, by frame index.

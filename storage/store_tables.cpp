@@ -540,6 +540,83 @@ std::vector<RigPoseRow> Store::rig_poses(SequenceId sequence) const {
 }
 
 // ---------------------------------------------------------------------------
+// mocap registrations
+
+void Store::upsert_mocap_registration(const MocapRegistrationRow& r) {
+  if (schema_version_ < 5)
+    throw JobError(fmt::format("{}: schema version {} cannot store a mocap registration (needs 5); run `egocap db "
+                               "migrate --db {}`",
+                               impl_->db_name, schema_version_, impl_->db_name));
+  const auto& q = r.world_from_mocap.rotation;
+  const auto& t = r.world_from_mocap.translation;
+  if (!std::isfinite(r.offset_s) || !t.allFinite() || !(std::abs(q.squaredNorm() - 1.0) < 1e-9) || !(r.scale > 0) ||
+      !std::isfinite(r.scale) || !(r.rms_m >= 0) || r.samples_used <= 0 || r.mocap_source.empty())
+    throw_input_error(impl_->db_name,
+                      "writing the mocap registration of sequence {}: expected a finite offset, a unit rotation, a "
+                      "finite translation, a positive scale, an RMS >= 0, frames used > 0 and the mocap's source",
+                      r.sequence.value);
+  run_in_transaction(*this, [&] {
+    auto s = impl_->stmt(db_,
+                         "INSERT OR REPLACE INTO mocap_registrations(sequence_id, offset_s, qw, qx, qy, qz, tx_m, ty_m, "
+                         "tz_m, scale, sigma_offset_s, sigma_rotation_rad, sigma_translation_m, rms_m, samples_used, "
+                         "mocap_source, result_json, settings_json) "
+                         "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)",
+                         "writing the mocap registration");
+    s.bind(1, r.sequence.value);
+    s.bind(2, r.offset_s);
+    s.bind(3, q.w());
+    s.bind(4, q.x());
+    s.bind(5, q.y());
+    s.bind(6, q.z());
+    s.bind(7, t.x());
+    s.bind(8, t.y());
+    s.bind(9, t.z());
+    s.bind(10, r.scale);
+    s.bind(11, r.sigma_offset_s);
+    s.bind(12, r.sigma_rotation_rad);
+    s.bind(13, r.sigma_translation_m);
+    s.bind(14, r.rms_m);
+    s.bind(15, static_cast<int64_t>(r.samples_used));
+    s.bind(16, r.mocap_source);
+    s.bind(17, r.result.dump());
+    s.bind(18, r.settings.dump());
+    s.run();
+  });
+}
+
+std::optional<MocapRegistrationRow> Store::mocap_registration(SequenceId sequence) const {
+  if (schema_version_ < 5) return std::nullopt;
+  auto s = impl_->stmt(db_,
+                       "SELECT offset_s, qw, qx, qy, qz, tx_m, ty_m, tz_m, scale, sigma_offset_s, sigma_rotation_rad, "
+                       "sigma_translation_m, rms_m, samples_used, mocap_source, result_json, settings_json "
+                       "FROM mocap_registrations WHERE sequence_id = ?1",
+                       "reading the mocap registration");
+  s.bind(1, sequence.value);
+  if (!s.step()) return std::nullopt;
+  const std::string where = fmt::format("{}: mocap_registrations sequence {}", impl_->db_name, sequence.value);
+  MocapRegistrationRow r;
+  r.sequence = sequence;
+  r.offset_s = s.col_double(0);
+  const Eigen::Quaterniond q(s.col_double(1), s.col_double(2), s.col_double(3), s.col_double(4));
+  const Vec3 t(s.col_double(5), s.col_double(6), s.col_double(7));
+  r.scale = s.col_double(8);
+  // The table's CHECKs hold a unit quaternion and a positive scale, not
+  // finite numbers: a store another tool wrote may hold NULL there.
+  if (!std::isfinite(r.offset_s) || !t.allFinite() || !std::isfinite(q.squaredNorm()) || !(r.scale > 0))
+    throw_input_error(where, "expected a finite offset, rotation, translation and a positive scale");
+  r.world_from_mocap = Rigid3(q, t);
+  r.sigma_offset_s = s.col_double(9);
+  r.sigma_rotation_rad = s.col_double(10);
+  r.sigma_translation_m = s.col_double(11);
+  r.rms_m = s.col_double(12);
+  r.samples_used = s.col_int(13);
+  r.mocap_source = s.col_text(14);
+  r.result = parse_json_column(s.col_text(15), where + " result_json");
+  r.settings = parse_json_column(s.col_text(16), where + " settings_json");
+  return r;
+}
+
+// ---------------------------------------------------------------------------
 // body poses
 
 void Store::upsert_body_poses(std::span<const BodyPoseRow> rows) {

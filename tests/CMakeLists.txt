@@ -102,6 +102,13 @@ egocap_synth_fixture(fisheye-s1-1280x1024 --board aprilgrid --seed 1 --frames 1 
 egocap_synth_fixture(kill-checkerboard-s1 --board checkerboard --seed 1 --frames 40 --calib-frames 0
   --resolution 640x512 --threads 2)
 
+# 40 walk frames at 640x512, checkerboard, noise-free mocap whose world is
+# turned 30 degrees and shifted and whose clock runs 0.42 s ahead: the mocap
+# registration end to end (tests/e2e/register_mocap_test.cpp).
+egocap_synth_fixture(mocapreg-checkerboard-s3 --board checkerboard --seed 3 --frames 40 --calib-frames 0
+  --resolution 640x512 --threads 2 --mocap-noise 0 --mocap-world-yaw 30 --mocap-world-shift 0.6,-0.4,0.05
+  --mocap-offset 0.42)
+
 # Which fixtures each executable's tests read (all of its tests wait for them).
 egocap_fixtures_for(test_capture_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 walk-kalibr-s1
@@ -109,7 +116,7 @@ egocap_fixtures_for(test_capture_e2e
   fisheye-s1-640x512 fisheye-s2-640x512 fisheye-s3-640x512 fisheye-s1-1280x1024)
 egocap_fixtures_for(test_annotate_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 lens-aprilgrid-s1)
-egocap_fixtures_for(test_e2e kill-checkerboard-s1)
+egocap_fixtures_for(test_e2e kill-checkerboard-s1 mocapreg-checkerboard-s3)
 egocap_fixtures_for(test_validate_e2e walk-aprilgrid-s1)
 egocap_fixtures_for(test_exports_e2e walk-aprilgrid-s1)
 egocap_fixtures_for(test_viewer_browser walk-aprilgrid-s1)

@@ -259,7 +259,7 @@ inline void fuzz_png(const std::string& bytes) {
 
 /// The store's JSON columns, as a store written by a crashed job, an older
 /// version or another tool may hold them. The first byte picks the column
-/// (mod 7), the rest is its text; then the store's readers of that column run,
+/// (mod 9), the rest is its text; then the store's readers of that column run,
 /// and what a job does with a camera model (core's camera_model_from_json).
 inline void fuzz_store_json(const std::string& bytes) {
   struct Db {
@@ -297,6 +297,13 @@ inline void fuzz_store_json(const std::string& bytes) {
     pose.settings = nlohmann::json{{"iterations", 200}};
     const std::vector<storage::BodyPoseRow> poses = {pose};
     store.upsert_body_poses(poses);
+    storage::MocapRegistrationRow registration;
+    registration.sequence = seq;
+    registration.samples_used = 30;
+    registration.mocap_source = "walk/mocap.bvh";
+    registration.result = nlohmann::json{{"offset_s", 0.0}};
+    registration.settings = nlohmann::json{{"units", "mm"}};
+    store.upsert_mocap_registration(registration);
     store.exec("PRAGMA synchronous = OFF");
     return Db{std::move(store), session, seq, job};
   }();
@@ -304,7 +311,8 @@ inline void fuzz_store_json(const std::string& bytes) {
   static const char* const kColumns[] = {
       "sessions SET manifest_json",  "cameras SET model_json",       "cameras SET rig_from_camera_json",
       "jobs SET params_json",        "samples SET params_json",      "body_poses SET theta_json",
-      "body_poses SET settings_json"};
+      "body_poses SET settings_json", "mocap_registrations SET result_json",
+      "mocap_registrations SET settings_json"};
   // Every column back to a valid value first: each input stands alone.
   db.store.exec(R"(UPDATE sessions SET manifest_json = '{"name":"fuzz"}';
     UPDATE cameras SET model_json = '{"model":"pinhole","width":64,"height":48,"fx":50,"fy":50,"cx":32,"cy":24}',
@@ -312,9 +320,10 @@ inline void fuzz_store_json(const std::string& bytes) {
     UPDATE jobs SET params_json = '{"seed":1}';
     UPDATE samples SET params_json = '{"gamma":1.2,"mirror":false}';
     UPDATE body_poses SET settings_json = '{"iterations":200}',
-      theta_json = '[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]';)");
+      theta_json = '[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]';
+    UPDATE mocap_registrations SET result_json = '{"offset_s":0}', settings_json = '{"units":"mm"}';)");
   const auto head = static_cast<unsigned char>(bytes[0]);
-  const int column = (head & 0x7f) % 7;
+  const int column = (head & 0x7f) % 9;
   std::string hex;
   hex.reserve(2 * bytes.size());
   for (size_t i = 1; i < bytes.size(); ++i) hex += fmt::format("{:02x}", static_cast<unsigned char>(bytes[i]));
@@ -342,8 +351,12 @@ inline void fuzz_store_json(const std::string& bytes) {
     case 4:
       db.store.samples(db.job);
       break;
-    default:
+    case 5:
+    case 6:
       db.store.body_poses(db.sequence);
+      break;
+    default:
+      db.store.mocap_registration(db.sequence);
   }
 }
 
