@@ -37,7 +37,7 @@ step "3/8 ingest: manifest, cameras, sequences and frames into the label store"
 step "4/8 track-rig: the head rig's pose per frame from the static cameras"
 "$egocap" track-rig --db "$db" --sequence walk
 
-step "5/8 register-mocap: the mocap's clock offset and world from the tracked rig and the mocap's head"
+step "5/8 register-mocap: the mocap's clock offset from the tracked rig and the mocap's head"
 # A lab does not know its mocap system's clock offset to the millisecond: it is
 # estimated here from what was recorded, not read from the studio's truth. The
 # studio's mocap is Captury-like, calibrated with the studio's own cameras, so
