@@ -220,3 +220,8 @@ endforeach()
 # DEPS have no cycle. Seconds; in the unit tier.
 add_test(NAME IncludeGraph COMMAND /usr/bin/python3 ${EGOCAP_SOURCE_ROOT}/scripts/check_includes.py ${EGOCAP_SOURCE_ROOT})
 set_tests_properties(IncludeGraph PROPERTIES LABELS unit)
+
+# Truth only compares: no stage, the CLI or the demo's pipeline reads synth's
+# truth/ but the places scripts/check_truth_reads.py lists (issue 20). Seconds; in the unit tier.
+add_test(NAME TruthReads COMMAND /usr/bin/python3 ${EGOCAP_SOURCE_ROOT}/scripts/check_truth_reads.py ${EGOCAP_SOURCE_ROOT})
+set_tests_properties(TruthReads PROPERTIES LABELS unit)
