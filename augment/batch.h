@@ -48,7 +48,12 @@ struct BatchOptions {
   std::string format = "png";                         ///< "png" (core/png_codec.h: Sub filter, libdeflate level 1) or "jpg" (quality 95)
   int threads = 0;                                    ///< 0 = all hardware threads
   int chunk_images = 32;                              ///< images per transaction
-  bool use_truth_masks = true;   ///< use <session>/truth/<seq>/garment_<cam>/%06d.png when present
+  /// Recolour by synth's garment masks (<session>/truth/<seq>/garment_<cam>/%06d.png,
+  /// when present) instead of the garments keyed from the image: for comparing
+  /// the keyer with the truth only. Off by default: truth only compares, and a
+  /// real session has none (on a wearer rendered by an independent ray-caster
+  /// the keyed matte reached IoU >= 0.99 with that body's mask).
+  bool use_truth_masks = false;
   std::vector<int> truth_skin_ids = {1};  ///< skin id in those masks (synth: tracker::Garment::kSkin = 1)
   int64_t max_images = -1;       ///< stop after this many images this run (-1 = all); the job stays resumable
   std::string job_name;          ///< empty: "augment seed=<seed> out=<absolute out_dir>"

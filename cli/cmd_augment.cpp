@@ -25,7 +25,7 @@ void register_augment(CLI::App& root) {
     int per_frame = 4, threads = 0;
     uint64_t seed = 1;
     int64_t rerender = -1, max_images = -1;
-    bool no_masks = false;
+    bool truth_masks = false;
   };
   static Args a;  // CLI11 binds options to storage that outlives parse()
   cmd->add_option("--db", a.db, "the label store (SQLite)")->required();
@@ -39,7 +39,9 @@ void register_augment(CLI::App& root) {
   cmd->add_option("--sequence", a.sequence, "only this sequence");
   cmd->add_option("--session", a.session, "only this session");
   cmd->add_option("--max-images", a.max_images, "stop after this many images (the job stays resumable)");
-  cmd->add_flag("--no-truth-masks", a.no_masks, "cluster garments even where synth garment masks exist");
+  cmd->add_flag("--truth-masks", a.truth_masks,
+                "recolour by a synth session's garment masks (truth/) instead of the garments keyed from the image: "
+                "for comparisons with the truth only");
   cmd->add_option("--rerender", a.rerender, "re-render the sample with this id into --out (bit for bit)");
   cmd->callback([] {
     if (a.rerender >= 0) {
@@ -57,7 +59,7 @@ void register_augment(CLI::App& root) {
     o.format = a.format;
     o.threads = a.threads;
     o.max_images = a.max_images;
-    o.use_truth_masks = !a.no_masks;
+    o.use_truth_masks = a.truth_masks;
     if (!a.camera.empty()) o.query.camera = a.camera;
     if (!a.sequence.empty()) o.query.sequence = a.sequence;
     if (!a.session.empty()) o.query.session = a.session;

@@ -21,7 +21,8 @@ UNCHECKED = {"synth", "testing", "tests", "bench", "fuzz", "build", "schemas", "
 LITERAL = re.compile(r'"(truth(?:/[^"]*)?)"')
 # The reads still in a stage, each with the issue that removes it.
 KNOWN = {
-    "augment/batch.cpp": "augment's use_truth_masks default (recolouring from synth's garment masks; issue 20)",
+    "augment/batch.cpp": "augment --truth-masks, off by default: recolouring by synth's garment masks, to compare the "
+    "keyer with the truth",
 }
 
 

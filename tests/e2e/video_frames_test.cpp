@@ -114,7 +114,11 @@ bool pipeline(const fs::path& session, const fs::path& work, PipelineRun& run) {
       {"track-rig", "--db", db},
       {"annotate", "--db", db, "--mapping", "captury", "--units", "mm", "--axes", "zxy", "--mocap-offset",
        fmt::format("{:.9f}", offset)},
-      {"augment", "--db", db, "--out", run.samples.string(), "--per-frame", "1", "--threads", "2", "--seed", "7"},
+      // --truth-masks: both sessions recolour the same garment regions, so the
+      // samples differ by the codec's loss alone (keyed from the images, the
+      // garments' clusters move with that loss: 12 grey levels at worst).
+      {"augment", "--db", db, "--out", run.samples.string(), "--per-frame", "1", "--threads", "2", "--seed", "7",
+       "--truth-masks"},
       {"export", "coco", "--db", db, "--out", run.coco.string(), "--images", "copy"}};
   for (const auto& args : steps) {
     const int rc = run_cli(args, log);
