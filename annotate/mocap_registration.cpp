@@ -128,6 +128,9 @@ struct HeadResidual {
   }
 };
 
+/// A number for JSON: NaN or infinity (unknown, unset) as null.
+nlohmann::json num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+
 double largest_sigma(const double* cov3x3) {
   const Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> c(cov3x3);
   const Eigen::SelfAdjointEigenSolver<Mat3> es(0.5 * (c + c.transpose()));
@@ -171,7 +174,6 @@ void MocapRegistrationOptions::validate(const std::string& where) const {
 }
 
 nlohmann::json MocapRegistrationOptions::to_json() const {
-  const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   return {{"world", fixed_world_from_mocap ? nlohmann::json{{"given", rigid_to_json(*fixed_world_from_mocap)}}
                                            : nlohmann::json("estimated")},
           {"offset_min_s", num(offset_min_s)}, {"offset_max_s", num(offset_max_s)}, {"min_overlap", min_overlap},
@@ -196,7 +198,6 @@ std::string MocapRegistrationResult::brief() const {
 }
 
 nlohmann::json MocapRegistrationResult::to_json() const {
-  const auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
   return {{"offset_s", offset_s},
           {"sigma_offset_s", num(sigma_offset_s)},
           {"world_from_mocap", rigid_to_json(world_from_mocap)},
