@@ -36,13 +36,43 @@ struct CheckerboardDetector final : BoardTypeDetector {
     return s / ((2 * r + 1) * (2 * r + 1));
   }
 
+  // findChessboardCornersSB with `flags`, on a large image after a half-size
+  // search (DetectorOptions::chessboard_coarse_min_width_px says why).
+  bool find_corners(const cv::Mat& grey, const cv::Size& pattern, int flags, std::vector<cv::Point2f>* found) const {
+    const int n = pattern.width * pattern.height;
+    if (options.chessboard_coarse_min_width_px == 0 || grey.cols < options.chessboard_coarse_min_width_px)
+      return cv::findChessboardCornersSB(grey, pattern, *found, flags);
+    cv::Mat half;
+    cv::resize(grey, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+    std::vector<cv::Point2f> coarse;
+    if (!cv::findChessboardCornersSB(half, pattern, coarse, 0) || static_cast<int>(coarse.size()) != n) return false;
+    // Half-size pixel centres to full size: (p + 0.5) * 2 - 0.5 (cv::resize's mapping).
+    for (auto& p : coarse) p = cv::Point2f(2.0f * p.x + 0.5f, 2.0f * p.y + 0.5f);
+    double spacing = 0;
+    for (int r = 0; r < pattern.height; ++r)
+      for (int c = 0; c + 1 < pattern.width; ++c)
+        spacing = std::max(spacing, static_cast<double>(cv::norm(coarse[r * pattern.width + c] -
+                                                                  coarse[r * pattern.width + c + 1])));
+    const cv::Rect box = cv::boundingRect(coarse);
+    const int margin = static_cast<int>(1.5 * spacing) + 16;
+    const cv::Rect roi = (box + cv::Size(2 * margin, 2 * margin) - cv::Point(margin, margin)) &
+                         cv::Rect(0, 0, grey.cols, grey.rows);
+    if (cv::findChessboardCornersSB(grey(roi), pattern, *found, flags) && static_cast<int>(found->size()) == n) {
+      for (auto& p : *found) p += cv::Point2f(static_cast<float>(roi.x), static_cast<float>(roi.y));
+      return true;
+    }
+    if (!options.chessboard_subpix) return false;  // the half-size corners alone are too coarse
+    *found = coarse;
+    return true;
+  }
+
   BoardDetection detect_checkerboard(const cv::Mat& grey) {
     BoardDetection out;
     const int C = board.spec().inner_cols, R = board.spec().inner_rows;
     std::vector<cv::Point2f> found;
     const int flags = options.chessboard_flags >= 0 ? options.chessboard_flags
                                                     : (cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
-    if (!cv::findChessboardCornersSB(grey, cv::Size(C, R), found, flags)) return out;
+    if (!find_corners(grey, cv::Size(C, R), flags, &found)) return out;
     if (static_cast<int>(found.size()) != C * R) return out;
     if (options.chessboard_subpix) {
       double d_min = 1e9;

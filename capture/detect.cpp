@@ -32,6 +32,9 @@ void DetectorOptions::validate(const std::string& where) const {
   if (!(max_edge_refine_shift_px > 0))
     throw_input_error(where, "max_edge_refine_shift_px: expected > 0, got {}", max_edge_refine_shift_px);
   if (subpix_half_window < 1) throw_input_error(where, "subpix_half_window: expected >= 1, got {}", subpix_half_window);
+  if (chessboard_coarse_min_width_px < 0)
+    throw_input_error(where, "chessboard_coarse_min_width_px: expected >= 0 (0: off), got {}",
+                      chessboard_coarse_min_width_px);
   if (chessboard_flags < -1) throw_input_error(where, "chessboard_flags: expected -1 or OpenCV's flags, got {}", chessboard_flags);
 }
 

@@ -122,6 +122,18 @@ struct DetectorOptions {
   /// spacing, 2..5 px. Measured on synth's slanted 1280x1024 studio views:
   /// 0.15 px RMS -> 0.09-0.11 px against the true corners.
   bool chessboard_subpix = true;
+  /// Images at least this wide (0: never) are searched first at half size
+  /// with plain findChessboardCornersSB (no flags): where it finds no board,
+  /// there is none to report; where it finds one, the configured search runs
+  /// again at full resolution in a crop around it (1.5 squares and 16 px of
+  /// margin), and when that fails the half-size corners, scaled, go to
+  /// cornerSubPix. Measured on synth's 1280x1024 studio views (checkerboard
+  /// 8 x 5, 22-44 px squares): the plain half-size search finds every board
+  /// that the full EXHAUSTIVE | ACCURACY search finds, at ~1/20 of its cost
+  /// (0.06 against 1.3 s a view on the loaded 2-core machine); a view
+  /// without a board costs the same 1/20. Boards with squares under ~12 px at
+  /// full size are lost by it: smaller images keep the full search.
+  int chessboard_coarse_min_width_px = 960;
 
   /// Throws InputError("<where>: <field>: ...") when a value makes no sense.
   void validate(const std::string& where = "detector options") const;
