@@ -159,7 +159,12 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
     cams[c.name] = store.upsert_camera(
         {sid, c.name, st::CameraKind::kFisheye, camera_model_to_json(cal.model), std::nullopt, rig_from_camera});
   }
+  int sequences_ingested = 0;
   for (const auto& q : s.sequences) {
+    // A studio calibration take carries no labels: calibrate studio reads it
+    // from the session folder, and the store keeps none (storage/vocabulary.h).
+    if (q.kind == st::SequenceKind::kStudioCalibration) continue;
+    ++sequences_ingested;
     st::SequenceRow row{sid, std::nullopt, q.name, q.kind, q.frame_rate_hz, q.num_frames};
     if (subjects.count(q.subject)) row.subject = subjects.at(q.subject);
     const st::SequenceId qid = store.upsert_sequence(row);
@@ -184,7 +189,7 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
   }
   tx.commit();
   out.cameras = static_cast<int>(cams.size());
-  out.sequences = static_cast<int>(s.sequences.size());
+  out.sequences = sequences_ingested;
   return out;
 }
 

@@ -1,5 +1,6 @@
 // egocap ingest SESSION_DIR --db FILE
 // egocap track-rig --db FILE [--session NAME] [--sequence NAME]
+// egocap calibrate studio SESSION_DIR [--sequence NAME] [--out DIR] [--update-session]
 // egocap calibrate studio --board FILE --out FILE.yml IMAGES...
 // egocap calibrate rig SESSION_DIR [--sequence NAME] [--out DIR] [--update-session]
 //
@@ -60,20 +61,65 @@ void register_capture(CLI::App& root) {
   track->callback([] { run_track_rig(db_path, session_name, sequence_name); });
 
   CLI::App* cal = egocap::cli::subcommand(root, "calibrate", "Calibration of the studio and the head rig");
-  CLI::App* studio = cal->add_subcommand("studio", "Intrinsics of a static camera from board images (OpenCV model)");
-  studio->add_option("--board", board_path, "board file (schemas/board.schema.json, or Kalibr's target .yaml)")->required();
-  studio->add_option("--out", out_path, "output calibration (.yml/.yaml/.xml/.json)")->required();
+  // Two forms: the whole ring from a session's studio_calibration take, or
+  // (with --board) one camera's intrinsics from its board images.
+  static std::vector<std::string> studio_args;
+  static std::string studio_sequence, studio_out;
+  static bool studio_update = false;
+  static double studio_huber = 1.0, studio_outlier = 1.5;
+  static int studio_reference = 0, studio_radial = 0;
+  CLI::App* studio = cal->add_subcommand(
+      "studio", "The static ring's intrinsics and poses from a studio_calibration take (joint bundle adjustment); "
+                "with --board, one camera's intrinsics from its images");
+  studio->add_option("ARGS", studio_args, "SESSION_DIR (the ring), or with --board: one camera's board images")
+      ->required();
+  studio->add_option("--board", board_path,
+                     "one camera: board file (schemas/board.schema.json, or Kalibr's target .yaml)");
+  studio->add_option("--out", out_path,
+                     "ring: output folder (default SESSION_DIR/calibration/static/calibrated); one camera: the "
+                     "calibration file (.yml/.yaml/.xml/.json)");
   studio->add_flag("--fix-aspect-ratio", fix_aspect, "keep fx = fy");
-  studio->add_option("IMAGES", images, "board images of one camera")->required();
+  studio->add_option("--radial-terms", studio_radial,
+                     "radial distortion terms k1..kN, 1-3, the others held at 0 (default: 2 for the ring, "
+                     "whose take stays in the volume; 3 for one camera)");
+  studio->add_option("--sequence", studio_sequence, "ring: the studio_calibration sequence (default: the first)");
+  studio->add_option("--reference-frame", studio_reference,
+                     "ring: the frame whose board, flat on the floor at the origin, sets the world")
+      ->capture_default_str();
+  studio->add_option("--huber-px", studio_huber, "ring: Huber loss scale, pixels")->capture_default_str();
+  studio->add_option("--outlier-px", studio_outlier, "ring: views above this RMS (and 3x the median) are dropped")
+      ->capture_default_str();
+  studio->add_flag("--update-session", studio_update, "ring: rewrite session.json to use the calibrated cameras");
   studio->callback([] {
-    egocap::capture::IntrinsicsOptions opt;
-    opt.fix_aspect_ratio = fix_aspect;
-    std::vector<fs::path> paths(images.begin(), images.end());
-    const auto r = egocap::capture::calibrate_intrinsics(egocap::capture::Board::load(board_path), paths, opt);
-    for (const auto& p : r.images_skipped) spdlog::warn("{}: board not found, skipped", p.string());
-    egocap::CameraCalibration c{fs::path(out_path).stem().string(), r.camera, std::nullopt};
-    egocap::save_camera_file(c, out_path);
-    std::cout << r.brief() << "\n";
+    if (!board_path.empty()) {
+      if (out_path.empty()) throw egocap::InputError("calibrate studio --board: --out FILE is required");
+      egocap::capture::IntrinsicsOptions opt;
+      opt.fix_aspect_ratio = fix_aspect;
+      if (studio_radial != 0) opt.radial_terms = studio_radial;
+      std::vector<fs::path> paths(studio_args.begin(), studio_args.end());
+      const auto r = egocap::capture::calibrate_intrinsics(egocap::capture::Board::load(board_path), paths, opt);
+      for (const auto& p : r.images_skipped) spdlog::warn("{}: board not found, skipped", p.string());
+      egocap::CameraCalibration c{fs::path(out_path).stem().string(), r.camera, std::nullopt};
+      egocap::save_camera_file(c, out_path);
+      std::cout << r.brief() << "\n";
+      return;
+    }
+    if (studio_args.size() != 1)
+      throw egocap::InputError(fmt::format(
+          "calibrate studio: expected one SESSION_DIR (or --board FILE and images), got {} arguments",
+          studio_args.size()));
+    const egocap::capture::Session s = egocap::capture::read_session(studio_args[0]);
+    egocap::capture::StudioCalibrationOptions opt;
+    opt.intrinsics.fix_aspect_ratio = fix_aspect;
+    if (studio_radial != 0) opt.intrinsics.radial_terms = studio_radial;
+    opt.reference_frame = studio_reference;
+    opt.huber_px = studio_huber;
+    opt.outlier_view_rms_px = studio_outlier;
+    const auto r = egocap::capture::calibrate_studio(s, studio_sequence, opt);
+    const fs::path out = out_path.empty() ? s.root / "calibration/static/calibrated" : fs::path(out_path);
+    const auto files = egocap::capture::write_studio_calibration(s, r, out, studio_update);
+    std::cout << r.brief();
+    std::cout << "wrote " << files.cameras.size() << " camera files and " << files.report.string() << "\n";
   });
 
   static std::string rig_session, rig_sequence, rig_out;

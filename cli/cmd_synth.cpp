@@ -75,6 +75,10 @@ void register_synth(CLI::App& root) {
   c->add_option("--calib-frames", opt.calibration_frames,
                 "frames of the fisheye_calibration and hand_eye sequences (0: none)")
       ->capture_default_str();
+  c->add_option("--studio-calib-frames", opt.studio_calibration_frames,
+                "frames of a studio_calibration sequence, a large board carried through the volume for egocap "
+                "calibrate studio (0: none)")
+      ->capture_default_str();
   c->add_option("--seed", opt.seed, "random seed (same seed and options: same bytes)")->capture_default_str();
   c->add_option("--cameras", opt.cameras, "number of static cameras")->capture_default_str();
   c->add_option("--board", opt.board, "rig and calibration board type")
@@ -113,7 +117,8 @@ void register_synth(CLI::App& root) {
   c->add_option("--threads", opt.num_threads, "renderer threads (0: all cores)")->capture_default_str();
   static std::vector<std::string> sequences;
   c->add_option("--sequences", sequences,
-                "only these kinds of sequence, comma-separated: capture, fisheye_calibration, hand_eye (default: all)")
+                "only these kinds of sequence, comma-separated: capture, fisheye_calibration, hand_eye, "
+                "studio_calibration (default: all)")
       ->delimiter(',');
   c->callback([] {
     opt.out_dir = out;

@@ -88,12 +88,13 @@ struct PinholeCamera {
 };
 
 /// PinholeCamera's distortion (the formula at the top of this file) on any
-/// scalar: double, or ceres::Jet for autodiff, so that Ceres residuals and
+/// scalar: double, or ceres::Jet for autodiff (the coefficients too, where a
+/// calibration estimates them), so that Ceres residuals and
 /// PinholeCamera share one formula. Normalised (x, y) -> distorted (x', y');
 /// `radial_terms`, when given, receives r², the radial factor's numerator and
 /// its denominator (for Jacobians).
-template <typename T>
-void pinhole_distort(const std::array<double, 8>& distortion, const T& x, const T& y, T* xd, T* yd,
+template <typename T, typename C>
+void pinhole_distort(const std::array<C, 8>& distortion, const T& x, const T& y, T* xd, T* yd,
                      T* radial_terms = nullptr) {
   const auto& [k1, k2, p1, p2, k3, k4, k5, k6] = distortion;
   const T r2 = x * x + y * y;

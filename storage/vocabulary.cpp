@@ -29,7 +29,8 @@ E enum_from_string(const std::string& s, const std::array<const char*, N>& names
 
 constexpr std::array<const char*, 2> kSplitNames = {"train", "validation"};
 constexpr std::array<const char*, 2> kCameraKindNames = {"static", "fisheye"};
-constexpr std::array<const char*, 3> kSequenceKindNames = {"capture", "fisheye_calibration", "hand_eye"};
+constexpr std::array<const char*, 4> kSequenceKindNames = {"capture", "fisheye_calibration", "hand_eye",
+                                                           "studio_calibration"};
 constexpr std::array<const char*, 3> kImageStatusNames = {"ok", "missing", "unreadable"};
 constexpr std::array<const char*, 4> kRigPoseStatusNames = {"ok", "single_view", "interpolated", "missing"};
 constexpr std::array<const char*, 3> kJobStatusNames = {"running", "done", "failed"};

@@ -19,8 +19,13 @@ enum class Split { kTrain, kValidation };                          // "train", "
 enum class CameraKind { kStatic, kFisheye };                       // "static", "fisheye"
 /// capture: a recording of the actor; fisheye_calibration: a board shown to
 /// the fisheye cameras (their intrinsics); hand_eye: the rig board seen by the
-/// static ring while a static board is seen by the fisheyes (board_from_camera).
-enum class SequenceKind { kCapture, kFisheyeCalibration, kHandEye };  // "capture", "fisheye_calibration", "hand_eye"
+/// static ring while a static board is seen by the fisheyes (board_from_camera);
+/// studio_calibration: a board carried through the volume, seen by the static
+/// ring (its intrinsics and extrinsics: egocap calibrate studio). The store
+/// keeps no studio_calibration sequence (ingest passes over it: its frames
+/// carry no labels, and calibrate studio reads it from the session folder).
+enum class SequenceKind { kCapture, kFisheyeCalibration, kHandEye, kStudioCalibration };
+// "capture", "fisheye_calibration", "hand_eye", "studio_calibration"
 /// A frame's image in one view: ok; missing (no file, or past a video's end);
 /// unreadable (a file that does not decode). Neither of the last two is fatal.
 enum class ImageStatus { kOk, kMissing, kUnreadable };             // "ok", "missing", "unreadable"

@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 #include <opencv2/videoio.hpp>
 
+#include "capture/calibrate_studio.h"
 #include "capture/session.h"
 #include "core/camera_io.h"
 #include "core/error.h"
@@ -98,6 +99,7 @@ struct Studio {
   HeadRig rig;
   capture::Board rig_board = capture::Board::from_spec(rig_board_spec("aprilgrid"));
   capture::Board calib_board = capture::Board::from_spec(calibration_board_spec("aprilgrid"));
+  capture::Board studio_board = capture::Board::from_spec(studio_board_spec("aprilgrid"));
 };
 
 json corners_json(const std::vector<CornerView>& corners) {
@@ -197,10 +199,32 @@ capture::BoardSpec checkerboard_calibration_board() {
   return s;
 }
 
+// The studio calibration take's board: large, as a lab prints it for a ring
+// that sees it from 2.5-5 m (an A0 sheet): 4 x 6 tags of 120 mm (~4 px per
+// bit at 4 m in 1280x1024), or 8 x 5 inner corners of 100 mm squares.
+capture::BoardSpec tag_studio_board(capture::BoardSpec s) {
+  s.rows = 4;
+  s.cols = 6;
+  s.tag_size_m = 0.12;
+  s.tag_spacing_m = s.corner_squares ? 0.3 * s.tag_size_m : 0.03;
+  s.first_id = 200;  // distinct from the rig and calibration boards' tags
+  return s;
+}
+
+capture::BoardSpec checkerboard_studio_board() {
+  capture::BoardSpec s = checkerboard_rig_board();
+  s.inner_cols = 8;
+  s.inner_rows = 5;
+  s.square_size_m = 0.10;
+  return s;
+}
+
 constexpr SynthBoard kSynthBoards[] = {
-    {"aprilgrid", aprilgrid_rig_board, [] { return tag_calibration_board(aprilgrid_rig_board()); }},
-    {"kalibr", kalibr_rig_board, [] { return tag_calibration_board(kalibr_rig_board()); }},
-    {"checkerboard", checkerboard_rig_board, checkerboard_calibration_board},
+    {"aprilgrid", aprilgrid_rig_board, [] { return tag_calibration_board(aprilgrid_rig_board()); },
+     [] { return tag_studio_board(aprilgrid_rig_board()); }},
+    {"kalibr", kalibr_rig_board, [] { return tag_calibration_board(kalibr_rig_board()); },
+     [] { return tag_studio_board(kalibr_rig_board()); }},
+    {"checkerboard", checkerboard_rig_board, checkerboard_calibration_board, checkerboard_studio_board},
 };
 
 const SynthBoard& synth_board(const std::string& name) {
@@ -218,6 +242,28 @@ std::span<const SynthBoard> synth_boards() { return kSynthBoards; }
 capture::BoardSpec rig_board_spec(const std::string& name) { return synth_board(name).rig(); }
 
 capture::BoardSpec calibration_board_spec(const std::string& name) { return synth_board(name).calibration(); }
+
+capture::BoardSpec studio_board_spec(const std::string& name) { return synth_board(name).studio(); }
+
+Rigid3 studio_calibration_world_from_board(const capture::Board& board, uint64_t seed, int frame) {
+  if (frame == 0) return capture::floor_world_from_board(board);
+  Random rng = stream(seed, "studio-calibration", static_cast<uint64_t>(frame));
+  const double r = 1.2 * std::sqrt(rng.uniform(0.0, 1.0)), phi = rng.uniform(0.0, 2.0 * kPi);
+  const Vec3 centre_w(r * std::cos(phi), r * std::sin(phi), rng.uniform(0.6, 1.8));
+  // The printed side faces azimuth psi, tilted up by `tilt`; board z (into
+  // the board) is the opposite of that facing direction.
+  const double psi = frame * deg_to_rad(137.50776) + rng.uniform(-0.2, 0.2);
+  const double tilt = deg_to_rad(rng.uniform(-5.0, 35.0)), roll = deg_to_rad(rng.uniform(-30.0, 30.0));
+  const Vec3 facing(std::cos(tilt) * std::cos(psi), std::cos(tilt) * std::sin(psi), std::sin(tilt));
+  const Vec3 z = -facing;
+  const Vec3 x0 = Vec3(-std::sin(psi), std::cos(psi), 0.0);  // horizontal, across the facing direction
+  const Vec3 x = Eigen::AngleAxisd(roll, z) * x0;
+  Mat3 R;
+  R.col(0) = x;
+  R.col(1) = z.cross(x);
+  R.col(2) = z;
+  return Rigid3(R, centre_w - R * board.centre_m());
+}
 
 BodyModel subject_body(uint64_t seed, int subject_index) {
   Random rng = stream(seed, "subject", static_cast<uint64_t>(subject_index));
@@ -276,9 +322,15 @@ void SynthOptions::validate(const std::string& where) const {
                       o.mocap.world_shift_m.x(), o.mocap.world_shift_m.y(), o.mocap.world_shift_m.z());
   for (const std::string& kind : o.sequences)
     if (std::find(std::begin(kSequenceKinds), std::end(kSequenceKinds), kind) == std::end(kSequenceKinds))
-      throw_input_error(where, "sequences: unknown sequence kind '{}' (expected capture, fisheye_calibration or hand_eye)",
+      throw_input_error(where, "sequences: unknown sequence kind '{}' (expected capture, fisheye_calibration, hand_eye or "
+                        "studio_calibration)",
                         kind);
-  if (o.calibration_frames == 0 && !o.sequences.empty() && !o.sequences.count("capture"))
+  if (o.studio_calibration_frames < 0 || o.studio_calibration_frames > 100000)
+    throw_input_error(where, "studio_calibration_frames: expected 0..100000, got {}", o.studio_calibration_frames);
+  if (o.sequences.count("studio_calibration") && o.studio_calibration_frames == 0)
+    throw_input_error(where, "sequences: studio_calibration asked for, but studio_calibration_frames is 0");
+  if (o.calibration_frames == 0 && !o.sequences.empty() && !o.sequences.count("capture") &&
+      (o.sequences.count("fisheye_calibration") || o.sequences.count("hand_eye")))
     throw_input_error(where, "sequences: only calibration sequences asked for, but calibration_frames is 0");
   rig_board_spec(o.board);
   if (!o.custom_motion) make_builtin_motion(o.motion, BodyModel());
@@ -330,6 +382,7 @@ Studio build_studio(const SynthOptions& o) {
   st.statics = make_static_cameras(sco, o.seed);
   st.rig_board = capture::Board::from_spec(rig_board_spec(o.board), "rig board");
   st.calib_board = capture::Board::from_spec(calibration_board_spec(o.board), "calibration board");
+  st.studio_board = capture::Board::from_spec(studio_board_spec(o.board), "studio calibration board");
   HeadRigOptions hro;
   hro.width = o.width;
   hro.height = o.height;
@@ -846,13 +899,57 @@ void write_hand_eye_sequence(const SynthOptions& o, const Studio& st, const Body
   out.studio_truth["sequences"].push_back({{"name", seq}, {"kind", "hand_eye"}, {"subject", subject_id(0)}});
 }
 
+// The studio calibration take: the large board carried through the volume
+// (studio_calibration_world_from_board), nobody else in view; the static ring
+// records it. truth/studio_calibration/board_poses.json has the board's pose
+// per frame, board_corners.json every corner in every view.
+void write_studio_calibration_sequence(const SynthOptions& o, const Studio& st, SessionOut& out) {
+  const std::string seq = "studio_calibration";
+  const fs::path tdir = out.tmp / "truth" / seq;
+  fs::create_directories(tdir);
+  st.studio_board.save(out.tmp / "boards/studio_board.json");
+  capture::SessionSequence ss = sequence_entry(seq, subject_id(0), storage::SequenceKind::kStudioCalibration,
+                                               o.studio_calibration_frames, o.frame_rate_hz);
+  ss.calibration_board = "boards/studio_board.json";
+  std::vector<ViewSink> sinks = view_sinks(out.tmp, "sequences/" + seq + "/static", st.statics, o);
+  json poses = {{"format", "egocap-truth-board-poses"}, {"version", 1}, {"sequence", seq},
+                {"board", "boards/studio_board.json"}, {"frames", json::array()}};
+  json corners = board_corners_json(seq, "boards/studio_board.json", nullptr);
+  ViewOptions vo;
+  vo.noise_sigma = o.noise_sigma;
+  vo.num_threads = o.num_threads;
+  const PosedBody nobody;  // the carrier is out of the picture
+  for (int i = 0; i < o.studio_calibration_frames; ++i) {
+    const Rigid3 world_from_board = studio_calibration_world_from_board(st.studio_board, o.seed, i);
+    poses["frames"].push_back({{"frame", i}, {"time_s", i / o.frame_rate_hz},
+                               {"world_from_board", rigid_to_json(world_from_board)}});
+    json views = json::object();
+    for (size_t c = 0; c < st.statics.size(); ++c) {
+      const StaticFrame sf = render_static_view(nobody, st.studio_board, world_from_board, st.statics[c].model,
+                                                *st.statics[c].cam_from_world, st.static_backgrounds[c], vo,
+                                                stream_seed(o.seed, "sc-static-noise", static_cast<uint64_t>(i), c));
+      sinks[c].write(i, sf.image_bgr8);
+      views[st.statics[c].name] = corners_json(sf.corners);
+      ++out.summary.images_written;
+    }
+    corners["frames"].push_back({{"frame", i}, {"static_views", views}});
+    out.progress.advance();
+  }
+  finish_views(sinks, st.statics, ss.static_views);
+  write_json_file(tdir / "board_poses.json", poses);
+  write_json_file(tdir / "board_corners.json", corners);
+  out.session.sequences.push_back(ss);
+  out.studio_truth["sequences"].push_back({{"name", seq}, {"kind", "studio_calibration"}, {"subject", subject_id(0)}});
+}
+
 }  // namespace
 
 SynthSummary synthesize_session(const SynthOptions& o) {
   o.validate();
   const auto keep = [&o](const char* kind) { return o.sequences.empty() || o.sequences.count(kind) > 0; };
   const bool keep_capture = keep("capture"), keep_fisheye_calibration = keep("fisheye_calibration"),
-             keep_hand_eye = keep("hand_eye");
+             keep_hand_eye = keep("hand_eye"),
+             keep_studio_calibration = keep("studio_calibration") && o.studio_calibration_frames > 0;
   const auto t0 = std::chrono::steady_clock::now();
   const Staging staging = make_staging_folder(o);
   SynthSummary summary;
@@ -863,7 +960,8 @@ SynthSummary synthesize_session(const SynthOptions& o) {
     const std::vector<BodyModel> bodies = make_subjects(o, session);
     const int64_t total = (keep_capture ? static_cast<int64_t>(o.subjects) * o.frames : 0) +
                           (keep_fisheye_calibration ? o.calibration_frames : 0) +
-                          (keep_hand_eye ? o.calibration_frames : 0);
+                          (keep_hand_eye ? o.calibration_frames : 0) +
+                          (keep_studio_calibration ? o.studio_calibration_frames : 0);
     Progress progress("synth", total, "frames", o.quiet);
     const std::string motion_name = o.custom_motion ? o.custom_motion_name : o.motion;
     SessionOut out{staging.tmp,
@@ -878,6 +976,7 @@ SynthSummary synthesize_session(const SynthOptions& o) {
       if (keep_fisheye_calibration) write_fisheye_calibration_sequence(o, st, out);
       if (keep_hand_eye) write_hand_eye_sequence(o, st, bodies[0], out);
     }
+    if (keep_studio_calibration) write_studio_calibration_sequence(o, st, out);
     progress.finish();
     write_json_file(staging.tmp / "truth/mocap.json", out.mocap_truth);
     write_json_file(staging.tmp / "truth/studio.json", out.studio_truth);

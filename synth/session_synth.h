@@ -5,12 +5,13 @@
 // Layout written into the output folder (paths relative to it):
 //   session.json                              capture/session.h manifest
 //   boards/rig_board.json, boards/calib_board.json
+//   boards/studio_board.json                  with a studio_calibration sequence only
 //   calibration/static/camNN.yml              OpenCV FileStorage, cam_from_world (rvec/tvec)
 //   calibration/fisheye/fisheye_{left,right}.txt   OCamCalib calib_results.txt
 //   calibration/rig/rig.json                  schemas/rig.schema.json: the true rig, as a calibrated
 //                                             session carries it (calibrate rig --update-session
 //                                             replaces it)
-//   sequences/<seq>/static/<cam>/%06d.png     capture and hand_eye sequences
+//   sequences/<seq>/static/<cam>/%06d.png     capture, hand_eye and studio_calibration sequences
 //   sequences/<seq>/fisheye/<cam>/%06d.png
 //   sequences/<seq>/mocap.bvh                 capture sequences (mocap.h)
 //   truth/studio.json                         schemas/truth-studio.schema.json
@@ -24,11 +25,13 @@
 //                                             surface also each label's class with the occluders
 //                                             grown and shrunk by 1 cm)
 //   truth/<seq>/board_corners.json            schemas/truth-board-corners.schema.json
+//   truth/studio_calibration/board_poses.json  the take's world_from_board per frame
 //   truth/<seq>/alpha_<fisheye>/%06d.png      8-bit, round(255 · alpha)
 //   truth/<seq>/garment_<fisheye>/%06d.png    8-bit tracker::Garment ids
 // Sequences: one capture sequence per subject (named after the motion, with
 // "_sNN" when there are several subjects), then "fisheye_calibration" and
-// "hand_eye" (unless calibration_frames = 0). SynthOptions::sequences keeps
+// "hand_eye" (unless calibration_frames = 0), then "studio_calibration" (when
+// studio_calibration_frames > 0). SynthOptions::sequences keeps
 // only some of those kinds: a kept sequence is byte-identical to the same
 // sequence of the full session (each draws from its own random streams).
 //
@@ -58,6 +61,10 @@ struct SynthOptions {
   bool force = false;             ///< replace a non-empty out_dir
   int frames = 30;                ///< frames per capture sequence
   int calibration_frames = 24;    ///< frames of each calibration sequence (0 = none)
+  /// Frames of the studio_calibration sequence: a large board carried through
+  /// the volume, seen by the static ring (egocap calibrate studio). 0 (the
+  /// default): none, and no boards/studio_board.json.
+  int studio_calibration_frames = 0;
   uint64_t seed = 1;
   int cameras = 8;                ///< static cameras
   std::string board = "aprilgrid";  ///< a synth_boards() name: "aprilgrid", "kalibr" (Kalibr-style AprilGrid), "checkerboard"
@@ -80,8 +87,9 @@ struct SynthOptions {
   std::string body = "gaussians";
   int num_threads = 0;            ///< renderer threads (0 = all cores)
   bool quiet = false;             ///< no progress output
-  /// Kinds of sequence to write: "capture", "fisheye_calibration", "hand_eye"
-  /// (kSequenceKinds). Empty: all of them. Truth, boards and calibrations are
+  /// Kinds of sequence to write: "capture", "fisheye_calibration", "hand_eye",
+  /// "studio_calibration" (kSequenceKinds). Empty: all of them (the last only
+  /// when studio_calibration_frames > 0). Truth, boards and calibrations are
   /// written whatever is kept.
   std::set<std::string> sequences;
 
@@ -90,7 +98,7 @@ struct SynthOptions {
 };
 
 /// The sequence kinds SynthOptions::sequences may name, in the order written.
-inline constexpr const char* kSequenceKinds[] = {"capture", "fisheye_calibration", "hand_eye"};
+inline constexpr const char* kSequenceKinds[] = {"capture", "fisheye_calibration", "hand_eye", "studio_calibration"};
 
 struct SynthSummary {
   std::filesystem::path session_json;
@@ -113,11 +121,13 @@ tracker::BodyModel subject_body(uint64_t seed, int subject_index);
 SurfaceBody surface_subject_body(uint64_t seed, int subject_index, const tracker::BodyModel& skeleton);
 
 /// A board synth prints, chosen by SynthOptions::board: the rig board
-/// the studio ring sees and the calibration board the fisheyes see.
+/// the studio ring sees, the calibration board the fisheyes see and the
+/// large board of the studio calibration take.
 struct SynthBoard {
   std::string_view name;  ///< SynthOptions::board's word
   capture::BoardSpec (*rig)();
   capture::BoardSpec (*calibration)();
+  capture::BoardSpec (*studio)();
 };
 /// Every board synth prints: "aprilgrid", "kalibr" (Kalibr's AprilGrid), "checkerboard".
 std::span<const SynthBoard> synth_boards();
@@ -126,5 +136,14 @@ std::span<const SynthBoard> synth_boards();
 /// InputError naming the field `board` for a name it has not.
 capture::BoardSpec rig_board_spec(const std::string& name);
 capture::BoardSpec calibration_board_spec(const std::string& name);
+capture::BoardSpec studio_board_spec(const std::string& name);
+
+/// Where the studio calibration take holds its board in frame `frame`: frame 0
+/// flat on the floor at the origin (capture::floor_world_from_board, the world
+/// frame's reference), then at random places of the volume (within 1.2 m of
+/// its axis, 0.6-1.8 m high), its printed side turned to a new azimuth each
+/// frame (the golden angle, so the ring's cameras take turns), tilted up to
+/// 35 degrees and rolled up to 30. From stream(seed, "studio-calibration").
+Rigid3 studio_calibration_world_from_board(const capture::Board& board, uint64_t seed, int frame);
 
 }  // namespace egocap::synth

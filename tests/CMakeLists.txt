@@ -109,11 +109,18 @@ egocap_synth_fixture(mocapreg-checkerboard-s3 --board checkerboard --seed 3 --fr
   --resolution 640x512 --threads 2 --mocap-noise 0 --mocap-world-yaw 30 --mocap-world-shift 0.6,-0.4,0.05
   --mocap-offset 0.42)
 
+# A studio calibration take of 30 frames (the AprilGrid studio board carried
+# through the volume) and 3 walk frames, 1280x1024 (at 640x512 the ring's
+# poses come out 4-5 mm off): calibrate studio, then track-rig with its
+# cameras (tests/capture/calibrate_studio_e2e_test.cpp).
+egocap_synth_fixture(studio-aprilgrid-s1 --board aprilgrid --seed 1 --frames 3 --calib-frames 0
+  --studio-calib-frames 30 --sequences capture,studio_calibration --resolution 1280x1024 --threads 2)
+
 # Which fixtures each executable's tests read (all of its tests wait for them).
 egocap_fixtures_for(test_capture_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 walk-kalibr-s1
   handeye-aprilgrid-s1 handeye-aprilgrid-s2 handeye-checkerboard-s1 handeye-checkerboard-s2
-  fisheye-s1-640x512 fisheye-s2-640x512 fisheye-s3-640x512 fisheye-s1-1280x1024)
+  fisheye-s1-640x512 fisheye-s2-640x512 fisheye-s3-640x512 fisheye-s1-1280x1024 studio-aprilgrid-s1)
 egocap_fixtures_for(test_annotate_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 lens-aprilgrid-s1)
 egocap_fixtures_for(test_e2e kill-checkerboard-s1 mocapreg-checkerboard-s3)
