@@ -97,8 +97,8 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
   }
   // The target, 1 mm / 0.05 degrees per camera in the world that the
   // reference board (frame 0, flat on the floor) sets, is the bound. Measured
-  // on this take: worst centre 0.45 mm, rotation 0.022 deg, focal 0.19 px
-  // (Ceres' 1-sigma 0.23-0.45 mm); focal bound 0.5 px.
+  // on this take (k1 k2 p1 p2, the default): worst centre 0.47 mm, rotation
+  // 0.023 deg, focal 0.20 px (Ceres' 1-sigma 0.23-0.45 mm); focal bound 0.5 px.
   EXPECT_LE(worst_mm, 1.0);
   EXPECT_LE(worst_deg, 0.05);
   EXPECT_LE(worst_focal, 0.5);
@@ -134,7 +134,7 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
   std::printf("  track-rig: calibrated ring %d of %d frames solved, worst %.3f mm; true ring %d, worst %.3f mm\n",
               solved, test::kWalkFrames, worst_pose_mm, solved_true, worst_pose_true_mm);
   EXPECT_EQ(solved, test::kWalkFrames);
-  // Measured: worst 0.339 mm with the calibrated ring, 0.184 mm with the
+  // Measured: worst 0.335 mm with the calibrated ring, 0.184 mm with the
   // true one. Bound: the true ring's + 0.5 mm.
   EXPECT_LE(worst_pose_mm, worst_pose_true_mm + 0.5);
   fs::remove_all(dir);
