@@ -110,11 +110,11 @@ egocap_synth_fixture(mocapreg-checkerboard-s3 --board checkerboard --seed 3 --fr
   --mocap-offset 0.42)
 
 # A studio calibration take of 30 frames (the AprilGrid studio board carried
-# through the volume) and 3 walk frames, 1280x1024 (at 640x512 the ring's
-# poses come out 4-5 mm off): calibrate studio, then track-rig with its
-# cameras (tests/capture/calibrate_studio_e2e_test.cpp).
-egocap_synth_fixture(studio-aprilgrid-s1 --board aprilgrid --seed 1 --frames 3 --calib-frames 0
-  --studio-calib-frames 30 --sequences capture,studio_calibration --resolution 1280x1024 --threads 2)
+# through the volume), 1280x1024 (at 640x512 the ring's poses come out 4-5 mm
+# off): calibrate studio, then track-rig with its cameras on walk-aprilgrid-s1,
+# the same studio (tests/capture/calibrate_studio_e2e_test.cpp).
+egocap_synth_fixture(studio-aprilgrid-s1 --board aprilgrid --seed 1 --frames 1 --calib-frames 0
+  --studio-calib-frames 30 --sequences studio_calibration --resolution 1280x1024 --threads 2)
 
 # Which fixtures each executable's tests read (all of its tests wait for them).
 egocap_fixtures_for(test_capture_e2e

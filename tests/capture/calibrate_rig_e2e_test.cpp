@@ -98,6 +98,12 @@ void update_session(const std::string& board, uint64_t seed) {
   ASSERT_EQ(run(""), 0) << test::read_text(log);
   const Session updated = read_session(dir);
   const nlohmann::json report = read_json_file(out / "rig_calibration.json");
+  validate_json(report, "rig-calibration", "report");
+  for (const auto& c : report["cameras"]) {
+    // calibrate_synth_session's bounds (this run is AprilGridSeed1's too).
+    EXPECT_LT(c["rms_px"].get<double>(), 0.35) << label;
+    EXPECT_GE(c["frames_used"].get<int>(), 10) << label;
+  }
   const RigDefinition truth = load_rig(root / "truth/rig.json");
   ASSERT_TRUE(updated.rig) << label << ": the manifest names no rig file";
   EXPECT_EQ(fs::weakly_canonical(*updated.rig), fs::weakly_canonical(out / "rig.json"));
@@ -136,5 +142,6 @@ void update_session(const std::string& board, uint64_t seed) {
 TEST(CalibrateRigSynth, UpdateSessionAprilGridSeed1) { update_session("aprilgrid", 1); }
 TEST(CalibrateRigSynth, CheckerboardSeed1) { calibrate_synth_session("checkerboard", 1); }
 TEST(CalibrateRigSynth, CheckerboardSeed2) { calibrate_synth_session("checkerboard", 2); }
-TEST(CalibrateRigSynth, AprilGridSeed1) { calibrate_synth_session("aprilgrid", 1); }
+// AprilGrid seed 1: UpdateSessionAprilGridSeed1 runs it, with every bound of
+// calibrate_synth_session (one solve of the same session instead of two).
 TEST(CalibrateRigSynth, AprilGridSeed2) { calibrate_synth_session("aprilgrid", 2); }

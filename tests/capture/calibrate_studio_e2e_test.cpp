@@ -1,9 +1,10 @@
 // egocap calibrate studio (the ring) end to end on a synth studio_calibration
 // take (fixture studio-aprilgrid-s1, tests/CMakeLists.txt): detection in the
 // rendered images, the joint bundle adjustment, through the CLI, then
-// --update-session, ingest and track-rig with the calibrated cameras; only
-// then truth/studio.json (every camera's true intrinsics and pose) and
-// truth/walk/rig_poses.json.
+// --update-session, and ingest and track-rig with the calibrated cameras on
+// the walk of the same studio (fixture walk-aprilgrid-s1: seed, cameras and
+// resolution make the ring, synth/studio.h); only then truth/studio.json
+// (every camera's true intrinsics and pose) and truth/walk/rig_poses.json.
 #include <unistd.h>
 
 #include <cmath>
@@ -103,40 +104,44 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
   EXPECT_LE(worst_deg, 0.05);
   EXPECT_LE(worst_focal, 0.5);
 
-  // Track the walk with the calibrated ring, and with the studio's true one.
-  const nlohmann::json true_poses = read_json_file(root / "truth/walk/rig_poses.json");
-  const auto track = [&](const fs::path& session_dir, const fs::path& db, int* solved, double* worst_mm_out) {
-    test::ShellResult t = run_cli(fmt::format("ingest '{}' --db '{}'", session_dir.string(), db.string()));
-    ASSERT_EQ(t.exit_code, 0) << t.output;
-    t = run_cli(fmt::format("track-rig --db '{}'", db.string()));
-    ASSERT_EQ(t.exit_code, 0) << t.output;
-    storage::OpenOptions ro;
-    ro.read_only = true;
-    auto store = storage::Store::open(db, ro);
-    const auto sid = store.sessions().at(0).id;
-    EXPECT_FALSE(store.find_sequence(sid, "studio_calibration")) << "ingest stored the calibration take";
-    const auto seq = store.find_sequence(sid, "walk");
-    ASSERT_TRUE(seq);
-    std::map<storage::FrameId, int64_t> index_of;
-    for (const auto& f : store.frames(*seq)) index_of[f.id] = f.row.index;
-    for (const auto& row : store.rig_poses(*seq)) {
-      if (row.status != storage::RigPoseStatus::kOk) continue;
-      const int64_t frame = index_of.at(row.frame);
-      const Rigid3 truth_pose = truth_rigid(true_poses["frames"][static_cast<size_t>(frame)]["world_from_rig"]);
-      *worst_mm_out = std::max(*worst_mm_out, 1e3 * translation_distance_m(*row.world_from_rig, truth_pose));
-      ++*solved;
-    }
-  };
-  int solved = 0, solved_true = 0;
-  double worst_pose_mm = 0, worst_pose_true_mm = 0;
-  track(dir, dir / "calibrated.db", &solved, &worst_pose_mm);
-  track(root, dir / "true.db", &solved_true, &worst_pose_true_mm);
-  std::printf("  track-rig: calibrated ring %d of %d frames solved, worst %.3f mm; true ring %d, worst %.3f mm\n",
-              solved, test::kWalkFrames, worst_pose_mm, solved_true, worst_pose_true_mm);
+  // The walk of the same studio, its manifest copied and pointed at the
+  // calibrated cameras, then ingest and track-rig.
+  const fs::path walk = test::walk_session("aprilgrid", 1);
+  const nlohmann::json walk_truth = read_json_file(walk / "truth/studio.json");
+  ASSERT_EQ(walk_truth["static_cameras"], truth["static_cameras"]) << "walk-aprilgrid-s1 is another studio";
+  capture::Session walk_copy = capture::read_session(walk);
+  walk_copy.root = dir / "walk";
+  fs::create_directories(walk_copy.root);
+  for (auto& sc : walk_copy.static_cameras) sc.calibration = updated.find_static_camera(sc.name)->calibration;
+  capture::write_session(walk_copy, walk_copy.root);
+  const fs::path db = dir / "walk.db";
+  r = run_cli(fmt::format("ingest '{}' --db '{}'", walk_copy.root.string(), db.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_cli(fmt::format("track-rig --db '{}'", db.string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json true_poses = read_json_file(walk / "truth/walk/rig_poses.json");
+  storage::OpenOptions ro;
+  ro.read_only = true;
+  auto store = storage::Store::open(db, ro);
+  const auto seq = store.find_sequence(store.sessions().at(0).id, "walk");
+  ASSERT_TRUE(seq);
+  std::map<storage::FrameId, int64_t> index_of;
+  for (const auto& f : store.frames(*seq)) index_of[f.id] = f.row.index;
+  int solved = 0;
+  double worst_pose_mm = 0;
+  for (const auto& row : store.rig_poses(*seq)) {
+    if (row.status != storage::RigPoseStatus::kOk) continue;
+    const Rigid3 truth_pose =
+        truth_rigid(true_poses["frames"][static_cast<size_t>(index_of.at(row.frame))]["world_from_rig"]);
+    worst_pose_mm = std::max(worst_pose_mm, 1e3 * translation_distance_m(*row.world_from_rig, truth_pose));
+    ++solved;
+  }
+  std::printf("  track-rig with the calibrated ring: %d of %d frames solved, worst %.3f mm\n", solved,
+              test::kWalkFrames, worst_pose_mm);
   EXPECT_EQ(solved, test::kWalkFrames);
-  // Measured: worst 0.335 mm with the calibrated ring, 0.184 mm with the
-  // true one. Bound: the true ring's + 0.5 mm.
-  EXPECT_LE(worst_pose_mm, worst_pose_true_mm + 0.5);
+  // Measured: worst 0.335 mm with the calibrated ring (0.184 mm with the
+  // true one, the same three frames). Bound 2x.
+  EXPECT_LE(worst_pose_mm, 0.7);
   fs::remove_all(dir);
 }
 
