@@ -440,8 +440,8 @@ StudioCalibrationResult calibrate_studio(const Session& session, const std::stri
     if (pass == 1) {
       // The covariance of each camera's pose, scaled by the residual variance.
       ceres::Covariance::Options copts;
-      copts.algorithm_type = ceres::DENSE_SVD;
-      copts.null_space_rank = -1;
+      // Sparse: the dense Jacobian of a 120-frame take is ~0.4 GB (1.9 GB peak with DENSE_SVD).
+      copts.algorithm_type = ceres::SPARSE_QR;
       ceres::Covariance cov(copts);
       std::vector<std::pair<const double*, const double*>> blocks;
       for (auto& w : world_from_cam) blocks.push_back({w.aa, w.aa}), blocks.push_back({w.t, w.t});

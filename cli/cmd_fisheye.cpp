@@ -1,24 +1,29 @@
 // egocap calibrate fisheye --images DIR|VIDEO --board BOARD.json --out calib_results.txt
 //                          [--json MODEL.json] [--report REPORT.json]
+//                          [--update-session SESSION_DIR --camera NAME]
 // Detects the board in every image (or video frame), calibrates the OCamCalib
 // model (capture/fisheye_images.h) and writes OCamCalib's calib_results.txt,
 // with the lens's image circle seen in the images as an egocap comment line
 // after the last block (where OCamCalib's C reader stops reading), also in
 // --json (image_circle) and --report (image_circle, with the rim's angles).
 
+#include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "capture/fisheye_images.h"
+#include "capture/session.h"
 #include "cli/checks.h"
 #include "cli/registry.h"
 #include "core/camera_io.h"
+#include "core/error.h"
 #include "core/json_io.h"
 #include "core/log.h"
 
 namespace {
 
 struct FisheyeArgs {
-  std::string images, board, out, json, report;
+  std::string images, board, out, json, report, update_session, camera;
   int pol_degree = 4;
   int threads = 2;
   int video_stride = 1;
@@ -40,7 +45,20 @@ void register_fisheye(CLI::App& root) {
       ->check(egocap::cli::integer_in(1, 64));
   cmd->add_option("--video-stride", args.video_stride, "Use every n-th video frame")
       ->check(egocap::cli::integer_in(1, 100000));
+  cmd->add_option("--update-session", args.update_session,
+                  "SESSION_DIR: rewrite its session.json so that fisheye camera --camera uses the written --out");
+  cmd->add_option("--camera", args.camera, "with --update-session: the session's fisheye camera calibrated");
   cmd->callback([] {
+    // The session first: a wrong camera name fails before the calibration's work.
+    std::optional<egocap::capture::Session> session;
+    if (!args.update_session.empty() || !args.camera.empty()) {
+      if (args.update_session.empty() || args.camera.empty())
+        throw egocap::InputError("calibrate fisheye: --update-session SESSION_DIR and --camera NAME go together");
+      session = egocap::capture::read_session(args.update_session);
+      if (!session->find_fisheye_camera(args.camera))
+        throw egocap::InputError(fmt::format("{}: --camera: no fisheye camera '{}' in the session",
+                                             args.update_session, args.camera));
+    }
     const egocap::capture::Board board = egocap::capture::Board::load(args.board);
     const auto frames = egocap::capture::read_calibration_frames(args.images, args.video_stride);
     if (!egocap::cli::quiet()) spdlog::info("detecting the board in {} images from {}", frames.size(), args.images);
@@ -74,6 +92,11 @@ void register_fisheye(CLI::App& root) {
                      egocap::rad_to_deg(run.image_circle_angles->max_rad), args.out);
       else
         spdlog::info("calibration images: {}", run.image_circle.brief());
+    }
+    if (session) {
+      for (auto& fc : session->fisheye_cameras)
+        if (fc.name == args.camera) fc.calibration = std::filesystem::absolute(args.out);
+      egocap::capture::write_session(*session, session->root);
     }
     std::cout << run.brief() << " -> " << args.out << "\n";
   });
