@@ -176,11 +176,23 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
     for (const auto* views : {&q.static_views, &q.fisheye_views})
       for (const auto& [cam, src] : *views) {
         FrameReader reader(src);
+        int video_frames = 0;
         for (int i = 0; i < q.num_frames; ++i) {
           const auto status = reader.probe(i);
           if (status != st::ImageStatus::kOk) ++missing_per_cam[cam], ++out.frame_images_missing;
+          else ++video_frames;
           images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), rel(reader.path_of(i), s.root), status});
         }
+        // A missing still is a dropped frame; a video that ends early is a
+        // manifest that does not describe the recording (the store keeps nothing).
+        if (src.video && video_frames < q.num_frames)
+          throw_input_error(src.video->string(),
+                            "camera '{}' of sequence '{}': {}, but the manifest says num_frames {} (fix num_frames "
+                            "in {}, or the recording)",
+                            cam, q.name,
+                            video_frames == 0 ? std::string("the video does not open or has no frames")
+                                              : fmt::format("the video has {} frames", video_frames),
+                            q.num_frames, (s.root / "session.json").string());
       }
     store.upsert_frame_images(images);
     out.frames += q.num_frames;

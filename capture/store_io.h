@@ -39,7 +39,10 @@ struct IngestSummary {
 
 /// Records the session (manifest, subjects, cameras with their calibrations
 /// and rig poses, sequences, frames and per-frame image status) in one
-/// transaction. Missing frames are recorded, and logged per camera, not fatal.
+/// transaction. Missing image files are recorded, and logged per camera, not
+/// fatal; a video view with fewer frames than the sequence's num_frames is an
+/// InputError naming the file and both counts (nothing is stored). A
+/// studio_calibration sequence is not stored (calibrate studio reads it).
 /// Fisheye rig_from_camera: from the session's rig file, else
 /// rig_from_board · board_from_camera from the camera's board_from_camera file.
 /// A fisheye lens's field of view (what annotate bounds visibility by): its

@@ -63,8 +63,9 @@ double mean_abs_diff(const cv::Mat& a, const cv::Mat& b) {
 }
 
 /// A copy of `root` (links to its folders) whose walk sequence's fisheye
-/// views are mp4 videos under fisheye_video/<camera>.mp4. Returns the views' names.
-std::vector<std::string> video_session(const fs::path& root, const fs::path& dir) {
+/// views are mp4 videos under fisheye_video/<camera>.mp4, each of the first
+/// `frames` stills. Returns the views' names.
+std::vector<std::string> video_session(const fs::path& root, const fs::path& dir, int frames = kFrames) {
   fs::remove_all(dir);
   fs::create_directories(dir / "fisheye_video");
   for (const auto& e : fs::directory_iterator(root))
@@ -79,7 +80,7 @@ std::vector<std::string> video_session(const fs::path& root, const fs::path& dir
           egocap::FrameSource::image_sequence(root / view.at("images").get<std::string>(), view.value("first_index", 0));
       const std::string rel = "fisheye_video/" + cam + ".mp4";
       cv::VideoWriter w;
-      for (int i = 0; i < kFrames; ++i) {
+      for (int i = 0; i < frames; ++i) {
         egocap::FrameStatus st{};
         const cv::Mat bgr = stills.read(i, &st);
         EXPECT_EQ(st, egocap::FrameStatus::kOk) << cam << " frame " << i;
@@ -266,6 +267,28 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
   EXPECT_GT(sum_coco, 0.0);  // the frames did come through the lossy codec
   std::error_code ec;
   fs::remove_all(work, ec);
+}
+
+// A video that ends before the manifest's num_frames is a manifest that
+// does not describe the recording: ingest names the file and both counts,
+// exits 2 and stores nothing (issue 20's bad input).
+TEST(VideoFrames, AVideoShorterThanTheManifestIsRefusedAtIngest) {
+  const fs::path stills = test::fixture_session("kill-checkerboard-s1");
+  const fs::path work = fs::path(EGOCAP_TEST_TMP) / fmt::format("video_short_{}", ::getpid());
+  fs::remove_all(work);
+  const fs::path videos = work / "video_session";
+  video_session(stills, videos, 10);
+  const fs::path db = work / "short.db", log = work / "ingest.log";
+  EXPECT_EQ(run_cli({"ingest", videos.string(), "--db", db.string()}, log), 2) << test::read_text(log);
+  const std::string out = test::read_text(log);
+  EXPECT_NE(out.find("fisheye_video/fisheye_left.mp4: camera 'fisheye_left' of sequence 'walk': the video has 10 "
+                     "frames, but the manifest says num_frames 40"),
+            std::string::npos)
+      << out;
+  if (fs::exists(db)) {
+    EXPECT_EQ(rows(db, "SELECT COUNT(*) FROM sessions"), (std::vector<std::vector<std::string>>{{"0"}}));
+  }
+  fs::remove_all(work);
 }
 
 }  // namespace
