@@ -9,6 +9,7 @@
 #include <Eigen/Eigenvalues>
 #include <opencv2/calib3d.hpp>
 
+#include "capture/board_fit.h"
 #include "capture/detect.h"
 #include "capture/rig.h"
 #include "core/camera_io.h"
@@ -36,6 +37,8 @@ Rigid3 from_cv(const cv::Mat& r, const cv::Mat& t) {
   return Rigid3(rr, Vec3(t.at<double>(0), t.at<double>(1), t.at<double>(2)));
 }
 
+}  // namespace
+
 double reprojection_rms(const CameraModel& cam, const Board& board, const std::vector<CornerObservation>& obs,
                         const Rigid3& cam_from_board) {
   double s = 0;
@@ -49,8 +52,6 @@ double reprojection_rms(const CameraModel& cam, const Board& board, const std::v
   }
   return n ? std::sqrt(s / n) : 0;
 }
-
-}  // namespace
 
 std::optional<Rigid3> ray_pnp(const CameraModel& cam, const Board& board, const std::vector<CornerObservation>& obs) {
   std::vector<Vec3> rays, pts;
@@ -116,36 +117,11 @@ class ProjectModel : public ceres::SizedCostFunction<2, 3> {
   const CameraModel* cam_;
 };
 
-// Parameter blocks: a rigid transform a_from_b as rotation vector (3) + translation (3).
-struct Pose6 {
-  double aa[3];
-  double t[3];
-  static Pose6 from(const Rigid3& r) {
-    Pose6 p;
-    const Vec3 a = r.rotation_vector();
-    for (int i = 0; i < 3; ++i) p.aa[i] = a[i], p.t[i] = r.translation[i];
-    return p;
-  }
-  Rigid3 rigid() const { return Rigid3::from_rotation_vector(Vec3(aa[0], aa[1], aa[2]), Vec3(t[0], t[1], t[2])); }
-};
-
 // Rig board pose W_i parameterised as rotation vector + board-centre position in the world.
 struct BoardPose {
   double aa[3];
   double c[3];
 };
-
-template <typename T>
-void apply(const T* aa, const T* t, const T* x, T* y) {  // y = R(aa) x + t
-  ceres::AngleAxisRotatePoint(aa, x, y);
-  for (int i = 0; i < 3; ++i) y[i] += t[i];
-}
-template <typename T>
-void apply_inverse(const T* aa, const T* t, const T* y, T* x) {  // x = R(aa)^T (y - t)
-  const T minus[3] = {-aa[0], -aa[1], -aa[2]};
-  const T d[3] = {y[0] - t[0], y[1] - t[1], y[2] - t[2]};
-  ceres::AngleAxisRotatePoint(minus, d, x);
-}
 
 // A calibration-board corner in fisheye c at frame i.
 // Parameters: Z (world_from_calib: aa, t), W_i (aa, board centre), X_c (board_from_camera: aa, t).

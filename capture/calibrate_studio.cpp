@@ -2,12 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 #include <ceres/ceres.h>
-#include <ceres/rotation.h>
 #include <opencv2/calib3d.hpp>
 
+#include "capture/board_fit.h"
 #include "capture/track.h"
 #include "core/camera_io.h"
 #include "core/error.h"
@@ -38,13 +37,58 @@ std::string IntrinsicsResult::brief() const {
                      camera.fx, camera.fy, camera.cx, camera.cy);
 }
 
+namespace {
+
+// cv::calibrateCamera on one camera's views of the board (each a set of
+// detected corners), with the model terms `options` asks for.
+struct PinholeFit {
+  PinholeCamera camera;
+  double rms_px = 0;
+  std::vector<Rigid3> cam_from_board;  ///< per view
+};
+
+PinholeFit fit_pinhole(const Board& board, const std::vector<const std::vector<CornerObservation>*>& views,
+                       const cv::Size& size, const IntrinsicsOptions& options) {
+  std::vector<std::vector<cv::Point3f>> obj;
+  std::vector<std::vector<cv::Point2f>> img;
+  for (const auto* corners : views) {
+    obj.emplace_back(), img.emplace_back();
+    for (const auto& c : *corners) {
+      const Vec3 x = *board.corner_point(c.corner_id);
+      obj.back().emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z()));
+      img.back().emplace_back(static_cast<float>(c.uv_px.x()), static_cast<float>(c.uv_px.y()));
+    }
+  }
+  int flags = 0;
+  if (options.fix_aspect_ratio) flags |= cv::CALIB_FIX_ASPECT_RATIO;
+  if (options.zero_tangential) flags |= cv::CALIB_ZERO_TANGENT_DIST;
+  if (options.radial_terms < 3) flags |= cv::CALIB_FIX_K3;
+  if (options.radial_terms < 2) flags |= cv::CALIB_FIX_K2;
+  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
+  std::vector<cv::Mat> rvecs, tvecs;
+  PinholeFit out;
+  out.rms_px = cv::calibrateCamera(obj, img, size, K, dist, rvecs, tvecs, flags,
+                                   cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
+  PinholeCamera& c = out.camera;
+  c.width = size.width, c.height = size.height;
+  c.fx = K.at<double>(0, 0), c.fy = K.at<double>(1, 1), c.cx = K.at<double>(0, 2), c.cy = K.at<double>(1, 2);
+  for (int k = 0; k < std::min<int>(8, static_cast<int>(dist.total())); ++k)
+    c.distortion[static_cast<size_t>(k)] = dist.at<double>(k);
+  for (size_t k = 0; k < rvecs.size(); ++k)
+    out.cam_from_board.push_back(Rigid3::from_rotation_vector(
+        Vec3(rvecs[k].at<double>(0), rvecs[k].at<double>(1), rvecs[k].at<double>(2)),
+        Vec3(tvecs[k].at<double>(0), tvecs[k].at<double>(1), tvecs[k].at<double>(2))));
+  return out;
+}
+
+}  // namespace
+
 IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std::filesystem::path>& images,
                                       const IntrinsicsOptions& options) {
   options.validate();
   IntrinsicsResult out;
   BoardDetector det(board, options.detector);
-  std::vector<std::vector<cv::Point3f>> obj;
-  std::vector<std::vector<cv::Point2f>> img;
+  std::vector<BoardDetection> detections;
   cv::Size size;
   for (const auto& p : images) {
     cv::Mat m;
@@ -58,43 +102,23 @@ IntrinsicsResult calibrate_intrinsics(const Board& board, const std::vector<std:
     if (m.size() != size)
       throw_input_error(p.string(), "image is {}x{}, the first image was {}x{}: one camera's images must share a size",
                         m.cols, m.rows, size.width, size.height);
-    const BoardDetection d = det.detect(m);
+    BoardDetection d = det.detect(m);
     if (static_cast<int>(d.corners.size()) < options.min_corners) {
       out.images_skipped.push_back(p);
       continue;
     }
-    std::vector<cv::Point3f> o;
-    std::vector<cv::Point2f> i;
-    for (const auto& c : d.corners) {
-      const Vec3 x = *board.corner_point(c.corner_id);
-      o.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z()));
-      i.emplace_back(static_cast<float>(c.uv_px.x()), static_cast<float>(c.uv_px.y()));
-    }
-    obj.push_back(o);
-    img.push_back(i);
+    detections.push_back(std::move(d));
     out.images_used.push_back(p);
   }
-  if (obj.size() < 3)
+  if (detections.size() < 3)
     throw InputError(fmt::format("calibrate studio: the board was found in only {} of {} images (need at least 3)",
-                                 obj.size(), images.size()));
-  int flags = 0;
-  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
-  if (options.fix_aspect_ratio) flags |= cv::CALIB_FIX_ASPECT_RATIO;
-  if (options.zero_tangential) flags |= cv::CALIB_ZERO_TANGENT_DIST;
-  if (options.radial_terms < 3) flags |= cv::CALIB_FIX_K3;
-  if (options.radial_terms < 2) flags |= cv::CALIB_FIX_K2;
-  std::vector<cv::Mat> rvecs, tvecs;
-  out.rms_px = cv::calibrateCamera(obj, img, size, K, dist, rvecs, tvecs, flags,
-                                   cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
-  PinholeCamera& c = out.camera;
-  c.width = size.width, c.height = size.height;
-  c.fx = K.at<double>(0, 0), c.fy = K.at<double>(1, 1), c.cx = K.at<double>(0, 2), c.cy = K.at<double>(1, 2);
-  for (int k = 0; k < std::min<int>(8, static_cast<int>(dist.total())); ++k)
-    c.distortion[static_cast<size_t>(k)] = dist.at<double>(k);
-  for (size_t k = 0; k < rvecs.size(); ++k)
-    out.cam_from_board.push_back(Rigid3::from_rotation_vector(
-        Vec3(rvecs[k].at<double>(0), rvecs[k].at<double>(1), rvecs[k].at<double>(2)),
-        Vec3(tvecs[k].at<double>(0), tvecs[k].at<double>(1), tvecs[k].at<double>(2))));
+                                 detections.size(), images.size()));
+  std::vector<const std::vector<CornerObservation>*> views;
+  for (const auto& d : detections) views.push_back(&d.corners);
+  PinholeFit fit = fit_pinhole(board, views, size, options);
+  out.camera = fit.camera;
+  out.rms_px = fit.rms_px;
+  out.cam_from_board = std::move(fit.cam_from_board);
   return out;
 }
 
@@ -118,18 +142,8 @@ struct RingView {
   double rms_px = 0;
 };
 
-// The parameter blocks of the bundle adjustment.
+// The intrinsics block of the bundle adjustment (poses are Pose6, capture/board_fit.h).
 constexpr int kIntrinsics = 9;  // fx fy cx cy k1 k2 p1 p2 k3
-struct PoseBlock {
-  double aa[3] = {0, 0, 0};  // angle-axis of a_from_b
-  double t[3] = {0, 0, 0};
-  PoseBlock() = default;
-  explicit PoseBlock(const Rigid3& r) {
-    const Vec3 v = r.rotation_vector();
-    for (int k = 0; k < 3; ++k) aa[k] = v[k], t[k] = r.translation[k];
-  }
-  Rigid3 rigid() const { return Rigid3::from_rotation_vector(Vec3(aa[0], aa[1], aa[2]), Vec3(t[0], t[1], t[2])); }
-};
 
 // A board corner seen in a view: pixel residual of its projection through the
 // camera's intrinsics and world_from_cam (parametrised so: the camera centre
@@ -142,14 +156,9 @@ struct RingCornerResidual {
   template <typename T>
   bool operator()(const T* intr, const T* cam_aa, const T* cam_c, const T* board_aa, const T* board_t, T* r) const {
     const T x[3] = {T(board_point.x()), T(board_point.y()), T(board_point.z())};
-    T pw[3];
-    ceres::AngleAxisRotatePoint(board_aa, x, pw);
-    for (int k = 0; k < 3; ++k) pw[k] += board_t[k];
-    // p_cam = R_wc^T (p_w - c): rotate by the inverse angle-axis.
-    const T d[3] = {pw[0] - cam_c[0], pw[1] - cam_c[1], pw[2] - cam_c[2]};
-    const T inv_aa[3] = {-cam_aa[0], -cam_aa[1], -cam_aa[2]};
-    T pc[3];
-    ceres::AngleAxisRotatePoint(inv_aa, d, pc);
+    T pw[3], pc[3];
+    apply(board_aa, board_t, x, pw);
+    apply_inverse(cam_aa, cam_c, pw, pc);  // p_cam = R_wc^T (p_w - c)
     if (!(pc[2] > T(1e-6))) return false;
     const std::array<T, 8> dist = {intr[4], intr[5], intr[6], intr[7], intr[8], T(0), T(0), T(0)};
     T xd, yd;
@@ -167,21 +176,6 @@ PinholeCamera camera_from_block(const double* intr, int width, int height, bool 
   c.fx = intr[0], c.fy = equal_focal ? intr[0] : intr[1], c.cx = intr[2], c.cy = intr[3];
   for (int k = 0; k < 5; ++k) c.distortion[static_cast<size_t>(k)] = intr[4 + k];
   return c;
-}
-
-// RMS over a view's corners under a camera and poses.
-double view_rms(const PinholeCamera& cam, const Rigid3& cam_from_world, const Rigid3& world_from_board,
-                const Board& board, const std::vector<CornerObservation>& corners) {
-  double s2 = 0;
-  int n = 0;
-  const Rigid3 cam_from_board = cam_from_world * world_from_board;
-  for (const auto& c : corners) {
-    const auto uv = cam.project(cam_from_board * *board.corner_point(c.corner_id));
-    if (!uv) return std::numeric_limits<double>::infinity();
-    s2 += (*uv - c.uv_px).squaredNorm();
-    ++n;
-  }
-  return n ? std::sqrt(s2 / n) : 0;
 }
 
 const SessionSequence& find_studio_sequence(const Session& s, const std::string& name) {
@@ -280,11 +274,6 @@ StudioCalibrationResult calibrate_studio(const Session& session, const std::stri
   out.reference_frame = options.reference_frame;
   out.world_from_reference_board = options.world_from_reference_board.value_or(floor_world_from_board(board));
   out.cameras.resize(static_cast<size_t>(num_cameras));
-  int flags = cv::CALIB_USE_LU;
-  if (options.intrinsics.fix_aspect_ratio) flags |= cv::CALIB_FIX_ASPECT_RATIO;
-  if (options.intrinsics.zero_tangential) flags |= cv::CALIB_ZERO_TANGENT_DIST;
-  if (options.intrinsics.radial_terms < 3) flags |= cv::CALIB_FIX_K3;
-  if (options.intrinsics.radial_terms < 2) flags |= cv::CALIB_FIX_K2;
   // A camera that never sees the board is the first thing to name (all of them).
   std::string blind, few;
   for (int c = 0; c < num_cameras; ++c) {
@@ -304,29 +293,12 @@ StudioCalibrationResult calibrate_studio(const Session& session, const std::stri
     StudioCameraResult& r = out.cameras[c];
     r.calibration.name = name;
     r.views_detected = static_cast<int>(views[c].size());
-    std::vector<std::vector<cv::Point3f>> obj;
-    std::vector<std::vector<cv::Point2f>> img;
-    for (const RingView& v : views[c]) {
-      obj.emplace_back(), img.emplace_back();
-      for (const auto& k : v.corners) {
-        const Vec3 x = *board.corner_point(k.corner_id);
-        obj.back().emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z()));
-        img.back().emplace_back(static_cast<float>(k.uv_px.x()), static_cast<float>(k.uv_px.y()));
-      }
-    }
-    cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist;
-    std::vector<cv::Mat> rvecs, tvecs;
-    r.initial_rms_px = cv::calibrateCamera(obj, img, sizes[c], K, dist, rvecs, tvecs, flags,
-                                           cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
-    PinholeCamera& p = r.initial;
-    p.width = sizes[c].width, p.height = sizes[c].height;
-    p.fx = K.at<double>(0, 0), p.fy = K.at<double>(1, 1), p.cx = K.at<double>(0, 2), p.cy = K.at<double>(1, 2);
-    for (int k = 0; k < std::min<int>(5, static_cast<int>(dist.total())); ++k)
-      p.distortion[static_cast<size_t>(k)] = dist.at<double>(k);
-    for (size_t k = 0; k < views[c].size(); ++k)
-      views[c][k].cam_from_board = Rigid3::from_rotation_vector(
-          Vec3(rvecs[k].at<double>(0), rvecs[k].at<double>(1), rvecs[k].at<double>(2)),
-          Vec3(tvecs[k].at<double>(0), tvecs[k].at<double>(1), tvecs[k].at<double>(2)));
+    std::vector<const std::vector<CornerObservation>*> corners;
+    for (const RingView& v : views[c]) corners.push_back(&v.corners);
+    const PinholeFit fit = fit_pinhole(board, corners, sizes[c], options.intrinsics);
+    r.initial = fit.camera;
+    r.initial_rms_px = fit.rms_px;
+    for (size_t k = 0; k < views[c].size(); ++k) views[c][k].cam_from_board = fit.cam_from_board[k];
   }
 
   // 3. The pose graph: cameras placed from posed frames, frames from placed
@@ -371,16 +343,16 @@ StudioCalibrationResult calibrate_studio(const Session& session, const std::stri
 
   // 4. The bundle adjustment, then once more without the outlier views.
   std::vector<std::array<double, kIntrinsics>> intr(static_cast<size_t>(num_cameras));
-  std::vector<PoseBlock> world_from_cam(static_cast<size_t>(num_cameras));
-  std::vector<PoseBlock> board_pose(static_cast<size_t>(seq.num_frames));
+  std::vector<Pose6> world_from_cam(static_cast<size_t>(num_cameras));
+  std::vector<Pose6> board_pose(static_cast<size_t>(seq.num_frames));
   for (int c = 0; c < num_cameras; ++c) {
     const PinholeCamera& p = out.cameras[c].initial;
     intr[c] = {p.fx, p.fy, p.cx, p.cy, p.distortion[0], p.distortion[1], p.distortion[2], p.distortion[3],
                p.distortion[4]};
-    world_from_cam[c] = PoseBlock(cam_from_world[c]->inverse());
+    world_from_cam[c] = Pose6::from(cam_from_world[c]->inverse());
   }
   for (int f = 0; f < seq.num_frames; ++f)
-    if (world_from_board[f]) board_pose[f] = PoseBlock(*world_from_board[f]);
+    if (world_from_board[f]) board_pose[f] = Pose6::from(*world_from_board[f]);
   const bool equal_focal = options.intrinsics.fix_aspect_ratio;
   std::vector<int> held;  // intrinsics entries the model holds
   if (equal_focal) held.push_back(1);
@@ -433,7 +405,7 @@ StudioCalibrationResult calibrate_studio(const Session& session, const std::stri
       const Rigid3 cfw = world_from_cam[c].rigid().inverse();
       for (RingView& v : views[c]) {
         if (!world_from_board[v.frame]) continue;
-        v.rms_px = view_rms(cam, cfw, board_pose[v.frame].rigid(), board, v.corners);
+        v.rms_px = reprojection_rms(CameraModel(cam), board, v.corners, cfw * board_pose[v.frame].rigid());
         if (!v.outlier) rms_of_all.push_back(v.rms_px);
       }
     }
