@@ -85,6 +85,7 @@ include_directories(SYSTEM ${OpenCV_INCLUDE_DIRS})
 set(EGOCAP_SOURCE_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 set(EGOCAP_SCHEMA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/schemas)
 include(cmake/EgocapPch.cmake)
+include(cmake/EgocapUnity.cmake)
 include(cmake/EgocapLibrary.cmake)
 
 add_subdirectory(core)

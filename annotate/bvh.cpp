@@ -10,14 +10,10 @@
 
 #include "core/error.h"
 #include "core/json_io.h"
+#include "core/text.h"
 
 namespace egocap::annotate {
 namespace {
-
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return s;
-}
 
 bool parse_double(std::string_view s, double* out) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
@@ -72,7 +68,7 @@ class Tokenizer {
   }
   void expect_word(const char* word) {
     Token t = expect_any(word);
-    if (lower(t.text) != lower(word)) throw_input_error(source_, "line {}: expected '{}', got '{}'", t.line, word, t.text);
+    if (ascii_lower(t.text) != ascii_lower(word)) throw_input_error(source_, "line {}: expected '{}', got '{}'", t.line, word, t.text);
   }
   double expect_number(const char* what) {
     Token t = expect_any(what);
@@ -102,7 +98,7 @@ void parse_joint(Tokenizer& tz, const std::string& src, Bvh& bvh, int parent, st
   bool have_offset = false;
   while (true) {
     Token t = tz.expect_any("OFFSET, CHANNELS, JOINT, End Site or '}'");
-    const std::string kw = lower(t.text);
+    const std::string kw = ascii_lower(t.text);
     if (kw == "}") break;
     if (kw == "offset") {
       Vec3 o;
@@ -224,7 +220,7 @@ std::string fmt_num(double v, int precision) {
 
 bool bvh_channel_from_string(const std::string& s, BvhChannel* out) {
   static const char* names[] = {"xposition", "yposition", "zposition", "xrotation", "yrotation", "zrotation"};
-  const std::string l = lower(s);
+  const std::string l = ascii_lower(s);
   for (int i = 0; i < 6; ++i)
     if (l == names[i]) {
       *out = static_cast<BvhChannel>(i);
@@ -245,7 +241,7 @@ int Bvh::find(const std::string& name) const {
 }
 
 double metres_per_unit_from_string(const std::string& units, const std::string& where) {
-  const std::string u = lower(units);
+  const std::string u = ascii_lower(units);
   if (u == "m" || u == "metre" || u == "meter" || u == "metres" || u == "meters") return 1.0;
   if (u == "cm") return 0.01;
   if (u == "mm") return 0.001;
@@ -339,7 +335,7 @@ Bvh parse_bvh(const std::string& text, const std::string& source, const BvhReadO
   Token t;
   while (true) {
     t = tz.expect_any("ROOT or MOTION");
-    const std::string kw = lower(t.text);
+    const std::string kw = ascii_lower(t.text);
     if (kw == "root") {
       Token n = tz.expect_any("root name");
       parse_joint(tz, source, bvh, -1, n.text, &channel_count, 0);
@@ -360,7 +356,7 @@ Bvh parse_bvh(const std::string& text, const std::string& source, const BvhReadO
   auto read_header_number = [&](const char* label, const std::vector<std::string>& words) {
     for (size_t i = 0; i < words.size(); ++i) {
       Token w = tz.expect_any(label);
-      std::string lw = lower(w.text);
+      std::string lw = ascii_lower(w.text);
       const bool last = i + 1 == words.size();
       if (last) {
         if (lw == words[i] + ":") continue;
@@ -435,7 +431,7 @@ Bvh parse_bvh(const std::string& text, const std::string& source, const BvhReadO
 
   // Units: scale offsets and position channels to metres.
   double scale = 1;
-  if (lower(options.units) == "auto") {
+  if (ascii_lower(options.units) == "auto") {
     const double h = body_height(bvh);
     // Plausible human sizes (roughly 1.0-2.5 m): accept the unit whose
     // interpretation lands there; the ranges do not overlap.

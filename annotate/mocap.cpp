@@ -8,14 +8,10 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/text.h"
 
 namespace egocap::annotate {
 namespace {
-
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return s;
-}
 
 std::string trim(std::string_view s) {
   size_t a = 0, b = s.size();
@@ -79,7 +75,7 @@ PositionClip parse_position_csv(const std::string& text, const std::string& sour
   std::map<std::string, int> joint_index;
   std::vector<std::array<int, 3>> joint_cols;
   for (size_t c = 0; c < header.size(); ++c) {
-    const std::string h = lower(header[c]);
+    const std::string h = ascii_lower(header[c]);
     if (h == "time" || h == "time_s" || h == "t" || h == "timestamp" || h == "time (s)") {
       time_col = static_cast<int>(c);
       continue;
@@ -243,9 +239,9 @@ std::vector<Rigid3> MocapClip::sample(double t_s) const {
 }
 
 MocapClip load_mocap(const std::filesystem::path& path, const MocapReadOptions& options) {
-  std::string format = lower(options.format);
+  std::string format = ascii_lower(options.format);
   if (format == "auto") {
-    const std::string ext = lower(path.extension().string());
+    const std::string ext = ascii_lower(path.extension().string());
     if (ext == ".bvh")
       format = "bvh";
     else if (ext == ".csv" || ext == ".tsv" || ext == ".txt")
@@ -261,7 +257,7 @@ MocapClip load_mocap(const std::filesystem::path& path, const MocapReadOptions& 
   }
   if (format == "csv") {
     CsvReadOptions o;
-    o.units = lower(options.units) == "auto" ? "m" : options.units;
+    o.units = ascii_lower(options.units) == "auto" ? "m" : options.units;
     o.frame_rate_hz = options.csv_frame_rate_hz;
     return MocapClip(read_position_csv(path, o));
   }

@@ -8,6 +8,7 @@
 #include "core/random.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/text.h"
 
 namespace egocap::augment {
 
@@ -280,8 +281,7 @@ BackgroundLibrary BackgroundLibrary::from_folder(const std::filesystem::path& fo
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(folder)) {
     if (!e.is_regular_file()) continue;
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    const std::string ext = lower_extension(e.path());
     if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".tif" || ext == ".tiff" ||
         ext == ".exr" || ext == ".bmp" || ext == ".webp")
       files.push_back(e.path());

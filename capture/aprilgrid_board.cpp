@@ -14,6 +14,8 @@ namespace egocap::capture {
 using nlohmann::json;
 
 namespace {
+// Named so that a unity build (EGOCAP_UNITY) can hold every board type in one file.
+namespace aprilgrid_board {
 
 class AprilGridPattern final : public BoardPattern {
  public:
@@ -203,10 +205,12 @@ std::shared_ptr<const BoardPattern> make_pattern(const BoardSpec& spec, const st
   return pattern;
 }
 
+}  // namespace aprilgrid_board
 }  // namespace
 
 const BoardLayout& aprilgrid_layout() {
-  static const BoardLayout layout{read_json, read_kalibr, write_json, make_pattern};
+  static const BoardLayout layout{aprilgrid_board::read_json, aprilgrid_board::read_kalibr,
+                                  aprilgrid_board::write_json, aprilgrid_board::make_pattern};
   return layout;
 }
 

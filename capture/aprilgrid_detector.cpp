@@ -22,6 +22,8 @@
 
 namespace egocap::capture {
 namespace {
+// Named so that a unity build (EGOCAP_UNITY) can hold every board type in one file.
+namespace aprilgrid_detector {
 
 /// The image of board-plane point (x, y) under a 3×3 homography (CV_64F, as
 /// cv::findHomography returns it).
@@ -964,11 +966,13 @@ std::unique_ptr<BoardTypeDetector> make_detector(const Board& board, const Detec
   return std::make_unique<AprilGridDetector>(board, options);
 }
 
+}  // namespace aprilgrid_detector
 }  // namespace
 
 const BoardTypeInfo& aprilgrid_type_info() {
   static const BoardTypeInfo info{BoardType::aprilgrid, "aprilgrid", &aprilgrid_layout(), /*saddle_corners=*/false,
-                                  make_detector, detect_fisheye_calibration, tag_edges, describe};
+                                  aprilgrid_detector::make_detector, aprilgrid_detector::detect_fisheye_calibration,
+                                  aprilgrid_detector::tag_edges, aprilgrid_detector::describe};
   return info;
 }
 

@@ -14,6 +14,8 @@ namespace egocap::capture {
 using nlohmann::json;
 
 namespace {
+// Named so that a unity build (EGOCAP_UNITY) can hold every board type in one file.
+namespace checkerboard_board {
 
 class CheckerboardPattern final : public BoardPattern {
  public:
@@ -85,10 +87,12 @@ std::shared_ptr<const BoardPattern> make_pattern(const BoardSpec& spec, const st
   return pattern;
 }
 
+}  // namespace checkerboard_board
 }  // namespace
 
 const BoardLayout& checkerboard_layout() {
-  static const BoardLayout layout{read_json, read_kalibr, write_json, make_pattern};
+  static const BoardLayout layout{checkerboard_board::read_json, checkerboard_board::read_kalibr,
+                                  checkerboard_board::write_json, checkerboard_board::make_pattern};
   return layout;
 }
 

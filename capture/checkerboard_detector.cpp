@@ -17,6 +17,8 @@
 
 namespace egocap::capture {
 namespace {
+// Named so that a unity build (EGOCAP_UNITY) can hold every board type in one file.
+namespace checkerboard_detector {
 
 struct CheckerboardDetector final : BoardTypeDetector {
   Board board;
@@ -218,11 +220,13 @@ std::unique_ptr<BoardTypeDetector> make_detector(const Board& board, const Detec
   return std::make_unique<CheckerboardDetector>(board, options);
 }
 
+}  // namespace checkerboard_detector
 }  // namespace
 
 const BoardTypeInfo& checkerboard_type_info() {
   static const BoardTypeInfo info{BoardType::checkerboard, "checkerboard", &checkerboard_layout(), /*saddle_corners=*/true,
-                                  make_detector, detect_fisheye_calibration, grid_edges, describe};
+                                  checkerboard_detector::make_detector, checkerboard_detector::detect_fisheye_calibration,
+                                  checkerboard_detector::grid_edges, checkerboard_detector::describe};
   return info;
 }
 

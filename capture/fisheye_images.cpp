@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/frame_source.h"
 #include "core/image_io.h"
+#include "core/text.h"
 
 namespace egocap::capture {
 namespace fs = std::filesystem;
@@ -19,8 +20,7 @@ namespace fs = std::filesystem;
 namespace {
 
 bool is_image_file(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+  const std::string ext = lower_extension(p);
   return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff";
 }
 

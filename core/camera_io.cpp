@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/json_io.h"
+#include "core/text.h"
 
 namespace egocap {
 namespace fs = std::filesystem;
@@ -19,12 +20,6 @@ namespace {
 /// The largest image side a camera file may give, pixels: far beyond any
 /// sensor, small enough that sizes and pixel counts stay in int.
 constexpr int kMaxImageSidePx = 1 << 16;
-
-std::string lower_extension(const fs::path& p) {
-  std::string ext = p.extension().string();
-  for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return ext;
-}
 
 // ------------------------------------------------------ calib_results.txt --
 

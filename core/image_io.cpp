@@ -14,6 +14,7 @@
 
 #include "core/error.h"
 #include "core/json_io.h"
+#include "core/text.h"
 
 namespace egocap {
 namespace {
@@ -33,12 +34,6 @@ cv::Mat swap_red_blue(const cv::Mat& image) {
 // OIIO's PNG path decodes a 1280x1024 frame in ~116 ms against ~57 ms for
 // cv::imread, and the RGB<->BGR copy comes on top. Every other format (TIFF,
 // EXR, DPX, ...) goes through OpenImageIO.
-std::string lower_extension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  for (auto& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return ext;
-}
-
 bool is_png_or_jpeg(const std::filesystem::path& path) {
   const std::string ext = lower_extension(path);
   return ext == ".png" || ext == ".jpg" || ext == ".jpeg";

@@ -16,6 +16,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/json_io.h"
+#include "core/text.h"
 
 namespace egocap {
 
@@ -250,8 +251,7 @@ bool decode_png_fast(const uint8_t* data, size_t size, cv::Mat& out, const std::
 }
 
 cv::Mat read_image_fast(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const std::string ext = lower_extension(path);
   if (ext != ".png") return read_image(path);
   thread_local std::vector<uint8_t> bytes;
   {
@@ -277,8 +277,7 @@ void write_png_fast(const std::filesystem::path& path, const cv::Mat& bgr) {
 }
 
 void write_image_fast(const std::filesystem::path& path, const cv::Mat& bgr) {
-  std::string ext = path.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  const std::string ext = lower_extension(path);
   if (ext == ".png" && bgr.type() == CV_8UC3) {
     write_png_fast(path, bgr);
     return;

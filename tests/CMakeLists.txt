@@ -120,7 +120,8 @@ egocap_synth_fixture(studio-aprilgrid-s1 --board aprilgrid --seed 1 --frames 1 -
 egocap_fixtures_for(test_capture_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 walk-kalibr-s1
   handeye-aprilgrid-s1 handeye-aprilgrid-s2 handeye-checkerboard-s1 handeye-checkerboard-s2
-  fisheye-s1-640x512 fisheye-s2-640x512 fisheye-s3-640x512 fisheye-s1-1280x1024 studio-aprilgrid-s1)
+  fisheye-s1-640x512 fisheye-s2-640x512 fisheye-s3-640x512 fisheye-s1-1280x1024 studio-aprilgrid-s1
+  lens-aprilgrid-s1)
 egocap_fixtures_for(test_annotate_e2e
   walk-aprilgrid-s1 walk-aprilgrid-s2 walk-checkerboard-s1 walk-checkerboard-s2 lens-aprilgrid-s1)
 egocap_fixtures_for(test_e2e kill-checkerboard-s1 mocapreg-checkerboard-s3)
@@ -151,6 +152,7 @@ function(egocap_test_executable target module tier)
     target_compile_options(${target} PRIVATE -O1)
   endif()
   egocap_precompile_headers(${target} TEST <gtest/gtest.h> <gmock/gmock.h>)
+  egocap_unity(${target})
   # Tests that drive the CLI need `egocap`: build it with any test target.
   add_dependencies(${target} egocap)
   if(tier STREQUAL "unit" OR tier STREQUAL "fuzz-smoke")

@@ -86,6 +86,11 @@ std::string read_file_bytes(const fs::path& path) {
   return s.str();
 }
 
+}  // namespace
+
+// What Viewer::Impl keeps of the store. Not in the anonymous namespace: a type
+// of it may not be a member of Viewer::Impl, which has linkage, once this file
+// is included by another (GCC's -Wsubobject-linkage; cmake/EgocapUnity.cmake).
 struct FrameInfo {
   SessionId session;
   SequenceId sequence;
@@ -106,8 +111,6 @@ struct SessionInfo {
   std::map<std::string, SequenceId> sequences;
   std::vector<storage::Stored<storage::SubjectId, storage::SubjectRow>> subjects;
 };
-
-}  // namespace
 
 // ---------------------------------------------------------------------------
 std::vector<std::optional<Vec2>> project_board(const BoardGeometry& board, const CameraModel& camera,

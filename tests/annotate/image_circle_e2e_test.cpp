@@ -47,17 +47,13 @@
 #include "core/skeleton.h"
 #include "storage/store.h"
 #include "tests/capture/synth_util.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 using namespace egocap;
 namespace fs = std::filesystem;
 
 namespace {
-
-int run_cli(const std::string& args, const fs::path& log) {
-  const std::string cmd = fmt::format("'{}' --quiet {} >> '{}' 2>&1", EGOCAP_CLI, args, log.string());
-  return std::system(cmd.c_str());
-}
 
 /// `root` linked into `dir` (nothing copied), with session.json's walk mocap
 /// replaced by a CSV of the true label points and, when given, the fisheye
@@ -163,22 +159,22 @@ fs::path without_circles(const fs::path& db, const fs::path& copy) {
   return copy;
 }
 
-struct Figures {
+struct LensFigures {
   Count after, before;
   int changed = 0;  ///< labels visible before, not labelled after
   int other_changes = 0;
 };
 
 // `extra` goes on annotate's command line.
-Figures annotate_variant(const fs::path& session, const fs::path& work, const std::string& name, const fs::path& log,
+LensFigures annotate_variant(const fs::path& session, const fs::path& work, const std::string& name, const fs::path& log,
                          const std::string& extra = "") {
-  Figures f;
+  LensFigures f;
   const fs::path db = work / (name + ".db"), db_before = work / (name + "_no_circle.db");
-  EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << test::read_text(log);
-  EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << test::read_text(log);
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << test::read_text(log);
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << test::read_text(log);
   without_circles(db, db_before);
   for (const fs::path& d : {db, db_before})
-    EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0 --no-occlusion{}",
+    EXPECT_EQ(test::run_egocap_logged(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0 --no-occlusion{}",
                                   d.string(), (session / "truth_mapping.json").string(), extra),
                       log),
               0)
@@ -206,7 +202,7 @@ TEST(ImageCircleE2e, NoVisibleLabelOnTheBlackBorderOfSynthLenses) {
   const fs::path log = work / "cli.log";
 
   // The session as synth writes it.
-  const Figures synth = annotate_variant(variant_session(root, work / "synth", {}), work, "synth_lens_files", log);
+  const LensFigures synth = annotate_variant(variant_session(root, work / "synth", {}), work, "synth_lens_files", log);
   EXPECT_GT(synth.after.labelled, 10);
   EXPECT_EQ(synth.after.on_dark, 0);
   EXPECT_EQ(synth.after.outside_circle, 0);
@@ -216,7 +212,7 @@ TEST(ImageCircleE2e, NoVisibleLabelOnTheBlackBorderOfSynthLenses) {
   std::map<std::string, fs::path> lenses;
   for (const std::string cam : {"fisheye_left", "fisheye_right"}) {
     const fs::path out = work / (cam + ".txt"), report = work / (cam + "_report.json");
-    ASSERT_EQ(run_cli(fmt::format("calibrate fisheye --images '{}' --board '{}' --out '{}' --report '{}'",
+    ASSERT_EQ(test::run_egocap_logged(fmt::format("calibrate fisheye --images '{}' --board '{}' --out '{}' --report '{}'",
                                   (root / "sequences/fisheye_calibration/fisheye" / cam).string(),
                                   (root / "boards/calib_board.json").string(), out.string(), report.string()),
                       log),
@@ -239,7 +235,7 @@ TEST(ImageCircleE2e, NoVisibleLabelOnTheBlackBorderOfSynthLenses) {
                 calibrated.image_circle->radius_px, truth.max_rho_px());
     lenses[cam] = out;
   }
-  const Figures calibrated = annotate_variant(variant_session(root, work / "calibrated", lenses), work,
+  const LensFigures calibrated = annotate_variant(variant_session(root, work / "calibrated", lenses), work,
                                               "calibrated_lens_files", log);
   EXPECT_GT(calibrated.after.labelled, 10);
   EXPECT_EQ(calibrated.after.on_dark, 0);
@@ -272,7 +268,7 @@ TEST(ImageCircleE2e, NoVisibleLabelOnTheBlackBorderOfSynthLenses) {
     }
     rim_points.push_back(pts);
   }
-  const Figures rim = annotate_variant(variant_session(root, work / "rim", lenses, &rim_points), work,
+  const LensFigures rim = annotate_variant(variant_session(root, work / "rim", lenses, &rim_points), work,
                                        "calibrated_lens_files_rim_points", log,
                                        // The rim points are no body: their "head" lies near the lens rim,
                                        // 1.6 m from the rig, so annotate's head-to-rig check is off here.
@@ -354,7 +350,7 @@ TEST(ImageCircleE2e, RealLensFileSessionLabelsStopAtTheLensCircle) {
            {"fisheye_right", {{"images", "sequences/walk/fisheye_right/%06d.png"}}}}}}}}};
   write_json_file(root / "session.json", manifest);
   const fs::path db = work / "labels.db", log = work / "cli.log";
-  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", root.string(), db.string()), log), 0) << test::read_text(log);
+  ASSERT_EQ(test::run_egocap_logged(fmt::format("ingest '{}' --db '{}'", root.string(), db.string()), log), 0) << test::read_text(log);
 
   storage::Store store = storage::Store::open(db);
   std::map<std::string, OCamCamera> stored;

@@ -39,6 +39,7 @@
 #include "core/skeleton.h"
 #include "storage/store.h"
 #include "tests/capture/synth_util.h"
+#include "tests/shell_command.h"
 #include "tests/test_paths.h"
 
 using namespace egocap;
@@ -64,11 +65,6 @@ struct Figures {
                        confusion[0][1] + confusion[0][2] + confusion[1][0] + confusion[2][0]);
   }
 };
-
-int run_cli(const std::string& args, const fs::path& log) {
-  const std::string cmd = fmt::format("'{}' --quiet {} >> '{}' 2>&1", EGOCAP_CLI, args, log.string());
-  return std::system(cmd.c_str());
-}
 
 /// Original (not mirrored) labels of `seq` in the store against the truth.
 Figures compare(const fs::path& db_file, const fs::path& session, const std::string& seq) {
@@ -142,7 +138,7 @@ fs::path noise_free_bvh_session(const fs::path& root, const fs::path& dir, const
   fs::remove_all(dir);
   fs::create_directories(dir);
   const fs::path tiny = dir.parent_path() / "mocap0_synth";
-  EXPECT_EQ(run_cli(fmt::format("synth --out '{}' --force --board {} --seed {} --frames {} --calib-frames 0 "
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("synth --out '{}' --force --board {} --seed {} --frames {} --calib-frames 0 "
                                 "--cameras 2 --resolution 64x64 --mocap-noise 0 --threads 1",
                                 tiny.string(), board, seed, test::kWalkFrames),
                     log),
@@ -186,23 +182,23 @@ Run annotate_session(const std::string& board, uint64_t seed) {
   const fs::path csv_session = truth_mocap_session(root, work / "session", "walk");
   const fs::path bvh_session = noise_free_bvh_session(root, work / "session_bvh0", board, seed, log);
   const fs::path labels_only = work / "labels.db", clean = work / "clean.db", noisy = work / "noisy.db";
-  EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", csv_session.string(), labels_only.string()), log), 0)
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("ingest '{}' --db '{}'", csv_session.string(), labels_only.string()), log), 0)
       << test::read_text(log);
-  EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", labels_only.string()), log), 0)
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("track-rig --db '{}' --sequence walk", labels_only.string()), log), 0)
       << test::read_text(log);
   // The same rig poses for every run; only the mocap differs.
   fs::copy_file(labels_only, clean);
   fs::copy_file(labels_only, noisy);
   repoint(clean, bvh_session);
   repoint(noisy, root);
-  EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0",
+  EXPECT_EQ(test::run_egocap_logged(fmt::format("annotate --db '{}' --mapping '{}' --units m --axes xyz --mocap-offset 0",
                                 labels_only.string(), (csv_session / "truth_mapping.json").string()),
                     log),
             0)
       << test::read_text(log);
   const nlohmann::json mt = read_json_file(root / "truth/mocap.json").at("sequences").at("walk");
   for (const fs::path& db : {clean, noisy})
-    EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}",
+    EXPECT_EQ(test::run_egocap_logged(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}",
                                   db.string(), mt.at("mocap_offset_s").get<double>()),
                       log),
               0)

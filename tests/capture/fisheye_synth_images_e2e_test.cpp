@@ -26,10 +26,10 @@ namespace fs = std::filesystem;
 
 // synth's fisheye_calibration sequence at the studio's resolution: 40 frames
 // (the board staged for each lens in turn; most frames show it to both).
-constexpr int kCalibFrames = test::kFisheyeFixtureFrames;
-constexpr const char* kResolution = "1280x1024";
+constexpr int kImagesCalibFrames = test::kFisheyeFixtureFrames;
+constexpr const char* kImagesResolution = "1280x1024";
 
-fs::path session() { return test::fisheye_synth_session(1, kResolution); }
+fs::path session() { return test::fisheye_synth_session(1, kImagesResolution); }
 
 std::vector<double> corner_errors(const std::vector<CalibrationFrame>& frames, const std::vector<test::TrueCorners>& truth,
                                   BoardDetector& det, int* unmatched) {
@@ -82,7 +82,7 @@ TEST(FisheyeSynthImages, CalibratesTheStudioLensFromRenderedAprilGrids) {
   for (const std::string cam : {"fisheye_left", "fisheye_right"}) {
     SCOPED_TRACE(cam);
     const auto frames = read_calibration_frames(root / "sequences/fisheye_calibration/fisheye" / cam);
-    ASSERT_EQ(frames.size(), static_cast<size_t>(kCalibFrames));
+    ASSERT_EQ(frames.size(), static_cast<size_t>(kImagesCalibFrames));
     OCamCalibrationOptions opt;
     opt.num_threads = 2;
     const FisheyeCalibrationResult run = calibrate_fisheye_frames(frames, board, opt);

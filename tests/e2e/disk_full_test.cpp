@@ -49,11 +49,6 @@ using ::testing::HasSubstr;
 
 using Result = test::ShellResult;
 
-Result run_cli(const std::string& args) {
-  const std::string cmd = fmt::format("'{}' -q {}", EGOCAP_CLI, args);
-  return test::run_shell(cmd);
-}
-
 /// Every regular file under `dir`: relative path -> bytes.
 std::map<std::string, std::string> files_under(const fs::path& dir) {
   std::map<std::string, std::string> out;
@@ -148,15 +143,10 @@ class SmallDisk {
   std::string error_;
 };
 
-bool under_ci() {
-  const char* ci = std::getenv("CI");
-  return ci && std::string(ci) == "true";
-}
-
 #define REQUIRE_SMALL_DISK(disk)                                                                        \
   do {                                                                                                  \
     if (!(disk).mounted()) {                                                                            \
-      if (under_ci()) FAIL() << "CI=true but no small filesystem: " << (disk).error();                  \
+      if (test::under_ci()) FAIL() << "CI=true but no small filesystem: " << (disk).error();                  \
       GTEST_SKIP() << "no small filesystem (mounting a tmpfs needs root): " << (disk).error();          \
     }                                                                                                   \
   } while (0)
@@ -173,9 +163,9 @@ class DiskFull : public ::testing::Test {
     fs::create_directories(work_dir());
     session_ = work_dir() / "session";
     db_ = work_dir() / "labels.sqlite";
-    const Result synth = run_cli(fmt::format("synth --out '{}' {}", session_.string(), kSynthArgs));
+    const Result synth = test::run_egocap(fmt::format("synth --out '{}' {}", session_.string(), kSynthArgs));
     ASSERT_EQ(synth.exit_code, 0) << synth.output;
-    const Result ingest = run_cli(fmt::format("ingest '{}' --db '{}'", session_.string(), db_.string()));
+    const Result ingest = test::run_egocap(fmt::format("ingest '{}' --db '{}'", session_.string(), db_.string()));
     ASSERT_EQ(ingest.exit_code, 0) << ingest.output;
     write_true_labels();
   }
@@ -264,9 +254,9 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
   const fs::path ref_aug = work_dir() / "ref_augment", ref_coco = work_dir() / "ref_coco";
   const std::string augment_args = "augment --db '{}' --out '{}' --per-frame 4 --threads 2";
   const std::string export_args = "export coco --db '{}' --out '{}' --images copy";
-  Result r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), ref_aug.string()));
+  Result r = test::run_egocap(fmt::format(fmt::runtime(augment_args), db_.string(), ref_aug.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(fmt::format(fmt::runtime(export_args), db_.string(), ref_coco.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(export_args), db_.string(), ref_coco.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto want_aug = files_under(ref_aug), want_coco = files_under(ref_coco);
   // 2 frames × 3 images (left, right, right mirrored onto left) × 4 samples.
@@ -283,7 +273,7 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
 
   // --- augment: about half of the samples fit.
   disk.fill_leaving(bytes_of(want_aug) / 2);
-  r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
   std::printf("augment onto the full disk: exit %d\n%s", r.exit_code, r.output.c_str());
   EXPECT_EQ(r.exit_code, 1) << r.output;  // before the fix: 0, "... images skipped", job done
   EXPECT_THAT(r.output, HasSubstr("No space left on device")) << r.output;
@@ -308,13 +298,13 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
     for (size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(rows[i], want_rows[i]) << "row " << i;
   }
   // Still full: fails again, still resumable (not marked done).
-  r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_EQ(augment_job(db_, aug).status, storage::JobStatus::kFailed);
 
   // Space freed: the same command completes the job.
   disk.free_filler();
-  r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(augment_args), db_.string(), aug.string()));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(augment_job(db_, aug).status, storage::JobStatus::kDone);
   {
@@ -328,7 +318,7 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
 
   // --- export coco: about half of the copies fit.
   disk.fill_leaving(bytes_of(want_coco) / 2);
-  r = run_cli(fmt::format(fmt::runtime(export_args), db_.string(), coco.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(export_args), db_.string(), coco.string()));
   std::printf("export coco onto the full disk: exit %d\n%s", r.exit_code, r.output.c_str());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_THAT(r.output, HasSubstr("No space left on device")) << r.output;
@@ -338,7 +328,7 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
     EXPECT_TRUE(bytes == want_coco.at(name)) << name;
   }
   disk.free_filler();
-  r = run_cli(fmt::format(fmt::runtime(export_args), db_.string(), coco.string()));
+  r = test::run_egocap(fmt::format(fmt::runtime(export_args), db_.string(), coco.string()));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   const auto got_coco = files_under(coco);
   EXPECT_EQ(got_coco.size(), want_coco.size()) << listing(got_coco);
@@ -350,7 +340,7 @@ TEST_F(DiskFull, AugmentAndExportFailResumeAndCompleteWithTheUninterruptedBytes)
   ASSERT_TRUE(disk.read_only());
   for (const fs::path& out : {coco, disk.dir() / "augment_ro"}) {
     const auto t0 = std::chrono::steady_clock::now();
-    r = run_cli(fmt::format(fmt::runtime(augment_args), db_.string(), out.string()));
+    r = test::run_egocap(fmt::format(fmt::runtime(augment_args), db_.string(), out.string()));
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("augment onto a read-only %s: exit %d after %.2f s\n%s", out.string().c_str(), r.exit_code, s,
                 r.output.c_str());
@@ -370,13 +360,13 @@ TEST_F(DiskFull, SynthFailsWithoutLeavingAFolderAndTheRerunWritesTheSameSession)
   ASSERT_LT(bytes_of(want) + (1u << 20), disk.available()) << listing(want);
   const fs::path out = disk.dir() / "session";
   disk.fill_leaving(bytes_of(want) / 2);
-  Result r = run_cli(fmt::format("synth --out '{}' {}", out.string(), kSynthArgs));
+  Result r = test::run_egocap(fmt::format("synth --out '{}' {}", out.string(), kSynthArgs));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_THAT(r.output, HasSubstr("No space left on device")) << r.output;
   EXPECT_FALSE(fs::exists(out));
   EXPECT_THAT(temporaries_under(disk.dir()), ::testing::IsEmpty());
   disk.free_filler();
-  r = run_cli(fmt::format("synth --out '{}' {}", out.string(), kSynthArgs));
+  r = test::run_egocap(fmt::format("synth --out '{}' {}", out.string(), kSynthArgs));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto got = files_under(out);
   EXPECT_EQ(got.size(), want.size()) << listing(got);
@@ -406,9 +396,9 @@ TEST(DiskFullCalibrate, CalibrateFailsCleanlyAndTheRerunWritesTheSameFiles) {
   const auto run_both = [&](const fs::path& out) {
     fs::create_directories(out);
     return std::pair{
-        run_cli(fmt::format(fmt::runtime(fisheye), (dir / "images").string(), (dir / "board.json").string(),
+        test::run_egocap(fmt::format(fmt::runtime(fisheye), (dir / "images").string(), (dir / "board.json").string(),
                             out.string(), out.string())),
-        run_cli(fmt::format(fmt::runtime(studio), (dir / "board.json").string(), out.string(), images))};
+        test::run_egocap(fmt::format(fmt::runtime(studio), (dir / "board.json").string(), out.string(), images))};
   };
   const auto [ref_fisheye, ref_studio] = run_both(dir / "ref");
   ASSERT_EQ(ref_fisheye.exit_code, 0) << ref_fisheye.output;

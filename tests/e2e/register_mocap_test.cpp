@@ -35,10 +35,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-test::ShellResult run_cli(const std::string& args) {
-  return test::run_shell(fmt::format("'{}' -q {} 2>&1", EGOCAP_CLI, args));
-}
-
 struct LabelFigures {
   std::vector<double> errors_px;  // sorted; labels both call labelled
   int total = 0, agree = 0;
@@ -121,9 +117,9 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
   const fs::path session = test::fixture_session("mocapreg-checkerboard-s3");
   const fs::path dir = work_dir("register_mocap_moved");
   const std::string db = (dir / "labels.db").string();
-  auto r = run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db));
+  auto r = test::run_egocap(fmt::format("ingest '{}' --db '{}'", session.string(), db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(fmt::format("track-rig --db '{}'", db));
+  r = test::run_egocap(fmt::format("track-rig --db '{}'", db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   // The reference: the same store with the truth's offset and world stored as
   // its registration, so that the labels differ by the registration alone.
@@ -142,7 +138,7 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
     row.settings = {{"units", "mm"}};
     store.upsert_mocap_registration(row);
   }
-  r = run_cli(fmt::format("register-mocap --db '{}' --mapping captury --units mm --json '{}'", db,
+  r = test::run_egocap(fmt::format("register-mocap --db '{}' --mapping captury --units mm --json '{}'", db,
                           (dir / "registration.json").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const RegistrationError e = registration_error(dir / "registration.json", session, "walk");
@@ -162,18 +158,18 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
   EXPECT_LT(e.translation_mm, std::min(3.0 * sigma_translation_mm, 15.0));
 
   // annotate takes the stored registration (and refuses to be told otherwise).
-  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --mocap-offset 0.42", db));
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units mm --mocap-offset 0.42", db));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("a mocap registration is stored"), std::string::npos) << r.output;
-  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units cm", db));
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units cm", db));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("--units 'mm'"), std::string::npos) << r.output;
   // Frame 15's rig pose is single-view and 0.75 m off (track-rig flags it weak;
   // annotate's head-near-rig check would refuse the whole sequence for it).
-  r = run_cli(fmt::format(
+  r = test::run_egocap(fmt::format(
       "annotate --db '{}' --mapping captury --units mm --mocap-registration require --max-head-to-rig 0", db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(fmt::format(
+  r = test::run_egocap(fmt::format(
       "annotate --db '{}' --mapping captury --units mm --mocap-registration require --max-head-to-rig 0", reference));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const LabelFigures f = compare_labels(db, session, "walk"), known = compare_labels(reference, session, "walk");
@@ -197,23 +193,23 @@ TEST(RegisterMocapE2E, CapturyLikeNoiseIsRegisteredWithinItsUncertainty) {
   const fs::path session = test::fixture_session("kill-checkerboard-s1");
   const fs::path dir = work_dir("register_mocap_noisy");
   const std::string db = (dir / "labels.db").string(), reference = (dir / "reference.db").string();
-  auto r = run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db));
+  auto r = test::run_egocap(fmt::format("ingest '{}' --db '{}'", session.string(), db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(fmt::format("track-rig --db '{}'", db));
+  r = test::run_egocap(fmt::format("track-rig --db '{}'", db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   fs::copy_file(db, reference);
   // Bad input first: an offset range where the mocap does not overlap the
   // video, and annotate required to use a registration there is none of.
-  r = run_cli(fmt::format("register-mocap --db '{}' --units mm --offset-range 30,40", db));
+  r = test::run_egocap(fmt::format("register-mocap --db '{}' --units mm --offset-range 30,40", db));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("does not overlap the video"), std::string::npos) << r.output;
-  r = run_cli(fmt::format("annotate --db '{}' --units mm --mocap-registration require", db));
+  r = test::run_egocap(fmt::format("annotate --db '{}' --units mm --mocap-registration require", db));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("no mocap registration is stored"), std::string::npos) << r.output;
 
   // The world estimated too: 62 noisy mocap samples leave it loose, and the
   // registration says so (its sigmas cover its errors).
-  r = run_cli(fmt::format("register-mocap --db '{}' --mapping captury --units mm --json '{}'", db,
+  r = test::run_egocap(fmt::format("register-mocap --db '{}' --mapping captury --units mm --json '{}'", db,
                           (dir / "world.json").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const RegistrationError w = registration_error(dir / "world.json", session, "walk");
@@ -228,7 +224,7 @@ TEST(RegisterMocapE2E, CapturyLikeNoiseIsRegisteredWithinItsUncertainty) {
 
   // The studio's world through the mocap's axes (Captury calibrates with the
   // studio's cameras): only the offset and the head point are estimated.
-  r = run_cli(fmt::format("register-mocap --db '{}' --mapping captury --units mm --axes zxy --json '{}'", db,
+  r = test::run_egocap(fmt::format("register-mocap --db '{}' --mapping captury --units mm --axes zxy --json '{}'", db,
                           (dir / "registration.json").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const RegistrationError e = registration_error(dir / "registration.json", session, "walk");
@@ -240,11 +236,11 @@ TEST(RegisterMocapE2E, CapturyLikeNoiseIsRegisteredWithinItsUncertainty) {
   EXPECT_LT(e.rotation_deg, 1e-9);
   EXPECT_LT(e.translation_mm, 1e-9);
 
-  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm", db));
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units mm", db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const double offset =
       read_json_file(session / "truth/mocap.json").at("sequences").at("walk").at("mocap_offset_s").get<double>();
-  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}", reference,
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {:.9f}", reference,
                           offset));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const LabelFigures ours = compare_labels(db, session, "walk"), known = compare_labels(reference, session, "walk");

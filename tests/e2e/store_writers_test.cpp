@@ -162,11 +162,6 @@ void second_annotate_refuses(const Annotated& a) {
   EXPECT_TRUE(dump_store(db) == a.reference);
 }
 
-bool under_ci() {
-  const char* ci = std::getenv("CI");
-  return ci && std::string(ci) == "true";
-}
-
 int shell(const std::string& cmd) { return std::system((cmd + " > /dev/null 2>&1").c_str()); }
 
 uint64_t available_bytes(const fs::path& dir) {
@@ -179,7 +174,7 @@ void annotate_on_a_full_disk(const Annotated& a) {
   const fs::path mount = a.work / "small_disk";
   fs::create_directories(mount);
   if (shell(fmt::format("mount -t tmpfs -o size=16m tmpfs '{}'", mount.string())) != 0) {
-    if (under_ci()) FAIL() << "CI=true but mounting a tmpfs failed (uid " << ::getuid() << ")";
+    if (test::under_ci()) FAIL() << "CI=true but mounting a tmpfs failed (uid " << ::getuid() << ")";
     GTEST_SKIP() << "no small filesystem (mounting a tmpfs needs root): the full-disk part is skipped";
   }
   struct Unmount {

@@ -27,22 +27,18 @@ namespace {
 
 namespace fs = std::filesystem;
 
-test::ShellResult run_cli(const std::string& args) {
-  return test::run_shell(fmt::format("'{}' -q {}", EGOCAP_CLI, args));
-}
-
 TEST(SynthBvhMotion, TheBodyFollowsTheBvhLabelsAsAnnotateReadsThem) {
   const fs::path dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("e2e_synth_bvh_{}", ::getpid());
   fs::remove_all(dir);
   const fs::path source = dir / "source", driven = dir / "driven";
-  auto r = run_cli(fmt::format("synth --out '{}' --frames 24 --calib-frames 0 --seed 11 --resolution 320x256",
+  auto r = test::run_egocap(fmt::format("synth --out '{}' --frames 24 --calib-frames 0 --seed 11 --resolution 320x256",
                                source.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const fs::path bvh = source / "sequences/walk/mocap.bvh";
   ASSERT_TRUE(fs::exists(bvh));
 
   constexpr int kFrames = 10;
-  r = run_cli(fmt::format(
+  r = test::run_egocap(fmt::format(
       "synth --out '{}' --motion '{}' --bvh-mapping captury --bvh-units mm --bvh-axes zxy --frames {} "
       "--calib-frames 0 --seed 12 --resolution 320x256",
       driven.string(), bvh.string(), kFrames));

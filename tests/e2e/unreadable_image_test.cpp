@@ -30,23 +30,18 @@ using ::testing::Not;
 
 using Result = test::ShellResult;
 
-Result run_cli(const std::string& args) {
-  const std::string cmd = fmt::format("'{}' -q {}", EGOCAP_CLI, args);
-  return test::run_shell(cmd);
-}
-
 TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
   const fs::path dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("e2e_unreadable_{}", ::getpid());
   fs::remove_all(dir);
   const fs::path session = dir / "session", db = dir / "labels.sqlite";
-  Result r = run_cli(fmt::format("synth --out '{}' --frames 2 --calib-frames 0 --cameras 2 --resolution 320x256 "
+  Result r = test::run_egocap(fmt::format("synth --out '{}' --frames 2 --calib-frames 0 --cameras 2 --resolution 320x256 "
                                  "--seed 5 --threads 2",
                                  session.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const fs::path bad = session / "sequences/walk/fisheye/fisheye_right/000001.png";
   ASSERT_TRUE(fs::exists(bad));
   fs::resize_file(bad, fs::file_size(bad) / 2);  // the header reads, the pixels do not
-  r = run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()));
+  r = test::run_egocap(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;  // ingest records what exists: the file does
 
   storage::FrameId frame1;
@@ -78,7 +73,7 @@ TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
   // annotate reads the fisheye images for its girth fit (synth writes Captury-like
   // mocap: millimetres, axes zxy). On three 320x256 silhouettes the fit is poor
   // and annotate falls back to the model's girth with a warning; it still runs.
-  r = run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset 0.137",
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset 0.137",
                           db.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   {
@@ -95,7 +90,7 @@ TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
 
   // export coco honours the record: the right image of frame 1 and its mirrored
   // view are left out, and nothing new is found.
-  r = run_cli(fmt::format("export coco --db '{}' --out '{}'", db.string(), (dir / "coco").string()));
+  r = test::run_egocap(fmt::format("export coco --db '{}' --out '{}'", db.string(), (dir / "coco").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("export coco: 4 images, 4 annotations (2 images skipped")) << r.output;
   EXPECT_THAT(r.output, Not(HasSubstr("found not to decode now"))) << r.output;
@@ -105,7 +100,7 @@ TEST(UnreadableImage, TheFirstStageToReadItRecordsItAndEveryLaterStageSkipsIt) {
     EXPECT_FALSE(im["egocap"]["frame_index"] == 1 && im["egocap"]["image_camera"] == "fisheye_right") << im.dump();
 
   // augment skips it by its status (it does not read it to find out).
-  r = run_cli(fmt::format("augment --db '{}' --out '{}' --per-frame 1 --threads 2", db.string(),
+  r = test::run_egocap(fmt::format("augment --db '{}' --out '{}' --per-frame 1 --threads 2", db.string(),
                           (dir / "augment").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr(bad.string() + ": frame 1 of walk / fisheye_right: no usable image (status "

@@ -50,7 +50,7 @@ namespace fs = std::filesystem;
 namespace test = egocap::test;
 using namespace egocap::test::e2e;
 
-constexpr int kFrames = 40;
+constexpr int kVideoFrames = 40;
 
 double mean_abs_diff(const cv::Mat& a, const cv::Mat& b) {
   if (a.size() != b.size() || a.type() != b.type()) return 1e9;
@@ -65,7 +65,7 @@ double mean_abs_diff(const cv::Mat& a, const cv::Mat& b) {
 /// A copy of `root` (links to its folders) whose walk sequence's fisheye
 /// views are mp4 videos under fisheye_video/<camera>.mp4, each of the first
 /// `frames` stills. Returns the views' names.
-std::vector<std::string> video_session(const fs::path& root, const fs::path& dir, int frames = kFrames) {
+std::vector<std::string> video_session(const fs::path& root, const fs::path& dir, int frames = kVideoFrames) {
   fs::remove_all(dir);
   fs::create_directories(dir / "fisheye_video");
   for (const auto& e : fs::directory_iterator(root))
@@ -170,7 +170,7 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
                             "SELECT c.name, f.frame_index, i.image_path, i.status FROM frame_images i "
                             "JOIN cameras c ON c.id = i.camera_id JOIN frames f ON f.id = i.frame_id "
                             "WHERE c.kind = 'fisheye' ORDER BY 1, 2");
-  ASSERT_EQ(fisheye.size(), 2u * kFrames);
+  ASSERT_EQ(fisheye.size(), 2u * kVideoFrames);
   for (const auto& r : fisheye) {
     const std::string name = r.at(0).substr(1, r.at(0).size() - 2);
     EXPECT_EQ(r.at(2), fmt::format("'fisheye_video/{}.mp4#{}'", name, r.at(1))) << r.at(0);
@@ -192,14 +192,14 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
       "JOIN frames f ON f.id = l.frame_id JOIN cameras c ON c.id = l.camera_id "
       "JOIN cameras ic ON ic.id = l.image_camera_id ORDER BY 1, 2, 3, 4";
   const auto labels_a = rows(a.db, labels), labels_b = rows(b.db, labels);
-  EXPECT_EQ(labels_a.size(), 3u * kFrames * 18);  // left, right, right mirrored onto left
+  EXPECT_EQ(labels_a.size(), 3u * kVideoFrames * 18);  // left, right, right mirrored onto left
   const int label_visibility_changes = visibility_changes(labels_a, labels_b, 6);
   const std::string samples =
       "SELECT s.id, s.sample_index, f.frame_index, c.name, s.image_path, s.width_px, s.height_px, l.label, l.u_px, "
       "l.v_px, l.visibility FROM samples s JOIN frames f ON f.id = s.source_frame_id "
       "JOIN cameras c ON c.id = s.source_camera_id JOIN sample_labels l ON l.sample_id = s.id ORDER BY 1, 8";
   const auto samples_a = rows(a.db, samples), samples_b = rows(b.db, samples);
-  EXPECT_EQ(samples_a.size(), 3u * kFrames * 18);
+  EXPECT_EQ(samples_a.size(), 3u * kVideoFrames * 18);
   const int sample_visibility_changes = visibility_changes(samples_a, samples_b, 10);
   // A sample's parameters name its source frame (the still, or "<video>#<n>"); all else is the same.
   const auto params_a = rows(a.db, "SELECT params_json FROM samples ORDER BY id");
@@ -220,7 +220,7 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
   const nlohmann::json coco_a = egocap::read_json_file(a.coco / "train.json");
   const nlohmann::json coco_b = egocap::read_json_file(b.coco / "train.json");
   ASSERT_EQ(coco_b.at("annotations").size(), coco_a.at("annotations").size());
-  ASSERT_EQ(coco_a.at("annotations").size(), 3u * kFrames);
+  ASSERT_EQ(coco_a.at("annotations").size(), 3u * kVideoFrames);
   int coco_visibility_changes = 0;
   for (size_t k = 0; k < coco_a.at("annotations").size(); ++k) {
     const auto& ka = coco_a["annotations"][k].at("keypoints");
@@ -245,7 +245,7 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
   }
   // Augmented samples: the same files, pixels up to the codec's loss.
   const auto files = rows(a.db, "SELECT image_path FROM samples ORDER BY id");
-  ASSERT_EQ(files.size(), 3u * kFrames);
+  ASSERT_EQ(files.size(), 3u * kVideoFrames);
   double worst_sample = 0, sum_sample = 0;
   for (const auto& r : files) {
     const std::string rel = r.at(0).substr(1, r.at(0).size() - 2);

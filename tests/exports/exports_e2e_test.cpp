@@ -94,11 +94,6 @@ std::vector<std::string> temporaries_under(const fs::path& dir) {
   return out;
 }
 
-bool under_ci() {
-  const char* ci = std::getenv("CI");
-  return ci && std::string(ci) == "true";
-}
-
 /// A tmpfs of `size` at `dir` for the life of the object; `read_only()` remounts it so.
 class SmallDisk {
  public:
@@ -148,7 +143,7 @@ class SmallDisk {
 #define REQUIRE_SMALL_DISK(disk)                                                               \
   do {                                                                                         \
     if (!(disk).mounted()) {                                                                   \
-      if (under_ci()) FAIL() << "CI=true but no small filesystem: " << (disk).error();         \
+      if (test::under_ci()) FAIL() << "CI=true but no small filesystem: " << (disk).error();         \
       GTEST_SKIP() << "no small filesystem (mounting a tmpfs needs root): " << (disk).error(); \
     }                                                                                          \
   } while (0)

@@ -16,20 +16,20 @@ using testing::fresh_dir;
 using testing::labels_for;
 using testing::make_small_session;
 
-constexpr int kFrames = 5;
+constexpr int kReaderFrames = 5;
 
 /// Both sequences, both fisheye cameras, every frame; plus the right camera
 /// mirrored onto the left on even walk frames.
 testing::SmallSession fill(Store& store) {
-  const auto s = make_small_session(store, kFrames);
+  const auto s = make_small_session(store, kReaderFrames);
   std::vector<Label2dRow> rows;
-  for (int i = 0; i < kFrames; ++i)
+  for (int i = 0; i < kReaderFrames; ++i)
     for (const auto& frames : {s.walk_frames, s.jump_frames})
       for (CameraId cam : {s.fisheye_left, s.fisheye_right}) {
         auto one = labels_for(frames[static_cast<size_t>(i)], cam, std::nullopt, i);
         rows.insert(rows.end(), one.begin(), one.end());
       }
-  for (int i = 0; i < kFrames; i += 2) {
+  for (int i = 0; i < kReaderFrames; i += 2) {
     auto one = labels_for(s.walk_frames[static_cast<size_t>(i)], s.fisheye_left, s.fisheye_right, 100 + i);
     rows.insert(rows.end(), one.begin(), one.end());
   }
@@ -77,7 +77,7 @@ TEST(LabelReader, StreamsEveryLabelInOrderWithItsContext) {
       EXPECT_EQ(r.uv_px.x(), 10.0 * r.frame_index + static_cast<int>(r.label) + 0.25);
     }
   }
-  EXPECT_EQ(n, static_cast<size_t>((2 * 2 * kFrames + 3) * kNumLabels));
+  EXPECT_EQ(n, static_cast<size_t>((2 * 2 * kReaderFrames + 3) * kNumLabels));
   EXPECT_EQ(mirrored, 3u * kNumLabels);
   EXPECT_FALSE(reader.next(r));  // stays at the end
 }
@@ -94,16 +94,16 @@ TEST(LabelReader, FiltersAndGroupsByImage) {
   };
   Label2dQuery q;
   q.split = Split::kValidation;
-  EXPECT_EQ(count(q), 2u * kFrames * kNumLabels);
+  EXPECT_EQ(count(q), 2u * kReaderFrames * kNumLabels);
   q = {};
   q.camera = "fisheye_left";
-  EXPECT_EQ(count(q), (2u * kFrames + 3) * kNumLabels);
+  EXPECT_EQ(count(q), (2u * kReaderFrames + 3) * kNumLabels);
   q.include_mirrored = false;
-  EXPECT_EQ(count(q), 2u * kFrames * kNumLabels);
+  EXPECT_EQ(count(q), 2u * kReaderFrames * kNumLabels);
   q = {};
   q.sequence = "walk";
   q.session = "synth-seed1";
-  EXPECT_EQ(count(q), (2u * kFrames + 3) * kNumLabels);
+  EXPECT_EQ(count(q), (2u * kReaderFrames + 3) * kNumLabels);
   q.session = "other";
   EXPECT_EQ(count(q), 0u);
 
@@ -119,7 +119,7 @@ TEST(LabelReader, FiltersAndGroupsByImage) {
       EXPECT_EQ(image.labels[static_cast<size_t>(l)].image_camera_name, image.first.image_camera_name);
     }
   }
-  EXPECT_EQ(images, 2u * 2 * kFrames + 3);
+  EXPECT_EQ(images, 2u * 2 * kReaderFrames + 3);
 }
 
 TEST(LabelReader, TheQueryPlanNeverSorts) {
