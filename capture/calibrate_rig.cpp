@@ -447,7 +447,7 @@ HandEyeProblem read_hand_eye_problem(const Session& s, const std::string& sequen
     const SessionFisheyeCamera* fc = s.find_fisheye_camera(name);
     if (!fc) throw_input_error(s.root.string(), "sequence '{}': fisheye view '{}' is not a declared fisheye camera",
                                seq->name, name);
-    pb.fisheyes.push_back({name, load_camera_file(fc->calibration).model});
+    pb.fisheyes.push_back({name, load_camera_file(require_calibration(s, *fc)).model});
     readers.emplace_back(src);
     // Fisheye images: the curved-edge refinement, not the homography model
     // fit (fisheye calibration's settings, capture/aprilgrid_detector.cpp).

@@ -132,8 +132,8 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
   for (size_t i = 0; i < j.at("static_cameras").size(); ++i) {
     const json& jc = j["static_cameras"][i];
     const std::string f = fmt::format("/static_cameras/{}", i);
-    SessionStaticCamera c{jc.at("name").get<std::string>(),
-                          require_file(root, jc.at("calibration"), where, f + "/calibration")};
+    SessionStaticCamera c{jc.at("name").get<std::string>(), std::nullopt};
+    if (jc.contains("calibration")) c.calibration = require_file(root, jc.at("calibration"), where, f + "/calibration");
     if (!names.insert(c.name).second)
       throw_input_error(where, "field {}/name: duplicate camera name '{}'", f, c.name);
     s.static_cameras.push_back(c);
@@ -143,7 +143,7 @@ Session session_from_json(const json& j, const fs::path& root_in, const std::str
     const std::string f = fmt::format("/fisheye_cameras/{}", i);
     SessionFisheyeCamera c;
     c.name = jc.at("name").get<std::string>();
-    c.calibration = require_file(root, jc.at("calibration"), where, f + "/calibration");
+    if (jc.contains("calibration")) c.calibration = require_file(root, jc.at("calibration"), where, f + "/calibration");
     if (jc.contains("board_from_camera"))
       c.board_from_camera = require_file(root, jc.at("board_from_camera"), where, f + "/board_from_camera");
     if (jc.contains("field_of_view_deg")) c.field_of_view_deg = jc.at("field_of_view_deg").get<double>();
@@ -204,13 +204,55 @@ std::vector<std::string> session_warnings(const Session& s) {
       const auto& ca = s.fisheye_cameras[a];
       const auto& cb = s.fisheye_cameras[b];
       std::error_code ec;
-      if (ca.calibration.lexically_normal() == cb.calibration.lexically_normal() ||
-          fs::equivalent(ca.calibration, cb.calibration, ec))
+      if (!ca.calibration || !cb.calibration) continue;
+      if (ca.calibration->lexically_normal() == cb.calibration->lexically_normal() ||
+          fs::equivalent(*ca.calibration, *cb.calibration, ec))
         out.push_back(fmt::format("fisheye cameras '{}' and '{}' name the same calibration file {} (each lens needs "
                                   "its own calibration)",
-                                  ca.name, cb.name, ca.calibration.string()));
+                                  ca.name, cb.name, ca.calibration->string()));
     }
   return out;
+}
+
+namespace {
+
+std::string calibrate_studio_command(const Session& s) {
+  return fmt::format("egocap calibrate studio '{}' --update-session", s.root.string());
+}
+std::string calibrate_fisheye_command(const Session& s, const std::string& camera) {
+  return fmt::format("egocap calibrate fisheye --update-session '{}' --camera {} ...", s.root.string(), camera);
+}
+
+}  // namespace
+
+const fs::path& require_calibration(const Session& s, const SessionStaticCamera& c) {
+  if (!c.calibration)
+    throw_input_error((s.root / "session.json").string(),
+                      "static camera '{}' has no calibration (field calibration); `{}` writes it", c.name,
+                      calibrate_studio_command(s));
+  return *c.calibration;
+}
+
+const fs::path& require_calibration(const Session& s, const SessionFisheyeCamera& c) {
+  if (!c.calibration)
+    throw_input_error((s.root / "session.json").string(),
+                      "fisheye camera '{}' has no calibration (field calibration); `{}` writes it", c.name,
+                      calibrate_fisheye_command(s, c.name));
+  return *c.calibration;
+}
+
+void require_calibrated(const Session& s, std::string_view stage) {
+  std::vector<std::string> statics, steps;
+  for (const auto& c : s.static_cameras)
+    if (!c.calibration) statics.push_back(c.name);
+  if (!statics.empty())
+    steps.push_back(fmt::format("static camera{} {}: `{}`", statics.size() > 1 ? "s" : "", fmt::join(statics, ", "),
+                                calibrate_studio_command(s)));
+  for (const auto& c : s.fisheye_cameras)
+    if (!c.calibration) steps.push_back(fmt::format("fisheye camera {}: `{}`", c.name, calibrate_fisheye_command(s, c.name)));
+  if (!steps.empty())
+    throw_input_error((s.root / "session.json").string(), "{} needs every camera calibrated; not calibrated yet: {}",
+                      stage, fmt::join(steps, "; "));
 }
 
 Session read_session(const fs::path& path) {
@@ -236,11 +278,15 @@ json session_to_json(const Session& s, const fs::path& root_in) {
   j["board"] = relative_to(s.board, root);
   if (s.rig) j["rig"] = relative_to(*s.rig, root);
   j["static_cameras"] = json::array();
-  for (const auto& c : s.static_cameras)
-    j["static_cameras"].push_back({{"name", c.name}, {"calibration", relative_to(c.calibration, root)}});
+  for (const auto& c : s.static_cameras) {
+    json jc = {{"name", c.name}};
+    if (c.calibration) jc["calibration"] = relative_to(*c.calibration, root);
+    j["static_cameras"].push_back(jc);
+  }
   j["fisheye_cameras"] = json::array();
   for (const auto& c : s.fisheye_cameras) {
-    json jc = {{"name", c.name}, {"calibration", relative_to(c.calibration, root)}};
+    json jc = {{"name", c.name}};
+    if (c.calibration) jc["calibration"] = relative_to(*c.calibration, root);
     if (c.board_from_camera) jc["board_from_camera"] = relative_to(*c.board_from_camera, root);
     if (c.field_of_view_deg) jc["field_of_view_deg"] = *c.field_of_view_deg;
     j["fisheye_cameras"].push_back(jc);

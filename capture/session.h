@@ -33,12 +33,18 @@ struct SessionSubject {
 
 struct SessionStaticCamera {
   std::string name;
-  std::filesystem::path calibration;  ///< OpenCV YAML/XML or camera JSON, with cam_from_world
+  /// OpenCV YAML/XML or camera JSON, with cam_from_world. Absent until the
+  /// studio is calibrated (`egocap calibrate studio SESSION --update-session`
+  /// writes it); ingest needs it.
+  std::optional<std::filesystem::path> calibration;
 };
 
 struct SessionFisheyeCamera {
   std::string name;
-  std::filesystem::path calibration;  ///< OCamCalib calib_results.txt or camera JSON
+  /// OCamCalib calib_results.txt or camera JSON. Absent until the lens is
+  /// calibrated (`egocap calibrate fisheye --update-session SESSION --camera
+  /// NAME` writes it); ingest needs it.
+  std::optional<std::filesystem::path> calibration;
   /// Optional JSON file with the rigid transform board_from_camera
   /// (core rigid_to_json layout).
   std::optional<std::filesystem::path> board_from_camera;
@@ -109,6 +115,16 @@ Session read_session(const std::filesystem::path& path);
 /// about: two fisheye cameras naming the same calibration file (each lens has
 /// its own; a copied manifest line gives both cameras one lens).
 std::vector<std::string> session_warnings(const Session& s);
+
+/// The calibration file of a camera, or an InputError that names the camera
+/// and the command that writes its calibration (a manifest from `egocap
+/// session init` has none until the studio and the lenses are calibrated).
+const std::filesystem::path& require_calibration(const Session& s, const SessionStaticCamera& c);
+const std::filesystem::path& require_calibration(const Session& s, const SessionFisheyeCamera& c);
+
+/// An InputError naming every camera of `s` with no calibration file, and the
+/// commands that write them, when there is one; `stage` is what needs them.
+void require_calibrated(const Session& s, std::string_view stage);
 
 /// Parses an already-loaded manifest; `root` is the session folder, `where`
 /// names the source in messages. Same checks as read_session.

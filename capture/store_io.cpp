@@ -94,7 +94,7 @@ namespace {
 
 /// The field of view and image circle a fisheye lens gets in the store (see ingest_session).
 void settle_lens_extent(const Session& s, const SessionFisheyeCamera& c, OCamCamera& lens) {
-  const std::string where = fmt::format("{}: fisheye camera '{}' ({})", s.name, c.name, c.calibration.string());
+  const std::string where = fmt::format("{}: fisheye camera '{}' ({})", s.name, c.name, require_calibration(s, c).string());
   if (c.field_of_view_deg) {
     const double stated_rad = deg_to_rad(*c.field_of_view_deg / 2.0);
     if (stated_rad < lens.max_angle_rad) {
@@ -131,6 +131,7 @@ void settle_lens_extent(const Session& s, const SessionFisheyeCamera& c, OCamCam
 }  // namespace
 
 IngestSummary ingest_session(const Session& s, st::Store& store) {
+  require_calibrated(s, "ingest");
   IngestSummary out;
   st::Transaction tx(store);
   const st::SessionId sid = store.upsert_session({s.name, s.root.string(), read_json_file(s.root / "session.json")});
@@ -142,12 +143,12 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
   if (s.rig) rig = load_rig(*s.rig);
   std::map<std::string, st::CameraId> cams;
   for (const auto& c : s.static_cameras) {
-    const StaticView v = load_static_view(c.name, c.calibration);
+    const StaticView v = load_static_view(c.name, require_calibration(s, c));
     cams[c.name] =
         store.upsert_camera({sid, c.name, st::CameraKind::kStatic, camera_model_to_json(v.camera), v.cam_from_world, std::nullopt});
   }
   for (const auto& c : s.fisheye_cameras) {
-    CameraCalibration cal = load_camera_file(c.calibration);
+    CameraCalibration cal = load_camera_file(require_calibration(s, c));
     if (auto* lens = std::get_if<OCamCamera>(&cal.model)) settle_lens_extent(s, c, *lens);
     std::optional<Rigid3> rig_from_camera;
     if (rig && rig->rig_from_camera.count(c.name)) {

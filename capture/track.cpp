@@ -63,7 +63,7 @@ RigTracker::RigTracker(const Session& session, const std::string& sequence, Trac
     if (!c)
       throw_input_error(session.root.string(), "sequence '{}': view '{}' has no calibration in /static_cameras",
                         sequence, cam);
-    views_.push_back(load_static_view(cam, c->calibration));
+    views_.push_back(load_static_view(cam, require_calibration(session, *c)));
     readers_.emplace_back(src);
     detectors_.emplace_back(board_, options_.detector);
   }

@@ -1,5 +1,6 @@
 #include "core/frame_source.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cstdio>
 #include <system_error>
@@ -125,6 +126,19 @@ std::string FrameSource::path_of(int frame) const {
   std::string out(static_cast<size_t>(n), '\0');
   std::snprintf(out.data(), out.size() + 1, pat.c_str(), first_index_ + frame);
   return out;
+}
+
+VideoInfo probe_video(const fs::path& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) throw_input_error(file.string(), "no such video file");
+  cv::VideoCapture cap(file.string());
+  if (!cap.isOpened()) throw_input_error(file.string(), "does not open as a video (OpenCV's video backends)");
+  VideoInfo info;
+  info.frames = std::max(0, static_cast<int>(cap.get(cv::CAP_PROP_FRAME_COUNT)));
+  info.frame_rate_hz = std::max(0.0, cap.get(cv::CAP_PROP_FPS));
+  info.width = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH));
+  info.height = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT));
+  return info;
 }
 
 FrameStatus FrameSource::probe(int frame) {

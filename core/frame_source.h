@@ -80,6 +80,17 @@ cv::Mat read_frame(const std::filesystem::path& stored);
 /// through cv::VideoCapture::read into it. For the viewer.
 void read_frame_into(const std::filesystem::path& stored, cv::Mat& image);
 
+/// What a video's container states about it (cv::VideoCapture's properties).
+struct VideoInfo {
+  int frames = 0;             ///< frame count (0 when the container does not state it)
+  double frame_rate_hz = 0;   ///< frames per second (0 when not stated)
+  int width = 0, height = 0;  ///< frame size, pixels
+};
+
+/// The container's figures for `file`; InputError naming the file when it does
+/// not open as a video. No frame is decoded.
+VideoInfo probe_video(const std::filesystem::path& file);
+
 /// The frames of one camera view of one sequence, read in any order, fastest in
 /// order: an image sequence (a printf pattern such as ".../%06d.png", frame f
 /// being the file of index first_index + f) or a video (frame f is the f-th

@@ -2,8 +2,9 @@
 # The main job end to end on the built-in synthetic studio, blind: every
 # calibration is made from the session's own recordings, and the studio's
 # truth is read only at the end, to compare.
-#   synth -> calibrate studio -> calibrate fisheye -> calibrate rig -> ingest
-#   -> track-rig -> register-mocap -> annotate -> augment -> export coco,
+#   synth -> session init -> calibrate studio -> calibrate fisheye -> calibrate
+#   rig -> ingest -> track-rig -> register-mocap -> annotate -> augment ->
+#   export coco,
 #   every step a real `egocap` command on real files.
 # Usage: scripts/demo.sh [OUT_DIR]   (default demo-out/; replaced if it exists)
 # Size: EGOCAP_DEMO_FRAMES (default 12) capture frames at 1280x1024.
@@ -22,15 +23,19 @@ mkdir -p "$out"
 session="$out/session" db="$out/labels.db"
 step() { echo; echo "== $* =="; }
 
-step "1/10 synth: a studio session with ground truth ($frames frames, 8 static + 2 fisheye views, calibration takes)"
+step "1/11 synth: a studio session with ground truth ($frames frames, 8 static + 2 fisheye views, calibration takes)"
 "$egocap" synth --out "$session" --frames "$frames" --calib-frames 16 --studio-calib-frames 30 --seed 1 --board aprilgrid
 
-step "2/10 calibrate studio: every static camera's intrinsics and pose from the board carried through the volume"
+step "2/11 session init: the manifest from the recordings alone (synth's manifest and true calibration files deleted)"
+rm -rf "$session/session.json" "$session/calibration"
+"$egocap" session init "$session" --frame-rate 30
+
+step "3/11 calibrate studio: every static camera's intrinsics and pose from the board carried through the volume"
 # The take's first frame has the board flat on the floor at the origin: it sets
 # the world. --update-session: the manifest names the calibrated cameras from now on.
 "$egocap" calibrate studio "$session" --out "$out/calibration/static" --update-session
 
-step "3/10 calibrate fisheye: OCamCalib model of each fisheye lens from its calibration sequence"
+step "4/11 calibrate fisheye: OCamCalib model of each fisheye lens from its calibration sequence"
 for cam in fisheye_left fisheye_right; do
   "$egocap" calibrate fisheye --images "$session/sequences/fisheye_calibration/fisheye/$cam" \
     --board "$session/boards/calib_board.json" --out "$out/calibration/$cam.txt" \
@@ -38,16 +43,16 @@ for cam in fisheye_left fisheye_right; do
     --update-session "$session" --camera "$cam"
 done
 
-step "4/10 calibrate rig: board->fisheye transforms from the hand-eye sequence (calibrated ring and lenses)"
+step "5/11 calibrate rig: board->fisheye transforms from the hand-eye sequence (calibrated ring and lenses)"
 "$egocap" calibrate rig "$session" --out "$out/calibration/rig" --update-session
 
-step "5/10 ingest: manifest, cameras, sequences and frames into the label store"
+step "6/11 ingest: manifest, cameras, sequences and frames into the label store"
 "$egocap" ingest "$session" --db "$db"
 
-step "6/10 track-rig: the head rig's pose per frame from the static cameras"
+step "7/11 track-rig: the head rig's pose per frame from the static cameras"
 "$egocap" track-rig --db "$db" --sequence walk
 
-step "7/10 register-mocap: the mocap's clock offset from the tracked rig and the mocap's head"
+step "8/11 register-mocap: the mocap's clock offset from the tracked rig and the mocap's head"
 # A lab does not know its mocap system's clock offset to the millisecond: it is
 # estimated here from what was recorded, not read from the studio's truth. The
 # studio's mocap is Captury-like, calibrated with the studio's own cameras, so
@@ -57,14 +62,14 @@ step "7/10 register-mocap: the mocap's clock offset from the tracked rig and the
 # frames: scripts/measure_registration.sh).
 "$egocap" register-mocap --db "$db" --mapping captury --units mm --axes zxy
 
-step "8/10 annotate: mocap (BVH) -> 18 labels -> world -> rig -> fisheye pixels, visibility, mirroring"
+step "9/11 annotate: mocap (BVH) -> 18 labels -> world -> rig -> fisheye pixels, visibility, mirroring"
 # The stored registration places the mocap (no --mocap-offset or --axes).
 "$egocap" annotate --db "$db" --mapping captury --units mm --mocap-registration require
 
-step "9/10 augment: green-screen keying, floor backgrounds, recolouring, gamma, mirror, scale, 640x512"
+step "10/11 augment: green-screen keying, floor backgrounds, recolouring, gamma, mirror, scale, 640x512"
 "$egocap" augment --db "$db" --out "$out/samples" --per-frame 2 --seed 7
 
-step "10/10 export coco: keypoints JSON split by subject, the augmented samples too"
+step "11/11 export coco: keypoints JSON split by subject, the augmented samples too"
 "$egocap" export coco --db "$db" --out "$out/coco" --augmented
 
 step "accuracy against the studio's truth"

@@ -51,11 +51,11 @@ TEST(CalibrateFisheyeCli, UpdateSessionPointsTheCameraAtTheCalibratedLens) {
   const capture::SessionFisheyeCamera* left = updated.find_fisheye_camera("fisheye_left");
   const capture::SessionFisheyeCamera* right = updated.find_fisheye_camera("fisheye_right");
   ASSERT_TRUE(left && right);
-  EXPECT_EQ(fs::weakly_canonical(left->calibration), fs::weakly_canonical(lens));
-  EXPECT_EQ(fs::weakly_canonical(right->calibration),
-            fs::weakly_canonical(copy.find_fisheye_camera("fisheye_right")->calibration));
+  EXPECT_EQ(fs::weakly_canonical(left->calibration.value()), fs::weakly_canonical(lens));
+  EXPECT_EQ(fs::weakly_canonical(right->calibration.value()),
+            fs::weakly_canonical(copy.find_fisheye_camera("fisheye_right")->calibration.value()));
   // The file the manifest names is the lens written, and close to the true one.
-  const OCamCamera written = load_ocam_txt(left->calibration);
+  const OCamCamera written = load_ocam_txt(left->calibration.value());
   const OCamCamera truth = load_ocam_txt(root / "calibration/fisheye/fisheye_left.txt");
   EXPECT_NEAR(written.xc, truth.xc, 1.0);
   EXPECT_NEAR(written.yc, truth.yc, 1.0);

@@ -31,10 +31,6 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 
-test::ShellResult run_cli(const std::string& args) {
-  return test::run_shell(fmt::format("'{}' -q {} 2>&1", EGOCAP_CLI, args));
-}
-
 fs::path studio_session() { return test::fixture_session("studio-aprilgrid-s1"); }
 
 // A copy of the fixture's manifest in a folder of its own (the images stay
@@ -62,7 +58,7 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
   const fs::path dir = manifest_copy("calibrate_studio");
   const fs::path out = dir / "studio";
   test::ShellResult r =
-      run_cli(fmt::format("calibrate studio '{}' --out '{}' --update-session", dir.string(), out.string()));
+      test::run_egocap(fmt::format("calibrate studio '{}' --out '{}' --update-session", dir.string(), out.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::printf("%s", r.output.c_str());
   const nlohmann::json report = read_json_file(out / "studio_calibration.json");
@@ -82,8 +78,8 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
     const capture::SessionStaticCamera* sc = updated.find_static_camera(name);
     ASSERT_NE(sc, nullptr) << name;
     // The manifest names the calibrated file, which reads back.
-    EXPECT_EQ(fs::weakly_canonical(sc->calibration), fs::weakly_canonical(out / (name + ".yml"))) << name;
-    const CameraCalibration est = load_camera_file(sc->calibration);
+    EXPECT_EQ(fs::weakly_canonical(sc->calibration.value()), fs::weakly_canonical(out / (name + ".yml"))) << name;
+    const CameraCalibration est = load_camera_file(sc->calibration.value());
     ASSERT_TRUE(est.cam_from_world) << name;
     const Rigid3 true_cfw = truth_rigid(tc["cam_from_world"]);
     const Vec3 centre = est.cam_from_world->inverse().translation, true_centre = true_cfw.inverse().translation;
@@ -115,9 +111,9 @@ TEST(CalibrateStudioSynth, RingFromTheTakeThenTrackRig) {
   for (auto& sc : walk_copy.static_cameras) sc.calibration = updated.find_static_camera(sc.name)->calibration;
   capture::write_session(walk_copy, walk_copy.root);
   const fs::path db = dir / "walk.db";
-  r = run_cli(fmt::format("ingest '{}' --db '{}'", walk_copy.root.string(), db.string()));
+  r = test::run_egocap(fmt::format("ingest '{}' --db '{}'", walk_copy.root.string(), db.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(fmt::format("track-rig --db '{}'", db.string()));
+  r = test::run_egocap(fmt::format("track-rig --db '{}'", db.string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json true_poses = read_json_file(walk / "truth/walk/rig_poses.json");
   storage::OpenOptions ro;
@@ -164,7 +160,7 @@ TEST(CalibrateStudioSynth, ACameraThatNeverSeesTheBoardIsNamed) {
   seq->static_views["cam03"].images = (blank / "%06d.png").string();
   capture::write_session(s, dir);
   const std::string before = test::read_text(dir / "session.json");
-  const test::ShellResult r = run_cli(fmt::format("calibrate studio '{}' --out '{}' --update-session", dir.string(),
+  const test::ShellResult r = test::run_egocap(fmt::format("calibrate studio '{}' --out '{}' --update-session", dir.string(),
                                                   (dir / "studio").string()));
   EXPECT_NE(r.exit_code, 0) << r.output;
   EXPECT_THAT(r.output, HasSubstr("camera 'cam03' never sees the board")) << r.output;

@@ -73,9 +73,9 @@ TEST_F(SynthSession, ManifestAndTruthValidate) {
   EXPECT_TRUE(fs::exists(s.sequences[0].static_views.at("cam00").frame_path(5)));
   EXPECT_TRUE(fs::exists(s.sequences[0].fisheye_views.at("fisheye_right").frame_path(5)));
   // Calibrations load with the core readers.
-  const CameraCalibration cam = load_camera_file(s.static_cameras[0].calibration);
+  const CameraCalibration cam = load_camera_file(s.static_cameras[0].calibration.value());
   EXPECT_TRUE(cam.cam_from_world.has_value());
-  const CameraCalibration fish = load_camera_file(s.fisheye_cameras[0].calibration);
+  const CameraCalibration fish = load_camera_file(s.fisheye_cameras[0].calibration.value());
   EXPECT_EQ(image_width(fish.model), 320);
   // Truth files against their schemas (valijson through core).
   const fs::path t = *dir_ / "truth";
@@ -165,7 +165,7 @@ TEST_F(SynthSession, LabelVisibilityAgreesWithTheAlphaMasks) {
 
 TEST_F(SynthSession, FisheyeImagesAreBlackOutsideTheImageCircle) {
   const capture::Session s = capture::read_session(*dir_);
-  const OCamCamera cam = load_ocam_txt(s.fisheye_cameras[0].calibration);
+  const OCamCamera cam = load_ocam_txt(s.fisheye_cameras[0].calibration.value());
   const cv::Mat img = read_image(s.sequences[0].fisheye_views.at("fisheye_left").frame_path(0));
   int checked = 0;
   for (int v = 0; v < img.rows; v += 3)
