@@ -537,12 +537,19 @@ std::string RigCalibrationResult::brief() const {
   return out;
 }
 
+Rigid3 default_rig_from_board(const RigCalibrationResult& result) {
+  Vec3 centre = Vec3::Zero();
+  for (const auto& c : result.cameras) centre += c.board_from_camera.translation;
+  if (!result.cameras.empty()) centre /= static_cast<double>(result.cameras.size());
+  return Rigid3(Eigen::Quaterniond::Identity(), -centre);
+}
+
 RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalibrationResult& result,
                                           const fs::path& out_dir, bool update_manifest) {
   fs::create_directories(out_dir);
   RigCalibrationFiles files;
   RigDefinition rig;
-  if (session.rig) rig.rig_from_board = load_rig(*session.rig).rig_from_board;
+  rig.rig_from_board = session.rig ? load_rig(*session.rig).rig_from_board : default_rig_from_board(result);
   for (const auto& c : result.cameras) {
     const fs::path p = out_dir / ("board_from_" + c.camera + ".json");
     write_json_file(p, rigid_to_json(c.board_from_camera));

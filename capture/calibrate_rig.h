@@ -168,12 +168,23 @@ struct RigCalibrationFiles {
 /// Writes into out_dir: board_from_<camera>.json (core rigid_to_json, what the
 /// manifest's fisheye board_from_camera names), rig.json (schemas/rig.schema.json:
 /// rig_from_board kept from the session's rig file — the rig frame is a
-/// design choice the hand–eye cannot see — or identity without one, and
-/// rig_from_camera = rig_from_board · board_from_camera) and
+/// design choice the hand–eye cannot see — and rig_from_camera =
+/// rig_from_board · board_from_camera) and
 /// rig_calibration.json (the report). With update_manifest, session.json is
 /// rewritten to name them (fisheye board_from_camera and rig), so that ingest,
 /// track-rig and annotate use the calibrated rig.
+///
+/// Without a rig file, the rig frame has the board's axes and its origin
+/// midway between the fisheye cameras' centres (default_rig_from_board). The
+/// origin matters: register-mocap interpolates the rig's poses between video
+/// frames about it, and the nearer it is to the head the less that moves the
+/// head (the board, 0.4 m from it, doubled the world's error: 2.0 against
+/// 1.0 mm on synth seed 1).
 RigCalibrationFiles write_rig_calibration(const Session& session, const RigCalibrationResult& result,
                                           const std::filesystem::path& out_dir, bool update_manifest);
+
+/// The rig frame of a session with no rig file: the board's axes, the origin
+/// midway between the cameras' centres (board_from_camera translations).
+Rigid3 default_rig_from_board(const RigCalibrationResult& result);
 
 }  // namespace egocap::capture

@@ -9,11 +9,65 @@ interpolated), the number of frames and the median / 95th percentile / max of
 the translation error (mm) and of the rotation error (degrees, the angle of
 truth^-1 * estimate). Missing frames are counted. Exits non-zero when the
 store holds no pose for the sequence.
+
+The rig frame is a convention (calibrate rig, without a rig file, puts its
+origin midway between the fisheye cameras, with the board's axes; synth's has
+other axes): each estimate is taken into the true rig frame through the board,
+which both share, world_from_rig_est * rig_from_board_est * board_from_rig_true
+(rig_from_board_est from the rig file SESSION_DIR/session.json names, identity
+without one; the true one from truth/rig.json).
 """
 import json
 import math
 import sqlite3
 import sys
+
+
+def quat_mul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_rotate(q, v):
+    w, x, y, z = quat_mul(quat_mul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3]))
+    return (x, y, z)
+
+
+def compose(a, b):
+    """a * b for (rotation_wxyz, translation) pairs."""
+    qa, ta = a
+    qb, tb = b
+    r = quat_rotate(qa, tb)
+    return quat_mul(qa, qb), tuple(ta[i] + r[i] for i in range(3))
+
+
+def inverse(a):
+    q, t = a
+    qi = (q[0], -q[1], -q[2], -q[3])
+    r = quat_rotate(qi, t)
+    return qi, tuple(-x for x in r)
+
+
+def rigid(j):
+    return tuple(j["rotation_wxyz"]), tuple(j["translation_m"])
+
+
+def rig_from_board(rig_file):
+    with open(rig_file) as f:
+        return rigid(json.load(f)["rig_from_board"])
+
+
+def estimate_to_true_rig(session_dir):
+    """rig_from_board_est * board_from_rig_true: a stored rig pose into the true rig frame."""
+    with open(f"{session_dir}/session.json") as f:
+        manifest = json.load(f)
+    est = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    if "rig" in manifest:
+        path = manifest["rig"]
+        est = rig_from_board(path if path.startswith("/") else f"{session_dir}/{path}")
+    return compose(est, inverse(rig_from_board(f"{session_dir}/truth/rig.json")))
 
 
 def quat_angle_deg(a, b):
@@ -43,6 +97,7 @@ def compare(db_file, session_dir, seq):
         " WHERE s.name = ? ORDER BY f.frame_index", (seq,)).fetchall()
     if not rows:
         sys.exit(f"compare_rig: {db_file} holds no rig pose for sequence '{seq}' (run egocap track-rig first)")
+    to_true_rig = estimate_to_true_rig(session_dir)
     by_status, missing = {}, 0
     for frame, status, qw, qx, qy, qz, tx, ty, tz in rows:
         if status == "missing":
@@ -51,8 +106,9 @@ def compare(db_file, session_dir, seq):
         if frame not in truth:
             sys.exit(f"compare_rig: frame {frame} of '{seq}' is not in {session_dir}/truth/{seq}/rig_poses.json")
         t = truth[frame]
-        t_mm = 1e3 * math.dist((tx, ty, tz), t["translation_m"])
-        r_deg = quat_angle_deg((qw, qx, qy, qz), t["rotation_wxyz"])
+        q, p = compose(((qw, qx, qy, qz), (tx, ty, tz)), to_true_rig)
+        t_mm = 1e3 * math.dist(p, t["translation_m"])
+        r_deg = quat_angle_deg(q, t["rotation_wxyz"])
         by_status.setdefault(status, []).append((frame, t_mm, r_deg))
     return by_status, missing
 
