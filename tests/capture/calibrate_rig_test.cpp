@@ -190,3 +190,38 @@ TEST(CalibrateRigSolver, BadInputsGiveClearMessages) {
     EXPECT_NE(message(s.problem).find("no fisheye views"), std::string::npos);
   }
 }
+
+// The rig frame calibrate rig writes: kept from the session's rig file, and
+// without one the board's axes with the origin midway between the fisheye
+// cameras (what register-mocap interpolates the rig's poses about; the board's
+// own origin, 0.4 m from the head, doubled the blind chain's world error).
+TEST(CalibrateRigSolver, TheRigFrameIsTheSessionsOrMidwayBetweenTheFisheyes) {
+  const Scene s = make_scene(16);
+  const RigCalibrationResult r = solve_rig_calibration(s.problem);
+  ASSERT_EQ(r.cameras.size(), 2u);
+  const fs::path dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("rig_frame_{}", ::getpid());
+  fs::remove_all(dir);
+  Session session;
+  session.root = dir;
+  write_rig_calibration(session, r, dir / "default", false);
+  const RigDefinition def = load_rig(dir / "default" / "rig.json");
+  EXPECT_LT(def.rig_from_board.rotation.angularDistance(Eigen::Quaterniond::Identity()), 1e-12);
+  const Vec3 left = def.rig_from_camera.at("fisheye_left").translation;
+  const Vec3 right = def.rig_from_camera.at("fisheye_right").translation;
+  EXPECT_LT((left + right).norm(), 1e-9) << left.transpose() << " / " << right.transpose();
+  // The baseline as the truth has it (the solve's 1.2 mm bound, per camera).
+  const double true_baseline = (s.board_from_camera.at("fisheye_left").translation -
+                                s.board_from_camera.at("fisheye_right").translation).norm();
+  EXPECT_NEAR((left - right).norm(), true_baseline, 2.4e-3);
+
+  // A session's rig file keeps its rig_from_board.
+  RigDefinition own;
+  own.rig_from_board = Rigid3(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Vec3::UnitZ())), Vec3(0.1, -0.2, 0.05));
+  save_rig(own, dir / "own_rig.json");
+  session.rig = dir / "own_rig.json";
+  write_rig_calibration(session, r, dir / "kept", false);
+  const RigDefinition kept = load_rig(dir / "kept" / "rig.json");
+  EXPECT_LT(kept.rig_from_board.rotation.angularDistance(own.rig_from_board.rotation), 1e-9);
+  EXPECT_LT((kept.rig_from_board.translation - own.rig_from_board.translation).norm(), 1e-12);
+  fs::remove_all(dir);
+}
