@@ -12,17 +12,11 @@
 #include "core/error.h"
 #include "core/frame_source.h"
 #include "core/image_io.h"
-#include "core/text.h"
 
 namespace egocap::capture {
 namespace fs = std::filesystem;
 
 namespace {
-
-bool is_image_file(const fs::path& p) {
-  const std::string ext = lower_extension(p);
-  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff";
-}
 
 cv::Mat to_gray(const cv::Mat& img) {
   if (img.channels() == 1) return img;
@@ -40,7 +34,7 @@ std::vector<CalibrationFrame> read_calibration_frames(const fs::path& source, in
   if (fs::is_directory(source)) {
     std::vector<fs::path> files;
     for (const auto& entry : fs::directory_iterator(source))
-      if (entry.is_regular_file() && is_image_file(entry.path())) files.push_back(entry.path());
+      if (entry.is_regular_file() && is_still_image_file(entry.path())) files.push_back(entry.path());
     std::sort(files.begin(), files.end());
     for (const auto& f : files) {
       frames.push_back({f.filename().string(), read_image_opencv(f, cv::IMREAD_GRAYSCALE)});

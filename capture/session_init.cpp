@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/frame_source.h"
+#include "core/image_io.h"
 #include "core/text.h"
 
 namespace egocap::capture {
@@ -20,7 +21,6 @@ namespace fs = std::filesystem;
 namespace {
 
 const std::set<std::string> kVideoExtensions = {".mp4", ".mov", ".avi", ".mkv", ".m4v"};
-const std::set<std::string> kStillExtensions = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp"};
 // The manifest's name pattern (schemas/session-manifest.schema.json, definitions/name).
 const std::regex kNamePattern("^[A-Za-z0-9_.-]+$");
 
@@ -54,8 +54,7 @@ std::optional<FoundView> stills_view(const fs::path& dir) {
   std::set<size_t> widths;
   bool padded = false;
   for (const fs::path& p : sorted_entries(dir)) {
-    const std::string ext = lower_extension(p);
-    if (!kStillExtensions.count(ext)) continue;
+    if (!is_still_image_file(p)) continue;
     const std::string stem = p.stem().string();
     int index = 0;
     const auto [end, ec] = std::from_chars(stem.data(), stem.data() + stem.size(), index);

@@ -201,4 +201,9 @@ void write_image(const std::filesystem::path& path, const cv::Mat& image, const 
   }
 }
 
+bool is_still_image_file(const std::filesystem::path& path) {
+  const std::string ext = lower_extension(path);
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".tif" || ext == ".tiff";
+}
+
 }  // namespace egocap

@@ -31,6 +31,9 @@ void read_image_into(const std::filesystem::path& path, cv::Mat& image);
 /// structure is checked before the codec sees it, so that a truncated or
 /// corrupt file gives one InputError naming it, not libpng's own stderr line.
 cv::Mat read_image_opencv(const std::filesystem::path& path, int imread_flags);
+/// Whether `path`'s extension (any case) is one a camera's folder of stills
+/// holds: .png .jpg .jpeg .bmp .tif .tiff (calibration images, numbered frames).
+bool is_still_image_file(const std::filesystem::path& path);
 /// Writes atomically (temporary file, then rename); format from the extension.
 /// InputError for an image that cannot be encoded; JobError naming the file
 /// when it cannot be written (a full disk), leaving no partial file.
