@@ -22,41 +22,12 @@ import math
 import sqlite3
 import sys
 
-
-def quat_mul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
-def quat_rotate(q, v):
-    w, x, y, z = quat_mul(quat_mul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3]))
-    return (x, y, z)
-
-
-def compose(a, b):
-    """a * b for (rotation_wxyz, translation) pairs."""
-    qa, ta = a
-    qb, tb = b
-    r = quat_rotate(qa, tb)
-    return quat_mul(qa, qb), tuple(ta[i] + r[i] for i in range(3))
-
-
-def inverse(a):
-    q, t = a
-    qi = (q[0], -q[1], -q[2], -q[3])
-    r = quat_rotate(qi, t)
-    return qi, tuple(-x for x in r)
-
-
-def rigid(j):
-    return tuple(j["rotation_wxyz"]), tuple(j["translation_m"])
+from rigid import compose, from_json, inverse, quat_angle_deg
 
 
 def rig_from_board(rig_file):
     with open(rig_file) as f:
-        return rigid(json.load(f)["rig_from_board"])
+        return from_json(json.load(f)["rig_from_board"])
 
 
 def estimate_to_true_rig(session_dir):
@@ -68,12 +39,6 @@ def estimate_to_true_rig(session_dir):
         path = manifest["rig"]
         est = rig_from_board(path if path.startswith("/") else f"{session_dir}/{path}")
     return compose(est, inverse(rig_from_board(f"{session_dir}/truth/rig.json")))
-
-
-def quat_angle_deg(a, b):
-    """Angle between two unit quaternions (w, x, y, z), degrees."""
-    dot = abs(sum(x * y for x, y in zip(a, b)))
-    return math.degrees(2.0 * math.acos(min(1.0, dot)))
 
 
 def quantile(values, q):
