@@ -16,6 +16,7 @@
 #include "core/frame_source.h"
 #include "core/json_io.h"
 #include "core/progress.h"
+#include "core/random.h"
 #include "tracker/body_model.h"
 
 namespace egocap::annotate {
@@ -330,8 +331,10 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
     // (egocap register-mocap) or the options' offset and axes.
     const MocapPlacement placement = mocap_placement(store, w, options, where);
     const nlohmann::json params = placement.job_params(options);
-    const std::string job_name = fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.sequence.row.name,
-                                             std::hash<std::string>{}(params.dump()));
+    // FNV-1a, not std::hash: the name must be the same from every compiler and standard
+    // library, or a store resumed by another build would not find its job.
+    const std::string job_name =
+        fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.sequence.row.name, fnv1a64(params.dump()));
     const storage::JobResume job = store.begin_or_resume_job(job_name, params);
     if (job.status == storage::JobStatus::kDone) {
       ++summary.sequences_skipped;
