@@ -8,7 +8,12 @@
 //                              read from the same files and written into one
 //                              file with 1 MB fwrite calls); both timed up to
 //                              sync(), so that MB_per_s is the disk's, not the
-//                              page cache's
+//                              page cache's. Read the medians of >= 3
+//                              repetitions (bench/exports.sh): on this
+//                              virtual machine a process's first 1 GB write
+//                              often costs 2-3x the kernel time of the next
+//                              (in the page-cache copy), for either
+//                              benchmark, so one repetition is not a figure.
 // The store: 50 000 frames x 2 fisheye cameras (synth's lens, the tracker's
 // rig), each frame with 18 mocap joints and a rig pose, the 2D labels their
 // projections; written directly (setup not timed). Image files exist only for
