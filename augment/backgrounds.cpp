@@ -266,9 +266,9 @@ BackgroundLibrary BackgroundLibrary::procedural(int per_kind, uint64_t seed, int
       BackgroundRef r;
       r.kind = static_cast<BackgroundKind>(k);
       r.seed = splitmix64(seed + 1000003ull * i + k) >> 11;  // < 2^53: exact in any JSON reader
-      lib.canvases_.push_back(load_background(r, side));
       lib.refs_.push_back(r);
     }
+  lib.canvases_ = std::make_unique<Canvas[]>(lib.refs_.size());
   lib.description_ = {{"source", "procedural"}, {"per_kind", per_kind}, {"seed", seed}, {"canvas_side_px", side}};
   return lib;
 }
@@ -296,10 +296,11 @@ BackgroundLibrary BackgroundLibrary::from_folder(const std::filesystem::path& fo
     BackgroundRef r;
     r.source = BackgroundRef::Source::kFile;
     r.path = fs::absolute(f).string();
-    lib.canvases_.push_back(load_background(r, side));
     lib.refs_.push_back(r);
     names.push_back(f.filename().string());
   }
+  lib.canvases_ = std::make_unique<Canvas[]>(lib.refs_.size());
+  for (size_t i = 0; i < lib.refs_.size(); ++i) lib.canvas(i);
   lib.description_ = {{"source", "folder"}, {"folder", fs::absolute(folder).string()}, {"files", names},
                       {"canvas_side_px", side}};
   return lib;
@@ -310,6 +311,15 @@ size_t BackgroundLibrary::index_of(const BackgroundRef& ref) const {
   for (size_t i = 0; i < refs_.size(); ++i)
     if (refs_[i].to_json() == want) return i;
   throw_input_error("backgrounds", "background {} is not in the library", want.dump());
+}
+
+const cv::Mat& BackgroundLibrary::canvas(size_t i) const {
+  if (i >= refs_.size())
+    throw_input_error("backgrounds", "background {} asked of a library of {}", i, refs_.size());
+  Canvas& c = canvases_[i];
+  // A throwing load leaves the flag unset: the next caller tries again and gets the same error.
+  std::call_once(c.once, [&] { c.image = load_background(refs_[i], side_); });
+  return c.image;
 }
 
 nlohmann::json BackgroundLibrary::describe() const { return description_; }

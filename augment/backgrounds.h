@@ -13,6 +13,8 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -49,7 +51,12 @@ int canvas_side_for(int width_px, int height_px);
 /// Loads (file) or renders (procedural) the canvas of a reference.
 cv::Mat load_background(const BackgroundRef& ref, int canvas_side_px);
 
-/// A set of backgrounds, all loaded up front (shared read-only by workers).
+/// A set of backgrounds, shared by the workers. A procedural canvas is rendered
+/// the first time a sample asks for it (once, whichever thread asks first), so
+/// that a job starts at once, a small job renders only what it draws and a
+/// finished job's rerun renders nothing; the bytes are the same, each canvas
+/// being determined by its reference. A folder's images are read up front, so
+/// that an unreadable file fails the job before its first sample.
 class BackgroundLibrary {
  public:
   /// The default set: `per_kind` seeds of each kind, seeds derived from `seed`.
@@ -60,7 +67,8 @@ class BackgroundLibrary {
 
   size_t size() const { return refs_.size(); }
   const BackgroundRef& ref(size_t i) const { return refs_[i]; }
-  const cv::Mat& canvas(size_t i) const { return canvases_[i]; }
+  /// The i-th canvas (rendered or read on first use; thread-safe).
+  const cv::Mat& canvas(size_t i) const;
   /// Index of `ref` in the library; InputError if it is not one of them.
   size_t index_of(const BackgroundRef& ref) const;
   int canvas_side_px() const { return side_; }
@@ -68,9 +76,13 @@ class BackgroundLibrary {
   nlohmann::json describe() const;
 
  private:
+  struct Canvas {
+    std::once_flag once;
+    cv::Mat image;
+  };
   int side_ = 0;
   std::vector<BackgroundRef> refs_;
-  std::vector<cv::Mat> canvases_;
+  std::unique_ptr<Canvas[]> canvases_;  // one per reference; once_flag does not move, so not a vector
   nlohmann::json description_;
 };
 
