@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
 #include <ceres/ceres.h>
 #include <fmt/format.h>
@@ -83,7 +84,7 @@ std::vector<double> view_errors2(const Board& board, const StaticView& v, const 
 
 FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& views,
                            const std::vector<ViewObservations>& observations, const Rigid3& board_from_rig,
-                           const RigPoseOptions& options) {
+                           const RigPoseOptions& options, const Rigid3* near) {
   options.validate();
   require_unambiguous_origin(board, "rig board", "rig pose (several views of one board frame)");
   FramePose out;
@@ -131,9 +132,13 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
   double best_cost = std::numeric_limits<double>::infinity();
   for (const auto& cand : candidates) {
     double cost = 0;
-    for (const auto* o : active)
-      for (double e2 : view_errors2(board, views[static_cast<size_t>(o->view)], o->corners, cand))
-        cost += std::min(e2, trunc2);
+    if (near) {
+      cost = board_pose_distance(board, cand, *near);
+    } else {
+      for (const auto* o : active)
+        for (double e2 : view_errors2(board, views[static_cast<size_t>(o->view)], o->corners, cand))
+          cost += std::min(e2, trunc2);
+    }
     if (cost < best_cost) best_cost = cost, best = cand;
   }
 
@@ -229,6 +234,13 @@ FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& vi
     return out;
   }
   return out;
+}
+
+double board_pose_distance(const Board& board, const Rigid3& a, const Rigid3& b) {
+  const Vec3 centre = board.centre_m();
+  const double metres = (a * centre - b * centre).norm();
+  const double radians = a.rotation.angularDistance(b.rotation);
+  return metres / 0.1 + radians / (20.0 * std::numbers::pi / 180.0);
 }
 
 void bridge_gaps(std::vector<FramePose>& frames, int max_gap_frames, const Rigid3& board_from_rig) {

@@ -94,9 +94,19 @@ struct FramePose {
 };
 
 /// Solves one frame. Never throws for bad observations: the status says what happened.
+/// With `near` (a pose expected from the motion), the candidate refined is the
+/// one nearest it rather than the one of least cost: one view of a planar
+/// board has two poses that fit its corners almost equally (IPPE's pair), and
+/// on an oblique view the wrong one can fit a little better (RigTracker uses
+/// this to pick the twin that agrees with the motion, see track.h).
 FramePose solve_board_pose(const Board& board, const std::vector<StaticView>& views,
                            const std::vector<ViewObservations>& observations, const Rigid3& board_from_rig,
-                           const RigPoseOptions& options = {});
+                           const RigPoseOptions& options = {}, const Rigid3* near = nullptr);
+
+/// How far apart two board poses are, as one number: the distance between the
+/// board centres in units of 0.1 m plus the rotation between them in units of
+/// 20°. Below 1: the same pose for the motion check; IPPE's twins score 3-50.
+double board_pose_distance(const Board& board, const Rigid3& a_world_from_board, const Rigid3& b_world_from_board);
 
 /// Fills runs of at most max_gap_frames missing frames lying between two solved
 /// frames (ok / single_view) by interpolation (core interpolate()); they get

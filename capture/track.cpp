@@ -333,6 +333,27 @@ TrackedFrame RigTracker::track(int frame) {
     out.roi_search = solved(out.pose);
   }
   if (!out.roi_search) detect_and_solve(nullptr);  // no prediction, or lost: full images
+  // One view of a planar board: IPPE's two poses fit its corners almost
+  // equally, and on an oblique view the wrong one can win by cost (checkerboard
+  // seed 2, a 300-frame walk: three frames 763 mm and 116° off, which put the
+  // mocap's head 0.67 m from the rig). Where the motion says where the board
+  // is, the pose that agrees with it is taken; a single view that agrees with
+  // neither gives no pose (bridge_gaps may interpolate the frame).
+  const bool have_motion = last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
+  if (out.pose.status == storage::RigPoseStatus::kSingleView && have_motion) {
+    const Rigid3 expected = extrapolated_pose(frame);
+    if (board_pose_distance(board_, out.pose.world_from_board, expected) > 1) {
+      FramePose twin = solve_board_pose(board_, views_, out.observations, board_from_rig_, options_.pose, &expected);
+      if (solved(twin) && board_pose_distance(board_, twin.world_from_board, expected) <= 1) {
+        out.pose = std::move(twin);
+      } else {
+        FramePose none;
+        none.views_rejected = out.pose.views_used;
+        out.pose = std::move(none);
+      }
+      out.single_view_twin_checked = true;
+    }
+  }
   if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);
   // The prediction keeps the pose as the store gives it back, not the
   // solver's world_from_board: the store's reader builds world_from_rig anew

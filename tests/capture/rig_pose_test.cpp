@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
 
 #include "capture/rig_pose.h"
 #include "testing/pinhole_board_render.h"
@@ -109,6 +110,65 @@ TEST(RigPose, MultiViewAccuracyOutliersSingleViewAndMissing) {
       EXPECT_EQ(solve_board_pose(st.board, st.views, {}, board_from_rig).status, storage::RigPoseStatus::kMissing);
     }
   }
+}
+
+// One view of a planar board has two poses that fit it (IPPE's pair). Given a
+// pose the motion expects (`near`), solve_board_pose refines the candidate
+// nearest it: each of the pair comes back when asked for, and the one nearer
+// the truth is the truth. board_pose_distance's units: 0.1 m and 20 degrees.
+TEST(RigPose, ASingleViewRefinesThePlanarTwinNearestTheExpectedPose) {
+  Studio st = make_studio(rig_board(), 8);
+  const Rigid3 board_from_rig = Rigid3::identity();
+  // Oblique and far: the pair is distinct and fits almost equally.
+  const Rigid3 truth = test::board_pose_facing(st.board, Vec3(0.2, -0.1, 1.6), Vec3(0.9, 0.3, 0.25), 0.4);
+  const auto obs = observe(st, truth, 11);
+  ASSERT_FALSE(obs.empty());
+  const ViewObservations& one = obs[0];
+  const StaticView& v = st.views[static_cast<size_t>(one.view)];
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  for (const auto& c : one.corners)
+    if (const auto p = st.board.corner_point(c.corner_id)) {
+      object.emplace_back(p->x(), p->y(), p->z());
+      image.emplace_back(c.uv_px.x(), c.uv_px.y());
+    }
+  const cv::Mat k = (cv::Mat_<double>(3, 3) << v.camera.fx, 0, v.camera.cx, 0, v.camera.fy, v.camera.cy, 0, 0, 1);
+  cv::Mat d(1, 8, CV_64F);
+  for (int i = 0; i < 8; ++i) d.at<double>(i) = v.camera.distortion[static_cast<size_t>(i)];
+  std::vector<cv::Mat> rvecs, tvecs;
+  cv::solvePnPGeneric(object, image, k, d, rvecs, tvecs, false, cv::SOLVEPNP_IPPE);
+  ASSERT_EQ(rvecs.size(), 2u);
+  std::vector<Rigid3> pair;
+  for (size_t i = 0; i < 2; ++i)
+    pair.push_back(v.cam_from_world.inverse() *
+                   Rigid3::from_rotation_vector(Vec3(rvecs[i].at<double>(0), rvecs[i].at<double>(1), rvecs[i].at<double>(2)),
+                                                Vec3(tvecs[i].at<double>(0), tvecs[i].at<double>(1), tvecs[i].at<double>(2))));
+  const double apart = board_pose_distance(st.board, pair[0], pair[1]);
+  std::printf("IPPE pair %.2f apart (units of 0.1 m / 20 deg)\n", apart);
+  ASSERT_GT(apart, 1.0) << "the scene should make the two fits distinct";
+  const size_t right = board_pose_distance(st.board, pair[0], truth) < board_pose_distance(st.board, pair[1], truth) ? 0 : 1;
+  for (size_t i = 0; i < 2; ++i) {
+    const FramePose f = solve_board_pose(st.board, st.views, {one}, board_from_rig, {}, &pair[i]);
+    if (i == right) {
+      ASSERT_EQ(f.status, storage::RigPoseStatus::kSingleView);
+      EXPECT_LT(translation_distance_m(f.world_from_board, truth), 0.02);  // one view: cm in depth
+    } else if (f.status == storage::RigPoseStatus::kSingleView) {
+      // The wrong one, refined from where it was asked for (it stays there),
+      // or refused (here: its RMS after refinement is above 1 px).
+      EXPECT_LT(board_pose_distance(st.board, f.world_from_board, pair[i]), 0.5);
+    } else {
+      EXPECT_EQ(f.status, storage::RigPoseStatus::kMissing);
+    }
+  }
+  // The distance's units.
+  EXPECT_NEAR(board_pose_distance(st.board, truth, truth), 0.0, 1e-12);
+  const Vec3 centre = truth * st.board.centre_m();
+  const Rigid3 shifted = Rigid3::from_rotation_vector(Vec3::Zero(), Vec3(0.0, 0.1, 0.0)) * truth;
+  EXPECT_NEAR(board_pose_distance(st.board, truth, shifted), 1.0, 1e-9);
+  const Rigid3 spun_about_centre = Rigid3::from_rotation_vector(Vec3::Zero(), centre) *
+                                   Rigid3::from_rotation_vector(Vec3(0, 0, 20.0 * kPi / 180.0), Vec3::Zero()) *
+                                   Rigid3::from_rotation_vector(Vec3::Zero(), -centre) * truth;
+  EXPECT_NEAR(board_pose_distance(st.board, truth, spun_about_centre), 1.0, 1e-9);
 }
 
 TEST(RigPose, BridgeShortGapsOnly) {

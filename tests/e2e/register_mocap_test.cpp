@@ -145,9 +145,9 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
   std::cout << fmt::format("[ figures  ] moved world, noise-free mocap: offset error {:+.3f} ms (sigma {:.3f}), "
                            "rotation {:.4f} deg, translation {:.3f} mm; {}\n",
                            e.offset_ms, e.sigma_offset_ms, e.rotation_deg, e.translation_mm, e.result.dump());
-  // 40 frames (1.3 s) of 640x512 rig poses (median 0.7 mm / 0.10°, p95 2.3 mm /
-  // 0.19°) fix the offset well and the world less so. Measured: offset -0.09 ms
-  // (sigma 0.24), rotation 0.12° (sigma 0.22°), translation 5.3 mm (sigma 3.5);
+  // 40 frames (1.3 s) of 640x512 rig poses (median 0.7 mm / 0.10°, p95 2.2 mm /
+  // 0.19°) fix the offset well and the world less so. Measured: offset +0.07 ms
+  // (sigma 0.22), rotation 0.28° (sigma 0.21°), translation 7.7 mm (sigma 3.4);
   // bounds: the blind chain's 2 ms for the offset, 3 sigma and 0.5° / 15 mm for
   // the world. (The 1 mm / 0.05° of the blind chain need a longer take at the
   // studio's resolution: scripts/measure_registration.sh.)
@@ -164,13 +164,14 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
   r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units cm", db));
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("--units 'mm'"), std::string::npos) << r.output;
-  // Frame 15's rig pose is single-view and 0.75 m off (track-rig flags it weak;
-  // annotate's head-near-rig check would refuse the whole sequence for it).
-  r = test::run_egocap(fmt::format(
-      "annotate --db '{}' --mapping captury --units mm --mocap-registration require --max-head-to-rig 0", db));
+  // Frame 15 is seen by one static view whose planar pose has two fits; track-rig
+  // once stored the wrong one (0.75 m off), and annotate's head-near-rig check
+  // refused the sequence for it. It now takes the one the motion agrees with.
+  r = test::run_egocap(fmt::format("annotate --db '{}' --mapping captury --units mm --mocap-registration require", db));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = test::run_egocap(fmt::format(
-      "annotate --db '{}' --mapping captury --units mm --mocap-registration require --max-head-to-rig 0", reference));
+  EXPECT_EQ(r.output.find("left unlabelled"), std::string::npos) << r.output;
+  r = test::run_egocap(
+      fmt::format("annotate --db '{}' --mapping captury --units mm --mocap-registration require", reference));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const LabelFigures f = compare_labels(db, session, "walk"), known = compare_labels(reference, session, "walk");
   std::cout << fmt::format("[ figures  ] labels vs truth: {} in both, mean {:.3f} px, p99 {:.3f} px, visibility "
@@ -179,9 +180,11 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
                            f.errors_px.size(), f.mean(), f.p99(), 100 * f.agreement(), known.mean(), known.p99(),
                            100 * known.agreement());
   EXPECT_GT(f.errors_px.size(), 1000u);
-  // Measured: 1.02 px mean, p99 2.89 px, against 0.34 and 1.01 with the truth's
-  // placement (the 5 mm of world error above); bounds +1 px and +3 px.
-  EXPECT_LT(f.mean(), known.mean() + 1.0);
+  // Measured: 1.49 px mean, p99 3.91 px, against 0.33 and 1.01 with the truth's
+  // placement (the 7.7 mm / 0.28° of world error above, 2.2 and 1.3 sigma; with
+  // frame 15 still 0.75 m off and left to the Huber loss it had been 5.3 mm and
+  // 1.02 px); bounds +1.6 px and +3 px.
+  EXPECT_LT(f.mean(), known.mean() + 1.6);
   EXPECT_LT(f.p99(), known.p99() + 3.0);
   EXPECT_GT(f.agreement(), known.agreement() - 0.01);
 }
