@@ -1,6 +1,7 @@
 #include "annotate/pipeline.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 
 #include <fmt/format.h>
@@ -35,7 +36,8 @@ nlohmann::json AnnotateOptions::to_json() const {
           {"rig_file", rig_file},
           {"girth_scale", girth_scale ? nlohmann::json(*girth_scale) : nlohmann::json(nullptr)},
           {"fit_girth", fit_girth && silhouette_alpha != nullptr},
-          {"girth_fit_frames", girth_fit_frames}};
+          {"girth_fit_frames", girth_fit_frames},
+          {"max_rig_disagreement_fraction", max_rig_disagreement_fraction}};
 }
 
 std::string AnnotateSummary::brief() const {
@@ -43,6 +45,8 @@ std::string AnnotateSummary::brief() const {
       "annotate: {} sequences ({} skipped), {} frames, {} label rows written; originals: {} visible, {} occluded, {} "
       "not labelled; {} frames without rig pose",
       sequences, sequences_skipped, frames, labels_written, visible, occluded, not_labelled, frames_without_rig_pose);
+  if (frames_rig_pose_rejected > 0)
+    text += fmt::format(" ({} of them: the rig pose disagrees with the mocap's head)", frames_rig_pose_rejected);
   for (const auto& g : girths) text += fmt::format("; {} girth {:.3f} ({})", g.sequence, g.scale, g.how);
   return text;
 }
@@ -202,12 +206,14 @@ double median(std::vector<double> v) {
 /// the studio's frame, and every label would be off while still "visible".
 /// InputError naming the worst frame, the distances, and the options that
 /// place the mocap (with the axes spec that would fit best, when one does).
-void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
+/// Returns the frames (positions in `frames`) beyond the limit when they are
+/// few enough to be glitches (AnnotateOptions::max_rig_disagreement_fraction).
+std::vector<size_t> check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
                           const std::vector<storage::Stored<storage::FrameId, storage::FrameRow>>& frames,
                           const std::map<int64_t, storage::RigPoseRow>& poses,
                           const std::vector<std::pair<storage::CameraId, RigCamera>>& cams,
                           const MocapPlacement& placement, const AnnotateOptions& options, const std::string& where) {
-  if (!(options.max_head_to_rig_m > 0)) return;
+  if (!(options.max_head_to_rig_m > 0)) return {};
   const Rigid3& world_from_mocap = placement.world_from_mocap;
   Vec3 rig_from_centre = Vec3::Zero();  // the cameras' mean centre, rig frame
   for (const auto& c : cams) rig_from_centre += c.second.rig_from_camera.translation / static_cast<double>(cams.size());
@@ -224,7 +230,7 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
     samples.push_back({i, (1.0 / placement.scale) * (world_from_mocap.inverse() * (*labels3d[i])[static_cast<int>(Label::kHead)]),
                        *p->second.world_from_rig * rig_from_centre});
   }
-  if (samples.empty()) return;
+  if (samples.empty()) return {};
   const auto distances = [&](const Rigid3& w_from_m, double scale) {
     std::vector<double> d;
     for (const auto& s : samples) d.push_back((w_from_m * (scale * s.head_in_mocap) - s.centre_in_world).norm());
@@ -237,7 +243,25 @@ void check_mocap_near_rig(const std::vector<std::optional<Labels3d>>& labels3d,
     if (d[k] > d[worst]) worst = k;
     beyond += d[k] > options.max_head_to_rig_m;
   }
-  if (beyond == 0) return;
+  if (beyond == 0) return {};
+  const int tolerated = std::max(
+      1, static_cast<int>(std::floor(options.max_rig_disagreement_fraction * static_cast<double>(samples.size()))));
+  if (options.max_rig_disagreement_fraction > 0 && beyond <= tolerated && median(d) <= options.max_head_to_rig_m) {
+    std::vector<size_t> glitches;
+    std::string listed;
+    for (size_t k = 0; k < d.size(); ++k)
+      if (d[k] > options.max_head_to_rig_m) {
+        glitches.push_back(samples[k].frame);
+        if (glitches.size() <= 10)
+          listed += fmt::format("{}{} ({:.2f} m)", glitches.size() > 1 ? ", " : "", frames[samples[k].frame].row.index, d[k]);
+      }
+    spdlog::warn("annotate: {}: the mocap's head is beyond {:.2f} m of the tracked rig's fisheye cameras in {} of {} "
+                 "frames with a rig pose (median {:.2f} m): frame {}{}; their rig pose or mocap is wrong there, so "
+                 "they are left unlabelled",
+                 where, options.max_head_to_rig_m, beyond, samples.size(), median(d), listed,
+                 glitches.size() > 10 ? ", ..." : "");
+    return glitches;
+  }
   if (placement.registered)
     throw_input_error(where,
                       "the mocap's head is {:.2f} m from the tracked rig's fisheye cameras at frame {} ({} of {} frames "
@@ -404,7 +428,10 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       std::map<int64_t, storage::RigPoseRow> poses;
       for (auto& p : store.rig_poses(w.sequence.id)) poses.emplace(p.frame.value, p);
       const std::string source = "mocap:" + w.mocap_file.filename().string();
-      check_mocap_near_rig(labels3d, frames, poses, cams, placement, options, where);
+      for (const size_t i : check_mocap_near_rig(labels3d, frames, poses, cams, placement, options, where)) {
+        poses.erase(frames[i].id.value);  // for the girth fit and the labels alike: no rig pose
+        ++summary.frames_rig_pose_rejected;
+      }
       // The subject's build for the occlusion body.
       AnnotateSummary::Girth girth{w.session_name + "/" + w.sequence.row.name, 1.0, uniform_girth(1.0), "default", std::nullopt};
       if (options.girth_scale) {

@@ -17,7 +17,9 @@
 // a killed run resumes at the first uncommitted batch and a finished sequence
 // is skipped. Progress: one Progress over all frames.
 // Checks before any row is written (InputError, nothing written): the mocap's
-// head near the rig in every frame (AnnotateOptions::max_head_to_rig_m), and a
+// head near the rig in every frame (AnnotateOptions::max_head_to_rig_m; a few
+// frames beyond it while the rest agree are left unlabelled, with a warning:
+// max_rig_disagreement_fraction), and a
 // girth fit whose silhouettes match the mocap at all (girth_fit.h kMismatch).
 // Warnings: two labels the mapping puts on one point (mapping.h
 // coincident_labels), two fisheye cameras with the same lens model, a girth
@@ -69,6 +71,14 @@ struct AnnotateOptions {
   /// for mocap noise and a small sync error.
   /// 0 turns the check off. Not part of the job's options (it changes no label).
   double max_head_to_rig_m = 0.6;
+  /// A few frames beyond that limit, when every other frame is within it, are
+  /// not a misplaced mocap but a glitch of the rig pose or of the mocap in
+  /// those frames (a single static view's wrong planar pose, a marker swap):
+  /// up to this fraction of the frames with a rig pose (at least one frame)
+  /// are left unlabelled (visibility 0, as a frame without rig pose), named in
+  /// a warning and counted in AnnotateSummary::frames_rig_pose_rejected; more
+  /// is the InputError above. 0: any frame beyond the limit refuses the run.
+  double max_rig_disagreement_fraction = 0.05;
   bool occlusion = true;            ///< the body occlusion test (else visible = in image)
   OcclusionOptions occlusion_options;
   /// The subject's build for the occlusion body (OcclusionBody girth_scale).
@@ -104,7 +114,10 @@ struct AnnotateSummary {
   int64_t frames = 0;
   int64_t labels_written = 0;   ///< Label2dRows incl. mirrored
   int64_t visible = 0, occluded = 0, not_labelled = 0;  ///< original labels by visibility
-  int64_t frames_without_rig_pose = 0;
+  int64_t frames_without_rig_pose = 0;  ///< including frames_rig_pose_rejected
+  /// Frames left unlabelled because the mocap's head was beyond max_head_to_rig_m
+  /// of their rig pose while the rest of the sequence agreed (see AnnotateOptions).
+  int64_t frames_rig_pose_rejected = 0;
   /// Girth scale used per annotated sequence ("<session>/<sequence>", scale, how: "given",
   /// "fitted to n fisheye silhouettes: ..., soft IoU x", "default: the fit ... was
   /// rejected (why); it would have changed the visibility of k of n labels" (a fit

@@ -448,6 +448,61 @@ TEST(Pipeline, MocapInTheWrongFrameIsRefused) {
   EXPECT_EQ(run_annotate(s.store, off).sequences, 1);
 }
 
+// A rig pose 0.7 m off in one frame of 24 (a single view's wrong planar pose,
+// as track-rig once stored): the mocap is placed right everywhere else, so the
+// frame is left unlabelled and counted, not the run refused; the other frames'
+// labels are those of a clean run. Two glitches in 24 frames (8 %, above the
+// 5 % tolerated) refuse the run as a misplaced mocap would.
+TEST(Pipeline, ARigPoseGlitchLeavesItsFrameUnlabelled) {
+  Scene s = make_scene("glitch", 0.0, 24);
+  const auto sess = s.store.sessions()[0].id;
+  const auto seq = *s.store.find_sequence(sess, "walk");
+  const auto frames = s.store.frames(seq);
+  std::vector<storage::RigPoseRow> clean = s.store.rig_poses(seq);
+  const auto glitch = [&](std::vector<int> indices) {
+    std::vector<storage::RigPoseRow> rows = clean;
+    for (auto& r : rows)
+      for (const int i : indices)
+        if (r.frame == frames[static_cast<size_t>(i)].id && r.world_from_rig)
+          r.world_from_rig->translation += Vec3(0.7, 0.0, 0.0);
+    s.store.upsert_rig_poses(rows);
+  };
+  const auto cams = s.store.cameras(sess);
+  AnnotateOptions o = options_for(s);
+  glitch({10});
+  const AnnotateSummary sum = run_annotate(s.store, o);
+  EXPECT_EQ(sum.frames_rig_pose_rejected, 1);
+  EXPECT_EQ(sum.frames_without_rig_pose, 2);  // the scene's own frame 3 and the glitch
+  EXPECT_NE(sum.brief().find("1 of them: the rig pose disagrees with the mocap's head"), std::string::npos) << sum.brief();
+  for (const auto& c : cams)
+    for (const auto& r : s.store.labels_2d(frames[10].id, c.id)) EXPECT_EQ(r.visibility, Visibility::kNotLabelled);
+  std::map<std::pair<int64_t, int>, Vec2> glitched;
+  for (const auto& f : frames)
+    for (const auto& r : s.store.labels_2d(f.id, cams[0].id))
+      if (!r.mirrored_from) glitched[{f.id.value, static_cast<int>(r.label)}] = r.uv_px;
+  s.store.upsert_rig_poses(clean);
+  o.max_rig_disagreement_fraction = 0.05 + 1e-9;  // another job: the clean run's labels
+  run_annotate(s.store, o);
+  int compared = 0;
+  for (const auto& f : frames) {
+    if (f.row.index == 10 || f.row.index == 3) continue;
+    for (const auto& r : s.store.labels_2d(f.id, cams[0].id)) {
+      if (r.mirrored_from || r.visibility == Visibility::kNotLabelled) continue;
+      EXPECT_EQ(r.uv_px, (glitched[{f.id.value, static_cast<int>(r.label)}])) << "frame " << f.row.index;
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 100);
+  glitch({10, 17});
+  o.max_rig_disagreement_fraction = 0.04;  // a new job (the first one is done); still one frame tolerated
+  try {
+    run_annotate(s.store, o);
+    FAIL() << "two glitches in 24 frames: expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("2 of 23 frames with a rig pose beyond 0.60 m"), std::string::npos) << e.what();
+  }
+}
+
 // The same through the command, where the message is what a user reads (exit 2).
 TEST(Pipeline, MocapInTheWrongFrameCli) {
   ASSERT_TRUE(fs::exists(EGOCAP_CLI)) << EGOCAP_CLI << ": every test target depends on egocap";
