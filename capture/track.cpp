@@ -337,8 +337,11 @@ TrackedFrame RigTracker::track(int frame) {
   // equally, and on an oblique view the wrong one can win by cost (checkerboard
   // seed 2, a 300-frame walk: three frames 763 mm and 116° off, which put the
   // mocap's head 0.67 m from the rig). Where the motion says where the board
-  // is, the pose that agrees with it is taken; a single view that agrees with
-  // neither gives no pose (bridge_gaps may interpolate the frame).
+  // is and the other pose agrees with it (and fits the corners), that one is
+  // taken. A single view that agrees with neither keeps its own pose, still
+  // flagged single_view: the poses before it predict nothing in a take whose
+  // board jumps between held poses (hand-eye), and no pose would lose a frame
+  // that one view solved right.
   const bool have_motion = last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
   if (out.pose.status == storage::RigPoseStatus::kSingleView && have_motion) {
     const Rigid3 expected = extrapolated_pose(frame);
@@ -346,12 +349,8 @@ TrackedFrame RigTracker::track(int frame) {
       FramePose twin = solve_board_pose(board_, views_, out.observations, board_from_rig_, options_.pose, &expected);
       if (solved(twin) && board_pose_distance(board_, twin.world_from_board, expected) <= 1) {
         out.pose = std::move(twin);
-      } else {
-        FramePose none;
-        none.views_rejected = out.pose.views_used;
-        out.pose = std::move(none);
+        out.single_view_twin_taken = true;
       }
-      out.single_view_twin_checked = true;
     }
   }
   if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);
