@@ -11,13 +11,14 @@
 # and the rig (compare_calibration.py), the rig poses (compare_rig.py), the
 # registration (compare_registration.py), the labels (compare_labels.py).
 #   scripts/measure_blind.sh OUT_DIR [SEED BOARD FRAMES MOCAP_NOISE STUDIO_FRAMES VIDEO]
-# Defaults: seed 1, aprilgrid, 150 walk frames (5 s), noise-free mocap, a
-# 60-frame studio take; 1280x1024. About 15 minutes on 2 cores. VIDEO=video:
+# Defaults: seed 1, aprilgrid, 300 walk frames (10 s), noise-free mocap, a
+# 120-frame studio take (4 s); 1280x1024. About 16 minutes on 2 cores (10 of
+# them synth). VIDEO=video:
 # every camera of every take an mp4 (egocap synth --video), the same scene.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-out=${1:?usage: measure_blind.sh OUT_DIR [SEED BOARD FRAMES MOCAP_NOISE STUDIO_FRAMES]}
-seed=${2:-1} board=${3:-aprilgrid} frames=${4:-150} noise=${5:-0} studio_frames=${6:-60} video=${7:-}
+out=${1:?usage: measure_blind.sh OUT_DIR [SEED BOARD FRAMES MOCAP_NOISE STUDIO_FRAMES VIDEO]}
+seed=${2:-1} board=${3:-aprilgrid} frames=${4:-300} noise=${5:-0} studio_frames=${6:-120} video=${7:-}
 synth_video= lens_ext=
 if [ "$video" = video ]; then synth_video=--video lens_ext=.mp4; fi
 egocap=${EGOCAP:-"$here/build/cli/egocap"}
