@@ -246,7 +246,8 @@ std::vector<size_t> check_mocap_near_rig(const std::vector<std::optional<Labels3
   if (beyond == 0) return {};
   const int tolerated = std::max(
       1, static_cast<int>(std::floor(options.max_rig_disagreement_fraction * static_cast<double>(samples.size()))));
-  if (options.max_rig_disagreement_fraction > 0 && beyond <= tolerated && median(d) <= options.max_head_to_rig_m) {
+  const double median_m = median(d);
+  if (options.max_rig_disagreement_fraction > 0 && beyond <= tolerated && median_m <= options.max_head_to_rig_m) {
     std::vector<size_t> glitches;
     std::string listed;
     for (size_t k = 0; k < d.size(); ++k)
@@ -258,7 +259,7 @@ std::vector<size_t> check_mocap_near_rig(const std::vector<std::optional<Labels3
     spdlog::warn("annotate: {}: the mocap's head is beyond {:.2f} m of the tracked rig's fisheye cameras in {} of {} "
                  "frames with a rig pose (median {:.2f} m): frame {}{}; their rig pose or mocap is wrong there, so "
                  "they are left unlabelled",
-                 where, options.max_head_to_rig_m, beyond, samples.size(), median(d), listed,
+                 where, options.max_head_to_rig_m, beyond, samples.size(), median_m, listed,
                  glitches.size() > 10 ? ", ..." : "");
     return glitches;
   }

@@ -322,7 +322,9 @@ TrackedFrame RigTracker::track(int frame) {
         out.corners_seen[views_[static_cast<size_t>(o.view)].name] = static_cast<int>(o.corners.size());
   };
   const int age = frame - last_pose_frame_;
-  const bool predict = options_.predict_roi && last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
+  // The poses before this frame say where the board is (ROI search, the single-view check below).
+  const bool have_motion = last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
+  const bool predict = options_.predict_roi && have_motion;
   if (predict) {
     std::vector<cv::Rect> rois;
     for (const auto& v : views_)
@@ -342,15 +344,11 @@ TrackedFrame RigTracker::track(int frame) {
   // flagged single_view: the poses before it predict nothing in a take whose
   // board jumps between held poses (hand-eye), and no pose would lose a frame
   // that one view solved right.
-  const bool have_motion = last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
   if (out.pose.status == storage::RigPoseStatus::kSingleView && have_motion) {
     const Rigid3 expected = extrapolated_pose(frame);
     if (board_pose_distance(board_, out.pose.world_from_board, expected) > 1) {
       FramePose twin = solve_board_pose(board_, views_, out.observations, board_from_rig_, options_.pose, &expected);
-      if (solved(twin) && board_pose_distance(board_, twin.world_from_board, expected) <= 1) {
-        out.pose = std::move(twin);
-        out.single_view_twin_taken = true;
-      }
+      if (solved(twin) && board_pose_distance(board_, twin.world_from_board, expected) <= 1) out.pose = std::move(twin);
     }
   }
   if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);

@@ -96,9 +96,6 @@ struct TrackedFrame {
   std::vector<ViewObservations> observations;  ///< the detections the pose was solved from (views with corners)
   std::vector<std::string> guided_views;  ///< views whose corners in `observations` are prediction-guided
   bool guided_from_previous = false;      ///< the guided prediction came from the previous frames' poses
-  /// A single view's pose disagreed with the motion and its planar twin agreed:
-  /// the twin was taken (RigTracker::track).
-  bool single_view_twin_taken = false;
 };
 
 /// Every inner corner of a checkerboard at world_from_board as `view` would
