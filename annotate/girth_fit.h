@@ -52,6 +52,14 @@
 // 1.136 / 1.085 / 1.048 / 0.975 on seed 3 but 1.024 / 0.964 / 0.929 / 0.873 on
 // seed 4 (true alpha: 1.055 and 1.014 at every level), so no one cut fits
 // both; the score is the soft IoU of the alphas themselves.
+// What cured it (session 19) is the keyer's edge band: its default 6 px keeps
+// soft α only near the hard mask's edge, which on the blue shirt sits outside
+// the body's half-coverage; the silhouettes now come from
+// augment::silhouette_key_options (a band of 2 % of the image height, where
+// the foreground unmixing describes the whole falloff). Blind chain, seed 3
+// (300 frames, the registered mocap): girth 1.082 / chest 1.133 -> 1.048 /
+// 1.084 (true build 1.069, chest 1.065), soft IoU 0.848 -> 0.864, visibility
+// agreement 97.8 -> 99.3 %.
 
 #include <array>
 #include <span>

@@ -20,6 +20,12 @@ int key_channel(const cv::Vec3b& key_bgr) {
   return k;
 }
 
+KeyOptions silhouette_key_options(cv::Size image) {
+  KeyOptions o;
+  o.edge_band_px = std::clamp(static_cast<int>(std::lround(0.02 * image.height)), 1, 20);
+  return o;
+}
+
 void KeyOptions::validate(const std::string& where) const {
   const int k = key_channel(key_bgr);
   const int other = std::max(key_bgr[(k + 1) % 3], key_bgr[(k + 2) % 3]);

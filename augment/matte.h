@@ -107,6 +107,25 @@ struct KeyOptions {
   void validate(const std::string& where) const;
 };
 
+/// The keyer's settings for a silhouette compared as a whole with a model's
+/// (annotate's girth fit), not composited: KeyOptions{} with an edge band of
+/// 2 % of the image height (20 px at 1024 rows, 10 at 512; 1..20). The
+/// default 6 px band suits compositing (a sharp edge, and α exactly 0 or 1
+/// beyond it); but where an edge falls off over tens of pixels (synth's
+/// Gaussian body, ~35 px at 1024 rows; motion blur, defocus), α beyond the
+/// band is the hard mask's step, placed where the colour difference reads
+/// α = 0.5 — which for a saturated foreground (D(F) ≪ 0, a blue shirt) is
+/// nearer the screen than the true half-coverage. The wide band lets the
+/// foreground unmixing describe the falloff instead. It scales with the
+/// image because the falloff does: a fixed 20 px at 512 rows erodes the local
+/// foreground colour's plate (edge band + 2 px) past thin limbs and fitted
+/// one 640x512 subject's girth 6 % thin. Measured against synth's true alpha
+/// (4 walk frames x 2 fisheye views at 1280x1024, pixels within 30 px of the
+/// body): keyed/true silhouette area 1.107 -> 1.073 on seed 3 (blue shirt),
+/// 1.065 -> 1.061 on seed 4; mean |alpha error| at the edge 0.206 -> 0.163 and
+/// 0.188 -> 0.153.
+KeyOptions silhouette_key_options(cv::Size image);
+
 /// The matte of one frame. Buffers are reused when the object is reused.
 struct Matte {
   cv::Mat alpha;        ///< CV_32F in [0, 1], 0 outside the circle

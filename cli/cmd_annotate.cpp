@@ -75,10 +75,11 @@ void register_annotate(CLI::App& root) {
     opt.mirror = !no_mirror;
     if (girth > 0) opt.girth_scale = girth;
     opt.fit_girth = !no_girth_fit;
-    // The silhouettes come from augment's green-screen keyer (default key).
+    // The silhouettes come from augment's green-screen keyer, set for a
+    // silhouette's soft edge (silhouette_key_options).
     opt.silhouette_alpha = [](const cv::Mat& bgr8) {
       egocap::augment::Matte matte;
-      egocap::augment::compute_matte(bgr8, egocap::augment::KeyOptions{}, matte, "girth fit");
+      egocap::augment::compute_matte(bgr8, egocap::augment::silhouette_key_options(bgr8.size()), matte, "girth fit");
       return matte.alpha.clone();
     };
     if (!session.empty()) opt.session = session;

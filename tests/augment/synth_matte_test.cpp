@@ -102,6 +102,31 @@ TEST(SynthMatte, MatchesTheStudioTruthAlpha) {
       EXPECT_LT(mae, 0.0142) << cam << " " << frame;
       EXPECT_LT(mae_edge, 0.117) << cam << " " << frame;
 
+      // The silhouette keyer (annotate's girth fit, silhouette_key_options):
+      // a band of 2 % of the image height (10 px here) covers more of the
+      // falloff, so the soft edge's error and the silhouette's area come
+      // nearer the truth. Same pixels as above.
+      Matte ms;
+      compute_matte(img, silhouette_key_options(img.size()), ms);
+      double err_edge_s = 0, area_key = 0, area_key_s = 0, area_truth = 0;
+      for (int y = 0; y < img.rows; ++y)
+        for (int x = 0; x < img.cols; ++x) {
+          if (!m.circle_mask.at<uchar>(y, x)) continue;
+          const float t = truth8.at<uchar>(y, x) / 255.f;
+          if (off.at<uchar>(y, x) && t < 0.5f) continue;
+          const float a = m.alpha.at<float>(y, x), as = ms.alpha.at<float>(y, x);
+          area_key += a, area_key_s += as, area_truth += t;
+          if (t > 0.02f && t < 0.98f) err_edge_s += std::abs(as - t);
+        }
+      const double mae_edge_s = err_edge_s / double(std::max<int64_t>(n_edge, 1));
+      std::printf("  silhouette keyer: %.4f over the soft edge; area keyed/true %.4f (compositing keyer %.4f)\n",
+                  mae_edge_s, area_key_s / area_truth, area_key / area_truth);
+      // Measured 0.1025-0.1066 on the soft edge (the compositing keyer
+      // 0.1108-0.1118) and an area of 1.008-1.014 (1.027-1.029).
+      EXPECT_LT(mae_edge_s, 0.108) << cam << " " << frame;
+      EXPECT_LT(mae_edge_s, mae_edge) << cam << " " << frame;
+      EXPECT_NEAR(area_key_s / area_truth, 1.0, 0.02) << cam << " " << frame;
+
       // No key-coloured pixel left where the composite shows foreground.
       cv::Mat premult;
       extract_foreground(img, m, o, premult);

@@ -183,7 +183,10 @@ TEST(RegisterMocapE2E, NoiseFreeMocapInAMovedWorldGivesTheStudiosLabels) {
   // Measured: 1.49 px mean, p99 3.91 px, against 0.33 and 1.01 with the truth's
   // placement (the 7.7 mm / 0.28° of world error above, 2.2 and 1.3 sigma; with
   // frame 15 still 0.75 m off and left to the Huber loss it had been 5.3 mm and
-  // 1.02 px); bounds +1.6 px and +3 px.
+  // 1.02 px); bounds +1.6 px and +3 px. Visibility agreement 99.31 % against
+  // 99.38 % (girth fits 1.051 / 1.053 to the silhouette keyer's band scaled
+  // with the image, augment::silhouette_key_options; with the compositing
+  // keyer's 6 px band 1.072 / 1.073 and 98.61 / 98.75 %).
   EXPECT_LT(f.mean(), known.mean() + 1.6);
   EXPECT_LT(f.p99(), known.p99() + 3.0);
   EXPECT_GT(f.agreement(), known.agreement() - 0.01);
