@@ -12,6 +12,17 @@
 //                               or FULL (arg 2).
 //
 //   build/bench/bench_store --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
+//
+// Measured (session 19, this 2-core VM, nothing else running; medians of 5,
+// three runs side by side with the build before): BM_LabelsBatched
+// 1.00-1.03 M rows/s real (8.9 ms CPU per 10 k rows) against 0.66-0.68 M/s
+// (13.7-14.0 ms) before. The gain: visibility's CHECK as an OR of equalities
+// (schema 6; an IN list inside a CHECK is evaluated through an ephemeral
+// table per row: ~4.5 ms of the 14), connections in SQLite's multi-thread
+// mode (no mutex per bind) and memory statistics off (no global mutex per
+// allocation), ~0.5 ms each. Still synchronous=FULL: synchronous=NORMAL gave
+// 1.06 M/s and was not worth the weaker durability. Statements of 128 or 256
+// rows measure the same as 64.
 // The database goes to $EGOCAP_BENCH_DIR (default: the system temp folder).
 
 #include <cstdlib>

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <fstream>
+#include <mutex>
 #include <regex>
 #include <sstream>
 #include <stdexcept>
@@ -229,8 +230,18 @@ Store Store::open(const fs::path& path, const OpenOptions& options) {
   int supported = migrations.back().version;
   if (options.max_version > 0) supported = std::min(supported, options.max_version);
 
+  // SQLite's memory statistics (sqlite3_memory_used, which nothing here reads)
+  // take a global mutex around every allocation; off, the label insert runs
+  // ~5 % faster (bench/store.cpp). Process-wide and only before SQLite
+  // initialises: once, before the first connection.
+  static std::once_flag sqlite_configured;
+  std::call_once(sqlite_configured, [] { sqlite3_config(SQLITE_CONFIG_MEMSTATUS, 0); });
   sqlite3* db = nullptr;
-  const int flags = options.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+  // NOMUTEX: a Store is one connection used by one thread at a time (store.h),
+  // which is SQLite's multi-thread mode; the serialized mode's per-call
+  // connection mutex (every bind of a 512-parameter insert) is not needed.
+  const int flags = (options.read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE)) |
+                    SQLITE_OPEN_NOMUTEX;
   int rc = sqlite3_open_v2(name.c_str(), &db, flags, nullptr);
   if (rc != SQLITE_OK) {
     const std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);

@@ -109,6 +109,66 @@ TEST(StoreOpen, OlderDatabaseIsMigratedAndKeepsItsRows) {
   EXPECT_EQ(store.get_job(job).message, "mocap file vanished");
 }
 
+// Version 6 rebuilds labels_2d and sample_labels with visibility's CHECK as
+// an OR of equalities (0006_hot_table_checks.sql): a version-5 store keeps
+// its rows, and the rebuilt tables refuse what the old constraints refused.
+TEST(StoreOpen, TheHotTablesRebuiltAtVersion6KeepTheirRowsAndConstraints) {
+  const auto path = fresh_dir() / "v5.sqlite";
+  {
+    OpenOptions v5;
+    v5.max_version = 5;
+    Store old = Store::open(path, v5);
+    ASSERT_EQ(old.schema_version(), 5);
+    const auto s = testing::make_small_session(old, 2);
+    old.upsert_labels_2d(testing::labels_for(s.walk_frames[0], s.fisheye_left, std::nullopt, 1));
+    old.upsert_labels_2d(testing::labels_for(s.walk_frames[1], s.fisheye_left, s.fisheye_right, 2));
+    SampleRow sample;
+    sample.source_frame = s.walk_frames[0];
+    sample.source_camera = s.fisheye_left;
+    sample.job = old.begin_or_resume_job("augment", {{"seed", 1}}).id;
+    sample.image_path = "samples/a.jpg";
+    sample.width_px = 640;
+    sample.height_px = 512;
+    sample.labels = {{Label::kHead, Vec2(320.5, 100.25), Visibility::kVisible},
+                     {Label::kLeftFoot, Vec2(NAN, NAN), Visibility::kNotLabelled}};
+    old.upsert_samples(std::vector<SampleRow>{sample});
+  }
+  Store store = Store::open(path);
+  ASSERT_EQ(store.schema_version(), num_migrations());
+  EXPECT_EQ(query_text(store, "SELECT count(*) FROM labels_2d"), "36");
+  EXPECT_EQ(query_text(store, "SELECT count(*) FROM labels_2d WHERE flags & 4"), "18");
+  EXPECT_EQ(query_text(store, "SELECT count(*) FROM sample_labels"), "2");
+  EXPECT_EQ(query_text(store, "SELECT count(*) FROM sqlite_schema WHERE sql LIKE '%visibility IN%'"), "0");
+  EXPECT_EQ(query_text(store, "PRAGMA foreign_key_check"), "");
+  EXPECT_EQ(query_text(store, "PRAGMA integrity_check"), "ok");
+  const auto s = store.find_session("synth-seed1");
+  ASSERT_TRUE(s);
+  const auto walk = store.find_sequence(*s, "walk");
+  const auto left = store.find_camera(*s, "fisheye_left");
+  ASSERT_TRUE(walk && left);
+  const auto f0 = store.find_frame(*walk, 0);
+  ASSERT_TRUE(f0);
+  EXPECT_EQ(store.labels_2d(*f0, *left).size(), 18u);
+  // The constraints still hold, for any writer (raw SQL here).
+  const std::string frame = std::to_string(f0->value), cam = std::to_string(left->value);
+  for (const char* visibility : {"3", "1.5", "-1"}) {
+    const std::string sql = "INSERT OR REPLACE INTO labels_2d(frame_id, camera_id, image_camera_id, label, u_px, v_px, "
+                            "visibility, flags) VALUES (" + frame + ", " + cam + ", " + cam + ", 0, 1, 2, " +
+                            visibility + ", 0)";
+    EXPECT_NE(sqlite3_exec(store.handle(), sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK) << sql;
+    EXPECT_THAT(sqlite3_errmsg(store.handle()), HasSubstr("CHECK constraint failed")) << visibility;
+    const std::string sample_sql =
+        std::string("INSERT INTO sample_labels(sample_id, label, u_px, v_px, visibility) SELECT id, 5, 1, 2, ") +
+        visibility + " FROM samples";
+    EXPECT_NE(sqlite3_exec(store.handle(), sample_sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK) << sample_sql;
+  }
+  // The fisheye-only and parent keys too.
+  const std::string bad_parent = "INSERT INTO labels_2d(frame_id, camera_id, image_camera_id, label, u_px, v_px, "
+                                 "visibility, flags) VALUES (999, " + cam + ", " + cam + ", 0, 1, 2, 2, 0)";
+  EXPECT_NE(sqlite3_exec(store.handle(), bad_parent.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+  EXPECT_THAT(sqlite3_errmsg(store.handle()), HasSubstr("FOREIGN KEY constraint failed"));
+}
+
 TEST(StoreOpen, NewerSchemaIsRefusedNamingFileAndVersions) {
   const auto path = fresh_dir() / "future.sqlite";
   {
