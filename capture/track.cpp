@@ -24,6 +24,13 @@ storage::ImageStatus to_image_status(FrameStatus status) {
   return storage::ImageStatus::kUnreadable;
 }
 
+bool FrameReader::read_into(int frame, cv::Mat& image, storage::ImageStatus* status, std::string* message) {
+  FrameStatus s = FrameStatus::kOk;
+  const bool ok = source_.read_into(frame, image, &s, message);
+  *status = to_image_status(s);
+  return ok;
+}
+
 storage::ImageStatus FrameReader::probe(int frame) { return to_image_status(source_.probe(frame)); }
 
 cv::Mat FrameReader::read(int frame, storage::ImageStatus* status, std::string* message) {
@@ -290,13 +297,33 @@ FramePose solve_with_guided_corners(const Board& board, const std::vector<Static
 
 TrackedFrame RigTracker::track(int frame) {
   TrackedFrame out;
-  std::vector<cv::Mat> images(views_.size());
-  for (size_t v = 0; v < views_.size(); ++v) {
-    storage::ImageStatus st = storage::ImageStatus::kOk;
-    std::string msg;
-    images[v] = readers_[v].read(frame, &st, &msg);
-    out.image_status[views_[v].name] = st;
-    if (st != storage::ImageStatus::kOk) out.image_message[views_[v].name] = msg;
+  // The views decode on the detection threads (each reader on one thread),
+  // into the buffers of the frame before.
+  images_.resize(views_.size());
+  std::vector<cv::Mat>& images = images_;
+  {
+    std::vector<storage::ImageStatus> status(views_.size(), storage::ImageStatus::kOk);
+    std::vector<std::string> message(views_.size());
+    const size_t n_threads = static_cast<size_t>(std::max(1, options_.detection_threads));
+    const auto decode = [&](size_t start) {
+      for (size_t v = start; v < views_.size(); v += n_threads) {
+        try {  // nothing may escape a thread; a throwing backend reads as an unreadable frame
+          readers_[v].read_into(frame, images[v], &status[v], &message[v]);
+        } catch (const std::exception& e) {
+          images[v].release();
+          status[v] = storage::ImageStatus::kUnreadable;
+          message[v] = fmt::format("{}: frame {}: {}", readers_[v].path_of(frame), frame, e.what());
+        }
+      }
+    };
+    std::vector<std::thread> pool;
+    for (size_t t = 1; t < n_threads; ++t) pool.emplace_back(decode, t);
+    decode(0);
+    for (auto& t : pool) t.join();
+    for (size_t v = 0; v < views_.size(); ++v) {
+      out.image_status[views_[v].name] = status[v];
+      if (status[v] != storage::ImageStatus::kOk) out.image_message[views_[v].name] = message[v];
+    }
   }
   const auto detect_and_solve = [&](const std::vector<cv::Rect>* rois) {
     std::vector<ViewObservations> obs = detect_views(images, rois);

@@ -34,6 +34,9 @@ class FrameReader {
   /// Frame `frame` (0-based); empty Mat with `status` set when not ok, and
   /// `message` saying why.
   cv::Mat read(int frame, storage::ImageStatus* status, std::string* message = nullptr);
+  /// As read, into `image` (its buffer reused: FrameSource::read_into); false
+  /// and `image` empty when not ok.
+  bool read_into(int frame, cv::Mat& image, storage::ImageStatus* status, std::string* message = nullptr);
   /// Existence only (no decoding) — what ingest records. Videos: frame < frame count.
   storage::ImageStatus probe(int frame);
   /// Stored path of a frame: its image file; for a video "<video file>#<frame>".
@@ -173,6 +176,7 @@ class RigTracker {
   TrackOptions options_;
   std::vector<StaticView> views_;
   std::vector<FrameReader> readers_;  // parallel to views_
+  std::vector<cv::Mat> images_;       // this frame's views, decoded into the last frame's buffers
   std::vector<BoardDetector> detectors_;  // one per view (parallel detection)
   Rigid3 board_from_rig_;
   Rigid3 rig_from_board_;

@@ -155,19 +155,26 @@ FrameStatus FrameSource::probe(int frame) {
 }
 
 cv::Mat FrameSource::read(int frame, FrameStatus* status, std::string* message) {
+  cv::Mat m;
+  read_into(frame, m, status, message);
+  return m;
+}
+
+bool FrameSource::read_into(int frame, cv::Mat& image, FrameStatus* status, std::string* message) {
   const auto fail = [&](FrameStatus s, const std::string& m) {
     *status = s;
     if (message) *message = m;
-    return cv::Mat();
+    image.release();
+    return false;
   };
   if (!is_video_) {
     const fs::path p = path_of(frame);
     if (!fs::is_regular_file(p)) return fail(FrameStatus::kMissing, p.string() + ": no such file");
     try {
-      cv::Mat m = read_image(p);
-      if (m.empty()) return fail(FrameStatus::kUnreadable, p.string() + ": empty image");
+      read_image_into(p, image);
+      if (image.empty()) return fail(FrameStatus::kUnreadable, p.string() + ": empty image");
       *status = FrameStatus::kOk;
-      return m;
+      return true;
     } catch (const std::exception& e) {
       return fail(FrameStatus::kUnreadable, e.what());
     }
@@ -181,12 +188,11 @@ cv::Mat FrameSource::read(int frame, FrameStatus* status, std::string* message) 
     video_->set(cv::CAP_PROP_POS_FRAMES, frame);
     next_video_frame_ = frame;
   }
-  cv::Mat m;
-  const bool ok = video_->read(m);
+  const bool ok = video_->read(image);
   ++next_video_frame_;
-  if (!ok || m.empty()) return fail(FrameStatus::kMissing, fmt::format("{}: no frame {}", path_.string(), frame));
+  if (!ok || image.empty()) return fail(FrameStatus::kMissing, fmt::format("{}: no frame {}", path_.string(), frame));
   *status = FrameStatus::kOk;
-  return m;
+  return true;
 }
 
 }  // namespace egocap

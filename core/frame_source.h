@@ -117,6 +117,12 @@ class FrameSource {
   /// Frame `frame` (0-based); an empty Mat with `status` set when not ok and
   /// `message` (when given) saying why, naming the file and frame.
   cv::Mat read(int frame, FrameStatus* status, std::string* message = nullptr);
+  /// As read, decoding into `image`, whose buffer is reused when its size and
+  /// type fit (a still through read_image_into, a video frame through
+  /// cv::VideoCapture::read): a 1280x1024 frame decoded into a fresh buffer
+  /// pays the page faults of 4 MB every time, ~20 % of track-rig on a video
+  /// session. Returns status == kOk; otherwise `image` is released (empty).
+  bool read_into(int frame, cv::Mat& image, FrameStatus* status, std::string* message = nullptr);
 
  private:
   FrameSource(std::filesystem::path path, bool is_video, int first_index);
