@@ -184,6 +184,12 @@ bool FrameSource::read_into(int frame, cv::Mat& image, FrameStatus* status, std:
     next_video_frame_ = 0;
   }
   if (!video_->isOpened()) return fail(FrameStatus::kUnreadable, path_.string() + ": cannot open video");
+  // A few frames ahead: decoding through them is cheaper than a seek, which
+  // decodes from the key frame before (mp4v's default group is 12 frames).
+  constexpr int kReadThroughFrames = 12;
+  if (frame > next_video_frame_ && frame - next_video_frame_ <= kReadThroughFrames) {
+    while (next_video_frame_ < frame && video_->grab()) ++next_video_frame_;
+  }
   if (frame != next_video_frame_) {
     video_->set(cv::CAP_PROP_POS_FRAMES, frame);
     next_video_frame_ = frame;
@@ -193,6 +199,32 @@ bool FrameSource::read_into(int frame, cv::Mat& image, FrameStatus* status, std:
   if (!ok || image.empty()) return fail(FrameStatus::kMissing, fmt::format("{}: no frame {}", path_.string(), frame));
   *status = FrameStatus::kOk;
   return true;
+}
+
+// --- StoredFrameReader -------------------------------------------------------------
+
+cv::Mat StoredFrameReader::read(const fs::path& stored) {
+  const FramePath f = parse_frame_path(stored);
+  if (!f.video_frame) return read_frame(stored);
+  ++uses_;
+  auto it = std::find_if(videos_.begin(), videos_.end(), [&](const OpenVideo& v) { return v.file == f.file; });
+  if (it == videos_.end()) {
+    if (videos_.size() >= kMaxOpenVideos)
+      videos_.erase(std::min_element(videos_.begin(), videos_.end(),
+                                     [](const OpenVideo& a, const OpenVideo& b) { return a.last_use < b.last_use; }));
+    videos_.push_back({f.file, FrameSource::video(f.file), 0});
+    it = videos_.end() - 1;
+  }
+  it->last_use = uses_;
+  cv::Mat image;
+  FrameStatus status = FrameStatus::kOk;
+  std::string message;
+  if (!it->source.read_into(*f.video_frame, image, &status, &message)) {
+    if (status == FrameStatus::kUnreadable)
+      throw_input_error(stored.string(), "cannot open '{}' as a video", f.file.string());
+    throw_input_error(stored.string(), "the video has no frame {} (frames are counted from 0)", *f.video_frame);
+  }
+  return image;
 }
 
 }  // namespace egocap

@@ -34,6 +34,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -133,6 +134,31 @@ class FrameSource {
   std::unique_ptr<cv::VideoCapture> video_;  ///< opened on the first read
   int next_video_frame_ = 0;                 ///< the frame video_->read gives next
   int video_frames_ = -1;                    ///< the container's frame count, once probed
+};
+
+/// Reads stored frame paths (stills and "<video>#<n>") in whatever order a
+/// stage walks the store, keeping one FrameSource open per video: the frames
+/// of a video read in increasing order decode one after the other (a small
+/// forward gap is read through), where read_frame opens the video and seeks
+/// from the key frame before every time (a 1280x1024 mp4v frame: ~1 ms in
+/// order, ~20-40 ms by seek). Stills read as read_frame reads them. At most
+/// kMaxOpenVideos stay open (the least recently read is closed first). One
+/// thread at a time.
+class StoredFrameReader {
+ public:
+  static constexpr size_t kMaxOpenVideos = 16;
+  /// The pixels, as read_frame gives them; InputError naming the stored path
+  /// when the file is missing, does not decode, or the video has no such frame.
+  cv::Mat read(const std::filesystem::path& stored);
+
+ private:
+  struct OpenVideo {
+    std::filesystem::path file;
+    FrameSource source;
+    uint64_t last_use = 0;
+  };
+  std::vector<OpenVideo> videos_;
+  uint64_t uses_ = 0;
 };
 
 }  // namespace egocap

@@ -16,6 +16,7 @@
 #include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/json_io.h"
+#include "core/png_codec.h"
 #include "core/progress.h"
 #include "core/skeleton.h"
 #include "core/log.h"
@@ -202,7 +203,7 @@ class ImageChecks {
     }
     ImageCheckRow c{r.frame, r.image_camera, ImageStatus::kOk, 0, 0, {}};
     try {
-      cv::Mat im = read_frame(file);  // a still, or "<video>#<frame>"
+      cv::Mat im = frames_.read(file);  // a still, or "<video>#<frame>" (one open reader per video)
       c.width_px = im.cols;
       c.height_px = im.rows;
       if (pixels) *pixels = std::move(im);
@@ -231,6 +232,7 @@ class ImageChecks {
   const CocoExportOptions& options_;
   const std::map<int64_t, std::pair<int, int>>& model_sizes_;
   std::map<std::pair<int64_t, int64_t>, ImageCheckRow> found_;
+  StoredFrameReader frames_;
 };
 
 /// The 3D part of a COCO annotation (issue 26): keypoints_3d (camera frame)
@@ -351,12 +353,12 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
                 cv::Mat flipped;
                 cv::flip(pixels, flipped, 1);
                 make_folder((options.out_dir / rel_out).parent_path());
-                write_image(options.out_dir / rel_out, flipped);
+                write_image_fast(options.out_dir / rel_out, flipped);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (video_frame) {
                 make_folder((options.out_dir / rel_out).parent_path());
-                write_image(options.out_dir / rel_out, pixels);
+                write_image_fast(options.out_dir / rel_out, pixels);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (options.images == CocoImageMode::kCopy) {

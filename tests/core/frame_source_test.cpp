@@ -212,6 +212,52 @@ TEST(FrameSourceTest, VideoReadsInOrderAndSeeksOtherwise) {
   EXPECT_THAT(why, AllOf(HasSubstr("gone.mp4"), HasSubstr("cannot open")));
 }
 
+// The reader export coco walks the store with: two videos interleaved (as the
+// two fisheye cameras' records come), forward gaps read through, a jump back
+// seeks; every frame the decoder's own; a buffer of the right size is reused.
+TEST(StoredFrameReaderTest, InterleavedVideosReadTheirOwnFramesInAnyOrder) {
+  const fs::path dir = test::scratch_dir();
+  const fs::path a = write_video(dir);
+  fs::create_directories(dir / "b");
+  const fs::path b = write_video(dir / "b");
+  std::vector<cv::Mat> sequential;
+  {
+    cv::VideoCapture cap(a.string());
+    for (cv::Mat m; cap.read(m);) sequential.push_back(m.clone());
+  }
+  ASSERT_EQ(static_cast<int>(sequential.size()), kFrames);
+  StoredFrameReader reader;
+  for (const int k : {0, 1, 3, 4, 9, 10, 2, 2, 11, 5}) {  // gaps of 2 and 5, back to 2, a repeat
+    for (const fs::path& video : {a, b}) {
+      const cv::Mat m = reader.read(format_frame_path(video, k));
+      ASSERT_EQ(m.size(), cv::Size(96, 64)) << video << " " << k;
+      EXPECT_EQ(cv::norm(m, sequential[static_cast<size_t>(k)], cv::NORM_INF), 0.0) << video << " frame " << k;
+    }
+  }
+  EXPECT_THAT(message_of([&] { reader.read(format_frame_path(a, kFrames)); }),
+              AllOf(HasSubstr(format_frame_path(a, kFrames) + ":"), HasSubstr("no frame 12")));
+  std::ofstream(dir / "notes.txt") << "not a video";
+  EXPECT_THAT(message_of([&] { reader.read((dir / "notes.txt").string() + "#0"); }),
+              AllOf(HasSubstr("notes.txt#0"), HasSubstr("cannot open")));
+  // After an error the reader still reads.
+  EXPECT_EQ(cv::norm(reader.read(format_frame_path(a, 6)), sequential[6], cv::NORM_INF), 0.0);
+  // A still reads as read_frame reads it.
+  write_image(dir / "still.png", synthetic_frame(3));
+  EXPECT_EQ(cv::norm(reader.read(dir / "still.png"), read_frame(dir / "still.png"), cv::NORM_INF), 0.0);
+
+  FrameSource src = FrameSource::video(a);
+  cv::Mat buffer;
+  FrameStatus st = FrameStatus::kUnreadable;
+  ASSERT_TRUE(src.read_into(0, buffer, &st));
+  const uchar* data = buffer.data;
+  ASSERT_TRUE(src.read_into(4, buffer, &st));  // read through 1..3
+  EXPECT_EQ(buffer.data, data) << "the buffer was reallocated";
+  EXPECT_EQ(cv::norm(buffer, sequential[4], cv::NORM_INF), 0.0);
+  EXPECT_FALSE(src.read_into(kFrames + 2, buffer, &st));
+  EXPECT_TRUE(buffer.empty());
+  EXPECT_EQ(st, FrameStatus::kMissing);
+}
+
 TEST(FrameSourceTest, ImageSequencesNameTheirFilesAndReportMissingAndUnreadable) {
   const fs::path dir = test::scratch_dir();
   for (int i = 1; i <= 2; ++i) write_image(dir / fmt::format("{:06d}.png", i), synthetic_frame(i));
