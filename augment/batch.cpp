@@ -287,6 +287,9 @@ BatchSummary run_batch(const BatchOptions& o) {
       PreparedFrame frame;
       RenderBuffers buffers;
       cv::Mat image;
+      // One open reader per video for this worker: its tasks come in frame
+      // order, so a video frame decodes after the one before it, not by a seek.
+      StoredFrameReader frames;
       Timers t;
       for (int64_t i; (i = next.fetch_add(1)) < chunk_end;) {
         const ImageTask& task = tasks[i];
@@ -308,7 +311,7 @@ BatchSummary run_batch(const BatchOptions& o) {
           auto t0 = std::chrono::steady_clock::now();
           cv::Mat decoded;
           try {
-            decoded = read_frame(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
+            decoded = frames.read(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
             if (!task.decoded_before)
               res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
                                                        decoded.cols, decoded.rows, {}};
