@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/frame_source.h"
 #include "core/image_io.h"
+#include "core/png_codec.h"
 #include "storage/atomic_file.h"
 
 namespace egocap::exports {
@@ -53,18 +54,18 @@ void create_folder(const std::filesystem::path& dir) {
   if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
 }
 
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest) {
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames) {
   std::error_code ec;
   if (std::filesystem::exists(std::filesystem::symlink_status(dest, ec))) return false;
   create_folder(dest.parent_path());
   if (record.mirrored) {
     cv::Mat flipped;
-    cv::flip(read_frame(record.image_file()), flipped, 1);
-    write_image(dest, flipped);  // atomic
+    cv::flip(frames.read(record.image_file()), flipped, 1);
+    write_image_fast(dest, flipped);  // atomic
     return true;
   }
   if (is_video_frame(record)) {
-    write_image(dest, read_frame(record.image_file()));  // atomic; no file to link to
+    write_image_fast(dest, frames.read(record.image_file()));  // atomic; no file to link to
     return true;
   }
   const std::filesystem::path tmp = dest.string() + ".tmp";

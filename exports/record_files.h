@@ -9,6 +9,7 @@
 #include <string>
 #include <utility>
 
+#include "core/frame_source.h"
 #include "storage/export_records.h"
 
 namespace egocap::exports {
@@ -34,7 +35,9 @@ bool is_video_frame(const storage::ExportRecord& record);
 /// already is kept (a resumed export does not redo it). Returns true when it
 /// wrote something. JobError naming `dest` on a failed write, InputError
 /// naming the source when a mirrored source or a video frame does not decode.
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest);
+/// Frames are read through `frames` (one open reader per video: records in
+/// frame order decode each video frame once, not by a seek).
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames);
 
 /// The file extension of the record's image (".png" when it has none, and for
 /// a video frame).

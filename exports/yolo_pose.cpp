@@ -71,6 +71,7 @@ std::string data_yaml(const std::filesystem::path& out_dir) {
 YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOptions& options) {
   options.validate("export yolo-pose");
   YoloPoseSummary summary;
+  StoredFrameReader frames;  // one open reader per video, across the records
   create_folder(options.out_dir);
   std::error_code ec;
   // A previous data.yaml goes first: until this run ends, the folder is unfinished.
@@ -120,7 +121,7 @@ YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOpti
         storage::AtomicFile f(labels / (stem + ".txt"));
         f.put(yolo_pose_line(rec, w, h, {x0, y0, x1, y1}));
         f.close();
-        if (place_image(rec, images / (stem + image_extension(rec)))) ++summary.images_written;
+        if (place_image(rec, images / (stem + image_extension(rec)), frames)) ++summary.images_written;
         summary.boxes_from_mask += from_mask;
         ++summary.images;
         ++(split == storage::Split::kTrain ? summary.train : summary.val);
