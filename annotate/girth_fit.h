@@ -59,9 +59,10 @@
 // the foreground unmixing describes the whole falloff). Blind chain, seed 3
 // (300 frames, the registered mocap): girth 1.082 / chest 1.133 -> 1.048 /
 // 1.084 (true build 1.069, chest 1.065), soft IoU 0.848 -> 0.864, visibility
-// agreement 97.8 -> 99.3 %. Chests on seeds 1-5 (true 1.040 / 0.996 / 1.065 /
-// 1.005 / 1.097): 1.038 / 0.993 / 1.084 / 0.995 / 1.088 (the 6 px band's:
-// 1.063 / 1.004 / 1.133 / 1.007 / -), a mean error of 0.9 % against 2.5 %.
+// agreement 97.8 -> 99.3 %. Chests on seeds 1-6 (true 1.040 / 0.996 / 1.065 /
+// 1.005 / 1.097 / 1.094): 1.038 / 0.993 / 1.084 / 0.995 / 1.088 / 1.079, a
+// mean error of 0.9 % (the 6 px band's on seeds 1-4: 1.063 / 1.004 / 1.133 /
+// 1.007, 2.5 %); visibility 99.6 / 99.9 / 99.3 / 97.2 / 99.4 / 99.3 %.
 // Seed 4 lost by it: its neck label's true transmittance sits at the 0.5
 // threshold (occlusion.h), and a chest 1 % thin (0.995; 0.997 from 8 or 12
 // frames, so a bias, not noise) shows the neck in 216 of its 600 views:
