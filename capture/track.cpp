@@ -101,26 +101,38 @@ cv::Rect predict_board_roi(const Board& board, const StaticView& view, const Rig
   return r & image;
 }
 
-std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detectors,
-                                              const std::vector<cv::Mat>& images, int threads,
-                                              const std::vector<cv::Rect>* rois) {
-  std::vector<ViewObservations> obs(images.size());
+namespace {
+
+/// Runs f(v) for v in [0, n) on `threads` threads (at least one, the caller's
+/// among them), view v on thread v mod threads: each view's reader and
+/// detector stay on one thread within a call.
+template <typename F>
+void for_each_view_parallel(size_t n, int threads, F&& f) {
   const size_t n_threads = static_cast<size_t>(std::max(1, threads));
   const auto work = [&](size_t start) {
-    for (size_t v = start; v < images.size(); v += n_threads) {
-      obs[v].view = static_cast<int>(v);
-      if (images[v].empty()) continue;
-      if (!rois) {
-        obs[v].corners = detectors[v].detect(images[v]).corners;
-      } else if (v < rois->size() && !(*rois)[v].empty()) {
-        obs[v].corners = detectors[v].detect(images[v], (*rois)[v]).corners;
-      }
-    }
+    for (size_t v = start; v < n; v += n_threads) f(v);
   };
   std::vector<std::thread> pool;
   for (size_t t = 1; t < n_threads; ++t) pool.emplace_back(work, t);
   work(0);
   for (auto& t : pool) t.join();
+}
+
+}  // namespace
+
+std::vector<ViewObservations> detect_parallel(std::vector<BoardDetector>& detectors,
+                                              const std::vector<cv::Mat>& images, int threads,
+                                              const std::vector<cv::Rect>* rois) {
+  std::vector<ViewObservations> obs(images.size());
+  for_each_view_parallel(images.size(), threads, [&](size_t v) {
+    obs[v].view = static_cast<int>(v);
+    if (images[v].empty()) return;
+    if (!rois) {
+      obs[v].corners = detectors[v].detect(images[v]).corners;
+    } else if (v < rois->size() && !(*rois)[v].empty()) {
+      obs[v].corners = detectors[v].detect(images[v], (*rois)[v]).corners;
+    }
+  });
   return obs;
 }
 
@@ -304,22 +316,15 @@ TrackedFrame RigTracker::track(int frame) {
   {
     std::vector<storage::ImageStatus> status(views_.size(), storage::ImageStatus::kOk);
     std::vector<std::string> message(views_.size());
-    const size_t n_threads = static_cast<size_t>(std::max(1, options_.detection_threads));
-    const auto decode = [&](size_t start) {
-      for (size_t v = start; v < views_.size(); v += n_threads) {
-        try {  // nothing may escape a thread; a throwing backend reads as an unreadable frame
-          readers_[v].read_into(frame, images[v], &status[v], &message[v]);
-        } catch (const std::exception& e) {
-          images[v].release();
-          status[v] = storage::ImageStatus::kUnreadable;
-          message[v] = fmt::format("{}: frame {}: {}", readers_[v].path_of(frame), frame, e.what());
-        }
+    for_each_view_parallel(views_.size(), options_.detection_threads, [&](size_t v) {
+      try {  // nothing may escape a thread; a throwing backend reads as an unreadable frame
+        readers_[v].read_into(frame, images[v], &status[v], &message[v]);
+      } catch (const std::exception& e) {
+        images[v].release();
+        status[v] = storage::ImageStatus::kUnreadable;
+        message[v] = fmt::format("{}: frame {}: {}", readers_[v].path_of(frame), frame, e.what());
       }
-    };
-    std::vector<std::thread> pool;
-    for (size_t t = 1; t < n_threads; ++t) pool.emplace_back(decode, t);
-    decode(0);
-    for (auto& t : pool) t.join();
+    });
     for (size_t v = 0; v < views_.size(); ++v) {
       out.image_status[views_[v].name] = status[v];
       if (status[v] != storage::ImageStatus::kOk) out.image_message[views_[v].name] = message[v];
