@@ -358,11 +358,21 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
     const nlohmann::json params = placement.job_params(options);
     // FNV-1a, not std::hash: the name must be the same from every compiler and standard
     // library, or a store resumed by another build would not find its job.
-    const std::string job_name =
+    const std::string whole_job =
         fmt::format("annotate:{}/{}@{:016x}", w.session_name, w.sequence.row.name, fnv1a64(params.dump()));
-    const storage::JobResume job = store.begin_or_resume_job(job_name, params);
+    const storage::FrameRange range =
+        options.shard ? options.shard->range_of(w.sequence.id) : storage::FrameRange{0, w.sequence.row.num_frames};
+    const std::string job_name = options.shard ? options.shard->job_name(whole_job) : whole_job;
+    const storage::JobResume job = store.begin_or_resume_job(
+        job_name,
+        options.shard ? options.shard->job_params(params, whole_job, range, w.sequence.row.num_frames) : params);
     if (job.status == storage::JobStatus::kDone) {
       ++summary.sequences_skipped;
+      progress.advance(w.sequence.row.num_frames);
+      continue;
+    }
+    if (options.shard && range.empty()) {  // none of this sequence's frames in the shard
+      store.finish_job(job.id, storage::JobStatus::kDone);
       progress.advance(w.sequence.row.num_frames);
       continue;
     }
@@ -480,13 +490,15 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
       if (options.occlusion) spdlog::info("annotate: {}: girth scale {:.3f} ({})", girth.sequence, girth.scale, girth.how);
       summary.girths.push_back(girth);
 
-      size_t start = 0;
-      while (start < frames.size() && frames[start].row.index < job.cursor) ++start;
-      progress.advance(static_cast<int64_t>(start));
+      size_t start = 0, stop = frames.size();
+      while (start < frames.size() && (frames[start].row.index < job.cursor || frames[start].row.index < range.begin))
+        ++start;
+      while (stop > start && frames[stop - 1].row.index >= range.end) --stop;
+      progress.advance(static_cast<int64_t>(frames.size() - (stop - start)));
       std::vector<storage::Label2dRow> rows;
       std::vector<storage::MocapJointRow> joints;
-      for (size_t b = start; b < frames.size(); b += options.batch_frames) {
-        const size_t e = std::min(frames.size(), b + options.batch_frames);
+      for (size_t b = start; b < stop; b += options.batch_frames) {
+        const size_t e = std::min(stop, b + options.batch_frames);
         rows.clear();
         joints.clear();
         for (size_t i = b; i < e; ++i) {

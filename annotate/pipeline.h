@@ -40,6 +40,7 @@
 #include <nlohmann/json.hpp>
 
 #include "annotate/occlusion.h"
+#include "storage/shard.h"
 #include "storage/store.h"
 
 namespace egocap::annotate {
@@ -103,6 +104,11 @@ struct AnnotateOptions {
   std::optional<std::string> session;   ///< only this session
   std::optional<std::string> sequence;  ///< only this sequence
   int batch_frames = 200;           ///< frames per transaction
+  /// This process's shard of the frames (storage/shard.h); null: all. A
+  /// shard labels its frames under its own job names; the girth fit, which
+  /// reads frames across the sequence, runs in every shard that has frames
+  /// of it, the same fit from the same store.
+  const storage::ShardSlice* shard = nullptr;
   bool quiet = false;
 
   nlohmann::json to_json() const;

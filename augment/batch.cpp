@@ -236,11 +236,26 @@ BatchSummary run_batch(const BatchOptions& o) {
   const BackgroundLibrary library = o.backgrounds ? BackgroundLibrary::from_folder(*o.backgrounds, side)
                                                   : BackgroundLibrary::procedural(o.procedural_per_kind, o.seed, side);
   std::vector<ImageTask> tasks = list_tasks(store, o);
+  const auto whole_tasks = static_cast<int64_t>(tasks.size());
+  if (o.shard) {  // the shard's frames only; the order stays the whole job's
+    std::map<std::pair<std::string, std::string>, storage::FrameRange> ranges;
+    std::erase_if(tasks, [&](const ImageTask& t) {
+      auto it = ranges.find({t.session, t.sequence});
+      if (it == ranges.end()) {
+        storage::FrameRange r;
+        if (const auto sid = store.find_session(t.session))
+          if (const auto qid = store.find_sequence(*sid, t.sequence)) r = o.shard->range_of(*qid);
+        it = ranges.emplace(std::make_pair(t.session, t.sequence), r).first;
+      }
+      return !it->second.contains(t.frame_index);
+    });
+  }
   summary.images_total = static_cast<int64_t>(tasks.size());
 
   const fs::path out_abs = fs::absolute(o.out_dir);
-  const std::string job_name =
+  const std::string whole_job =
       o.job_name.empty() ? fmt::format("augment seed={} out={}", o.seed, out_abs.string()) : o.job_name;
+  const std::string job_name = o.shard ? o.shard->job_name(whole_job) : whole_job;
   json query = json::object();
   if (o.query.session) query["session"] = *o.query.session;
   if (o.query.camera) query["camera"] = *o.query.camera;
@@ -255,7 +270,8 @@ BatchSummary run_batch(const BatchOptions& o) {
   if (const auto existing = store.find_job(job_name);
       !existing || store.get_job(*existing).status != storage::JobStatus::kDone)
     require_writable_folder(out_abs);
-  const storage::JobResume job = store.begin_or_resume_job(job_name, job_params);
+  const storage::JobResume job = store.begin_or_resume_job(
+      job_name, o.shard ? o.shard->job_params(job_params, whole_job, {}, whole_tasks) : job_params);
   summary.resumed = job.resumed;
   summary.images_before = std::min<int64_t>(job.cursor, summary.images_total);
   if (job.status == storage::JobStatus::kDone) {

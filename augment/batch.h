@@ -34,6 +34,7 @@
 #include <vector>
 
 #include "augment/render.h"
+#include "storage/shard.h"
 #include "storage/store.h"
 
 namespace egocap::augment {
@@ -57,6 +58,11 @@ struct BatchOptions {
   std::vector<int> truth_skin_ids = {1};  ///< skin id in those masks (synth: tracker::Garment::kSkin = 1)
   int64_t max_images = -1;       ///< stop after this many images this run (-1 = all); the job stays resumable
   std::string job_name;          ///< empty: "augment seed=<seed> out=<absolute out_dir>"
+  /// This process's shard of the frames (storage/shard.h); null: all. A shard
+  /// renders the labelled images of its frames into the same out_dir (the
+  /// file names say the frame: shards never write one file twice) under its
+  /// own job name.
+  const storage::ShardSlice* shard = nullptr;
   storage::Label2dQuery query;   ///< which labels (session, split, camera, sequence)
   AugmentSettings settings;
   DrawOptions draw;

@@ -207,12 +207,34 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
 }
 
 TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::SessionId sid, const SessionSequence& q,
-                                       const TrackOptions& options) {
+                                       const TrackOptions& options, const st::ShardSlice* shard) {
   TrackSummary out;
   out.frames = q.num_frames;
   const auto qid = store.find_sequence(sid, q.name);
   if (!qid)
     throw InputError(fmt::format("{}: sequence '{}' not ingested; run egocap ingest first", store.path().string(), q.name));
+  const std::string whole_job = fmt::format("track-rig:{}:{}", s.name, q.name);
+  const nlohmann::json whole_params = {
+      {"session", s.name}, {"sequence", q.name}, {"restart_every_frames", options.restart_every_frames}};
+  if (shard && shard->spec.chunk_frames != options.restart_every_frames)
+    throw_input_error("--chunk-frames", "track-rig shards in chunks of its restart interval: {} frames, not {}",
+                      options.restart_every_frames, shard->spec.chunk_frames);
+  // A shard tracks its frames [first, last) under its own job name; one
+  // process tracks them all.
+  const st::FrameRange range = shard ? shard->range_of(*qid) : st::FrameRange{0, q.num_frames};
+  const std::string job_name = shard ? shard->job_name(whole_job) : whole_job;
+  const st::JobResume job = store.begin_or_resume_job(
+      job_name, shard ? shard->job_params(whole_params, whole_job, range, q.num_frames) : whole_params);
+  if (job.status == st::JobStatus::kDone) {
+    spdlog::info("track-rig: {} already done", job_name);
+    out.already_done = true;
+    return out;
+  }
+  if (shard && range.empty()) {  // nothing of this sequence in the shard: its job is done at once
+    store.finish_job(job.id, st::JobStatus::kDone);
+    out.frames = 0;
+    return out;
+  }
   RigTracker tracker(s, q.name, options);
   std::map<std::string, st::CameraId> cams;
   for (const auto& v : tracker.views()) {
@@ -220,34 +242,31 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
     if (!c) throw InputError(fmt::format("{}: camera '{}' not ingested", store.path().string(), v.name));
     cams[v.name] = *c;
   }
-  const std::string job_name = fmt::format("track-rig:{}:{}", s.name, q.name);
-  const st::JobResume job = store.begin_or_resume_job(job_name, {{"session", s.name}, {"sequence", q.name}});
-  if (job.status == st::JobStatus::kDone) {
-    spdlog::info("track-rig: {} already done", q.name);
-    out.already_done = true;
-    return out;
-  }
-  if (job.resumed) spdlog::info("track-rig: resuming {} at frame {}", q.name, job.cursor);
-  // The tracker predicts each frame from the poses before it: give it the
-  // stored poses of the frames before the cursor, as it held them when the
+  const int first = static_cast<int>(std::max<int64_t>(job.cursor, range.begin));
+  const int last = static_cast<int>(range.end);
+  if (job.resumed) spdlog::info("track-rig: resuming {} at frame {}", q.name, first);
+  // The tracker predicts each frame from the poses before it in its restart
+  // chunk: give it the stored poses of those frames, as it held them when the
   // interrupted run stopped (no interpolated rows exist before the job is done).
-  if (job.cursor > 0) {
+  if (first > range.begin && first < last) {
     std::map<int64_t, int> index_of_frame;
     for (const auto& f : store.frames(*qid)) index_of_frame[f.id.value] = static_cast<int>(f.row.index);
     for (const auto& r : store.rig_poses(*qid)) {  // in frame order
       const auto it = index_of_frame.find(r.frame.value);
-      if (it == index_of_frame.end() || it->second >= job.cursor || !r.world_from_rig) continue;
+      if (it == index_of_frame.end() || it->second >= first || it->second < tracker.chunk_start(first) ||
+          !r.world_from_rig)
+        continue;
       if (st::is_solved(r.status))
         tracker.remember_solved_pose(it->second, *r.world_from_rig);
     }
   }
-  Progress progress("track-rig " + q.name, q.num_frames, "frames");
-  progress.advance(job.cursor);
+  Progress progress("track-rig " + q.name, last - range.begin, "frames");
+  progress.advance(first - range.begin);
   const int batch = 10;
-  for (int start = static_cast<int>(job.cursor); start < q.num_frames; start += batch) {
+  for (int start = first; start < last; start += batch) {
     std::vector<st::RigPoseRow> rows;
     std::vector<st::FrameImageRow> bad_images;
-    const int end = std::min(q.num_frames, start + batch);
+    const int end = std::min(last, start + batch);
     for (int i = start; i < end; ++i) {
       const TrackedFrame t = tracker.track(i);
       const auto fid = store.find_frame(*qid, i);
@@ -271,6 +290,11 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
     tx.commit();
   }
   progress.finish();
+  if (shard) {  // the run on the merged store bridges and judges the whole sequence
+    store.finish_job(job.id, st::JobStatus::kDone);
+    out.frames = last - static_cast<int>(range.begin);
+    return out;
+  }
   // Bridge short gaps over the whole sequence (also across resumed runs).
   const auto frames = store.frames(*qid);
   std::vector<FramePose> poses;
@@ -325,7 +349,7 @@ std::vector<TrackSummary> track_rig(st::Store& store, const TrackRigSelection& s
       if (q.kind != st::SequenceKind::kCapture && q.kind != st::SequenceKind::kHandEye) continue;
       if (!selection.sequence.empty() && q.name != selection.sequence) continue;
       if (q.static_views.empty()) continue;
-      out.push_back(track_sequence_into_store(store, s, ses.id, q, options));
+      out.push_back(track_sequence_into_store(store, s, ses.id, q, options, selection.shard));
     }
   }
   if (out.empty())

@@ -11,6 +11,7 @@
 #include "capture/session.h"
 #include "capture/track.h"
 #include "core/image_circle.h"
+#include "storage/shard.h"
 #include "storage/store.h"
 
 namespace egocap::capture {
@@ -67,8 +68,12 @@ struct TrackSummary {
 /// Progress: a core Progress bar (silenced by Progress::set_enabled(false)).
 /// InputError when the sequence/cameras/frames are not ingested; JobError
 /// (and the job marked failed) when no view ever sees the board.
+/// With `shard` (storage/shard.h) only the shard's frames are tracked, under
+/// the shard's job name, and nothing is bridged: the run on the merged store
+/// bridges (and fails on a board never seen) for the whole sequence.
 TrackSummary track_sequence_into_store(storage::Store& store, const Session& session, storage::SessionId session_id,
-                                       const SessionSequence& sequence, const TrackOptions& options = {});
+                                       const SessionSequence& sequence, const TrackOptions& options = {},
+                                       const storage::ShardSlice* shard = nullptr);
 
 /// Which ingested sequences track-rig solves: of every session in the store
 /// (in store order), its capture and hand_eye sequences with static views
@@ -76,6 +81,7 @@ TrackSummary track_sequence_into_store(storage::Store& store, const Session& ses
 struct TrackRigSelection {
   std::string session;   ///< a session's name; empty: every session
   std::string sequence;  ///< a sequence's name; empty: every sequence of the kinds above
+  const storage::ShardSlice* shard = nullptr;  ///< this process's shard of the frames; null: all
 };
 
 /// track_sequence_into_store for every selected sequence (the sessions'

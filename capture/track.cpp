@@ -56,6 +56,8 @@ void TrackOptions::validate(const std::string& where) const {
   if (!(guided_max_residual_px > 0))
     throw_input_error(where, "guided_max_residual_px: expected > 0, got {}", guided_max_residual_px);
   if (detection_threads < 1) throw_input_error(where, "detection_threads: expected >= 1, got {}", detection_threads);
+  if (restart_every_frames < 0)
+    throw_input_error(where, "restart_every_frames: expected >= 0 (0: never), got {}", restart_every_frames);
 }
 
 RigTracker::RigTracker(const Session& session, const std::string& sequence, TrackOptions options)
@@ -309,6 +311,7 @@ FramePose solve_with_guided_corners(const Board& board, const std::vector<Static
 
 TrackedFrame RigTracker::track(int frame) {
   TrackedFrame out;
+  if (frame == chunk_start(frame)) reset_prediction();  // a chunk starts from no earlier pose
   // The views decode on the detection threads (each reader on one thread),
   // into the buffers of the frame before.
   images_.resize(views_.size());

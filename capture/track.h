@@ -84,6 +84,12 @@ struct TrackOptions {
   double guided_max_residual_px = 1.0;
   /// Views detected in parallel (detect_parallel), one detector per view.
   int detection_threads = 2;
+  /// The prediction restarts (full images, no earlier pose) at every frame
+  /// whose index is a multiple of this; 0: never. It is the unit track-rig
+  /// shards in (storage/shard.h: chunks of this many frames), so that a shard
+  /// starting at such a frame tracks what one process tracks. Once per 100
+  /// frames a full search costs ~3 % of the ROI-tracked time.
+  int restart_every_frames = 100;
 
   /// Throws InputError("<where>: <field>: ...") when a value makes no sense
   /// (the nested options as "<where>: detector: <field>: ...").
@@ -158,13 +164,19 @@ class RigTracker {
                                              const std::vector<cv::Rect>* rois = nullptr);
   /// Forgets the last poses (the next frame is searched in full images).
   void reset_prediction() { last_pose_frame_ = prev_pose_frame_ = -1; }
+  /// The first frame of the restart chunk `frame` is in
+  /// (TrackOptions::restart_every_frames; 0 when it never restarts).
+  int chunk_start(int frame) const {
+    const int k = options_.restart_every_frames;
+    return k > 0 ? frame - frame % k : 0;
+  }
   /// Hands a solved frame's pose (ok or single-view; world_from_rig as the
   /// store gives it back) to the prediction, as track() does for every frame
   /// it solves. The prediction (search regions, guided corners, the
   /// extrapolation) is the only state track() carries from frame to frame: a
   /// resumed job rebuilds it by calling this for the frames solved before its
-  /// cursor, in frame order, and then tracks bit for bit what an uninterrupted
-  /// run tracks.
+  /// cursor and not before its chunk_start, in frame order, and then tracks
+  /// bit for bit what an uninterrupted run tracks.
   void remember_solved_pose(int frame, const Rigid3& world_from_rig);
   /// The board's pose predicted for `frame` from the last two solved poses
   /// (constant velocity; the last pose alone when there is no earlier one

@@ -9,6 +9,7 @@
 #include "augment/matte.h"
 #include "cli/checks.h"
 #include "cli/registry.h"
+#include "cli/shard_options.h"
 #include "core/error.h"
 #include "core/json_io.h"
 #include "storage/store.h"
@@ -66,6 +67,8 @@ void register_annotate(CLI::App& root) {
   a->add_option("--sequence", sequence, "only this sequence");
   a->add_option("--batch-frames", opt.batch_frames, "frames per transaction")->capture_default_str()->check(
       egocap::cli::positive_integer());
+  static egocap::cli::ShardArgs shard;
+  egocap::cli::add_shard_options(a, shard, "shards are cut in chunks of this many frames");
   a->callback([axes_flag, offset_flag] {
     opt.mocap_registration = registration == "require" ? egocap::annotate::MocapRegistrationUse::kRequire
                              : registration == "none"  ? egocap::annotate::MocapRegistrationUse::kIgnore
@@ -85,11 +88,15 @@ void register_annotate(CLI::App& root) {
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     opt.quiet = egocap::cli::quiet();
-    egocap::storage::OpenOptions o;
-    o.create_if_missing = false;
-    auto store = egocap::storage::Store::open(db_path, o);
-    const auto summary = egocap::annotate::run_annotate(store, opt);
-    std::cout << summary.brief() << "\n";
+    egocap::cli::run_maybe_sharded(
+        "annotate", db_path, shard, [&](const std::filesystem::path& db, const egocap::storage::ShardSlice* slice) {
+          opt.shard = slice;
+          egocap::storage::OpenOptions o;
+          o.create_if_missing = false;
+          auto store = egocap::storage::Store::open(db, o);
+          const auto summary = egocap::annotate::run_annotate(store, opt);
+          std::cout << summary.brief() << "\n";
+        });
   });
 }
 

@@ -6,11 +6,13 @@
 #include <optional>
 #include <string>
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "augment/batch.h"
 #include "cli/checks.h"
 #include "cli/registry.h"
+#include "cli/shard_options.h"
 #include "core/error.h"
 
 namespace {
@@ -43,6 +45,8 @@ void register_augment(CLI::App& root) {
                 "recolour by a synth session's garment masks (truth/) instead of the garments keyed from the image: "
                 "for comparisons with the truth only");
   cmd->add_option("--rerender", a.rerender, "re-render the sample with this id into --out (bit for bit)");
+  static egocap::cli::ShardArgs shard;
+  egocap::cli::add_shard_options(cmd, shard, "shards are cut in chunks of this many frames");
   cmd->callback([] {
     if (a.rerender >= 0) {
       egocap::augment::rerender_sample(a.db, egocap::storage::SampleId{a.rerender}, a.out);
@@ -64,10 +68,18 @@ void register_augment(CLI::App& root) {
     if (!a.sequence.empty()) o.query.sequence = a.sequence;
     if (!a.session.empty()) o.query.session = a.session;
     o.quiet = egocap::cli::quiet();
-    const auto s = egocap::augment::run_batch(o);
-    if (s.images_total == 0)
-      spdlog::warn("augment: the store has no labelled fisheye images (run `egocap annotate` first)");
-    spdlog::info("augment: {}{}", s.brief(), s.finished ? "" : " (not finished: run again to resume)");
+    egocap::cli::run_maybe_sharded(
+        "augment", a.db, shard, [&](const std::filesystem::path& db, const egocap::storage::ShardSlice* slice) {
+          o.db = db;
+          o.shard = slice;
+          const auto s = egocap::augment::run_batch(o);
+          if (s.images_total == 0 && !slice)
+            spdlog::warn("augment: the store has no labelled fisheye images (run `egocap annotate` first)");
+          spdlog::info("augment: {}{}", s.brief(), s.finished ? "" : " (not finished: run again to resume)");
+          if (!s.finished && slice)
+            throw egocap::JobError(fmt::format("augment: shard {} stopped before its end (--max-images?); run it "
+                                               "again to resume", slice->spec.text()));
+        });
   });
 }
 

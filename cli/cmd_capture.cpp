@@ -15,6 +15,7 @@
 #include "capture/store_io.h"
 #include "capture/track.h"
 #include "cli/registry.h"
+#include "cli/shard_options.h"
 #include "core/camera_io.h"
 #include "core/error.h"
 #include "core/json_io.h"
@@ -36,11 +37,16 @@ void run_ingest(const std::string& session_dir, const std::string& db_path) {
                s.name, s.subjects.size(), r.cameras, r.sequences, r.frames, r.frame_images_missing);
 }
 
-void run_track_rig(const std::string& db_path, const std::string& session_name, const std::string& sequence_name) {
-  st::OpenOptions open_options;
-  open_options.create_if_missing = false;
-  auto store = st::Store::open(db_path, open_options);
-  egocap::capture::track_rig(store, {session_name, sequence_name});
+void run_track_rig(const std::string& db_path, const std::string& session_name, const std::string& sequence_name,
+                   const egocap::cli::ShardArgs& shard) {
+  egocap::capture::TrackOptions options;
+  options.restart_every_frames = static_cast<int>(shard.chunk_frames);
+  egocap::cli::run_maybe_sharded("track-rig", db_path, shard, [&](const fs::path& db, const st::ShardSlice* slice) {
+    st::OpenOptions open_options;
+    open_options.create_if_missing = false;
+    auto store = st::Store::open(db, open_options);
+    egocap::capture::track_rig(store, {session_name, sequence_name, slice}, options);
+  });
 }
 
 // ---------------------------------------------------------------------------
@@ -58,7 +64,11 @@ void register_capture(CLI::App& root) {
   track->add_option("--db", db_path, "the label store file")->required();
   track->add_option("--session", session_name, "only this session");
   track->add_option("--sequence", sequence_name, "only this sequence");
-  track->callback([] { run_track_rig(db_path, session_name, sequence_name); });
+  static egocap::cli::ShardArgs track_shard;
+  egocap::cli::add_shard_options(track, track_shard,
+                                 "the prediction restarts every this many frames (a full search), and shards are "
+                                 "cut at those frames: every run of one store uses one value");
+  track->callback([] { run_track_rig(db_path, session_name, sequence_name, track_shard); });
 
   CLI::App* cal = egocap::cli::subcommand(root, "calibrate", "Calibration of the studio and the head rig");
   // Two forms: the whole ring from a session's studio_calibration take, or

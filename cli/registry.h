@@ -33,4 +33,4 @@ bool quiet();
 #define EGOCAP_CONCAT_INNER(a, b) a##b
 #define EGOCAP_CONCAT(a, b) EGOCAP_CONCAT_INNER(a, b)
 #define EGOCAP_REGISTER_COMMANDS(order, fn) \
-  static const ::egocap::cli::CommandRegistrar EGOCAP_CONCAT(egocap_registrar_, __LINE__)(order, fn)
+  static const ::egocap::cli::CommandRegistrar EGOCAP_CONCAT(egocap_registrar_, __COUNTER__)(order, fn)

@@ -276,19 +276,6 @@ std::vector<KillRecord> kill_and_resume(const std::vector<std::string>& args, co
   return kills;
 }
 
-/// Lines of `a` and `b` that differ (first `max` of them), for the failure message.
-std::string diff_lines(const std::vector<std::string>& a, const std::vector<std::string>& b, size_t max = 12) {
-  std::string out;
-  size_t shown = 0, differing = 0;
-  for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
-    const std::string x = i < a.size() ? a[i] : "<none>", y = i < b.size() ? b[i] : "<none>";
-    if (x == y) continue;
-    ++differing;
-    if (shown++ < max) out += fmt::format("  uninterrupted: {}\n  resumed:       {}\n", x, y);
-  }
-  return fmt::format("{} of {} / {} lines differ\n{}", differing, a.size(), b.size(), out);
-}
-
 std::string kills_text(const std::vector<KillRecord>& kills) {
   std::string s = fmt::format(" {} points:", kills.size());
   for (const auto& k : kills)

@@ -186,6 +186,19 @@ inline std::vector<std::string> dump_store(const fs::path& db) {
   return out;
 }
 
+/// Lines of `a` and `b` that differ (first `max` of them), for the failure message.
+inline std::string diff_lines(const std::vector<std::string>& a, const std::vector<std::string>& b, size_t max = 12) {
+  std::string out;
+  size_t shown = 0, differing = 0;
+  for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
+    const std::string x = i < a.size() ? a[i] : "<none>", y = i < b.size() ? b[i] : "<none>";
+    if (x == y) continue;
+    ++differing;
+    if (shown++ < max) out += fmt::format("  reference: {}\n  compared:  {}\n", x, y);
+  }
+  return fmt::format("{} of {} / {} lines differ\n{}", differing, a.size(), b.size(), out);
+}
+
 /// Every regular file under `dir`: relative path -> bytes.
 inline std::map<std::string, std::string> read_tree(const fs::path& dir) {
   std::map<std::string, std::string> out;
