@@ -1,4 +1,6 @@
 // egocap db info|migrate --db FILE
+// egocap db merge --out FILE SHARD...      shard stores into one (storage/shard.h)
+// egocap slurm plan --db FILE --stages ... --shards N --out DIR   sbatch scripts (storage/slurm_plan.h)
 // egocap export coco --db FILE --out DIR    COCO keypoints JSON per split (storage/coco_export.h)
 
 #include <iostream>
@@ -9,6 +11,8 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "storage/coco_export.h"
+#include "storage/shard.h"
+#include "storage/slurm_plan.h"
 #include "storage/store.h"
 
 namespace {
@@ -48,6 +52,65 @@ void register_db(CLI::App& root) {
       spdlog::info("{}: schema already at version {}", db_path, after);
     else
       spdlog::info("{}: migrated schema version {} -> {}", db_path, before, after);
+  });
+}
+
+void register_shards(CLI::App& root) {
+  CLI::App* db = egocap::cli::subcommand(root, "db", "The label store (SQLite): schema version, row counts, migrations");
+  static std::string out, input;
+  static std::vector<std::string> shards;
+  CLI::App* merge = db->add_subcommand(
+      "merge", "Merge the shard stores of one stage (--shard runs) into the store one process would have written");
+  merge->add_option("--out", out, "the merged store (replaced when the merge succeeds)")->required();
+  merge->add_option("SHARD", shards, "every shard store of the stage, in any order")->required();
+  merge->add_option("--input", input, "the store the shards were copied from, if it moved since");
+  merge->callback([] {
+    std::vector<std::filesystem::path> paths(shards.begin(), shards.end());
+    const auto summary = egocap::storage::merge_shard_stores(
+        out, paths, input.empty() ? std::nullopt : std::optional<std::filesystem::path>(input));
+    std::cout << egocap::storage::format_merge_summary(summary);
+  });
+
+  CLI::App* slurm = egocap::cli::subcommand(root, "slurm", "Dataset builds on a Slurm cluster");
+  slurm->require_subcommand(1);
+  static egocap::storage::SlurmPlanOptions o;
+  static std::string stages = "track-rig,annotate,augment", db_path, out_dir, egocap_exe;
+  static std::vector<std::string> stage_args;
+  CLI::App* plan = slurm->add_subcommand(
+      "plan", "Write sbatch scripts (job arrays of shards, merges, afterok dependencies) and submit.sh; submits nothing");
+  plan->add_option("--db", db_path, "the store the first stage reads (after ingest, calibration, register-mocap)")
+      ->required();
+  plan->add_option("--stages", stages, "comma-separated, in order")->capture_default_str();
+  plan->add_option("--shards", o.shards, "shards per stage (array tasks)")->required();
+  plan->add_option("--out", out_dir, "the plan's folder: scripts, shard stores, logs, merged stores")->required();
+  plan->add_option("--chunk-frames", o.chunk_frames, "every stage's --chunk-frames")->capture_default_str();
+  plan->add_option("--args", stage_args,
+                   "STAGE=OPTIONS: a stage's own options as shell words, e.g. 'augment=--out /data/samples --seed 7'");
+  plan->add_option("--partition", o.partition, "sbatch --partition");
+  plan->add_option("--time", o.time_limit, "sbatch --time of every job");
+  plan->add_option("--mem", o.mem, "sbatch --mem of every job");
+  plan->add_option("--cpus-per-task", o.cpus_per_task, "sbatch --cpus-per-task")->capture_default_str();
+  plan->add_option("--egocap", egocap_exe, "the egocap executable the nodes run (default: this one)");
+  plan->callback([] {
+    o.db = db_path;
+    o.out = out_dir;
+    o.stages.clear();
+    for (size_t a = 0; a <= stages.size();) {
+      const size_t b = std::min(stages.find(',', a), stages.size());
+      if (b > a) o.stages.push_back(stages.substr(a, b - a));
+      a = b + 1;
+    }
+    for (const auto& sa : stage_args) {
+      const size_t eq = sa.find('=');
+      if (eq == std::string::npos || eq == 0)
+        throw egocap::InputError("--args: expected STAGE=OPTIONS, got '" + sa + "'");
+      o.stage_args[sa.substr(0, eq)] = sa.substr(eq + 1);
+    }
+    o.egocap = egocap_exe.empty() ? std::filesystem::read_symlink("/proc/self/exe") : std::filesystem::path(egocap_exe);
+    const auto p = egocap::storage::write_slurm_plan(o);
+    std::cout << "wrote " << p.scripts.size() << " sbatch scripts and " << p.submit.string() << "\n"
+              << "submit with: " << p.submit.string() << "  (again after a failure: it submits what is missing)\n"
+              << "the build's store: " << p.final_db.string() << "\n";
   });
 }
 
@@ -112,4 +175,5 @@ void register_export(CLI::App& root) {
 }  // namespace
 
 EGOCAP_REGISTER_COMMANDS(80, register_db);
+EGOCAP_REGISTER_COMMANDS(85, register_shards);
 EGOCAP_REGISTER_COMMANDS(90, register_export);

@@ -28,7 +28,11 @@ packages=(
   opencv-doc
   chromium nodejs
   clang-14 libclang-rt-14-dev
+  slurm-wlm munge
 )
+# The cluster tier (tests/*/*_cluster_test.cpp) starts a one-node Slurm
+# cluster from slurm-wlm and munge (scripts/slurm_one_node.sh: its own
+# slurm.conf, munge key and state folder; nothing under /etc is used).
 # The browser tier (tests/viewer/*_browser_test.cpp) drives Debian's chromium
 # through puppeteer-core, which npm installs below. Debian's nodejs 18 comes
 # without npm (a package of its own); a node from elsewhere (NodeSource) ships
