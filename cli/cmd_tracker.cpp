@@ -5,6 +5,7 @@
 #include "augment/matte.h"
 #include "cli/checks.h"
 #include "cli/registry.h"
+#include "cli/shard_options.h"
 #include "storage/store.h"
 #include "validate/track_body.h"
 
@@ -52,6 +53,10 @@ void register_track_body(CLI::App& root) {
       ->check(CLI::NonNegativeNumber);
   a->add_option("--adam-floor", opt.tracker.adam_floor, "Adam's denominator floor, a fraction of the largest RMS gradient")
       ->capture_default_str();
+  static egocap::cli::ShardArgs shard;
+  egocap::cli::add_shard_options(a, shard,
+                                 "the previous poses are dropped every this many frames (a chunk starts as a "
+                                 "sequence does), and shards are cut at those frames");
   a->callback([] {
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
@@ -71,11 +76,16 @@ void register_track_body(CLI::App& root) {
       return matte.alpha.clone();
     };
     opt.quiet = egocap::cli::quiet();
-    egocap::storage::OpenOptions o;
-    o.create_if_missing = false;
-    auto store = egocap::storage::Store::open(db_path, o);
-    const auto summary = egocap::validate::run_track_body(store, opt);
-    std::cout << summary.brief() << "\n";
+    opt.restart_every_frames = static_cast<int>(shard.chunk_frames);
+    egocap::cli::run_maybe_sharded(
+        "track-body", db_path, shard, [&](const std::filesystem::path& db, const egocap::storage::ShardSlice* slice) {
+          opt.shard = slice;
+          egocap::storage::OpenOptions o;
+          o.create_if_missing = false;
+          auto store = egocap::storage::Store::open(db, o);
+          const auto summary = egocap::validate::run_track_body(store, opt);
+          std::cout << summary.brief() << "\n";
+        });
   });
 }
 

@@ -16,7 +16,7 @@ namespace fs = std::filesystem;
 namespace {
 
 // The stages that shard, in the order a build runs them.
-const std::vector<std::string> kShardedStages = {"track-rig", "annotate", "augment"};
+const std::vector<std::string> kShardedStages = {"track-rig", "annotate", "track-body", "augment"};
 
 /// A path as one shell word.
 std::string sh(const fs::path& p) {
@@ -39,11 +39,11 @@ void write_script(const fs::path& path, const std::string& text) {
 }  // namespace
 
 void SlurmPlanOptions::validate() const {
-  if (stages.empty()) throw_input_error("--stages", "expected one or more of track-rig, annotate, augment");
+  if (stages.empty()) throw_input_error("--stages", "expected one or more of track-rig, annotate, track-body, augment");
   std::set<std::string> seen;
   for (const auto& s : stages) {
     if (std::find(kShardedStages.begin(), kShardedStages.end(), s) == kShardedStages.end())
-      throw_input_error("--stages", "unknown stage '{}': expected track-rig, annotate or augment", s);
+      throw_input_error("--stages", "unknown stage '{}': expected track-rig, annotate, track-body or augment", s);
     if (!seen.insert(s).second) throw_input_error("--stages", "stage '{}' is given twice", s);
   }
   for (const auto& [s, args] : stage_args)

@@ -28,7 +28,7 @@ namespace egocap::storage {
 
 struct SlurmPlanOptions {
   std::filesystem::path db;                   ///< the store the first stage reads
-  std::vector<std::string> stages;            ///< in order; of track-rig, annotate, augment
+  std::vector<std::string> stages;            ///< in order; of track-rig, annotate, track-body, augment
   int shards = 1;
   int64_t chunk_frames = 100;                 ///< --chunk-frames of every stage
   std::filesystem::path out;                  ///< the plan's folder (scripts, shards, logs, merged stores)

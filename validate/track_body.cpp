@@ -48,7 +48,8 @@ nlohmann::json settings_json(const TrackBodyOptions& o, bool backdrop) {
           {"init_jitter_rad", o.init_jitter_rad},
           {"init_jitter_seed", o.init_jitter_seed},
           {"detections", o.detections ? o.detections->filename().string() : std::string()},
-          {"backdrop", backdrop}};
+          {"backdrop", backdrop},
+          {"restart_every_frames", o.restart_every_frames}};
 }
 
 /// The mocap's pose moved by TrackBodyOptions::init_jitter_rad (see there).
@@ -252,8 +253,21 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
         if (r.settings == settings) done[r.frame.value] = r;
       Progress progress("track-body " + seq.row.name, static_cast<std::int64_t>(usable.size()), "frames", options.quiet);
       std::optional<tracker::Pose> prev1, prev2;
+      const storage::FrameRange range =
+          options.shard ? options.shard->range_of(seq.id) : storage::FrameRange{0, seq.row.num_frames};
+      const int64_t restart = options.restart_every_frames;
+      int64_t chunk = -1;
       for (const std::size_t i : usable) {
         const FrameId fid = frames[i].id;
+        if (!range.contains(frames[i].row.index)) {  // another shard's
+          progress.advance();
+          continue;
+        }
+        if (const int64_t c = restart > 0 ? frames[i].row.index / restart : 0; c != chunk) {
+          chunk = c;  // a chunk starts as the sequence does
+          prev1.reset();
+          prev2.reset();
+        }
         if (auto it = done.find(fid.value); it != done.end()) {
           prev2 = prev1;
           tracker::Pose p;

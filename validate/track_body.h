@@ -40,6 +40,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "storage/shard.h"
 #include "storage/store.h"
 #include "tracker/tracker.h"
 
@@ -63,6 +64,14 @@ struct TrackBodyOptions {
   /// [0, 1] out), for the backdrop's colour; empty: no backdrop colour (the
   /// paper's colour term without the backdrop layer).
   std::function<cv::Mat(const cv::Mat&)> backdrop_alpha;
+  /// The previous poses (the start with kPrevious, E_smooth's) are dropped at
+  /// every frame whose index is a multiple of this (0: never): a chunk starts
+  /// as a sequence does, so that a shard (storage/shard.h, chunks of this
+  /// many frames) tracks what one process tracks.
+  int restart_every_frames = 100;
+  /// This process's shard of the frames; null: all. The personalisation still
+  /// comes from the sequence's first usable frame, in every shard.
+  const storage::ShardSlice* shard = nullptr;
   bool quiet = false;
 };
 

@@ -23,6 +23,7 @@
 #include "core/skeleton.h"
 #include "storage/store.h"
 #include "tests/capture/synth_util.h"
+#include "tests/e2e/store_dump.h"
 #include "tests/test_paths.h"
 
 using namespace egocap;
@@ -158,6 +159,42 @@ TEST(TrackBodyE2E, WalkAprilGridSeed1) {
   ASSERT_EQ(jittered.size(), before.size());
   EXPECT_NE(jittered[0].theta_rad, before[0].theta_rad);
   EXPECT_DOUBLE_EQ(jittered[0].settings.at("init_jitter_rad").get<double>(), deg_to_rad(10.0));
+}
+
+
+// Sharded (storage/shard.h): 2 shards of the 3 frames in chunks of 2 (frames
+// 0-1, where frame 1 starts from frame 0's pose and E_smooth holds it to it,
+// and frame 2), merged, against one process with the same chunks: the same
+// store, row for row.
+TEST(TrackBodyE2E, TwoShardsMergedGiveTheRowsOfOneProcess) {
+  const fs::path session = test::fixture_session("walk-aprilgrid-s1");
+  ASSERT_FALSE(session.empty());
+  const fs::path dir = fs::path(test_paths::kTestTmp) / fmt::format("track_body_shards_{}", ::getpid());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path log = dir / "log.txt", db = dir / "labels.db";
+  const double offset = read_json_file(session / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
+  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {}",
+                                db.string(), offset), log), 0) << read_all(log);
+  const fs::path single = dir / "single.db";
+  test::e2e::copy_store(db, single);
+  const std::string options = "--iterations 20 --chunk-frames 2";
+  ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' {}", single.string(), options), log), 0) << read_all(log);
+  for (int i = 2; i >= 1; --i)
+    ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' --shard {}/2 --shard-db '{}/shard-{}.db' {}", db.string(), i,
+                                  dir.string(), i, options), log), 0) << read_all(log);
+  const fs::path merged = dir / "merged.db";
+  ASSERT_EQ(run_cli(fmt::format("db merge --out '{}' '{}/shard-2.db' '{}/shard-1.db'", merged.string(), dir.string(),
+                                dir.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' {}", merged.string(), options), log), 0) << read_all(log);
+  EXPECT_NE(read_all(log).find("3 already tracked"), std::string::npos) << "the run on the merged store tracks nothing";
+  const auto want = test::e2e::dump_store(single), got = test::e2e::dump_store(merged);
+  int body_rows = 0;
+  for (const auto& line : want) body_rows += line.rfind("body_poses ", 0) == 0;
+  EXPECT_EQ(body_rows, 3);
+  EXPECT_TRUE(want == got) << test::e2e::diff_lines(want, got);
 }
 
 }  // namespace
