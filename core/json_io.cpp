@@ -33,7 +33,13 @@ nlohmann::json read_json_file(const std::filesystem::path& path) {
 }
 
 void write_file_atomic(const std::filesystem::path& path, const void* data, size_t size) {
-  if (path.has_parent_path()) std::filesystem::create_directories(path.parent_path());
+  if (path.has_parent_path()) {
+    std::error_code dir_ec;
+    std::filesystem::create_directories(path.parent_path(), dir_ec);
+    if (dir_ec)
+      throw JobError(fmt::format("{}: cannot create the folder '{}': {}", path.string(), path.parent_path().string(),
+                                 dir_ec.message()));
+  }
   const std::filesystem::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) throw JobError(fmt::format("{}: cannot write '{}': {}", path.string(), tmp.string(), std::strerror(errno)));

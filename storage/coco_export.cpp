@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "core/frame_source.h"
 #include "core/image_io.h"
+#include "core/image_writer_pool.h"
 #include "core/json_io.h"
 #include "core/png_codec.h"
 #include "core/progress.h"
@@ -314,6 +315,10 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
           [&](const auto& emit) {
             ExportRecord rec;
             int64_t id = 0;
+            // The images this export encodes (video frames, mirrored views) are
+            // written on every core while the next records decode; all are
+            // written before the JSON that names them is published.
+            ImageWriterPool writer;
             while (reader.next(rec)) {
               const auto& r = rec.image.first;
               const bool mirrored = rec.mirrored;
@@ -353,12 +358,12 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
                 cv::Mat flipped;
                 cv::flip(pixels, flipped, 1);
                 make_folder((options.out_dir / rel_out).parent_path());
-                write_image_fast(options.out_dir / rel_out, flipped);
+                writer.put(options.out_dir / rel_out, std::move(flipped));
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (video_frame) {
                 make_folder((options.out_dir / rel_out).parent_path());
-                write_image_fast(options.out_dir / rel_out, pixels);
+                writer.put(options.out_dir / rel_out, pixels);
                 ++summary.images_written;
                 file_name = rel_out.generic_string();
               } else if (options.images == CocoImageMode::kCopy) {
@@ -398,6 +403,7 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               ++summary.annotations;
               emit(image, annotation);
             }
+            writer.finish();
             summary.skipped_images += reader.skipped();
           },
           [&] {
