@@ -54,18 +54,23 @@ void create_folder(const std::filesystem::path& dir) {
   if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
 }
 
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames) {
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames,
+                 ImageWriterPool* writer) {
   std::error_code ec;
   if (std::filesystem::exists(std::filesystem::symlink_status(dest, ec))) return false;
   create_folder(dest.parent_path());
+  const auto write = [&](cv::Mat image) {  // atomic either way
+    if (writer) writer->put(dest, std::move(image));
+    else write_image_fast(dest, image);
+  };
   if (record.mirrored) {
     cv::Mat flipped;
     cv::flip(frames.read(record.image_file()), flipped, 1);
-    write_image_fast(dest, flipped);  // atomic
+    write(std::move(flipped));
     return true;
   }
   if (is_video_frame(record)) {
-    write_image_fast(dest, frames.read(record.image_file()));  // atomic; no file to link to
+    write(frames.read(record.image_file()));  // no file to link to
     return true;
   }
   const std::filesystem::path tmp = dest.string() + ".tmp";

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "core/frame_source.h"
+#include "core/image_writer_pool.h"
 #include "storage/export_records.h"
 
 namespace egocap::exports {
@@ -36,8 +37,12 @@ bool is_video_frame(const storage::ExportRecord& record);
 /// wrote something. JobError naming `dest` on a failed write, InputError
 /// naming the source when a mirrored source or a video frame does not decode.
 /// Frames are read through `frames` (one open reader per video: records in
-/// frame order decode each video frame once, not by a seek).
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames);
+/// frame order decode each video frame once, not by a seek). With `writer`,
+/// an image to encode is handed to it (written on its threads; its failure
+/// surfaces at its next put() or finish(), which the caller calls before
+/// publishing anything that names the image).
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames,
+                 ImageWriterPool* writer = nullptr);
 
 /// The file extension of the record's image (".png" when it has none, and for
 /// a video frame).

@@ -72,6 +72,7 @@ YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOpti
   options.validate("export yolo-pose");
   YoloPoseSummary summary;
   StoredFrameReader frames;  // one open reader per video, across the records
+  ImageWriterPool writer;     // the images to encode, written on every core
   create_folder(options.out_dir);
   std::error_code ec;
   // A previous data.yaml goes first: until this run ends, the folder is unfinished.
@@ -121,7 +122,7 @@ YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOpti
         storage::AtomicFile f(labels / (stem + ".txt"));
         f.put(yolo_pose_line(rec, w, h, {x0, y0, x1, y1}));
         f.close();
-        if (place_image(rec, images / (stem + image_extension(rec)), frames)) ++summary.images_written;
+        if (place_image(rec, images / (stem + image_extension(rec)), frames, &writer)) ++summary.images_written;
         summary.boxes_from_mask += from_mask;
         ++summary.images;
         ++(split == storage::Split::kTrain ? summary.train : summary.val);
@@ -133,6 +134,7 @@ YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOpti
     }
     summary.skipped_images += reader.skipped();
   }
+  writer.finish();  // every image written before data.yaml says the set is whole
   summary.data_yaml = options.out_dir / "data.yaml";
   storage::AtomicFile yaml(summary.data_yaml);
   yaml.put(data_yaml(options.out_dir));
