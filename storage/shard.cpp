@@ -10,6 +10,7 @@
 #include <sqlite3.h>
 
 #include "core/error.h"
+#include "core/progress.h"
 #include "storage/sqlite_util.h"
 
 namespace egocap::storage {
@@ -389,6 +390,7 @@ MergeSummary merge_shard_stores(const fs::path& out, const std::vector<fs::path>
       }
       return jobs;
     };
+    Progress progress("db merge " + first.stage, static_cast<int64_t>(markers.size()), "shards");
     for (size_t k = 0; k < markers.size(); ++k) {
       const Marker& m = markers[k];
       c.exec(fmt::format("ATTACH DATABASE {} AS s", quoted(fs::absolute(m.file).string())));
@@ -498,7 +500,9 @@ MergeSummary merge_shard_stores(const fs::path& out, const std::vector<fs::path>
       }
       c.exec("COMMIT");
       c.exec("DETACH DATABASE s");
+      progress.advance();
     }
+    progress.finish();
     c.exec("DROP TABLE IF EXISTS temp.shard_frames");
     c.exec("DROP TABLE IF EXISTS temp.job_map");
     c.exec("DROP TABLE IF EXISTS temp.row_map");
@@ -520,7 +524,8 @@ MergeSummary merge_shard_stores(const fs::path& out, const std::vector<fs::path>
 std::string format_merge_summary(const MergeSummary& s) {
   std::string out = fmt::format("merged {} shards of {} (input {}) in {:.1f} s\n", s.shards, s.stage, s.input.string(),
                                 s.seconds);
-  for (const auto& [t, n] : s.rows) out += fmt::format("  {:<22} {} rows\n", t, n);
+  for (const auto& [t, n] : s.rows)
+    if (n > 0) out += fmt::format("  {:<22} {} rows\n", t, n);
   for (const auto& j : s.jobs) out += fmt::format("  job to finish: {}\n", j);
   if (!s.jobs.empty())
     out += fmt::format("finish them with `egocap {} --db <merged store>` and the shards' options\n", s.stage);
