@@ -107,4 +107,9 @@ floor = sum(d[g]["views"] * per[g] for g in d)
 print(f"decode floor (OpenCV, one core): static {per['static']:.2f} ms per view, fisheye {per['fisheye']:.2f} ms per "
       f"view; {floor:.1f} ms per frame of {d['static']['views']} + {d['fisheye']['views']} views, "
       f"{floor / 2:.1f} ms on 2 cores = {floor / 2 * target / 3.6e6:.2f} h for 50k frames")
+# Issue 24's image-session figure: track-rig against decoding its 8 static views with OpenCV on 2 cores.
+track = next(r for r in rows if r[0] == "track-rig")
+static_2 = d["static"]["views"] * per["static"] / 2
+print(f"track-rig {1e3 * track[1] / frames:.1f} ms per frame against {static_2:.1f} ms to decode its "
+      f"{d['static']['views']} static views with OpenCV on 2 cores: {1e3 * track[1] / frames / static_2:.2f}x")
 PY
