@@ -4,7 +4,8 @@
 // annotate and augment in shards, submitted with its submit.sh and waited
 // for; the merged store, the sample files and a COCO export against one
 // process per stage, byte for byte. Then the same with one shard task
-// cancelled mid-way (scancel) and another requeued (scontrol requeue), and
+// cancelled mid-way (scancel, once half its frames are committed) and another
+// requeued (scontrol requeue), and
 // submit.sh run again: it submits what is missing, and the bytes are the same.
 // Needs root (slurmd), as CI runs; elsewhere it fails rather than skips.
 #include <gtest/gtest.h>
@@ -118,7 +119,14 @@ TEST_F(SlurmCluster, PlannedFourShardBuildGivesTheBytesOfOneProcessAndResubmitsO
     ASSERT_EQ(s.exit_code, 0) << s.output;
     const std::string victim = wait_running("egocap-01-track-rig", 2, 300);
     ASSERT_FALSE(victim.empty()) << "track-rig's shard 2 never ran";
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // mid-way: 20 frames take ~5 s
+    // Mid-way: once its first batch of 10 frames (20-29) is committed, 10 to go.
+    bool mid_way = false;
+    for (int i = 0; i < 2400 && !mid_way; ++i) {
+      const auto st = job_state(plan_dir / "shards/track-rig-2.db", "track-rig:");
+      mid_way = st && st->status == "running" && st->cursor >= 30;
+      if (!mid_way) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_TRUE(mid_way) << "track-rig's shard 2 never reached frame 30 while running";
     ASSERT_EQ(run_shell("scancel '" + victim + "'").exit_code, 0);
     // What waited on it is cancelled (--kill-on-invalid-dep): the queue empties.
     ASSERT_TRUE(wait_queue_empty(300));
@@ -130,7 +138,14 @@ TEST_F(SlurmCluster, PlannedFourShardBuildGivesTheBytesOfOneProcessAndResubmitsO
     ASSERT_EQ(s2.exit_code, 0) << s2.output;
     const std::string requeued = wait_running("egocap-03-augment", 1, 300);
     ASSERT_FALSE(requeued.empty()) << "augment's shard 1 never ran";
-    std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+    // While it runs: once its job is in its shard store (60 images to render, ~2 s of work).
+    bool running = false;
+    for (int i = 0; i < 2400 && !running; ++i) {
+      const auto st = job_state(plan_dir / "shards/augment-1.db", "augment");
+      running = st && st->status == "running";
+      if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_TRUE(running) << "augment's shard 1 never began its job";
     EXPECT_EQ(run_shell("scontrol requeue '" + requeued + "'").exit_code, 0);
     // Slurm holds a requeued job back (its begin time moves ~2 minutes on): once it is pending
     // again, let it start now.
