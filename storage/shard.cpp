@@ -182,6 +182,15 @@ std::string same(const std::vector<Column>& cols, const std::string& a, const st
   return s.empty() ? "1" : s;
 }
 
+/// "<column> IN temp.shard_frames" for a table keyed by frame (its frame_id or
+/// source_frame_id column; frames' own id), empty for the others.
+std::string own_frames(const std::string& table, const std::vector<Column>& cols) {
+  for (const auto& col : cols)
+    if (col.name == "frame_id" || col.name == "source_frame_id" || (table == "frames" && col.name == "id"))
+      return ident(col.name) + " IN temp.shard_frames";
+  return {};
+}
+
 // Tables a stage appends to under a fresh integer id: their rows are appended,
 // renumbered, in shard order. jobs is handled on its own.
 const std::set<std::string> kAppendedTables = {"samples", "qc_results"};
@@ -432,11 +441,12 @@ MergeSummary merge_shard_stores(const fs::path& out, const std::vector<fs::path>
         if (t == "jobs" || t == "sample_labels") continue;
         const std::vector<Column> cols = columns_of(c, "main", t);
         const std::string where = fmt::format("db merge: table {} of {}", t, m.file.string());
+        const std::string own = own_frames(t, cols);
         if (kAppendedTables.count(t)) {
-          // Rows of the input must be the input's.
-          if (c.number(fmt::format("SELECT count(*) FROM (SELECT {0} FROM s.{1} WHERE id <= {2} EXCEPT SELECT {0} "
-                                   "FROM b.{1})",
-                                   column_list(cols), ident(t), base_max[t])) > 0)
+          // Rows of the input (of the shard's frames) must be the input's.
+          const std::string old_rows = fmt::format(" WHERE id <= {}{}", base_max[t], own.empty() ? "" : " AND " + own);
+          if (c.number(fmt::format("SELECT count(*) FROM (SELECT {0} FROM s.{1}{2} EXCEPT SELECT {0} FROM b.{1}{2})",
+                                   column_list(cols), ident(t), old_rows)) > 0)
             throw_input_error(where, "rows the input already had were changed; a stage only appends to {}", t);
           c.exec("DROP TABLE IF EXISTS temp.row_map");
           c.exec(fmt::format("CREATE TEMP TABLE row_map AS SELECT id AS old, (SELECT ifnull(max(id), 0) FROM main.{0}) "
@@ -468,17 +478,14 @@ MergeSummary merge_shard_stores(const fs::path& out, const std::vector<fs::path>
         // A table with a natural key: the rows the shard changed or added —
         // of a table keyed by frame, in the shard's frames only (see the top:
         // this keeps a merge's cost to the rows the shards own).
-        std::string own;
-        for (const auto& col : cols)
-          if (col.name == "frame_id" || (t == "frames" && col.name == "id"))
-            own = fmt::format(" WHERE {} IN temp.shard_frames", ident(col.name));
+        const std::string filter = own.empty() ? "" : " WHERE " + own;
         c.exec("DROP TABLE IF EXISTS temp.changed");
         c.exec(fmt::format("CREATE TEMP TABLE changed AS SELECT {0} FROM s.{1}{2} EXCEPT SELECT {0} FROM b.{1}{2}",
-                           column_list(cols), ident(t), own));
+                           column_list(cols), ident(t), filter));
         const int64_t changed = c.number("SELECT count(*) FROM temp.changed");
         if (c.number(fmt::format("SELECT count(*) FROM (SELECT * FROM b.{0}{2}) x WHERE NOT EXISTS (SELECT 1 FROM "
                                  "s.{0} y WHERE {1})",
-                                 ident(t), same(cols, "y", "x", true), own)) > 0)
+                                 ident(t), same(cols, "y", "x", true), filter)) > 0)
           throw_input_error(where, "the shard deleted rows of its input; the merge takes only rows written or changed");
         if (changed == 0) continue;
         const int64_t conflicts = c.number(fmt::format(
