@@ -62,6 +62,17 @@ class SlurmCluster : public ::testing::Test {
     }
     return {};
   }
+  /// Waits until the job named `prefix`... in the shard store `db` runs with
+  /// its cursor at `cursor` or beyond (at most `limit_s`; read without waiting on the writer).
+  static bool wait_for_job(const fs::path& db, const std::string& prefix, int64_t cursor, int limit_s) {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(limit_s)) {
+      const auto st = job_state(db, prefix);
+      if (st && st->status == "running" && st->cursor >= cursor) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
   /// Plans the build of `base` into `plan` in `n` shards.
   static ShellResult plan(const ShardedBuild& b, const fs::path& base, const fs::path& plan_dir, int n,
                           const fs::path& samples) {
@@ -120,13 +131,8 @@ TEST_F(SlurmCluster, PlannedFourShardBuildGivesTheBytesOfOneProcessAndResubmitsO
     const std::string victim = wait_running("egocap-01-track-rig", 2, 300);
     ASSERT_FALSE(victim.empty()) << "track-rig's shard 2 never ran";
     // Mid-way: once its first batch of 10 frames (20-29) is committed, 10 to go.
-    bool mid_way = false;
-    for (int i = 0; i < 2400 && !mid_way; ++i) {
-      const auto st = job_state(plan_dir / "shards/track-rig-2.db", "track-rig:");
-      mid_way = st && st->status == "running" && st->cursor >= 30;
-      if (!mid_way) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    ASSERT_TRUE(mid_way) << "track-rig's shard 2 never reached frame 30 while running";
+    ASSERT_TRUE(wait_for_job(plan_dir / "shards/track-rig-2.db", "track-rig:", 30, 120))
+        << "track-rig's shard 2 never reached frame 30 while running";
     ASSERT_EQ(run_shell("scancel '" + victim + "'").exit_code, 0);
     // What waited on it is cancelled (--kill-on-invalid-dep): the queue empties.
     ASSERT_TRUE(wait_queue_empty(300));
@@ -139,13 +145,8 @@ TEST_F(SlurmCluster, PlannedFourShardBuildGivesTheBytesOfOneProcessAndResubmitsO
     const std::string requeued = wait_running("egocap-03-augment", 1, 300);
     ASSERT_FALSE(requeued.empty()) << "augment's shard 1 never ran";
     // While it runs: once its job is in its shard store (60 images to render, ~2 s of work).
-    bool running = false;
-    for (int i = 0; i < 2400 && !running; ++i) {
-      const auto st = job_state(plan_dir / "shards/augment-1.db", "augment");
-      running = st && st->status == "running";
-      if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ASSERT_TRUE(running) << "augment's shard 1 never began its job";
+    ASSERT_TRUE(wait_for_job(plan_dir / "shards/augment-1.db", "augment", 0, 120))
+        << "augment's shard 1 never began its job";
     EXPECT_EQ(run_shell("scontrol requeue '" + requeued + "'").exit_code, 0);
     // Slurm holds a requeued job back (its begin time moves ~2 minutes on): once it is pending
     // again, let it start now.

@@ -78,6 +78,16 @@ int count_rows(const fs::path& db) {
   return n;
 }
 
+/// ingest, track-rig and annotate of the walk (the truth's clock offset: the
+/// test's stand-in for register-mocap) into `db`.
+void ingest_track_annotate(const fs::path& session, const fs::path& db, const fs::path& log) {
+  const double offset = read_json_file(session / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
+  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << read_all(log);
+  ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {}",
+                                db.string(), offset), log), 0) << read_all(log);
+}
+
 TEST(TrackBodyE2E, WalkAprilGridSeed1) {
   const fs::path session = test::fixture_session("walk-aprilgrid-s1");
   ASSERT_FALSE(session.empty());
@@ -85,11 +95,7 @@ TEST(TrackBodyE2E, WalkAprilGridSeed1) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const fs::path log = dir / "log.txt", db = dir / "labels.db";
-  const double offset = read_json_file(session / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
-  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << read_all(log);
-  ASSERT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << read_all(log);
-  ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {}",
-                                db.string(), offset), log), 0) << read_all(log);
+  ASSERT_NO_FATAL_FAILURE(ingest_track_annotate(session, db, log));
   const fs::path annotated = dir / "annotated.db";
   fs::copy_file(db, annotated);
 
@@ -173,11 +179,7 @@ TEST(TrackBodyE2E, TwoShardsMergedGiveTheRowsOfOneProcess) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const fs::path log = dir / "log.txt", db = dir / "labels.db";
-  const double offset = read_json_file(session / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
-  ASSERT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", session.string(), db.string()), log), 0) << read_all(log);
-  ASSERT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", db.string()), log), 0) << read_all(log);
-  ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --axes zxy --mocap-offset {}",
-                                db.string(), offset), log), 0) << read_all(log);
+  ASSERT_NO_FATAL_FAILURE(ingest_track_annotate(session, db, log));
   const fs::path single = dir / "single.db";
   test::e2e::copy_store(db, single);
   const std::string options = "--iterations 20 --chunk-frames 2";
