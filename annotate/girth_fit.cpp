@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -21,6 +22,9 @@ struct ViewRays {
 /// Rays are far longer than a body: the far end of the τ integral.
 constexpr double kRayLength_m = 20.0;
 constexpr int kHeadJoint = static_cast<int>(Joint::kHead);
+/// A ray "reaches" a segment where the segment alone adds this much optical
+/// depth at the top of its range (alpha 1 %).
+constexpr double kSegmentReachDepth = 0.01;
 
 /// Optical depth of the body without the head's Gaussians (see the header).
 double body_depth(const OcclusionBody& body, const Vec3& origin, const Vec3& dir) {
@@ -77,6 +81,24 @@ double soft_iou(const Sums& s) { return s.uni > 0 ? s.inter / s.uni : 0.0; }
 
 }  // namespace
 
+const std::vector<SegmentGroup>& segment_groups() {
+  using J = Joint;
+  const auto pair = [](J a, J b) { return std::vector{static_cast<int>(a), static_cast<int>(b)}; };
+  static const std::vector<SegmentGroup> groups = {
+      {"chest", {static_cast<int>(J::kSpineUpper)}},
+      {"upper arms", pair(J::kRightShoulder, J::kLeftShoulder)},
+      {"forearms", pair(J::kRightElbow, J::kLeftElbow)},
+      {"hands", pair(J::kRightWrist, J::kLeftWrist)},
+      {"neck", {static_cast<int>(J::kNeck)}},
+      {"waist", {static_cast<int>(J::kSpineLower)}},
+      {"pelvis", {static_cast<int>(J::kPelvis)}},
+      {"thighs", pair(J::kRightHip, J::kLeftHip)},
+      {"shins", pair(J::kRightKnee, J::kLeftKnee)},
+      {"feet", pair(J::kRightAnkle, J::kLeftAnkle)},
+  };
+  return groups;
+}
+
 double silhouette_soft_iou(const tracker::BodyModel& model, std::span<const SilhouetteView> views, double girth_scale,
                            int stride_px) {
   if (stride_px < 1) throw_input_error("girth fit", "stride_px must be >= 1, got {}", stride_px);
@@ -89,16 +111,34 @@ void GirthFitOptions::validate(const std::string& where) const {
     throw_input_error(where, "max_scale must be > min_scale ({}), got {}", min_scale, max_scale);
   if (!(tolerance > 0)) throw_input_error(where, "tolerance must be > 0, got {}", tolerance);
   if (stride_px < 1) throw_input_error(where, "stride_px must be >= 1, got {}", stride_px);
-  if (!(chest_refine_range >= 0 && chest_refine_range < 1))
-    throw_input_error(where, "chest_refine_range must be in [0, 1), got {}", chest_refine_range);
+  if (!(segment_refine_range >= 0 && segment_refine_range < 1))
+    throw_input_error(where, "segment_refine_range must be in [0, 1), got {}", segment_refine_range);
+  if (segment_passes < 1 || segment_passes > 10)
+    throw_input_error(where, "segment_passes must be in 1..10, got {}", segment_passes);
+  if (min_segment_rays < 1) throw_input_error(where, "min_segment_rays must be >= 1, got {}", min_segment_rays);
   if (!(mismatch_soft_iou >= 0 && mismatch_soft_iou <= min_soft_iou && min_soft_iou <= 1))
     throw_input_error(where, "need 0 <= mismatch_soft_iou ({}) <= min_soft_iou ({}) <= 1", mismatch_soft_iou,
                       min_soft_iou);
 }
 
+std::string GirthFitResult::segments_brief() const {
+  if (segment_sweeps == 0) return "";
+  std::string out;
+  for (const auto& g : segment_groups()) {
+    const bool held = std::any_of(segments_held.begin(), segments_held.end(),
+                                  [&](const std::string& h) { return h.rfind(g.name, 0) == 0; });
+    if (!held) out += fmt::format("{}{} {:.3f}", out.empty() ? "" : ", ", g.name, joint_girths[g.joints.front()]);
+  }
+  for (size_t i = 0; i < segments_held.size(); ++i) out += (i == 0 ? "; held: " : "; ") + segments_held[i];
+  return out;
+}
+
 std::string GirthFitResult::brief() const {
-  return fmt::format("girth {:.3f}, soft IoU {:.3f} over {} views ({} pixels){}{}", girth_scale, soft_iou, views,
-                     pixels, reason.empty() ? "" : ": ", reason);
+  std::string held;
+  for (const auto& h : segments_held) held += "; " + h;
+  return fmt::format("girth {:.3f}, chest {:.3f}, soft IoU {:.3f} over {} views ({} pixels){}{}{}", girth_scale,
+                     joint_girths[static_cast<int>(Joint::kSpineUpper)], soft_iou, views, pixels, held,
+                     reason.empty() ? "" : ": ", reason);
 }
 
 nlohmann::json GirthFitResult::to_json() const {
@@ -109,6 +149,8 @@ nlohmann::json GirthFitResult::to_json() const {
           {"area_ratio", area_ratio},
           {"views", views},
           {"pixels", pixels},
+          {"segments_held", segments_held},
+          {"segment_sweeps", segment_sweeps},
           {"verdict", kVerdicts[static_cast<int>(verdict)]},
           {"reason", reason}};
 }
@@ -171,35 +213,58 @@ GirthFitResult fit_girth_scale(const tracker::BodyModel& model, std::span<const 
       [&](double g) { return soft_iou(sums(model, views, rays, uniform_girth(g))); }, o.min_scale, o.max_scale);
   note_bound("girth", fit.girth_scale, o.min_scale, o.max_scale);
   fit.joint_girths = uniform_girth(fit.girth_scale);
-  if (o.chest_refine_range > 0) {
-    // Coordinate ascent, chest then the rest then the chest again: the one-scale
-    // fit is pulled toward the chest's own girth, so the rest is refitted once
-    // with the chest held. The chest searches only re-integrate the chest's
-    // Gaussians (the rest's depth per ray is fixed during them).
-    const int chest = static_cast<int>(Joint::kSpineUpper);
-    const auto fit_chest = [&](double rest, double lo, double hi) {
+  if (o.segment_refine_range > 0) {
+    // Coordinate ascent over the segments' girths (header), each searched with
+    // the others held. A search re-integrates only its segment's Gaussians: the
+    // rest's depth per ray is fixed during it.
+    const auto fit_segment = [&](const SegmentGroup& group, double lo, double hi) {
+      const auto in_group = [&](int joint) {
+        return std::find(group.joints.begin(), group.joints.end(), joint) != group.joints.end();
+      };
       std::vector<std::vector<double>> tau_rest(views.size());
-      std::vector<std::vector<OcclusionGaussian>> chest_gaussians(views.size());
       for (size_t k = 0; k < views.size(); ++k) {
-        const OcclusionBody body(model, views[k].labels_in_world, rest, views[k].torso_in_world);
+        const OcclusionBody body(model, views[k].labels_in_world, fit.joint_girths, views[k].torso_in_world);
+        std::vector<OcclusionGaussian> rest;
+        for (const auto& q : body.gaussians())
+          if (q.joint != kHeadJoint && !in_group(q.joint)) rest.push_back(q);
+        const OcclusionBody rest_body(std::move(rest), views[k].labels_in_world);
         for (const auto& d : rays[k].dirs_in_world)
-          tau_rest[k].push_back(body.optical_depth(rays[k].origin_in_world, rays[k].origin_in_world + kRayLength_m * d,
-                                                   4.0, kHeadJoint, chest));
+          tau_rest[k].push_back(
+              rest_body.optical_depth(rays[k].origin_in_world, rays[k].origin_in_world + kRayLength_m * d));
       }
-      const auto score = [&](double c) {
-        JointGirths g = uniform_girth(rest);
-        g[chest] = c;
-        Sums total;
+      // The group's own Gaussians at girth c, per view.
+      const auto group_bodies = [&](double c) {
+        JointGirths g = fit.joint_girths;
+        for (const int j : group.joints) g[j] = c;
+        std::vector<OcclusionBody> out;
         for (size_t k = 0; k < views.size(); ++k) {
           const OcclusionBody body(model, views[k].labels_in_world, g, views[k].torso_in_world);
           std::vector<OcclusionGaussian> only;
           for (const auto& q : body.gaussians())
-            if (q.joint == chest) only.push_back(q);
-          const OcclusionBody chest_body(std::move(only), views[k].labels_in_world);
+            if (in_group(q.joint)) only.push_back(q);
+          out.emplace_back(std::move(only), views[k].labels_in_world);
+        }
+        return out;
+      };
+      // How many scored rays the group reaches at all (at the top of its range).
+      int64_t reached = 0;
+      {
+        const auto widest = group_bodies(hi);
+        for (size_t k = 0; k < views.size(); ++k)
+          for (const auto& d : rays[k].dirs_in_world)
+            if (widest[k].optical_depth(rays[k].origin_in_world, rays[k].origin_in_world + kRayLength_m * d) >
+                kSegmentReachDepth)
+              ++reached;
+      }
+      if (reached < o.min_segment_rays) return std::optional<double>();
+      const auto score = [&](double c) {
+        const auto bodies = group_bodies(c);
+        Sums total;
+        for (size_t k = 0; k < views.size(); ++k) {
           const ViewRays& r = rays[k];
           for (size_t i = 0; i < r.dirs_in_world.size(); ++i) {
-            const double tau =
-                tau_rest[k][i] + chest_body.optical_depth(r.origin_in_world, r.origin_in_world + kRayLength_m * r.dirs_in_world[i]);
+            const double tau = tau_rest[k][i] + bodies[k].optical_depth(
+                                                    r.origin_in_world, r.origin_in_world + kRayLength_m * r.dirs_in_world[i]);
             const double a_model = -std::expm1(-tau), a_image = r.alpha_image[i];
             total.inter += std::min(a_model, a_image);
             total.uni += std::max(a_model, a_image);
@@ -207,29 +272,47 @@ GirthFitResult fit_girth_scale(const tracker::BodyModel& model, std::span<const 
         }
         return soft_iou(total);
       };
-      return maximise(score, lo, hi);
+      return std::optional<double>(maximise(score, lo, hi));
     };
-    // One range for the chest and the rest: ± chest_refine_range about the
-    // one-scale fit, inside [min_scale, max_scale]. (Centring the second chest
-    // search on the first one's result let the chest walk out of both.)
-    const double lo = std::max(o.min_scale, fit.girth_scale * (1 - o.chest_refine_range));
-    const double hi = std::min(o.max_scale, fit.girth_scale * (1 + o.chest_refine_range));
-    double c = fit_chest(fit.girth_scale, lo, hi);
-    const double rest = maximise(
-        [&](double g) {
-          JointGirths gs = uniform_girth(g);
-          gs[chest] = c;
-          return soft_iou(sums(model, views, rays, gs));
-        },
-        lo, hi);
-    c = fit_chest(rest, lo, hi);
-    if (at_bound.empty()) {  // else the one-scale fit's bound is the news
-      note_bound("rest of the body", rest, lo, hi);
-      note_bound("chest", c, lo, hi);
+    // One range for every segment: ± segment_refine_range about the one-scale
+    // fit, inside [min_scale, max_scale]. (Centring a search on an earlier
+    // one's result let a factor walk out of every stated range.)
+    const double lo = std::max(o.min_scale, fit.girth_scale * (1 - o.segment_refine_range));
+    const double hi = std::min(o.max_scale, fit.girth_scale * (1 + o.segment_refine_range));
+    const std::vector<SegmentGroup> groups = o.every_segment ? segment_groups() : std::vector{segment_groups().front()};
+    std::vector<std::optional<double>> found(groups.size());
+    // Sweeps until no factor moves by more than the search tolerance: the
+    // torso's segments overlap in every view, so each sweep moves them less.
+    for (int pass = 0; pass < o.segment_passes; ++pass) {
+      double moved = 0;
+      for (size_t s = 0; s < groups.size(); ++s) {
+        found[s] = fit_segment(groups[s], lo, hi);
+        const double g = found[s].value_or(fit.girth_scale);
+        moved = std::max(moved, std::abs(g - fit.joint_girths[groups[s].joints.front()]));
+        for (const int j : groups[s].joints) fit.joint_girths[j] = g;
+      }
+      fit.segment_sweeps = pass + 1;
+      if (moved <= o.tolerance) break;
     }
-    fit.girth_scale = rest;
-    fit.joint_girths = uniform_girth(rest);
-    fit.joint_girths[chest] = c;
+    for (size_t s = 0; s < groups.size(); ++s) {
+      if (!found[s]) {
+        fit.segments_held.push_back(fmt::format("{}: seen in too few pixels", groups[s].name));
+        continue;
+      }
+      // A segment at a bound of its range: its girth lies beyond it, or the
+      // matte there is not the body. The chest decides the neck's visibility
+      // (occlusion.h), so it makes the fit not evidence; another segment is held
+      // at the one-scale fit, and the result says so.
+      if (*found[s] - lo > o.tolerance && hi - *found[s] > o.tolerance) continue;
+      const std::string where = fmt::format("{} {:.3f} at the {} of its range [{:.3f}, {:.3f}]", groups[s].name,
+                                            *found[s], *found[s] - lo <= o.tolerance ? "bottom" : "top", lo, hi);
+      if (s == 0) {
+        if (at_bound.empty()) at_bound.push_back(where);  // else the one-scale fit's bound is the news
+      } else {
+        fit.segments_held.push_back(where + ": held at the one-scale fit");
+        for (const int j : groups[s].joints) fit.joint_girths[j] = fit.girth_scale;
+      }
+    }
   }
   const Sums at = sums(model, views, rays, fit.joint_girths);
   fit.soft_iou = soft_iou(at);

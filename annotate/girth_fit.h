@@ -115,12 +115,17 @@ struct GirthFitOptions {
   double tolerance = 0.002;  ///< golden-section search stops at this bracket width
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
-  /// > 0: after the one-scale fit, the chest's (spine_upper) girth alone is
-  /// fitted within ± this fraction of it, the rest held (GirthFitResult::joint_girths);
-  /// the rest is then refitted within the same ± range of the one-scale fit, and
-  /// the chest once more in its first range. Every range is also cut to
-  /// [min_scale, max_scale]: no factor leaves it.
-  double chest_refine_range = 0.12;
+  /// > 0: after the one-scale fit, each segment's girth (segment_groups(); the
+  /// chest alone unless every_segment) is fitted within ± this fraction of the
+  /// one-scale fit, the others held, by coordinate ascent: sweeps over the
+  /// segments until none moves by more than `tolerance`, at most segment_passes.
+  /// Every range is also cut to [min_scale, max_scale]: no factor leaves it.
+  double segment_refine_range = 0.12;
+  bool every_segment = true;
+  int segment_passes = 8;
+  /// A segment reaching fewer scored grid rays than this (over all views) is
+  /// held at the one-scale fit: too little of it is seen to fit.
+  int min_segment_rays = 150;
   /// A fit with a lower soft IoU is not evidence (kNotEvidence).
   double min_soft_iou = 0.5;
   /// Below this the mocap and the images do not match (kMismatch).
@@ -131,8 +136,11 @@ struct GirthFitOptions {
 };
 
 struct GirthFitResult {
-  double girth_scale = 1.0;  ///< every joint but the chest (all joints when chest_refine_range = 0)
+  double girth_scale = 1.0;  ///< the one-scale fit (the head's, and every segment's held or not refined)
   JointGirths joint_girths = uniform_girth(1.0);  ///< per joint (= girth_scale unless refined)
+  /// Segments held at the one-scale fit, and why ("feet: seen in too few pixels").
+  std::vector<std::string> segments_held;
+  int segment_sweeps = 0;  ///< coordinate-ascent sweeps run (0: no segment refined)
   double soft_iou = 0;    ///< overlap at the fitted scale, in [0, 1]
   double area_ratio = 0;  ///< model / image silhouette area over the scored pixels at the fitted scale
   int views = 0;
@@ -142,10 +150,25 @@ struct GirthFitResult {
   /// [0.750, 1.350]; soft IoU 0.449 < 0.5"); empty when accepted.
   std::string reason;
 
-  std::string brief() const;  ///< "girth 1.042, soft IoU 0.861 over 2 views (...)", with the reason
-  /// {"girth_scale", "joint_girths", "soft_iou", "area_ratio", "views", "pixels", "verdict", "reason"}.
+  /// "chest 1.013, upper arms 1.050, ...; held: neck (seen in too few pixels)"; empty
+  /// when no segment was refined.
+  std::string segments_brief() const;
+  std::string brief() const;  ///< "girth 1.042, chest 1.013, soft IoU 0.861 over 2 views (...)", with the reason
+  /// {"girth_scale", "joint_girths", "soft_iou", "area_ratio", "views", "pixels", "segments_held", "verdict", "reason"}.
   nlohmann::json to_json() const;
 };
+
+/// A segment whose girth the fit refines: the joints whose Gaussians it scales
+/// (core Joint order; a limb's left and right together, since a body is
+/// nearly symmetric and one side is often out of view).
+struct SegmentGroup {
+  std::string name;
+  std::vector<int> joints;
+};
+/// The segments in the order of the coordinate ascent: the chest first (it
+/// decides the neck, occlusion.h), then the arms, the neck and the rest of the
+/// torso, the legs. The head is never fitted (the header: its rays are not scored).
+const std::vector<SegmentGroup>& segment_groups();
 
 /// Fits the girth scale and judges the fit (verdict, reason). InputError when
 /// there is no view, a matte's size differs from its camera's image, or options

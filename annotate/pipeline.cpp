@@ -461,9 +461,10 @@ AnnotateSummary run_annotate(storage::Store& store, const AnnotateOptions& optio
           const GirthFitResult fit = fit_girth_scale(body_model, views);
           girth.soft_iou = fit.soft_iou;
           const std::string figures =
-              fmt::format("{} fisheye silhouettes: girth {:.3f}, chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}",
+              fmt::format("{} fisheye silhouettes: girth {:.3f}, chest {:.3f}, area ratio {:.3f}, soft IoU {:.3f}{}{}",
                           fit.views, fit.girth_scale, fit.joint_girths[static_cast<int>(Joint::kSpineUpper)],
-                          fit.area_ratio, fit.soft_iou);
+                          fit.area_ratio, fit.soft_iou, fit.segment_sweeps > 0 ? "; segments: " : "",
+                          fit.segments_brief());
           if (fit.verdict == GirthFitVerdict::kMismatch)
             throw_input_error(where,
                               "girth fit to {}: {}; the mocap does not match the fisheye images: check {}, and "

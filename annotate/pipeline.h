@@ -84,7 +84,7 @@ struct AnnotateOptions {
   OcclusionOptions occlusion_options;
   /// The subject's build for the occlusion body (OcclusionBody girth_scale).
   /// Given: used as is for every joint. Unset: fitted per sequence (one scale,
-  /// then the chest's own: GirthFitOptions::chest_refine_range) to the fisheye silhouettes
+  /// then each segment's own: GirthFitOptions::segment_refine_range) to the fisheye silhouettes
   /// (girth_fit.h) when `silhouette_alpha` is set and fit_girth is on, from
   /// `girth_fit_frames` frames spread over the sequence (rig pose ok, mocap
   /// inside), every fisheye camera; else 1 (the model's proportions).

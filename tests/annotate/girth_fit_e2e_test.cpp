@@ -78,24 +78,55 @@ TEST(GirthFit, RecoversTheBuildOfASilhouette) {
 }
 
 // The chest decides whether the neck label is hidden (occlusion.h), and a
-// subject's chest need not follow the rest of the build (synth varies each
-// segment by ±4 %): after the one-scale fit the chest's own girth is fitted.
-TEST(GirthFit, FitsTheChestOfItsOwn) {
+// subject's segments need not follow one build (synth varies each by ±4 %):
+// after the one-scale fit every segment seen well enough gets its own girth.
+TEST(GirthFit, FitsEverySegmentOfItsOwn) {
   const tracker::BodyModel model;
+  // Each segment 1.06 ± up to 4 % (left = right), the chest 1.00.
+  const std::vector<double> offsets = {0.0, 0.03, -0.035, 0.02, -0.03, 0.04, -0.02, 0.035, -0.04, 0.01};
   JointGirths truth = uniform_girth(1.06);
+  const auto& groups = segment_groups();
+  ASSERT_EQ(groups.size(), offsets.size());
+  for (size_t s = 0; s < groups.size(); ++s)
+    for (const int j : groups[s].joints) truth[j] = 1.06 * (1 + offsets[s]);
   truth[static_cast<int>(Joint::kSpineUpper)] = 1.00;
   const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
   const GirthFitResult fit = fit_girth_scale(model, views);
-  // Same pixel-grid and tolerance limits as above; the chest is ~15 % of the
-  // scored silhouette, so the one-scale fit lands between 1.00 and 1.06 (nearer 1.06).
-  EXPECT_NEAR(fit.girth_scale, 1.06, 0.02);
-  EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], 1.00, 0.01);
-  EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kRightElbow)], fit.girth_scale, 1e-12);
+  std::printf("%s (%d sweeps)\n", fit.brief().c_str(), fit.segment_sweeps);
+  for (size_t s = 0; s < groups.size(); ++s) {
+    const int j = groups[s].joints.front();
+    std::printf("  %-10s true %.4f fitted %.4f\n", groups[s].name.c_str(), truth[j], fit.joint_girths[j]);
+  }
+  EXPECT_EQ(fit.verdict, GirthFitVerdict::kAccepted) << fit.reason;
+  // Measured: every fitted segment within 0.006 of its truth (pelvis 1.0445 for
+  // 1.0388, waist 1.0979 for 1.1024, the torso's three overlapping in every
+  // view), the chest 1.0007, in 4 sweeps. The neck hides under the head's
+  // excluded rays (too few pixels) and stays at the one-scale fit.
+  ASSERT_EQ(fit.segments_held.size(), 1u);
+  EXPECT_NE(fit.segments_held[0].find("neck: seen in too few pixels"), std::string::npos) << fit.segments_held[0];
+  EXPECT_EQ(fit.joint_girths[static_cast<int>(Joint::kNeck)], fit.girth_scale);
+  for (size_t s = 0; s < groups.size(); ++s) {
+    if (groups[s].name == "neck") continue;
+    for (const int j : groups[s].joints)
+      EXPECT_NEAR(fit.joint_girths[j], truth[j], 0.01) << groups[s].name;  // margin ~1.7x
+  }
+  EXPECT_NEAR(fit.joint_girths[static_cast<int>(Joint::kSpineUpper)], 1.00, 0.003);
+  EXPECT_GE(fit.segment_sweeps, 2);
+  EXPECT_LE(fit.segment_sweeps, GirthFitOptions().segment_passes);
+  EXPECT_EQ(fit.to_json().at("segments_held").size(), 1u);
+  const std::string segments = fit.segments_brief();
+  EXPECT_NE(segments.find(fmt::format("upper arms {:.3f}", fit.joint_girths[static_cast<int>(Joint::kLeftShoulder)])),
+            std::string::npos)
+      << segments;
+  EXPECT_NE(segments.find("; held: neck: seen in too few pixels"), std::string::npos) << segments;
+  GirthFitOptions chest_only;
+  chest_only.every_segment = false;
+  const GirthFitResult chest = fit_girth_scale(model, views, chest_only);
+  EXPECT_NEAR(chest.joint_girths[static_cast<int>(Joint::kRightElbow)], chest.girth_scale, 1e-12);
   GirthFitOptions one;
-  one.chest_refine_range = 0;
+  one.segment_refine_range = 0;
   const GirthFitResult single = fit_girth_scale(model, views, one);
   EXPECT_EQ(single.joint_girths[static_cast<int>(Joint::kSpineUpper)], single.girth_scale);
-  EXPECT_GT(single.girth_scale, 1.01);
 }
 
 TEST(GirthFit, IgnoresKeyedBackdropAwayFromTheBody) {
