@@ -515,6 +515,9 @@ class Store {
   void upsert_qc_results(std::span<const QcResultRow> rows);
   /// Results of a sequence ordered by frame index, check name, camera.
   std::vector<QcResultRow> qc_results(SequenceId sequence, bool flagged_only = false) const;
+  /// Deletes a sequence's results of one check (joins an open transaction);
+  /// returns how many rows went.
+  int64_t delete_qc_results(SequenceId sequence, const std::string& check_name);
 
   // --- jobs -------------------------------------------------------------------
   /// A job named `name` with `params`: creates it (cursor 0) or returns the

@@ -1166,6 +1166,21 @@ void Store::upsert_qc_results(std::span<const QcResultRow> rows) {
   });
 }
 
+int64_t Store::delete_qc_results(SequenceId sequence, const std::string& check_name) {
+  int64_t removed = 0;
+  run_in_transaction(*this, [&] {
+    auto s = impl_->stmt(db_,
+                         "DELETE FROM qc_results WHERE check_name = ?2 AND frame_id IN "
+                         "(SELECT id FROM frames WHERE sequence_id = ?1)",
+                         "deleting QC results");
+    s.bind(1, sequence.value);
+    s.bind(2, check_name);
+    s.run();
+    removed = sqlite3_changes64(db_);
+  });
+  return removed;
+}
+
 std::vector<QcResultRow> Store::qc_results(SequenceId sequence, bool flagged_only) const {
   std::vector<QcResultRow> out;
   auto s = impl_->stmt(db_,

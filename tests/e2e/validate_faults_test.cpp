@@ -1,0 +1,345 @@
+// egocap validate end to end: synth sessions labelled through the product's
+// own chain, clean and with one injected fault each, the way a lab's mistakes
+// reach a store — a wrong clock offset given to annotate (or a registration
+// that is off), a mapping with left and right exchanged, a mocap file with a
+// spiking or zeroed joint, rig poses off by millimetres or a degree — and
+// validate's verdicts against the frames the fault was put in.
+//   mocapreg-checkerboard-s3: noise-free mocap in a moved world (registered);
+//   kill-checkerboard-s1: synth's default Captury-like mocap noise (1.5 cm).
+// Both 40 walk frames at 640x512.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "annotate/bvh.h"
+#include "core/json_io.h"
+#include "storage/store.h"
+#include "tests/capture/synth_util.h"
+#include "tests/test_paths.h"
+#include "validate/validate.h"
+
+using namespace egocap;
+namespace fs = std::filesystem;
+
+namespace validate_faults_test {
+
+std::string read_all(const fs::path& p) {
+  std::ifstream in(p);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+int run_cli(const std::string& args, const fs::path& log) {
+  const std::string cmd = fmt::format("'{}' --quiet {} >> '{}' 2>&1", EGOCAP_CLI, args, log.string());
+  return WEXITSTATUS(std::system(cmd.c_str()));
+}
+
+/// A session that shares the fixture's images (symlinks) but has its own
+/// mocap file, so a test can put a fault in it.
+fs::path session_with_own_mocap(const fs::path& fixture, const fs::path& dir) {
+  fs::create_directories(dir / "sequences" / "walk");
+  for (const char* entry : {"boards", "calibration", "truth"})
+    if (fs::exists(fixture / entry)) fs::create_directory_symlink(fixture / entry, dir / entry);
+  fs::copy_file(fixture / "session.json", dir / "session.json");
+  for (const char* entry : {"fisheye", "static"})
+    fs::create_directory_symlink(fixture / "sequences" / "walk" / entry, dir / "sequences" / "walk" / entry);
+  fs::copy_file(fixture / "sequences" / "walk" / "mocap.bvh", dir / "sequences" / "walk" / "mocap.bvh");
+  return dir;
+}
+
+struct Case {
+  fs::path dir, session, tracked, log;
+  bool registered = false;  // the mocap's world is moved: register-mocap places it
+  double truth_offset_s = 0;
+};
+
+/// ingest + track-rig (+ register-mocap) once per fixture into `tracked`.
+Case prepare(const std::string& fixture_name, bool registered) {
+  Case c;
+  const fs::path fixture = test::fixture_session(fixture_name);
+  EXPECT_FALSE(fixture.empty());
+  c.dir = fs::path(test_paths::kTestTmp) / ("validate_" + fixture_name);
+  fs::remove_all(c.dir);
+  fs::create_directories(c.dir);
+  c.log = c.dir / "log.txt";
+  c.registered = registered;
+  c.session = session_with_own_mocap(fixture, c.dir / "session");
+  c.truth_offset_s =
+      read_json_file(fixture / "truth/mocap.json")["sequences"]["walk"]["mocap_offset_s"].get<double>();
+  c.tracked = c.dir / "tracked.db";
+  EXPECT_EQ(run_cli(fmt::format("ingest '{}' --db '{}'", c.session.string(), c.tracked.string()), c.log), 0)
+      << read_all(c.log);
+  EXPECT_EQ(run_cli(fmt::format("track-rig --db '{}' --sequence walk", c.tracked.string()), c.log), 0) << read_all(c.log);
+  if (registered) {
+    EXPECT_EQ(run_cli(fmt::format("register-mocap --db '{}' --mapping captury --units mm", c.tracked.string()), c.log), 0)
+        << read_all(c.log);
+  }
+  return c;
+}
+
+/// A copy of the tracked store, annotated (offset_error_s added to the clock
+/// annotate is given; `mapping` a built-in name or a file), then validated.
+validate::SequenceValidation annotate_and_validate(const Case& c, const std::string& name, double offset_error_s = 0,
+                                                   const std::string& mapping = "captury") {
+  const fs::path db = c.dir / (name + ".db");
+  fs::remove(db);
+  fs::copy_file(c.tracked, db);
+  std::string placement;
+  if (c.registered) {
+    if (offset_error_s != 0) {  // a registration whose clock is off
+      storage::Store store = storage::Store::open(db);
+      const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
+      auto reg = *store.mocap_registration(seq);
+      reg.offset_s += offset_error_s;
+      store.upsert_mocap_registration(reg);
+    }
+    placement = "--mocap-registration require";
+  } else {
+    placement = fmt::format("--mocap-registration none --axes zxy --mocap-offset {:.9f}", c.truth_offset_s + offset_error_s);
+  }
+  EXPECT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping '{}' --units mm {} --allow-partial-mocap", db.string(),
+                                mapping, placement),
+                    c.log),
+            0)
+      << read_all(c.log);
+  storage::Store store = storage::Store::open(db);
+  validate::ValidateOptions o;
+  o.quiet = true;
+  const auto summary = validate::run_validate(store, o);
+  EXPECT_EQ(summary.sequences.size(), 1u);
+  return summary.sequences.empty() ? validate::SequenceValidation{} : summary.sequences[0];
+}
+
+std::set<int64_t> flagged_frames(const validate::FaultReport& r, const std::string& check) {
+  std::set<int64_t> out;
+  for (const auto& v : r.verdicts)
+    if (v.flagged && v.check == check) out.insert(v.index);
+  return out;
+}
+
+std::string flagged_text(const validate::FaultReport& r) {
+  std::string out;
+  for (const auto& v : r.verdicts)
+    if (v.flagged) out += fmt::format("\n  frame {} {}: {}", v.index, v.check, v.message);
+  return out;
+}
+
+class ValidateFaults : public ::testing::TestWithParam<std::pair<std::string, bool>> {};
+
+TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
+  const auto [fixture, registered] = GetParam();
+  const Case c = prepare(fixture, registered);
+  ASSERT_FALSE(HasFailure());
+  const double frame_s = 1.0 / 30.0;
+
+  // Clean: no frame flagged; the clock within 5 ms (measured: noise-free
+  // s3 −0.05 ms, noisy s1 see the printout).
+  const auto clean = annotate_and_validate(c, "clean");
+  std::printf("%s clean: %s\n", fixture.c_str(), clean.report.brief().c_str());
+  // A flag on a clean session must be a real error: only a single-view rig
+  // pose the truth puts more than 5 mm away (track-rig's weak poses).
+  {
+    const auto truth = read_json_file(c.session / "truth/walk/rig_poses.json");
+    for (const auto& v : clean.report.verdicts) {
+      if (!v.flagged) continue;
+      EXPECT_EQ(v.check, "rig_glitch") << v.message;
+      EXPECT_NE(v.message.find("single-view"), std::string::npos) << v.message;
+      storage::Store store = storage::Store::open(c.dir / "clean.db");
+      const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
+      const auto frame = *store.find_frame(seq, v.index);
+      const auto& t = truth.at("frames").at(static_cast<size_t>(v.index)).at("world_from_rig").at("translation_m");
+      const Vec3 truth_t(t[0].get<double>(), t[1].get<double>(), t[2].get<double>());
+      const double error_mm = 1e3 * (store.rig_pose(frame)->world_from_rig->translation - truth_t).norm();
+      std::printf("  clean flag, frame %lld: %.1f mm from the truth: %s\n", static_cast<long long>(v.index), error_mm,
+                  v.message.c_str());
+      EXPECT_GT(error_mm, 5.0) << v.message;
+    }
+  }
+  ASSERT_TRUE(clean.report.offset.estimated) << clean.report.offset.reason;
+  // The clock: noise-free within 1 ms (measured +0.07 ms ± 0.26); under 1.5 cm
+  // mocap noise over 40 frames within 4 σ (measured +10.8 ± 2.8 ms: the labels
+  // are the mocap interpolated at the video frames, so their noise is not
+  // white), and never flagged (a fault is ≥ half a frame, 16.7 ms).
+  EXPECT_FALSE(clean.report.offset.flagged);
+  if (registered) {
+    EXPECT_LT(std::abs(clean.report.offset.offset_s), 0.001);
+  } else {
+    EXPECT_LT(std::abs(clean.report.offset.offset_s), 4 * clean.report.offset.sigma_s);
+  }
+
+  // The mocap 2 frames late and 1.5 frames early: every frame flagged, the lag
+  // within 5 ms, and the message gives the fix.
+  for (const double frames : {2.0, -1.5}) {
+    const auto late = annotate_and_validate(c, fmt::format("offset{}", frames), frames * frame_s);
+    std::printf("%s mocap %+.1f frames: %s\n", fixture.c_str(), frames, late.report.offset.reason.c_str());
+    EXPECT_TRUE(late.report.offset.flagged) << late.report.brief();
+    // Noise-free within 0.5 ms (measured −66.6 and +49.8 ms for −66.7 / +50.0);
+    // under 1.5 cm noise within 15 ms (measured −78.8 and +52.1: see clean).
+    EXPECT_NEAR(late.report.offset.offset_s, -frames * frame_s, registered ? 0.0005 : 0.015);
+    EXPECT_EQ(static_cast<int>(flagged_frames(late.report, "mocap_offset").size()), late.report.frames_scored);
+    EXPECT_NE(late.report.offset.reason.find("annotate with the mocap offset"), std::string::npos);
+  }
+
+  // Left and right exchanged in the mapping: every frame a swap.
+  {
+    std::string text = read_all(fs::path(test_paths::kSourceDir) / "schemas/mappings/captury.json");
+    std::string swapped;
+    for (size_t i = 0; i < text.size();) {
+      if (text.compare(i, 4, "Left") == 0) swapped += "Right", i += 4;
+      else if (text.compare(i, 5, "Right") == 0) swapped += "Left", i += 5;
+      else swapped += text[i++];
+    }
+    const fs::path mapping = c.dir / "captury_swapped.json";
+    std::ofstream(mapping) << swapped;
+    const auto swap = annotate_and_validate(c, "swap", 0, mapping.string());
+    const auto frames = flagged_frames(swap.report, "left_right_swap");
+    EXPECT_EQ(static_cast<int>(frames.size()), swap.report.frames_scored) << swap.report.brief();
+  }
+
+  // The mocap file with a spike (the left forearm turned 60° for the mocap
+  // samples of one video frame) and a dropout (the right forearm's channels
+  // zeroed for three), at known video frames.
+  {
+    const fs::path bvh_path = c.session / "sequences/walk/mocap.bvh";
+    const std::string original = read_all(bvh_path);
+    annotate::Bvh bvh = annotate::read_bvh(bvh_path, {.units = "mm"});
+    const double offset = c.truth_offset_s;
+    const auto sample_at_video = [&](double t_video) {
+      return static_cast<int>(std::lround((t_video + offset) / bvh.frame_time_s));
+    };
+    const int elbow = bvh.find("LeftForeArm");
+    ASSERT_GE(elbow, 0);
+    // Spike: every mocap sample within ± half a video frame of video frame 12
+    // (so the video frame itself sees it, not only its neighbours' interpolation).
+
+    for (int k = sample_at_video(12 * frame_s - 0.5 * frame_s); k <= sample_at_video(12 * frame_s + 0.5 * frame_s); ++k)
+      for (int ch = 0; ch < static_cast<int>(bvh.joints[elbow].channels.size()); ++ch)
+        if (bvh.joints[elbow].channels[ch] >= annotate::BvhChannel::kXrot)
+          bvh.motion[static_cast<size_t>(k) * bvh.num_channels + bvh.joints[elbow].first_channel + ch] += 60.0;
+    // A dropout: the right forearm's rotation channels written as zeros for
+    // video frames 25-27 (the elbow snaps straight: its rest pose).
+    const int dropped = bvh.find("RightForeArm");
+    ASSERT_GE(dropped, 0);
+
+    for (int k = sample_at_video(24.5 * frame_s); k <= sample_at_video(27.5 * frame_s); ++k)
+      for (int ch = 0; ch < static_cast<int>(bvh.joints[dropped].channels.size()); ++ch)
+        if (bvh.joints[dropped].channels[ch] >= annotate::BvhChannel::kXrot)
+          bvh.motion[static_cast<size_t>(k) * bvh.num_channels + bvh.joints[dropped].first_channel + ch] = 0.0;
+    annotate::write_bvh(bvh, bvh_path, {.metres_per_unit = 0.001});
+    const auto faulty = annotate_and_validate(c, "mocap_faults");
+    std::ofstream(bvh_path) << original;
+    const auto frames = flagged_frames(faulty.report, "mocap_joint");
+    std::printf("%s mocap faults:%s\n", fixture.c_str(), flagged_text(faulty.report).c_str());
+    // What the faults did to the labels: each frame's largest label move
+    // against the clean run, and the label's spike threshold.
+    const auto labels_of = [&](const fs::path& db) {
+      storage::Store store = storage::Store::open(db);
+      const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
+      std::map<int64_t, std::array<Vec3, kNumLabels>> out;
+      for (const auto& f : store.frames(seq))
+        for (const auto& j : store.mocap_joints(f.id))
+          if (j.source.rfind("mocap:", 0) == 0) out[f.row.index][static_cast<int>(j.label)] = j.position_in_world_m;
+      return out;
+    };
+    const auto before = labels_of(c.dir / "clean.db"), after = labels_of(c.dir / "mocap_faults.db");
+    int must = 0;
+    for (const auto& [f, labels] : after) {
+      double moved = 0, ratio = 0;
+      for (int l = 0; l < kNumLabels; ++l) {
+        const double d = (labels[l] - before.at(f)[l]).norm();
+        moved = std::max(moved, d);
+        ratio = std::max(ratio, d / faulty.report.spike_threshold_m[l]);
+      }
+      if (frames.count(f)) {
+        EXPECT_GT(moved, 0.005) << "frame " << f << " flagged but its labels did not move" << flagged_text(faulty.report);
+      }
+      // A move of twice the threshold is caught (the trimmed fit's residual
+      // is the move plus the motion's own, up to the threshold).
+      if (ratio > 2) {
+        ++must;
+        EXPECT_TRUE(frames.count(f)) << "frame " << f << ": labels moved " << 1e3 * moved << " mm"
+                                     << flagged_text(faulty.report);
+      }
+      if (moved > 0.005) std::printf("  frame %lld: labels moved %.0f mm, %.1f x the threshold, %s\n",
+                                     static_cast<long long>(f), 1e3 * moved, ratio, frames.count(f) ? "flagged" : "not flagged");
+    }
+    EXPECT_GE(must, registered ? 3 : 1);  // the spike's frames (noise-free: 11-13)
+    EXPECT_TRUE(frames.count(12)) << flagged_text(faulty.report);
+  }
+
+  // The command: JSON out, --fail-on-fault's exit 3 on a faulty store, a
+  // store not yet annotated skipped with a warning, an unknown sequence named.
+  if (registered) {
+    const fs::path json = c.dir / "verdicts.json";
+    ASSERT_EQ(run_cli(fmt::format("validate --db '{}' --json '{}' --fail-on-fault", (c.dir / "clean.db").string(),
+                                  json.string()), c.log), 0) << read_all(c.log);
+    const auto j = read_json_file(json);
+    EXPECT_EQ(j.at("sequences").at(0).at("frames_flagged"), 0);
+    EXPECT_LT(std::abs(j.at("sequences").at(0).at("offset").at("offset_s").get<double>()), 0.001);
+    const fs::path out = c.dir / "swap_cli.txt";
+    EXPECT_EQ(run_cli(fmt::format("validate --db '{}' --fail-on-fault", (c.dir / "swap.db").string()), out), 3);
+    EXPECT_NE(read_all(out).find("left and right exchanged?"), std::string::npos) << read_all(out);
+    EXPECT_NE(read_all(out).find("(--fail-on-fault)"), std::string::npos) << read_all(out);
+    const fs::path bare = c.dir / "bare.txt";
+    EXPECT_EQ(run_cli(fmt::format("validate --db '{}'", c.tracked.string()), bare), 0) << read_all(bare);
+    EXPECT_NE(read_all(bare).find("no mocap labels (run egocap annotate first); skipped"), std::string::npos)
+        << read_all(bare);
+    const fs::path unknown = c.dir / "unknown.txt";
+    EXPECT_EQ(run_cli(fmt::format("validate --db '{}' --sequence nope", c.tracked.string()), unknown), 2);
+    EXPECT_NE(read_all(unknown).find("no capture sequence named 'nope'"), std::string::npos) << read_all(unknown);
+  }
+
+  // Rig poses off: 10 mm, 1° and (noise-free mocap only) a 5 mm translation alone.
+  {
+    const fs::path db = c.dir / "glitch.db";
+    fs::remove(db);
+    fs::copy_file(c.dir / "clean.db", db);
+    storage::Store store = storage::Store::open(db);
+    const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
+    auto poses = store.rig_poses(seq);
+    std::map<int64_t, storage::FrameId> ids;
+    for (const auto& f : store.frames(seq)) ids.emplace(f.row.index, f.id);
+    struct Glitch {
+      int64_t frame;
+      Vec3 shift_m;
+      double turn_deg;
+    };
+    std::vector<Glitch> glitches = {{9, Vec3(0.006, -0.006, 0.005), 0.0}, {20, Vec3::Zero(), 1.0}};
+    if (registered) glitches.push_back({30, Vec3(0.0, 0.005, 0.0), 0.0});
+    std::vector<storage::RigPoseRow> changed;
+    for (const auto& g : glitches)
+      for (auto p : poses)
+        if (p.frame.value == ids.at(g.frame).value) {
+          p.world_from_rig->translation += g.shift_m;
+          p.world_from_rig->rotation =
+              p.world_from_rig->rotation * Eigen::Quaterniond(Eigen::AngleAxisd(deg_to_rad(g.turn_deg), Vec3(1, 1, 0).normalized()));
+          changed.push_back(p);
+        }
+    ASSERT_EQ(changed.size(), glitches.size());
+    store.upsert_rig_poses(changed);
+    validate::ValidateOptions o;
+    o.quiet = true;
+    const auto summary = validate::run_validate(store, o);
+    const auto& report = summary.sequences.at(0).report;
+    std::set<int64_t> expected = flagged_frames(clean.report, "rig_glitch");  // track-rig's own weak poses
+    for (const auto& g : glitches) expected.insert(g.frame);
+    EXPECT_EQ(flagged_frames(report, "rig_glitch"), expected) << flagged_text(report);
+    // The verdicts are in the store, the clean run's replaced.
+    int stored = 0;
+    for (const auto& q : store.qc_results(seq, true)) stored += q.check_name == "rig_glitch" ? 1 : 0;
+    EXPECT_EQ(stored, static_cast<int>(expected.size()));
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Fixtures, ValidateFaults,
+                         ::testing::Values(std::make_pair(std::string("mocapreg-checkerboard-s3"), true),
+                                           std::make_pair(std::string("kill-checkerboard-s1"), false)),
+                         [](const auto& info) { return info.param.second ? std::string("NoiseFreeMovedWorld") : std::string("CapturyLikeNoise"); });
+
+}  // namespace validate_faults_test

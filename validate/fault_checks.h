@@ -1,0 +1,145 @@
+#pragma once
+// Named faults a labelled sequence shows without re-reading its images: the
+// evidence is what track-rig and annotate stored — the rig's pose per frame
+// (studio world, metres) and the 18 mocap label points annotate placed at each
+// frame (studio world, metres, after its clock offset and world placement) —
+// and where the two fisheye cameras sit on the rig.
+//
+// Each check has its own statistic, threshold and reason (FrameVerdict):
+//   mocap_offset     the labels' head trajectory against the rig's: the rig is
+//                    worn on the head, so the mocap head is a fixed point p of
+//                    the rig frame at the right clock. δ minimises
+//                    Σ_i ρ(|h(t_i + δ) − world_from_rig_i · p|) over δ and p
+//                    (h: the head label, a Catmull-Rom curve through the
+//                    frames; ρ Huber; p solved in closed form per δ), searched
+//                    on a grid of a twentieth of a frame over ± max_offset_frames,
+//                    then a parabola through the profile's minimum. Labels
+//                    made with clock offset o, of a mocap whose true offset is
+//                    o*, show δ = o* − o: annotate with o + δ fixes them.
+//                    σ_δ from the profile's curvature (2 s² / C''). Flagged (every
+//                    frame) when |δ| ≥ offset_flag_frames and |δ| > 3 σ_δ.
+//   rig_glitch       a frame's rig pose against its neighbours' motion: a cubic
+//                    in time fitted to the ± glitch_half_window frames around it
+//                    (itself left out), translation and rotation (as rotation
+//                    vectors about the frame's nearest neighbour) predicted at
+//                    its time; and against the mocap: the head label's distance
+//                    from its point on the rig (p at the clock check's δ). The
+//                    worst frame above threshold is flagged and dropped from
+//                    every other frame's neighbours, and the rest are scored
+//                    again, so one glitch does not flag its neighbours.
+//                    Thresholds: 6 mm / 0.3° off the neighbours (synth's walk
+//                    has velocity kinks: its TRUE head trajectory is up to 5.6 mm
+//                    off its own cubic, rotation 0.08°), and max(3 mm, 6 × the
+//                    median head residual) off the mocap — the sharper test when
+//                    the mocap is precise (0.5 mm RMS noise-free), none under a
+//                    marker-less system's 1.5 cm noise.
+//   left_right_swap  the labels' left side against the rig's: with L the
+//                    direction from the right fisheye camera to the left one,
+//                    (left − right label) · L for shoulders, elbows, hips and
+//                    knees; a pair at < −swap_margin_m is on the wrong side (a
+//                    mapping or mocap with left and right exchanged).
+//   mocap_joint      per label: far (more than far_from_head_m from the head
+//                    label, or its bone's length off its median by more than
+//                    max(bone_change_m, bone_change_fraction × median): a
+//                    zeroed or lost joint), frozen (unchanged to
+//                    frozen_epsilon_m for ≥ 2 frames while its bone's other end
+//                    moves more than frozen_motion_m), or a spike (its distance
+//                    from the cubic through its ± 4 neighbours above
+//                    spike_min_m and spike_sigmas × that label's median
+//                    residual over the sequence; the cubic a trimmed fit, the
+//                    best of every subset leaving out up to 3 neighbours, so a
+//                    fault of a few frames does not bend its clean
+//                    neighbours' fits).
+// Frames without an ok rig pose or without mocap labels are not scored.
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/geometry.h"
+#include "core/skeleton.h"
+
+namespace egocap::validate {
+
+/// One frame of a sequence as the checks see it.
+struct FrameEvidence {
+  int64_t index = 0;                             ///< frame number in the sequence
+  double t_s = 0;                                ///< video time, seconds
+  std::optional<Rigid3> world_from_rig;          ///< ok or single-view rig poses (studio world, metres)
+  bool weak_rig_pose = false;                    ///< single-view: scored by rig_glitch, never a neighbour or clock evidence
+  std::optional<std::array<Vec3, kNumLabels>> labels_in_world;  ///< annotate's mocap labels (metres)
+};
+
+struct SequenceEvidence {
+  std::string name;                 ///< for messages ("session/walk")
+  double frame_rate_hz = 30;
+  Vec3 left_camera_in_rig = Vec3::Zero();   ///< fisheye camera centres in the rig frame (metres)
+  Vec3 right_camera_in_rig = Vec3::Zero();
+  std::vector<FrameEvidence> frames;        ///< by index
+};
+
+struct FaultCheckOptions {
+  double max_offset_frames = 4;     ///< the offset search's range, ± frames
+  double offset_flag_frames = 0.5;  ///< |δ| at or above this is reported as a clock fault
+  double huber_m = 0.05;            ///< the offset fit's Huber scale (mocap noise stays quadratic)
+  int glitch_half_window = 3;       ///< neighbours each side for the rig's local cubic
+  /// Rig glitch thresholds (any flags): off the neighbours' motion in
+  /// translation and rotation, and off the mocap head's point on the rig.
+  double glitch_min_mm = 6.0;
+  double glitch_min_deg = 0.3;
+  double glitch_head_min_mm = 3.0;  ///< raised to glitch_head_sigmas × the sequence's median head residual
+  double glitch_head_sigmas = 6.0;
+  double swap_margin_m = 0.03;
+  double far_from_head_m = 2.5;
+  /// A bone (label to the label its bone hangs from) longer or shorter than its
+  /// median over the sequence by more than max(bone_change_m, bone_change_fraction × median).
+  double bone_change_m = 0.1;
+  double bone_change_fraction = 0.3;
+  double frozen_epsilon_m = 1e-5;
+  double frozen_motion_m = 0.005;
+  double spike_min_m = 0.06;
+  double spike_sigmas = 5;  ///< × the label's median residual over the sequence
+  void validate(const std::string& where = "validate") const;
+  nlohmann::json to_json() const;
+};
+
+/// The clock check of a sequence.
+struct OffsetEstimate {
+  bool estimated = false;           ///< false: too few frames with both rig and mocap (reason says)
+  double offset_s = 0;              ///< δ: add to annotate's offset (see top)
+  double sigma_s = NAN;
+  Vec3 head_in_rig_m = Vec3::Zero();
+  double rms_m = 0;                 ///< head residual RMS at δ
+  int frames = 0;
+  bool flagged = false;
+  std::string reason;
+};
+
+/// One check's verdict on one frame.
+struct FrameVerdict {
+  int64_t index = 0;
+  std::string check;                ///< "mocap_offset", "rig_glitch", "left_right_swap", "mocap_joint"
+  double value = NAN;               ///< the statistic, in the unit the check states (brief())
+  bool flagged = false;
+  std::string message;              ///< the reason when flagged, else the figures
+};
+
+struct FaultReport {
+  OffsetEstimate offset;
+  std::vector<FrameVerdict> verdicts;  ///< by frame index, then check
+  /// mocap_joint's spike threshold per label, metres (NaN: too few frames to score).
+  std::array<double, kNumLabels> spike_threshold_m{};
+  int frames_scored = 0, frames_flagged = 0;
+  std::string brief() const;
+};
+
+/// Runs every check on one sequence. InputError when options are out of range.
+FaultReport check_faults(const SequenceEvidence& sequence, const FaultCheckOptions& options = {});
+
+/// The clock check alone (see top).
+OffsetEstimate estimate_mocap_offset(const SequenceEvidence& sequence, const FaultCheckOptions& options = {});
+
+}  // namespace egocap::validate

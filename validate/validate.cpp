@@ -1,0 +1,164 @@
+#include "validate/validate.h"
+
+#include <map>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "core/error.h"
+#include "core/progress.h"
+
+namespace egocap::validate {
+namespace {
+
+constexpr const char* kChecks[] = {"mocap_offset", "rig_glitch", "left_right_swap", "mocap_joint"};
+
+}  // namespace
+
+SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::SequenceId sequence_id,
+                                        const std::string& name) {
+  const storage::SequenceRow sequence = store.get_sequence(sequence_id);
+  SequenceEvidence e;
+  e.name = name;
+  e.frame_rate_hz = sequence.frame_rate_hz;
+  std::optional<Vec3> left, right;
+  for (const auto& c : store.cameras(sequence.session)) {
+    if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
+    if (c.row.name.find("left") != std::string::npos) left = c.row.rig_from_camera->translation;
+    if (c.row.name.find("right") != std::string::npos) right = c.row.rig_from_camera->translation;
+  }
+  if (!left || !right)
+    throw_input_error(name, "validate needs the two fisheye cameras' places on the rig (rig_from_camera of a fisheye "
+                      "camera named '...left...' and one named '...right...'); the session has {}{}",
+                      left ? "a left one only" : right ? "a right one only" : "neither",
+                      " (run egocap calibrate rig, or ingest a session whose fisheye cameras have rig_from_camera)");
+  e.left_camera_in_rig = *left;
+  e.right_camera_in_rig = *right;
+  std::map<int64_t, storage::RigPoseRow> poses;
+  for (auto& p : store.rig_poses(sequence_id)) poses.emplace(p.frame.value, p);
+  for (const auto& f : store.frames(sequence_id)) {
+    FrameEvidence fe;
+    fe.index = f.row.index;
+    fe.t_s = f.row.timestamp_s;
+    const auto it = poses.find(f.id.value);
+    if (it != poses.end() && it->second.world_from_rig &&
+        (it->second.status == storage::RigPoseStatus::kOk || it->second.status == storage::RigPoseStatus::kSingleView)) {
+      fe.world_from_rig = it->second.world_from_rig;
+      fe.weak_rig_pose = it->second.status == storage::RigPoseStatus::kSingleView;
+    }
+    std::array<Vec3, kNumLabels> labels;
+    std::array<bool, kNumLabels> have{};
+    for (const auto& j : store.mocap_joints(f.id)) {
+      if (j.source.rfind("mocap:", 0) != 0) continue;
+      labels[static_cast<int>(j.label)] = j.position_in_world_m;
+      have[static_cast<int>(j.label)] = true;
+    }
+    if (std::all_of(have.begin(), have.end(), [](bool b) { return b; })) fe.labels_in_world = labels;
+    e.frames.push_back(std::move(fe));
+  }
+  return e;
+}
+
+std::string ValidateSummary::brief() const {
+  std::string out = fmt::format("{} sequences ({} without mocap labels skipped), {} of {} frames flagged",
+                                sequences.size(), sequences_skipped, frames_flagged, frames_scored);
+  for (const auto& s : sequences) {
+    out += fmt::format("\n  {}: {}", s.name, s.report.brief());
+    // Per check, its first flagged frame's reason and how many more.
+    std::map<std::string, std::pair<const FrameVerdict*, int>> first;
+    for (const auto& v : s.report.verdicts)
+      if (v.flagged) {
+        auto& [verdict, count] = first[v.check];
+        if (!verdict) verdict = &v;
+        ++count;
+      }
+    for (const auto& [check, entry] : first)
+      out += fmt::format("\n    {}: frame {}: {}{}", check, entry.first->index, entry.first->message,
+                         entry.second > 1 ? fmt::format(" (and {} more frames)", entry.second - 1) : "");
+  }
+  return out;
+}
+
+nlohmann::json ValidateSummary::to_json() const {
+  nlohmann::json seqs = nlohmann::json::array();
+  for (const auto& s : sequences) {
+    const OffsetEstimate& o = s.report.offset;
+    nlohmann::json flagged = nlohmann::json::array();
+    for (const auto& v : s.report.verdicts)
+      if (v.flagged) flagged.push_back({{"frame", v.index}, {"check", v.check}, {"value", v.value}, {"message", v.message}});
+    seqs.push_back({{"name", s.name},
+                    {"frames_scored", s.report.frames_scored},
+                    {"frames_flagged", s.report.frames_flagged},
+                    {"offset",
+                     {{"estimated", o.estimated},
+                      {"offset_s", o.offset_s},
+                      {"sigma_s", std::isfinite(o.sigma_s) ? nlohmann::json(o.sigma_s) : nlohmann::json()},
+                      {"head_in_rig_m", {o.head_in_rig_m.x(), o.head_in_rig_m.y(), o.head_in_rig_m.z()}},
+                      {"rms_m", o.rms_m},
+                      {"frames", o.frames},
+                      {"flagged", o.flagged},
+                      {"reason", o.reason}}},
+                    {"flagged", std::move(flagged)}});
+  }
+  return {{"sequences", std::move(seqs)}, {"sequences_skipped", sequences_skipped}};
+}
+
+ValidateSummary run_validate(storage::Store& store, const ValidateOptions& options) {
+  options.checks.validate("validate");
+  ValidateSummary summary;
+  bool session_found = !options.session, sequence_found = !options.sequence;
+  struct Todo {
+    storage::SequenceId id;
+    std::string name;
+  };
+  std::vector<Todo> todo;
+  for (const auto& session : store.sessions()) {
+    if (options.session && session.row.name != *options.session) continue;
+    session_found = true;
+    for (const auto& seq : store.sequences(session.id)) {
+      if (seq.row.kind != storage::SequenceKind::kCapture) continue;
+      if (options.sequence && seq.row.name != *options.sequence) continue;
+      sequence_found = true;
+      todo.push_back({seq.id, session.row.name + "/" + seq.row.name});
+    }
+  }
+  if (!session_found) throw_input_error(store.path().string(), "no session named '{}' in the store", *options.session);
+  if (!sequence_found)
+    throw_input_error(store.path().string(), "no capture sequence named '{}' in the store", *options.sequence);
+  Progress progress("validate", static_cast<int64_t>(todo.size()), "sequences", options.quiet);
+  for (const auto& t : todo) {
+    const SequenceEvidence evidence = read_sequence_evidence(store, t.id, t.name);
+    const bool any_labels = std::any_of(evidence.frames.begin(), evidence.frames.end(),
+                                        [](const FrameEvidence& f) { return f.labels_in_world.has_value(); });
+    if (!any_labels) {
+      spdlog::warn("validate: {}: no mocap labels (run egocap annotate first); skipped", t.name);
+      ++summary.sequences_skipped;
+      progress.advance(1);
+      continue;
+    }
+    SequenceValidation sv{t.name, check_faults(evidence, options.checks)};
+    std::map<int64_t, storage::FrameId> frame_ids;
+    for (const auto& f : store.frames(t.id)) frame_ids.emplace(f.row.index, f.id);
+    std::vector<storage::QcResultRow> rows;
+    for (const auto& v : sv.report.verdicts)
+      rows.push_back({frame_ids.at(v.index), std::nullopt, v.check, v.value, v.flagged, v.message});
+    {
+      storage::Transaction tx(store);
+      for (const char* check : kChecks) store.delete_qc_results(t.id, check);
+      store.upsert_qc_results(rows);
+      tx.commit();
+    }
+    if (sv.report.offset.flagged) spdlog::warn("validate: {}: {}", t.name, sv.report.offset.reason);
+    if (sv.report.frames_flagged > 0)
+      spdlog::warn("validate: {}: {} of {} frames flagged ({})", t.name, sv.report.frames_flagged,
+                   sv.report.frames_scored, sv.report.brief());
+    summary.frames_scored += sv.report.frames_scored;
+    summary.frames_flagged += sv.report.frames_flagged;
+    summary.sequences.push_back(std::move(sv));
+    progress.advance(1);
+  }
+  progress.finish();
+  return summary;
+}
+
+}  // namespace egocap::validate
