@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "augment/matte.h"
 #include "cli/registry.h"
 #include "core/error.h"
 #include "core/json_io.h"
@@ -42,7 +43,20 @@ void register_validate(CLI::App& root) {
   a->add_option("--glitch-deg", opt.checks.glitch_min_deg, "the same in rotation, degrees")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  static bool no_images = false;
+  a->add_flag("--no-images", no_images, "skip the checks that read the fisheye images (labels on the body, images exchanged)");
+  a->add_option("--image-stride", opt.image_stride, "check the images of every N-th frame")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   a->callback([] {
+    // The image checks' matte: augment's keyer with the silhouette band
+    // (annotate's girth fit uses the same).
+    if (!no_images)
+      opt.matte = [](const cv::Mat& bgr8) {
+        egocap::augment::Matte matte;
+        egocap::augment::compute_matte(bgr8, egocap::augment::silhouette_key_options(bgr8.size()), matte, "validate");
+        return matte.alpha.clone();
+      };
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     opt.quiet = egocap::cli::quiet();

@@ -286,7 +286,7 @@ void check_rig_glitches(const SequenceEvidence& s, const FaultCheckOptions& o, c
     const auto& f = s.frames[i];
     const double mm = flagged[i] ? flagged_mm[i] : trans_mm[i], deg = flagged[i] ? flagged_deg[i] : rot_deg[i];
     if (std::isnan(mm) && std::isnan(head_mm[i])) continue;
-    FrameVerdict v{f.index, "rig_glitch", std::isnan(mm) ? head_mm[i] : mm, flagged[i], ""};
+    FrameVerdict v{f.index, "rig_glitch", std::isnan(mm) ? head_mm[i] : mm, flagged[i], "", ""};
     const std::string neighbours =
         std::isnan(mm) ? "too few neighbours to compare its motion"
                        : fmt::format("{:.1f} mm / {:.2f}° from its neighbours' motion", mm, deg);
@@ -321,7 +321,7 @@ void check_left_right(const SequenceEvidence& s, const FaultCheckOptions& o, std
         wrong += fmt::format("{}{} {:.0f} mm right of {}", wrong.empty() ? "" : ", ", label_name(l), -1e3 * d,
                              label_name(r));
     }
-    FrameVerdict v{f.index, "left_right_swap", worst, !wrong.empty(), ""};
+    FrameVerdict v{f.index, "left_right_swap", worst, !wrong.empty(), "", ""};
     v.message = wrong.empty()
                     ? fmt::format("left labels {:.0f} mm or more to the left of the right ones", 1e3 * worst)
                     : fmt::format("left and right exchanged? {} (seen from the rig: left is towards the left "
@@ -451,7 +451,7 @@ void check_mocap_joints(const SequenceEvidence& s, const FaultCheckOptions& o, s
       if (std::isfinite(spike[i][l]) && spike[i][l] > worst) worst = spike[i][l], worst_label = l;
       if (!why[i][l].empty()) reasons += (reasons.empty() ? "" : "; ") + why[i][l];
     }
-    FrameVerdict v{s.frames[i].index, "mocap_joint", worst, !reasons.empty(), reasons};
+    FrameVerdict v{s.frames[i].index, "mocap_joint", worst, !reasons.empty(), reasons, ""};
     if (reasons.empty())
       v.message = fmt::format("largest jump off the neighbours' motion: {} {:.0f} mm",
                               label_name(static_cast<Label>(worst_label)), 1e3 * worst);
@@ -460,6 +460,23 @@ void check_mocap_joints(const SequenceEvidence& s, const FaultCheckOptions& o, s
 }
 
 }  // namespace
+
+OnBody labels_on_body(const cv::Mat& alpha, const std::vector<Vec2>& uv_px, int radius_px) {
+  if (alpha.type() != CV_32F) throw_input_error("labels_on_body", "expected a CV_32F matte, got type {}", alpha.type());
+  OnBody out;
+  for (const Vec2& uv : uv_px) {
+    if (!uv.allFinite()) continue;
+    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    if (u < 0 || v < 0 || u >= alpha.cols || v >= alpha.rows) continue;
+    ++out.labels;
+    bool on = false;
+    for (int y = std::max(0, v - radius_px); y <= std::min(alpha.rows - 1, v + radius_px) && !on; ++y)
+      for (int x = std::max(0, u - radius_px); x <= std::min(alpha.cols - 1, u + radius_px) && !on; ++x)
+        on = alpha.at<float>(y, x) >= 0.5f;
+    out.on_body += on ? 1 : 0;
+  }
+  return out;
+}
 
 std::string FaultReport::brief() const {
   std::map<std::string, int> per_check;
@@ -485,7 +502,8 @@ FaultReport check_faults(const SequenceEvidence& s, const FaultCheckOptions& o) 
         all.push_back({f.index, "mocap_offset", report.offset.offset_s, report.offset.flagged,
                        report.offset.flagged ? report.offset.reason
                                              : fmt::format("mocap {:+.2f} ms ± {:.2f} against the rig",
-                                                           1e3 * report.offset.offset_s, 1e3 * report.offset.sigma_s)});
+                                                           1e3 * report.offset.offset_s, 1e3 * report.offset.sigma_s),
+                       ""});
   check_rig_glitches(s, o, report.offset, all);
   check_left_right(s, o, all);
   check_mocap_joints(s, o, all, report.spike_threshold_m);

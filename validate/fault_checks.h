@@ -58,6 +58,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 
 #include "core/geometry.h"
 #include "core/skeleton.h"
@@ -121,10 +122,11 @@ struct OffsetEstimate {
 /// One check's verdict on one frame.
 struct FrameVerdict {
   int64_t index = 0;
-  std::string check;                ///< "mocap_offset", "rig_glitch", "left_right_swap", "mocap_joint"
+  std::string check;                ///< "mocap_offset", "rig_glitch", "left_right_swap", "mocap_joint" (+ validate.h's image checks)
   double value = NAN;               ///< the statistic, in the unit the check states (brief())
   bool flagged = false;
   std::string message;              ///< the reason when flagged, else the figures
+  std::string camera;               ///< the camera a per-view check is about; empty for the frame's
 };
 
 struct FaultReport {
@@ -135,6 +137,18 @@ struct FaultReport {
   int frames_scored = 0, frames_flagged = 0;
   std::string brief() const;
 };
+
+/// The image check (validate.h "labels_on_body"): of the labelled points of one
+/// view (pixels; NaN ones skipped), the fraction that fall on the body in its
+/// green-screen matte — α ≥ 0.5 somewhere within `radius_px` — and how many
+/// were inside the image. A label is a joint centre, inside its own limb, so
+/// in the right image nearly all are on the body, visible or occluded alike.
+struct OnBody {
+  int labels = 0;   ///< labelled points inside the image
+  int on_body = 0;
+  double fraction() const { return labels > 0 ? static_cast<double>(on_body) / labels : NAN; }
+};
+OnBody labels_on_body(const cv::Mat& alpha, const std::vector<Vec2>& uv_px, int radius_px);
 
 /// Runs every check on one sequence. InputError when options are out of range.
 FaultReport check_faults(const SequenceEvidence& sequence, const FaultCheckOptions& options = {});

@@ -6,12 +6,101 @@
 #include <spdlog/spdlog.h>
 
 #include "core/error.h"
+#include "core/frame_source.h"
 #include "core/progress.h"
 
 namespace egocap::validate {
 namespace {
 
-constexpr const char* kChecks[] = {"mocap_offset", "rig_glitch", "left_right_swap", "mocap_joint"};
+constexpr const char* kChecks[] = {"mocap_offset", "rig_glitch",    "left_right_swap",
+                                   "mocap_joint",  "label_on_body", "fisheye_images_exchanged"};
+
+/// The image checks of one sequence (validate.h), appended to `report`.
+void check_images(const storage::Store& store, storage::SequenceId sequence_id, const std::string& name,
+                  const ValidateOptions& o, FaultReport& report, Progress& progress) {
+  const storage::SequenceRow sequence = store.get_sequence(sequence_id);
+  const std::filesystem::path root = store.get_session(sequence.session).root_path;
+  std::optional<storage::Stored<storage::CameraId, storage::CameraRow>> cams[2];  // left, right
+  for (const auto& c : store.cameras(sequence.session)) {
+    if (c.row.kind != storage::CameraKind::kFisheye) continue;
+    if (c.row.name.find("left") != std::string::npos) cams[0] = c;
+    if (c.row.name.find("right") != std::string::npos) cams[1] = c;
+  }
+  if (!cams[0] || !cams[1]) return;
+  StoredFrameReader reader;
+  struct Checked {
+    int64_t index;
+    OnBody own[2], crossed[2];
+  };
+  std::vector<Checked> checked;
+  const auto frames = store.frames(sequence_id);
+  for (const auto& f : frames) {
+    progress.advance(1);
+    if (f.row.index % o.image_stride != 0) continue;
+    std::string paths[2];
+    for (const auto& im : store.frame_images(f.id))
+      for (int k = 0; k < 2; ++k)
+        if (im.camera.value == cams[k]->id.value && im.status == storage::ImageStatus::kOk) paths[k] = im.image_path;
+    std::vector<Vec2> uv[2];
+    for (int k = 0; k < 2; ++k)
+      for (const auto& l : store.labels_2d(f.id, cams[k]->id))
+        if (!l.mirrored_from && l.visibility != Visibility::kNotLabelled && l.label != Label::kHead)
+          uv[k].push_back(l.uv_px);
+    if (paths[0].empty() || paths[1].empty() || (uv[0].empty() && uv[1].empty())) continue;
+    cv::Mat alpha[2];
+    try {
+      for (int k = 0; k < 2; ++k) alpha[k] = o.matte(reader.read(root / paths[k]));
+    } catch (const InputError& e) {
+      spdlog::warn("validate: {}: frame {}: {}; its images are not checked", name, f.row.index, e.what());
+      continue;
+    }
+    const int radius = std::max(2, alpha[0].rows / 300);
+    Checked c{f.row.index, {}, {}};
+    for (int k = 0; k < 2; ++k) {
+      c.own[k] = labels_on_body(alpha[k], uv[k], radius);
+      if (alpha[1 - k].size() == alpha[k].size()) c.crossed[k] = labels_on_body(alpha[1 - k], uv[k], radius);
+    }
+    checked.push_back(c);
+  }
+  // The exchange test over the sequence, then the verdicts.
+  int crossed_better = 0;
+  double own_sum = 0, crossed_sum = 0;
+  int scored = 0;
+  for (const auto& c : checked) {
+    const int n = c.own[0].labels + c.own[1].labels, nc = c.crossed[0].labels + c.crossed[1].labels;
+    if (n == 0 || nc == 0) continue;
+    const double own = static_cast<double>(c.own[0].on_body + c.own[1].on_body) / n;
+    const double crossed = static_cast<double>(c.crossed[0].on_body + c.crossed[1].on_body) / nc;
+    own_sum += own, crossed_sum += crossed, ++scored;
+    crossed_better += crossed >= own + 0.2 ? 1 : 0;
+  }
+  const bool exchanged = scored > 0 && 2 * crossed_better > scored;
+  for (const auto& c : checked) {
+    for (int k = 0; k < 2; ++k) {
+      if (c.own[k].labels == 0) continue;
+      FrameVerdict v{c.index, "label_on_body", c.own[k].fraction(), false, "", cams[k]->row.name};
+      v.flagged = c.own[k].labels >= 4 && c.own[k].fraction() < o.min_on_body;
+      v.message = fmt::format("{} of {} labels on the body in {}'s image{}", c.own[k].on_body, c.own[k].labels,
+                              cams[k]->row.name,
+                              v.flagged ? fmt::format(" (below {:.0f} %): labels where the image shows no body",
+                                                      100 * o.min_on_body)
+                                        : "");
+      report.verdicts.push_back(std::move(v));
+    }
+    if (scored == 0) continue;
+    FrameVerdict x{c.index, "fisheye_images_exchanged", 0, exchanged, "", ""};
+    const int n = c.own[0].labels + c.own[1].labels, nc = c.crossed[0].labels + c.crossed[1].labels;
+    x.value = (nc ? static_cast<double>(c.crossed[0].on_body + c.crossed[1].on_body) / nc : 0) -
+              (n ? static_cast<double>(c.own[0].on_body + c.own[1].on_body) / n : 0);
+    x.message = exchanged ? fmt::format("{}'s labels fit {}'s images better, and the reverse, in {} of {} frames ({:.0f} % "
+                                        "of the labels on the body crossed, {:.0f} % as stored): the two cameras' image "
+                                        "folders (or their manifest entries) are exchanged?",
+                                        cams[0]->row.name, cams[1]->row.name, crossed_better, scored,
+                                        100 * crossed_sum / scored, 100 * own_sum / scored)
+                          : fmt::format("labels on the body: {:+.0f} points crossed against as stored", 100 * x.value);
+    report.verdicts.push_back(std::move(x));
+  }
+}
 
 }  // namespace
 
@@ -85,7 +174,9 @@ nlohmann::json ValidateSummary::to_json() const {
     const OffsetEstimate& o = s.report.offset;
     nlohmann::json flagged = nlohmann::json::array();
     for (const auto& v : s.report.verdicts)
-      if (v.flagged) flagged.push_back({{"frame", v.index}, {"check", v.check}, {"value", v.value}, {"message", v.message}});
+      if (v.flagged)
+        flagged.push_back({{"frame", v.index}, {"check", v.check}, {"camera", v.camera}, {"value", v.value},
+                           {"message", v.message}});
     seqs.push_back({{"name", s.name},
                     {"frames_scored", s.report.frames_scored},
                     {"frames_flagged", s.report.frames_flagged},
@@ -105,6 +196,9 @@ nlohmann::json ValidateSummary::to_json() const {
 
 ValidateSummary run_validate(storage::Store& store, const ValidateOptions& options) {
   options.checks.validate("validate");
+  if (options.image_stride < 1) throw_input_error("validate", "image_stride must be >= 1, got {}", options.image_stride);
+  if (!(options.min_on_body > 0 && options.min_on_body <= 1))
+    throw_input_error("validate", "min_on_body must be in (0, 1], got {}", options.min_on_body);
   ValidateSummary summary;
   bool session_found = !options.session, sequence_found = !options.sequence;
   struct Todo {
@@ -137,11 +231,30 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
       continue;
     }
     SequenceValidation sv{t.name, check_faults(evidence, options.checks)};
+    if (options.matte) {
+      Progress images("validate " + t.name + ": images", static_cast<int64_t>(evidence.frames.size()), "frames",
+                      options.quiet);
+      check_images(store, t.id, t.name, options, sv.report, images);
+      images.finish();
+      std::stable_sort(sv.report.verdicts.begin(), sv.report.verdicts.end(),
+                       [](const FrameVerdict& a, const FrameVerdict& b) {
+                         return a.index != b.index ? a.index < b.index : a.check < b.check;
+                       });
+      std::map<int64_t, bool> frames;
+      for (const auto& v : sv.report.verdicts) frames[v.index] = frames[v.index] || v.flagged;
+      sv.report.frames_scored = static_cast<int>(frames.size());
+      sv.report.frames_flagged = 0;
+      for (const auto& [index, flagged] : frames) sv.report.frames_flagged += flagged ? 1 : 0;
+    }
     std::map<int64_t, storage::FrameId> frame_ids;
     for (const auto& f : store.frames(t.id)) frame_ids.emplace(f.row.index, f.id);
+    std::map<std::string, storage::CameraId> camera_ids;
+    for (const auto& c : store.cameras(store.get_sequence(t.id).session)) camera_ids.emplace(c.row.name, c.id);
     std::vector<storage::QcResultRow> rows;
     for (const auto& v : sv.report.verdicts)
-      rows.push_back({frame_ids.at(v.index), std::nullopt, v.check, v.value, v.flagged, v.message});
+      rows.push_back({frame_ids.at(v.index),
+                      v.camera.empty() ? std::nullopt : std::optional<storage::CameraId>(camera_ids.at(v.camera)),
+                      v.check, v.value, v.flagged, v.message});
     {
       storage::Transaction tx(store);
       for (const char* check : kChecks) store.delete_qc_results(t.id, check);

@@ -16,10 +16,29 @@
 // store re-annotated and validated again holds no stale verdict; a sequence
 // is written whole or not at all (kill -9 leaves the previous verdicts).
 // Sequences without mocap labels are skipped and counted.
+//
+// With a matte function (the CLI gives augment's green-screen keyer), the
+// fisheye images are checked too, every image_stride-th frame:
+//   label_on_body (per camera; value: a fraction) — of a view's labelled
+//     points (the head's left out: it sits at the image circle's rim), the
+//     fraction on the body in the view's matte (fault_checks.h OnBody);
+//     flagged below min_on_body with at least 4 labels in the image: labels
+//     where the image shows no body (a calibration, rig or mocap fault the
+//     geometry checks did not name, or a visibility the image contradicts);
+//   fisheye_images_exchanged (per frame; value: the cross fraction minus the
+//     own) — each camera's labels scored on the OTHER camera's matte too; when
+//     in most checked frames the crossed pairing fits better by 0.2 or more,
+//     the two cameras' image folders (or manifest entries) are exchanged, and
+//     every checked frame is flagged with that reason.
+// Images that are missing or do not decode are skipped (annotate recorded
+// their status).
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include <opencv2/core.hpp>
 
 #include "storage/store.h"
 #include "validate/fault_checks.h"
@@ -29,6 +48,11 @@ namespace egocap::validate {
 struct ValidateOptions {
   std::optional<std::string> session, sequence;  ///< only these (default: every capture sequence)
   FaultCheckOptions checks;
+  /// Green-screen matte of a fisheye image (BGR 8-bit in, CV_32F alpha in
+  /// [0, 1] out); empty: no image checks.
+  std::function<cv::Mat(const cv::Mat&)> matte;
+  int image_stride = 1;       ///< the images of every this-many-th frame are checked
+  double min_on_body = 0.7;   ///< label_on_body's threshold
   bool quiet = false;
 };
 

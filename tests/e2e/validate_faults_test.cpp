@@ -19,6 +19,7 @@
 #include <fmt/format.h>
 
 #include "annotate/bvh.h"
+#include "augment/matte.h"
 #include "core/json_io.h"
 #include "storage/store.h"
 #include "tests/capture/synth_util.h"
@@ -293,6 +294,59 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     const fs::path unknown = c.dir / "unknown.txt";
     EXPECT_EQ(run_cli(fmt::format("validate --db '{}' --sequence nope", c.tracked.string()), unknown), 2);
     EXPECT_NE(read_all(unknown).find("no capture sequence named 'nope'"), std::string::npos) << read_all(unknown);
+  }
+
+  // The images: on the clean store every view's labels lie on the body; with
+  // the two fisheye cameras' image paths exchanged in the store (a manifest
+  // that names them the wrong way round) the crossed pairing fits better.
+  {
+    validate::ValidateOptions o;
+    o.quiet = true;
+    o.image_stride = 3;
+    o.matte = [](const cv::Mat& bgr8) {
+      augment::Matte m;
+      augment::compute_matte(bgr8, augment::silhouette_key_options(bgr8.size()), m, "test");
+      return m.alpha.clone();
+    };
+    const auto fraction_stats = [](const validate::FaultReport& r, const std::string& check) {
+      int n = 0, flagged = 0;
+      double min = INFINITY;
+      for (const auto& v : r.verdicts)
+        if (v.check == check) ++n, flagged += v.flagged ? 1 : 0, min = std::min(min, v.value);
+      return std::tuple{n, flagged, min};
+    };
+    storage::Store clean_store = storage::Store::open(c.dir / "clean.db");
+    const auto ok = validate::run_validate(clean_store, o).sequences.at(0).report;
+    const auto [views, views_flagged, min_on_body] = fraction_stats(ok, "label_on_body");
+    std::printf("%s images as stored: %d views, %d flagged, min on body %.3f\n", fixture.c_str(), views, views_flagged,
+                min_on_body);
+    EXPECT_EQ(views, 2 * 14);  // frames 0, 3, ..., 39, both cameras
+    EXPECT_EQ(views_flagged, 0) << flagged_text(ok);
+    EXPECT_GT(min_on_body, 0.85);  // measured 0.882 (15 of 17) on both; 1.000 over 600 views at 1280x1024 (seed 4)
+    EXPECT_TRUE(flagged_frames(ok, "fisheye_images_exchanged").empty());
+
+    const fs::path db = c.dir / "exchanged.db";
+    fs::remove(db);
+    fs::copy_file(c.dir / "clean.db", db);
+    storage::Store store = storage::Store::open(db);
+    store.exec("UPDATE frame_images SET image_path = CASE WHEN image_path LIKE '%fisheye_left%' "
+               "THEN replace(image_path, 'fisheye_left', 'fisheye_right') "
+               "ELSE replace(image_path, 'fisheye_right', 'fisheye_left') END "
+               "WHERE image_path LIKE '%fisheye_left%' OR image_path LIKE '%fisheye_right%'");
+    const auto swapped = validate::run_validate(store, o).sequences.at(0).report;
+    const auto exchanged = flagged_frames(swapped, "fisheye_images_exchanged");
+    const auto [sviews, sflagged, smin] = fraction_stats(swapped, "label_on_body");
+    std::printf("%s images exchanged: %zu of 14 frames flagged exchanged, %d of %d views with labels off the body "
+                "(min on body %.3f)\n",
+                fixture.c_str(), exchanged.size(), sflagged, sviews, smin);
+    EXPECT_EQ(exchanged.size(), 14u) << swapped.brief();
+    EXPECT_EQ(sflagged, sviews);  // measured: every view, 29-35 % of its labels on the body
+    for (const auto& v : swapped.verdicts)
+      if (v.check == "fisheye_images_exchanged" && v.flagged) {
+        EXPECT_NE(v.message.find("image folders (or their manifest entries) are exchanged?"), std::string::npos)
+            << v.message;
+        break;
+      }
   }
 
   // Rig poses off: 10 mm, 1° and (noise-free mocap only) a 5 mm translation alone.
