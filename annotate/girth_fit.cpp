@@ -124,7 +124,8 @@ void GirthFitOptions::validate(const std::string& where) const {
 std::string GirthFitResult::segments_brief() const {
   if (segment_sweeps == 0) return "";
   std::string out;
-  for (const auto& g : segment_groups()) {
+  for (int i = 0; i < segments_refined; ++i) {
+    const SegmentGroup& g = segment_groups()[i];
     const bool held = std::any_of(segments_held.begin(), segments_held.end(),
                                   [&](const std::string& h) { return h.rfind(g.name, 0) == 0; });
     if (!held) out += fmt::format("{}{} {:.3f}", out.empty() ? "" : ", ", g.name, joint_girths[g.joints.front()]);
@@ -279,7 +280,12 @@ GirthFitResult fit_girth_scale(const tracker::BodyModel& model, std::span<const 
     // one's result let a factor walk out of every stated range.)
     const double lo = std::max(o.min_scale, fit.girth_scale * (1 - o.segment_refine_range));
     const double hi = std::min(o.max_scale, fit.girth_scale * (1 + o.segment_refine_range));
-    const std::vector<SegmentGroup> groups = o.every_segment ? segment_groups() : std::vector{segment_groups().front()};
+    const auto& all = segment_groups();
+    const size_t count = o.segments == GirthSegments::kEvery       ? all.size()
+                         : o.segments == GirthSegments::kUpperBody ? 4
+                                                                    : 1;
+    const std::vector<SegmentGroup> groups(all.begin(), all.begin() + count);
+    fit.segments_refined = static_cast<int>(count);
     std::vector<std::optional<double>> found(groups.size());
     // Sweeps until no factor moves by more than the search tolerance: the
     // torso's segments overlap in every view, so each sweep moves them less.

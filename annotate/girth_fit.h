@@ -109,6 +109,11 @@ struct SilhouetteView {
 // of its range); 0.000 on empty ones. min_soft_iou 0.5 lies between.
 enum class GirthFitVerdict { kAccepted, kNotEvidence, kMismatch };
 
+/// Which segments get a girth of their own after the one-scale fit (the rest
+/// keep it): the chest alone, the upper body (chest, upper arms, forearms,
+/// hands: large and near in the head-mounted views), or every segment.
+enum class GirthSegments { kChest, kUpperBody, kEvery };
+
 struct GirthFitOptions {
   double min_scale = 0.75;  ///< search range of the girth scale
   double max_scale = 1.35;
@@ -116,12 +121,12 @@ struct GirthFitOptions {
   int stride_px = 6;        ///< pixel grid of the score (full resolution / stride² rays per view)
   double head_exclusion_m = 0.18;  ///< rays closer than this to the head label are not scored
   /// > 0: after the one-scale fit, each segment's girth (segment_groups(); the
-  /// chest alone unless every_segment) is fitted within ± this fraction of the
+  /// `segments` of them) is fitted within ± this fraction of the
   /// one-scale fit, the others held, by coordinate ascent: sweeps over the
   /// segments until none moves by more than `tolerance`, at most segment_passes.
   /// Every range is also cut to [min_scale, max_scale]: no factor leaves it.
   double segment_refine_range = 0.12;
-  bool every_segment = true;
+  GirthSegments segments = GirthSegments::kUpperBody;
   int segment_passes = 8;
   /// A segment reaching fewer scored grid rays than this (over all views) is
   /// held at the one-scale fit: too little of it is seen to fit.
@@ -141,6 +146,7 @@ struct GirthFitResult {
   /// Segments held at the one-scale fit, and why ("feet: seen in too few pixels").
   std::vector<std::string> segments_held;
   int segment_sweeps = 0;  ///< coordinate-ascent sweeps run (0: no segment refined)
+  int segments_refined = 0;  ///< the first this many of segment_groups() were fitted
   double soft_iou = 0;    ///< overlap at the fitted scale, in [0, 1]
   double area_ratio = 0;  ///< model / image silhouette area over the scored pixels at the fitted scale
   int views = 0;

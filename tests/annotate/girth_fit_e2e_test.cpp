@@ -79,7 +79,8 @@ TEST(GirthFit, RecoversTheBuildOfASilhouette) {
 
 // The chest decides whether the neck label is hidden (occlusion.h), and a
 // subject's segments need not follow one build (synth varies each by ±4 %):
-// after the one-scale fit every segment seen well enough gets its own girth.
+// after the one-scale fit segments seen well enough get their own girth
+// (every one here; the upper body's by default).
 TEST(GirthFit, FitsEverySegmentOfItsOwn) {
   const tracker::BodyModel model;
   // Each segment 1.06 ± up to 4 % (left = right), the chest 1.00.
@@ -91,7 +92,9 @@ TEST(GirthFit, FitsEverySegmentOfItsOwn) {
     for (const int j : groups[s].joints) truth[j] = 1.06 * (1 + offsets[s]);
   truth[static_cast<int>(Joint::kSpineUpper)] = 1.00;
   const std::vector<SilhouetteView> views = {view_at(truth, 0.4), view_at(truth, -0.5)};
-  const GirthFitResult fit = fit_girth_scale(model, views);
+  GirthFitOptions every;
+  every.segments = GirthSegments::kEvery;
+  const GirthFitResult fit = fit_girth_scale(model, views, every);
   std::printf("%s (%d sweeps)\n", fit.brief().c_str(), fit.segment_sweeps);
   for (size_t s = 0; s < groups.size(); ++s) {
     const int j = groups[s].joints.front();
@@ -119,8 +122,21 @@ TEST(GirthFit, FitsEverySegmentOfItsOwn) {
             std::string::npos)
       << segments;
   EXPECT_NE(segments.find("; held: neck: seen in too few pixels"), std::string::npos) << segments;
+  // The default: the upper body's own (chest, upper arms, forearms, hands),
+  // the rest at the one-scale fit.
+  const GirthFitResult upper = fit_girth_scale(model, views);
+  EXPECT_EQ(upper.segments_refined, 4);
+  for (size_t s = 0; s < groups.size(); ++s)
+    for (const int j : groups[s].joints) {
+      if (s < 4) {
+        EXPECT_NEAR(upper.joint_girths[j], truth[j], 0.015) << groups[s].name;
+      } else {
+        EXPECT_EQ(upper.joint_girths[j], upper.girth_scale) << groups[s].name;
+      }
+    }
+  EXPECT_EQ(upper.segments_brief().find("neck"), std::string::npos) << upper.segments_brief();
   GirthFitOptions chest_only;
-  chest_only.every_segment = false;
+  chest_only.segments = GirthSegments::kChest;
   const GirthFitResult chest = fit_girth_scale(model, views, chest_only);
   EXPECT_NEAR(chest.joint_girths[static_cast<int>(Joint::kRightElbow)], chest.girth_scale, 1e-12);
   GirthFitOptions one;
