@@ -67,6 +67,19 @@
 // threshold (occlusion.h), and a chest 1 % thin (0.995; 0.997 from 8 or 12
 // frames, so a bias, not noise) shows the neck in 216 of its 600 views:
 // agreement 99.2 -> 97.2 %.
+// Segments of their own (session 21): synth draws every segment's girth
+// about the build (± 4 %), so one scale for "the rest" pulls the chest by
+// whatever the arms differ. After the one-scale fit each segment of
+// segment_groups() is searched with the others held (coordinate ascent until
+// nothing moves by the tolerance; the torso's segments overlap in every view,
+// so it takes 4-8 sweeps). On the model's own silhouettes (girth_fit_e2e_test)
+// every segment comes back within 0.006, the chest 1.0007 for 1.000. On the
+// keyed mattes of the blind chain (300 frames), seed 4's chest is 1.002 for
+// 1.005 (was 0.995) and its agreement 98.6 %. Fitting EVERY segment thinned
+// seed 2's legs (thighs 0.937, feet 0.921 for 0.966 / 0.969: far, dark and
+// foreshortened in the views) and cost it 99.9 -> 99.1 %; the default is the
+// upper body's four segments (GirthSegments::kUpperBody), the legs, waist,
+// pelvis and neck at the one-scale fit (seed 2: 99.8 %).
 
 #include <array>
 #include <span>

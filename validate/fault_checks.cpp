@@ -63,35 +63,53 @@ std::optional<Vec3> interpolate_cubic(const std::vector<double>& times, const st
 
 double huber_cost(double r, double c) { return r <= c ? r * r : 2 * c * r - c * c; }
 
+/// The clock fit's data: the rig's ok poses (the precise trajectory, 0.2 mm:
+/// it is the one interpolated) and the label frames scored at every δ.
 struct OffsetProfile {
-  std::vector<int> rig_frames;     // indices into sequence.frames scored at every δ
-  std::vector<double> label_times;  // frames with labels
+  std::vector<double> rig_times;
+  std::vector<Vec3> rig_translations;
+  std::vector<Eigen::Quaterniond> rig_rotations;
+  std::vector<double> label_times;
   std::vector<Vec3> label_heads;
 };
 
-/// Head point in the rig and Huber cost at one δ (IRLS on the closed form).
-std::pair<double, Vec3> offset_cost(const SequenceEvidence& s, const OffsetProfile& p, double delta_s, double huber_m,
+/// The rig's pose at time t: translation by the cubic through the 4 nearest
+/// samples, rotation by slerp between the two around t.
+Rigid3 rig_pose_at(const OffsetProfile& p, double t) {
+  const int n = static_cast<int>(p.rig_times.size());
+  int k = static_cast<int>(std::upper_bound(p.rig_times.begin(), p.rig_times.end(), t) - p.rig_times.begin()) - 1;
+  k = std::clamp(k, 0, n - 2);
+  const double a = (t - p.rig_times[k]) / (p.rig_times[k + 1] - p.rig_times[k]);
+  return Rigid3(p.rig_rotations[k].slerp(a, p.rig_rotations[k + 1]),
+                *interpolate_cubic(p.rig_times, p.rig_translations, t));
+}
+
+/// Head point in the rig and Huber cost at one δ (IRLS on the closed form):
+/// the labels at their own frame times against the rig at t − δ. (The other
+/// way round — the labels interpolated — averages their noise between frames,
+/// so under a marker-less system's noise the cost dips every half frame and the
+/// estimate is pulled there: +13 ms on a 300-frame session, 18 σ.)
+std::pair<double, Vec3> offset_cost(const OffsetProfile& p, double delta_s, double huber_m,
                                     std::vector<double>* residuals = nullptr) {
-  std::vector<Vec3> h(p.rig_frames.size());
-  for (size_t i = 0; i < p.rig_frames.size(); ++i)
-    h[i] = *interpolate_cubic(p.label_times, p.label_heads, s.frames[p.rig_frames[i]].t_s + delta_s);
-  std::vector<double> w(p.rig_frames.size(), 1.0);
+  const size_t n = p.label_times.size();
+  std::vector<Rigid3> rig(n);
+  for (size_t i = 0; i < n; ++i) rig[i] = rig_pose_at(p, p.label_times[i] - delta_s);
+  std::vector<double> w(n, 1.0);
   Vec3 head = Vec3::Zero();
   double cost = 0;
   for (int iter = 0; iter < 4; ++iter) {
     // p minimises Σ w_i |h_i − R_i p − c_i|²: p = Σ w_i R_iᵀ (h_i − c_i) / Σ w_i.
     Vec3 sum = Vec3::Zero();
     double wsum = 0;
-    for (size_t i = 0; i < h.size(); ++i) {
-      const Rigid3& pose = *s.frames[p.rig_frames[i]].world_from_rig;
-      sum += w[i] * (pose.rotation.conjugate() * (h[i] - pose.translation));
+    for (size_t i = 0; i < n; ++i) {
+      sum += w[i] * (rig[i].rotation.conjugate() * (p.label_heads[i] - rig[i].translation));
       wsum += w[i];
     }
     head = sum / wsum;
     cost = 0;
-    if (residuals) residuals->assign(h.size(), 0);
-    for (size_t i = 0; i < h.size(); ++i) {
-      const double r = (h[i] - *s.frames[p.rig_frames[i]].world_from_rig * head).norm();
+    if (residuals) residuals->assign(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+      const double r = (p.label_heads[i] - rig[i] * head).norm();
       cost += huber_cost(r, huber_m);
       w[i] = r <= huber_m ? 1.0 : huber_m / r;
       if (residuals) (*residuals)[i] = r;
@@ -143,24 +161,32 @@ OffsetEstimate estimate_mocap_offset(const SequenceEvidence& s, const FaultCheck
   const double range_s = o.max_offset_frames * frame_s;
   OffsetProfile p;
   for (const auto& f : s.frames)
-    if (f.labels_in_world) {
-      p.label_times.push_back(f.t_s);
-      p.label_heads.push_back((*f.labels_in_world)[kHead]);
+    if (f.world_from_rig && !f.weak_rig_pose) {
+      p.rig_times.push_back(f.t_s);
+      p.rig_translations.push_back(f.world_from_rig->translation);
+      p.rig_rotations.push_back(f.world_from_rig->rotation);
     }
-  if (p.label_times.size() < 4) {
-    out.reason = fmt::format("{} frames with mocap labels (4 needed)", p.label_times.size());
-    return out;
-  }
-  for (size_t i = 0; i < s.frames.size(); ++i) {
-    const auto& f = s.frames[i];
-    if (!f.world_from_rig || f.weak_rig_pose) continue;
-    if (f.t_s - range_s < p.label_times.front() || f.t_s + range_s > p.label_times.back()) continue;
-    p.rig_frames.push_back(static_cast<int>(i));
+  // A label frame is scored when the rig is sampled over t ± (range + a
+  // frame) with no gap longer than two frames.
+  // gaps_before[k]: how many of the intervals ending at samples 1..k are gaps.
+  std::vector<int> gaps_before(p.rig_times.size() + 1, 0);
+  for (size_t k = 1; k < p.rig_times.size(); ++k)
+    gaps_before[k] = gaps_before[k - 1] + (p.rig_times[k] - p.rig_times[k - 1] > 2.5 * frame_s ? 1 : 0);
+  for (const auto& f : s.frames) {
+    if (!f.labels_in_world || p.rig_times.size() < 4) continue;
+    const double lo = f.t_s - range_s - frame_s, hi = f.t_s + range_s + frame_s;
+    if (p.rig_times.front() > lo || p.rig_times.back() < hi) continue;
+    // The intervals that overlap [lo, hi]: those ending at samples first..last.
+    const size_t first = std::upper_bound(p.rig_times.begin(), p.rig_times.end(), lo) - p.rig_times.begin();
+    const size_t last = std::lower_bound(p.rig_times.begin(), p.rig_times.end(), hi) - p.rig_times.begin();
+    if (gaps_before[last] - gaps_before[first - 1] > 0) continue;
+    p.label_times.push_back(f.t_s);
+    p.label_heads.push_back((*f.labels_in_world)[kHead]);
   }
   constexpr int kMinFrames = 10;
-  if (static_cast<int>(p.rig_frames.size()) < kMinFrames) {
-    out.reason = fmt::format("{} frames with an ok rig pose and mocap {:.1f} frames either side ({} needed)",
-                             p.rig_frames.size(), o.max_offset_frames, kMinFrames);
+  if (static_cast<int>(p.label_times.size()) < kMinFrames) {
+    out.reason = fmt::format("{} frames with mocap labels and ok rig poses {:.1f} frames either side ({} needed)",
+                             p.label_times.size(), o.max_offset_frames, kMinFrames);
     return out;
   }
   // Grid of a twentieth of a frame, then a parabola over ± half a frame about its minimum.
@@ -169,7 +195,7 @@ OffsetEstimate estimate_mocap_offset(const SequenceEvidence& s, const FaultCheck
   std::vector<double> deltas, costs;
   for (int k = -steps; k <= steps; ++k) {
     deltas.push_back(k * step);
-    costs.push_back(offset_cost(s, p, k * step, o.huber_m).first);
+    costs.push_back(offset_cost(p, k * step, o.huber_m).first);
   }
   const int best = static_cast<int>(std::min_element(costs.begin(), costs.end()) - costs.begin());
   const int half = 10;
@@ -185,11 +211,11 @@ OffsetEstimate estimate_mocap_offset(const SequenceEvidence& s, const FaultCheck
   double delta = deltas[best];
   if (c(2) > 0) delta += std::clamp(-c(1) / (2 * c(2)), -half * step, half * step);
   std::vector<double> residuals;
-  const auto [cost, head] = offset_cost(s, p, delta, o.huber_m, &residuals);
+  const auto [cost, head] = offset_cost(p, delta, o.huber_m, &residuals);
   out.estimated = true;
   out.offset_s = delta;
   out.head_in_rig_m = head;
-  out.frames = static_cast<int>(p.rig_frames.size());
+  out.frames = static_cast<int>(p.label_times.size());
   double sq = 0;
   for (const double r : residuals) sq += r * r;
   out.rms_m = std::sqrt(sq / residuals.size());

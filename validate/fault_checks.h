@@ -9,9 +9,11 @@
 //   mocap_offset     the labels' head trajectory against the rig's: the rig is
 //                    worn on the head, so the mocap head is a fixed point p of
 //                    the rig frame at the right clock. δ minimises
-//                    Σ_i ρ(|h(t_i + δ) − world_from_rig_i · p|) over δ and p
-//                    (h: the head label, a Catmull-Rom curve through the
-//                    frames; ρ Huber; p solved in closed form per δ), searched
+//                    Σ_i ρ(|h_i − world_from_rig(t_i − δ) · p|) over δ and p
+//                    (h_i: the head label at frame i; the rig interpolated
+//                    between its ok poses, the cubic through 4 for translation,
+//                    slerp for rotation: the precise trajectory is the one
+//                    interpolated; ρ Huber; p in closed form per δ), searched
 //                    on a grid of a twentieth of a frame over ± max_offset_frames,
 //                    then a parabola through the profile's minimum. Labels
 //                    made with clock offset o, of a mocap whose true offset is

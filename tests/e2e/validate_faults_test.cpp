@@ -163,10 +163,9 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     }
   }
   ASSERT_TRUE(clean.report.offset.estimated) << clean.report.offset.reason;
-  // The clock: noise-free within 1 ms (measured +0.07 ms ± 0.26); under 1.5 cm
-  // mocap noise over 40 frames within 4 σ (measured +10.8 ± 2.8 ms: the labels
-  // are the mocap interpolated at the video frames, so their noise is not
-  // white), and never flagged (a fault is ≥ half a frame, 16.7 ms).
+  // The clock: noise-free within 1 ms (measured +0.14 ms ± 0.28); under 1.5 cm
+  // mocap noise over 40 frames within 4 σ (measured −0.10 ± 6.1 ms), and never
+  // flagged (a fault is ≥ half a frame, 16.7 ms).
   EXPECT_FALSE(clean.report.offset.flagged);
   if (registered) {
     EXPECT_LT(std::abs(clean.report.offset.offset_s), 0.001);
@@ -180,9 +179,9 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     const auto late = annotate_and_validate(c, fmt::format("offset{}", frames), frames * frame_s);
     std::printf("%s mocap %+.1f frames: %s\n", fixture.c_str(), frames, late.report.offset.reason.c_str());
     EXPECT_TRUE(late.report.offset.flagged) << late.report.brief();
-    // Noise-free within 0.5 ms (measured −66.6 and +49.8 ms for −66.7 / +50.0);
-    // under 1.5 cm noise within 15 ms (measured −78.8 and +52.1: see clean).
-    EXPECT_NEAR(late.report.offset.offset_s, -frames * frame_s, registered ? 0.0005 : 0.015);
+    // Noise-free within 0.5 ms (measured −66.5 and +49.9 ms for −66.7 / +50.0);
+    // under 1.5 cm noise within 8 ms (measured −71.1 ± 6.3 and +53.1 ± 6.0).
+    EXPECT_NEAR(late.report.offset.offset_s, -frames * frame_s, registered ? 0.0005 : 0.008);
     EXPECT_EQ(static_cast<int>(flagged_frames(late.report, "mocap_offset").size()), late.report.frames_scored);
     EXPECT_NE(late.report.offset.reason.find("annotate with the mocap offset"), std::string::npos);
   }

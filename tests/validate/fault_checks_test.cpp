@@ -152,7 +152,7 @@ TEST(FaultChecks, TooLittleEvidenceIsSaidNotGuessed) {
   SequenceEvidence s = walk(12);
   const FaultReport r = check_faults(s);
   EXPECT_FALSE(r.offset.estimated);
-  EXPECT_NE(r.offset.reason.find("frames with an ok rig pose"), std::string::npos) << r.offset.reason;
+  EXPECT_NE(r.offset.reason.find("frames with mocap labels and ok rig poses"), std::string::npos) << r.offset.reason;
   // Without mocap labels only the rig is checked (frames 1-10: 0 and 11 lack a neighbour on one side).
   for (auto& f : s.frames) f.labels_in_world.reset();
   const FaultReport rig_only = check_faults(s);
