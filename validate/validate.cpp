@@ -1,5 +1,6 @@
 #include "validate/validate.h"
 
+#include <future>
 #include <map>
 
 #include <fmt/format.h>
@@ -27,7 +28,7 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
     if (c.row.name.find("right") != std::string::npos) cams[1] = c;
   }
   if (!cams[0] || !cams[1]) return;
-  StoredFrameReader reader;
+  StoredFrameReader readers[2];  // one per camera: each camera's video stays open, and the two decode side by side
   struct Checked {
     int64_t index;
     OnBody own[2], crossed[2];
@@ -49,7 +50,16 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
     if (paths[0].empty() || paths[1].empty() || (uv[0].empty() && uv[1].empty())) continue;
     cv::Mat alpha[2];
     try {
-      for (int k = 0; k < 2; ++k) alpha[k] = o.matte(reader.read(root / paths[k]));
+      // The two views' decode and key on two threads (the machine's cores).
+      auto right = std::async(std::launch::async, [&] { return o.matte(readers[1].read(root / paths[1])); });
+      std::optional<InputError> left_error;
+      try {
+        alpha[0] = o.matte(readers[0].read(root / paths[0]));
+      } catch (const InputError& e) {
+        left_error = e;
+      }
+      alpha[1] = right.get();
+      if (left_error) throw *left_error;
     } catch (const InputError& e) {
       spdlog::warn("validate: {}: frame {}: {}; its images are not checked", name, f.row.index, e.what());
       continue;

@@ -49,7 +49,8 @@ struct ValidateOptions {
   std::optional<std::string> session, sequence;  ///< only these (default: every capture sequence)
   FaultCheckOptions checks;
   /// Green-screen matte of a fisheye image (BGR 8-bit in, CV_32F alpha in
-  /// [0, 1] out); empty: no image checks.
+  /// [0, 1] out); empty: no image checks. Called for the two cameras' images
+  /// at once, from two threads: it must be safe to call concurrently.
   std::function<cv::Mat(const cv::Mat&)> matte;
   int image_stride = 1;       ///< the images of every this-many-th frame are checked
   double min_on_body = 0.7;   ///< label_on_body's threshold
