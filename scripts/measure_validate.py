@@ -20,6 +20,8 @@ Faults (written into the store's rows, as the stage before would have):
   frozen             one label holding the previous frame's position for 3 frames
                      (the fault frames are the 2nd and 3rd);
   swap               the left and right labels exchanged at that frame.
+The last column: the faults tracker_agreement flags too (0 unless track-body
+ran on the store: its joints are the images' evidence, left as they were).
 The clock offset and the image checks are measured through the product's
 chain in tests/e2e/validate_faults_test.cpp, not here (an offset needs annotate
 to run again).
@@ -150,23 +152,26 @@ def main():
                 fault_frames = inject(db, kind, size, frames, rng)
                 _, flagged = validate(db)
                 hit = sum(1 for f in fault_frames if CHECK[kind] in flagged.get(f, ()))
+                by_tracker = sum(1 for f in fault_frames if "tracker_agreement" in flagged.get(f, ()))
                 near = set()
                 for f in fault_frames:
                     near.update(range(f - 3, f + 4))
                 false = sum(1 for f in flagged if f not in near)
-                t = totals.setdefault((kind, size), [0, 0, 0, 0])
+                t = totals.setdefault((kind, size), [0, 0, 0, 0, 0])
                 t[0] += hit
                 t[1] += len(fault_frames)
                 t[2] += false
                 t[3] += scored - len(near & set(range(scored)))
+                t[4] += by_tracker
     finally:
         shutil.rmtree(work)
     print(f"\nclean: {clean_flagged} of {clean_scored} frames flagged ({100.0 * clean_flagged / clean_scored:.2f} %)")
-    print(f"{'fault':<12} {'size':>6}  {'detected':>14}  {'false alarms':>18}")
-    for (kind, size), (hit, n, false, others) in totals.items():
+    print(f"{'fault':<12} {'size':>6}  {'detected':>14}  {'false alarms':>18}  {'tracker_agreement':>18}")
+    for (kind, size), (hit, n, false, others, by_tracker) in totals.items():
         unit_name = {"rig_mm": "mm", "rig_deg": "deg", "spike_cm": "cm"}.get(kind, "")
         print(f"{kind:<12} {size:>4}{unit_name:<3} {hit:>4}/{n:<4} {100.0 * hit / n:5.1f} %  "
-              f"{false:>4}/{others:<5} {100.0 * false / max(1, others):5.2f} %")
+              f"{false:>4}/{others:<5} {100.0 * false / max(1, others):5.2f} %  "
+              f"{by_tracker:>4}/{n:<4} {100.0 * by_tracker / n:5.1f} %")
 
 
 if __name__ == "__main__":

@@ -139,6 +139,8 @@ void FaultCheckOptions::validate(const std::string& where) const {
   positive(frozen_motion_m, "frozen_motion_m");
   positive(spike_min_m, "spike_min_m");
   positive(spike_sigmas, "spike_sigmas");
+  positive(tracker_min_fraction, "tracker_min_fraction");
+  positive(tracker_sigmas, "tracker_sigmas");
   if (glitch_half_window < 2 || glitch_half_window > 10)
     throw_input_error(where, "glitch_half_window must be in 2..10, got {}", glitch_half_window);
 }
@@ -151,7 +153,8 @@ nlohmann::json FaultCheckOptions::to_json() const {
           {"bone_change_m", bone_change_m},         {"bone_change_fraction", bone_change_fraction},
           {"swap_margin_m", swap_margin_m},         {"far_from_head_m", far_from_head_m},
           {"frozen_epsilon_m", frozen_epsilon_m},   {"frozen_motion_m", frozen_motion_m},
-          {"spike_min_m", spike_min_m},             {"spike_sigmas", spike_sigmas}};
+          {"spike_min_m", spike_min_m},             {"spike_sigmas", spike_sigmas},
+          {"tracker_min_fraction", tracker_min_fraction}, {"tracker_sigmas", tracker_sigmas}};
 }
 
 OffsetEstimate estimate_mocap_offset(const SequenceEvidence& s, const FaultCheckOptions& o) {
@@ -485,6 +488,66 @@ void check_mocap_joints(const SequenceEvidence& s, const FaultCheckOptions& o, s
   }
 }
 
+void check_tracker_agreement(const SequenceEvidence& s, const FaultCheckOptions& o, std::vector<FrameVerdict>& out) {
+  struct ViewScore {
+    size_t frame;
+    size_t camera;
+    double mean_px;
+    int labels;
+    int worst_label;
+    double worst_px;
+  };
+  std::vector<ViewScore> scores;
+  for (size_t i = 0; i < s.frames.size(); ++i) {
+    const auto& f = s.frames[i];
+    if (!f.world_from_rig || !f.labels_in_world || !f.tracker_in_world) continue;
+    for (size_t c = 0; c < s.fisheyes.size(); ++c) {
+      const FisheyeView& v = s.fisheyes[c];
+      const Rigid3 cam_from_world = (*f.world_from_rig * v.rig_from_camera).inverse();
+      const int w = image_width(v.model), h = image_height(v.model);
+      const auto inside = [&](const std::optional<Vec2>& uv) {
+        return uv && uv->x() >= 0 && uv->y() >= 0 && uv->x() < w && uv->y() < h;
+      };
+      ViewScore vs{i, c, 0, 0, 0, 0};
+      for (int l = 1; l < kNumLabels; ++l) {
+        const auto a = project(v.model, cam_from_world * (*f.labels_in_world)[l]);
+        const auto b = project(v.model, cam_from_world * (*f.tracker_in_world)[l]);
+        if (!inside(a) || !inside(b)) continue;
+        const double d = (*a - *b).norm();
+        vs.mean_px += d;
+        ++vs.labels;
+        if (d > vs.worst_px) vs.worst_px = d, vs.worst_label = l;
+      }
+      if (vs.labels == 0) continue;
+      vs.mean_px /= vs.labels;
+      scores.push_back(vs);
+    }
+  }
+  if (scores.empty()) return;
+  const auto median_of = [&](auto member) {
+    std::vector<double> v;
+    for (const auto& x : scores) v.push_back(x.*member);
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double median_mean = median_of(&ViewScore::mean_px);
+  for (const auto& v : scores) {
+    const FisheyeView& cam = s.fisheyes[v.camera];
+    const double h = image_height(cam.model);
+    const double mean_threshold = std::max(o.tracker_min_fraction * h, o.tracker_sigmas * median_mean);
+    // (A worst-label test beside the mean — 5 % of the height, 3 × the median
+    // worst — flagged 38 of 300 clean frames behind the stochastic tracker.)
+    const bool flagged = v.mean_px > mean_threshold;
+    FrameVerdict fv{s.frames[v.frame].index, "tracker_agreement", v.mean_px, flagged, "", cam.name};
+    fv.message = fmt::format("labels {:.1f} px from the tracker's joints on average over {} (worst {} {:.1f} px){}",
+                             v.mean_px, v.labels, label_name(static_cast<Label>(v.worst_label)), v.worst_px,
+                             flagged ? fmt::format(": above {:.1f} px, the images disagree with the labels",
+                                                   mean_threshold)
+                                     : "");
+    out.push_back(std::move(fv));
+  }
+}
+
 }  // namespace
 
 OnBody labels_on_body(const cv::Mat& alpha, const std::vector<Vec2>& uv_px, int radius_px) {
@@ -533,6 +596,7 @@ FaultReport check_faults(const SequenceEvidence& s, const FaultCheckOptions& o) 
   check_rig_glitches(s, o, report.offset, all);
   check_left_right(s, o, all);
   check_mocap_joints(s, o, all, report.spike_threshold_m);
+  check_tracker_agreement(s, o, all);
   std::stable_sort(all.begin(), all.end(), [](const FrameVerdict& a, const FrameVerdict& b) {
     return a.index != b.index ? a.index < b.index : a.check < b.check;
   });

@@ -40,6 +40,13 @@
 //                    (left − right label) · L for shoulders, elbows, hips and
 //                    knees; a pair at < −swap_margin_m is on the wrong side (a
 //                    mapping or mocap with left and right exchanged).
+//   tracker_agreement (per fisheye camera, where track-body ran) the mean
+//                    distance in the image between each label (the mocap point
+//                    annotate placed, projected) and the tracker's joint
+//                    (projected), over the labels inside the image, the head
+//                    left out; flagged above max(3 % of the image height,
+//                    3 × the sequence's median): the images and the labels
+//                    disagree.
 //   mocap_joint      per label: far (more than far_from_head_m from the head
 //                    label, or its bone's length off its median by more than
 //                    max(bone_change_m, bone_change_fraction × median): a
@@ -62,6 +69,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "core/camera.h"
 #include "core/geometry.h"
 #include "core/skeleton.h"
 
@@ -74,6 +82,15 @@ struct FrameEvidence {
   std::optional<Rigid3> world_from_rig;          ///< ok or single-view rig poses (studio world, metres)
   bool weak_rig_pose = false;                    ///< single-view: scored by rig_glitch, never a neighbour or clock evidence
   std::optional<std::array<Vec3, kNumLabels>> labels_in_world;  ///< annotate's mocap labels (metres)
+  /// The bundled tracker's joints (egocap track-body, source "tracker"), when it ran.
+  std::optional<std::array<Vec3, kNumLabels>> tracker_in_world;
+};
+
+/// A fisheye camera as the tracker-agreement check projects into it.
+struct FisheyeView {
+  std::string name;
+  CameraModel model;
+  Rigid3 rig_from_camera;
 };
 
 struct SequenceEvidence {
@@ -81,6 +98,7 @@ struct SequenceEvidence {
   double frame_rate_hz = 30;
   Vec3 left_camera_in_rig = Vec3::Zero();   ///< fisheye camera centres in the rig frame (metres)
   Vec3 right_camera_in_rig = Vec3::Zero();
+  std::vector<FisheyeView> fisheyes;        ///< for tracker_agreement (none: not checked)
   std::vector<FrameEvidence> frames;        ///< by index
 };
 
@@ -105,6 +123,10 @@ struct FaultCheckOptions {
   double frozen_motion_m = 0.005;
   double spike_min_m = 0.06;
   double spike_sigmas = 5;  ///< × the label's median residual over the sequence
+  /// tracker_agreement: a view whose mean label-to-tracker distance exceeds
+  /// max(this fraction of the image height, tracker_sigmas × the sequence's median).
+  double tracker_min_fraction = 0.03;
+  double tracker_sigmas = 3;
   void validate(const std::string& where = "validate") const;
   nlohmann::json to_json() const;
 };

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include "core/camera_io.h"
 #include "core/error.h"
 #include "core/frame_source.h"
 #include "core/progress.h"
@@ -13,8 +14,8 @@
 namespace egocap::validate {
 namespace {
 
-constexpr const char* kChecks[] = {"mocap_offset", "rig_glitch",    "left_right_swap",
-                                   "mocap_joint",  "label_on_body", "fisheye_images_exchanged"};
+constexpr const char* kChecks[] = {"mocap_offset",  "rig_glitch",        "left_right_swap",         "mocap_joint",
+                                   "label_on_body", "tracker_agreement", "fisheye_images_exchanged"};
 
 /// The image checks of one sequence (validate.h), appended to `report`.
 void check_images(const storage::Store& store, storage::SequenceId sequence_id, const std::string& name,
@@ -123,6 +124,7 @@ SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::Se
   std::optional<Vec3> left, right;
   for (const auto& c : store.cameras(sequence.session)) {
     if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
+    e.fisheyes.push_back({c.row.name, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera});
     if (c.row.name.find("left") != std::string::npos) left = c.row.rig_from_camera->translation;
     if (c.row.name.find("right") != std::string::npos) right = c.row.rig_from_camera->translation;
   }
@@ -145,14 +147,22 @@ SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::Se
       fe.world_from_rig = it->second.world_from_rig;
       fe.weak_rig_pose = it->second.status == storage::RigPoseStatus::kSingleView;
     }
-    std::array<Vec3, kNumLabels> labels;
-    std::array<bool, kNumLabels> have{};
+    std::array<Vec3, kNumLabels> labels, tracker;
+    std::array<bool, kNumLabels> have{}, have_tracker{};
     for (const auto& j : store.mocap_joints(f.id)) {
-      if (j.source.rfind("mocap:", 0) != 0) continue;
-      labels[static_cast<int>(j.label)] = j.position_in_world_m;
-      have[static_cast<int>(j.label)] = true;
+      if (j.source.rfind("mocap:", 0) == 0) {
+        labels[static_cast<int>(j.label)] = j.position_in_world_m;
+        have[static_cast<int>(j.label)] = true;
+      } else if (j.source == "tracker") {
+        tracker[static_cast<int>(j.label)] = j.position_in_world_m;
+        have_tracker[static_cast<int>(j.label)] = true;
+      }
     }
-    if (std::all_of(have.begin(), have.end(), [](bool b) { return b; })) fe.labels_in_world = labels;
+    const auto every = [](const std::array<bool, kNumLabels>& a) {
+      return std::all_of(a.begin(), a.end(), [](bool b) { return b; });
+    };
+    if (every(have)) fe.labels_in_world = labels;
+    if (every(have_tracker)) fe.tracker_in_world = tracker;
     e.frames.push_back(std::move(fe));
   }
   return e;

@@ -348,6 +348,45 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
       }
   }
 
+  // The tracker's agreement (track-body from the images, stochastic for
+  // speed): none flagged as stored; left and right exchanged in the stored
+  // mocap labels at frames 10-19, the tracker's joints left as the images put
+  // them: those frames flagged by tracker_agreement (besides left_right_swap).
+  if (registered) {
+    const fs::path db = c.dir / "tracked_body.db";
+    fs::remove(db);
+    fs::copy_file(c.dir / "clean.db", db);
+    ASSERT_EQ(run_cli(fmt::format("track-body --db '{}' --stochastic", db.string()), c.log), 0) << read_all(c.log);
+    storage::Store store = storage::Store::open(db);
+    validate::ValidateOptions o;
+    o.quiet = true;
+    const auto agree = validate::run_validate(store, o).sequences.at(0).report;
+    int views = 0;
+    for (const auto& v : agree.verdicts) views += v.check == "tracker_agreement" ? 1 : 0;
+    EXPECT_GE(views, 2 * 38);  // both cameras of (nearly) every frame
+    EXPECT_TRUE(flagged_frames(agree, "tracker_agreement").empty()) << flagged_text(agree);
+    const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
+    std::set<int64_t> swapped;
+    for (const auto& f : store.frames(seq)) {
+      if (f.row.index < 10 || f.row.index > 19) continue;
+      auto joints = store.mocap_joints(f.id);
+      std::vector<storage::MocapJointRow> rows;
+      std::map<int, Vec3> mocap;
+      for (const auto& j : joints)
+        if (j.source.rfind("mocap:", 0) == 0) mocap[static_cast<int>(j.label)] = j.position_in_world_m;
+      for (auto j : joints)
+        if (j.source.rfind("mocap:", 0) == 0) {
+          j.position_in_world_m = mocap.at(kLabelFlip[static_cast<int>(j.label)]);
+          rows.push_back(j);
+        }
+      store.upsert_mocap_joints(rows);
+      swapped.insert(f.row.index);
+    }
+    const auto disagree = validate::run_validate(store, o).sequences.at(0).report;
+    EXPECT_EQ(flagged_frames(disagree, "tracker_agreement"), swapped) << flagged_text(disagree);
+    EXPECT_EQ(flagged_frames(disagree, "left_right_swap"), swapped);
+  }
+
   // Rig poses off: 10 mm, 1° and (noise-free mocap only) a 5 mm translation alone.
   {
     const fs::path db = c.dir / "glitch.db";
