@@ -430,25 +430,32 @@ void check_mocap_joints(const SequenceEvidence& s, const FaultCheckOptions& o, s
           std::none_of(x.begin(), x.end(), [](double v) { return v > 0; }))
         return;
       const int keep = std::max(6, m - kTrim);
+      // Per point: its cubic basis (time in frames, for conditioning) and the
+      // normal equations' terms; each subset sums them and solves 4x4.
+      const double frame_s = 1.0 / s.frame_rate_hz;
+      std::vector<Eigen::Vector4d> basis(m);
+      for (int k = 0; k < m; ++k) {
+        const double u = x[k] / frame_s;
+        basis[k] << 1, u, u * u, u * u * u;
+      }
       double best_cost = INFINITY;
       Vec3 best = Vec3::Zero();
-      std::vector<double> xs;
-      std::vector<Vec3> ys;
       for (unsigned mask = 0; mask < (1u << m); ++mask) {
         if (std::popcount(mask) != keep) continue;
-        xs.clear();
-        ys.clear();
+        bool before = false, after = false;
+        Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
+        Eigen::Matrix<double, 4, 3> atb = Eigen::Matrix<double, 4, 3>::Zero();
         for (int k = 0; k < m; ++k)
-          if (mask & (1u << k)) xs.push_back(x[k]), ys.push_back(y[k]);
-        if (xs.front() > 0 || xs.back() < 0) continue;  // both sides of the frame
-        // The cubic's residuals on its own points: poly_at_zero at each point.
-        Eigen::MatrixXd a(keep, 4), b(keep, 3);
-        for (int k = 0; k < keep; ++k) {
-          a.row(k) << 1, xs[k], xs[k] * xs[k], xs[k] * xs[k] * xs[k];
-          b.row(k) = ys[k].transpose();
-        }
-        const Eigen::MatrixXd c = a.colPivHouseholderQr().solve(b);
-        const double cost = (a * c - b).squaredNorm();
+          if (mask & (1u << k)) {
+            (x[k] < 0 ? before : after) = true;
+            ata.noalias() += basis[k] * basis[k].transpose();
+            atb.noalias() += basis[k] * y[k].transpose();
+          }
+        if (!before || !after) continue;  // both sides of the frame
+        const Eigen::Matrix<double, 4, 3> c = ata.ldlt().solve(atb);
+        double cost = 0;
+        for (int k = 0; k < m; ++k)
+          if (mask & (1u << k)) cost += (c.transpose() * basis[k] - y[k]).squaredNorm();
         if (cost < best_cost) best_cost = cost, best = c.row(0).transpose();
       }
       if (std::isfinite(best_cost)) r[i] = ((*s.frames[i].labels_in_world)[l] - best).norm();

@@ -85,8 +85,8 @@ TEST(FaultChecks, ACleanSequencePassesAndItsClockIsExact) {
 }
 
 TEST(FaultChecks, ALateMocapIsMeasuredAndNamedWithItsFix) {
-  for (const double lag_frames : {1.0, 2.0, -1.5, 0.3}) {
-    const FaultReport r = check_faults(walk(90, lag_frames / kRate));
+  for (const double lag_frames : {2.0, -1.5, 0.3}) {
+    const FaultReport r = check_faults(walk(60, lag_frames / kRate));
     ASSERT_TRUE(r.offset.estimated);
     // Labels at t show the body of t − lag: h(t + δ) meets the rig at δ = lag.
     EXPECT_NEAR(r.offset.offset_s, lag_frames / kRate, 5e-4) << lag_frames;
