@@ -604,15 +604,20 @@ FaultReport check_faults(const SequenceEvidence& s, const FaultCheckOptions& o) 
   check_left_right(s, o, all);
   check_mocap_joints(s, o, all, report.spike_threshold_m);
   check_tracker_agreement(s, o, all);
-  std::stable_sort(all.begin(), all.end(), [](const FrameVerdict& a, const FrameVerdict& b) {
+  report.verdicts = std::move(all);
+  report.tally();
+  return report;
+}
+
+void FaultReport::tally() {
+  std::stable_sort(verdicts.begin(), verdicts.end(), [](const FrameVerdict& a, const FrameVerdict& b) {
     return a.index != b.index ? a.index < b.index : a.check < b.check;
   });
   std::map<int64_t, bool> frames;
-  for (const auto& v : all) frames[v.index] = frames[v.index] || v.flagged;
-  report.frames_scored = static_cast<int>(frames.size());
-  for (const auto& [index, flagged] : frames) report.frames_flagged += flagged ? 1 : 0;
-  report.verdicts = std::move(all);
-  return report;
+  for (const auto& v : verdicts) frames[v.index] = frames[v.index] || v.flagged;
+  frames_scored = static_cast<int>(frames.size());
+  frames_flagged = 0;
+  for (const auto& [index, flagged] : frames) frames_flagged += flagged ? 1 : 0;
 }
 
 }  // namespace egocap::validate

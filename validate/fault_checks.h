@@ -159,6 +159,9 @@ struct FaultReport {
   /// mocap_joint's spike threshold per label, metres (NaN: too few frames to score).
   std::array<double, kNumLabels> spike_threshold_m{};
   int frames_scored = 0, frames_flagged = 0;
+  /// Orders the verdicts by frame then check and counts frames_scored /
+  /// frames_flagged from them (after verdicts are added).
+  void tally();
   std::string brief() const;
 };
 

@@ -1,5 +1,6 @@
 #include "validate/validate.h"
 
+#include <cmath>
 #include <future>
 #include <map>
 
@@ -33,6 +34,13 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
   struct Checked {
     int64_t index;
     OnBody own[2], crossed[2];
+    /// Both cameras' labels on the body, as stored and crossed (NaN: none in an image).
+    double own_fraction() const { return pooled(own); }
+    double crossed_fraction() const { return pooled(crossed); }
+    static double pooled(const OnBody (&v)[2]) {
+      const int n = v[0].labels + v[1].labels;
+      return n > 0 ? static_cast<double>(v[0].on_body + v[1].on_body) / n : NAN;
+    }
   };
   std::vector<Checked> checked;
   const auto frames = store.frames(sequence_id);
@@ -78,10 +86,8 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
   double own_sum = 0, crossed_sum = 0;
   int scored = 0;
   for (const auto& c : checked) {
-    const int n = c.own[0].labels + c.own[1].labels, nc = c.crossed[0].labels + c.crossed[1].labels;
-    if (n == 0 || nc == 0) continue;
-    const double own = static_cast<double>(c.own[0].on_body + c.own[1].on_body) / n;
-    const double crossed = static_cast<double>(c.crossed[0].on_body + c.crossed[1].on_body) / nc;
+    const double own = c.own_fraction(), crossed = c.crossed_fraction();
+    if (std::isnan(own) || std::isnan(crossed)) continue;
     own_sum += own, crossed_sum += crossed, ++scored;
     crossed_better += crossed >= own + 0.2 ? 1 : 0;
   }
@@ -100,9 +106,8 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
     }
     if (scored == 0) continue;
     FrameVerdict x{c.index, "fisheye_images_exchanged", 0, exchanged, "", ""};
-    const int n = c.own[0].labels + c.own[1].labels, nc = c.crossed[0].labels + c.crossed[1].labels;
-    x.value = (nc ? static_cast<double>(c.crossed[0].on_body + c.crossed[1].on_body) / nc : 0) -
-              (n ? static_cast<double>(c.own[0].on_body + c.own[1].on_body) / n : 0);
+    const double own = c.own_fraction(), crossed = c.crossed_fraction();
+    x.value = (std::isnan(crossed) ? 0 : crossed) - (std::isnan(own) ? 0 : own);
     x.message = exchanged ? fmt::format("{}'s labels fit {}'s images better, and the reverse, in {} of {} frames ({:.0f} % "
                                         "of the labels on the body crossed, {:.0f} % as stored): the two cameras' image "
                                         "folders (or their manifest entries) are exchanged?",
@@ -221,11 +226,11 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
     throw_input_error("validate", "min_on_body must be in (0, 1], got {}", options.min_on_body);
   ValidateSummary summary;
   bool session_found = !options.session, sequence_found = !options.sequence;
-  struct Todo {
+  struct SequenceToCheck {
     storage::SequenceId id;
     std::string name;
   };
-  std::vector<Todo> todo;
+  std::vector<SequenceToCheck> selected;
   for (const auto& session : store.sessions()) {
     if (options.session && session.row.name != *options.session) continue;
     session_found = true;
@@ -233,14 +238,14 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
       if (seq.row.kind != storage::SequenceKind::kCapture) continue;
       if (options.sequence && seq.row.name != *options.sequence) continue;
       sequence_found = true;
-      todo.push_back({seq.id, session.row.name + "/" + seq.row.name});
+      selected.push_back({seq.id, session.row.name + "/" + seq.row.name});
     }
   }
   if (!session_found) throw_input_error(store.path().string(), "no session named '{}' in the store", *options.session);
   if (!sequence_found)
     throw_input_error(store.path().string(), "no capture sequence named '{}' in the store", *options.sequence);
-  Progress progress("validate", static_cast<int64_t>(todo.size()), "sequences", options.quiet);
-  for (const auto& t : todo) {
+  Progress progress("validate", static_cast<int64_t>(selected.size()), "sequences", options.quiet);
+  for (const auto& t : selected) {
     const SequenceEvidence evidence = read_sequence_evidence(store, t.id, t.name);
     const bool any_labels = std::any_of(evidence.frames.begin(), evidence.frames.end(),
                                         [](const FrameEvidence& f) { return f.labels_in_world.has_value(); });
@@ -256,15 +261,7 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
                       options.quiet);
       check_images(store, t.id, t.name, options, sv.report, images);
       images.finish();
-      std::stable_sort(sv.report.verdicts.begin(), sv.report.verdicts.end(),
-                       [](const FrameVerdict& a, const FrameVerdict& b) {
-                         return a.index != b.index ? a.index < b.index : a.check < b.check;
-                       });
-      std::map<int64_t, bool> frames;
-      for (const auto& v : sv.report.verdicts) frames[v.index] = frames[v.index] || v.flagged;
-      sv.report.frames_scored = static_cast<int>(frames.size());
-      sv.report.frames_flagged = 0;
-      for (const auto& [index, flagged] : frames) sv.report.frames_flagged += flagged ? 1 : 0;
+      sv.report.tally();
     }
     std::map<int64_t, storage::FrameId> frame_ids;
     for (const auto& f : store.frames(t.id)) frame_ids.emplace(f.row.index, f.id);
