@@ -23,6 +23,8 @@ LITERAL = re.compile(r'"(truth(?:/[^"]*)?)"')
 KNOWN = {
     "augment/batch.cpp": "augment --truth-masks, off by default: recolouring by synth's garment masks, to compare the "
     "keyer with the truth",
+    "viewer/qc_report.cpp": "qc report --truth SESSION_DIR, only when asked: the report's comparison of the stored labels "
+    "with a synth session's truth (PCK, AUC; issue 19); it feeds no stage",
 }
 
 

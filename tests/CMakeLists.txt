@@ -128,7 +128,7 @@ egocap_fixtures_for(test_e2e kill-checkerboard-s1 mocapreg-checkerboard-s3)
 egocap_fixtures_for(test_storage_cluster kill-checkerboard-s1)
 egocap_fixtures_for(test_validate_e2e walk-aprilgrid-s1)
 egocap_fixtures_for(test_exports_e2e walk-aprilgrid-s1)
-egocap_fixtures_for(test_viewer_browser walk-aprilgrid-s1)
+egocap_fixtures_for(test_viewer_browser walk-aprilgrid-s1 kill-checkerboard-s1)
 set(EGOCAP_FIXTURE_USERS test_capture_e2e test_annotate_e2e test_e2e test_validate_e2e test_exports_e2e
   test_viewer_browser test_storage_cluster)
 

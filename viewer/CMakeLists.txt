@@ -1,8 +1,8 @@
 # viewer: QC reports and the local web viewer (`egocap view`, viewer/server.h).
-# Uses core and storage; of third parties cpp-httplib (libcpp-httplib-dev,
+# Uses core, storage and validate (the QC report shows its verdicts and PCK); of third parties cpp-httplib (libcpp-httplib-dev,
 # through its pkg-config file) and OpenCV's imgproc for scaling images.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-egocap_stage_library(viewer DEPS egocap_core egocap_storage opencv_imgproc Threads::Threads)
+egocap_stage_library(viewer DEPS egocap_core egocap_storage egocap_validate opencv_imgproc Threads::Threads)
 # Private: viewer/server.h does not include httplib.h, so its -D flags stay off
 # the CLI's and the tests' command lines (and their compiler-cache keys).
 target_link_libraries(egocap_viewer PRIVATE PkgConfig::HTTPLIB)
