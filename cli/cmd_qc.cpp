@@ -1,15 +1,22 @@
 // egocap qc report --db FILE --out DIR [--truth SESSION_DIR]   the QC report (viewer/qc_report.h)
+// egocap qc inject --db FILE --out FILE --fault SPEC...          known faults in a copy (validate/fault_injection.h)
+// egocap qc roc --db FILE [--db FILE...]                          validate's checks against injected faults (validate/roc.h)
 
+#include <algorithm>
 #include <iostream>
 
 #include "cli/registry.h"
+#include "core/json_io.h"
 #include "storage/store.h"
+#include "validate/fault_injection.h"
+#include "validate/roc.h"
+#include "validate/validate.h"
 #include "viewer/qc_report.h"
 
 namespace {
 
 void register_qc(CLI::App& root) {
-  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store");
+  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
   qc->require_subcommand(1);
   static std::string db_path, out_dir, truth, session, sequence;
   static egocap::viewer::QcReportOptions opt;
@@ -43,6 +50,85 @@ void register_qc(CLI::App& root) {
   });
 }
 
+void register_qc_inject(CLI::App& root) {
+  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  static std::string db_path, out_path, faults_json, session, sequence;
+  static std::vector<std::string> faults;
+  static egocap::validate::InjectOptions opt;
+  CLI::App* c = qc->add_subcommand(
+      "inject",
+      "Copy a label store with known faults put in at known frames (for testing validate on your own sessions): "
+      "rig poses, mocap labels and their fisheye labels changed as the stage before would have written them");
+  c->add_option("--db", db_path, "the label store (after annotate); it is not changed")->required();
+  c->add_option("--out", out_path, "the faulty copy (replaced if present)")->required();
+  c->add_option("--fault", faults,
+                "KIND[=SIZE][xCOUNT]: clock_offset=FRAMES, rig_translation=MM, rig_rotation=DEG, label_moved=CM, "
+                "label_zeroed, label_frozen, left_right_swap; e.g. --fault rig_translation=8x20 (repeatable)")
+      ->required();
+  c->add_option("--seed", opt.seed, "draws the fault frames, directions and labels")->capture_default_str();
+  c->add_option("--faults-json", faults_json, "where to write what was injected (default: OUT.faults.json)");
+  c->add_option("--session", session, "only this session");
+  c->add_option("--sequence", sequence, "only this sequence");
+  c->callback([] {
+    opt.faults.clear();
+    for (const auto& f : faults) opt.faults.push_back(egocap::validate::FaultSpec::parse(f, "--fault"));
+    if (!session.empty()) opt.session = session;
+    if (!sequence.empty()) opt.sequence = sequence;
+    const auto summary = egocap::validate::inject_store(db_path, out_path, opt);
+    const std::string json_path = faults_json.empty() ? out_path + ".faults.json" : faults_json;
+    egocap::write_json_file(json_path, summary.to_json(db_path));
+    std::cout << "qc inject: " << summary.brief() << "; " << out_path << ", faults in " << json_path << "\n";
+  });
+}
+
+void register_qc_roc(CLI::App& root) {
+  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  static std::vector<std::string> dbs, faults;
+  static std::string json_path;
+  static int count = 0;
+  static egocap::validate::RocOptions opt;
+  CLI::App* c = qc->add_subcommand(
+      "roc",
+      "How well validate's named checks separate injected faults from clean frames on your annotated sequences: "
+      "detection and false alarms per fault kind and size, over a sweep of each check's thresholds (nothing is written "
+      "to the stores)");
+  c->add_option("--db", dbs, "annotated label stores (repeatable); every capture sequence with labels is used")
+      ->required();
+  c->add_option("--fault", faults, "the cases, KIND[=SIZE][xCOUNT] as qc inject's (default: issue 19's 18 cases)");
+  c->add_option("--count", count, "faults per case (overrides xCOUNT; clock offsets are one per sequence)");
+  c->add_option("--seed", opt.seed, "draws the fault frames")->capture_default_str();
+  c->add_option("--json", json_path, "also write every point as JSON here");
+  c->callback([] {
+    opt.quiet = egocap::cli::quiet();
+    opt.cases.clear();
+    for (const auto& f : faults) opt.cases.push_back(egocap::validate::FaultSpec::parse(f, "--fault"));
+    if (opt.cases.empty()) opt.cases = egocap::validate::default_roc_cases();
+    if (count < 0) throw egocap::InputError("--count must be >= 1");
+    if (count > 0)
+      for (auto& s : opt.cases) s.count = count;
+    std::vector<egocap::validate::SequenceEvidence> sequences;
+    for (const auto& db : dbs) {
+      egocap::storage::OpenOptions o;
+      o.create_if_missing = false;
+      o.read_only = true;
+      const auto store = egocap::storage::Store::open(db, o);
+      for (const auto& session : store.sessions())
+        for (const auto& seq : store.sequences(session.id)) {
+          if (seq.row.kind != egocap::storage::SequenceKind::kCapture) continue;
+          auto e = egocap::validate::read_sequence_evidence(store, seq.id, db + ":" + session.row.name + "/" + seq.row.name);
+          if (std::any_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
+            sequences.push_back(std::move(e));
+        }
+    }
+    if (sequences.empty()) throw egocap::InputError("qc roc: no capture sequence with labels in the stores (run annotate)");
+    const auto result = egocap::validate::measure_roc(sequences, opt);
+    if (!json_path.empty()) egocap::write_json_file(json_path, result.to_json());
+    std::cout << result.table();
+  });
+}
+
 }  // namespace
 
 EGOCAP_REGISTER_COMMANDS(67, register_qc);
+EGOCAP_REGISTER_COMMANDS(69, register_qc_roc);
+EGOCAP_REGISTER_COMMANDS(68, register_qc_inject);

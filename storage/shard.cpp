@@ -87,27 +87,6 @@ std::string quoted(const std::string& s) {
 }
 std::string ident(const std::string& s) { return '"' + s + '"'; }
 
-/// A page-for-page copy of a store (its WAL included) into `to`, replaced if present.
-void backup_store(const fs::path& from, const fs::path& to) {
-  Connection src(from, SQLITE_OPEN_READONLY, from.string());
-  std::error_code ec;
-  fs::remove(to, ec);
-  Connection dst(to, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, to.string());
-  sqlite3_backup* b = sqlite3_backup_init(dst.db, "main", src.db, "main");
-  if (!b) throw JobError(fmt::format("{}: copying {}: {}", to.string(), from.string(), sqlite3_errmsg(dst.db)));
-  int rc = 0;
-  while ((rc = sqlite3_backup_step(b, 1024)) == SQLITE_OK || rc == SQLITE_BUSY || rc == SQLITE_LOCKED)
-    if (rc != SQLITE_OK) sqlite3_sleep(20);
-  sqlite3_backup_finish(b);
-  if (rc != SQLITE_DONE)
-    throw JobError(fmt::format("{}: copying {}: {}", to.string(), from.string(), sqlite3_errstr(rc)));
-}
-
-/// Removes a store file with its WAL, shared memory and job-lock companions.
-void remove_store_files(const fs::path& p) {
-  std::error_code ec;
-  for (const char* suffix : {"", "-wal", "-shm", "-journal", "-jobs.lock"}) fs::remove(p.string() + suffix, ec);
-}
 
 /// Renames a closed store (and its job-lock companion's absence) into place.
 void rename_store(const fs::path& from, const fs::path& to) {
@@ -196,6 +175,26 @@ std::string own_frames(const std::string& table, const std::vector<Column>& cols
 const std::set<std::string> kAppendedTables = {"samples", "qc_results"};
 
 }  // namespace
+
+void backup_store(const fs::path& from, const fs::path& to) {
+  Connection src(from, SQLITE_OPEN_READONLY, from.string());
+  std::error_code ec;
+  fs::remove(to, ec);
+  Connection dst(to, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, to.string());
+  sqlite3_backup* b = sqlite3_backup_init(dst.db, "main", src.db, "main");
+  if (!b) throw JobError(fmt::format("{}: copying {}: {}", to.string(), from.string(), sqlite3_errmsg(dst.db)));
+  int rc = 0;
+  while ((rc = sqlite3_backup_step(b, 1024)) == SQLITE_OK || rc == SQLITE_BUSY || rc == SQLITE_LOCKED)
+    if (rc != SQLITE_OK) sqlite3_sleep(20);
+  sqlite3_backup_finish(b);
+  if (rc != SQLITE_DONE)
+    throw JobError(fmt::format("{}: copying {}: {}", to.string(), from.string(), sqlite3_errstr(rc)));
+}
+
+void remove_store_files(const fs::path& p) {
+  std::error_code ec;
+  for (const char* suffix : {"", "-wal", "-shm", "-journal", "-jobs.lock"}) fs::remove(p.string() + suffix, ec);
+}
 
 // ---------------------------------------------------------------------------
 

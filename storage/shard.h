@@ -91,6 +91,13 @@ struct ShardSlice {
                             int64_t end_cursor) const;
 };
 
+/// A page-for-page copy of the store `from` (its WAL included: SQLite's
+/// backup API, safe while another process reads it) into `to`, replaced if
+/// present. JobError naming `to` when the copy fails (a full disk).
+void backup_store(const std::filesystem::path& from, const std::filesystem::path& to);
+/// Removes a store file with its WAL, shared memory and job-lock companions.
+void remove_store_files(const std::filesystem::path& store);
+
 /// The frames shard `spec` owns in every sequence of `store` (see the top).
 std::map<int64_t, FrameRange> shard_frame_ranges(const Store& store, const ShardSpec& spec);
 

@@ -15,9 +15,6 @@
 namespace egocap::validate {
 namespace {
 
-constexpr const char* kChecks[] = {"mocap_offset",  "rig_glitch",        "left_right_swap",         "mocap_joint",
-                                   "label_on_body", "tracker_agreement", "fisheye_images_exchanged"};
-
 /// The image checks of one sequence (validate.h), appended to `report`.
 void check_images(const storage::Store& store, storage::SequenceId sequence_id, const std::string& name,
                   const ValidateOptions& o, FaultReport& report, Progress& progress) {
@@ -274,7 +271,7 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
                       v.check, v.value, v.flagged, v.message});
     {
       storage::Transaction tx(store);
-      for (const char* check : kChecks) store.delete_qc_results(t.id, check);
+      for (const char* check : kValidateChecks) store.delete_qc_results(t.id, check);
       store.upsert_qc_results(rows);
       tx.commit();
     }

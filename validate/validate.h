@@ -45,6 +45,11 @@
 
 namespace egocap::validate {
 
+/// Every check validate stores (qc_results' check_name); a rerun replaces these.
+inline constexpr const char* kValidateChecks[] = {"mocap_offset",  "rig_glitch",        "left_right_swap",
+                                                  "mocap_joint",   "label_on_body",     "tracker_agreement",
+                                                  "fisheye_images_exchanged"};
+
 struct ValidateOptions {
   std::optional<std::string> session, sequence;  ///< only these (default: every capture sequence)
   FaultCheckOptions checks;

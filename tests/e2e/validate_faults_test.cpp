@@ -427,6 +427,90 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     for (const auto& q : store.qc_results(seq, true)) stored += q.check_name == "rig_glitch" ? 1 : 0;
     EXPECT_EQ(stored, static_cast<int>(expected.size()));
   }
+
+  // `egocap qc inject` (the product's fault injection) on the clean store,
+  // one fault per copy, then validate on the copy: the fault's own check
+  // flags its frame; the fisheye labels of that frame are placed again (a
+  // label moved 20 cm moves in the image), the other frames' are as they
+  // were, and the input store is left as it was. Then `egocap qc roc` on the
+  // clean store. Noise-free mocap only (the other fixture adds nothing here).
+  if (registered) {
+    const fs::path clean_db = c.dir / "clean.db";
+    const auto labels_of = [](const fs::path& db, int64_t index) {
+      storage::Store store = storage::Store::open(db);
+      const auto session = store.sessions().at(0).id;
+      const auto frame = *store.find_frame(*store.find_sequence(session, "walk"), index);
+      std::map<std::pair<std::string, int>, Vec2> out;  // (camera[+mirrored], label)
+      for (const auto& cam : store.cameras(session))
+        for (const auto& l : store.labels_2d(frame, cam.id))
+          out[{cam.row.name + (l.mirrored_from ? "+mirrored" : ""), static_cast<int>(l.label)}] = l.uv_px;
+      return out;
+    };
+    for (const std::string fault : {"rig_translation=10", "label_moved=20", "left_right_swap", "label_frozen"}) {
+      const fs::path db = c.dir / "injected.db";
+      const std::string spec = fault + "x1";
+      ASSERT_EQ(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault {} --seed 5", clean_db.string(), db.string(),
+                                    spec),
+                        c.log),
+                0)
+          << read_all(c.log);
+      const auto injected = read_json_file(db.string() + ".faults.json");
+      const auto& f = injected.at("sequences").at(0).at("faults").at(0);
+      const auto frames = f.at("frames").get<std::vector<int64_t>>();
+      const std::string check = f.at("expected_check").get<std::string>();
+      ASSERT_EQ(run_cli(fmt::format("validate --db '{}' --no-images --json '{}.json'", db.string(), db.string()), c.log), 0)
+          << read_all(c.log);
+      std::set<int64_t> hit;
+      const auto verdicts = read_json_file(db.string() + ".json");  // held: a loop over a temporary's member dangles
+      for (const auto& v : verdicts.at("sequences").at(0).at("flagged"))
+        if (v.at("check") == check) hit.insert(v.at("frame").get<int64_t>());
+      for (const int64_t i : frames) EXPECT_TRUE(hit.count(i)) << spec << ": " << f.dump() << " not flagged by " << check;
+      // The fisheye labels: placed again at the fault's frame, untouched far from it.
+      const auto before = labels_of(clean_db, frames[0]), after = labels_of(db, frames[0]);
+      double moved_px = 0;
+      for (const auto& [key, uv] : after)
+        if (uv.allFinite() && before.at(key).allFinite()) moved_px = std::max(moved_px, (uv - before.at(key)).norm());
+      std::printf("qc inject %s: %s; validate's %s flags %zu of %zu; labels moved up to %.1f px\n", spec.c_str(),
+                  f.at("description").get<std::string>().c_str(), check.c_str(), hit.size(), frames.size(), moved_px);
+      if (fault != "label_frozen") {
+        EXPECT_GT(moved_px, 3.0) << spec;
+      }
+      const int64_t far = frames[0] > 20 ? 2 : 37;
+      const auto far_before = labels_of(clean_db, far), far_after = labels_of(db, far);
+      for (const auto& [key, uv] : far_after)
+        EXPECT_TRUE((!uv.allFinite() && !far_before.at(key).allFinite()) || uv == far_before.at(key)) << spec << " frame " << far;
+    }
+    // The input store: as it was (its rig poses and verdicts).
+    EXPECT_EQ(flagged_frames(clean.report, "rig_glitch").size(),
+              [&] {
+                storage::Store store = storage::Store::open(clean_db);
+                int n = 0;
+                for (const auto& q : store.qc_results(*store.find_sequence(store.sessions().at(0).id, "walk"), true))
+                  n += q.check_name == "rig_glitch";
+                return static_cast<size_t>(n);
+              }());
+    EXPECT_NE(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault label_zeroed", clean_db.string(),
+                                  clean_db.string()),
+                      c.log),
+              0);
+    EXPECT_NE(read_all(c.log).find("the output must not be the input store"), std::string::npos);
+    // qc roc: one fault per case on 40 frames, every case found at the default thresholds.
+    const fs::path roc = c.dir / "roc.json";
+    ASSERT_EQ(run_cli(fmt::format("qc roc --db '{}' --count 1 --fault rig_rotation=1 --fault label_zeroed --fault "
+                                  "clock_offset=2 --json '{}'",
+                                  clean_db.string(), roc.string()),
+                      c.log),
+              0)
+        << read_all(c.log);
+    const auto roc_json = read_json_file(roc);
+    for (const auto& k : roc_json.at("cases")) {
+      for (const auto& p : k.at("points"))
+        if (p.at("scale") == 1.0) {
+          EXPECT_EQ(p.at("detected"), p.at("fault_frames")) << k.dump();
+          EXPECT_EQ(p.at("false_alarms"), 0) << k.dump();
+        }
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Fixtures, ValidateFaults,

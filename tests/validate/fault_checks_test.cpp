@@ -1,7 +1,8 @@
 // The named-fault checks (validate/fault_checks.h) on sequences built here:
 // a smooth head path with a rig worn on it and a body hanging from the head,
 // so every statistic's truth is known. The store-driven chain is
-// tests/e2e/validate_faults_test.cpp.
+// tests/e2e/validate_faults_test.cpp. Fault injection (validate/fault_injection.h)
+// and the ROC (validate/roc.h) are checked here on the same sequences.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,6 +10,8 @@
 
 #include "core/error.h"
 #include "validate/fault_checks.h"
+#include "validate/fault_injection.h"
+#include "validate/roc.h"
 
 namespace egocap::validate {
 namespace {
@@ -172,6 +175,127 @@ TEST(FaultChecks, OptionsOutOfRangeNameTheField) {
   o = FaultCheckOptions();
   o.spike_min_m = -1;
   EXPECT_THROW(check_faults(walk(20), o), InputError);
+}
+
+TEST(FaultInjection, EachKindChangesOnlyItsFramesAndItsCheckNamesThem) {
+  const SequenceEvidence clean = walk(300);
+  const std::vector<FaultSpec> specs = {{FaultKind::kRigTranslation, 8, 20}, {FaultKind::kRigRotation, 1, 20},
+                                        {FaultKind::kLabelMoved, 20, 20},    {FaultKind::kLabelZeroed, 0, 20},
+                                        {FaultKind::kLabelFrozen, 0, 20},    {FaultKind::kLeftRightSwap, 0, 20}};
+  for (const auto& spec : specs) {
+    SequenceEvidence s = clean;
+    const auto faults = inject_faults(s, spec, 7);
+    ASSERT_EQ(faults.size(), 20u) << spec.to_string();
+    std::set<int64_t> frames, near;
+    int64_t previous = -100;
+    for (const auto& f : faults) {
+      EXPECT_GE(f.frames.front(), 12) << f.description;
+      EXPECT_LE(f.frames.back(), 287) << f.description;
+      EXPECT_GE(f.frames.front() - previous, 9) << f.description;  // apart: the checks' neighbourhoods do not overlap
+      previous = f.frames.back();
+      EXPECT_EQ(f.frames.size(), spec.kind == FaultKind::kLabelFrozen ? 2u : 1u) << f.description;
+      for (const int64_t i : f.frames) {
+        frames.insert(i);
+        for (int d = -3; d <= 3; ++d) near.insert(i + d);
+      }
+    }
+    // Nothing else changed.
+    for (size_t i = 0; i < s.frames.size(); ++i) {
+      const bool changed = s.frames[i].world_from_rig->translation != clean.frames[i].world_from_rig->translation ||
+                           s.frames[i].world_from_rig->rotation.coeffs() != clean.frames[i].world_from_rig->rotation.coeffs() ||
+                           *s.frames[i].labels_in_world != *clean.frames[i].labels_in_world;
+      EXPECT_EQ(changed, frames.count(static_cast<int64_t>(i)) > 0) << spec.to_string() << " frame " << i;
+    }
+    // The expected check flags every fault frame, and nothing flags a frame far from one.
+    const FaultReport r = check_faults(s);
+    EXPECT_EQ(flagged(r, std::string(expected_check(spec.kind))), frames) << spec.to_string() << ": " << r.brief();
+    for (const auto& v : r.verdicts)
+      if (v.flagged) {
+        EXPECT_TRUE(near.count(v.index)) << spec.to_string() << ": frame " << v.index << " " << v.message;
+      }
+  }
+  // The clock: the labels 2 frames late, every frame; validate's estimate is the injected lag.
+  SequenceEvidence late = clean;
+  const auto offset = inject_faults(late, {FaultKind::kClockOffset, 2, 1}, 7);
+  ASSERT_EQ(offset.size(), 1u);
+  EXPECT_EQ(offset[0].frames.size(), 300u);
+  const FaultReport r = check_faults(late);
+  EXPECT_NEAR(r.offset.offset_s, 2 / kRate, 3e-4);
+  EXPECT_EQ(static_cast<int>(flagged(r, "mocap_offset").size()), 300);
+  // The same seed, the same faults; another seed, others.
+  SequenceEvidence a = clean, b = clean, c = clean;
+  const auto fa = inject_faults(a, {FaultKind::kLabelMoved, 10, 5}, 3), fb = inject_faults(b, {FaultKind::kLabelMoved, 10, 5}, 3),
+             fc = inject_faults(c, {FaultKind::kLabelMoved, 10, 5}, 4);
+  for (size_t k = 0; k < fa.size(); ++k) EXPECT_EQ(fa[k].description, fb[k].description);
+  EXPECT_NE(fa[0].description + fa[1].description, fc[0].description + fc[1].description);
+}
+
+TEST(FaultInjection, SpecsParseAndBadOnesAreNamed) {
+  const FaultSpec a = FaultSpec::parse("rig_translation=8x20", "--fault");
+  EXPECT_EQ(a.kind, FaultKind::kRigTranslation);
+  EXPECT_EQ(a.size, 8);
+  EXPECT_EQ(a.count, 20);
+  EXPECT_EQ(a.to_string(), "rig_translation=8x20");
+  const FaultSpec b = FaultSpec::parse("label_zeroed x5", "--fault");
+  EXPECT_EQ(b.kind, FaultKind::kLabelZeroed);
+  EXPECT_EQ(b.count, 5);
+  EXPECT_EQ(FaultSpec::parse("clock_offset=-1.5", "--fault").size, -1.5);
+  const auto message = [](const std::string& text) {
+    try {
+      FaultSpec::parse(text, "--fault");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message("bogus=3").find("unknown fault kind 'bogus' (one of clock_offset, rig_translation"), std::string::npos);
+  EXPECT_NE(message("label_moved").find("label_moved needs a size in cm"), std::string::npos);
+  EXPECT_NE(message("left_right_swap=3").find("left_right_swap takes no size"), std::string::npos);
+  EXPECT_NE(message("rig_translation=8x0").find("the count after 'x' must be a whole number >= 1, got '0'"),
+            std::string::npos);
+  EXPECT_NE(message("rig_rotation=one").find("the size must be a number of deg, got 'one'"), std::string::npos);
+  SequenceEvidence s = walk(40);
+  try {
+    inject_faults(s, {FaultKind::kRigTranslation, 5, 3}, 1);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("3 faults need 51 frames with an ok rig pose and labels"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(inject_faults(s, {FaultKind::kRigTranslation, -5, 1}, 1), InputError);
+  EXPECT_THROW(inject_faults(s, {FaultKind::kClockOffset, 30, 1}, 1), InputError);
+}
+
+TEST(Roc, DetectionAndFalseAlarmsOverTheThresholdScales) {
+  RocOptions o;
+  o.cases = {{FaultKind::kRigTranslation, 8, 10}, {FaultKind::kLabelMoved, 10, 10}, {FaultKind::kClockOffset, 1, 1}};
+  o.scales = {0.5, 1.0, 2.0, 4.0};
+  o.quiet = true;
+  const RocResult r = measure_roc({walk(130)}, o);
+  ASSERT_EQ(r.sequences.size(), 1u);
+  EXPECT_EQ(r.sequences[0].clean_flagged, 0);
+  EXPECT_NEAR(r.sequences[0].clock.offset_s, 0, 2e-4);
+  ASSERT_EQ(r.cases.size(), 3u);
+  for (const auto& c : r.cases) {
+    ASSERT_EQ(c.points.size(), 4u);
+    const RocPoint& one = c.points[1];
+    EXPECT_EQ(one.scale, 1.0);
+    EXPECT_EQ(one.detected, one.fault_frames) << c.spec.to_string();  // each found at the default thresholds
+    EXPECT_EQ(one.false_alarms, 0) << c.spec.to_string();
+    EXPECT_EQ(one.clean_frames, 130) << c.spec.to_string();
+    for (size_t k = 1; k < c.points.size(); ++k) {  // stricter thresholds find no more
+      EXPECT_LE(c.points[k].detected, c.points[k - 1].detected) << c.spec.to_string();
+      EXPECT_LE(c.points[k].false_alarms, c.points[k - 1].false_alarms) << c.spec.to_string();
+    }
+    EXPECT_EQ(c.other_flags, 0) << c.spec.to_string();
+  }
+  EXPECT_EQ(r.cases[0].points[1].fault_frames, 10);
+  EXPECT_EQ(r.cases[2].points[1].fault_frames, 130);  // a clock offset: every frame
+  EXPECT_LT(r.cases[1].points[3].detected, 10);       // 4x the spike thresholds miss 10 cm spikes
+  const auto j = r.to_json();
+  EXPECT_EQ(j["cases"][0]["points"][1]["detection_percent"], 100.0);
+  EXPECT_NE(r.table().find("rig_translation 8 mm"), std::string::npos) << r.table();
+  EXPECT_THROW(scaled_thresholds(o.checks, "label_on_body", 2), InputError);
 }
 
 }  // namespace
