@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <map>
+#include <type_traits>
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
@@ -556,6 +557,69 @@ void check_tracker_agreement(const SequenceEvidence& s, const FaultCheckOptions&
 }
 
 }  // namespace
+
+namespace {
+/// The lens's distortion centre (u, v), pixels.
+Vec2 lens_centre(const CameraModel& model) {
+  return std::visit(
+      [](const auto& m) -> Vec2 {
+        if constexpr (std::is_same_v<std::decay_t<decltype(m)>, OCamCamera>) return Vec2(m.yc, m.xc);  // xc: row
+        else return Vec2(m.cx, m.cy);
+      },
+      model);
+}
+bool same_lens(const CameraModel& a, const CameraModel& b) {
+  const auto* x = std::get_if<OCamCamera>(&a);
+  const auto* y = std::get_if<OCamCamera>(&b);
+  if (x && y)
+    return x->pol == y->pol && x->invpol == y->invpol && x->xc == y->xc && x->yc == y->yc && x->c == y->c &&
+           x->d == y->d && x->e == y->e && x->width == y->width && x->height == y->height;
+  const auto* p = std::get_if<PinholeCamera>(&a);
+  const auto* q = std::get_if<PinholeCamera>(&b);
+  return p && q && p->fx == q->fx && p->fy == q->fy && p->cx == q->cx && p->cy == q->cy && p->distortion == q->distortion;
+}
+}  // namespace
+
+std::array<LensCheck, 2> check_lens_files(const LensEvidence& left, const LensEvidence& right, double margin_px,
+                                          double max_own_px) {
+  const LensEvidence* cams[2] = {&left, &right};
+  std::array<LensCheck, 2> out;
+  for (int k = 0; k < 2; ++k)
+    if (cams[k]->circle_centre_px) {
+      out[k].own_px = (*cams[k]->circle_centre_px - lens_centre(cams[k]->model)).norm();
+      out[k].crossed_px = (*cams[k]->circle_centre_px - lens_centre(cams[1 - k]->model)).norm();
+    }
+  const bool both = cams[0]->circle_centre_px && cams[1]->circle_centre_px;
+  const bool same = same_lens(left.model, right.model);
+  const bool exchanged = both && !same && out[0].crossed_px + margin_px < out[0].own_px &&
+                         out[1].crossed_px + margin_px < out[1].own_px;
+  for (int k = 0; k < 2; ++k) {
+    LensCheck& c = out[k];
+    const std::string& me = cams[k]->camera;
+    const std::string& other = cams[1 - k]->camera;
+    if (!cams[k]->circle_centre_px) {
+      c.message = fmt::format("{}: no image circle measured in its frames (the lens covers the sensor?)", me);
+      continue;
+    }
+    const std::string figures = fmt::format("{}'s image circle is {:.1f} px from its lens file's centre, {:.1f} px from "
+                                            "{}'s",
+                                            me, c.own_px, c.crossed_px, other);
+    if (same) {
+      c.flagged = true;
+      c.message = fmt::format("{} and {} have the same lens file (one camera's calibration given to both); {}", left.camera,
+                              right.camera, figures);
+    } else if (exchanged) {
+      c.flagged = true;
+      c.message = figures + ": the two cameras' lens files (or their image folders) are exchanged?";
+    } else if (c.own_px > max_own_px) {
+      c.flagged = true;
+      c.message = fmt::format("{} (above {:.0f} px): its lens file is not this lens's", figures, max_own_px);
+    } else {
+      c.message = figures;
+    }
+  }
+  return out;
+}
 
 OnBody labels_on_body(const cv::Mat& alpha, const std::vector<Vec2>& uv_px, int radius_px) {
   if (alpha.type() != CV_32F) throw_input_error("labels_on_body", "expected a CV_32F matte, got type {}", alpha.type());

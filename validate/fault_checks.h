@@ -177,6 +177,32 @@ struct OnBody {
 };
 OnBody labels_on_body(const cv::Mat& alpha, const std::vector<Vec2>& uv_px, int radius_px);
 
+/// The lens check (validate.h "fisheye_lens"): a fisheye lens lights a disc of
+/// the sensor centred (to a fraction of a pixel in synth; within a few pixels
+/// on a real lens) on its distortion centre, and two lenses, even of one make,
+/// differ by pixels there. Per camera, the image circle measured in its own
+/// frames (core/image_circle.h) against the centre of its lens file (`own_px`)
+/// and of the other camera's (`crossed_px`). Flagged (both cameras):
+///   - the two lens files are one (the same polynomials and centre: one
+///     camera's calibration given to both);
+///   - exchanged: each camera's circle nearer the other's lens by more than
+///     `margin_px` (the lens files, or the image folders, exchanged);
+/// and one camera alone when its circle is `max_own_px` from its lens's
+/// centre (a lens file of some other lens). A camera whose circle was not
+/// measured (no black border) is not scored.
+struct LensCheck {
+  double own_px = NAN, crossed_px = NAN;
+  bool flagged = false;
+  std::string message;
+};
+struct LensEvidence {
+  std::string camera;
+  CameraModel model;
+  std::optional<Vec2> circle_centre_px;   ///< measured in the camera's frames
+};
+std::array<LensCheck, 2> check_lens_files(const LensEvidence& left, const LensEvidence& right, double margin_px = 1.0,
+                                          double max_own_px = 8.0);
+
 /// Runs every check on one sequence. InputError when options are out of range.
 FaultReport check_faults(const SequenceEvidence& sequence, const FaultCheckOptions& options = {});
 

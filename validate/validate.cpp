@@ -1,5 +1,6 @@
 #include "validate/validate.h"
 
+#include <array>
 #include <cmath>
 #include <future>
 #include <map>
@@ -10,6 +11,7 @@
 #include "core/camera_io.h"
 #include "core/error.h"
 #include "core/frame_source.h"
+#include "core/image_circle.h"
 #include "core/progress.h"
 
 namespace egocap::validate {
@@ -41,6 +43,12 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
   };
   std::vector<Checked> checked;
   const auto frames = store.frames(sequence_id);
+  // The lens check's image circles: every camera's frames at about kLensFrames
+  // places over the sequence, into one lit mask each.
+  constexpr int kLensFrames = 24;
+  ImageCircleMeter meters[2];
+  const int64_t lens_step = std::max<int64_t>(1, static_cast<int64_t>(frames.size()) / (kLensFrames * o.image_stride));
+  int64_t seen = 0;
   for (const auto& f : frames) {
     progress.advance(1);
     if (f.row.index % o.image_stride != 0) continue;
@@ -55,12 +63,19 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
           uv[k].push_back(l.uv_px);
     if (paths[0].empty() || paths[1].empty() || (uv[0].empty() && uv[1].empty())) continue;
     cv::Mat alpha[2];
+    const bool for_lens = seen++ % lens_step == 0;
+    // One camera's image, keyed (and added to its lens meter): each camera on its own thread.
+    const auto read_and_key = [&](int k) {
+      const cv::Mat image = readers[k].read(root / paths[k]);
+      if (for_lens) meters[k].add(image, paths[k]);
+      return o.matte(image);
+    };
     try {
       // The two views' decode and key on two threads (the machine's cores).
-      auto right = std::async(std::launch::async, [&] { return o.matte(readers[1].read(root / paths[1])); });
+      auto right = std::async(std::launch::async, [&] { return read_and_key(1); });
       std::optional<InputError> left_error;
       try {
-        alpha[0] = o.matte(readers[0].read(root / paths[0]));
+        alpha[0] = read_and_key(0);
       } catch (const InputError& e) {
         left_error = e;
       }
@@ -89,6 +104,20 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
     crossed_better += crossed >= own + 0.2 ? 1 : 0;
   }
   const bool exchanged = scored > 0 && 2 * crossed_better > scored;
+  // The lens files against the image circles.
+  std::array<LensCheck, 2> lens;
+  {
+    LensEvidence e[2];
+    for (int k = 0; k < 2; ++k) {
+      e[k].camera = cams[k]->row.name;
+      e[k].model = camera_model_from_json(cams[k]->row.model, "camera " + cams[k]->row.name);
+      if (meters[k].frames() > 0)
+        if (const auto m = meters[k].measure(); m.circle) e[k].circle_centre_px = m.circle->centre_px;
+    }
+    lens = check_lens_files(e[0], e[1]);
+    for (int k = 0; k < 2; ++k)
+      if (lens[k].flagged) spdlog::warn("validate: {}: {}", name, lens[k].message);
+  }
   for (const auto& c : checked) {
     for (int k = 0; k < 2; ++k) {
       if (c.own[k].labels == 0) continue;
@@ -101,6 +130,9 @@ void check_images(const storage::Store& store, storage::SequenceId sequence_id, 
                                         : "");
       report.verdicts.push_back(std::move(v));
     }
+    for (int k = 0; k < 2; ++k)
+      if (std::isfinite(lens[k].own_px))
+        report.verdicts.push_back({c.index, "fisheye_lens", lens[k].own_px, lens[k].flagged, lens[k].message, cams[k]->row.name});
     if (scored == 0) continue;
     FrameVerdict x{c.index, "fisheye_images_exchanged", 0, exchanged, "", ""};
     const double own = c.own_fraction(), crossed = c.crossed_fraction();

@@ -30,6 +30,12 @@
 //     in most checked frames the crossed pairing fits better by 0.2 or more,
 //     the two cameras' image folders (or manifest entries) are exchanged, and
 //     every checked frame is flagged with that reason.
+//   fisheye_lens (per camera and frame checked; value: pixels) — the image
+//     circle measured in the camera's checked frames (about 24 spread over the
+//     sequence) against its lens file's centre and the other camera's
+//     (fault_checks.h check_lens_files): the same file on both cameras, the two
+//     exchanged, or a file of another lens; every checked frame gets the
+//     sequence's verdict.
 // Images that are missing or do not decode are skipped (annotate recorded
 // their status).
 
@@ -48,7 +54,7 @@ namespace egocap::validate {
 /// Every check validate stores (qc_results' check_name); a rerun replaces these.
 inline constexpr const char* kValidateChecks[] = {"mocap_offset",  "rig_glitch",        "left_right_swap",
                                                   "mocap_joint",   "label_on_body",     "tracker_agreement",
-                                                  "fisheye_images_exchanged"};
+                                                  "fisheye_images_exchanged", "fisheye_lens"};
 
 struct ValidateOptions {
   std::optional<std::string> session, sequence;  ///< only these (default: every capture sequence)

@@ -323,6 +323,46 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     EXPECT_EQ(views_flagged, 0) << flagged_text(ok);
     EXPECT_GT(min_on_body, 0.85);  // measured 0.882 (15 of 17) on both; 1.000 over 600 views at 1280x1024 (seed 4)
     EXPECT_TRUE(flagged_frames(ok, "fisheye_images_exchanged").empty());
+    // The lens files: each camera's image circle on its own lens's centre.
+    {
+      const auto [lens_views, lens_flagged, lens_min] = fraction_stats(ok, "fisheye_lens");
+      double lens_max = 0;
+      for (const auto& v : ok.verdicts)
+        if (v.check == "fisheye_lens") lens_max = std::max(lens_max, v.value);
+      std::printf("%s lens files as stored: %d views, %d flagged, circle %.3f-%.3f px from the lens centre\n",
+                  fixture.c_str(), lens_views, lens_flagged, lens_min, lens_max);
+      EXPECT_EQ(lens_views, 2 * 14);
+      EXPECT_EQ(lens_flagged, 0) << flagged_text(ok);
+      EXPECT_LT(lens_max, 0.5);  // measured 0.006-0.017 px (synth's circle is its lens's)
+    }
+    // The two lens files exchanged (as ingest would store a manifest that names
+    // them the wrong way round), then one camera's given to both.
+    for (const bool same_file : {false, true}) {
+      const fs::path db = c.dir / "lenses.db";
+      fs::remove(db);
+      fs::copy_file(c.dir / "clean.db", db);
+      storage::Store store = storage::Store::open(db);
+      const auto session = store.sessions().at(0).id;
+      auto left = store.get_camera(*store.find_camera(session, "fisheye_left"));
+      auto right = store.get_camera(*store.find_camera(session, "fisheye_right"));
+      const nlohmann::json left_model = left.model;
+      left.model = right.model;
+      if (!same_file) right.model = left_model;
+      store.upsert_camera(left);
+      store.upsert_camera(right);
+      const auto r = validate::run_validate(store, o).sequences.at(0).report;
+      const auto [lviews, lflagged, lmin] = fraction_stats(r, "fisheye_lens");
+      std::printf("%s lens files %s: %d of %d views flagged\n", fixture.c_str(), same_file ? "the same" : "exchanged",
+                  lflagged, lviews);
+      EXPECT_EQ(lflagged, 2 * 14) << flagged_text(r);
+      for (const auto& v : r.verdicts)
+        if (v.check == "fisheye_lens" && v.flagged) {
+          EXPECT_NE(v.message.find(same_file ? "have the same lens file" : "lens files (or their image folders) are exchanged"),
+                    std::string::npos)
+              << v.message;
+          break;
+        }
+    }
 
     const fs::path db = c.dir / "exchanged.db";
     fs::remove(db);

@@ -177,6 +177,38 @@ TEST(FaultChecks, OptionsOutOfRangeNameTheField) {
   EXPECT_THROW(check_faults(walk(20), o), InputError);
 }
 
+TEST(FaultChecks, LensFilesAgainstTheImageCircles) {
+  OCamCamera a;
+  a.width = 640, a.height = 512;
+  a.pol = {-165, 0, 0.0023};
+  a.invpol = {251, 152, 4};
+  a.xc = 258.0, a.yc = 319.2;  // row, column
+  OCamCamera b = a;
+  b.pol[0] = -163;
+  b.xc = 253.6, b.yc = 319.8;
+  const Vec2 ca(319.2, 258.0), cb(319.8, 253.6);  // the lenses' circles' centres (u, v)
+  const auto run = [](const OCamCamera& l, const OCamCamera& r, std::optional<Vec2> cl, std::optional<Vec2> cr) {
+    return check_lens_files({"fisheye_left", l, cl}, {"fisheye_right", r, cr});
+  };
+  auto v = run(a, b, ca + Vec2(0.3, -0.2), cb);  // as it should be
+  EXPECT_FALSE(v[0].flagged || v[1].flagged) << v[0].message;
+  EXPECT_NEAR(v[0].own_px, 0.36, 0.01);
+  EXPECT_NEAR(v[1].crossed_px, (cb - ca).norm(), 1e-9);
+  v = run(b, a, ca, cb);  // the files exchanged
+  EXPECT_TRUE(v[0].flagged && v[1].flagged);
+  EXPECT_NE(v[1].message.find("lens files (or their image folders) are exchanged"), std::string::npos) << v[1].message;
+  v = run(a, a, ca, cb);  // one camera's file on both
+  EXPECT_TRUE(v[0].flagged && v[1].flagged);
+  EXPECT_NE(v[0].message.find("have the same lens file"), std::string::npos) << v[0].message;
+  v = run(a, b, ca, cb + Vec2(9, 0));  // the right one's file is another lens's
+  EXPECT_FALSE(v[0].flagged);
+  EXPECT_TRUE(v[1].flagged);
+  EXPECT_NE(v[1].message.find("its lens file is not this lens's"), std::string::npos) << v[1].message;
+  v = run(b, a, std::nullopt, cb);  // no circle in the left frames: nothing to say there, nor of an exchange
+  EXPECT_TRUE(std::isnan(v[0].own_px));
+  EXPECT_FALSE(v[0].flagged || v[1].flagged) << v[1].message;
+}
+
 TEST(FaultInjection, EachKindChangesOnlyItsFramesAndItsCheckNamesThem) {
   const SequenceEvidence clean = walk(300);
   const std::vector<FaultSpec> specs = {{FaultKind::kRigTranslation, 8, 20}, {FaultKind::kRigRotation, 1, 20},
