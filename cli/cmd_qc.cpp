@@ -1,11 +1,16 @@
 // egocap qc report --db FILE --out DIR [--truth SESSION_DIR]   the QC report (viewer/qc_report.h)
 // egocap qc inject --db FILE --out FILE --fault SPEC...          known faults in a copy (validate/fault_injection.h)
 // egocap qc roc --db FILE [--db FILE...]                          validate's checks against injected faults (validate/roc.h)
+// egocap qc session SESSION_DIR                                   the studio floor's pre-flight (capture/session_preflight.h)
 
 #include <algorithm>
 #include <iostream>
 
+#include <fmt/format.h>
+
+#include "capture/session_preflight.h"
 #include "cli/registry.h"
+#include "core/error.h"
 #include "core/json_io.h"
 #include "storage/store.h"
 #include "validate/fault_injection.h"
@@ -127,8 +132,45 @@ void register_qc_roc(CLI::App& root) {
   });
 }
 
+/// A pre-flight that found problems: exit 3, as validate --fail-on-fault.
+class PreflightFailed : public egocap::Error {
+ public:
+  using Error::Error;
+  int exit_code() const override { return 3; }
+};
+
+void register_qc_session(CLI::App& root) {
+  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  static std::string session, json_path;
+  static egocap::capture::PreflightOptions opt;
+  CLI::App* c = qc->add_subcommand(
+      "session",
+      "Pre-flight a recording session before ingest: every frame present, every calibration file readable and of its "
+      "frames' size, the rig's board seen by >= 2 static cameras in what fraction of frames, each lens's calibration "
+      "coverage of its field of view; exit 3 when a problem is found");
+  c->add_option("session", session, "the session folder (or its session.json)")->required();
+  c->add_option("--json", json_path, "also write the figures and problems as JSON here");
+  c->add_option("--board-stride", opt.board_stride, "check the board in every N-th capture frame")->capture_default_str();
+  c->add_option("--lens-frames", opt.max_lens_frames, "fisheye calibration frames checked per lens")->capture_default_str();
+  c->add_option("--min-two-view", opt.min_two_view_fraction,
+                "the fraction of sampled frames whose board >= 2 static cameras must see")
+      ->capture_default_str();
+  c->add_option("--min-lens-coverage", opt.min_lens_coverage, "the fraction of a lens's field of view the calibration "
+                "board must reach (6 rings x 12 sectors)")
+      ->capture_default_str();
+  c->callback([] {
+    opt.quiet = egocap::cli::quiet();
+    const auto report = egocap::capture::preflight_session(session, opt);
+    if (!json_path.empty()) egocap::write_json_file(json_path, report.to_json());
+    std::cout << report.text();
+    if (!report.ok())
+      throw PreflightFailed(fmt::format("qc session: {} problem(s) in {}", report.problems.size(), session));
+  });
+}
+
 }  // namespace
 
 EGOCAP_REGISTER_COMMANDS(67, register_qc);
+EGOCAP_REGISTER_COMMANDS(70, register_qc_session);
 EGOCAP_REGISTER_COMMANDS(69, register_qc_roc);
 EGOCAP_REGISTER_COMMANDS(68, register_qc_inject);
