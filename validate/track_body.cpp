@@ -281,10 +281,24 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
         tracker::PoseEnergy energy(body, views, topt.energy);
         if (detections) energy.set_detections(detections->for_frame(static_cast<int>(frames[i].row.index), cam_names));
         if (prev1) energy.set_previous_poses(prev1, prev2 ? prev2 : prev1);
+        const tracker::Pose annotation = mocap_pose(i);
         const tracker::Pose start = options.init == BodyInit::kMocap || !prev1
-                                        ? jittered(mocap_pose(i), options, frames[i].row.index)
+                                        ? jittered(annotation, options, frames[i].row.index)
                                         : *prev1;
         const tracker::FrameResult r = tracker::solve_pose(energy, start, topt, static_cast<std::uint64_t>(frames[i].row.index));
+        // The same energy at the annotation's pose (the mocap's, fitted with the
+        // mount held): validate and the QC report set the two side by side.
+        const tracker::EnergyTerms at_annotation = energy.evaluate(annotation);
+        storage::BodyPoseRow annotation_row;
+        annotation_row.frame = fid;
+        annotation_row.source = "annotation";
+        annotation_row.theta_rad = annotation.theta_rad;
+        annotation_row.rig_from_head = rig_from_head;
+        annotation_row.energy_colour = at_annotation.colour;
+        annotation_row.energy_detection = at_annotation.detection;
+        annotation_row.energy_pose = at_annotation.pose;
+        annotation_row.energy_smooth = at_annotation.smooth;
+        annotation_row.settings = settings;
         storage::BodyPoseRow row;
         row.frame = fid;
         row.theta_rad = r.pose.theta_rad;
@@ -301,7 +315,8 @@ TrackBodySummary run_track_body(storage::Store& store, const TrackBodyOptions& o
         for (int l = 0; l < kNumLabels; ++l)
           joints.push_back({fid, static_cast<Label>(l), world_from_head * r.labels_in_head[static_cast<std::size_t>(l)], "tracker"});
         storage::Transaction tx(store);
-        store.upsert_body_poses(std::span<const storage::BodyPoseRow>(&row, 1));
+        const storage::BodyPoseRow rows[2] = {row, annotation_row};
+        store.upsert_body_poses(std::span<const storage::BodyPoseRow>(rows, 2));
         store.upsert_mocap_joints(joints);
         tx.commit();
         prev2 = prev1;

@@ -21,8 +21,10 @@
 // backdrop layer) as the median of what `backdrop_alpha` calls background.
 // Gaussian sizes keep the model's (annotate's girth fit is not stored).
 //
-// Results: one storage::BodyPoseRow per tracked frame (source "tracker") and
-// the 18 labels of the solved pose in mocap_joints (source "tracker", world
+// Results: one storage::BodyPoseRow per tracked frame (source "tracker"), one
+// with the same frame's energy at the annotation's pose (source "annotation":
+// the mocap's pose, fitted with the mount held, not optimised; iterations 0)
+// and the 18 labels of the solved pose in mocap_joints (source "tracker", world
 // frame), written per frame in one transaction each. Resumable: frames whose
 // row was made with the same settings are skipped; `--init previous` takes
 // its start and E_smooth's previous poses from the stored rows, so a resumed

@@ -94,6 +94,8 @@ struct Frame {
   std::vector<std::optional<Points>> tracker;      ///< per camera: the tracker's joints projected
   std::vector<std::optional<Points>> truth;        ///< per camera, with --truth
   std::vector<std::string> image_paths;            ///< per camera, relative to the session root; empty: none
+  /// The tracker's colour energy at its pose and at the annotation's (track-body; NaN: not tracked).
+  double colour_energy_tracker = NAN, colour_energy_annotation = NAN;
   std::map<std::string, QcValue> checks;           ///< frame checks by name
   std::map<std::pair<std::string, int>, QcValue> view_checks;  ///< (check, camera index)
   int flags() const {
@@ -209,6 +211,25 @@ SequenceData read_sequence(const storage::Store& store, storage::SequenceId id, 
         }
       f.tracker[k] = p;
     }
+  }
+
+  // The tracker's colour energies.
+  for (const char* source : {"tracker", "annotation"})
+    for (const auto& p : store.body_poses(id, source)) {
+      const auto it = frame_of_id.find(p.frame.value);
+      if (it == frame_of_id.end()) continue;
+      (std::string(source) == "tracker" ? d.frames[it->second].colour_energy_tracker
+                                        : d.frames[it->second].colour_energy_annotation) = p.energy_colour;
+    }
+  for (const auto& f : d.frames)
+    if (std::isfinite(f.colour_energy_tracker) && std::isfinite(f.colour_energy_annotation)) {
+      ++d.qc.energy_frames;
+      d.qc.colour_energy_tracker_mean += f.colour_energy_tracker;
+      d.qc.colour_energy_annotation_mean += f.colour_energy_annotation;
+    }
+  if (d.qc.energy_frames > 0) {
+    d.qc.colour_energy_tracker_mean /= d.qc.energy_frames;
+    d.qc.colour_energy_annotation_mean /= d.qc.energy_frames;
   }
 
   // validate's verdicts.
@@ -330,13 +351,15 @@ std::string polyline(const std::vector<std::pair<double, double>>& pts, const ch
 }
 
 /// A lane with a y axis from 0 to `top` (its label and top value at the left).
-std::string lane_frame(const Axes& a, double y0, const std::string& title, double top, const std::string& unit) {
+std::string lane_frame(const Axes& a, double y0, const std::string& title, double top, const std::string& unit,
+                       const std::string& bottom = "0") {
   std::string s = fmt::format(R"(<rect x="{:.1f}" y="{:.1f}" width="{:.1f}" height="{:.1f}" fill="#fafafa" stroke="#ccc"/>)",
                               a.x0, y0, a.width, a.height);
   s += fmt::format(R"(<text x="4" y="{:.1f}" class="lane">{}</text>)", y0 + 12, escape(title));
   s += fmt::format(R"(<text x="{:.1f}" y="{:.1f}" class="tick" text-anchor="end">{} {}</text>)", a.x0 - 4, y0 + 24,
-                   fixed(top, top < 10 ? 1 : 0), escape(unit));
-  s += fmt::format(R"(<text x="{:.1f}" y="{:.1f}" class="tick" text-anchor="end">0</text>)", a.x0 - 4, y0 + a.height);
+                   top < 10 ? fmt::format("{:.3g}", top) : fixed(top, 0), escape(unit));
+  s += fmt::format(R"(<text x="{:.1f}" y="{:.1f}" class="tick" text-anchor="end">{}</text>)", a.x0 - 4, y0 + a.height,
+                   escape(bottom));
   return s;
 }
 
@@ -398,6 +421,30 @@ std::string timelines(const SequenceData& d) {
                           escape(d.cameras[c].name));
     }
     body += marks;
+    y += a.height + 10;
+  }
+  // The colour energy at the annotation's pose and at the tracker's.
+  bool any_energy = false;
+  for (const auto& f : d.frames) any_energy |= std::isfinite(f.colour_energy_annotation);
+  if (any_energy) {
+    double lo = INFINITY, hi = -INFINITY;
+    for (const auto& f : d.frames)
+      for (const double e : {f.colour_energy_tracker, f.colour_energy_annotation})
+        if (std::isfinite(e)) lo = std::min(lo, e), hi = std::max(hi, e);
+    const double span = std::max(1e-9, hi - lo);
+    body += lane_frame(a, y, "colour energy", hi, "", fmt::format("{:.3g}", lo));
+    const std::pair<const char*, bool> series[2] = {{"#6a1b9a", true}, {"#00838f", false}};
+    for (const auto& [colour, annotation] : series) {
+      std::vector<std::pair<double, double>> pts;
+      for (const auto& f : d.frames) {
+        const double e = annotation ? f.colour_energy_annotation : f.colour_energy_tracker;
+        if (std::isfinite(e)) pts.emplace_back(a.x(f.index), y + a.height * (1 - (e - lo) / span));
+      }
+      body += polyline(pts, colour);
+    }
+    body += fmt::format(R"(<text x="{:.1f}" y="{:.1f}" class="tick" fill="#6a1b9a">at the annotation's pose</text>)"
+                        R"(<text x="{:.1f}" y="{:.1f}" class="tick" fill="#00838f">at the tracker's</text>)",
+                        a.x0 + a.width - 150.0, y + 12, a.x0 + a.width - 150.0, y + 24);
     y += a.height + 10;
   }
   // The flags, one lane per check.
@@ -510,6 +557,9 @@ std::string frame_reasons(const SequenceData& d, const Frame& f) {
     if (k.first == "tracker_agreement")
       tracker += fmt::format(", {} {} px", escape(d.cameras[static_cast<size_t>(k.second)].name), fixed(v.value));
   if (!tracker.empty()) tracker = "; labels ↔ tracker" + tracker;
+  if (std::isfinite(f.colour_energy_annotation))
+    tracker += fmt::format("; colour energy {:.3g} at the annotation's pose, {:.3g} at the tracker's",
+                           f.colour_energy_annotation, f.colour_energy_tracker);
   else if (d.qc.tracked && !f.tracker.empty() && !f.tracker[0]) tracker = "; the tracker has no pose at this frame";
   return fmt::format("<p class=\"frameinfo\">{}{}</p><ul>{}</ul>", escape(rig), tracker, s);
 }
@@ -554,6 +604,10 @@ std::string sequence_html(const SequenceData& d, const QcReportOptions& o) {
     s += "<b>validate has not run on this sequence</b> (egocap validate --db …). ";
   if (q.clock_offset_s) s += fmt::format("Mocap clock: {}. ", escape(q.clock_message));
   s += q.tracked ? "The tracker (track-body) ran." : "The tracker (track-body) has not run.";
+  if (q.energy_frames > 0)
+    s += fmt::format(" Its colour energy (lower: the images fit better), mean over {} frames: {:.3g} at the annotation's "
+                     "pose, {:.3g} at its own.",
+                     q.energy_frames, q.colour_energy_annotation_mean, q.colour_energy_tracker_mean);
   s += "</p>";
   if (!q.flags_per_check.empty()) {
     s += "<table class=\"checks\"><tr><th>check</th><th>frames flagged</th><th>first reason</th></tr>";
@@ -691,6 +745,10 @@ nlohmann::json QcReport::to_json() const {
                     {"clock_offset_s", q.clock_offset_s ? nlohmann::json(*q.clock_offset_s) : nlohmann::json()},
                     {"clock", q.clock_message},
                     {"tracked", q.tracked},
+                    {"colour_energy",
+                     {{"frames", q.energy_frames},
+                      {"annotation_mean", q.energy_frames ? nlohmann::json(q.colour_energy_annotation_mean) : nlohmann::json()},
+                      {"tracker_mean", q.energy_frames ? nlohmann::json(q.colour_energy_tracker_mean) : nlohmann::json()}}},
                     {"flagged_frames", q.flagged_frames},
                     {"worst_frames", q.worst_frames},
                     {"labels", labels},

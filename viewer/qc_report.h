@@ -22,7 +22,8 @@
 // inline SVG, thumbnails PNG as data: URLs). Per sequence: a verdict (pass,
 // review: some frames flagged, not validated: validate has not run), the
 // per-check counts, timelines (rig-pose RMS and status, tracker agreement per
-// camera, the flags per check), the worst frames with both fisheye views and
+// camera, the tracker's colour energy at the annotation's pose and at its own,
+// the flags per check), the worst frames with both fisheye views and
 // the labels (visible / occluded), the tracker's joints and the skeleton drawn
 // on them, and per-label tables (distance to the tracker; with truth, error
 // and PCK).
@@ -78,6 +79,10 @@ struct SequenceQc {
   std::optional<double> clock_offset_s;                 ///< validate's mocap clock estimate (δ), when it made one
   std::string clock_message;
   bool tracked = false;                                 ///< track-body's joints are in the store
+  /// track-body's colour energy (tracker/energy.h E_color) at the annotation's
+  /// pose and at the tracker's, mean over the frames with both.
+  int energy_frames = 0;
+  double colour_energy_annotation_mean = 0, colour_energy_tracker_mean = 0;
   std::vector<int64_t> worst_frames;                    ///< shown, worst first
   std::vector<LabelAgreement> labels;                   ///< per camera, per label
   /// Against the truth (with --truth): per fisheye camera, and pooled ("all").

@@ -195,7 +195,7 @@ TEST(TrackBodyE2E, TwoShardsMergedGiveTheRowsOfOneProcess) {
   const auto want = test::e2e::dump_store(single), got = test::e2e::dump_store(merged);
   int body_rows = 0;
   for (const auto& line : want) body_rows += line.rfind("body_poses ", 0) == 0;
-  EXPECT_EQ(body_rows, 3);
+  EXPECT_EQ(body_rows, 6);  // 3 frames, each the tracker's row and the annotation's (its energy at the mocap's pose)
   EXPECT_TRUE(want == got) << test::e2e::diff_lines(want, got);
 }
 
