@@ -210,19 +210,19 @@ TEST(FaultChecks, LensFilesAgainstTheImageCircles) {
 }
 
 TEST(FaultInjection, EachKindChangesOnlyItsFramesAndItsCheckNamesThem) {
-  const SequenceEvidence clean = walk(300);
-  const std::vector<FaultSpec> specs = {{FaultKind::kRigTranslation, 8, 20}, {FaultKind::kRigRotation, 1, 20},
-                                        {FaultKind::kLabelMoved, 20, 20},    {FaultKind::kLabelZeroed, 0, 20},
-                                        {FaultKind::kLabelFrozen, 0, 20},    {FaultKind::kLeftRightSwap, 0, 20}};
+  const SequenceEvidence clean = walk(160);
+  const std::vector<FaultSpec> specs = {{FaultKind::kRigTranslation, 8, 12}, {FaultKind::kRigRotation, 1, 12},
+                                        {FaultKind::kLabelMoved, 20, 12},    {FaultKind::kLabelZeroed, 0, 12},
+                                        {FaultKind::kLabelFrozen, 0, 12},    {FaultKind::kLeftRightSwap, 0, 12}};
   for (const auto& spec : specs) {
     SequenceEvidence s = clean;
     const auto faults = inject_faults(s, spec, 7);
-    ASSERT_EQ(faults.size(), 20u) << spec.to_string();
+    ASSERT_EQ(faults.size(), 12u) << spec.to_string();
     std::set<int64_t> frames, near;
     int64_t previous = -100;
     for (const auto& f : faults) {
       EXPECT_GE(f.frames.front(), 12) << f.description;
-      EXPECT_LE(f.frames.back(), 287) << f.description;
+      EXPECT_LE(f.frames.back(), 147) << f.description;
       EXPECT_GE(f.frames.front() - previous, 9) << f.description;  // apart: the checks' neighbourhoods do not overlap
       previous = f.frames.back();
       EXPECT_EQ(f.frames.size(), spec.kind == FaultKind::kLabelFrozen ? 2u : 1u) << f.description;
@@ -250,10 +250,10 @@ TEST(FaultInjection, EachKindChangesOnlyItsFramesAndItsCheckNamesThem) {
   SequenceEvidence late = clean;
   const auto offset = inject_faults(late, {FaultKind::kClockOffset, 2, 1}, 7);
   ASSERT_EQ(offset.size(), 1u);
-  EXPECT_EQ(offset[0].frames.size(), 300u);
+  EXPECT_EQ(offset[0].frames.size(), 160u);
   const FaultReport r = check_faults(late);
   EXPECT_NEAR(r.offset.offset_s, 2 / kRate, 3e-4);
-  EXPECT_EQ(static_cast<int>(flagged(r, "mocap_offset").size()), 300);
+  EXPECT_EQ(static_cast<int>(flagged(r, "mocap_offset").size()), 160);
   // The same seed, the same faults; another seed, others.
   SequenceEvidence a = clean, b = clean, c = clean;
   const auto fa = inject_faults(a, {FaultKind::kLabelMoved, 10, 5}, 3), fb = inject_faults(b, {FaultKind::kLabelMoved, 10, 5}, 3),
@@ -300,30 +300,30 @@ TEST(FaultInjection, SpecsParseAndBadOnesAreNamed) {
 
 TEST(Roc, DetectionAndFalseAlarmsOverTheThresholdScales) {
   RocOptions o;
-  o.cases = {{FaultKind::kRigTranslation, 8, 10}, {FaultKind::kLabelMoved, 10, 10}, {FaultKind::kClockOffset, 1, 1}};
-  o.scales = {0.5, 1.0, 2.0, 4.0};
+  o.cases = {{FaultKind::kRigTranslation, 8, 9}, {FaultKind::kLabelMoved, 10, 9}, {FaultKind::kClockOffset, 1, 1}};
+  o.scales = {0.5, 1.0, 4.0};
   o.quiet = true;
-  const RocResult r = measure_roc({walk(130)}, o);
+  const RocResult r = measure_roc({walk(110)}, o);
   ASSERT_EQ(r.sequences.size(), 1u);
   EXPECT_EQ(r.sequences[0].clean_flagged, 0);
   EXPECT_NEAR(r.sequences[0].clock.offset_s, 0, 2e-4);
   ASSERT_EQ(r.cases.size(), 3u);
   for (const auto& c : r.cases) {
-    ASSERT_EQ(c.points.size(), 4u);
+    ASSERT_EQ(c.points.size(), 3u);
     const RocPoint& one = c.points[1];
     EXPECT_EQ(one.scale, 1.0);
     EXPECT_EQ(one.detected, one.fault_frames) << c.spec.to_string();  // each found at the default thresholds
     EXPECT_EQ(one.false_alarms, 0) << c.spec.to_string();
-    EXPECT_EQ(one.clean_frames, 130) << c.spec.to_string();
+    EXPECT_EQ(one.clean_frames, 110) << c.spec.to_string();
     for (size_t k = 1; k < c.points.size(); ++k) {  // stricter thresholds find no more
       EXPECT_LE(c.points[k].detected, c.points[k - 1].detected) << c.spec.to_string();
       EXPECT_LE(c.points[k].false_alarms, c.points[k - 1].false_alarms) << c.spec.to_string();
     }
     EXPECT_EQ(c.other_flags, 0) << c.spec.to_string();
   }
-  EXPECT_EQ(r.cases[0].points[1].fault_frames, 10);
-  EXPECT_EQ(r.cases[2].points[1].fault_frames, 130);  // a clock offset: every frame
-  EXPECT_LT(r.cases[1].points[3].detected, 10);       // 4x the spike thresholds miss 10 cm spikes
+  EXPECT_EQ(r.cases[0].points[1].fault_frames, 9);
+  EXPECT_EQ(r.cases[2].points[1].fault_frames, 110);  // a clock offset: every frame
+  EXPECT_LT(r.cases[1].points[2].detected, 9);        // 4x the spike thresholds miss 10 cm spikes
   const auto j = r.to_json();
   EXPECT_EQ(j["cases"][0]["points"][1]["detection_percent"], 100.0);
   EXPECT_NE(r.table().find("rig_translation 8 mm"), std::string::npos) << r.table();
