@@ -166,7 +166,7 @@ std::optional<SessionMocap> find_mocap(const fs::path& take) {
   return SessionMocap{file, lower_extension(file) == ".bvh" ? "bvh" : "csv"};
 }
 
-std::string rel(const fs::path& p, const fs::path& root) {
+std::string path_for_message(const fs::path& p, const fs::path& root) {
   const fs::path r = p.lexically_relative(root);
   return r.empty() ? p.string() : r.generic_string();
 }
@@ -218,7 +218,7 @@ SessionInit init_session(const fs::path& dir_in, const SessionInitOptions& optio
     std::map<std::string, FoundView> fisheyes = find_views(take / "fisheye");
     if (statics.empty() && fisheyes.empty()) {
       out.missing.push_back(fmt::format("take '{}': no recordings in {}/static/ or {}/fisheye/; left out", q.name,
-                                        rel(take, root), rel(take, root)));
+                                        path_for_message(take, root), path_for_message(take, root)));
       continue;
     }
     for (const auto& [cam, v] : statics)
@@ -277,7 +277,7 @@ SessionInit init_session(const fs::path& dir_in, const SessionInitOptions& optio
         if (v.stills_missing > 0)
           out.missing.push_back(fmt::format("take '{}': camera '{}' lacks {} of its {} stills in {}/ (ingest records them "
                                             "missing)",
-                                            q.name, cam, v.stills_missing, v.frames, rel(v.path, root)));
+                                            q.name, cam, v.stills_missing, v.frames, path_for_message(v.path, root)));
     for (const auto& [cam, v] : statics) q.static_views.emplace(cam, v.source);
     for (const auto& [cam, v] : fisheyes) q.fisheye_views.emplace(cam, v.source);
 
@@ -285,21 +285,21 @@ SessionInit init_session(const fs::path& dir_in, const SessionInitOptions& optio
     if (q.kind == storage::SequenceKind::kCapture && !q.mocap)
       out.missing.push_back(fmt::format("take '{}': no mocap export ({}/mocap.bvh or mocap.csv): annotate has no joints "
                                         "to label it with",
-                                        q.name, rel(take, root)));
+                                        q.name, path_for_message(take, root)));
     if (q.kind != storage::SequenceKind::kCapture) {
       const char* shared = q.kind == storage::SequenceKind::kStudioCalibration ? "studio_board" : "calib_board";
       q.calibration_board = first_existing(take, "board", {".json", ".yaml"});
       if (!q.calibration_board) q.calibration_board = first_existing(boards, shared, {".json", ".yaml"});
       if (!q.calibration_board) {
         out.missing.push_back(fmt::format("take '{}' ({}): no board file ({}/board.json or boards/{}.json); left out",
-                                          q.name, to_string(q.kind), rel(take, root), shared));
+                                          q.name, to_string(q.kind), path_for_message(take, root), shared));
         continue;
       }
     }
     out.found.push_back(fmt::format("take '{}': {}, {} frames at {:g} frames/s, {} static and {} fisheye views{}{}",
                                     q.name, to_string(q.kind), q.num_frames, q.frame_rate_hz, q.static_views.size(),
                                     q.fisheye_views.size(), any_video ? (any_stills ? ", videos and stills" : ", videos") : ", stills",
-                                    q.mocap ? fmt::format(", mocap {}", rel(q.mocap->file, root)) : std::string()));
+                                    q.mocap ? fmt::format(", mocap {}", path_for_message(q.mocap->file, root)) : std::string()));
     for (const auto& [cam, v] : statics) static_names.insert(cam);
     for (const auto& [cam, v] : fisheyes) fisheye_names.insert(cam);
     s.sequences.push_back(std::move(q));

@@ -49,7 +49,7 @@ FramePose frame_pose_from_row(const st::RigPoseRow& r, int frame_index, const Ri
 }
 
 namespace {
-std::string rel(const fs::path& p, const fs::path& root) {
+std::string stored_relative_path(const fs::path& p, const fs::path& root) {
   if (p.empty()) return {};
   if (p.is_relative()) return p.generic_string();
   const fs::path r = p.lexically_relative(root);
@@ -182,7 +182,7 @@ IngestSummary ingest_session(const Session& s, st::Store& store) {
           const auto status = reader.probe(i);
           if (status != st::ImageStatus::kOk) ++missing_per_cam[cam], ++out.frame_images_missing;
           else ++video_frames;
-          images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), rel(reader.path_of(i), s.root), status});
+          images.push_back({fids[static_cast<size_t>(i)], cams.at(cam), stored_relative_path(reader.path_of(i), s.root), status});
         }
         // A missing still is a dropped frame; a video that ends early is a
         // manifest that does not describe the recording (the store keeps nothing).

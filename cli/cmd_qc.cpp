@@ -10,6 +10,7 @@
 
 #include "capture/session_preflight.h"
 #include "cli/registry.h"
+#include "cli/static_board.h"
 #include "core/error.h"
 #include "core/json_io.h"
 #include "storage/store.h"
@@ -103,6 +104,10 @@ void register_qc_roc(CLI::App& root) {
   c->add_option("--count", count, "faults per case (overrides xCOUNT; clock offsets are one per sequence)");
   c->add_option("--seed", opt.seed, "draws the fault frames")->capture_default_str();
   c->add_option("--json", json_path, "also write every point as JSON here");
+  static bool static_images = false;
+  c->add_flag("--static-images", static_images,
+              "read the static cameras' board corners once per frame, so rig_glitch also tests each pose against the "
+              "images (validate --static-images)");
   c->callback([] {
     opt.quiet = egocap::cli::quiet();
     opt.cases.clear();
@@ -121,8 +126,11 @@ void register_qc_roc(CLI::App& root) {
         for (const auto& seq : store.sequences(session.id)) {
           if (seq.row.kind != egocap::storage::SequenceKind::kCapture) continue;
           auto e = egocap::validate::read_sequence_evidence(store, seq.id, db + ":" + session.row.name + "/" + seq.row.name);
-          if (std::any_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
-            sequences.push_back(std::move(e));
+          if (std::none_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
+            continue;
+          if (static_images)
+            egocap::validate::add_static_board_views(store, seq.id, e, egocap::cli::static_board_source(), opt.quiet);
+          sequences.push_back(std::move(e));
         }
     }
     if (sequences.empty()) throw egocap::InputError("qc roc: no capture sequence with labels in the stores (run annotate)");

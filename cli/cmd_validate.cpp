@@ -6,6 +6,7 @@
 
 #include "augment/matte.h"
 #include "cli/registry.h"
+#include "cli/static_board.h"
 #include "core/error.h"
 #include "core/json_io.h"
 #include "storage/store.h"
@@ -43,6 +44,10 @@ void register_validate(CLI::App& root) {
   a->add_option("--glitch-deg", opt.checks.glitch_min_deg, "the same in rotation, degrees")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  static bool static_images = false;
+  a->add_flag("--static-images", static_images,
+              "also check every rig pose against the static cameras' images (the board detected again and the pose's "
+              "reprojection RMS over its corners; about track-rig's cost per frame)");
   static bool no_images = false;
   a->add_flag("--no-images", no_images, "skip the checks that read the fisheye images (labels on the body, images exchanged)");
   a->add_option("--image-stride", opt.image_stride, "check the images of every N-th frame")
@@ -57,6 +62,7 @@ void register_validate(CLI::App& root) {
         egocap::augment::compute_matte(bgr8, egocap::augment::silhouette_key_options(bgr8.size()), matte, "validate");
         return matte.alpha.clone();
       };
+    if (static_images) opt.static_board = egocap::cli::static_board_source();
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     opt.quiet = egocap::cli::quiet();

@@ -134,6 +134,8 @@ void FaultCheckOptions::validate(const std::string& where) const {
   positive(far_from_head_m, "far_from_head_m");
   positive(glitch_head_min_mm, "glitch_head_min_mm");
   positive(glitch_head_sigmas, "glitch_head_sigmas");
+  positive(rig_reprojection_min_px, "rig_reprojection_min_px");
+  positive(rig_reprojection_sigmas, "rig_reprojection_sigmas");
   positive(bone_change_m, "bone_change_m");
   positive(bone_change_fraction, "bone_change_fraction");
   positive(frozen_epsilon_m, "frozen_epsilon_m");
@@ -151,6 +153,7 @@ nlohmann::json FaultCheckOptions::to_json() const {
           {"huber_m", huber_m},                     {"glitch_half_window", glitch_half_window},
           {"glitch_min_mm", glitch_min_mm},         {"glitch_min_deg", glitch_min_deg},
           {"glitch_head_min_mm", glitch_head_min_mm}, {"glitch_head_sigmas", glitch_head_sigmas},
+          {"rig_reprojection_min_px", rig_reprojection_min_px}, {"rig_reprojection_sigmas", rig_reprojection_sigmas},
           {"bone_change_m", bone_change_m},         {"bone_change_fraction", bone_change_fraction},
           {"swap_margin_m", swap_margin_m},         {"far_from_head_m", far_from_head_m},
           {"frozen_epsilon_m", frozen_epsilon_m},   {"frozen_motion_m", frozen_motion_m},
@@ -293,10 +296,45 @@ void check_rig_glitches(const SequenceEvidence& s, const FaultCheckOptions& o, c
       head_threshold_mm = std::max(o.glitch_head_min_mm, o.glitch_head_sigmas * all[all.size() / 2]);
     }
   }
+  // Against the images: the pose's reprojection over the static views' corners.
+  std::vector<double> reproj_px(n, NAN);
+  double reproj_threshold_px = INFINITY;
+  {
+    std::vector<double> all;
+    for (int i = 0; i < n; ++i) {
+      const auto& f = s.frames[i];
+      if (!f.world_from_rig || !f.static_views_read) continue;
+      // Per view its RMS, then the median over the views: a glitch moves
+      // every view's board, a corner detected wrongly only one view's.
+      std::vector<double> per_view;
+      for (const auto& v : f.static_views) {
+        const Rigid3 cam_from_rig = v.cam_from_world * *f.world_from_rig;
+        double sum = 0;
+        int count = 0;
+        for (size_t k = 0; k < v.points_in_rig.size(); ++k)
+          if (const auto uv = project(v.model, cam_from_rig * v.points_in_rig[k])) {
+            sum += (*uv - v.uv_px[k]).squaredNorm();
+            ++count;
+          }
+        if (count > 0) per_view.push_back(std::sqrt(sum / count));
+      }
+      if (per_view.empty()) continue;
+      std::sort(per_view.begin(), per_view.end());
+      const size_t h = per_view.size() / 2;
+      reproj_px[i] = per_view.size() % 2 ? per_view[h] : 0.5 * (per_view[h - 1] + per_view[h]);
+      all.push_back(reproj_px[i]);
+    }
+    if (all.size() >= 5) {
+      std::nth_element(all.begin(), all.begin() + all.size() / 2, all.end());
+      reproj_threshold_px = std::max(o.rig_reprojection_min_px, o.rig_reprojection_sigmas * all[all.size() / 2]);
+    }
+  }
   const auto badness = [&](int i) {
     const double head = std::isfinite(head_mm[i]) ? head_mm[i] / head_threshold_mm : 0.0;
-    return std::isnan(trans_mm[i]) ? head
-                                   : std::max({trans_mm[i] / o.glitch_min_mm, rot_deg[i] / o.glitch_min_deg, head});
+    const double images = std::isfinite(reproj_px[i]) ? reproj_px[i] / reproj_threshold_px : 0.0;
+    return std::isnan(trans_mm[i])
+               ? std::max(head, images)
+               : std::max({trans_mm[i] / o.glitch_min_mm, rot_deg[i] / o.glitch_min_deg, head, images});
   };
   for (int i = 0; i < n; ++i) score(i);
   std::vector<bool> flagged(n, false);
@@ -315,7 +353,7 @@ void check_rig_glitches(const SequenceEvidence& s, const FaultCheckOptions& o, c
   for (int i = 0; i < n; ++i) {
     const auto& f = s.frames[i];
     const double mm = flagged[i] ? flagged_mm[i] : trans_mm[i], deg = flagged[i] ? flagged_deg[i] : rot_deg[i];
-    if (std::isnan(mm) && std::isnan(head_mm[i])) continue;
+    if (std::isnan(mm) && std::isnan(head_mm[i]) && std::isnan(reproj_px[i])) continue;
     FrameVerdict v{f.index, "rig_glitch", std::isnan(mm) ? head_mm[i] : mm, flagged[i], "", ""};
     const std::string neighbours =
         std::isnan(mm) ? "too few neighbours to compare its motion"
@@ -323,9 +361,16 @@ void check_rig_glitches(const SequenceEvidence& s, const FaultCheckOptions& o, c
     const std::string head = std::isnan(head_mm[i])
                                  ? ""
                                  : fmt::format("; the mocap head {:.1f} mm from its point on the rig", head_mm[i]);
-    v.message = fmt::format("rig pose {}{}{}{}", neighbours, head, f.weak_rig_pose ? " (a single-view pose)" : "",
-                            flagged[i] ? fmt::format(" (thresholds {:.1f} mm / {:.2f}° / {:.1f} mm)", o.glitch_min_mm,
-                                                     o.glitch_min_deg, head_threshold_mm)
+    const std::string images =
+        std::isnan(reproj_px[i]) ? ""
+                                 : fmt::format("; it reprojects the board {:.2f} px RMS off the corners of its static views",
+                                               reproj_px[i]);
+    v.message = fmt::format("rig pose {}{}{}{}{}", neighbours, head, images, f.weak_rig_pose ? " (a single-view pose)" : "",
+                            flagged[i] ? fmt::format(" (thresholds {:.1f} mm / {:.2f}° / {:.1f} mm{})", o.glitch_min_mm,
+                                                     o.glitch_min_deg, head_threshold_mm,
+                                                     std::isfinite(reproj_threshold_px)
+                                                         ? fmt::format(" / {:.2f} px", reproj_threshold_px)
+                                                         : "")
                                        : "");
     out.push_back(std::move(v));
   }

@@ -34,7 +34,13 @@
 //                    off its own cubic, rotation 0.08°), and max(3 mm, 6 × the
 //                    median head residual) off the mocap — the sharper test when
 //                    the mocap is precise (0.5 mm RMS noise-free), none under a
-//                    marker-less system's 1.5 cm noise.
+//                    marker-less system's 1.5 cm noise; and, when the static
+//                    views were read (FrameEvidence::static_views), against the
+//                    images: the pose's reprojection RMS over each view's board
+//                    corners, the median over the views (one view's misdetected
+//                    corners do not count), above max(1 px, 5 × the sequence's
+//                    median) — a pose that is not the one the images give,
+//                    whatever the mocap.
 //   left_right_swap  the labels' left side against the rig's: with L the
 //                    direction from the right fisheye camera to the left one,
 //                    (left − right label) · L for shoulders, elbows, hips and
@@ -75,6 +81,17 @@
 
 namespace egocap::validate {
 
+/// A static camera's view of the rig's board at a frame, detected again from
+/// its image (validate --static-images; capture/board_views.h): the corners,
+/// each with its place on the rig.
+struct StaticBoardView {
+  std::string camera;
+  CameraModel model;
+  Rigid3 cam_from_world;
+  std::vector<Vec3> points_in_rig;   ///< metres, rig frame
+  std::vector<Vec2> uv_px;           ///< the detected corners
+};
+
 /// One frame of a sequence as the checks see it.
 struct FrameEvidence {
   int64_t index = 0;                             ///< frame number in the sequence
@@ -84,6 +101,9 @@ struct FrameEvidence {
   std::optional<std::array<Vec3, kNumLabels>> labels_in_world;  ///< annotate's mocap labels (metres)
   /// The bundled tracker's joints (egocap track-body, source "tracker"), when it ran.
   std::optional<std::array<Vec3, kNumLabels>> tracker_in_world;
+  /// The static views' board corners (empty unless read: static_views_read).
+  std::vector<StaticBoardView> static_views;
+  bool static_views_read = false;
 };
 
 /// A fisheye camera as the tracker-agreement check projects into it.
@@ -113,6 +133,11 @@ struct FaultCheckOptions {
   double glitch_min_deg = 0.3;
   double glitch_head_min_mm = 3.0;  ///< raised to glitch_head_sigmas × the sequence's median head residual
   double glitch_head_sigmas = 6.0;
+  /// With the static views read: the pose's reprojection RMS over the board
+  /// corners they show, above max(this, rig_reprojection_sigmas × the
+  /// sequence's median RMS), is a glitch (track-rig's own poses: 0.1-0.4 px).
+  double rig_reprojection_min_px = 1.0;
+  double rig_reprojection_sigmas = 5.0;
   double swap_margin_m = 0.03;
   double far_from_head_m = 2.5;
   /// A bone (label to the label its bone hangs from) longer or shorter than its

@@ -62,6 +62,8 @@ FaultCheckOptions scaled_thresholds(const FaultCheckOptions& o, std::string_view
     x.glitch_min_deg *= s;
     x.glitch_head_min_mm *= s;
     x.glitch_head_sigmas *= s;
+    x.rig_reprojection_min_px *= s;
+    x.rig_reprojection_sigmas *= s;
   } else if (check == "mocap_joint") {
     x.spike_min_m *= s;
     x.spike_sigmas *= s;

@@ -18,7 +18,8 @@
 // or the tracker and are not in it.
 //
 // Thresholds scaled per check: rig_glitch — glitch_min_mm, glitch_min_deg,
-// glitch_head_min_mm, glitch_head_sigmas; mocap_joint — spike_min_m,
+// glitch_head_min_mm, glitch_head_sigmas, rig_reprojection_min_px and
+// rig_reprojection_sigmas (with the static views read); mocap_joint — spike_min_m,
 // spike_sigmas, bone_change_m, bone_change_fraction, frozen_motion_m;
 // left_right_swap — swap_margin_m; mocap_offset — offset_flag_frames (the
 // 3σ condition kept).

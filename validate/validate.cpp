@@ -248,6 +248,21 @@ nlohmann::json ValidateSummary::to_json() const {
   return {{"sequences", std::move(seqs)}, {"sequences_skipped", sequences_skipped}};
 }
 
+void add_static_board_views(const storage::Store& store, storage::SequenceId sequence, SequenceEvidence& e,
+                            const StaticBoardSource& source, bool quiet) {
+  const StaticBoardViews views = source(store, sequence);
+  int64_t with_pose = 0;
+  for (const auto& f : e.frames) with_pose += f.world_from_rig ? 1 : 0;
+  Progress progress("validate " + e.name + ": static views", with_pose, "frames", quiet);
+  for (auto& f : e.frames) {
+    if (!f.world_from_rig) continue;
+    f.static_views = views(f.index, *f.world_from_rig);
+    f.static_views_read = true;
+    progress.advance(1);
+  }
+  progress.finish();
+}
+
 ValidateSummary run_validate(storage::Store& store, const ValidateOptions& options) {
   options.checks.validate("validate");
   if (options.image_stride < 1) throw_input_error("validate", "image_stride must be >= 1, got {}", options.image_stride);
@@ -275,7 +290,7 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
     throw_input_error(store.path().string(), "no capture sequence named '{}' in the store", *options.sequence);
   Progress progress("validate", static_cast<int64_t>(selected.size()), "sequences", options.quiet);
   for (const auto& t : selected) {
-    const SequenceEvidence evidence = read_sequence_evidence(store, t.id, t.name);
+    SequenceEvidence evidence = read_sequence_evidence(store, t.id, t.name);
     const bool any_labels = std::any_of(evidence.frames.begin(), evidence.frames.end(),
                                         [](const FrameEvidence& f) { return f.labels_in_world.has_value(); });
     if (!any_labels) {
@@ -284,6 +299,7 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
       progress.advance(1);
       continue;
     }
+    if (options.static_board) add_static_board_views(store, t.id, evidence, options.static_board, options.quiet);
     SequenceValidation sv{t.name, check_faults(evidence, options.checks)};
     if (options.matte) {
       Progress images("validate " + t.name + ": images", static_cast<int64_t>(evidence.frames.size()), "frames",

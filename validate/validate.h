@@ -56,6 +56,17 @@ inline constexpr const char* kValidateChecks[] = {"mocap_offset",  "rig_glitch",
                                                   "mocap_joint",   "label_on_body",     "tracker_agreement",
                                                   "fisheye_images_exchanged", "fisheye_lens"};
 
+/// Where a stored sequence's static views show the rig's board (the CLI gives
+/// capture's detector, capture/board_views.h): for a sequence, a function of
+/// (frame index, the stored world_from_rig) giving the views' corners.
+using StaticBoardViews = std::function<std::vector<StaticBoardView>(int64_t, const Rigid3&)>;
+using StaticBoardSource = std::function<StaticBoardViews(const storage::Store&, storage::SequenceId)>;
+
+/// Fills `evidence`'s frames that have a rig pose with their static views'
+/// board corners (FrameEvidence::static_views), with progress.
+void add_static_board_views(const storage::Store& store, storage::SequenceId sequence, SequenceEvidence& evidence,
+                            const StaticBoardSource& source, bool quiet);
+
 struct ValidateOptions {
   std::optional<std::string> session, sequence;  ///< only these (default: every capture sequence)
   FaultCheckOptions checks;
@@ -63,6 +74,9 @@ struct ValidateOptions {
   /// [0, 1] out); empty: no image checks. Called for the two cameras' images
   /// at once, from two threads: it must be safe to call concurrently.
   std::function<cv::Mat(const cv::Mat&)> matte;
+  /// The static views' board corners, for rig_glitch against the images
+  /// (empty: not read; every frame with a rig pose when given).
+  StaticBoardSource static_board;
   int image_stride = 1;       ///< the images of every this-many-th frame are checked
   double min_on_body = 0.7;   ///< label_on_body's threshold
   bool quiet = false;

@@ -468,6 +468,49 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     EXPECT_EQ(stored, static_cast<int>(expected.size()));
   }
 
+  // Against the static images (validate --static-images): under 1.5 cm mocap
+  // noise a 10 mm rig glitch that the mocap cannot show is named by the
+  // board's reprojection (640x512 here: 10 mm is ~1.7 px at the studio's
+  // 3 m; the 5 mm figure is the README's, at 1280x1024). Clean, the images
+  // add no flag.
+  if (!registered) {
+    const fs::path clean_db = c.dir / "clean.db", db = c.dir / "glitch_static.db";
+    ASSERT_EQ(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault rig_translation=10x1 --seed 2", clean_db.string(),
+                                  db.string()),
+                      c.log),
+              0)
+        << read_all(c.log);
+    const auto injected = read_json_file(db.string() + ".faults.json");
+    const int64_t frame = injected.at("sequences").at(0).at("faults").at(0).at("frames").at(0).get<int64_t>();
+    for (const bool with_images : {false, true}) {
+      storage::Store store = storage::Store::open(db);
+      const fs::path out = c.dir / (with_images ? "static_on.json" : "static_off.json");
+      ASSERT_EQ(run_cli(fmt::format("validate --db '{}' --no-images {} --json '{}'", db.string(),
+                                    with_images ? "--static-images" : "", out.string()),
+                        c.log),
+                0)
+          << read_all(c.log);
+      const auto verdicts = read_json_file(out);
+      std::set<int64_t> rig;
+      std::string why;
+      for (const auto& v : verdicts.at("sequences").at(0).at("flagged"))
+        if (v.at("check") == "rig_glitch") {
+          rig.insert(v.at("frame").get<int64_t>());
+          if (v.at("frame").get<int64_t>() == frame) why = v.at("message").get<std::string>();
+        }
+      std::printf("%s 10 mm glitch at frame %lld, static images %s: rig_glitch flags %zu frames%s%s\n", fixture.c_str(),
+                  static_cast<long long>(frame), with_images ? "on" : "off", rig.size(), why.empty() ? "" : ": ",
+                  why.c_str());
+      if (with_images) {
+        EXPECT_TRUE(rig.count(frame)) << read_all(c.log);
+        EXPECT_NE(why.find("px RMS off the corners of its static views"), std::string::npos) << why;
+        std::set<int64_t> expected = flagged_frames(clean.report, "rig_glitch");
+        expected.insert(frame);
+        EXPECT_EQ(rig, expected);  // nothing else: the clean store's own flags and the glitch
+      }
+    }
+  }
+
   // `egocap qc inject` (the product's fault injection) on the clean store,
   // one fault per copy, then validate on the copy: the fault's own check
   // flags its frame; the fisheye labels of that frame are placed again (a

@@ -177,6 +177,40 @@ TEST(FaultChecks, OptionsOutOfRangeNameTheField) {
   EXPECT_THROW(check_faults(walk(20), o), InputError);
 }
 
+TEST(FaultChecks, ARigPoseOffItsStaticImagesIsAGlitch) {
+  // Three static cameras 3 m from the path, looking at the rig; the board's
+  // corners (a 5 x 4 grid on the rig) as they see them at the true pose.
+  SequenceEvidence s = walk(60);
+  for (auto& f : s.frames) f.labels_in_world.reset();  // no mocap: the images alone (and the motion)
+  PinholeCamera cam;
+  cam.width = 1280, cam.height = 1024, cam.fx = cam.fy = 1000, cam.cx = 640, cam.cy = 512;
+  std::vector<Vec3> board;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 5; ++c) board.emplace_back(0.04 * c - 0.08, 0.04 * r - 0.06, 0.1);
+  std::vector<Rigid3> cams;
+  for (const double a : {0.0, 2.1, 4.2})
+    cams.push_back(look_at(Vec3(1.0 + 3 * std::cos(a), 3 * std::sin(a), 2.5), Vec3(1.0, 0, 1.6), Vec3::UnitZ()));
+  for (auto& f : s.frames) {
+    f.static_views_read = true;
+    for (size_t k = 0; k < cams.size(); ++k) {
+      StaticBoardView v{"cam" + std::to_string(k), cam, cams[k], board, {}};
+      for (const auto& p : board) v.uv_px.push_back(*project(v.model, cams[k] * (*f.world_from_rig * p)));
+      f.static_views.push_back(v);
+    }
+  }
+  s.frames[20].world_from_rig->translation += Vec3(0.005, 0, 0);  // 5 mm: below the motion test's 6 mm
+  for (auto& uv : s.frames[40].static_views[1].uv_px) uv += Vec2(30, 0);  // one view's corners misdetected
+  const FaultReport r = check_faults(s);
+  EXPECT_EQ(flagged(r, "rig_glitch"), (std::set<int64_t>{20})) << r.brief();
+  for (const auto& v : r.verdicts)
+    if (v.flagged) {
+      EXPECT_NE(v.message.find("px RMS off the corners of its static views"), std::string::npos) << v.message;
+    }
+  // Without the images the 5 mm glitch is not seen.
+  for (auto& f : s.frames) f.static_views_read = false;
+  EXPECT_TRUE(flagged(check_faults(s), "rig_glitch").empty());
+}
+
 TEST(FaultChecks, LensFilesAgainstTheImageCircles) {
   OCamCamera a;
   a.width = 640, a.height = 512;
