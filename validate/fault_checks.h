@@ -38,7 +38,7 @@
 //                    views were read (FrameEvidence::static_views), against the
 //                    images: the pose's reprojection RMS over each view's board
 //                    corners, the median over the views (one view's misdetected
-//                    corners do not count), above max(1 px, 5 × the sequence's
+//                    corners do not count), above max(0.4 px, 5 × the sequence's
 //                    median) — a pose that is not the one the images give,
 //                    whatever the mocap.
 //   left_right_swap  the labels' left side against the rig's: with L the
@@ -135,8 +135,9 @@ struct FaultCheckOptions {
   double glitch_head_sigmas = 6.0;
   /// With the static views read: the pose's reprojection RMS over the board
   /// corners they show, above max(this, rig_reprojection_sigmas × the
-  /// sequence's median RMS), is a glitch (track-rig's own poses: 0.1-0.4 px).
-  double rig_reprojection_min_px = 1.0;
+  /// sequence's median RMS), is a glitch. Measured on a clean 300-frame
+  /// 1280x1024 session (seed 1): median 0.08 px, p99 0.16, at most 0.19 px.
+  double rig_reprojection_min_px = 0.4;
   double rig_reprojection_sigmas = 5.0;
   double swap_margin_m = 0.03;
   double far_from_head_m = 2.5;

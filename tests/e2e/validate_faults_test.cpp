@@ -469,13 +469,13 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
   }
 
   // Against the static images (validate --static-images): under 1.5 cm mocap
-  // noise a 10 mm rig glitch that the mocap cannot show is named by the
-  // board's reprojection (640x512 here: 10 mm is ~1.7 px at the studio's
-  // 3 m; the 5 mm figure is the README's, at 1280x1024). Clean, the images
-  // add no flag.
+  // noise a 5 mm rig glitch is below what the motion test can tell from the
+  // walk's own kinks (6 mm) and far below the mocap's noise; the board's
+  // reprojection names it (measured 0.79 px against a 0.6 px threshold at
+  // 640x512; the clean frames 0.1-0.2 px). The images add no other flag.
   if (!registered) {
     const fs::path clean_db = c.dir / "clean.db", db = c.dir / "glitch_static.db";
-    ASSERT_EQ(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault rig_translation=10x1 --seed 2", clean_db.string(),
+    ASSERT_EQ(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault rig_translation=5x1 --seed 2", clean_db.string(),
                                   db.string()),
                       c.log),
               0)
@@ -498,9 +498,12 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
           rig.insert(v.at("frame").get<int64_t>());
           if (v.at("frame").get<int64_t>() == frame) why = v.at("message").get<std::string>();
         }
-      std::printf("%s 10 mm glitch at frame %lld, static images %s: rig_glitch flags %zu frames%s%s\n", fixture.c_str(),
+      std::printf("%s 5 mm glitch at frame %lld, static images %s: rig_glitch flags %zu frames%s%s\n", fixture.c_str(),
                   static_cast<long long>(frame), with_images ? "on" : "off", rig.size(), why.empty() ? "" : ": ",
                   why.c_str());
+      if (!with_images) {
+        EXPECT_FALSE(rig.count(frame)) << "the motion test alone was not expected to see 5 mm";
+      }
       if (with_images) {
         EXPECT_TRUE(rig.count(frame)) << read_all(c.log);
         EXPECT_NE(why.find("px RMS off the corners of its static views"), std::string::npos) << why;
