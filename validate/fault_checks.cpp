@@ -136,6 +136,7 @@ void FaultCheckOptions::validate(const std::string& where) const {
   positive(glitch_head_sigmas, "glitch_head_sigmas");
   positive(rig_reprojection_min_px, "rig_reprojection_min_px");
   positive(rig_reprojection_sigmas, "rig_reprojection_sigmas");
+  positive(rig_reprojection_max_view_px, "rig_reprojection_max_view_px");
   positive(bone_change_m, "bone_change_m");
   positive(bone_change_fraction, "bone_change_fraction");
   positive(frozen_epsilon_m, "frozen_epsilon_m");
@@ -154,6 +155,7 @@ nlohmann::json FaultCheckOptions::to_json() const {
           {"glitch_min_mm", glitch_min_mm},         {"glitch_min_deg", glitch_min_deg},
           {"glitch_head_min_mm", glitch_head_min_mm}, {"glitch_head_sigmas", glitch_head_sigmas},
           {"rig_reprojection_min_px", rig_reprojection_min_px}, {"rig_reprojection_sigmas", rig_reprojection_sigmas},
+          {"rig_reprojection_max_view_px", rig_reprojection_max_view_px},
           {"bone_change_m", bone_change_m},         {"bone_change_fraction", bone_change_fraction},
           {"swap_margin_m", swap_margin_m},         {"far_from_head_m", far_from_head_m},
           {"frozen_epsilon_m", frozen_epsilon_m},   {"frozen_motion_m", frozen_motion_m},
@@ -316,7 +318,10 @@ void check_rig_glitches(const SequenceEvidence& s, const FaultCheckOptions& o, c
             sum += (*uv - v.uv_px[k]).squaredNorm();
             ++count;
           }
-        if (count > 0) per_view.push_back(std::sqrt(sum / count));
+        // A view this far off shows another board than the pose's (corners
+        // numbered the other way round, a grazing view's wrong grid): track-rig
+        // rejected it too; a glitch of millimetres moves a view by pixels.
+        if (count > 0 && std::sqrt(sum / count) <= o.rig_reprojection_max_view_px) per_view.push_back(std::sqrt(sum / count));
       }
       if (per_view.empty()) continue;
       std::sort(per_view.begin(), per_view.end());

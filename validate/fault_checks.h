@@ -38,7 +38,8 @@
 //                    views were read (FrameEvidence::static_views), against the
 //                    images: the pose's reprojection RMS over each view's board
 //                    corners, the median over the views (one view's misdetected
-//                    corners do not count), above max(0.4 px, 5 × the sequence's
+//                    corners do not count; a view above 5 px is a misdetection
+//                    and left out), above max(0.4 px, 5 × the sequence's
 //                    median) — a pose that is not the one the images give,
 //                    whatever the mocap.
 //   left_right_swap  the labels' left side against the rig's: with L the
@@ -139,6 +140,9 @@ struct FaultCheckOptions {
   /// 1280x1024 session (seed 1): median 0.08 px, p99 0.16, at most 0.19 px.
   double rig_reprojection_min_px = 0.4;
   double rig_reprojection_sigmas = 5.0;
+  /// A view whose RMS at the stored pose is above this is a misdetection
+  /// (another board's corners, the grid numbered the other way), not evidence.
+  double rig_reprojection_max_view_px = 5.0;
   double swap_margin_m = 0.03;
   double far_from_head_m = 2.5;
   /// A bone (label to the label its bone hangs from) longer or shorter than its
