@@ -27,10 +27,6 @@ namespace fs = std::filesystem;
 
 constexpr int kRings = 6, kSectors = 12;
 
-std::pair<int, int> model_size(const CameraModel& m) {
-  return std::visit([](const auto& c) { return std::pair<int, int>(c.width, c.height); }, m);
-}
-
 /// `n` frame indices spread over [0, frames) (centres of n equal parts).
 std::vector<int> spread(int frames, int n) {
   std::vector<int> out;
@@ -71,7 +67,7 @@ PreflightReport preflight_session(const fs::path& path, const PreflightOptions& 
     } else {
       try {
         const CameraCalibration cal = load_camera_file(*file);
-        std::tie(c.width_px, c.height_px) = model_size(cal.model);
+        c.width_px = image_width(cal.model), c.height_px = image_height(cal.model);
         c.readable = true;
         sizes[camera] = {c.width_px, c.height_px};
         if (fisheye) fisheye_models.emplace(camera, cal.model);

@@ -21,8 +21,13 @@
 
 namespace {
 
+/// The `qc` group every qc command registers under.
+CLI::App* qc_group(CLI::App& root) {
+  return egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+}
+
 void register_qc(CLI::App& root) {
-  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  CLI::App* qc = qc_group(root);
   qc->require_subcommand(1);
   static std::string db_path, out_dir, truth, session, sequence;
   static egocap::viewer::QcReportOptions opt;
@@ -57,7 +62,7 @@ void register_qc(CLI::App& root) {
 }
 
 void register_qc_inject(CLI::App& root) {
-  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  CLI::App* qc = qc_group(root);
   static std::string db_path, out_path, faults_json, session, sequence;
   static std::vector<std::string> faults;
   static egocap::validate::InjectOptions opt;
@@ -88,7 +93,7 @@ void register_qc_inject(CLI::App& root) {
 }
 
 void register_qc_roc(CLI::App& root) {
-  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  CLI::App* qc = qc_group(root);
   static std::vector<std::string> dbs, faults;
   static std::string json_path;
   static int count = 0;
@@ -122,16 +127,14 @@ void register_qc_roc(CLI::App& root) {
       o.create_if_missing = false;
       o.read_only = true;
       const auto store = egocap::storage::Store::open(db, o);
-      for (const auto& session : store.sessions())
-        for (const auto& seq : store.sequences(session.id)) {
-          if (seq.row.kind != egocap::storage::SequenceKind::kCapture) continue;
-          auto e = egocap::validate::read_sequence_evidence(store, seq.id, db + ":" + session.row.name + "/" + seq.row.name);
-          if (std::none_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
-            continue;
-          if (static_images)
-            egocap::validate::add_static_board_views(store, seq.id, e, egocap::cli::static_board_source(), opt.quiet);
-          sequences.push_back(std::move(e));
-        }
+      for (const auto& sel : egocap::validate::select_capture_sequences(store, std::nullopt, std::nullopt, db)) {
+        auto e = egocap::validate::read_sequence_evidence(store, sel.id, db + ":" + sel.name());
+        if (std::none_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
+          continue;
+        if (static_images)
+          egocap::validate::add_static_board_views(store, sel.id, e, egocap::cli::static_board_source(), opt.quiet);
+        sequences.push_back(std::move(e));
+      }
     }
     if (sequences.empty()) throw egocap::InputError("qc roc: no capture sequence with labels in the stores (run annotate)");
     const auto result = egocap::validate::measure_roc(sequences, opt);
@@ -148,7 +151,7 @@ class PreflightFailed : public egocap::Error {
 };
 
 void register_qc_session(CLI::App& root) {
-  CLI::App* qc = egocap::cli::subcommand(root, "qc", "Quality-check reports of a label store, and faults to test them with");
+  CLI::App* qc = qc_group(root);
   static std::string session, json_path;
   static egocap::capture::PreflightOptions opt;
   CLI::App* c = qc->add_subcommand(

@@ -247,7 +247,7 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
   for (const auto& c : store.cameras(store.get_sequence(sequence).session)) {
     if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
     Fisheye f{c.id, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera, 0, 0};
-    std::visit([&](const auto& m) { f.width = m.width, f.height = m.height; }, f.model);
+    f.width = image_width(f.model), f.height = image_height(f.model);
     fisheyes.emplace(c.id.value, std::move(f));
   }
   const auto same_pose = [](const std::optional<Rigid3>& a, const std::optional<Rigid3>& b) {
@@ -349,31 +349,20 @@ InjectSummary inject_store(const std::filesystem::path& input, const std::filesy
   InjectSummary summary;
   try {
     storage::Store store = storage::Store::open(tmp);
-    bool session_found = !o.session, sequence_found = !o.sequence;
-    for (const auto& session : store.sessions()) {
-      if (o.session && session.row.name != *o.session) continue;
-      session_found = true;
-      for (const auto& seq : store.sequences(session.id)) {
-        if (seq.row.kind != storage::SequenceKind::kCapture) continue;
-        if (o.sequence && seq.row.name != *o.sequence) continue;
-        sequence_found = true;
-        const std::string name = session.row.name + "/" + seq.row.name;
-        const SequenceEvidence before = read_sequence_evidence(store, seq.id, name);
-        if (std::none_of(before.frames.begin(), before.frames.end(),
-                         [](const FrameEvidence& f) { return f.labels_in_world.has_value(); }))
-          continue;
-        SequenceEvidence after = before;
-        InjectedSequence done{name, {}};
-        for (size_t k = 0; k < o.faults.size(); ++k) {
-          auto faults = inject_faults(after, o.faults[k], splitmix64_at(o.seed, k));
-          done.faults.insert(done.faults.end(), faults.begin(), faults.end());
-        }
-        apply_to_store(store, seq.id, before, after);
-        summary.sequences.push_back(std::move(done));
+    for (const auto& sel : select_capture_sequences(store, o.session, o.sequence, input.string())) {
+      const SequenceEvidence before = read_sequence_evidence(store, sel.id, sel.name());
+      if (std::none_of(before.frames.begin(), before.frames.end(),
+                       [](const FrameEvidence& f) { return f.labels_in_world.has_value(); }))
+        continue;
+      SequenceEvidence after = before;
+      InjectedSequence done{sel.name(), {}};
+      for (size_t k = 0; k < o.faults.size(); ++k) {
+        auto faults = inject_faults(after, o.faults[k], splitmix64_at(o.seed, k));
+        done.faults.insert(done.faults.end(), faults.begin(), faults.end());
       }
+      apply_to_store(store, sel.id, before, after);
+      summary.sequences.push_back(std::move(done));
     }
-    if (!session_found) throw_input_error(input.string(), "no session named '{}' in the store", *o.session);
-    if (!sequence_found) throw_input_error(input.string(), "no capture sequence named '{}' in the store", *o.sequence);
     if (summary.sequences.empty())
       throw_input_error(input.string(), "no capture sequence has mocap labels to put faults in (run egocap annotate first)");
   } catch (...) {

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 
 #include <fmt/format.h>
@@ -13,17 +14,11 @@
 namespace egocap::validate {
 namespace {
 
-std::set<int64_t> flagged_by(const FaultReport& r, std::string_view check) {
+/// The frames `check` flags (every check: none given).
+std::set<int64_t> flagged_by(const FaultReport& r, std::optional<std::string_view> check = std::nullopt) {
   std::set<int64_t> out;
   for (const auto& v : r.verdicts)
-    if (v.flagged && v.check == check) out.insert(v.index);
-  return out;
-}
-
-std::set<int64_t> flagged_by_any(const FaultReport& r) {
-  std::set<int64_t> out;
-  for (const auto& v : r.verdicts)
-    if (v.flagged) out.insert(v.index);
+    if (v.flagged && (!check || v.check == *check)) out.insert(v.index);
   return out;
 }
 
@@ -135,7 +130,7 @@ RocResult measure_roc(const std::vector<SequenceEvidence>& sequences, const RocO
           for (const auto& v : r.verdicts) scored_frames.insert(v.index);
           for (const int64_t i : scored_frames)
             if (!near.count(i)) ++rc.other_frames;
-          for (const int64_t i : flagged_by_any(r))
+          for (const int64_t i : flagged_by(r))
             if (!near.count(i)) ++rc.other_flags;
         }
       }

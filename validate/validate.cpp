@@ -263,55 +263,60 @@ void add_static_board_views(const storage::Store& store, storage::SequenceId seq
   progress.finish();
 }
 
+std::vector<SelectedSequence> select_capture_sequences(const storage::Store& store,
+                                                       const std::optional<std::string>& session,
+                                                       const std::optional<std::string>& sequence,
+                                                       const std::string& where) {
+  bool session_found = !session, sequence_found = !sequence;
+  std::vector<SelectedSequence> out;
+  for (const auto& ses : store.sessions()) {
+    if (session && ses.row.name != *session) continue;
+    session_found = true;
+    for (const auto& seq : store.sequences(ses.id)) {
+      if (seq.row.kind != storage::SequenceKind::kCapture) continue;
+      if (sequence && seq.row.name != *sequence) continue;
+      sequence_found = true;
+      out.push_back({seq.id, ses.row.name, seq.row.name});
+    }
+  }
+  if (!session_found) throw_input_error(where, "no session named '{}' in the store", *session);
+  if (!sequence_found) throw_input_error(where, "no capture sequence named '{}' in the store", *sequence);
+  return out;
+}
+
 ValidateSummary run_validate(storage::Store& store, const ValidateOptions& options) {
   options.checks.validate("validate");
   if (options.image_stride < 1) throw_input_error("validate", "image_stride must be >= 1, got {}", options.image_stride);
   if (!(options.min_on_body > 0 && options.min_on_body <= 1))
     throw_input_error("validate", "min_on_body must be in (0, 1], got {}", options.min_on_body);
   ValidateSummary summary;
-  bool session_found = !options.session, sequence_found = !options.sequence;
-  struct SequenceToCheck {
-    storage::SequenceId id;
-    std::string name;
-  };
-  std::vector<SequenceToCheck> selected;
-  for (const auto& session : store.sessions()) {
-    if (options.session && session.row.name != *options.session) continue;
-    session_found = true;
-    for (const auto& seq : store.sequences(session.id)) {
-      if (seq.row.kind != storage::SequenceKind::kCapture) continue;
-      if (options.sequence && seq.row.name != *options.sequence) continue;
-      sequence_found = true;
-      selected.push_back({seq.id, session.row.name + "/" + seq.row.name});
-    }
-  }
-  if (!session_found) throw_input_error(store.path().string(), "no session named '{}' in the store", *options.session);
-  if (!sequence_found)
-    throw_input_error(store.path().string(), "no capture sequence named '{}' in the store", *options.sequence);
+  const std::vector<SelectedSequence> selected =
+      select_capture_sequences(store, options.session, options.sequence, store.path().string());
   Progress progress("validate", static_cast<int64_t>(selected.size()), "sequences", options.quiet);
-  for (const auto& t : selected) {
-    SequenceEvidence evidence = read_sequence_evidence(store, t.id, t.name);
+  for (const auto& sel : selected) {
+    const std::string name = sel.name();
+    SequenceEvidence evidence = read_sequence_evidence(store, sel.id, name);
     const bool any_labels = std::any_of(evidence.frames.begin(), evidence.frames.end(),
                                         [](const FrameEvidence& f) { return f.labels_in_world.has_value(); });
     if (!any_labels) {
-      spdlog::warn("validate: {}: no mocap labels (run egocap annotate first); skipped", t.name);
+      spdlog::warn("validate: {}: no mocap labels (run egocap annotate first); skipped", name);
       ++summary.sequences_skipped;
       progress.advance(1);
       continue;
     }
-    if (options.static_board) add_static_board_views(store, t.id, evidence, options.static_board, options.quiet);
-    SequenceValidation sv{t.name, check_faults(evidence, options.checks)};
+    if (options.static_board) add_static_board_views(store, sel.id, evidence, options.static_board, options.quiet);
+    SequenceValidation sv{name, check_faults(evidence, options.checks)};
     if (options.matte) {
-      Progress images("validate " + t.name + ": images", static_cast<int64_t>(evidence.frames.size()), "frames",
+      Progress images("validate " + name + ": images", static_cast<int64_t>(evidence.frames.size()), "frames",
                       options.quiet);
-      check_images(store, t.id, t.name, options, sv.report, images);
+      check_images(store, sel.id, name, options, sv.report, images);
       images.finish();
       sv.report.tally();
     }
     std::map<int64_t, storage::FrameId> frame_ids;
-    for (const auto& f : store.frames(t.id)) frame_ids.emplace(f.row.index, f.id);
+    for (const auto& f : store.frames(sel.id)) frame_ids.emplace(f.row.index, f.id);
     std::map<std::string, storage::CameraId> camera_ids;
-    for (const auto& c : store.cameras(store.get_sequence(t.id).session)) camera_ids.emplace(c.row.name, c.id);
+    for (const auto& c : store.cameras(store.get_sequence(sel.id).session)) camera_ids.emplace(c.row.name, c.id);
     std::vector<storage::QcResultRow> rows;
     for (const auto& v : sv.report.verdicts)
       rows.push_back({frame_ids.at(v.index),
@@ -319,13 +324,13 @@ ValidateSummary run_validate(storage::Store& store, const ValidateOptions& optio
                       v.check, v.value, v.flagged, v.message});
     {
       storage::Transaction tx(store);
-      for (const char* check : kValidateChecks) store.delete_qc_results(t.id, check);
+      for (const char* check : kValidateChecks) store.delete_qc_results(sel.id, check);
       store.upsert_qc_results(rows);
       tx.commit();
     }
-    if (sv.report.offset.flagged) spdlog::warn("validate: {}: {}", t.name, sv.report.offset.reason);
+    if (sv.report.offset.flagged) spdlog::warn("validate: {}: {}", name, sv.report.offset.reason);
     if (sv.report.frames_flagged > 0)
-      spdlog::warn("validate: {}: {} of {} frames flagged ({})", t.name, sv.report.frames_flagged,
+      spdlog::warn("validate: {}: {} of {} frames flagged ({})", name, sv.report.frames_flagged,
                    sv.report.frames_scored, sv.report.brief());
     summary.frames_scored += sv.report.frames_scored;
     summary.frames_flagged += sv.report.frames_flagged;

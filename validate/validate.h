@@ -97,6 +97,21 @@ struct ValidateSummary {
   nlohmann::json to_json() const;
 };
 
+/// A capture sequence a command works on.
+struct SelectedSequence {
+  storage::SequenceId id;
+  std::string session, sequence;
+  std::string name() const { return session + "/" + sequence; }  ///< "session/sequence", for messages
+};
+
+/// The store's capture sequences (store order), narrowed to `session` and
+/// `sequence` where given. InputError naming `where` when a named session or
+/// sequence does not exist.
+std::vector<SelectedSequence> select_capture_sequences(const storage::Store& store,
+                                                       const std::optional<std::string>& session,
+                                                       const std::optional<std::string>& sequence,
+                                                       const std::string& where);
+
 /// The evidence of one stored sequence (see the top); InputError naming the
 /// sequence when it has no fisheye camera named left or right.
 SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::SequenceId sequence,

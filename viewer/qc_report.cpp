@@ -157,7 +157,7 @@ SequenceData read_sequence(const storage::Store& store, storage::SequenceId id, 
     if (c.row.kind != storage::CameraKind::kFisheye) continue;
     Camera cam{c.id, c.row.name, camera_model_from_json(c.row.model, "camera " + c.row.name),
                c.row.rig_from_camera.value_or(Rigid3{}), 0, 0};
-    std::visit([&](const auto& m) { cam.width_px = m.width, cam.height_px = m.height; }, cam.model);
+    cam.width_px = image_width(cam.model), cam.height_px = image_height(cam.model);
     d.cameras.push_back(std::move(cam));
   }
   std::sort(d.cameras.begin(), d.cameras.end(), [](const Camera& a, const Camera& b) { return a.name < b.name; });
@@ -773,26 +773,13 @@ std::string QcReport::brief() const {
 
 QcReport write_qc_report(const storage::Store& store, const QcReportOptions& o) {
   o.validate();
-  bool session_found = !o.session, sequence_found = !o.sequence;
-  std::vector<std::pair<storage::SequenceId, std::string>> selected;
-  for (const auto& session : store.sessions()) {
-    if (o.session && session.row.name != *o.session) continue;
-    session_found = true;
-    for (const auto& seq : store.sequences(session.id)) {
-      if (seq.row.kind != storage::SequenceKind::kCapture) continue;
-      if (o.sequence && seq.row.name != *o.sequence) continue;
-      sequence_found = true;
-      selected.emplace_back(seq.id, session.row.name);
-    }
-  }
-  if (!session_found) throw_input_error(store.path().string(), "no session named '{}' in the store", *o.session);
-  if (!sequence_found) throw_input_error(store.path().string(), "no capture sequence named '{}' in the store", *o.sequence);
-
+  const std::vector<validate::SelectedSequence> selected =
+      validate::select_capture_sequences(store, o.session, o.sequence, store.path().string());
   QcReport report;
   std::string sections;
   Progress progress("qc report", static_cast<int64_t>(selected.size()), "sequences", o.quiet);
-  for (const auto& [id, session_name] : selected) {
-    SequenceData d = read_sequence(store, id, session_name, o);
+  for (const auto& sel : selected) {
+    SequenceData d = read_sequence(store, sel.id, sel.session, o);
     const bool any_labels = std::any_of(d.frames.begin(), d.frames.end(), [](const Frame& f) {
       return std::any_of(f.labels.begin(), f.labels.end(),
                          [](const Points& p) { return std::any_of(p.begin(), p.end(), [](const Point& x) { return x.labelled(); }); });
