@@ -74,7 +74,8 @@ void register_qc_inject(CLI::App& root) {
   c->add_option("--out", out_path, "the faulty copy (replaced if present)")->required();
   c->add_option("--fault", faults,
                 "KIND[=SIZE][xCOUNT]: clock_offset=FRAMES, rig_translation=MM, rig_rotation=DEG, label_moved=CM, "
-                "label_zeroed, label_frozen, left_right_swap; e.g. --fault rig_translation=8x20 (repeatable)")
+                "label_zeroed, label_frozen, left_right_swap, label_hidden, label_shown; e.g. --fault "
+                "rig_translation=8x20 (repeatable)")
       ->required();
   c->add_option("--seed", opt.seed, "draws the fault frames, directions and labels")->capture_default_str();
   c->add_option("--faults-json", faults_json, "where to write what was injected (default: OUT.faults.json)");
@@ -105,7 +106,7 @@ void register_qc_roc(CLI::App& root) {
       "to the stores)");
   c->add_option("--db", dbs, "annotated label stores (repeatable); every capture sequence with labels is used")
       ->required();
-  c->add_option("--fault", faults, "the cases, KIND[=SIZE][xCOUNT] as qc inject's (default: issue 19's 18 cases)");
+  c->add_option("--fault", faults, "the cases, KIND[=SIZE][xCOUNT] as qc inject's (default: issue 19's 20 cases)");
   c->add_option("--count", count, "faults per case (overrides xCOUNT; clock offsets are one per sequence)");
   c->add_option("--seed", opt.seed, "draws the fault frames")->capture_default_str();
   c->add_option("--json", json_path, "also write every point as JSON here");

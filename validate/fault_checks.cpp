@@ -145,6 +145,11 @@ void FaultCheckOptions::validate(const std::string& where) const {
   positive(spike_sigmas, "spike_sigmas");
   positive(tracker_min_fraction, "tracker_min_fraction");
   positive(tracker_sigmas, "tracker_sigmas");
+  positive(visibility_hidden_depth, "visibility_hidden_depth");
+  positive(visibility_clear_depth, "visibility_clear_depth");
+  if (!(visibility_clear_depth < visibility_hidden_depth))
+    throw_input_error(where, "visibility_clear_depth ({}) must be below visibility_hidden_depth ({})",
+                      visibility_clear_depth, visibility_hidden_depth);
   if (glitch_half_window < 2 || glitch_half_window > 10)
     throw_input_error(where, "glitch_half_window must be in 2..10, got {}", glitch_half_window);
 }
@@ -160,7 +165,8 @@ nlohmann::json FaultCheckOptions::to_json() const {
           {"swap_margin_m", swap_margin_m},         {"far_from_head_m", far_from_head_m},
           {"frozen_epsilon_m", frozen_epsilon_m},   {"frozen_motion_m", frozen_motion_m},
           {"spike_min_m", spike_min_m},             {"spike_sigmas", spike_sigmas},
-          {"tracker_min_fraction", tracker_min_fraction}, {"tracker_sigmas", tracker_sigmas}};
+          {"tracker_min_fraction", tracker_min_fraction}, {"tracker_sigmas", tracker_sigmas},
+          {"visibility_hidden_depth", visibility_hidden_depth}, {"visibility_clear_depth", visibility_clear_depth}};
 }
 
 OffsetEstimate estimate_mocap_offset(const SequenceEvidence& s, const FaultCheckOptions& o) {
@@ -718,6 +724,7 @@ FaultReport check_faults(const SequenceEvidence& s, const FaultCheckOptions& o) 
   check_left_right(s, o, all);
   check_mocap_joints(s, o, all, report.spike_threshold_m);
   check_tracker_agreement(s, o, all);
+  check_label_visibility(s, o, all);
   report.verdicts = std::move(all);
   report.tally();
   return report;

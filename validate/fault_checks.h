@@ -66,6 +66,37 @@
 //                    best of every subset leaving out up to 3 neighbours, so a
 //                    fault of a few frames does not bend its clean
 //                    neighbours' fits).
+//   label_visibility (per fisheye camera, where track-body ran) each label's
+//                    stored visibility against the tracker's body (the model's
+//                    Gaussians on the mocap's bone lengths, as track-body
+//                    solves with) at two poses: the tracker's (fitted to the
+//                    images, so independent of annotate's occlusion body) and
+//                    the annotation's (fitted to the labels, the head frame
+//                    held; track-body stores both). τ is the optical depth of
+//                    the OTHER body parts on the ray from the camera to the
+//                    label's point on that body (its two segments left out,
+//                    the rule annotate and synth's truth use). A label marked
+//                    visible with τ > visibility_hidden_depth at both poses
+//                    (behind another part), or marked occluded with
+//                    τ < visibility_clear_depth at both (nothing in front), is
+//                    contradicted; a view with any is flagged. Both poses must
+//                    agree so that neither a limb the tracker lost (its feet
+//                    at 128×128: a clean seed 1 walk put 176 visible ankles
+//                    and feet behind another part at the tracker's pose
+//                    alone) nor a label at the silhouette's edge decides.
+//                    The edge is where the body's build decides, and this
+//                    body has the model's girth, not the subject's (annotate
+//                    fits 1.077 on synth seed 1's subject, 0.884 on seed 2's
+//                    surface body): the bands are set so that neither clean
+//                    sequence has a label beyond them at both poses (20400
+//                    labels, 0), T < 0.1 for a label marked visible, T > 0.8
+//                    for one marked occluded. A single label turned is
+//                    therefore found only where the body leaves no doubt
+//                    (seed 1: 90 % of visible labels lie beyond the band, 34 %
+//                    of occluded ones; seed 2's surface body 73 % and 58 %);
+//                    a systematic fault (annotate without its occlusion test)
+//                    shows in nearly every frame. Without the annotation's
+//                    pose (an older track-body), the tracker's alone.
 // Frames without an ok rig pose or without mocap labels are not scored.
 
 #include <array>
@@ -79,6 +110,7 @@
 #include "core/camera.h"
 #include "core/geometry.h"
 #include "core/skeleton.h"
+#include "tracker/body_model.h"
 
 namespace egocap::validate {
 
@@ -102,6 +134,18 @@ struct FrameEvidence {
   std::optional<std::array<Vec3, kNumLabels>> labels_in_world;  ///< annotate's mocap labels (metres)
   /// The bundled tracker's joints (egocap track-body, source "tracker"), when it ran.
   std::optional<std::array<Vec3, kNumLabels>> tracker_in_world;
+  /// The tracker's solved pose (track-body's body_poses row, source
+  /// "tracker"), when it ran: the 37 parameters of tracker/body_model.h and the
+  /// skeleton's head frame in the rig frame.
+  std::optional<tracker::Pose> tracker_pose;
+  /// The same body fitted to this frame's mocap labels (the head frame held:
+  /// track-body's row of source "annotation").
+  std::optional<tracker::Pose> annotation_pose;
+  Rigid3 rig_from_head;
+  /// The stored visibility of each fisheye view's original labels, in
+  /// SequenceEvidence::fisheyes order (empty: not read; a view without labels
+  /// at this frame: every label kNotLabelled).
+  std::vector<std::array<Visibility, kNumLabels>> label_visibility;
   /// The static views' board corners (empty unless read: static_views_read).
   std::vector<StaticBoardView> static_views;
   bool static_views_read = false;
@@ -157,6 +201,14 @@ struct FaultCheckOptions {
   /// max(this fraction of the image height, tracker_sigmas × the sequence's median).
   double tracker_min_fraction = 0.03;
   double tracker_sigmas = 3;
+  /// label_visibility: optical depth of the other body parts in front of a
+  /// label, the tracker's body at both poses. Marked visible above
+  /// hidden_depth (T < 0.1), or marked occluded below clear_depth (T > 0.8):
+  /// contradicted. On the two clean 300-frame walks (see top) no label lies
+  /// beyond either; T < 0.2 would take 33 visible ones of the surface body,
+  /// T > 0.7 seven occluded ones of seed 1.
+  double visibility_hidden_depth = 2.3;
+  double visibility_clear_depth = 0.22;
   void validate(const std::string& where = "validate") const;
   nlohmann::json to_json() const;
 };
@@ -232,6 +284,12 @@ struct LensEvidence {
 };
 std::array<LensCheck, 2> check_lens_files(const LensEvidence& left, const LensEvidence& right, double margin_px = 1.0,
                                           double max_own_px = 8.0);
+
+/// The visibility check (see top; label_visibility.cpp): one verdict per
+/// fisheye view of every frame with a rig pose, the tracker's pose and stored
+/// visibilities; value: the number of contradicted labels.
+void check_label_visibility(const SequenceEvidence& sequence, const FaultCheckOptions& options,
+                            std::vector<FrameVerdict>& out);
 
 /// Runs every check on one sequence. InputError when options are out of range.
 FaultReport check_faults(const SequenceEvidence& sequence, const FaultCheckOptions& options = {});

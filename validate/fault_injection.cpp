@@ -29,6 +29,8 @@ constexpr std::array<KindInfo, kNumFaultKinds> kKinds = {{
     {FaultKind::kLabelZeroed, "label_zeroed", "mocap_joint", ""},
     {FaultKind::kLabelFrozen, "label_frozen", "mocap_joint", ""},
     {FaultKind::kLeftRightSwap, "left_right_swap", "left_right_swap", ""},
+    {FaultKind::kLabelHidden, "label_hidden", "label_visibility", ""},
+    {FaultKind::kLabelShown, "label_shown", "label_visibility", ""},
 }};
 const KindInfo& info(FaultKind k) { return kKinds[static_cast<size_t>(k)]; }
 
@@ -128,18 +130,34 @@ nlohmann::json InjectedFault::to_json() const {
     j["unit"] = fault_size_unit(kind);
   }
   if (label) j["label"] = label_name(*label);
+  if (!camera.empty()) j["camera"] = camera;
   return j;
 }
 
 std::vector<InjectedFault> inject_faults(SequenceEvidence& s, const FaultSpec& spec, uint64_t seed) {
   const std::string where = s.name + ": inject " + spec.to_string();
   Random rng = stream(seed, "fault_injection", static_cast<uint64_t>(spec.kind));
+  const bool visibility_kind = spec.kind == FaultKind::kLabelHidden || spec.kind == FaultKind::kLabelShown;
+  const Visibility from = spec.kind == FaultKind::kLabelHidden ? Visibility::kVisible : Visibility::kOccluded;
+  // The (view, label) pairs a visibility fault can turn at frame i: not the head.
+  const auto turnable = [&](size_t i) {
+    std::vector<std::pair<size_t, int>> out;
+    const auto& vis = s.frames[i].label_visibility;
+    for (size_t c = 0; c < vis.size() && c < s.fisheyes.size(); ++c)
+      for (int l = 1; l < kNumLabels; ++l)
+        if (vis[c][static_cast<size_t>(l)] == from) out.emplace_back(c, l);
+    return out;
+  };
   std::vector<size_t> labelled, candidates;  // positions in s.frames
   for (size_t i = 0; i < s.frames.size(); ++i) {
     if (!s.frames[i].labels_in_world) continue;
     labelled.push_back(i);
-    if (s.frames[i].world_from_rig && !s.frames[i].weak_rig_pose) candidates.push_back(i);
+    if (s.frames[i].world_from_rig && !s.frames[i].weak_rig_pose && (!visibility_kind || !turnable(i).empty()))
+      candidates.push_back(i);
   }
+  if (visibility_kind && candidates.empty())
+    throw_input_error(where, "no frame has a stored {} label to turn (annotate's fisheye labels are needed)",
+                      from == Visibility::kVisible ? "visible" : "occluded");
   if (labelled.empty()) throw_input_error(where, "the sequence has no mocap labels (run egocap annotate first)");
   std::vector<InjectedFault> out;
 
@@ -149,7 +167,7 @@ std::vector<InjectedFault> inject_faults(SequenceEvidence& s, const FaultSpec& s
       throw_input_error(where, "a clock offset must be 0.05 to {:.1f} frames (a tenth of the sequence) either way, got {}",
                         max_frames, spec.size);
     const SequenceEvidence original = s;
-    InjectedFault f{spec.kind, spec.size, {}, std::nullopt, ""};
+    InjectedFault f{spec.kind, spec.size, {}, std::nullopt, "", ""};
     for (const size_t i : labelled) {
       s.frames[i].labels_in_world = labels_at(original.frames, labelled, static_cast<double>(s.frames[i].index) - spec.size);
       f.frames.push_back(s.frames[i].index);
@@ -176,7 +194,7 @@ std::vector<InjectedFault> inject_faults(SequenceEvidence& s, const FaultSpec& s
     const int pos = kEndMargin + k * stretch +
                     static_cast<int>(rng.below(static_cast<uint64_t>(std::max(1, stretch - kMinSpacing - extent + 2))));
     FrameEvidence& fe = s.frames[candidates[static_cast<size_t>(pos)]];
-    InjectedFault f{spec.kind, spec.size, {fe.index}, std::nullopt, ""};
+    InjectedFault f{spec.kind, spec.size, {fe.index}, std::nullopt, "", ""};
     auto& labels = *fe.labels_in_world;
     const auto pick_label = [&] { return static_cast<Label>(1 + rng.below(kNumLabels - 1)); };  // not the head
     switch (spec.kind) {
@@ -224,6 +242,19 @@ std::vector<InjectedFault> inject_faults(SequenceEvidence& s, const FaultSpec& s
         f.description = fmt::format("frame {}: left and right labels exchanged", fe.index);
         break;
       }
+      case FaultKind::kLabelHidden:
+      case FaultKind::kLabelShown: {
+        const auto pairs = turnable(candidates[static_cast<size_t>(pos)]);
+        const auto [c, l] = pairs[rng.below(pairs.size())];
+        f.label = static_cast<Label>(l);
+        f.camera = s.fisheyes[c].name;
+        fe.label_visibility[c][static_cast<size_t>(l)] =
+            from == Visibility::kVisible ? Visibility::kOccluded : Visibility::kVisible;
+        f.description = fmt::format("frame {}: {} in {} marked {} (stored {})", fe.index, label_name(*f.label),
+                                    f.camera, from == Visibility::kVisible ? "occluded" : "visible",
+                                    from == Visibility::kVisible ? "visible" : "occluded");
+        break;
+      }
       case FaultKind::kClockOffset: break;
     }
     out.push_back(std::move(f));
@@ -239,6 +270,7 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
   for (const auto& f : store.frames(sequence)) frame_ids.emplace(f.row.index, f.id);
   struct Fisheye {
     storage::CameraId id;
+    std::string name;
     CameraModel model;
     Rigid3 rig_from_camera;
     int width = 0, height = 0;
@@ -246,7 +278,7 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
   std::map<int64_t, Fisheye> fisheyes;  // by camera id
   for (const auto& c : store.cameras(store.get_sequence(sequence).session)) {
     if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
-    Fisheye f{c.id, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera, 0, 0};
+    Fisheye f{c.id, c.row.name, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera, 0, 0};
     f.width = image_width(f.model), f.height = image_height(f.model);
     fisheyes.emplace(c.id.value, std::move(f));
   }
@@ -261,7 +293,8 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
     const bool rig_changed = !same_pose(was.world_from_rig, now.world_from_rig);
     const bool labels_changed = was.labels_in_world.has_value() != now.labels_in_world.has_value() ||
                                 (now.labels_in_world && *was.labels_in_world != *now.labels_in_world);
-    if (!rig_changed && !labels_changed) continue;
+    const bool visibility_changed = was.label_visibility != now.label_visibility;
+    if (!rig_changed && !labels_changed && !visibility_changed) continue;
     const storage::FrameId fid = frame_ids.at(now.index);
     if (rig_changed) {
       auto row = store.rig_pose(fid);
@@ -278,8 +311,26 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
         }
       store.upsert_mocap_joints(joints);
     }
+    // A visibility turned (evidence views by name): its original and mirrored rows.
+    if (visibility_changed && now.label_visibility.size() == after.fisheyes.size() &&
+        was.label_visibility.size() == now.label_visibility.size()) {
+      for (const auto& [camera_value, target] : fisheyes) {
+        std::vector<storage::Label2dRow> rows = store.labels_2d(fid, target.id);
+        for (auto& r : rows) {
+          const int64_t source_camera = r.mirrored_from ? r.mirrored_from->value : camera_value;
+          const auto view = std::find_if(after.fisheyes.begin(), after.fisheyes.end(), [&](const FisheyeView& v) {
+            return v.name == fisheyes.at(source_camera).name;
+          });
+          if (view == after.fisheyes.end()) continue;
+          const size_t c = static_cast<size_t>(view - after.fisheyes.begin());
+          const size_t l = static_cast<size_t>(r.mirrored_from ? flip(r.label) : r.label);
+          if (was.label_visibility[c][l] != now.label_visibility[c][l]) r.visibility = now.label_visibility[c][l];
+        }
+        store.upsert_labels_2d(rows);
+      }
+    }
     // The fisheye labels, placed again from the changed points and pose.
-    if (now.world_from_rig && now.labels_in_world) {
+    if ((rig_changed || labels_changed) && now.world_from_rig && now.labels_in_world) {
       for (const auto& [camera_value, target] : fisheyes) {
         std::vector<storage::Label2dRow> rows = store.labels_2d(fid, target.id);
         for (auto& r : rows) {

@@ -21,6 +21,11 @@
 //   label_frozen      –                one random label holding the previous
 //                                      frame's position for 2 frames (both faulty)
 //   left_right_swap   –                every left label exchanged with its right
+//   label_hidden      –                one visible label of one fisheye view
+//                                      marked occluded (the visibility the image
+//                                      contradicts: the label is in plain view)
+//   label_shown       –                one occluded label of one view marked
+//                                      visible (it is behind another body part)
 //
 // Frames are drawn with the seed: `count` faults spread over the sequence's
 // scored frames, one per stretch of equal length, 12 frames clear of its ends
@@ -32,7 +37,8 @@
 // and mirrored rows, through the stored rig pose, rig_from_camera and lens),
 // as annotate would have placed them. Visibility is kept as stored (the
 // occlusion test needs annotate's body); a label projected outside the image
-// becomes not labelled, one that comes into it is marked visible.
+// becomes not labelled, one that comes into it is marked visible. The
+// visibility kinds write the label's original row and its mirrored row.
 
 #include <filesystem>
 #include <optional>
@@ -47,8 +53,11 @@
 
 namespace egocap::validate {
 
-enum class FaultKind { kClockOffset, kRigTranslation, kRigRotation, kLabelMoved, kLabelZeroed, kLabelFrozen, kLeftRightSwap };
-constexpr int kNumFaultKinds = 7;
+enum class FaultKind {
+  kClockOffset, kRigTranslation, kRigRotation, kLabelMoved, kLabelZeroed, kLabelFrozen, kLeftRightSwap,
+  kLabelHidden, kLabelShown
+};
+constexpr int kNumFaultKinds = 9;
 
 std::string_view fault_kind_name(FaultKind kind);
 std::optional<FaultKind> fault_kind_from_name(std::string_view name);
@@ -74,13 +83,15 @@ struct InjectedFault {
   FaultKind kind = FaultKind::kRigTranslation;
   double size = 0;
   std::vector<int64_t> frames;   ///< the frames it makes faulty
-  std::optional<Label> label;    ///< the label it moved, zeroed or froze
+  std::optional<Label> label;    ///< the label it moved, zeroed, froze, hid or showed
   std::string description;       ///< e.g. "frame 40: rig pose moved 8 mm along (0.27, -0.80, 0.53)"
+  std::string camera;            ///< the fisheye view a visibility fault is in (else empty)
   nlohmann::json to_json() const;
 };
 
 /// Injects `spec` into `sequence` (its frames with an ok rig pose and mocap
-/// labels are the candidates), frames drawn from `seed`. InputError when the
+/// labels are the candidates; for label_hidden / label_shown, those with a
+/// visible / occluded label other than the head), frames drawn from `seed`. InputError when the
 /// sequence is too short for `count` faults 9 frames apart, or the size is out
 /// of range (rig faults and label_moved > 0; a clock offset of at least 0.05
 /// frame and at most a tenth of the sequence).

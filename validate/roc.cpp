@@ -1,5 +1,6 @@
 #include "validate/roc.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <optional>
@@ -47,6 +48,8 @@ std::vector<FaultSpec> default_roc_cases() {
   c.push_back({FaultKind::kLabelZeroed, 0, 20});
   c.push_back({FaultKind::kLabelFrozen, 0, 20});
   c.push_back({FaultKind::kLeftRightSwap, 0, 20});
+  c.push_back({FaultKind::kLabelHidden, 0, 20});
+  c.push_back({FaultKind::kLabelShown, 0, 20});
   return c;
 }
 
@@ -67,6 +70,16 @@ FaultCheckOptions scaled_thresholds(const FaultCheckOptions& o, std::string_view
     x.frozen_motion_m *= s;
   } else if (check == "left_right_swap") {
     x.swap_margin_m *= s;
+  } else if (check == "label_visibility") {
+    // Larger s asks for more evidence either way: more depth in front of a
+    // "visible" label, less in front of an "occluded" one.
+    x.visibility_hidden_depth *= s;
+    x.visibility_clear_depth /= s;
+    if (x.visibility_clear_depth >= x.visibility_hidden_depth) {  // s small enough that the bands meet
+      const double m = std::sqrt(o.visibility_hidden_depth * o.visibility_clear_depth);
+      x.visibility_hidden_depth = m;
+      x.visibility_clear_depth = 0.999 * m;
+    }
   } else if (check == "mocap_offset") {
     x.offset_flag_frames *= s;
   } else {
@@ -104,8 +117,15 @@ RocResult measure_roc(const std::vector<SequenceEvidence>& sequences, const RocO
       const FaultReport r = check_faults(clean, scaled_thresholds(o.checks, check, o.scales[k]));
       return clean_flags[key] = {static_cast<int>(flagged_by(r, check).size()), r.frames_scored};
     };
+    const bool tracked = std::any_of(clean.frames.begin(), clean.frames.end(), [](const FrameEvidence& f) {
+      return f.tracker_pose.has_value() && !f.label_visibility.empty();
+    });
     for (size_t c = 0; c < cases.size(); ++c) {
       const FaultSpec& spec = cases[c];
+      if (expected_check(spec.kind) == "label_visibility" && !tracked) {  // its evidence is track-body's
+        progress.advance(1);
+        continue;
+      }
       SequenceEvidence faulty = clean;
       const auto faults = inject_faults(faulty, spec, splitmix64_at(o.seed, q * 1000 + c));
       std::set<int64_t> fault_frames, near;
@@ -192,7 +212,10 @@ std::string RocResult::table() const {
     for (const auto& p : c.points)
       roc += fmt::format(" {:g}: {:.2f}/{:.0f}", p.scale, p.false_alarm_percent(), p.detection_percent());
     out += fmt::format("{:<24} {:<16} {:>16} {:>14} {:>14}  {}\n", spec_label(c.spec), expected_check(c.spec.kind),
-                       one ? fmt::format("{}/{} {:.1f}%", one->detected, one->fault_frames, one->detection_percent()) : "–",
+                       !one ? "–"
+                       : one->fault_frames == 0 ? std::string("no track-body")
+                                                : fmt::format("{}/{} {:.1f}%", one->detected, one->fault_frames,
+                                                              one->detection_percent()),
                        one ? fmt::format("{:.2f} %", one->false_alarm_percent()) : "–",
                        c.other_frames ? fmt::format("{}/{}", c.other_flags, c.other_frames) : "–", roc);
   }

@@ -14,15 +14,19 @@
 // At s = 1 also the faulty copy's other flags (any check, frames more than 3
 // from a fault) are counted: what one fault does to its neighbours' verdicts.
 // The points over s are the ROC of that kind's check. The image checks
-// (label_on_body, fisheye_images_exchanged, tracker_agreement) need images
-// or the tracker and are not in it.
+// (label_on_body, fisheye_images_exchanged, fisheye_lens) need the images and
+// are not in it; label_visibility's cases (label_hidden, label_shown) are
+// measured on the sequences where track-body ran (its poses are the
+// evidence) and skipped on the others.
 //
 // Thresholds scaled per check: rig_glitch — glitch_min_mm, glitch_min_deg,
 // glitch_head_min_mm, glitch_head_sigmas, rig_reprojection_min_px and
 // rig_reprojection_sigmas (with the static views read); mocap_joint — spike_min_m,
 // spike_sigmas, bone_change_m, bone_change_fraction, frozen_motion_m;
 // left_right_swap — swap_margin_m; mocap_offset — offset_flag_frames (the
-// 3σ condition kept).
+// 3σ condition kept); label_visibility — visibility_hidden_depth × s and
+// visibility_clear_depth / s (more evidence asked either way; where the two
+// meet, both at their geometric mean).
 
 #include <string>
 #include <vector>
@@ -44,7 +48,8 @@ struct RocOptions {
 
 /// issue 19's faults: clock offsets of 1, 2 and −1.5 frames; rig poses moved
 /// 3, 5, 8, 10 mm and turned 0.5, 1, 2°; labels moved 3, 6, 10, 20 cm, zeroed,
-/// frozen; left/right exchanged — 20 faults each (one for a clock offset).
+/// frozen; left/right exchanged; a visible label marked occluded and an
+/// occluded one marked visible — 20 faults each (one for a clock offset).
 std::vector<FaultSpec> default_roc_cases();
 
 /// `options.checks` with the thresholds of `check` multiplied by `scale`.

@@ -156,8 +156,10 @@ SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::Se
   e.name = name;
   e.frame_rate_hz = sequence.frame_rate_hz;
   std::optional<Vec3> left, right;
+  std::vector<storage::CameraId> fisheye_ids;  // e.fisheyes' order
   for (const auto& c : store.cameras(sequence.session)) {
     if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
+    fisheye_ids.push_back(c.id);
     e.fisheyes.push_back({c.row.name, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera});
     if (c.row.name.find("left") != std::string::npos) left = c.row.rig_from_camera->translation;
     if (c.row.name.find("right") != std::string::npos) right = c.row.rig_from_camera->translation;
@@ -171,6 +173,10 @@ SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::Se
   e.right_camera_in_rig = *right;
   std::map<int64_t, storage::RigPoseRow> poses;
   for (auto& p : store.rig_poses(sequence_id)) poses.emplace(p.frame.value, p);
+  std::map<int64_t, storage::BodyPoseRow> tracked;  // track-body's solved poses, by frame id
+  for (auto& p : store.body_poses(sequence_id, "tracker")) tracked.emplace(p.frame.value, p);
+  std::map<int64_t, storage::BodyPoseRow> fitted;  // and the body at the annotation's pose
+  for (auto& p : store.body_poses(sequence_id, "annotation")) fitted.emplace(p.frame.value, p);
   for (const auto& f : store.frames(sequence_id)) {
     FrameEvidence fe;
     fe.index = f.row.index;
@@ -197,6 +203,28 @@ SequenceEvidence read_sequence_evidence(const storage::Store& store, storage::Se
     };
     if (every(have)) fe.labels_in_world = labels;
     if (every(have_tracker)) fe.tracker_in_world = tracker;
+    if (const auto t = tracked.find(f.id.value); t != tracked.end()) {
+      tracker::Pose pose;
+      pose.theta_rad = t->second.theta_rad;
+      fe.tracker_pose = pose;
+      fe.rig_from_head = t->second.rig_from_head;
+      if (const auto a = fitted.find(f.id.value); a != fitted.end()) {
+        tracker::Pose at_labels;
+        at_labels.theta_rad = a->second.theta_rad;
+        fe.annotation_pose = at_labels;
+      }
+    }
+    bool any_label = false;
+    fe.label_visibility.assign(fisheye_ids.size(), {});
+    for (size_t c = 0; c < fisheye_ids.size(); ++c) {
+      fe.label_visibility[c].fill(Visibility::kNotLabelled);
+      for (const auto& r : store.labels_2d(f.id, fisheye_ids[c]))
+        if (!r.mirrored_from) {
+          fe.label_visibility[c][static_cast<size_t>(r.label)] = r.visibility;
+          any_label = true;
+        }
+    }
+    if (!any_label) fe.label_visibility.clear();
     e.frames.push_back(std::move(fe));
   }
   return e;

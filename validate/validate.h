@@ -7,11 +7,15 @@
 //     missing ones are not evidence);
 //   - annotate's mocap label points (mocap_joints, source "mocap:…");
 //   - the fisheye cameras' centres in the rig frame (rig_from_camera): the
-//     camera whose name holds "left" and the one whose name holds "right".
+//     camera whose name holds "left" and the one whose name holds "right";
+//   - where track-body ran: its joints (mocap_joints, source "tracker") and
+//     its poses (body_poses, sources "tracker" and "annotation"), and the
+//     stored visibility of each view's original fisheye labels (labels_2d).
 // What it writes: one qc_results row per frame and check (camera empty;
 // check_name "mocap_offset" in seconds, "rig_glitch" in millimetres,
 // "left_right_swap" in metres, "mocap_joint" in metres: the value each
-// FrameVerdict states), flagged with the reason as the message. A sequence's
+// FrameVerdict states; per fisheye camera "tracker_agreement" in pixels and
+// "label_visibility" in contradicted labels), flagged with the reason as the message. A sequence's
 // earlier rows of these checks are replaced in the same transaction, so a
 // store re-annotated and validated again holds no stale verdict; a sequence
 // is written whole or not at all (kill -9 leaves the previous verdicts).
@@ -54,7 +58,8 @@ namespace egocap::validate {
 /// Every check validate stores (qc_results' check_name); a rerun replaces these.
 inline constexpr const char* kValidateChecks[] = {"mocap_offset",  "rig_glitch",        "left_right_swap",
                                                   "mocap_joint",   "label_on_body",     "tracker_agreement",
-                                                  "fisheye_images_exchanged", "fisheye_lens"};
+                                                  "fisheye_images_exchanged", "fisheye_lens",
+                                                  "label_visibility"};
 
 /// Where a stored sequence's static views show the rig's board (the CLI gives
 /// capture's detector, capture/board_views.h): for a sequence, a function of

@@ -405,6 +405,50 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     for (const auto& v : agree.verdicts) views += v.check == "tracker_agreement" ? 1 : 0;
     EXPECT_GE(views, 2 * 38);  // both cameras of (nearly) every frame
     EXPECT_TRUE(flagged_frames(agree, "tracker_agreement").empty()) << flagged_text(agree);
+    // Visibility against the tracker's body (label_visibility): as annotated,
+    // none contradicted; `qc inject` marking visible labels occluded, those
+    // frames; annotate run without its occlusion test (every label in the
+    // image "visible"), most frames.
+    int visibility_views = 0;
+    for (const auto& v : agree.verdicts) visibility_views += v.check == "label_visibility" ? 1 : 0;
+    EXPECT_GE(visibility_views, 2 * 38);
+    EXPECT_TRUE(flagged_frames(agree, "label_visibility").empty()) << flagged_text(agree);
+    {
+      const fs::path hidden = c.dir / "hidden.db";
+      ASSERT_EQ(run_cli(fmt::format("qc inject --db '{}' --out '{}' --fault label_hiddenx1 --seed 4", db.string(),
+                                    hidden.string()),
+                        c.log),
+                0)
+          << read_all(c.log);
+      const auto injected = read_json_file(hidden.string() + ".faults.json");
+      std::set<int64_t> frames;
+      std::string described;
+      for (const auto& f : injected.at("sequences").at(0).at("faults")) {
+        frames.insert(f.at("frames").at(0).get<int64_t>());
+        described += f.at("description").get<std::string>() + "; ";
+      }
+      storage::Store hs = storage::Store::open(hidden);
+      const auto r = validate::run_validate(hs, o).sequences.at(0).report;
+      std::printf("qc inject label_hiddenx1: %s validate's label_visibility flags %zu frames\n", described.c_str(),
+                  flagged_frames(r, "label_visibility").size());
+      EXPECT_EQ(flagged_frames(r, "label_visibility"), frames) << described << flagged_text(r);
+    }
+    {
+      const fs::path unoccluded = c.dir / "no_occlusion.db";
+      fs::remove(unoccluded);
+      fs::copy_file(db, unoccluded);
+      ASSERT_EQ(run_cli(fmt::format("annotate --db '{}' --mapping captury --units mm --mocap-registration require "
+                                    "--allow-partial-mocap --no-occlusion",
+                                    unoccluded.string()),
+                        c.log),
+                0)
+          << read_all(c.log);
+      storage::Store us = storage::Store::open(unoccluded);
+      const auto r = validate::run_validate(us, o).sequences.at(0).report;
+      const size_t hit = flagged_frames(r, "label_visibility").size();
+      std::printf("annotate --no-occlusion: label_visibility flags %zu of %d frames\n", hit, r.frames_scored);
+      EXPECT_GE(hit, 36u) << flagged_text(r);  // measured 40 of 40
+    }
     const auto seq = *store.find_sequence(store.sessions().at(0).id, "walk");
     std::set<int64_t> swapped;
     for (const auto& f : store.frames(seq)) {
@@ -471,7 +515,7 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
   // Against the static images (validate --static-images): under 1.5 cm mocap
   // noise a 5 mm rig glitch is below what the motion test can tell from the
   // walk's own kinks (6 mm) and far below the mocap's noise; the board's
-  // reprojection names it (measured 0.79 px against a 0.6 px threshold at
+  // reprojection names it (measured 0.79 px against a 0.48 px threshold at
   // 640x512; the clean frames 0.1-0.2 px). The images add no other flag.
   if (!registered) {
     const fs::path clean_db = c.dir / "clean.db", db = c.dir / "glitch_static.db";

@@ -6,9 +6,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <set>
+#include <tuple>
 
 #include "core/error.h"
+#include "core/random.h"
+#include "tracker/transmittance.h"
 #include "validate/fault_checks.h"
 #include "validate/fault_injection.h"
 #include "validate/roc.h"
@@ -241,6 +245,110 @@ TEST(FaultChecks, LensFilesAgainstTheImageCircles) {
   v = run(b, a, std::nullopt, cb);  // no circle in the left frames: nothing to say there, nor of an exchange
   EXPECT_TRUE(std::isnan(v[0].own_px));
   EXPECT_FALSE(v[0].flagged || v[1].flagged) << v[1].message;
+}
+
+/// A walk whose labels are the tracker's body at a moving pose, seen by two
+/// cameras on the rig, every label's stored visibility the body's own (its two
+/// segments left out, T < 0.5 occluded): the tracker's pose is the truth, so
+/// label_visibility has nothing to contradict until a fault is put in.
+/// `transmittance`: each (frame, view, label)'s T, when given.
+SequenceEvidence tracked_walk(int frames, std::map<std::tuple<int64_t, size_t, int>, double>* transmittance = nullptr) {
+  SequenceEvidence s = walk(frames);
+  const Rigid3 rig_from_head = Rigid3::identity();
+  s.fisheyes = {{"fisheye_left", CameraModel{}, Rigid3(Eigen::Quaterniond::Identity(), Vec3(0.2, 0.12, 0.0))},
+                {"fisheye_right", CameraModel{}, Rigid3(Eigen::Quaterniond::Identity(), Vec3(0.2, -0.12, 0.0))}};
+  s.left_camera_in_rig = s.fisheyes[0].rig_from_camera.translation;
+  s.right_camera_in_rig = s.fisheyes[1].rig_from_camera.translation;
+  const tracker::BodyModel body;
+  Random rng = stream(11, "tracked_walk", 0);
+  std::array<double, tracker::kNumPoseParams> amplitude{}, phase{};
+  for (int k = 0; k < tracker::kNumPoseParams; ++k) {
+    amplitude[k] = rng.uniform(0.0, 0.3);
+    phase[k] = rng.uniform(0.0, 2 * kPi);
+  }
+  for (auto& f : s.frames) {
+    tracker::Pose pose;
+    for (int k = 0; k < tracker::kNumPoseParams; ++k) pose[k] = amplitude[k] * std::sin(2 * kPi * f.t_s + phase[k]);
+    pose = tracker::clamp_to_limits(pose);
+    const tracker::PosedBody posed = body.forward(Rigid3::identity(), pose);  // head frame
+    const Rigid3 world_from_head = *f.world_from_rig * rig_from_head;
+    std::array<Vec3, kNumLabels> labels;
+    for (int l = 0; l < kNumLabels; ++l) labels[l] = world_from_head * posed.labels_in_world[l];
+    f.labels_in_world = labels;
+    f.tracker_in_world = labels;
+    f.tracker_pose = pose;
+    f.annotation_pose = pose;
+    f.rig_from_head = rig_from_head;
+    f.label_visibility.assign(2, {});
+    for (size_t c = 0; c < 2; ++c)
+      for (int l = 0; l < kNumLabels; ++l) {
+        const Vec3 camera = s.fisheyes[c].rig_from_camera.translation;
+        const int joint = kLabelJoint[l], parent = kJointParent[joint];
+        const Vec3 d = posed.labels_in_world[l] - camera;
+        const double depth = tracker::segment_optical_depth(
+            posed.gaussians, camera, d.normalized(), d.norm(), 4.0,
+            [&](const tracker::PosedGaussian& g) { return g.joint == joint || g.joint == parent; });
+        f.label_visibility[c][l] = std::exp(-depth) < 0.5 ? Visibility::kOccluded : Visibility::kVisible;
+        if (transmittance) (*transmittance)[{f.index, c, l}] = std::exp(-depth);
+      }
+  }
+  return s;
+}
+
+TEST(FaultChecks, AVisibilityTheTrackersBodyContradictsIsNamed) {
+  std::map<std::tuple<int64_t, size_t, int>, double> transmittance;
+  const SequenceEvidence clean = tracked_walk(160, &transmittance);
+  const FaultCheckOptions o;
+  const double t_clear = std::exp(-o.visibility_clear_depth), t_hidden = std::exp(-o.visibility_hidden_depth);
+  int clear = 0, hidden = 0, between = 0;  // beyond either band, or in the margin
+  for (const auto& [key, t] : transmittance) (t > t_clear ? clear : t < t_hidden ? hidden : between) += 1;
+  EXPECT_GT(clear, 500);
+  EXPECT_GT(hidden, 500);
+  EXPECT_GT(between, 500);
+  const FaultReport r0 = check_faults(clean);
+  EXPECT_TRUE(flagged(r0, "label_visibility").empty()) << r0.brief();
+  int views = 0;
+  for (const auto& v : r0.verdicts) views += v.check == "label_visibility" ? 1 : 0;
+  EXPECT_EQ(views, 320);
+  // A visible label marked occluded, an occluded one marked visible: found
+  // exactly where the body leaves no doubt (T beyond the margins), and only there.
+  for (const FaultKind kind : {FaultKind::kLabelHidden, FaultKind::kLabelShown}) {
+    SequenceEvidence s = clean;
+    const auto faults = inject_faults(s, {kind, 0, 12}, 5);
+    ASSERT_EQ(faults.size(), 12u);
+    const FaultReport r = check_faults(s);
+    const auto hit = flagged(r, "label_visibility");
+    std::set<int64_t> expected;
+    for (const auto& f : faults) {
+      ASSERT_TRUE(f.label.has_value());
+      const size_t view = f.camera == "fisheye_left" ? 0 : 1;
+      ASSERT_TRUE(f.camera == "fisheye_left" || f.camera == "fisheye_right") << f.description;
+      const double t = transmittance.at({f.frames.front(), view, static_cast<int>(*f.label)});
+      if (kind == FaultKind::kLabelHidden ? t > t_clear : t < t_hidden) expected.insert(f.frames.front());
+    }
+    EXPECT_EQ(hit, expected) << fault_kind_name(kind) << ": " << r.brief();
+    EXPECT_GE(expected.size(), 3u) << fault_kind_name(kind);  // seed 5 draws labels beyond the margin
+    for (const auto& v : r.verdicts)
+      if (v.flagged && v.check == "label_visibility") {
+        EXPECT_NE(v.message.find(kind == FaultKind::kLabelHidden ? "marked occluded" : "marked visible"), std::string::npos)
+            << v.message;
+      }
+  }
+  // A tracker that lost the pose (here: the pose of half a second later) is
+  // no evidence on its own: the labels' own pose must agree. Without the
+  // annotation's pose the tracker's alone decides, and flags.
+  SequenceEvidence lost = clean;
+  for (size_t i = 0; i + 15 < lost.frames.size(); ++i) lost.frames[i].tracker_pose = clean.frames[i + 15].tracker_pose;
+  EXPECT_TRUE(flagged(check_faults(lost), "label_visibility").empty());
+  for (auto& f : lost.frames) f.annotation_pose.reset();
+  EXPECT_GT(flagged(check_faults(lost), "label_visibility").size(), 100u);  // measured 145 of 160 frames
+  // Without stored visibilities there is nothing to turn.
+  SequenceEvidence bare = walk(60);
+  EXPECT_THROW(inject_faults(bare, {FaultKind::kLabelHidden, 0, 2}, 1), InputError);
+  // Options: the two depths in order.
+  FaultCheckOptions crossed;
+  crossed.visibility_clear_depth = 3;
+  EXPECT_THROW(crossed.validate(), InputError);
 }
 
 TEST(FaultInjection, EachKindChangesOnlyItsFramesAndItsCheckNamesThem) {

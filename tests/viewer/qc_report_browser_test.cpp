@@ -27,6 +27,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 
 #include <fmt/format.h>
@@ -88,6 +89,46 @@ Pck pck_of(const fs::path& db, const fs::path& truth_file, const std::string& ca
     }
   }
   return p;
+}
+
+/// The frames validate flagged by label_visibility alone (qc_results), each
+/// with the views it names.
+std::map<int64_t, std::set<std::string>> visibility_only_frames(const fs::path& db) {
+  const auto store = storage::Store::open(db);
+  const auto session = store.sessions().at(0).id;
+  const auto seq = *store.find_sequence(session, "walk");
+  std::map<int64_t, int64_t> index_of;
+  for (const auto& f : store.frames(seq)) index_of[f.id.value] = f.row.index;
+  std::map<int64_t, std::string> camera_name;
+  for (const auto& c : store.cameras(session)) camera_name[c.id.value] = c.row.name;
+  std::map<int64_t, std::set<std::string>> checks, views;
+  for (const auto& q : store.qc_results(seq, true)) {
+    const int64_t i = index_of.at(q.frame.value);
+    checks[i].insert(q.check_name);
+    if (q.check_name == "label_visibility" && q.camera) views[i].insert(camera_name.at(q.camera->value));
+  }
+  std::map<int64_t, std::set<std::string>> out;
+  for (const auto& [i, names] : checks)
+    if (names == std::set<std::string>{"label_visibility"}) out[i] = views[i];
+  return out;
+}
+
+/// Whether a stored original label of `camera` at frame `index` has another
+/// visibility than the truth gives it.
+bool visibility_differs_from_truth(const fs::path& db, const fs::path& truth_file, const std::string& camera,
+                                   int64_t index) {
+  const auto store = storage::Store::open(db);
+  const auto session = store.sessions().at(0).id;
+  const auto frame = *store.find_frame(*store.find_sequence(session, "walk"), index);
+  const nlohmann::json truth = read_json_file(truth_file);
+  for (const auto& f : truth.at("frames")) {
+    if (f.at("frame").get<int64_t>() != index) continue;
+    for (const auto& l : store.labels_2d(frame, *store.find_camera(session, camera)))
+      if (!l.mirrored_from &&
+          f.at("keypoints").at(static_cast<size_t>(l.label)).at(2).get<int>() != static_cast<int>(l.visibility))
+        return true;
+  }
+  return false;
 }
 
 TEST(QcReportBrowser, FaultyFramesFirstPckAgainstTruthOverlaysOnThePixels) {
@@ -169,15 +210,32 @@ TEST(QcReportBrowser, FaultyFramesFirstPckAgainstTruthOverlaysOnThePixels) {
   EXPECT_TRUE(s.at("tracked").get<bool>());
   // The flagged frames first: the two faulty ones, and any other a check
   // flags (this session's frame 6 is a single-view pose 15 mm off its
-  // neighbours: a real glitch of track-rig's, flagged on the clean store too).
+  // neighbours: a real glitch of track-rig's, flagged on the clean store too;
+  // and label_visibility's, annotate's own mistakes under this fixture's
+  // 1.5 cm mocap noise — measured 5 frames, shoulders and a knee marked
+  // occluded that the truth shows, each checked against the truth here).
   const auto worst = s.at("worst_frames").get<std::vector<int64_t>>();
   const auto flagged = s.at("flagged_frames").get<std::vector<int64_t>>();
+  const auto visibility_only = visibility_only_frames(db);
+  for (const auto& [index, views] : visibility_only)
+    for (const auto& camera : views)
+      EXPECT_TRUE(visibility_differs_from_truth(db, fixture / "truth/walk" / ("labels2d_" + camera + ".json"), camera,
+                                                index))
+          << "label_visibility flagged frame " << index << " " << camera << " where every visibility is the truth's";
+  EXPECT_LE(visibility_only.size(), 7u);
   ASSERT_EQ(worst.size(), 6u);
-  ASSERT_LE(flagged.size(), 4u) << s.at("flagged_frames").dump();
+  ASSERT_LE(flagged.size() - visibility_only.size(), 4u) << s.at("flagged_frames").dump();
   const std::set<int64_t> flagged_set(flagged.begin(), flagged.end());
   EXPECT_TRUE(flagged_set.count(20) && flagged_set.count(30)) << s.at("flagged_frames").dump();
-  EXPECT_EQ(std::set<int64_t>(worst.begin(), worst.begin() + static_cast<std::ptrdiff_t>(flagged.size())), flagged_set)
-      << "worst " << s.at("worst_frames").dump() << ", flagged " << s.at("flagged_frames").dump();
+  // The worst frames are flagged ones (all of them, when they fit), the two faults among them.
+  const std::set<int64_t> worst_first(worst.begin(),
+                                      worst.begin() + static_cast<std::ptrdiff_t>(std::min(flagged.size(), worst.size())));
+  const std::string lists = "worst " + s.at("worst_frames").dump() + ", flagged " + s.at("flagged_frames").dump();
+  for (const int64_t i : worst_first) EXPECT_TRUE(flagged_set.count(i)) << lists;
+  if (flagged.size() <= worst.size()) {
+    EXPECT_EQ(worst_first, flagged_set) << lists;
+  }
+  EXPECT_TRUE(worst_first.count(20) && worst_first.count(30)) << lists;
   EXPECT_GE(s.at("flagged_frames_per_check").value("rig_glitch", 0), 1) << s.dump(1);
   EXPECT_GE(s.at("flagged_frames_per_check").value("label_on_body", 0), 1) << s.dump(1);
 
