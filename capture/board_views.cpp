@@ -1,6 +1,9 @@
 #include "capture/board_views.h"
 
+#include <algorithm>
+
 #include "capture/board.h"
+#include "capture/board_type.h"
 #include "capture/track.h"
 #include "core/error.h"
 
@@ -71,6 +74,22 @@ std::vector<StaticBoardCorners> StaticBoardObserver::observe(int frame, const st
     const auto full = detect_parallel(m.detectors, again, threads);
     for (size_t v = 0; v < obs.size(); ++v)
       if (!again[v].empty()) obs[v].corners = full[v].corners;
+  }
+  // A checkerboard's corners as track-rig takes them where it can: refined
+  // from the pose's prediction (capture/track.h guided_view_corners). The
+  // whole-board detector places grazing views' corners 0.4-2 px off (4 of 300
+  // clean frames of a seed 2 walk flagged at 1280x1024); the refinement finds
+  // the saddles within min(0.3 squares, 3 px) of the prediction, so a pose a
+  // few millimetres off still meets the true corners (and shows it), and a
+  // view whose corners it rejects keeps its detection.
+  if (world_from_rig && board_type_info(m.board.type()).saddle_corners) {
+    std::vector<int> all(m.views.size());
+    for (size_t v = 0; v < all.size(); ++v) all[v] = static_cast<int>(v);
+    const TrackOptions track;
+    for (auto& g : guided_view_corners(m.board, m.views, images, *world_from_rig * m.rig_from_board, all, track.guided,
+                                       std::max(m.min_corners, track.guided_min_corners)))
+      for (auto& o : obs)
+        if (o.view == g.view) o.corners = std::move(g.corners);
   }
   std::vector<StaticBoardCorners> out;
   for (size_t v = 0; v < obs.size(); ++v) {

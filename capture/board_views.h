@@ -5,7 +5,10 @@
 // cameras, board and board_from_rig are the session's, as track-rig takes
 // them (the manifest ingest recorded); detection is track-rig's detector, in
 // the region the given pose predicts (capture/track.h predict_board_roi), the
-// whole image when that finds fewer than min_corners.
+// whole image when that finds fewer than min_corners. A checkerboard's
+// corners are then refined from the given pose's prediction where they pass
+// track-rig's guided-corner tests (capture/track.h guided_view_corners), as
+// track-rig does for the views its detection misses.
 
 #include <memory>
 #include <optional>
