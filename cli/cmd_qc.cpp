@@ -110,10 +110,10 @@ void register_qc_roc(CLI::App& root) {
   c->add_option("--count", count, "faults per case (overrides xCOUNT; clock offsets are one per sequence)");
   c->add_option("--seed", opt.seed, "draws the fault frames")->capture_default_str();
   c->add_option("--json", json_path, "also write every point as JSON here");
-  static bool static_images = false;
-  c->add_flag("--static-images", static_images,
-              "read the static cameras' board corners once per frame, so rig_glitch also tests each pose against the "
-              "images (validate --static-images)");
+  static bool no_static_images = false;
+  c->add_flag("--no-static-images", no_static_images,
+              "do not read the static cameras' board corners (once per frame), so rig_glitch does not test each pose "
+              "against the images (validate --no-static-images)");
   c->callback([] {
     opt.quiet = egocap::cli::quiet();
     opt.cases.clear();
@@ -132,7 +132,7 @@ void register_qc_roc(CLI::App& root) {
         auto e = egocap::validate::read_sequence_evidence(store, sel.id, db + ":" + sel.name());
         if (std::none_of(e.frames.begin(), e.frames.end(), [](const auto& f) { return f.labels_in_world.has_value(); }))
           continue;
-        if (static_images)
+        if (!no_static_images)
           egocap::validate::add_static_board_views(store, sel.id, e, egocap::cli::static_board_source(), opt.quiet);
         sequences.push_back(std::move(e));
       }

@@ -44,10 +44,10 @@ void register_validate(CLI::App& root) {
   a->add_option("--glitch-deg", opt.checks.glitch_min_deg, "the same in rotation, degrees")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  static bool static_images = false;
-  a->add_flag("--static-images", static_images,
-              "also check every rig pose against the static cameras' images (the board detected again and the pose's "
-              "reprojection RMS over its corners; about track-rig's cost per frame)");
+  static bool no_static_images = false;
+  a->add_flag("--no-static-images", no_static_images,
+              "skip the check of every rig pose against the static cameras' images (the board detected again near the "
+              "pose and its reprojection RMS over the corners: about track-rig's cost per frame)");
   static bool no_images = false;
   a->add_flag("--no-images", no_images, "skip the checks that read the fisheye images (labels on the body, images exchanged)");
   a->add_option("--image-stride", opt.image_stride, "check the images of every N-th frame")
@@ -62,7 +62,7 @@ void register_validate(CLI::App& root) {
         egocap::augment::compute_matte(bgr8, egocap::augment::silhouette_key_options(bgr8.size()), matte, "validate");
         return matte.alpha.clone();
       };
-    if (static_images) opt.static_board = egocap::cli::static_board_source();
+    if (!no_static_images) opt.static_board = egocap::cli::static_board_source();
     if (!session.empty()) opt.session = session;
     if (!sequence.empty()) opt.sequence = sequence;
     opt.quiet = egocap::cli::quiet();

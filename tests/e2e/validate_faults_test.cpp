@@ -512,8 +512,9 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     EXPECT_EQ(stored, static_cast<int>(expected.size()));
   }
 
-  // Against the static images (validate --static-images): under 1.5 cm mocap
-  // noise a 5 mm rig glitch is below what the motion test can tell from the
+  // Against the static images (validate's default; --no-static-images skips
+  // them): under 1.5 cm mocap noise a 5 mm rig glitch is below what the motion
+  // test can tell from the
   // walk's own kinks (6 mm) and far below the mocap's noise; the board's
   // reprojection names it (measured 0.79 px against a 0.48 px threshold at
   // 640x512; the clean frames 0.1-0.2 px). The images add no other flag.
@@ -530,7 +531,7 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
       storage::Store store = storage::Store::open(db);
       const fs::path out = c.dir / (with_images ? "static_on.json" : "static_off.json");
       ASSERT_EQ(run_cli(fmt::format("validate --db '{}' --no-images {} --json '{}'", db.string(),
-                                    with_images ? "--static-images" : "", out.string()),
+                                    with_images ? "" : "--no-static-images", out.string()),
                         c.log),
                 0)
           << read_all(c.log);

@@ -295,6 +295,15 @@ SequenceEvidence tracked_walk(int frames, std::map<std::tuple<int64_t, size_t, i
   return s;
 }
 
+/// label_visibility's verdicts alone (check_faults runs it with the others:
+/// the first call below; the rest need only this check, a few seconds less under ASan).
+FaultReport visibility_report(const SequenceEvidence& s) {
+  FaultReport r;
+  check_label_visibility(s, FaultCheckOptions{}, r.verdicts);
+  r.tally();
+  return r;
+}
+
 TEST(FaultChecks, AVisibilityTheTrackersBodyContradictsIsNamed) {
   std::map<std::tuple<int64_t, size_t, int>, double> transmittance;
   const SequenceEvidence clean = tracked_walk(160, &transmittance);
@@ -316,7 +325,7 @@ TEST(FaultChecks, AVisibilityTheTrackersBodyContradictsIsNamed) {
     SequenceEvidence s = clean;
     const auto faults = inject_faults(s, {kind, 0, 12}, 5);
     ASSERT_EQ(faults.size(), 12u);
-    const FaultReport r = check_faults(s);
+    const FaultReport r = visibility_report(s);
     const auto hit = flagged(r, "label_visibility");
     std::set<int64_t> expected;
     for (const auto& f : faults) {
@@ -339,9 +348,9 @@ TEST(FaultChecks, AVisibilityTheTrackersBodyContradictsIsNamed) {
   // annotation's pose the tracker's alone decides, and flags.
   SequenceEvidence lost = clean;
   for (size_t i = 0; i + 15 < lost.frames.size(); ++i) lost.frames[i].tracker_pose = clean.frames[i + 15].tracker_pose;
-  EXPECT_TRUE(flagged(check_faults(lost), "label_visibility").empty());
+  EXPECT_TRUE(flagged(visibility_report(lost), "label_visibility").empty());
   for (auto& f : lost.frames) f.annotation_pose.reset();
-  EXPECT_GT(flagged(check_faults(lost), "label_visibility").size(), 100u);  // measured 145 of 160 frames
+  EXPECT_GT(flagged(visibility_report(lost), "label_visibility").size(), 100u);  // measured 145 of 160 frames
   // Without stored visibilities there is nothing to turn.
   SequenceEvidence bare = walk(60);
   EXPECT_THROW(inject_faults(bare, {FaultKind::kLabelHidden, 0, 2}, 1), InputError);
