@@ -61,35 +61,55 @@ std::vector<StaticBoardCorners> StaticBoardObserver::observe(int frame, const st
     for (const auto& view : m.views)
       rois.push_back(predict_board_roi(m.board, view, *world_from_rig * m.rig_from_board, TrackOptions{}.roi_margin_frac,
                                        TrackOptions{}.roi_margin_px));
-  std::vector<ViewObservations> obs = detect_parallel(m.detectors, images, threads, world_from_rig ? &rois : nullptr);
-  // Where the predicted region shows too little, the whole image.
-  std::vector<cv::Mat> again(m.views.size());
-  bool any = false;
-  for (size_t v = 0; v < obs.size(); ++v)
-    if (world_from_rig && static_cast<int>(obs[v].corners.size()) < m.min_corners && !images[v].empty()) {
-      again[v] = images[v];
-      any = true;
-    }
-  if (any) {
-    const auto full = detect_parallel(m.detectors, again, threads);
-    for (size_t v = 0; v < obs.size(); ++v)
-      if (!again[v].empty()) obs[v].corners = full[v].corners;
-  }
-  // A checkerboard's corners as track-rig takes them where it can: refined
-  // from the pose's prediction (capture/track.h guided_view_corners). The
-  // whole-board detector places grazing views' corners 0.4-2 px off (4 of 300
-  // clean frames of a seed 2 walk flagged at 1280x1024); the refinement finds
-  // the saddles within min(0.3 squares, 3 px) of the prediction, so a pose a
-  // few millimetres off still meets the true corners (and shows it), and a
-  // view whose corners it rejects keeps its detection.
+  std::vector<ViewObservations> obs;
   if (world_from_rig && board_type_info(m.board.type()).saddle_corners) {
+    // A checkerboard's corners as track-rig takes them where it can: refined
+    // from the pose's prediction (capture/track.h guided_view_corners). The
+    // whole-board detector places grazing views' corners 0.4-2 px off (4 of
+    // 300 clean frames of a seed 2 walk flagged at 1280x1024); the refinement
+    // finds the saddles within min(0.3 squares, 3 px) of the prediction, so a
+    // pose a few millimetres off still meets the true corners (and shows
+    // it). A view whose corners it rejects is detected in the predicted
+    // region only: findChessboardCornersSB over a whole image that does not
+    // show the board costs ~100 ms a view (1 frame/s at 640x512), and a board
+    // the pose puts nowhere near says nothing about the pose.
+    obs.resize(m.views.size());
     std::vector<int> all(m.views.size());
-    for (size_t v = 0; v < all.size(); ++v) all[v] = static_cast<int>(v);
+    for (size_t v = 0; v < all.size(); ++v) {
+      all[v] = static_cast<int>(v);
+      obs[v].view = all[v];
+    }
     const TrackOptions track;
     for (auto& g : guided_view_corners(m.board, m.views, images, *world_from_rig * m.rig_from_board, all, track.guided,
                                        std::max(m.min_corners, track.guided_min_corners)))
-      for (auto& o : obs)
-        if (o.view == g.view) o.corners = std::move(g.corners);
+      obs[static_cast<size_t>(g.view)].corners = std::move(g.corners);
+    std::vector<cv::Rect> missed(m.views.size());
+    bool any = false;
+    for (size_t v = 0; v < obs.size(); ++v)
+      if (static_cast<int>(obs[v].corners.size()) < m.min_corners) {
+        missed[v] = rois[v];
+        any = any || !rois[v].empty();
+      }
+    if (any) {
+      const auto detected = detect_parallel(m.detectors, images, threads, &missed);
+      for (size_t v = 0; v < obs.size(); ++v)
+        if (!missed[v].empty()) obs[v].corners = detected[v].corners;
+    }
+  } else {
+    obs = detect_parallel(m.detectors, images, threads, world_from_rig ? &rois : nullptr);
+    // Where the predicted region shows too little, the whole image.
+    std::vector<cv::Mat> again(m.views.size());
+    bool any = false;
+    for (size_t v = 0; v < obs.size(); ++v)
+      if (world_from_rig && static_cast<int>(obs[v].corners.size()) < m.min_corners && !images[v].empty()) {
+        again[v] = images[v];
+        any = true;
+      }
+    if (any) {
+      const auto full = detect_parallel(m.detectors, again, threads);
+      for (size_t v = 0; v < obs.size(); ++v)
+        if (!again[v].empty()) obs[v].corners = full[v].corners;
+    }
   }
   std::vector<StaticBoardCorners> out;
   for (size_t v = 0; v < obs.size(); ++v) {

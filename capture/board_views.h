@@ -6,9 +6,10 @@
 // them (the manifest ingest recorded); detection is track-rig's detector, in
 // the region the given pose predicts (capture/track.h predict_board_roi), the
 // whole image when that finds fewer than min_corners. A checkerboard's
-// corners are then refined from the given pose's prediction where they pass
-// track-rig's guided-corner tests (capture/track.h guided_view_corners), as
-// track-rig does for the views its detection misses.
+// corners are instead refined from the given pose's prediction where they
+// pass track-rig's guided-corner tests (capture/track.h guided_view_corners,
+// as track-rig does for the views its detection misses), the other views
+// detected in the predicted region only.
 
 #include <memory>
 #include <optional>
