@@ -1,5 +1,5 @@
 // label_visibility (fault_checks.h): each stored visibility against the
-// tracker's body at the tracker's pose.
+// tracker's body at the tracker's pose and at the annotation's.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -40,18 +40,15 @@ void check_label_visibility(const SequenceEvidence& s, const FaultCheckOptions& 
         if (stored == Visibility::kNotLabelled) continue;
         const int joint = kLabelJoint[static_cast<size_t>(l)];
         const int parent = kJointParent[static_cast<size_t>(joint)];
-        Vec3 n = posed.labels_in_world[static_cast<size_t>(l)] - camera;
-        const double length = n.norm();
-        if (!(length > 0)) continue;
-        n /= length;
         const auto own = [&](const tracker::PosedGaussian& g) { return g.joint == joint || g.joint == parent; };
-        const double depth = tracker::segment_optical_depth(posed.gaussians, camera, n, length, 4.0, own);
-        double depth_at_labels = NAN;
-        if (at_labels) {
-          Vec3 m = at_labels->labels_in_world[static_cast<size_t>(l)] - camera;
-          const double lm = m.norm();
-          depth_at_labels = tracker::segment_optical_depth(at_labels->gaussians, camera, m / lm, lm, 4.0, own);
-        }
+        // Optical depth of the other parts between the camera and the label's point on `b`.
+        const auto depth_to = [&](const tracker::PosedBody& b) {
+          const Vec3 d = b.labels_in_world[static_cast<size_t>(l)] - camera;
+          const double length = d.norm();
+          return length > 0 ? tracker::segment_optical_depth(b.gaussians, camera, d / length, length, 4.0, own) : 0.0;
+        };
+        const double depth = depth_to(posed);
+        const double depth_at_labels = at_labels ? depth_to(*at_labels) : NAN;
         ++checked;
         // Both bodies must say so: the tracker's pose (the images' evidence)
         // and the annotation's (the labels' own geometry), so that neither a
