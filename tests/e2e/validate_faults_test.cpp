@@ -293,6 +293,26 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
     const fs::path unknown = c.dir / "unknown.txt";
     EXPECT_EQ(run_cli(fmt::format("validate --db '{}' --sequence nope", c.tracked.string()), unknown), 2);
     EXPECT_NE(read_all(unknown).find("no capture sequence named 'nope'"), std::string::npos) << read_all(unknown);
+    // The session folder moved since track-rig: the static images (read by
+    // default) are not there; named, with the way on, and nothing written;
+    // --no-static-images (and --no-images) check what the store holds.
+    const fs::path moved = c.dir / "session_moved", gone = c.dir / "gone.txt";
+    const auto stored_verdicts = [&] {
+      storage::Store store = storage::Store::open(c.dir / "clean.db");
+      return store.qc_results(*store.find_sequence(store.sessions().at(0).id, "walk")).size();
+    };
+    const size_t before = stored_verdicts();
+    fs::rename(c.session, moved);
+    EXPECT_EQ(run_cli(fmt::format("validate --db '{}'", (c.dir / "clean.db").string()), gone), 2) << read_all(gone);
+    EXPECT_EQ(stored_verdicts(), before);
+    EXPECT_NE(read_all(gone).find("--no-static-images to skip that check"), std::string::npos) << read_all(gone);
+    EXPECT_EQ(run_cli(fmt::format("validate --db '{}' --no-static-images --no-images --json '{}'",
+                                  (c.dir / "clean.db").string(), json.string()),
+                      gone),
+              0)
+        << read_all(gone);
+    fs::rename(moved, c.session);
+    EXPECT_EQ(read_json_file(json).at("sequences").at(0).at("frames_flagged"), 0);
   }
 
   // The images: on the clean store every view's labels lie on the body; with
