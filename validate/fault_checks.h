@@ -141,7 +141,7 @@ struct FrameEvidence {
   /// The same body fitted to this frame's mocap labels (the head frame held:
   /// track-body's row of source "annotation").
   std::optional<tracker::Pose> annotation_pose;
-  Rigid3 rig_from_head;
+  Rigid3 rig_from_head;  ///< with tracker_pose: the skeleton's head frame in the rig frame (metres)
   /// The stored visibility of each fisheye view's original labels, in
   /// SequenceEvidence::fisheyes order (empty: not read; a view without labels
   /// at this frame: every label kNotLabelled).
