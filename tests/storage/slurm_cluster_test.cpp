@@ -149,10 +149,15 @@ TEST_F(SlurmCluster, PlannedFourShardBuildGivesTheBytesOfOneProcessAndResubmitsO
         << "augment's shard 1 never began its job";
     EXPECT_EQ(run_shell("scontrol requeue '" + requeued + "'").exit_code, 0);
     // Slurm holds a requeued job back (its begin time moves ~2 minutes on): once it is pending
-    // again, let it start now.
+    // again, let it start, but not within the second it was requeued in. slurmd revokes the
+    // previous run's job credential at the requeue, to the second, and a start within that
+    // second is refused as revoked: "Killing non-startable batch JobId=30: Job credential
+    // revoked", the task fails and the merge after it is cancelled (slurmctld.log of a run
+    // that started it 0.6 s after the requeue).
     for (int i = 0; i < 200; ++i) {
       const auto st = run_shell("squeue -h -j '" + requeued + "' -o %t");
       if (st.output.rfind("PD", 0) == 0) {
+        std::this_thread::sleep_for(std::chrono::seconds(2));
         EXPECT_EQ(run_shell("scontrol update JobId='" + requeued + "' StartTime=now").exit_code, 0);
         break;
       }
