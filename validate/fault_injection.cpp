@@ -270,7 +270,7 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
   for (const auto& f : store.frames(sequence)) frame_ids.emplace(f.row.index, f.id);
   struct Fisheye {
     storage::CameraId id;
-    std::string name;
+    int view = -1;  ///< its index in the evidence's fisheyes (by name); -1: not there
     CameraModel model;
     Rigid3 rig_from_camera;
     int width = 0, height = 0;
@@ -278,7 +278,10 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
   std::map<int64_t, Fisheye> fisheyes;  // by camera id
   for (const auto& c : store.cameras(store.get_sequence(sequence).session)) {
     if (c.row.kind != storage::CameraKind::kFisheye || !c.row.rig_from_camera) continue;
-    Fisheye f{c.id, c.row.name, camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera, 0, 0};
+    const auto view = std::find_if(after.fisheyes.begin(), after.fisheyes.end(),
+                                   [&](const FisheyeView& v) { return v.name == c.row.name; });
+    Fisheye f{c.id, view == after.fisheyes.end() ? -1 : static_cast<int>(view - after.fisheyes.begin()),
+              camera_model_from_json(c.row.model, "camera " + c.row.name), *c.row.rig_from_camera, 0, 0};
     f.width = image_width(f.model), f.height = image_height(f.model);
     fisheyes.emplace(c.id.value, std::move(f));
   }
@@ -311,26 +314,12 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
         }
       store.upsert_mocap_joints(joints);
     }
-    // A visibility turned (evidence views by name): its original and mirrored rows.
-    if (visibility_changed && now.label_visibility.size() == after.fisheyes.size() &&
-        was.label_visibility.size() == now.label_visibility.size()) {
-      for (const auto& [camera_value, target] : fisheyes) {
-        std::vector<storage::Label2dRow> rows = store.labels_2d(fid, target.id);
-        for (auto& r : rows) {
-          const int64_t source_camera = r.mirrored_from ? r.mirrored_from->value : camera_value;
-          const auto view = std::find_if(after.fisheyes.begin(), after.fisheyes.end(), [&](const FisheyeView& v) {
-            return v.name == fisheyes.at(source_camera).name;
-          });
-          if (view == after.fisheyes.end()) continue;
-          const size_t c = static_cast<size_t>(view - after.fisheyes.begin());
-          const size_t l = static_cast<size_t>(r.mirrored_from ? flip(r.label) : r.label);
-          if (was.label_visibility[c][l] != now.label_visibility[c][l]) r.visibility = now.label_visibility[c][l];
-        }
-        store.upsert_labels_2d(rows);
-      }
-    }
-    // The fisheye labels, placed again from the changed points and pose.
-    if ((rig_changed || labels_changed) && now.world_from_rig && now.labels_in_world) {
+    // The fisheye labels of the frame, original and mirrored rows: a turned
+    // visibility written, and each label placed again from the changed points and pose.
+    const bool turn = visibility_changed && now.label_visibility.size() == after.fisheyes.size() &&
+                      was.label_visibility.size() == now.label_visibility.size();
+    const bool place = (rig_changed || labels_changed) && now.world_from_rig && now.labels_in_world;
+    if (turn || place) {
       for (const auto& [camera_value, target] : fisheyes) {
         std::vector<storage::Label2dRow> rows = store.labels_2d(fid, target.id);
         for (auto& r : rows) {
@@ -338,6 +327,13 @@ int apply_to_store(storage::Store& store, storage::SequenceId sequence, const Se
           const auto src = fisheyes.find(mirrored ? r.mirrored_from->value : camera_value);
           if (src == fisheyes.end()) continue;
           const Label source_label = mirrored ? flip(r.label) : r.label;
+          if (turn && src->second.view >= 0) {
+            const auto& before = was.label_visibility[static_cast<size_t>(src->second.view)];
+            const auto& turned = now.label_visibility[static_cast<size_t>(src->second.view)];
+            const auto l = static_cast<size_t>(source_label);
+            if (before[l] != turned[l]) r.visibility = turned[l];
+          }
+          if (!place) continue;
           const Rigid3 cam_from_world = (*now.world_from_rig * src->second.rig_from_camera).inverse();
           const auto uv = project(src->second.model, cam_from_world * (*now.labels_in_world)[static_cast<int>(source_label)]);
           const bool inside = uv && uv->x() >= 0 && uv->y() >= 0 && uv->x() <= src->second.width - 1 &&
