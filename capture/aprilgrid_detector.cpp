@@ -182,9 +182,44 @@ struct TagPattern {
   std::vector<uint8_t> black;
 };
 
-/// Standard normal CDF and density.
-inline double norm_cdf(double t) { return 0.5 * std::erfc(-t * M_SQRT1_2); }
-inline double norm_pdf(double t) { return 0.3989422804014327 * std::exp(-0.5 * t * t); }
+/// Edges per axis a tag pattern may have (cells + 1): tag36h11 with a 2-bit border has 13.
+constexpr int kMaxPatternEdges = 24;
+
+/// Standard normal CDF Φ and density φ on |t| < 6, by cubic Hermite
+/// interpolation of a table with a step of 1/64 (Φ' = φ, φ' = −tφ): within
+/// 2e-10 of erfc and exp, whose calls were 60 % of the model fit's time (it
+/// evaluates both at every pixel's near cell edges, every iteration).
+class NormalTable {
+ public:
+  static constexpr double kRange = 6, kPerUnit = 64, kStep = 1 / kPerUnit;
+  static constexpr int kNodes = static_cast<int>(2 * kRange * kPerUnit) + 1;
+
+  NormalTable() {
+    for (int i = 0; i < kNodes; ++i) {
+      const double t = -kRange + i * kStep;
+      cdf_[static_cast<size_t>(i)] = 0.5 * std::erfc(-t * M_SQRT1_2);
+      pdf_[static_cast<size_t>(i)] = 0.3989422804014327 * std::exp(-0.5 * t * t);
+    }
+  }
+  /// Φ(t) and φ(t) for |t| < kRange.
+  void eval(double t, double& cdf, double& pdf) const {
+    const double x = (t + kRange) * kPerUnit;
+    const int i = std::min(static_cast<int>(x), kNodes - 2);
+    const double s = x - i, r = 1 - s;
+    const double h00 = (1 + 2 * s) * r * r, h10 = kStep * s * r * r, h01 = s * s * (3 - 2 * s), h11 = -kStep * s * s * r;
+    const size_t a = static_cast<size_t>(i), b = a + 1;
+    const double t0 = -kRange + i * kStep, t1 = t0 + kStep;
+    cdf = h00 * cdf_[a] + h10 * pdf_[a] + h01 * cdf_[b] + h11 * pdf_[b];
+    pdf = h00 * pdf_[a] - h10 * t0 * pdf_[a] + h01 * pdf_[b] - h11 * t1 * pdf_[b];
+  }
+
+ private:
+  std::array<double, kNodes> cdf_{}, pdf_{};
+};
+const NormalTable& normal_table() {
+  static const NormalTable table;
+  return table;
+}
 
 /// Model-based sub-pixel refinement of one tag (the way high-precision
 /// fiducial pipelines locate small tags): the image patch around the tag is
@@ -259,42 +294,73 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
   th << G(0, 0), G(0, 1), G(0, 2), G(1, 0), G(1, 1), G(1, 2), G(2, 0), G(2, 1), hi_v - lo_v, lo_v, 0.6 / sc;
   const int W = pat.width;
   const double bs = pat.border_start;
-  std::vector<double> fu(static_cast<size_t>(W + 1)), pu(fu.size()), tu(fu.size()), fv(fu.size()), pv(fu.size()),
-      tv(fu.size());
-  std::vector<double> X(static_cast<size_t>(W)), Xd(X.size()), Xs(X.size()), Y(X.size()), Yd(X.size()), Ys(X.size());
-  std::vector<double> BY(X.size()), BYd(X.size()), BYs(X.size());
+  if (W + 1 > kMaxPatternEdges) return false;
+  // One axis of the blurred pattern at bit coordinate x (σ = s bits): the
+  // cells a whose box Φ((x − e_a)/σ) − Φ((x − e_{a+1})/σ) or one of its two
+  // derivatives is not exactly 0 (edges e_k = k − border_start), with those
+  // three values. Edges more than 6σ away give Φ = 0 or 1 and φ = 0 (below):
+  // only the edges within 6σ plus a margin of two are evaluated, and the cells
+  // with both edges on one side are left out (their terms are exact zeros).
+  // A pixel lies near one or two edges per axis, so the pattern sum runs over
+  // ~2×2 cells instead of W².
+  struct AxisCells {
+    int n = 0;
+    std::array<int, kMaxPatternEdges> cell;
+    std::array<double, kMaxPatternEdges> box, d_x, d_s;
+  };
+  const NormalTable& normal = normal_table();
+  const auto axis_cells = [W, bs, &normal](double x, double s, AxisCells& c) {
+    int k0 = 0, k1 = W;
+    if (std::isfinite(x)) {
+      k0 = static_cast<int>(std::clamp(std::floor(x + bs - 6 * s) - 2, 0.0, static_cast<double>(W)));
+      k1 = static_cast<int>(std::clamp(std::ceil(x + bs + 6 * s) + 2, 0.0, static_cast<double>(W)));
+    }
+    // the edges the cells [k0 − 1, k1] use; outside [k0, k1] an edge is ≥ 6σ + 2
+    // bits away: below it (k < k0) Φ = 1, above it 0
+    const int e0 = std::max(0, k0 - 1), e1 = std::min(W, k1 + 1);
+    const double inv_s = 1 / s;
+    std::array<double, kMaxPatternEdges + 1> f, p, t;
+    for (int k = e0; k <= e1; ++k) {
+      const size_t kk = static_cast<size_t>(k);
+      t[kk] = (x - (k - bs)) * inv_s;
+      // Beyond 6 sigma Φ is 0 or 1 to 1e-9: no Φ or φ for the far cell edges.
+      if (k >= k0 && k <= k1 && std::abs(t[kk]) < NormalTable::kRange)
+        normal.eval(t[kk], f[kk], p[kk]);
+      else
+        f[kk] = k < k0 || (k <= k1 && t[kk] > 0) ? 1.0 : 0.0, p[kk] = 0.0;
+    }
+    c.n = 0;
+    for (int i = e0; i < e1; ++i) {
+      const size_t a = static_cast<size_t>(i), b = a + 1;
+      const double box = f[a] - f[b], d_x = (p[a] - p[b]) * inv_s, d_s = (-p[a] * t[a] + p[b] * t[b]) * inv_s;
+      if (box == 0 && d_x == 0 && d_s == 0) continue;
+      const size_t m = static_cast<size_t>(c.n++);
+      c.cell[m] = i, c.box[m] = box, c.d_x[m] = d_x, c.d_s[m] = d_s;
+    }
+  };
+  AxisCells cu, cv;
+  constexpr int kBlockRows = 64;
+  Eigen::Matrix<double, kBlockRows, 11> rows;
   const auto evaluate = [&](const Vec11& t, double huber, Mat11* JtJ, Vec11* Jtr, double* rms) {
     double cost = 0, sum_r2 = 0;
     if (JtJ) JtJ->setZero(), Jtr->setZero();
+    int n_rows = 0;
     const double s = t(10);
     for (const Px& q : px) {
       const double w = t(6) * q.qx + t(7) * q.qy + 1.0;
       const double u = (t(0) * q.qx + t(1) * q.qy + t(2)) / w, v = (t(3) * q.qx + t(4) * q.qy + t(5)) / w;
-      for (int k = 0; k <= W; ++k) {
-        const size_t kk = static_cast<size_t>(k);
-        tu[kk] = (u - (k - bs)) / s, tv[kk] = (v - (k - bs)) / s;
-        // Beyond 6 sigma Φ is 0 or 1 to 1e-9: no erfc/exp for the far cell edges.
-        const bool near_u = std::abs(tu[kk]) < 6, near_v = std::abs(tv[kk]) < 6;
-        fu[kk] = near_u ? norm_cdf(tu[kk]) : tu[kk] > 0 ? 1.0 : 0.0;
-        fv[kk] = near_v ? norm_cdf(tv[kk]) : tv[kk] > 0 ? 1.0 : 0.0;
-        pu[kk] = near_u ? norm_pdf(tu[kk]) : 0.0;
-        pv[kk] = near_v ? norm_pdf(tv[kk]) : 0.0;
-      }
-      for (int i = 0; i < W; ++i) {
-        const size_t a = static_cast<size_t>(i), b = a + 1;
-        X[a] = fu[a] - fu[b], Xd[a] = (pu[a] - pu[b]) / s, Xs[a] = (-pu[a] * tu[a] + pu[b] * tu[b]) / s;
-        Y[a] = fv[a] - fv[b], Yd[a] = (pv[a] - pv[b]) / s, Ys[a] = (-pv[a] * tv[a] + pv[b] * tv[b]) / s;
-      }
+      axis_cells(u, s, cu);
+      axis_cells(v, s, cv);
       double A = 1, Au = 0, Av = 0, As = 0;
-      for (int i = 0; i < W; ++i) {
+      for (int ci = 0; ci < cu.n; ++ci) {
+        const size_t a = static_cast<size_t>(ci);
+        const int i = cu.cell[a];
         double by = 0, byd = 0, bys = 0;
-        for (int j = 0; j < W; ++j)
-          if (pat.black[static_cast<size_t>(j * W + i)]) {
-            const size_t jj = static_cast<size_t>(j);
-            by += Y[jj], byd += Yd[jj], bys += Ys[jj];
-          }
-        const size_t a = static_cast<size_t>(i);
-        A -= X[a] * by, Au -= Xd[a] * by, Av -= X[a] * byd, As -= Xs[a] * by + X[a] * bys;
+        for (int cj = 0; cj < cv.n; ++cj) {
+          const size_t b = static_cast<size_t>(cj);
+          if (pat.black[static_cast<size_t>(cv.cell[b] * W + i)]) by += cv.box[b], byd += cv.d_x[b], bys += cv.d_s[b];
+        }
+        A -= cu.box[a] * by, Au -= cu.d_x[a] * by, Av -= cu.box[a] * byd, As -= cu.d_s[a] * by + cu.box[a] * bys;
       }
       const double r = q.value - (t(9) + t(8) * A);
       sum_r2 += r * r;
@@ -307,10 +373,16 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
       const double gu = t(8) * Au / w, gv = t(8) * Av / w;
       J << gu * q.qx, gu * q.qy, gu, gv * q.qx, gv * q.qy, gv, -(gu * u + gv * v) * q.qx, -(gu * u + gv * v) * q.qy, A,
           1.0, t(8) * As;
-      JtJ->selfadjointView<Eigen::Lower>().rankUpdate(J, wt);
+      // JᵀWJ in blocks of rows (one symmetric rank-k update per block: ~3×
+      // faster than a rank-1 update per pixel)
+      rows.row(n_rows++) = std::sqrt(wt) * J.transpose();
+      if (n_rows == kBlockRows) JtJ->selfadjointView<Eigen::Lower>().rankUpdate(rows.transpose()), n_rows = 0;
       *Jtr += wt * r * J;
     }
-    if (JtJ) *JtJ = JtJ->selfadjointView<Eigen::Lower>();
+    if (JtJ) {
+      if (n_rows > 0) JtJ->selfadjointView<Eigen::Lower>().rankUpdate(rows.topRows(n_rows).transpose());
+      *JtJ = JtJ->selfadjointView<Eigen::Lower>();
+    }
     if (rms) *rms = std::sqrt(sum_r2 / static_cast<double>(px.size()));
     return cost;
   };
