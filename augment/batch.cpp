@@ -27,6 +27,7 @@
 #include "core/frame_source.h"
 #include "core/image_io.h"
 #include "core/progress.h"
+#include "storage/recent_frames.h"
 
 namespace egocap::augment {
 
@@ -174,6 +175,57 @@ std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
   return out;
 }
 
+/// A claimed task's source image: decoded already (a video frame, or an image
+/// the task before decoded), or to be read by the worker (a still).
+struct DecodedSource {
+  int64_t index = -1;            ///< the task; -1: no task left
+  cv::Mat image;                 ///< decoded, when `decoded`
+  std::exception_ptr error;      ///< the decode failed (rethrown by read())
+  bool decoded = false;
+  cv::Mat read(const fs::path& stored) const {
+    if (error) std::rethrow_exception(error);
+    return decoded ? image : read_frame(stored);
+  }
+};
+
+/// The job's one reader per video, shared by the workers. A task is claimed
+/// and its video frame decoded under one lock, so every video is read in
+/// frame order, each frame once: per-worker readers decoded every frame once
+/// per worker, and where one worker took a frame's own view and then its
+/// mirrored view (the same frame again) the second read was a seek back to the
+/// key frame. A camera's own view and the mirrored view made from it share
+/// one decode (storage::RecentFrameReader), stills too when their tasks are
+/// next to each other; other stills decode on the worker, in parallel.
+class SharedDecoder {
+ public:
+  DecodedSource claim_and_decode(const std::vector<ImageTask>& tasks, int64_t& next, int64_t end) {
+    std::lock_guard lock(mutex_);
+    DecodedSource out;
+    if (next >= end) return out;
+    out.index = next++;
+    const ImageTask& task = tasks[static_cast<size_t>(out.index)];
+    // a task without a usable image fails on the worker, as before, without a read
+    if (task.status != storage::ImageStatus::kOk || task.image.empty()) return out;
+    try {  // nothing may escape: the worker rethrows it inside its task's handler
+      const bool shared = frames_.holds(task.image) || parse_frame_path(task.image).video_frame ||
+                          (next < end && tasks[static_cast<size_t>(next)].image == task.image);
+      if (shared) out.image = frames_.read(task.image), out.decoded = true;
+    } catch (...) {
+      out.error = std::current_exception();
+    }
+    return out;
+  }
+  /// No further task is handed out (a failed write).
+  void stop(int64_t& next, int64_t end) {
+    std::lock_guard lock(mutex_);
+    next = end;
+  }
+
+ private:
+  std::mutex mutex_;
+  storage::RecentFrameReader frames_;
+};
+
 }  // namespace
 
 void render_document(const SampleDocument& doc, cv::Mat& image, Keypoints& labels) {
@@ -292,22 +344,24 @@ BatchSummary run_batch(const BatchOptions& o) {
   } restore{saved_cv_threads};
 
   Progress progress("augment", end - summary.images_before, "images", o.quiet);
+  SharedDecoder decoder;
   std::mutex timer_mutex;
   Timers totals;
 
   for (int64_t chunk_begin = summary.images_before; chunk_begin < end; chunk_begin += o.chunk_images) {
     const int64_t chunk_end = std::min(end, chunk_begin + o.chunk_images);
     std::vector<TaskResult> results(chunk_end - chunk_begin);
-    std::atomic<int64_t> next{chunk_begin};
+    int64_t next = chunk_begin;  // guarded by decoder.mutex
     auto worker = [&]() {
       PreparedFrame frame;
       RenderBuffers buffers;
       cv::Mat image;
-      // One open reader per video for this worker: its tasks come in frame
-      // order, so a video frame decodes after the one before it, not by a seek.
-      StoredFrameReader frames;
       Timers t;
-      for (int64_t i; (i = next.fetch_add(1)) < chunk_end;) {
+      for (;;) {
+        auto t0 = std::chrono::steady_clock::now();
+        const DecodedSource source_image = decoder.claim_and_decode(tasks, next, chunk_end);
+        if (source_image.index < 0) break;
+        const int64_t i = source_image.index;
         const ImageTask& task = tasks[i];
         TaskResult& res = results[i - chunk_begin];
         try {
@@ -324,10 +378,9 @@ BatchSummary run_batch(const BatchOptions& o) {
           source.context = {{"session", task.session},   {"sequence", task.sequence},
                             {"frame_index", task.frame_index}, {"camera", task.camera},
                             {"image_camera", task.image_camera}};
-          auto t0 = std::chrono::steady_clock::now();
           cv::Mat decoded;
           try {
-            decoded = frames.read(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
+            decoded = source_image.read(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
             if (!task.decoded_before)
               res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
                                                        decoded.cols, decoded.rows, {}};
@@ -387,7 +440,7 @@ BatchSummary run_batch(const BatchOptions& o) {
           // A write error (a full disk) or a bug: the job fails here. No new
           // image is started; the ones in flight finish.
           res.failure = std::current_exception();
-          next.store(chunk_end);
+          decoder.stop(next, chunk_end);
         }
         progress.advance();
       }

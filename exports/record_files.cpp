@@ -54,7 +54,7 @@ void create_folder(const std::filesystem::path& dir) {
   if (ec) throw JobError(fmt::format("{}: cannot create the folder: {}", dir.string(), ec.message()));
 }
 
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames,
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, storage::RecentFrameReader& frames,
                  ImageWriterPool* writer) {
   std::error_code ec;
   if (std::filesystem::exists(std::filesystem::symlink_status(dest, ec))) return false;

@@ -12,6 +12,7 @@
 #include "core/frame_source.h"
 #include "core/image_writer_pool.h"
 #include "storage/export_records.h"
+#include "storage/recent_frames.h"
 
 namespace egocap::exports {
 
@@ -41,7 +42,7 @@ bool is_video_frame(const storage::ExportRecord& record);
 /// an image to encode is handed to it (written on its threads; its failure
 /// surfaces at its next put() or finish(), which the caller calls before
 /// publishing anything that names the image).
-bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, StoredFrameReader& frames,
+bool place_image(const storage::ExportRecord& record, const std::filesystem::path& dest, storage::RecentFrameReader& frames,
                  ImageWriterPool* writer = nullptr);
 
 /// The file extension of the record's image (".png" when it has none, and for

@@ -71,7 +71,7 @@ std::string data_yaml(const std::filesystem::path& out_dir) {
 YoloPoseSummary export_yolo_pose(const storage::Store& store, const YoloPoseOptions& options) {
   options.validate("export yolo-pose");
   YoloPoseSummary summary;
-  StoredFrameReader frames;  // one open reader per video, across the records
+  storage::RecentFrameReader frames;  // one open reader per video, across the records; the last images kept
   ImageWriterPool writer;     // the images to encode, written on every core
   create_folder(options.out_dir);
   std::error_code ec;

@@ -14,6 +14,7 @@
 #include "core/camera_io.h"
 #include "core/error.h"
 #include "core/frame_source.h"
+#include "storage/recent_frames.h"
 #include "core/image_io.h"
 #include "core/image_writer_pool.h"
 #include "core/json_io.h"
@@ -204,7 +205,7 @@ class ImageChecks {
     }
     ImageCheckRow c{r.frame, r.image_camera, ImageStatus::kOk, 0, 0, {}};
     try {
-      cv::Mat im = frames_.read(file);  // a still, or "<video>#<frame>" (one open reader per video)
+      cv::Mat im = frames_.read(file);  // a still, or "<video>#<frame>" (one open reader per video, the last images kept)
       c.width_px = im.cols;
       c.height_px = im.rows;
       if (pixels) *pixels = std::move(im);
@@ -233,7 +234,7 @@ class ImageChecks {
   const CocoExportOptions& options_;
   const std::map<int64_t, std::pair<int, int>>& model_sizes_;
   std::map<std::pair<int64_t, int64_t>, ImageCheckRow> found_;
-  StoredFrameReader frames_;
+  RecentFrameReader frames_;  // a mirrored record reads its image camera's frame again
 };
 
 /// The 3D part of a COCO annotation (issue 26): keypoints_3d (camera frame)
@@ -285,6 +286,8 @@ void make_folder(const std::filesystem::path& dir) {
 }  // namespace
 
 CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& options) {
+  if (!options.encoded_format.empty() && options.encoded_format != "png" && options.encoded_format != "jpg")
+    throw_input_error("export coco", "encoded image format: expected png or jpg, got '{}'", options.encoded_format);
   CocoExportSummary summary;
   make_folder(options.out_dir);
   // The sizes the camera models state (a small table).
@@ -346,7 +349,11 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               }
               ++id;
               std::string file_name;
-              const std::string ext = video_frame ? ".png" : std::filesystem::path(r.image_path).extension().string();
+              const std::string source_ext = std::filesystem::path(r.image_path).extension().string();
+              const std::string ext = !options.encoded_format.empty() && (video_frame || mirrored)
+                                          ? "." + options.encoded_format
+                                      : video_frame ? ".png"
+                                                    : source_ext;
               const std::filesystem::path rel_stem = std::filesystem::path(r.session) / r.sequence /
                                                      (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
                                                      fmt::format("{:06d}", r.frame_index);
