@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The whole chain as one figure (issue 24): a synth session (untimed), then
 #   ingest -> track-rig -> register-mocap -> annotate -> augment (2 samples per
-#   labelled fisheye image, JPEG) -> export coco --augmented,
+#   labelled fisheye image, JPEG) -> export coco --augmented --encode jpg,
 # each stage timed by GNU time: wall and CPU (user + system) per rig frame,
 # peak RSS; then the projection to 50 000 rig frames (100 000 fisheye images)
 # and the decode floor: decoding the frame's 8 static and 2 fisheye views
@@ -15,6 +15,9 @@
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 frames=${1:-300} kind=${2:-video} work=${3:-}
+# The frames and mirrored views export coco writes itself: JPEG like the
+# samples (ENCODE=png for lossless PNGs, ~3x the export's time on video).
+encode=${ENCODE:-jpg}
 egocap=${EGOCAP:-"$here/build/cli/egocap"}
 [ -x "$egocap" ] || { echo "dataset.sh: $egocap: build the workbench first (scripts/setup.sh build)" >&2; exit 2; }
 case "$kind" in video | images) ;; *) echo "dataset.sh: expected video or images, got '$kind'" >&2; exit 2 ;; esac
@@ -48,7 +51,7 @@ run_stage track-rig "$egocap" -q track-rig --db "$db"
 run_stage register-mocap "$egocap" -q register-mocap --db "$db" --mapping captury --units mm
 run_stage annotate "$egocap" -q annotate --db "$db" --mapping captury --units mm --mocap-registration require
 run_stage augment "$egocap" -q augment --db "$db" --out "$work/samples" --per-frame 2 --format jpg --threads 2
-run_stage export "$egocap" -q export coco --db "$db" --out "$work/coco" --augmented
+run_stage export "$egocap" -q export coco --db "$db" --out "$work/coco" --augmented --encode "$encode"
 samples=$(find "$work/samples" -name '*.jpg' | wc -l)
 
 # The decode floor: every view of every frame once, one process.

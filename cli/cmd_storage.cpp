@@ -115,7 +115,7 @@ void register_shards(CLI::App& root) {
 }
 
 void register_export(CLI::App& root) {
-  static std::string db_path, out_dir, images = "link", session;
+  static std::string db_path, out_dir, images = "link", session, encode;
   static bool no_mirrored = false;
   static bool augmented = false;
   static bool masks = false, mask_png = false;
@@ -126,6 +126,10 @@ void register_export(CLI::App& root) {
   c->add_option("--images", images, "link (relative paths), copy, or none")
       ->check(CLI::IsMember({"link", "copy", "none"}))
       ->capture_default_str();
+  c->add_option("--encode", encode,
+                "file type of the images the export writes itself (video frames, mirrored views): png or jpg "
+                "(quality 95); default: png for video frames, a mirrored still's own")
+      ->check(CLI::IsMember({"png", "jpg"}));
   c->add_option("--session", session, "only this session");
   c->add_flag("--no-mirrored", no_mirrored, "leave out the mirrored records");
   c->add_flag("--augmented", augmented,
@@ -141,6 +145,7 @@ void register_export(CLI::App& root) {
                : images == "none" ? egocap::storage::CocoImageMode::kNone
                                   : egocap::storage::CocoImageMode::kLink;
     o.include_mirrored = !no_mirrored;
+    o.encoded_format = encode;
     if (!session.empty()) o.session = session;
     o.quiet = egocap::cli::quiet();
     if (mask_png && !masks) throw egocap::InputError("--mask-png: needs --masks");

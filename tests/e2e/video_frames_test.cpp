@@ -33,6 +33,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <gmock/gmock.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/videoio.hpp>
@@ -265,6 +266,35 @@ TEST(VideoFrames, FisheyeVideosGiveTheLabelsOfTheirStills) {
   EXPECT_LT(worst_coco, 3.5);
   EXPECT_LT(worst_sample, 3.0);
   EXPECT_GT(sum_coco, 0.0);  // the frames did come through the lossy codec
+  // --encode jpg: the frames and mirrored views the export writes as JPEG
+  // (quality 95), the same entries otherwise, pixels within JPEG's loss of the PNGs.
+  {
+    const fs::path jpg = work / "coco_jpg";
+    ASSERT_EQ(run_cli({"export", "coco", "--db", b.db.string(), "--out", jpg.string(), "--encode", "jpg"},
+                      work / "jpg.log"),
+              0)
+        << test::read_text(work / "jpg.log");
+    const auto coco_j = egocap::read_json_file(jpg / "train.json");
+    ASSERT_EQ(coco_j.at("images").size(), coco_b.at("images").size());
+    EXPECT_EQ(coco_j.at("annotations"), coco_b.at("annotations"));
+    double worst_jpg = 0;
+    for (size_t k = 0; k < coco_j.at("images").size(); ++k) {
+      const std::string fj = coco_j["images"][k].at("file_name"), fb = coco_b["images"][k].at("file_name");
+      EXPECT_EQ(fs::path(fj).extension(), ".jpg") << fj;
+      EXPECT_EQ(fs::path(fj).replace_extension(), fs::path(fb).replace_extension());
+      const cv::Mat pj = egocap::read_image(jpg / fj), pb = egocap::read_image(b.coco / fb);
+      ASSERT_EQ(pj.size(), pb.size()) << fj;
+      worst_jpg = std::max(worst_jpg, mean_abs_diff(pj, pb));
+    }
+    std::printf("export coco --encode jpg: %zu images, mean |pixel difference| to the PNGs at worst %.2f grey levels\n",
+                coco_j.at("images").size(), worst_jpg);
+    EXPECT_LT(worst_jpg, 1.0);  // 0.60 measured
+    EXPECT_GT(worst_jpg, 0.0);
+    EXPECT_EQ(run_cli({"export", "coco", "--db", b.db.string(), "--out", (work / "gif").string(), "--encode", "gif"},
+                      work / "gif.log"),
+              2);
+    EXPECT_THAT(test::read_text(work / "gif.log"), testing::HasSubstr("--encode"));
+  }
   std::error_code ec;
   fs::remove_all(work, ec);
 }
