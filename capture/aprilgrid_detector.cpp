@@ -312,8 +312,9 @@ bool fit_tag_model(const cv::Mat& grey, const TagPattern& pat, std::array<Vec2, 
   const auto axis_cells = [W, bs, &normal](double x, double s, AxisCells& c) {
     int k0 = 0, k1 = W;
     if (std::isfinite(x)) {
-      k0 = static_cast<int>(std::clamp(std::floor(x + bs - 6 * s) - 2, 0.0, static_cast<double>(W)));
-      k1 = static_cast<int>(std::clamp(std::ceil(x + bs + 6 * s) + 2, 0.0, static_cast<double>(W)));
+      const double reach = NormalTable::kRange * s;
+      k0 = static_cast<int>(std::clamp(std::floor(x + bs - reach) - 2, 0.0, static_cast<double>(W)));
+      k1 = static_cast<int>(std::clamp(std::ceil(x + bs + reach) + 2, 0.0, static_cast<double>(W)));
     }
     // the edges the cells [k0 − 1, k1] use; outside [k0, k1] an edge is ≥ 6σ + 2
     // bits away: below it (k < k0) Φ = 1, above it 0

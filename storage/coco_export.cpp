@@ -14,7 +14,6 @@
 #include "core/camera_io.h"
 #include "core/error.h"
 #include "core/frame_source.h"
-#include "storage/recent_frames.h"
 #include "core/image_io.h"
 #include "core/image_writer_pool.h"
 #include "core/json_io.h"
@@ -25,6 +24,7 @@
 #include "storage/atomic_file.h"
 #include "storage/coco_rle.h"
 #include "storage/export_records.h"
+#include "storage/recent_frames.h"
 
 namespace egocap::storage {
 
@@ -349,11 +349,8 @@ CocoExportSummary export_coco(storage::Store& store, const CocoExportOptions& op
               }
               ++id;
               std::string file_name;
-              const std::string source_ext = std::filesystem::path(r.image_path).extension().string();
-              const std::string ext = !options.encoded_format.empty() && (video_frame || mirrored)
-                                          ? "." + options.encoded_format
-                                      : video_frame ? ".png"
-                                                    : source_ext;
+              std::string ext = video_frame ? ".png" : std::filesystem::path(r.image_path).extension().string();
+              if (!options.encoded_format.empty() && (video_frame || mirrored)) ext = "." + options.encoded_format;
               const std::filesystem::path rel_stem = std::filesystem::path(r.session) / r.sequence /
                                                      (r.camera_name + (mirrored ? "_from_" + r.image_camera_name : "")) /
                                                      fmt::format("{:06d}", r.frame_index);

@@ -36,7 +36,8 @@
 // to a side file appended after the images, so that each image is decoded
 // once (for a flip or a mask) and the file is never built in memory.
 //
-// Images (`encoded_format` below picks PNG or JPEG for the ones it encodes): `link` writes file_name as the path of the original image relative to
+// Images (`encoded_format` below picks PNG or JPEG for the ones the export
+// encodes): `link` writes file_name as the path of the original image relative to
 // `out_dir` (nothing copied); `copy` copies each original into
 // out_dir/images/<session>/<sequence>/<camera>/<frame>.<ext>; `none` writes the
 // path relative to the session root. Mirrored records need a flipped image: it is
