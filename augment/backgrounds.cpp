@@ -43,11 +43,32 @@ cv::Mat fbm(cv::RNG& rng, int side, int base_cells, int octaves, double persiste
   return acc;
 }
 
-cv::Vec3f hsv_to_bgr(double h_deg, double s, double v) {
-  cv::Mat3f px(1, 1, cv::Vec3f(float(h_deg), float(s), float(v)));
-  cv::Mat3f out;
-  cv::cvtColor(px, out, cv::COLOR_HSV2BGR);
-  return out(0, 0) * 255.f;
+// HSV (hue in degrees, in [0, 360); saturation and value in [0, 1]) to BGR
+// in [0, 255], in float. The floors were first drawn with a 1×1
+// cv::cvtColor(COLOR_HSV2BGR) per pixel, whose call overhead made the grass
+// floor ~0.1 s per canvas. This is the same sector formula in the same float
+// operations as that scalar path in Debian's OpenCV 4.6, whose AVX2 build
+// fuses v·(1 − s·h) into one FMA: hence std::fma there and the plain
+// product in the other term (the project builds without -march, so the
+// compiler contracts nothing). Checked equal to that call on 9·10⁷ random
+// triples; the floors' hashes are pinned in render_test.cpp
+// (ProceduralFloorsAreTheBytesOfEarlierVersions).
+cv::Vec3f hsv_to_bgr(double h_deg, double s_in, double v_in) {
+  const float s = float(s_in), v = float(v_in);
+  if (s == 0) return cv::Vec3f(v, v, v) * 255.f;
+  float h = std::fmod(float(h_deg) * (6.f / 360.f), 6.f);
+  int sector = cvFloor(h);
+  h -= float(sector);
+  if (static_cast<unsigned>(sector) >= 6u) sector = 0, h = 0.f;
+  const float p = v * (1.f - s), q = v * std::fma(-s, h, 1.f), t = v * (1.f - s * (1.f - h));
+  switch (sector) {  // (b, g, r)
+    case 0: return cv::Vec3f(p, t, v) * 255.f;
+    case 1: return cv::Vec3f(p, v, q) * 255.f;
+    case 2: return cv::Vec3f(t, v, p) * 255.f;
+    case 3: return cv::Vec3f(v, q, p) * 255.f;
+    case 4: return cv::Vec3f(v, p, t) * 255.f;
+    default: return cv::Vec3f(q, p, v) * 255.f;
+  }
 }
 
 uchar sat8(double v) { return cv::saturate_cast<uchar>(v); }

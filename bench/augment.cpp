@@ -17,6 +17,7 @@
 //   warm-up pass first (steady state, as in a long batch job).
 // BM_AugmentInMemory: the same without decode and encode (inputs pre-decoded).
 // BM_PrepareFrame / BM_RenderSample: the per-frame and per-sample stages, one thread.
+// BM_ProceduralBackground/kind: one procedural floor canvas, one thread.
 
 #include <benchmark/benchmark.h>
 
@@ -223,6 +224,22 @@ void BM_RenderSample(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_RenderSample)->Unit(benchmark::kMillisecond);
+
+// One procedural floor canvas at the job's side (824 px for 640×512), one
+// thread; arg = BackgroundKind. The default library builds 8 of each kind,
+// lazily, the first time a sample draws it: a whole job's start-up share.
+void BM_ProceduralBackground(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto kind = static_cast<BackgroundKind>(state.range(0));
+  state.SetLabel(std::string(to_string(kind)));
+  const int side = canvas_side_for(640, 512);
+  uint64_t seed = 1;
+  for (auto _ : state) {
+    const cv::Mat c = render_procedural_background(kind, seed++, side);
+    benchmark::DoNotOptimize(c.data);
+  }
+}
+BENCHMARK(BM_ProceduralBackground)->DenseRange(0, 4)->Unit(benchmark::kMillisecond);
 
 // Codec costs, one thread: arg 0 = OpenCV (libpng + zlib, what the python
 // baseline uses), 1 = core/png_codec.h (libdeflate inflate; RLE deflate coder). Decode: one source
