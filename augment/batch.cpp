@@ -11,8 +11,10 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
 #include <exception>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -153,6 +155,7 @@ SourceFrame source_from_image(cv::Mat image, const SampleSource& s, const std::s
   if (f.image.channels() == 1) cv::cvtColor(f.image, f.image, cv::COLOR_GRAY2BGR);
   if (f.image.channels() == 4) cv::cvtColor(f.image, f.image, cv::COLOR_BGRA2BGR);
   f.flip_source = s.flip;
+  f.flip_after_prepare = s.flip_after_prepare;
   if (!s.garment_mask.empty()) {
     f.garment_mask = read_image_fast(s.garment_mask);
     if (f.garment_mask.type() != CV_8U || f.garment_mask.size() != f.image.size())
@@ -179,10 +182,14 @@ std::vector<storage::SampleLabel> to_rows(const Keypoints& k) {
 /// the task before decoded), or to be read by the worker (a still).
 struct DecodedSource {
   int64_t index = -1;            ///< the task; -1: no task left
+  /// 2: tasks `index` and `index + 1` are a camera's own view and the
+  /// mirrored view made from the same image, claimed together: one decode,
+  /// one preparation (SampleSource::flip_after_prepare).
+  int count = 1;
   cv::Mat image;                 ///< decoded, when `decoded`
   std::exception_ptr error;      ///< the decode failed (rethrown by read())
   bool decoded = false;
-  cv::Mat read(const fs::path& stored) const {
+  cv::Mat read(const fs::path& stored) const {  // (the pair's two tasks share one image)
     if (error) std::rethrow_exception(error);
     return decoded ? image : read_frame(stored);
   }
@@ -206,7 +213,14 @@ class SharedDecoder {
     const ImageTask& task = tasks[static_cast<size_t>(out.index)];
     // a task without a usable image fails on the worker, as before, without a read
     if (task.status != storage::ImageStatus::kOk || task.image.empty()) return out;
+    if (next < end) {
+      const ImageTask& after = tasks[static_cast<size_t>(next)];
+      if (after.image == task.image && after.flip != task.flip && after.status == storage::ImageStatus::kOk)
+        out.count = 2, ++next;
+    }
     try {  // nothing may escape: the worker rethrows it inside its task's handler
+      // Video frames decode here, in order; a still only when the next task
+      // wants it too (a pair's still decodes on its worker, in parallel).
       const bool shared = frames_.holds(task.image) || parse_frame_path(task.image).video_frame ||
                           (next < end && tasks[static_cast<size_t>(next)].image == task.image);
       if (shared) out.image = frames_.read(task.image), out.decoded = true;
@@ -348,22 +362,55 @@ BatchSummary run_batch(const BatchOptions& o) {
   std::mutex timer_mutex;
   Timers totals;
 
-  for (int64_t chunk_begin = summary.images_before; chunk_begin < end; chunk_begin += o.chunk_images) {
-    const int64_t chunk_end = std::min(end, chunk_begin + o.chunk_images);
-    std::vector<TaskResult> results(chunk_end - chunk_begin);
-    int64_t next = chunk_begin;  // guarded by decoder.mutex
-    auto worker = [&]() {
-      PreparedFrame frame;
-      RenderBuffers buffers;
-      cv::Mat image;
-      Timers t;
-      for (;;) {
-        auto t0 = std::chrono::steady_clock::now();
-        const DecodedSource source_image = decoder.claim_and_decode(tasks, next, chunk_end);
-        if (source_image.index < 0) break;
-        const int64_t i = source_image.index;
+  // Chunks of `chunk_images` images commit in one transaction each, in order,
+  // on this thread, while the workers go on with the next images (a barrier
+  // per chunk left a core idle for each chunk's last image: ~8 % of a short
+  // job). A chunk's results are freed once committed.
+  struct Chunk {
+    int64_t begin = 0, end = 0;
+    std::vector<TaskResult> results;
+    int64_t pending = 0;  ///< its tasks not yet finished; guarded by chunk_mutex
+  };
+  const int64_t first = summary.images_before;
+  const int64_t chunk_size = o.chunk_images;
+  std::vector<Chunk> chunks(static_cast<size_t>((end - first + chunk_size - 1) / chunk_size));
+  for (size_t c = 0; c < chunks.size(); ++c) {
+    Chunk& ch = chunks[c];
+    ch.begin = first + static_cast<int64_t>(c) * chunk_size, ch.end = std::min(end, ch.begin + chunk_size);
+    ch.results.resize(static_cast<size_t>(ch.end - ch.begin));
+    ch.pending = ch.end - ch.begin;
+  }
+  auto chunk_of = [&](int64_t i) -> Chunk& { return chunks[static_cast<size_t>((i - first) / chunk_size)]; };
+  auto result_of = [&](int64_t i) -> TaskResult& {
+    Chunk& ch = chunk_of(i);
+    return ch.results[static_cast<size_t>(i - ch.begin)];
+  };
+  std::mutex chunk_mutex;
+  std::condition_variable chunk_changed;
+  int running = 0;  // workers not yet returned; guarded by chunk_mutex
+  auto task_done = [&](int64_t i) {
+    std::lock_guard lock(chunk_mutex);
+    if (--chunk_of(i).pending == 0) chunk_changed.notify_all();
+  };
+  int64_t next = first;  // guarded by decoder.mutex
+  auto worker = [&]() {
+    PreparedFrame frame, mirrored;
+    RenderBuffers buffers;
+    cv::Mat image;
+    Timers t;
+    for (;;) {
+      auto t0 = std::chrono::steady_clock::now();
+      const DecodedSource claim = decoder.claim_and_decode(tasks, next, end);
+      if (claim.index < 0) break;
+      // A pair's unmirrored view first: the mirrored one then mirrors its prepared frame.
+      int64_t order[2] = {claim.index, claim.index + 1};
+      if (claim.count == 2 && tasks[claim.index].flip) std::swap(order[0], order[1]);
+      bool frame_is_unmirrored = false;  // `frame` holds order[0]'s preparation, an unmirrored view
+      for (int g = 0; g < claim.count; ++g) {
+        const int64_t i = order[g];
         const ImageTask& task = tasks[i];
-        TaskResult& res = results[i - chunk_begin];
+        TaskResult& res = result_of(i);
+        if (g > 0) t0 = std::chrono::steady_clock::now();
         try {
           if (task.status != storage::ImageStatus::kOk || task.image.empty())
             throw_input_error(task.image.string(), "frame {} of {} / {}: no usable image (status {})",
@@ -371,6 +418,7 @@ BatchSummary run_batch(const BatchOptions& o) {
           SampleSource source;
           source.image = task.image.string();
           source.flip = task.flip;
+          source.flip_after_prepare = task.flip;
           if (!task.garment_mask.empty()) {
             source.garment_mask = task.garment_mask.string();
             source.skin_ids = o.truth_skin_ids;
@@ -378,26 +426,34 @@ BatchSummary run_batch(const BatchOptions& o) {
           source.context = {{"session", task.session},   {"sequence", task.sequence},
                             {"frame_index", task.frame_index}, {"camera", task.camera},
                             {"image_camera", task.image_camera}};
-          cv::Mat decoded;
-          try {
-            decoded = source_image.read(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
-            if (!task.decoded_before)
-              res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
-                                                       decoded.cols, decoded.rows, {}};
-          } catch (const InputError& e) {
-            // The first stage to find that the file does not decode records it (once, for every stage).
-            res.image_check = storage::ImageCheckRow{
-                task.frame, task.image_camera_id,
-                frame_file_exists(task.image) ? storage::ImageStatus::kUnreadable : storage::ImageStatus::kMissing,
-                0, 0, fmt::format("augment: {}", e.what())};
-            throw;
+          const PreparedFrame* prepared = &frame;
+          if (task.flip && frame_is_unmirrored) {
+            mirror_prepared_frame(frame, task.labels, mirrored);
+            prepared = &mirrored;
+            t.prepare += seconds_since(t0);
+          } else {
+            cv::Mat decoded;
+            try {
+              decoded = claim.read(task.image);  // a still (the fast PNG path), or "<video>#<frame>"
+              if (!task.decoded_before)
+                res.image_check = storage::ImageCheckRow{task.frame, task.image_camera_id, storage::ImageStatus::kOk,
+                                                         decoded.cols, decoded.rows, {}};
+            } catch (const InputError& e) {
+              // The first stage to find that the file does not decode records it (once, for every stage).
+              res.image_check = storage::ImageCheckRow{
+                  task.frame, task.image_camera_id,
+                  frame_file_exists(task.image) ? storage::ImageStatus::kUnreadable : storage::ImageStatus::kMissing,
+                  0, 0, fmt::format("augment: {}", e.what())};
+              throw;
+            }
+            SourceFrame src = source_from_image(std::move(decoded), source, task.image.string());
+            src.labels = task.labels;
+            t.decode += seconds_since(t0);
+            t0 = std::chrono::steady_clock::now();
+            prepare_frame(src, o.settings, frame, task.image.string());
+            frame_is_unmirrored = !task.flip;
+            t.prepare += seconds_since(t0);
           }
-          SourceFrame src = source_from_image(std::move(decoded), source, task.image.string());
-          src.labels = task.labels;
-          t.decode += seconds_since(t0);
-          t0 = std::chrono::steady_clock::now();
-          prepare_frame(src, o.settings, frame, task.image.string());
-          t.prepare += seconds_since(t0);
           const int m = task.flip ? 1 : 0;
           const fs::path rel_dir = fs::path(task.session) / task.sequence / task.camera;
           fs::create_directories(out_abs / rel_dir);
@@ -411,8 +467,8 @@ BatchSummary run_batch(const BatchOptions& o) {
                                                 task.camera, task.image_camera, k);
             doc.params = draw_sample_params(o.seed, key, o.draw, library, o.settings.output);
             Keypoints labels;
-            render_sample(frame, doc.params, library.canvas(library.index_of(doc.params.background)), o.settings,
-                          buffers, image, labels);
+            render_sample(*prepared, doc.params, library.canvas(library.index_of(doc.params.background)),
+                          o.settings, buffers, image, labels);
             t.render += seconds_since(t0);
             t0 = std::chrono::steady_clock::now();
             const fs::path rel = rel_dir / fmt::format("{:06d}_{}_{}.{}", task.frame_index,
@@ -438,35 +494,67 @@ BatchSummary run_batch(const BatchOptions& o) {
           res.message = e.what();
         } catch (...) {
           // A write error (a full disk) or a bug: the job fails here. No new
-          // image is started; the ones in flight finish.
+          // image is started; the ones in flight finish. A pair's task not
+          // yet done fails with it.
           res.failure = std::current_exception();
-          decoder.stop(next, chunk_end);
+          for (int r = g + 1; r < claim.count; ++r) result_of(order[r]).failure = res.failure;
+          decoder.stop(next, end);
+          for (int r = g; r < claim.count; ++r) progress.advance(), task_done(order[r]);
+          break;
         }
         progress.advance();
+        task_done(i);
       }
-      std::lock_guard lock(timer_mutex);
-      totals.decode += t.decode, totals.prepare += t.prepare, totals.render += t.render, totals.encode += t.encode;
-    };
-    std::vector<std::thread> pool;
-    for (int w = 1; w < n_threads; ++w) pool.emplace_back(worker);
-    worker();
-    for (auto& th : pool) th.join();
+    }
+    std::lock_guard lock(timer_mutex);
+    totals.decode += t.decode, totals.prepare += t.prepare, totals.render += t.render, totals.encode += t.encode;
+  };
+  std::vector<std::thread> pool;
+  // Workers stop and are joined whatever leaves this scope (a store error too).
+  auto stop_and_join = [&] {
+    decoder.stop(next, end);
+    for (auto& th : pool)
+      if (th.joinable()) th.join();
+  };
+  struct JoinOnExit {
+    std::function<void()> f;
+    ~JoinOnExit() { f(); }
+  } join_on_exit{stop_and_join};
+  running = n_threads;
+  for (int w = 0; w < n_threads; ++w)
+    pool.emplace_back([&] {
+      worker();
+      std::lock_guard lock(chunk_mutex);
+      --running;
+      chunk_changed.notify_all();
+    });
+  for (Chunk& ch : chunks) {
+    bool unfinished = false;
+    {
+      std::unique_lock lock(chunk_mutex);
+      chunk_changed.wait(lock, [&] { return ch.pending == 0 || running == 0; });
+      unfinished = ch.pending > 0;
+    }
     // Images are handed out in order, so on a failure every image before the
     // first failed one is complete: those commit, and the job resumes at the
     // failed one. The sample files of the failed image and of any later one
     // that finished meanwhile have no rows: they are removed (the rerun
-    // writes them again, the same bytes).
-    int64_t done_end = chunk_end;
-    for (int64_t i = chunk_begin; i < chunk_end; ++i)
-      if (results[i - chunk_begin].failure) {
+    // writes them again, the same bytes). (Tasks left unclaimed, after a
+    // failure only, come after it.)
+    int64_t done_end = ch.end;
+    for (int64_t i = ch.begin; i < ch.end; ++i)
+      if (result_of(i).failure) {
         done_end = i;
         break;
       }
+    if (unfinished && done_end == ch.end)  // (every worker returned, none failed: cannot happen)
+      throw std::logic_error("augment: the workers stopped before the images were done");
+    if (done_end < ch.end) stop_and_join();  // nothing is written after the clean-up below
     const auto t_db = std::chrono::steady_clock::now();
     std::vector<storage::SampleRow> rows;
     std::vector<storage::ImageCheckRow> checks;
-    for (int64_t i = chunk_begin; i < done_end; ++i) {
-      TaskResult& r = results[i - chunk_begin];
+    for (int64_t i = ch.begin; i < done_end; ++i) {
+      TaskResult& r = result_of(i);
       if (r.image_check) checks.push_back(*r.image_check);
       if (r.skipped) {
         spdlog::warn("augment: skipped: {}", r.message);
@@ -483,18 +571,18 @@ BatchSummary run_batch(const BatchOptions& o) {
     tx.commit();
     summary.samples_written += static_cast<int64_t>(rows.size());
     summary.db_s += seconds_since(t_db);
-    if (done_end < chunk_end) {
+    if (done_end < ch.end) {
       std::string what;
       try {
-        std::rethrow_exception(results[done_end - chunk_begin].failure);
+        std::rethrow_exception(result_of(done_end).failure);
       } catch (const std::exception& e) {
         what = e.what();
       } catch (...) {
         what = "unknown error";
       }
       int64_t removed = 0;
-      for (int64_t i = done_end; i < chunk_end; ++i)
-        for (const auto& row : results[i - chunk_begin].rows) {
+      for (int64_t i = done_end; i < end; ++i)
+        for (const auto& row : result_of(i).rows) {
           std::error_code ec;
           removed += fs::remove(out_abs / row.image_path, ec) ? 1 : 0;
         }
@@ -512,7 +600,9 @@ BatchSummary run_batch(const BatchOptions& o) {
       progress.finish();
       throw JobError(message);
     }
+    std::vector<TaskResult>().swap(ch.results);
   }
+  stop_and_join();
   progress.finish();
   if (end == summary.images_total) {
     store.finish_job(job.id, storage::JobStatus::kDone);

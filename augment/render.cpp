@@ -220,6 +220,7 @@ json SampleDocument::to_json() const {
   j["version"] = 1;
   j["settings"] = settings.to_json();
   json src = {{"image", source.image}, {"flip", source.flip}};
+  if (source.flip_after_prepare) src["flip_after_prepare"] = true;
   if (!source.garment_mask.empty()) {
     src["garment_mask"] = source.garment_mask;
     src["skin_ids"] = source.skin_ids;
@@ -238,6 +239,7 @@ SampleDocument SampleDocument::from_json(const json& j, const std::string& where
   const json& s = j["source"];
   d.source.image = s["image"];
   d.source.flip = s["flip"];
+  d.source.flip_after_prepare = s.value("flip_after_prepare", false);  // absent before session 25
   d.source.garment_mask = s.value("garment_mask", std::string());
   if (s.contains("skin_ids")) d.source.skin_ids = s["skin_ids"].get<std::vector<int>>();
   d.source.context = json::object();
@@ -285,10 +287,46 @@ SampleParams draw_sample_params(uint64_t job_seed, const std::string& sample_key
 
 // --- rendering -------------------------------------------------------------------
 
+namespace {
+
+// Per row, for the compositing loop: the image circle's span and the span of
+// every pixel with α > 0.
+void find_row_spans(PreparedFrame& f) {
+  const int H = f.resized.rows, W = f.resized.cols;
+  f.circle_rows.assign(H, RowSpan{});
+  f.foreground_rows.assign(H, RowSpan{});
+  for (int y = 0; y < H; ++y) {
+    const uchar* c = f.matte.circle_mask.ptr<uchar>(y);
+    const float* a = f.matte.alpha.ptr<float>(y);
+    int x0 = 0, x1 = W;
+    while (x0 < W && !c[x0]) ++x0;
+    while (x1 > x0 && !c[x1 - 1]) --x1;
+    f.circle_rows[y] = {x0, x1};
+    int f0 = 0, f1 = W;
+    while (f0 < W && !(a[f0] > 0.f)) ++f0;
+    while (f1 > f0 && !(a[f1 - 1] > 0.f)) --f1;
+    f.foreground_rows[y] = {f0, f1};
+  }
+}
+
+}  // namespace
+
 void prepare_frame(const SourceFrame& src, const AugmentSettings& s, PreparedFrame& f, const std::string& where) {
   if (src.image.empty() || src.image.type() != CV_8UC3)
     throw_input_error(where, "expected a non-empty 8-bit BGR image, got type {} ({}x{})", src.image.type(),
                       src.image.cols, src.image.rows);
+  if (src.flip_source && src.flip_after_prepare) {
+    // The image as it is (a given circle and the garment mask as they are in
+    // it), then the prepared frame mirrored.
+    SourceFrame as_is = src;
+    as_is.flip_source = as_is.flip_after_prepare = false;
+    AugmentSettings unmirrored = s;
+    if (unmirrored.key.circle) unmirrored.key.circle->cx_px = (src.image.cols - 1) - unmirrored.key.circle->cx_px;
+    thread_local PreparedFrame scratch;
+    prepare_frame(as_is, unmirrored, scratch, where);
+    mirror_prepared_frame(scratch, src.labels, f);
+    return;
+  }
   const cv::Mat* img = &src.image;
   cv::Mat flipped;
   if (src.flip_source) {
@@ -315,23 +353,40 @@ void prepare_frame(const SourceFrame& src, const AugmentSettings& s, PreparedFra
     cv::resize(m, mask, s.output, 0, 0, cv::INTER_NEAREST);
   }
   decompose_foreground(f.foreground, f.matte.alpha, s.recolour, f.intrinsic, mask, src.skin_ids);
+  f.source_size = img->size();
   f.labels = transform_keypoints(src.labels, to_out, false, s.output);
-  // Row spans for render_sample.
-  const int H = s.output.height, W = s.output.width;
-  f.circle_rows.assign(H, RowSpan{});
-  f.foreground_rows.assign(H, RowSpan{});
-  for (int y = 0; y < H; ++y) {
-    const uchar* c = f.matte.circle_mask.ptr<uchar>(y);
-    const float* a = f.matte.alpha.ptr<float>(y);
-    int x0 = 0, x1 = W;
-    while (x0 < W && !c[x0]) ++x0;
-    while (x1 > x0 && !c[x1 - 1]) --x1;
-    f.circle_rows[y] = {x0, x1};
-    int f0 = 0, f1 = W;
-    while (f0 < W && !(a[f0] > 0.f)) ++f0;
-    while (f1 > f0 && !(a[f1 - 1] > 0.f)) --f1;
-    f.foreground_rows[y] = {f0, f1};
+  find_row_spans(f);
+}
+
+void mirror_prepared_frame(const PreparedFrame& in, const Keypoints& labels, PreparedFrame& out) {
+  CV_Assert(&in != &out);
+  const int W = in.resized.cols;
+  cv::flip(in.resized, out.resized, 1);
+  const Matte& m = in.matte;
+  Matte& mo = out.matte;
+  cv::flip(m.alpha, mo.alpha, 1);
+  if (!m.plate.empty()) cv::flip(m.plate, mo.plate, 1);
+  cv::flip(m.circle_mask, mo.circle_mask, 1);
+  mo.circle = m.circle;
+  mo.circle.cx_px = (W - 1) - m.circle.cx_px;
+  mo.fg_box = m.fg_box.empty() ? m.fg_box : cv::Rect(W - m.fg_box.x - m.fg_box.width, m.fg_box.y, m.fg_box.width,
+                                                     m.fg_box.height);
+  mo.circle_rows.resize(m.circle_rows.size());
+  for (size_t y = 0; y < m.circle_rows.size(); ++y) {
+    const cv::Vec2i r = m.circle_rows[y];
+    mo.circle_rows[y] = r[0] < r[1] ? cv::Vec2i(W - r[1], W - r[0]) : r;
   }
+  cv::flip(in.foreground, out.foreground, 1);
+  const IntrinsicFrame& i = in.intrinsic;
+  IntrinsicFrame& io = out.intrinsic;
+  cv::flip(i.shading, io.shading, 1);
+  cv::flip(i.log_rel, io.log_rel, 1);
+  cv::flip(i.garment, io.garment, 1);
+  io.garments = i.garments;
+  out.source_size = in.source_size;
+  out.labels = transform_keypoints(labels, resize_transform(in.source_size, in.resized.size()), false,
+                                   in.resized.size());
+  find_row_spans(out);
 }
 
 void render_sample(const PreparedFrame& f, const SampleParams& p, const cv::Mat& canvas, const AugmentSettings& s,

@@ -79,7 +79,14 @@ struct SampleParams {
 /// Where a sample's pixels come from.
 struct SampleSource {
   std::string image;             ///< the source frame's stored path, a still or "<video>#<frame>" (core/frame_source.h), absolute or relative to the cwd
-  bool flip = false;             ///< mirror the source first (a mirrored camera view)
+  bool flip = false;             ///< a mirrored camera view: the image is mirrored (see below)
+  /// How a mirrored view is mirrored: false (documents before session 25):
+  /// the image first, then keyed and decomposed; true: the image keyed and
+  /// decomposed as it is, then the prepared frame mirrored
+  /// (mirror_prepared_frame), so that a camera's own view and the mirrored
+  /// view made from it share one preparation. The two differ in the last bits
+  /// (k-means sampling, summation order), so a document says which it was.
+  bool flip_after_prepare = false;
   std::string garment_mask;      ///< optional garment-id mask path (synth truth); empty = k-means
   std::vector<int> skin_ids;     ///< ids of skin in that mask
   nlohmann::json context = nlohmann::json::object();  ///< session, sequence, frame_index, camera, image_camera
@@ -107,6 +114,7 @@ struct PreparedFrame {
   cv::Mat foreground;    ///< premultiplied αF, CV_32FC3
   IntrinsicFrame intrinsic;
   Keypoints labels;      ///< in `resized` pixels
+  cv::Size source_size;  ///< the source image's size (labels are mapped from it)
   // Per row, for the compositing loop: the image circle's span (a filled
   // circle: one run per row) and the span holding every pixel with α > 0.
   std::vector<RowSpan> circle_rows, foreground_rows;
@@ -115,7 +123,8 @@ struct PreparedFrame {
 /// Source of a frame: the image as stored and its labels in that image.
 struct SourceFrame {
   cv::Mat image;                 ///< BGR 8-bit, any size
-  bool flip_source = false;      ///< mirror the image first (labels already refer to the flipped image)
+  bool flip_source = false;      ///< a mirrored view (labels already refer to the mirrored image)
+  bool flip_after_prepare = false;  ///< mirror the prepared frame, not the image (SampleSource)
   Keypoints labels;              ///< in (flipped) source pixels
   cv::Mat garment_mask;          ///< optional CV_8U ids at the source size (flipped with the image)
   std::vector<int> skin_ids;
@@ -123,6 +132,13 @@ struct SourceFrame {
 
 void prepare_frame(const SourceFrame& source, const AugmentSettings& settings, PreparedFrame& frame,
                    const std::string& where = "frame");
+
+/// The prepared frame of the mirror image: every per-pixel product of
+/// `unmirrored` mirrored left to right (the image circle and the boxes with
+/// them), the garments' statistics as they are, and `labels` (in the
+/// mirrored source image's pixels) mapped to the output. `out` must not be
+/// `unmirrored`.
+void mirror_prepared_frame(const PreparedFrame& unmirrored, const Keypoints& labels, PreparedFrame& out);
 
 /// Reusable per-thread buffers of render_sample (fresh full-size allocations
 /// per sample cost ~10× the time in page faults, measured).

@@ -34,7 +34,9 @@ struct Fixture {
   Keypoints truth_left{};  // the labels of every frame's left image (same pose: enough here)
 };
 
-Fixture make_store(const std::string& name, int n_frames) {
+// `right_own`: also the right camera's own records (labels in its image), as
+// annotate writes them: per frame left own, left from right, right own.
+Fixture make_store(const std::string& name, int n_frames, bool right_own = false) {
   Fixture fx;
   fx.dir = fs::path(EGOCAP_TEST_TMP) / fmt::format("augment_{}_{}", name, ::getpid());
   fs::remove_all(fx.dir);
@@ -70,6 +72,9 @@ Fixture make_store(const std::string& name, int n_frames) {
       // the right camera's image mirrored into a left view (annotate's derived rows)
       labels.push_back({fx.frames[i], fx.left, fx.right, static_cast<Label>(l), Vec2(639.0 - k.x_px, k.y_px),
                         k.visibility, storage::label_flags::kMirrored});
+      if (right_own)
+        labels.push_back({fx.frames[i], fx.right, std::nullopt, static_cast<Label>(l), Vec2(k.x_px, k.y_px),
+                          k.visibility, 0});
     }
   }
   store.upsert_frame_images(images);
@@ -240,6 +245,64 @@ std::map<std::string, std::string> files_under(const fs::path& dir) {
 // Issue 15 item 3: a truncated fisheye PNG. Augment skips it and records it in
 // the store; the COCO export then leaves it out (before: augment only warned,
 // and the export listed it, "0 images skipped").
+TEST(Batch, AViewAndItsMirrorShareOnePreparationAndGiveTheBytesOfEitherAlone) {
+  // The right camera's own view and the left view mirrored from it are one
+  // image: the batch keys and decomposes it once and mirrors the prepared
+  // frame (SampleSource::flip_after_prepare). The bytes must not depend on
+  // whether the two were claimed together.
+  Progress::set_enabled(false);
+  const Fixture fx = make_store("pairs", 3, /*right_own=*/true);  // 3 frames × 3 records
+  BatchOptions all = options_for(fx);
+  all.chunk_images = 4;  // a pair across a chunk boundary too (records 3 and 4)
+  const BatchSummary s_all = run_batch(all);
+  ASSERT_TRUE(s_all.finished);
+  EXPECT_EQ(s_all.images_rendered, 9);
+  storage::Store store = storage::Store::open(fx.db);
+  const auto job = store.find_job(fmt::format("augment seed=77 out={}", fs::absolute(all.out_dir).string()));
+  ASSERT_TRUE(job);
+  int mirrored = 0;
+  for (const auto& smp : store.samples(*job)) {
+    SampleDocument doc = SampleDocument::from_json(smp.row.params, "row");
+    EXPECT_EQ(doc.source.flip_after_prepare, doc.source.flip);
+    if (!doc.source.flip) continue;
+    ++mirrored;
+    const cv::Mat file = read_image(all.out_dir / smp.row.image_path);
+    cv::Mat again;
+    Keypoints labels;
+    render_document(doc, again, labels);  // bit for bit from the stored document
+    EXPECT_EQ(cv::norm(file, again, cv::NORM_INF), 0.0) << smp.row.image_path;
+    // A document from before session 25 (no flip_after_prepare) still renders
+    // its own way, the image mirrored first: other bits (how the prepared
+    // frames themselves compare: render_test.cpp, MirroringThePreparedFrame...).
+    nlohmann::json old = smp.row.params;
+    old["source"].erase("flip_after_prepare");
+    doc = SampleDocument::from_json(old, "old row");
+    ASSERT_FALSE(doc.source.flip_after_prepare);
+    cv::Mat before;
+    render_document(doc, before, labels);
+    cv::Mat diff;
+    cv::absdiff(file, before, diff);
+    const double mean_diff = cv::mean(diff.reshape(1))[0];
+    std::printf("%s: mirrored first vs mirrored after preparing: mean |difference| %.3f grey levels, %.1f %% of "
+                "pixels differ (a garment may take another's colour: k-means numbers them otherwise)\n", smp.row.image_path.c_str(), mean_diff,
+                100.0 * cv::countNonZero(diff.reshape(1)) / double(diff.total() * 3));
+    EXPECT_GT(cv::norm(file, before, cv::NORM_INF), 0.0);
+  }
+  EXPECT_EQ(mirrored, 6);
+  // The same samples (seed, key) alone: their rows replace the job's, so last.
+  BatchOptions left = options_for(fx), right = options_for(fx);
+  left.out_dir = fx.dir / "out_left", left.query.camera = "fisheye_left";    // the mirrored view unpaired
+  right.out_dir = fx.dir / "out_right", right.query.camera = "fisheye_right";  // the own view unpaired
+  ASSERT_EQ(run_batch(left).images_rendered, 6);
+  ASSERT_EQ(run_batch(right).images_rendered, 3);
+  auto want = files_under(left.out_dir);
+  for (auto& [rel, bytes] : files_under(right.out_dir)) want.emplace(rel, bytes);
+  const auto got = files_under(all.out_dir);
+  EXPECT_EQ(got.size(), 18u);
+  EXPECT_TRUE(got == want);
+
+}
+
 TEST(Batch, AnUnreadableSourceIsRecordedForEveryLaterStage) {
   Progress::set_enabled(false);
   const Fixture fx = make_store("unreadable", 2);  // 2 frames × (left own + right mirrored onto left)

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <set>
 
 #include <opencv2/imgproc.hpp>
@@ -216,6 +217,118 @@ TEST(Render, RngIsStable) {
   EXPECT_LT(u, 1.0);
   SampleRng r2(sample_seed(1, fnv1a64("a")));
   EXPECT_EQ(r2.uniform(), u);
+}
+
+TEST(Render, MirroringThePreparedFrameMatchesPreparingTheMirroredImage) {
+  // A mirrored view is keyed and decomposed as its image is, then the
+  // prepared frame mirrored (mirror_prepared_frame). Against preparing the
+  // mirrored image itself (documents before session 25), every map must
+  // agree up to the keying's and k-means' last bits, the garments up to
+  // their numbering. Measured on this frame (session 25): α mean |Δ| 9.4e-10,
+  // the foreground 9.1e-8 grey levels, the shading 2.3e-7, 2 of 47 797
+  // garment pixels (0.004 %) in another (matched) garment; the bounds are
+  // ~100× those (12× for the garments): a map left unmirrored is off by
+  // whole grey levels.
+  const auto f = testing::render_synthetic_frame({1280, 1024}, 5, 12, 30, 2);
+  const AugmentSettings settings;
+  SourceFrame mirrored_first;
+  cv::flip(f.image, mirrored_first.image, 1);
+  mirrored_first.flip_source = false;  // the image as a mirrored view sees it, prepared as it is
+  mirrored_first.labels[0] = {1279.0 - 610, 210, Visibility::kVisible};
+  mirrored_first.labels[static_cast<int>(Label::kLeftWrist)] = {1279.0 - 380, 520, Visibility::kOccluded};
+  PreparedFrame want;
+  prepare_frame(mirrored_first, settings, want);
+
+  SourceFrame view;  // the same view as stored: the unmirrored image, flagged
+  view.image = f.image;
+  view.flip_source = view.flip_after_prepare = true;
+  view.labels = mirrored_first.labels;  // a mirrored view's labels refer to the mirrored image
+  PreparedFrame got;
+  prepare_frame(view, settings, got);
+
+  ASSERT_EQ(got.resized.size(), want.resized.size());
+  EXPECT_EQ(got.source_size, cv::Size(1280, 1024));
+  EXPECT_LE(cv::norm(got.resized, want.resized, cv::NORM_INF), 1.0);  // INTER_AREA's rounding, mirrored
+  for (int i = 0; i < kNumLabels; ++i) {
+    EXPECT_EQ(got.labels[i].visibility, want.labels[i].visibility);
+    EXPECT_DOUBLE_EQ(got.labels[i].x_px, want.labels[i].x_px);
+    EXPECT_DOUBLE_EQ(got.labels[i].y_px, want.labels[i].y_px);
+  }
+  EXPECT_NEAR(got.matte.circle.cx_px, want.matte.circle.cx_px, 0.5);
+  EXPECT_NEAR(got.matte.circle.radius_px, want.matte.circle.radius_px, 0.5);
+  const double alpha_diff = cv::norm(got.matte.alpha, want.matte.alpha, cv::NORM_L1) / double(got.matte.alpha.total());
+  cv::Mat fg_diff;
+  cv::absdiff(got.foreground, want.foreground, fg_diff);
+  const double foreground_diff = cv::mean(fg_diff.reshape(1))[0];
+  const double shading_diff =
+      cv::norm(got.intrinsic.shading, want.intrinsic.shading, cv::NORM_L1) / double(got.intrinsic.shading.total());
+  // garments: the best one-to-one match of the two numberings, greedily by overlap
+  std::map<std::pair<int, int>, int> overlap;
+  int garment_pixels = 0;
+  for (int y = 0; y < got.intrinsic.garment.rows; ++y)
+    for (int x = 0; x < got.intrinsic.garment.cols; ++x) {
+      const int a = got.intrinsic.garment.at<uchar>(y, x), b = want.intrinsic.garment.at<uchar>(y, x);
+      if (a || b) ++overlap[{a, b}], ++garment_pixels;
+    }
+  std::vector<std::pair<int, std::pair<int, int>>> by_size;
+  for (const auto& [ab, n] : overlap) by_size.push_back({n, ab});
+  std::sort(by_size.rbegin(), by_size.rend());
+  std::set<int> used_a, used_b;
+  int matched = 0;
+  for (const auto& [n, ab] : by_size)
+    if (!used_a.count(ab.first) && !used_b.count(ab.second)) used_a.insert(ab.first), used_b.insert(ab.second), matched += n;
+  const double garment_mismatch = 1.0 - double(matched) / std::max(1, garment_pixels);
+  std::printf("mirrored after preparing vs before: alpha mean |d| %.2e, foreground %.2e grey levels, shading %.2e, "
+              "garment pixels in another garment %.3f %% (of %d)\n",
+              alpha_diff, foreground_diff, shading_diff, 100 * garment_mismatch, garment_pixels);
+  EXPECT_GT(garment_pixels, 10000);
+  EXPECT_LT(alpha_diff, 1e-7);
+  EXPECT_LT(foreground_diff, 1e-5);
+  EXPECT_LT(shading_diff, 3e-5);
+  EXPECT_LT(garment_mismatch, 5e-4);
+  // the compositing spans follow the mirrored maps exactly
+  for (int y = 0; y < got.resized.rows; ++y) {
+    const RowSpan c = got.circle_rows[y], g = got.foreground_rows[y];
+    const uchar* cm = got.matte.circle_mask.ptr<uchar>(y);
+    const float* al = got.matte.alpha.ptr<float>(y);
+    for (int x = 0; x < got.resized.cols; ++x) {
+      if (cm[x]) {
+        ASSERT_TRUE(x >= c.x0 && x < c.x1) << y;
+      }
+      if (al[x] > 0.f) {
+        ASSERT_TRUE(x >= g.x0 && x < g.x1) << y;
+      }
+    }
+  }
+}
+
+TEST(Render, ProceduralFloorsAreTheBytesOfEarlierVersions) {
+  // A stored sample names its floor by kind and seed only: re-rendering it
+  // years later must give the same canvas. Pinned FNV-1a hashes of every
+  // kind's canvas (two seeds each, the job's canvas side for 640x512),
+  // taken from the build before session 25 replaced the per-pixel
+  // cv::cvtColor HSV conversion by augment's own.
+  const int side = canvas_side_for(640, 512);
+  std::string got;
+  for (const uint64_t seed : {uint64_t{3}, uint64_t{0x1f2e3d4c5b6a7ull}})
+    for (int k = 0; k < static_cast<int>(kBackgroundKindNames.size()); ++k) {
+      const cv::Mat c = render_procedural_background(static_cast<BackgroundKind>(k), seed, side);
+      ASSERT_TRUE(c.isContinuous());
+      const std::string_view bytes(reinterpret_cast<const char*>(c.data), c.total() * c.elemSize());
+      got += fmt::format("{} {} {:016x}\n", kBackgroundKindNames[k], seed, fnv1a64(bytes));
+    }
+  const std::string want =
+      "tiles 3 e12cbd4fe8550972\n"
+      "wood 3 9ba8965aa6d9e050\n"
+      "concrete 3 b9ea640d0d547fc4\n"
+      "grass 3 76b2a65994fb0d22\n"
+      "carpet 3 75f0a561b9db64f1\n"
+      "tiles 548535317935783 d041fdc34ff50eae\n"
+      "wood 548535317935783 1781bd8eee32b73e\n"
+      "concrete 548535317935783 ee2a1338106d5bdb\n"
+      "grass 548535317935783 dec8ca1b58304a62\n"
+      "carpet 548535317935783 fe47f5c1e30b6d25\n";
+  EXPECT_EQ(got, want);
 }
 
 }  // namespace
