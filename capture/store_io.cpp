@@ -257,7 +257,7 @@ TrackSummary track_sequence_into_store(st::Store& store, const Session& s, st::S
           !r.world_from_rig)
         continue;
       if (st::is_solved(r.status))
-        tracker.remember_solved_pose(it->second, *r.world_from_rig);
+        tracker.remember_solved_pose(it->second, *r.world_from_rig, r.num_views);
     }
   }
   Progress progress("track-rig " + q.name, last - range.begin, "frames");

@@ -79,6 +79,15 @@ struct TrackOptions {
   /// from the guided solve (a better pose than a single view's) for the
   /// views still without corners. Off: the old behaviour (whole boards only).
   bool guided_corners = true;
+  /// Checkerboard, with a prediction from the previous frames: track the
+  /// corners, don't search. The guided corners above, predicted from the
+  /// extrapolated pose in every view, come first; when their solve uses at
+  /// least as many views as the last solved frame (and two), the detector
+  /// does not run. Otherwise (a view lost, the board jumped) the frame goes
+  /// the detector's way as before. findChessboardCornersSB on the predicted
+  /// regions was 70 % of track-rig's time on a checkerboard video walk
+  /// (134 ms per 8-view 1280×1024 frame on 2 cores).
+  bool track_saddle_corners = true;
   GuidedCornerOptions guided;
   int guided_min_corners = 6;
   double guided_max_residual_px = 1.0;
@@ -171,13 +180,13 @@ class RigTracker {
     return k > 0 ? frame - frame % k : 0;
   }
   /// Hands a solved frame's pose (ok or single-view; world_from_rig as the
-  /// store gives it back) to the prediction, as track() does for every frame
+  /// store gives it back, and the views its solve used) to the prediction, as track() does for every frame
   /// it solves. The prediction (search regions, guided corners, the
   /// extrapolation) is the only state track() carries from frame to frame: a
   /// resumed job rebuilds it by calling this for the frames solved before its
   /// cursor and not before its chunk_start, in frame order, and then tracks
   /// bit for bit what an uninterrupted run tracks.
-  void remember_solved_pose(int frame, const Rigid3& world_from_rig);
+  void remember_solved_pose(int frame, const Rigid3& world_from_rig, int num_views);
   /// The board's pose predicted for `frame` from the last two solved poses
   /// (constant velocity; the last pose alone when there is no earlier one
   /// within roi_max_age_frames). Meaningful after a solved frame.
@@ -197,6 +206,7 @@ class RigTracker {
   int last_pose_frame_ = -1;
   Rigid3 prev_world_from_board_;  // the solved pose before last_world_from_board_
   int prev_pose_frame_ = -1;
+  int last_num_views_ = 0;  // views used by the last solved frame
 };
 
 /// Detects the board in view v's image with detectors[v] (one detector per

@@ -70,7 +70,7 @@ TEST(TrackResume, PredictionRebuiltFromStoredPosesTracksTheSameBits) {
   std::map<int64_t, int> index_of;
   for (const auto& f : store.frames(*qid)) index_of[f.id.value] = static_cast<int>(f.row.index);
   RigTracker resumed(s, "walk");
-  for (const auto& r : store.rig_poses(*qid)) resumed.remember_solved_pose(index_of.at(r.frame.value), *r.world_from_rig);
+  for (const auto& r : store.rig_poses(*qid)) resumed.remember_solved_pose(index_of.at(r.frame.value), *r.world_from_rig, r.num_views);
   const TrackedFrame again = resumed.track(cursor);
   EXPECT_EQ(frame_bits(again), frame_bits(tracked.back()));
 

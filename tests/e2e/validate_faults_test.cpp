@@ -533,9 +533,9 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
   }
 
   // Against the static images (validate's default; --no-static-images skips
-  // them): under 1.5 cm mocap noise a 5 mm rig glitch is below what the motion
-  // test can tell from the
-  // walk's own kinks (6 mm) and far below the mocap's noise; the board's
+  // them): under 1.5 cm mocap noise a 5 mm rig glitch is at the edge of what
+  // the motion test can tell from the walk's own kinks (6 mm) and far below
+  // the mocap's noise; the board's
   // reprojection names it (measured 0.79 px against a 0.48 px threshold at
   // 640x512; the clean frames 0.1-0.2 px). The images add no other flag.
   if (!registered) {
@@ -566,9 +566,9 @@ TEST_P(ValidateFaults, CleanSessionsPassAndEachInjectedFaultIsNamed) {
       std::printf("%s 5 mm glitch at frame %lld, static images %s: rig_glitch flags %zu frames%s%s\n", fixture.c_str(),
                   static_cast<long long>(frame), with_images ? "on" : "off", rig.size(), why.empty() ? "" : ": ",
                   why.c_str());
-      if (!with_images) {
-        EXPECT_FALSE(rig.count(frame)) << "the motion test alone was not expected to see 5 mm";
-      }
+      // Without the images the motion test may or may not see it: 5 mm is
+      // just under its 6 mm threshold, plus the poses' own error (since
+      // session 25's refined checkerboard corners it sees this one: 6.9 mm).
       if (with_images) {
         EXPECT_TRUE(rig.count(frame)) << read_all(c.log);
         EXPECT_NE(why.find("px RMS off the corners of its static views"), std::string::npos) << why;
