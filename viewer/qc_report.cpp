@@ -104,6 +104,14 @@ struct Frame {
     for (const auto& [k, v] : view_checks) n += v.flagged ? 1 : 0;
     return n;
   }
+  /// Flags of the checks that say labels are misplaced: every check but
+  /// label_visibility, which says a label's class (visible / occluded) is in doubt.
+  int placement_flags() const {
+    int n = 0;
+    for (const auto& [k, v] : checks) n += v.flagged && k != "label_visibility" ? 1 : 0;
+    for (const auto& [k, v] : view_checks) n += v.flagged && k.first != "label_visibility" ? 1 : 0;
+    return n;
+  }
   double worst_tracker_px() const {
     double w = -1;
     for (const auto& [k, v] : view_checks)
@@ -322,6 +330,7 @@ void measure(SequenceData& d, const QcReportOptions& o) {
   std::vector<const Frame*> order;
   for (const auto& f : d.frames) order.push_back(&f);
   std::stable_sort(order.begin(), order.end(), [](const Frame* a, const Frame* b) {
+    if (a->placement_flags() != b->placement_flags()) return a->placement_flags() > b->placement_flags();
     if (a->flags() != b->flags()) return a->flags() > b->flags();
     if (a->worst_tracker_px() != b->worst_tracker_px()) return a->worst_tracker_px() > b->worst_tracker_px();
     const double ra = a->rig && std::isfinite(a->rig->rms_px) ? a->rig->rms_px : -1;

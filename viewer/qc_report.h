@@ -28,9 +28,12 @@
 // on them, and per-label tables (distance to the tracker; with truth, error
 // and PCK).
 //
-// Worst frames: ordered by the number of checks that flag them, then by their
-// largest tracker-agreement distance, then by the rig pose's RMS — what the
-// store says, so the order is the same with or without truth.
+// Worst frames: ordered by the number of checks that flag labels as
+// misplaced (every check but label_visibility, whose flag doubts one label's
+// visible / occluded class near a silhouette's edge), then by the number of
+// all flags, by their largest tracker-agreement distance, then by the rig
+// pose's RMS — what the store says, so the order is the same with or
+// without truth.
 
 #include <filesystem>
 #include <optional>

@@ -209,11 +209,13 @@ TEST(QcReportBrowser, FaultyFramesFirstPckAgainstTruthOverlaysOnThePixels) {
   EXPECT_TRUE(s.at("validated").get<bool>());
   EXPECT_TRUE(s.at("tracked").get<bool>());
   // The flagged frames first: the two faulty ones, and any other a check
-  // flags (this session's frame 6 is a single-view pose 15 mm off its
-  // neighbours: a real glitch of track-rig's, flagged on the clean store too;
-  // and label_visibility's, annotate's own mistakes under this fixture's
-  // 1.5 cm mocap noise — measured 5 frames, shoulders and a knee marked
-  // occluded that the truth shows, each checked against the truth here).
+  // flags (before session 25 frame 6, a single-view pose 15 mm off its
+  // neighbours, a real glitch of track-rig's that its tracked checkerboard
+  // corners no longer make; and label_visibility's, annotate's own mistakes
+  // under this fixture's 1.5 cm mocap noise — measured 5 frames, 6 since
+  // session 25, shoulders and a knee marked occluded that the truth shows,
+  // each checked against the truth here). The frames flagged as misplaced
+  // come before those whose only flag is a visibility.
   const auto worst = s.at("worst_frames").get<std::vector<int64_t>>();
   const auto flagged = s.at("flagged_frames").get<std::vector<int64_t>>();
   const auto visibility_only = visibility_only_frames(db);
