@@ -362,19 +362,41 @@ MocapRegistrationResult register_mocap(const std::vector<RigSample>& rig_in, con
                       need, 100.0 * o.min_overlap);
   std::sort(minima.begin(), minima.end(),
             [&](size_t a, size_t b) { return coarse_costs[a].second < coarse_costs[b].second; });
-  double best_offset = coarse_costs[minima.front()].first;
-  double best_cost = coarse_costs[minima.front()].second;
-  for (size_t m = 0; m < std::min<size_t>(5, minima.size()) && coarse > step; ++m) {
-    const double centre = coarse_costs[minima[m]].first;
-    for (double d = std::max(lo, centre - coarse); d <= std::min(hi, centre + coarse) + 1e-12; d += step) {
-      const double c = cost_at(d);
+  // The fine level around each of the five best: one candidate per minimum.
+  struct Candidate {
+    double offset, cost;
+  };
+  std::vector<Candidate> candidates;
+  for (size_t m = 0; m < std::min<size_t>(5, minima.size()); ++m) {
+    Candidate c{coarse_costs[minima[m]].first, coarse_costs[minima[m]].second};
+    const double centre = c.offset;
+    for (double d = std::max(lo, centre - coarse); d <= std::min(hi, centre + coarse) + 1e-12 && coarse > step;
+         d += step) {
+      const double cost = cost_at(d);
       ++result.offsets_searched;
-      if (c < best_cost) {
-        best_cost = c;
-        best_offset = d;
-      }
+      if (cost < c.cost) c = {d, cost};
     }
+    candidates.push_back(c);
   }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const Candidate& a, const Candidate& b) { return a.cost < b.cost; });
+  // A walk repeats: over a long take an offset a period away can fit as well
+  // as the right one, on fewer frames (a 1000-frame walk: −4.86 s at 0.97×
+  // the residual of +0.13 s with 146 frames outside the clip). Where another
+  // minimum's mean squared residual is within two standard errors of the
+  // best's (for N pairs of 3-D residuals, 2·sqrt(2 / 3N) relative), the data
+  // cannot tell them apart, and the one that keeps more video frames inside
+  // the clip is taken. (The ambiguity is still reported below.)
+  size_t pick = 0;
+  const double n_pairs = static_cast<double>(pairs_at(search, candidates.front().offset).rig.size());
+  const double tie = 1.0 + 2.0 * std::sqrt(2.0 / (3.0 * std::max(1.0, n_pairs)));
+  for (size_t k = 1; k < candidates.size(); ++k)
+    if (candidates[k].cost <= tie * candidates.front().cost &&
+        std::abs(candidates[k].offset - candidates.front().offset) > 2.0 * coarse &&
+        frames_inside(candidates[k].offset) > frames_inside(candidates[pick].offset))
+      pick = k;
+  const double best_offset = candidates[pick].offset;
+  const double best_cost = candidates[pick].cost;
   for (size_t m : minima)
     if (std::abs(coarse_costs[m].first - best_offset) > 2.0 * coarse) {
       result.runner_up_offset_s = coarse_costs[m].first;

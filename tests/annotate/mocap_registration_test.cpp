@@ -130,6 +130,46 @@ TEST(MocapRegistration, NoisyMocapStaysWithinItsStatedUncertainty) {
   }
 }
 
+TEST(MocapRegistration, AMotionThatRepeatsTakesTheOffsetThatKeepsEveryFrame) {
+  // A subject circling the studio with a period of 2 s, every motion of the
+  // head repeating with it, for 20 s; the mocap exactly as long as the video.
+  // Offsets a period away fit as well (on fewer frames, the rest outside the
+  // clip): within two standard errors of the best residual, the one keeping
+  // every frame inside the clip is taken, and the ambiguity is reported.
+  constexpr double kPeriod = 2.0, kOffset = 0.237, kDuration = 20.0;
+  const auto circling = [](double t) {
+    const double a = 2 * kPi * t / kPeriod;
+    const Vec3 p(1.2 * std::cos(a), 1.2 * std::sin(a), 1.62 + 0.03 * std::sin(2 * a));
+    const Eigen::Quaterniond q = Eigen::AngleAxisd(a + kPi / 2 + 0.3 * std::sin(a), Vec3::UnitZ()) *
+                                 Eigen::AngleAxisd(0.25 * std::sin(3 * a) - 0.3, Vec3::UnitY()) *
+                                 Eigen::AngleAxisd(0.1 * std::sin(2 * a), Vec3::UnitX());
+    return Rigid3(q, p);
+  };
+  std::vector<RigSample> rig;
+  for (int i = 0; i / 30.0 <= kDuration + 1e-9; ++i) rig.push_back({i / 30.0, circling(i / 30.0)});
+  const Truth truth = default_truth();
+  int ambiguous = 0;
+  for (uint32_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    MocapHeadTrack head;
+    head.source = "circling mocap";
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> n(0.0, 1.0);
+    for (int k = 0; k / 100.0 <= kDuration + 1e-9; ++k) {
+      const double tau = kOffset + k / 100.0;
+      const Vec3 world = circling(tau - kOffset) * truth.head_in_rig;
+      head.times_s.push_back(tau);
+      head.positions_m.push_back(truth.world_from_mocap.inverse() * world + Vec3(n(rng), n(rng), n(rng)) * 0.015);
+    }
+    const MocapRegistrationResult r = register_mocap(rig, head, {}, "test");
+    std::printf("[ figures  ] seed %u: offset %+.4f s (runner-up %+.4f s at %.2fx the residual)\n", seed, r.offset_s,
+                r.runner_up_offset_s, r.runner_up_cost_ratio);
+    EXPECT_LT(std::abs(r.offset_s - kOffset), 4e-3) << r.brief();
+    EXPECT_GE(r.frames_with_mocap, static_cast<int>(rig.size()) - 1) << r.brief();  // (the estimate ± 1 ms)
+    ambiguous += r.runner_up_cost_ratio < 1.5;
+  }
+  EXPECT_EQ(ambiguous, 6);  // every seed: the repeat is real, and said
+}
+
 TEST(MocapRegistration, EstimatesTheScaleOfAFileInUnknownUnits) {
   Truth truth = default_truth();
   truth.scale = 0.0254;  // a file in inches read as metres
