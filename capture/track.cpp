@@ -360,23 +360,26 @@ TrackedFrame RigTracker::track(int frame) {
   // The poses before this frame say where the board is (ROI search, the single-view check below).
   const bool have_motion = last_pose_frame_ >= 0 && age >= 1 && age <= options_.roi_max_age_frames;
   const bool predict = options_.predict_roi && have_motion;
-  if (predict && guided && options_.track_saddle_corners) {
-    // Track, don't search: the corners refined from the extrapolated pose alone.
+  // Every view's corners predicted from `prediction` and refined, no
+  // detector (TrackOptions::track_saddle_corners): taken for the frame when
+  // their solve uses at least `min_views` views.
+  const auto track_corners = [&](const Rigid3 prediction, int min_views) {
     std::vector<ViewObservations> used;
     std::vector<std::string> gviews;
-    FramePose p = solve_with_guided_corners(board_, views_, images, {}, FramePose{}, extrapolated_pose(frame),
-                                            board_from_rig_, options_, &used, &gviews);
-    if (solved(p) && p.num_views >= std::max(2, last_num_views_)) {
-      out.pose = std::move(p);
-      out.observations = std::move(used);
-      out.guided_views = std::move(gviews);
-      out.guided_from_previous = true;
-      out.roi_search = true;
-      for (const auto& v : views_) out.corners_seen[v.name] = 0;
-      for (const auto& o : out.observations)
-        out.corners_seen[views_[static_cast<size_t>(o.view)].name] = static_cast<int>(o.corners.size());
-    }
-  }
+    FramePose p = solve_with_guided_corners(board_, views_, images, {}, FramePose{}, prediction, board_from_rig_,
+                                            options_, &used, &gviews);
+    if (!solved(p) || p.num_views < min_views) return false;
+    out.pose = std::move(p);
+    out.observations = std::move(used);
+    out.guided_views = std::move(gviews);
+    for (const auto& v : views_) out.corners_seen[v.name] = 0;
+    for (const auto& o : out.observations)
+      out.corners_seen[views_[static_cast<size_t>(o.view)].name] = static_cast<int>(o.corners.size());
+    return true;
+  };
+  const bool track_saddles = guided && options_.track_saddle_corners;
+  if (predict && track_saddles && track_corners(extrapolated_pose(frame), std::max(2, last_num_views_)))
+    out.guided_from_previous = out.roi_search = true;  // tracked, not searched
   if (predict && !out.roi_search) {
     std::vector<cv::Rect> rois;
     for (const auto& v : views_)
@@ -404,26 +407,13 @@ TrackedFrame RigTracker::track(int frame) {
     }
   }
   if (guided && solved(out.pose) && !out.guided_from_previous) add_guided(out.pose.world_from_board, false);
-  if (guided && options_.track_saddle_corners && solved(out.pose)) {
-    // Every view's corners refined from the frame's own pose, the detected
-    // ones too: one kind of corner in every frame, whichever way it was
-    // found (a tracked frame's from its own pose, not the extrapolation). The
-    // detector's corners in grazing views are 0.4–2 px off (see
-    // guided_corners); mixing them with refined ones from frame to frame made
-    // neighbouring poses disagree by more than either's error.
-    std::vector<ViewObservations> used;
-    std::vector<std::string> gviews;
-    FramePose p = solve_with_guided_corners(board_, views_, images, {}, FramePose{}, out.pose.world_from_board,
-                                            board_from_rig_, options_, &used, &gviews);
-    if (solved(p) && p.num_views >= out.pose.num_views) {
-      out.pose = std::move(p);
-      out.observations = std::move(used);
-      out.guided_views = std::move(gviews);
-      for (const auto& v : views_) out.corners_seen[v.name] = 0;
-      for (const auto& o : out.observations)
-        out.corners_seen[views_[static_cast<size_t>(o.view)].name] = static_cast<int>(o.corners.size());
-    }
-  }
+  // Every view's corners refined from the frame's own pose, the detected
+  // ones too: one kind of corner in every frame, whichever way it was found
+  // (a tracked frame's from its own pose, not the extrapolation). The
+  // detector's corners in grazing views are 0.4–2 px off (see
+  // guided_corners); mixing them with refined ones from frame to frame made
+  // neighbouring poses disagree by more than either's error.
+  if (track_saddles && solved(out.pose)) track_corners(out.pose.world_from_board, out.pose.num_views);
   // The prediction keeps the pose as the store gives it back, not the
   // solver's world_from_board: the store's reader builds world_from_rig anew
   // from the stored quaternion (the Rigid3 constructor normalises it again),
