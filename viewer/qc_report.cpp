@@ -98,18 +98,14 @@ struct Frame {
   double colour_energy_tracker = NAN, colour_energy_annotation = NAN;
   std::map<std::string, QcValue> checks;           ///< frame checks by name
   std::map<std::pair<std::string, int>, QcValue> view_checks;  ///< (check, camera index)
-  int flags() const {
+  /// The flags of every check, or (`placement_only`) of the checks that say
+  /// labels are misplaced: every check but label_visibility, which says a
+  /// label's class (visible / occluded) is in doubt.
+  int flags(bool placement_only = false) const {
+    const auto counts = [&](const std::string& check) { return !placement_only || check != "label_visibility"; };
     int n = 0;
-    for (const auto& [k, v] : checks) n += v.flagged ? 1 : 0;
-    for (const auto& [k, v] : view_checks) n += v.flagged ? 1 : 0;
-    return n;
-  }
-  /// Flags of the checks that say labels are misplaced: every check but
-  /// label_visibility, which says a label's class (visible / occluded) is in doubt.
-  int placement_flags() const {
-    int n = 0;
-    for (const auto& [k, v] : checks) n += v.flagged && k != "label_visibility" ? 1 : 0;
-    for (const auto& [k, v] : view_checks) n += v.flagged && k.first != "label_visibility" ? 1 : 0;
+    for (const auto& [k, v] : checks) n += v.flagged && counts(k) ? 1 : 0;
+    for (const auto& [k, v] : view_checks) n += v.flagged && counts(k.first) ? 1 : 0;
     return n;
   }
   double worst_tracker_px() const {
@@ -330,7 +326,7 @@ void measure(SequenceData& d, const QcReportOptions& o) {
   std::vector<const Frame*> order;
   for (const auto& f : d.frames) order.push_back(&f);
   std::stable_sort(order.begin(), order.end(), [](const Frame* a, const Frame* b) {
-    if (a->placement_flags() != b->placement_flags()) return a->placement_flags() > b->placement_flags();
+    if (a->flags(true) != b->flags(true)) return a->flags(true) > b->flags(true);
     if (a->flags() != b->flags()) return a->flags() > b->flags();
     if (a->worst_tracker_px() != b->worst_tracker_px()) return a->worst_tracker_px() > b->worst_tracker_px();
     const double ra = a->rig && std::isfinite(a->rig->rms_px) ? a->rig->rms_px : -1;
