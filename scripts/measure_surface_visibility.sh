@@ -8,6 +8,8 @@
 #   (defaults: measure-surface-out/, 48 frames, seed 1; OUT_DIR is replaced)
 #   EGOCAP_MEASURE_BODY=gaussians runs the same on the default Gaussian body
 #   (the baseline: annotate against the body it shares; no 1 cm columns).
+#   EGOCAP_MEASURE_MOCAP_NOISE=0 gives the mocap no noise (σ per axis in metres;
+#   default synth's 0.015): what the occlusion body alone gets right or wrong.
 # Like scripts/demo.sh, the pipeline reads no truth/ except the mocap clock
 # offset that a lab knows from its sync event (truth/mocap.json mocap_offset_s).
 set -euo pipefail
@@ -16,6 +18,7 @@ out=${1:-"$here/measure-surface-out"}
 frames=${2:-48}
 seed=${3:-1}
 body=${EGOCAP_MEASURE_BODY:-surface}
+mocap_noise=${EGOCAP_MEASURE_MOCAP_NOISE:-0.015}
 egocap=${EGOCAP:-"$here/build/cli/egocap"}
 [ -x "$egocap" ] || { echo "build egocap first (scripts/setup.sh build -- egocap)" >&2; exit 2; }
 rm -rf "$out"
@@ -23,8 +26,9 @@ mkdir -p "$out"
 session="$out/session"
 step() { echo; echo "== $* =="; }
 
-step "synth --body $body: $frames walk frames, seed $seed"
-"$egocap" synth --out "$session" --frames "$frames" --calib-frames 0 --seed "$seed" --board aprilgrid --body "$body"
+step "synth --body $body: $frames walk frames, seed $seed, mocap noise $mocap_noise m"
+"$egocap" synth --out "$session" --frames "$frames" --calib-frames 0 --seed "$seed" --board aprilgrid --body "$body" \
+  --mocap-noise "$mocap_noise"
 
 step "ingest + track-rig"
 "$egocap" ingest "$session" --db "$out/tracked.db"
