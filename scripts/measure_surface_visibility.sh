@@ -8,8 +8,9 @@
 #   (defaults: measure-surface-out/, 48 frames, seed 1; OUT_DIR is replaced)
 #   EGOCAP_MEASURE_BODY=gaussians runs the same on the default Gaussian body
 #   (the baseline: annotate against the body it shares; no 1 cm columns).
-#   EGOCAP_MEASURE_MOCAP_NOISE=0 gives the mocap no noise (σ per axis in metres;
-#   default synth's 0.015): what the occlusion body alone gets right or wrong.
+#   EGOCAP_MEASURE_MOCAP_NOISE=0 gives the mocap no noise (synth's --mocap-noise,
+#   σ per axis in metres; unset: synth's default): what the occlusion body alone
+#   gets right or wrong.
 # Like scripts/demo.sh, the pipeline reads no truth/ except the mocap clock
 # offset that a lab knows from its sync event (truth/mocap.json mocap_offset_s).
 set -euo pipefail
@@ -18,7 +19,8 @@ out=${1:-"$here/measure-surface-out"}
 frames=${2:-48}
 seed=${3:-1}
 body=${EGOCAP_MEASURE_BODY:-surface}
-mocap_noise=${EGOCAP_MEASURE_MOCAP_NOISE:-0.015}
+noise_args=()
+[ -n "${EGOCAP_MEASURE_MOCAP_NOISE:-}" ] && noise_args=(--mocap-noise "$EGOCAP_MEASURE_MOCAP_NOISE")
 egocap=${EGOCAP:-"$here/build/cli/egocap"}
 [ -x "$egocap" ] || { echo "build egocap first (scripts/setup.sh build -- egocap)" >&2; exit 2; }
 rm -rf "$out"
@@ -26,9 +28,9 @@ mkdir -p "$out"
 session="$out/session"
 step() { echo; echo "== $* =="; }
 
-step "synth --body $body: $frames walk frames, seed $seed, mocap noise $mocap_noise m"
+step "synth --body $body: $frames walk frames, seed $seed ${noise_args[*]:-}"
 "$egocap" synth --out "$session" --frames "$frames" --calib-frames 0 --seed "$seed" --board aprilgrid --body "$body" \
-  --mocap-noise "$mocap_noise"
+  ${noise_args[@]+"${noise_args[@]}"}
 
 step "ingest + track-rig"
 "$egocap" ingest "$session" --db "$out/tracked.db"
